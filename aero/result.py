@@ -1,0 +1,181 @@
+"""Result types of the aerodynamic analysis: one type whichever 3D model (or AVL) produced it.
+
+Units and signs: :mod:`geometry.conventions`.  Immutable dataclasses; ``to_json`` gives the
+documented ``stripsynth analyze --json`` keys.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+
+from geometry.aircraft import Aircraft, Reference
+from geometry.mass import MassProperties
+from geometry.strips import Strips
+
+#: Keys of ``AeroResult.derivatives`` that the JSON contract requires (stability axes, per rad,
+#: rates normalised p b/2V, q c/2V, r b/2V; control derivatives per rad of the input).
+DERIVATIVE_KEYS: tuple[str, ...] = (
+    "CL_alpha", "Cm_alpha", "CY_beta", "Cl_beta", "Cn_beta", "Cl_p", "Cn_p", "Cm_q", "CL_q",
+    "Cl_r", "Cn_r", "CY_r", "Cl_delta_a", "Cn_delta_a", "Cm_delta_e", "CL_delta_e",
+    "Cn_delta_r", "CY_delta_r", "Cl_delta_r",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SectionData:
+    """Linearised 2D section coefficients of one airfoil at one Reynolds number.
+
+    ``cl = cl0 + cl_alpha * alpha`` (alpha in rad, from the chord line); ``cm0`` about the
+    quarter chord; ``cd = cd0 + cd1 * cl + cd2 * cl**2``.  ``source`` names where the numbers came
+    from ("thin-airfoil" or "neuralfoil Re=..."), ``reynolds`` the Reynolds number (None for
+    inviscid).
+    """
+
+    name: str
+    cl0: float
+    cl_alpha: float  # per rad
+    cm0: float
+    cd0: float
+    cd1: float
+    cd2: float
+    alpha_min_deg: float
+    alpha_max_deg: float
+    cl_max: float
+    source: str
+    reynolds: float | None = None
+    thickness: float = 0.0  # max t/c
+
+    @property
+    def alpha_zero_lift(self) -> float:
+        """Zero-lift angle [rad]."""
+        return -self.cl0 / self.cl_alpha
+
+
+@dataclass(frozen=True)
+class Trim:
+    """Level-flight trim at the design point."""
+
+    alpha_deg: float
+    CL: float
+    CD: float
+    controls_deg: dict[str, float]  # input -> deflection at trim [deg]
+    elevator_deg: float  # the pitch control's trim deflection [deg] (elevator / elevon / ruddervator)
+    iterations: int = 0
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One dynamic mode of the linear model."""
+
+    name: str  # "short period" | "phugoid" | "roll" | "spiral" | "dutch roll" | other
+    eigenvalue: complex  # 1/s
+    wn: float  # rad/s
+    zeta: float
+    time_constant: float | None  # s, for real modes (1/|lambda|)
+    time_to_double: float | None  # s, for unstable modes
+    stable: bool
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """Small-perturbation model about trim, body axes at the trim attitude, SI units.
+
+    ``lon``: states (u [m/s], w [m/s], q [rad/s], theta [rad]); inputs the pitch control
+    (``lon_inputs``, rad).  ``lat``: states (v [m/s], p [rad/s], r [rad/s], phi [rad]); inputs
+    (``lat_inputs``, rad: "aileron", "rudder" where present).  ``dimensional`` holds the body-axis
+    dimensional derivatives (per unit mass or inertia, e.g. ``L_p`` [1/s], ``L_delta_a``
+    [1/s^2], ``M_alpha`` [1/s^2], ``Z_w`` [1/s], ``N_r``, ``N_beta``, ``N_delta_r``, ``Y_v``...),
+    already with the inertia coupling (primed L', N') folded in where it applies.
+    """
+
+    lon: control.StateSpace
+    lat: control.StateSpace
+    lon_inputs: tuple[str, ...]
+    lat_inputs: tuple[str, ...]
+    dimensional: dict[str, float]
+    airspeed: float  # m/s
+    alpha0: float  # rad, trim angle of attack
+    theta0: float  # rad, trim pitch attitude (= alpha0 in level flight)
+
+
+@dataclass(frozen=True)
+class StripLoads:
+    """Strip-level results at trim, for drawing and the report."""
+
+    cl: np.ndarray  # (N,) local section lift coefficient
+    alpha_deg: np.ndarray  # (N,) local effective angle of attack
+    lift_per_span: np.ndarray  # (N,) N/m, along the local lift direction
+    force: np.ndarray  # (N,3) N, body axes
+
+
+@dataclass(frozen=True)
+class AeroResult:
+    """Everything the analysis produces for one assembly at its design point."""
+
+    model: str  # "coupled" | "classic" | "avl"
+    inviscid: bool
+    aircraft: Aircraft
+    strips: Strips
+    mass: MassProperties
+    reference: Reference
+    airspeed: float  # m/s
+    density: float  # kg/m^3
+    airfoils: dict[str, SectionData]
+    trim: Trim
+    derivatives: dict[str, float]  # DERIVATIVE_KEYS and more
+    neutral_point_x: float  # m, body axes
+    static_margin: float  # fraction of c
+    linear: LinearModel
+    modes: tuple[Mode, ...]
+    strip_loads: StripLoads
+    max_deflection_deg: dict[str, float]  # control input -> limit at |u| = 1
+    warnings: tuple[str, ...] = ()
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``analyze --json`` document (aero part)."""
+        m = self.mass
+        return {
+            "model": self.model,
+            "inviscid": self.inviscid,
+            "reference": {"S": self.reference.S, "b": self.reference.b, "c": self.reference.c},
+            "mass": {
+                "mass": m.mass,
+                "cg": [float(v) for v in m.cg],
+                "Ixx": m.Ixx,
+                "Iyy": m.Iyy,
+                "Izz": m.Izz,
+                "Ixz": m.Ixz,
+            },
+            "flight": {"airspeed": self.airspeed, "density": self.density},
+            "airfoils": {
+                k: {"cl0": a.cl0, "cl_alpha": a.cl_alpha, "cm0": a.cm0, "source": a.source}
+                for k, a in self.airfoils.items()
+            },
+            "trim": {
+                "alpha_deg": self.trim.alpha_deg,
+                "CL": self.trim.CL,
+                "CD": self.trim.CD,
+                "elevator_deg": self.trim.elevator_deg,
+                "controls_deg": dict(self.trim.controls_deg),
+            },
+            "derivatives": {k: float(v) for k, v in self.derivatives.items()},
+            "neutral_point_x": self.neutral_point_x,
+            "static_margin": self.static_margin,
+            "modes": [
+                {
+                    "name": md.name,
+                    "real": float(md.eigenvalue.real),
+                    "imag": float(md.eigenvalue.imag),
+                    "wn": md.wn,
+                    "zeta": md.zeta,
+                    "stable": md.stable,
+                }
+                for md in self.modes
+            ],
+            "warnings": list(self.warnings),
+        }

@@ -1,0 +1,1 @@
+"""The configurator (viser), its headless session, the CLI and the report."""
