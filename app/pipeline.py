@@ -1,0 +1,107 @@
+"""The whole pipeline in one call: assembly -> geometry -> strips -> aero -> synth.
+
+Used by the CLI, the GUI session and the report, so all three show the same numbers. Errors a
+user can cause (bad geometry, untrimmable, no control) are collected as one-line messages; the
+stages that could run still return their results.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+from geometry.errors import StripsynthError
+
+if TYPE_CHECKING:
+    from aero.result import AeroResult
+    from geometry.aircraft import Aircraft
+    from geometry.assembly import Assembly
+    from synth.result import SynthResult
+
+
+@dataclass(frozen=True)
+class PipelineResult:
+    """What one run produced; ``None`` for a stage that failed or was not reached."""
+
+    assembly: Assembly
+    aircraft: Aircraft | None
+    aero: AeroResult | None
+    synth: SynthResult | None
+    errors: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
+    timings: dict[str, float] = field(default_factory=dict)  # stage -> seconds
+
+    @property
+    def ok(self) -> bool:
+        return not self.errors
+
+    def to_json(self) -> dict:
+        """The ``stripsynth analyze --json`` document."""
+        doc: dict = {"name": self.assembly.name}
+        if self.aero is not None:
+            doc.update(self.aero.to_json())
+        if self.synth is not None:
+            doc.update(self.synth.to_json())
+        doc["errors"] = list(self.errors)
+        doc["warnings"] = list(self.warnings) + [
+            w for w in doc.get("warnings", []) if w not in self.warnings
+        ]
+        return doc
+
+
+def run_pipeline(
+    assembly: Assembly,
+    *,
+    model: str | None = None,
+    inviscid: bool = False,
+    synthesize: bool = True,
+) -> PipelineResult:
+    """Run every stage that can run. ``model`` defaults to the file's ``[analysis] model``,
+    then "coupled"."""
+    from aero.analysis import analyze
+    from geometry.layout import build_aircraft
+    from synth.design import synthesize_result
+
+    errors: list[str] = []
+    warnings: list[str] = []
+    timings: dict[str, float] = {}
+    aircraft = aero = synth = None
+    analysis = getattr(assembly, "analysis", {}) or {}
+    model = model or analysis.get("model", "coupled")
+
+    t0 = time.perf_counter()
+    try:
+        aircraft = build_aircraft(assembly)
+    except StripsynthError as e:
+        errors.append(str(e))
+    timings["geometry"] = time.perf_counter() - t0
+
+    if aircraft is not None:
+        t0 = time.perf_counter()
+        try:
+            aero = analyze(assembly, model=model, inviscid=inviscid)
+            warnings += list(aero.warnings)
+        except StripsynthError as e:
+            errors.append(str(e))
+        timings["aero"] = time.perf_counter() - t0
+
+    if aero is not None and synthesize:
+        t0 = time.perf_counter()
+        try:
+            synth = synthesize_result(aero, getattr(assembly, "design", None))
+            errors += [f"{axis}: {msg}" for axis, msg in synth.errors.items()]
+            warnings += list(synth.warnings)
+        except StripsynthError as e:
+            errors.append(str(e))
+        timings["synth"] = time.perf_counter() - t0
+
+    return PipelineResult(
+        assembly=assembly,
+        aircraft=aircraft,
+        aero=aero,
+        synth=synth,
+        errors=tuple(errors),
+        warnings=tuple(warnings),
+        timings=timings,
+    )
