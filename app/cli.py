@@ -1,0 +1,260 @@
+"""The ``stripsynth`` command.
+
+Exit codes: 0 success, 2 bad input (file, module, field named in one line), 1 unexpected failure.
+Bare ``stripsynth`` opens the configurator with the default aircraft.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from geometry.errors import StripsynthError
+
+EXIT_BAD_INPUT = 2
+
+
+def _load(path: str):
+    from geometry.assembly import load_assembly
+
+    return load_assembly(path)
+
+
+def _default_path() -> str:
+    from geometry.assembly import DEFAULT_AIRCRAFT
+
+    return str(DEFAULT_AIRCRAFT)
+
+
+def _progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+# --- subcommands -------------------------------------------------------------------------------
+
+
+def cmd_validate(args) -> int:
+    from geometry.layout import build_aircraft
+
+    bad = 0
+    for f in args.files:
+        try:
+            asm = _load(f)
+            ac = build_aircraft(asm)
+        except StripsynthError as e:
+            print(f"error: {e}", file=sys.stderr)
+            bad += 1
+            continue
+        extra = f", {len(ac.unattached)} unattached" if ac.unattached else ""
+        print(
+            f"ok: {f}: '{asm.name}', {len(asm.modules)} modules{extra}, "
+            f"S = {ac.reference.S:.4f} m^2, b = {ac.reference.b:.3f} m"
+        )
+    return EXIT_BAD_INPUT if bad else 0
+
+
+def cmd_modules(args) -> int:
+    from geometry.catalog import describe_catalog
+
+    print(describe_catalog())
+    return 0
+
+
+def _provenance(args, pipe):
+    from synth.export import Provenance
+
+    text = Path(args.file).read_bytes()
+    aero = pipe.aero
+    return Provenance(
+        assembly_name=pipe.assembly.name,
+        content_hash=hashlib.sha256(text).hexdigest(),
+        airspeed=aero.airspeed,
+        max_deflection_deg=dict(aero.max_deflection_deg),
+        aero_model=aero.model,
+    )
+
+
+def cmd_export(args) -> int:
+    from app.pipeline import run_pipeline
+    from geometry.layout import build_aircraft
+
+    wanted = [k for k in ("stl", "glb", "px4", "ardupilot", "avl") if getattr(args, k)]
+    if not wanted:
+        print("error: nothing to export: give --stl, --glb, --px4, --ardupilot or --avl",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_BAD_INPUT
+    asm = _load(args.file)
+    aircraft = build_aircraft(asm)
+    if args.stl or args.glb:
+        from geometry.mesh import export_mesh
+
+        for out in (args.stl, args.glb):
+            if out:
+                export_mesh(aircraft, out)
+                print(f"wrote {out}")
+    if args.px4 or args.ardupilot:
+        pipe = run_pipeline(asm, model=args.model)
+        if pipe.synth is None:
+            raise StripsynthError("; ".join(pipe.errors) or "no gains could be designed")
+        for e in pipe.errors:
+            print(f"warning: {e}", file=sys.stderr)
+        from synth.export import write_ardupilot, write_px4
+
+        prov = _provenance(args, pipe)
+        if args.px4:
+            write_px4(pipe.synth, args.px4, prov)
+            print(f"wrote {args.px4}")
+        if args.ardupilot:
+            write_ardupilot(pipe.synth, args.ardupilot, prov)
+            print(f"wrote {args.ardupilot}")
+    if args.avl:
+        from aero.avl_export import export_for_avl
+
+        for p in export_for_avl(asm, args.avl, nchord=args.avl_nchord):
+            print(f"wrote {p}")
+    return 0
+
+
+def cmd_analyze(args) -> int:
+    from app.pipeline import run_pipeline
+    from app.summary import summary_text
+
+    asm = _load(args.file)
+    pipe = run_pipeline(asm, model=args.model, inviscid=args.inviscid)
+    doc = pipe.to_json() if args.json else None
+    comparison = None
+    if args.compare == "avl" and pipe.aero is not None:
+        from app.compare import compare_with_avl
+
+        comparison = compare_with_avl(pipe, progress=None if args.json else _progress)
+        if doc is not None:
+            doc["avl"] = comparison.to_json()
+    if args.json:
+        json.dump(doc, sys.stdout, indent=2, default=float)
+        print()
+    else:
+        print(summary_text(pipe))
+        if comparison is not None:
+            print()
+            print(comparison.to_text())
+    if pipe.aero is None:  # geometry or trim failed: nothing useful was produced
+        if not args.json:
+            for e in pipe.errors:
+                print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return 0
+
+
+def cmd_serve(args) -> int:
+    from app.server import serve
+
+    serve(args.file, host=args.host, port=args.port)
+    return 0
+
+
+def cmd_report(args) -> int:
+    from app.report import write_report
+
+    written = write_report(args.file, args.out, progress=_progress)
+    for p in written.values():
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_screenshot(args) -> int:
+    from app.screenshot import screenshot
+
+    try:
+        w, h = (int(v) for v in args.size.lower().split("x"))
+    except ValueError:
+        print(f"error: --size '{args.size}' is not WIDTHxHEIGHT, e.g. 1280x800", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = screenshot(args.file, args.out, view=args.view, size=(w, h))
+    print(f"wrote {out}")
+    return 0
+
+
+# --- parser ------------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="stripsynth",
+        description="Modular fixed-wing configurator: strip-theory aerodynamics to PX4/ArduPilot "
+        "rate-loop gains. Without a command, opens the configurator with the default aircraft.",
+    )
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    s = sub.add_parser("serve", help="open the browser configurator (default command)")
+    s.add_argument("file", nargs="?", help="assembly file (default: the 3-segment twin-tail)")
+    s.add_argument("--port", type=int, default=8080, help="port (default 8080; next free if busy)")
+    s.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1)")
+    s.set_defaults(func=cmd_serve)
+
+    s = sub.add_parser("validate", help="check assembly files")
+    s.add_argument("files", nargs="+", metavar="FILE")
+    s.set_defaults(func=cmd_validate)
+
+    s = sub.add_parser("modules", help="list the module catalog with defaults and units")
+    s.set_defaults(func=cmd_modules)
+
+    models = ("coupled", "classic")
+    s = sub.add_parser("analyze", help="trim, derivatives, modes and gains of an assembly")
+    s.add_argument("file")
+    s.add_argument("--json", action="store_true", help="print the JSON document")
+    s.add_argument("--model", choices=models, default=None, help="3D model (default coupled)")
+    s.add_argument("--inviscid", action="store_true",
+                   help="2D data from thin-airfoil theory, no profile drag (like AVL)")  # fmt: skip
+    s.add_argument("--compare", choices=("avl",), help="also run AVL (needs stripsynth[avl])")
+    s.set_defaults(func=cmd_analyze)
+
+    s = sub.add_parser("export", help="write meshes, autopilot parameters or an AVL model")
+    s.add_argument("file")
+    s.add_argument("--stl", metavar="OUT.stl")
+    s.add_argument("--glb", metavar="OUT.glb")
+    s.add_argument("--px4", metavar="OUT.params", help="PX4 / QGroundControl parameter file")
+    s.add_argument("--ardupilot", metavar="OUT.parm", help="ArduPilot parameter file")
+    s.add_argument("--avl", metavar="OUT.avl", help="AVL geometry (+ .mass, airfoil files)")
+    s.add_argument("--avl-nchord", type=int, default=8, help="AVL chordwise panels (default 8)")
+    s.add_argument("--model", choices=models, default=None)
+    s.set_defaults(func=cmd_export)
+
+    s = sub.add_parser("report", help="write report.md / report.html with figures and params")
+    s.add_argument("file")
+    s.add_argument("-o", "--out", required=True, metavar="DIR")
+    s.set_defaults(func=cmd_report)
+
+    s = sub.add_parser("screenshot", help="render the configurator scene to a PNG (headless)")
+    s.add_argument("file")
+    s.add_argument("-o", "--out", required=True, metavar="OUT.png")
+    s.add_argument("--view", choices=("iso", "top", "front", "side"), default="iso")
+    s.add_argument("--size", default="1280x800", help="WIDTHxHEIGHT pixels (default 1280x800)")
+    s.set_defaults(func=cmd_screenshot)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        args = parser.parse_args(["serve", *([] if argv is None else argv)])
+    if getattr(args, "file", "") is None:
+        args.file = _default_path()
+    try:
+        return args.func(args)
+    except StripsynthError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except (FileNotFoundError, IsADirectoryError, PermissionError) as e:
+        print(f"error: {e.filename}: {e.strerror}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,141 @@
+"""Readable text/markdown tables of a pipeline result (CLI summary, GUI panels, report).
+
+One formatter for every view, so units and number formats are the same everywhere.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from aero.result import AeroResult
+    from app.pipeline import PipelineResult
+    from synth.result import SynthResult
+
+#: Derivatives shown to users, with their units (AVL convention, see geometry.conventions).
+DERIVATIVE_ROWS: tuple[tuple[str, str, str], ...] = (
+    ("CL_alpha", "CLα", "1/rad"),
+    ("Cm_alpha", "Cmα", "1/rad"),
+    ("CY_beta", "CYβ", "1/rad"),
+    ("Cl_beta", "Clβ", "1/rad"),
+    ("Cn_beta", "Cnβ", "1/rad"),
+    ("Cl_p", "Clp", "per pb/2V"),
+    ("Cn_p", "Cnp", "per pb/2V"),
+    ("CL_q", "CLq", "per qc/2V"),
+    ("Cm_q", "Cmq", "per qc/2V"),
+    ("Cl_r", "Clr", "per rb/2V"),
+    ("Cn_r", "Cnr", "per rb/2V"),
+    ("CY_r", "CYr", "per rb/2V"),
+    ("Cl_delta_a", "Clδa", "1/rad"),
+    ("Cn_delta_a", "Cnδa", "1/rad"),
+    ("CL_delta_e", "CLδe", "1/rad"),
+    ("Cm_delta_e", "Cmδe", "1/rad"),
+    ("CY_delta_r", "CYδr", "1/rad"),
+    ("Cl_delta_r", "Clδr", "1/rad"),
+    ("Cn_delta_r", "Cnδr", "1/rad"),
+)
+
+
+def _table(header: list[str], rows: list[list[str]], markdown: bool) -> str:
+    if markdown:
+        lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+        return "\n".join(lines)
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
+              for i, h in enumerate(header)]  # fmt: skip
+    fmt = "  ".join(f"{{:<{w}}}" if i == 0 else f"{{:>{w}}}" for i, w in enumerate(widths))
+    return "\n".join(fmt.format(*r) for r in [header, *rows])
+
+
+def aircraft_text(aero: AeroResult, markdown: bool = False) -> str:
+    """Mass, CG, inertia, references and trim."""
+    m, ref, t = aero.mass, aero.reference, aero.trim
+    cg = ", ".join(f"{v:+.4f}" for v in m.cg)
+    rows = [
+        ["mass", f"{m.mass:.3f}", "kg"],
+        ["CG (x, y, z)", cg, "m"],
+        ["Ixx / Iyy / Izz", f"{m.Ixx:.4f} / {m.Iyy:.4f} / {m.Izz:.4f}", "kg m²"],
+        ["Ixz", f"{m.Ixz:+.5f}", "kg m²"],
+        ["S / b / c", f"{ref.S:.4f} / {ref.b:.3f} / {ref.c:.4f}", "m², m, m"],
+        ["airspeed / density", f"{aero.airspeed:.2f} / {aero.density:.4f}", "m/s, kg/m³"],
+        ["trim alpha", f"{t.alpha_deg:+.2f}", "deg"],
+        ["trim CL / CD", f"{t.CL:.4f} / {t.CD:.4f}", ""],
+        ["trim elevator", f"{t.elevator_deg:+.2f}", "deg"],
+        ["neutral point x", f"{aero.neutral_point_x:+.4f}", "m"],
+        ["static margin", f"{100 * aero.static_margin:.1f}", "% MAC"],
+    ]
+    return _table(["quantity", "value", "unit"], rows, markdown)
+
+
+def derivatives_text(
+    aero: AeroResult, markdown: bool = False, reference: dict[str, float] | None = None
+) -> str:
+    """Derivative table; with ``reference`` (e.g. AVL) adds that column and the difference."""
+    header = ["derivative", "value", "unit"]
+    if reference is not None:
+        header += ["AVL", "diff"]
+    rows = []
+    for key, label, unit in DERIVATIVE_ROWS:
+        if key not in aero.derivatives:
+            continue
+        v = aero.derivatives[key]
+        row = [label if markdown else key, f"{v:+.4f}", unit]
+        if reference is not None:
+            r = reference.get(key)
+            row += ["—", ""] if r is None else [f"{r:+.4f}", difference_text(v, r)]
+        rows.append(row)
+    return _table(header, rows, markdown)
+
+
+def difference_text(ours: float, ref: float, floor: float = 0.02) -> str:
+    """Percent difference, or the absolute one when the reference is near zero."""
+    if abs(ref) < floor:
+        return f"{ours - ref:+.4f} abs"
+    return f"{100 * (ours - ref) / abs(ref):+.1f} %"
+
+
+def modes_text(aero: AeroResult, markdown: bool = False) -> str:
+    rows = []
+    for md in aero.modes:
+        ev = md.eigenvalue
+        eig = f"{ev.real:+.3f}" + (f" ± {abs(ev.imag):.3f}j" if abs(ev.imag) > 1e-9 else "")
+        if md.stable:
+            verdict = "stable"
+        else:
+            verdict = f"UNSTABLE (doubles in {md.time_to_double:.1f} s)" if md.time_to_double \
+                else "UNSTABLE"  # fmt: skip
+        rows.append([md.name, eig, f"{md.wn:.3f}", f"{md.zeta:.3f}", verdict])
+    return _table(["mode", "eigenvalue [1/s]", "wn [rad/s]", "zeta", "verdict"], rows, markdown)
+
+
+def gains_text(synth: SynthResult, markdown: bool = False) -> str:
+    rows = []
+    for name, a in synth.axes.items():
+        rows.append([
+            name, f"{a.wn:.2f} ({a.wn_mode})", f"{a.zeta:.2f}", f"{a.P:.4f}", f"{a.I:.4f}",
+            f"{a.FF:.4f}", f"{a.gain_margin_db:.1f}", f"{a.phase_margin_deg:.1f}",
+            f"{a.full.peak_deflection_deg:.1f} / {a.max_deflection_deg:.0f}",
+        ])  # fmt: skip
+    for name, msg in synth.errors.items():
+        rows.append([name, "—", "—", "—", "—", "—", "—", "—", msg])
+    header = ["axis", "wn [rad/s]", "zeta", "P", "I", "FF", "GM [dB]", "PM [deg]",
+              "peak/max defl [deg]"]  # fmt: skip
+    return _table(header, rows, markdown)
+
+
+def summary_text(pipe: PipelineResult) -> str:
+    """The ``stripsynth analyze`` printout."""
+    out = [f"{pipe.assembly.name}"]
+    if pipe.aero is not None:
+        a = pipe.aero
+        out += ["", f"model: {a.model}{' (inviscid)' if a.inviscid else ''}, "
+                f"{a.strips.n} strips", "", aircraft_text(a), "", derivatives_text(a), "",
+                modes_text(a)]  # fmt: skip
+    if pipe.synth is not None:
+        out += ["", "rate-loop gains (PX4 units, valid at the trim airspeed):",
+                gains_text(pipe.synth)]  # fmt: skip
+    if pipe.warnings:
+        out += [""] + [f"warning: {w}" for w in pipe.warnings]
+    if pipe.errors:
+        out += [""] + [f"error: {e}" for e in pipe.errors]
+    return "\n".join(out)
