@@ -1,0 +1,312 @@
+"""Run AVL (through OptVL) on an aircraft at the design-point trim, in a subprocess.
+
+:func:`run_avl` exports the aircraft (:mod:`aero.avl_export`) into a directory, runs
+``aero/_avl_worker.py`` there (AVL resolves airfoil files from the working directory; every
+``OVLSolver`` leaks its static arrays, so each run gets a fresh process), captures AVL's Fortran
+output and raises :class:`AvlRunError` when it reports an error (a missing airfoil file only
+prints ``File OPEN error`` and AVL would silently fly a flat plate).
+
+Trim: ``CL = W / (q S)`` by alpha and ``Cm = 0`` by the elevator (the ``elevator`` input, which
+elevons and ruddervators also serve), other controls at 0.  The derivatives are returned with
+exactly the keys of :data:`aero.result.DERIVATIVE_KEYS` and their units: stability axes, per
+radian (AVL's control derivatives are per degree and are converted), rates per ``p b/2V``,
+``q c/2V``, ``r b/2V`` (AVL's own normalisation).
+
+Richardson option: AVL's control derivatives converge only ~1/N with the chordwise count (the
+hinge jump is smeared over one panel), so with ``richardson=True`` the aircraft is also solved at
+``2 * nchord`` and ``2 f(2N) - f(N)`` is reported for every derivative in ``richardson``
+(``derivatives`` stays the plain ``nchord`` lattice).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from aero.avl_export import DEFAULT_NCHORD, DEFAULT_SPAN_DENSITY, AvlModel, avl_model, write_model
+from aero.result import DERIVATIVE_KEYS, SectionData, Trim
+from geometry.aircraft import Aircraft, Reference
+from geometry.conventions import G0
+from geometry.errors import StripsynthError
+from geometry.mass import MassProperties
+
+WORKER = Path(__file__).resolve().parent / "_avl_worker.py"
+INSTALL_HINT = "AVL comparison needs OptVL: pip install stripsynth[avl]  (or: pip install optvl)"
+_PER_DEG = 180.0 / math.pi  # AVL control derivative per deg -> per rad
+
+#: our key -> (OptVL dictionary, OptVL key, factor).  "{c}" is filled with the control name.
+_KEYS: dict[str, tuple[str, str, float]] = {
+    "CL_alpha": ("stab", "dCL/dalpha", 1.0),
+    "Cm_alpha": ("stab", "dCm/dalpha", 1.0),
+    "CY_beta": ("stab", "dCY/dbeta", 1.0),
+    "Cl_beta": ("stab", "dCl'/dbeta", 1.0),
+    "Cn_beta": ("stab", "dCn'/dbeta", 1.0),
+    "Cl_p": ("stab", "dCl'/dp'", 1.0),
+    "Cn_p": ("stab", "dCn'/dp'", 1.0),
+    "Cm_q": ("stab", "dCm/dq'", 1.0),
+    "CL_q": ("stab", "dCL/dq'", 1.0),
+    "Cl_r": ("stab", "dCl'/dr'", 1.0),
+    "Cn_r": ("stab", "dCn'/dr'", 1.0),
+    "CY_r": ("stab", "dCY/dr'", 1.0),
+    "Cl_delta_a": ("control", "dCl'/daileron", _PER_DEG),
+    "Cn_delta_a": ("control", "dCn'/daileron", _PER_DEG),
+    "Cm_delta_e": ("control", "dCm/delevator", _PER_DEG),
+    "CL_delta_e": ("control", "dCL/delevator", _PER_DEG),
+    "Cn_delta_r": ("control", "dCn'/drudder", _PER_DEG),
+    "CY_delta_r": ("control", "dCY/drudder", _PER_DEG),
+    "Cl_delta_r": ("control", "dCl'/drudder", _PER_DEG),
+}
+# Extra derivatives kept for diagnostics (same units), not part of the contract.
+_EXTRA: dict[str, tuple[str, str, float]] = {
+    "CD_alpha": ("stab", "dCD/dalpha", 1.0),
+    "Cm_beta": ("stab", "dCm/dbeta", 1.0),
+    "Cl_alpha": ("stab", "dCl'/dalpha", 1.0),
+    "Cm_delta_a": ("control", "dCm/daileron", _PER_DEG),
+    "CL_delta_a": ("control", "dCL/daileron", _PER_DEG),
+    "Cm_delta_r": ("control", "dCm/drudder", _PER_DEG),
+    "Cl_delta_e": ("control", "dCl'/delevator", _PER_DEG),
+    "Cn_delta_e": ("control", "dCn'/delevator", _PER_DEG),
+    "CL_delta_f": ("control", "dCL/dflap", _PER_DEG),
+    "Cm_delta_f": ("control", "dCm/dflap", _PER_DEG),
+}
+
+
+class AvlRunError(StripsynthError):
+    """OptVL is missing, AVL reported an error, or the run failed or timed out."""
+
+
+@dataclass(frozen=True)
+class AvlResult:
+    """AVL's trim and derivatives in stripsynth's conventions (``geometry.conventions``)."""
+
+    trim: Trim
+    derivatives: dict[str, float]  # DERIVATIVE_KEYS (0.0 where the control is absent)
+    extra_derivatives: dict[str, float]
+    neutral_point_x: float  # m, body axes (x forward)
+    static_margin: float  # fraction of c
+    reference: Reference
+    airspeed: float  # m/s
+    density: float  # kg/m^3
+    CL_target: float
+    controls: tuple[str, ...]  # AVL control names
+    surfaces: tuple[str, ...]
+    mesh: dict[str, int]  # vortices, strips, surfaces, ... as AVL counted them
+    nchord: int
+    nspan_density: float
+    seconds: float  # wall time of the whole run (export + subprocess)
+    solve_seconds: float  # OptVL load + trim + derivatives, inside the worker
+    avl_path: Path | None  # kept export (None when it was in a temporary directory)
+    log: str  # AVL's Fortran output
+    richardson: dict[str, float] | None = None  # 2 f(2N) - f(N) per key, if requested
+    raw: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``avl`` block of ``analyze --compare avl --json`` (aero part)."""
+        return {
+            "model": "avl",
+            "trim": {
+                "alpha_deg": self.trim.alpha_deg,
+                "CL": self.trim.CL,
+                "CD": self.trim.CD,
+                "elevator_deg": self.trim.elevator_deg,
+                "controls_deg": dict(self.trim.controls_deg),
+            },
+            "derivatives": dict(self.derivatives),
+            "richardson": None if self.richardson is None else dict(self.richardson),
+            "neutral_point_x": self.neutral_point_x,
+            "static_margin": self.static_margin,
+            "lattice": {"nchord": self.nchord, "nspan_density": self.nspan_density, **self.mesh},
+            "seconds": self.seconds,
+        }
+
+
+def optvl_available() -> bool:
+    """True when ``optvl`` can be imported (checked lazily; the package is an optional extra)."""
+    try:
+        import optvl  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def require_optvl() -> None:
+    """Raise :class:`AvlRunError` with the install hint when ``optvl`` is missing."""
+    if not optvl_available():
+        raise AvlRunError(INSTALL_HINT)
+
+
+_ERROR_RE = re.compile(r"error|not found|cannot|\*\*\*", re.IGNORECASE)
+
+
+def _check_log(log: str) -> None:
+    bad = [ln.strip() for ln in log.splitlines() if _ERROR_RE.search(ln)]
+    if bad:
+        raise AvlRunError("AVL reported: " + " | ".join(dict.fromkeys(bad))[:600])
+
+
+def _convert(case: dict, controls: tuple[str, ...]) -> tuple[dict[str, float], dict[str, float]]:
+    def pick(table):
+        out = {}
+        for key, (blk, k, fac) in table.items():
+            v = case[blk].get(k)
+            out[key] = 0.0 if v is None else float(v) * fac
+        return out
+
+    return pick(_KEYS), pick(_EXTRA)
+
+
+def run_model(
+    model: AvlModel,
+    *,
+    airspeed: float,
+    density: float,
+    CL: float,
+    models_2n: AvlModel | None = None,
+    workdir: str | Path | None = None,
+    timeout: float = 120.0,
+    stem: str = "aircraft",
+) -> tuple[list[dict], str, Path, float]:
+    """Write ``model`` (and ``models_2n``) to ``workdir`` and solve in one worker process.
+
+    Returns the worker's raw cases, AVL's log, the directory and the wall time.
+    """
+    require_optvl()
+    t0 = time.perf_counter()
+    tmp = None
+    if workdir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="stripsynth-avl-")
+        workdir = tmp.name
+    wd = Path(workdir)
+    try:
+        geos = [write_model(model, wd / f"{stem}.avl")[0].name]
+        if models_2n is not None:
+            geos.append(write_model(models_2n, wd / f"{stem}_2n.avl")[0].name)
+        trim = "elevator" if "elevator" in model.controls else None
+        spec = {"geometry": geos, "velocity": airspeed, "density": density, "CL": CL}
+        spec["trim_control"] = trim
+        (wd / "run_spec.json").write_text(json.dumps(spec), encoding="utf-8")
+        try:
+            proc = subprocess.run(
+                [sys.executable, str(WORKER), "run_spec.json", "run_out.json"],
+                cwd=wd,
+                capture_output=True,
+                text=True,
+                timeout=timeout,
+            )
+        except subprocess.TimeoutExpired as e:
+            raise AvlRunError(f"AVL run timed out after {timeout:g} s") from e
+        log = proc.stdout + proc.stderr
+        if proc.returncode != 0:
+            if "No module named 'optvl'" in log:
+                raise AvlRunError(INSTALL_HINT)
+            tail = "\n".join(log.strip().splitlines()[-8:])
+            raise AvlRunError(f"AVL worker failed (exit {proc.returncode}):\n{tail}")
+        _check_log(proc.stdout)
+        cases = json.loads((wd / "run_out.json").read_text(encoding="utf-8"))["cases"]
+        return cases, log, wd, time.perf_counter() - t0
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
+def run_avl(
+    aircraft: Aircraft,
+    *,
+    airspeed: float,
+    density: float,
+    mass: MassProperties,
+    section_data: Mapping[str, SectionData] | None = None,
+    nchord: int = DEFAULT_NCHORD,
+    nspan_density: float = DEFAULT_SPAN_DENSITY,
+    spacing: str = "uniform",
+    richardson: bool = False,
+    cdp: float = 0.0,
+    workdir: str | Path | None = None,
+    airfoil_dir: str | Path | None = None,
+    timeout: float = 120.0,
+    **export_kw,
+) -> AvlResult:
+    """Trim ``aircraft`` in AVL at ``airspeed`` [m/s], ``density`` [kg/m^3] with the CG and
+    weight of ``mass`` and return trim and derivatives in our conventions.
+
+    ``section_data`` (name -> :class:`SectionData`) sets each section's ``CLAF`` to
+    ``cl_alpha / 2 pi``; pass the ``--inviscid`` data for a like-for-like comparison.
+    ``workdir`` keeps the export (``aircraft.avl``, airfoils, run files) there; by default a
+    temporary directory is used and removed.  Raises :class:`AvlRunError` (missing OptVL, AVL
+    error, timeout) or :class:`~aero.avl_export.AvlExportError` (array limits).
+    """
+    require_optvl()
+    t0 = time.perf_counter()
+    kw = dict(section_data=section_data, mass=mass, nspan_density=nspan_density, spacing=spacing)
+    kw.update(cdp=cdp, airfoil_dir=airfoil_dir, **export_kw)
+    model = avl_model(aircraft, nchord=nchord, **kw)
+    model.check_limits()
+    model_2n = None
+    if richardson:
+        model_2n = avl_model(aircraft, nchord=2 * nchord, **kw)
+        model_2n.check_limits()
+    ref = aircraft.reference
+    q = 0.5 * density * airspeed**2
+    cl_target = mass.mass * G0 / (q * ref.S)
+    cases, log, wd, _ = run_model(
+        model,
+        airspeed=airspeed,
+        density=density,
+        CL=cl_target,
+        models_2n=model_2n,
+        workdir=workdir,
+        timeout=timeout,
+    )
+    c = cases[0]
+    derivs, extra = _convert(c, model.controls)
+    rich = None
+    if richardson:
+        d2, _ = _convert(cases[1], model.controls)
+        rich = {k: 2.0 * d2[k] - derivs[k] for k in derivs}
+    forces, stab = c["forces"], c["stab"]
+    defl = {k: float(v) for k, v in c["deflections"].items()}
+    if "elevator" in defl and abs(forces["Cm"]) > 1e-4:
+        raise AvlRunError(f"AVL could not trim Cm = 0 (Cm = {forces['Cm']:.4f})")
+    if abs(forces["CL"] - cl_target) > 1e-4 * max(1.0, cl_target):
+        raise AvlRunError(f"AVL could not trim CL = {cl_target:.4f} (CL = {forces['CL']:.4f})")
+    trim = Trim(
+        alpha_deg=float(c["alpha_deg"]),
+        CL=float(forces["CL"]),
+        CD=float(forces["CD"]),
+        controls_deg=defl,
+        elevator_deg=float(defl.get("elevator", 0.0)),
+    )
+    return AvlResult(
+        trim=trim,
+        derivatives={k: derivs[k] for k in DERIVATIVE_KEYS},
+        extra_derivatives=extra,
+        neutral_point_x=-float(stab["neutral point"]),  # AVL X aft -> body x forward
+        static_margin=float(stab["static margin"]),
+        reference=ref,
+        airspeed=float(airspeed),
+        density=float(density),
+        CL_target=float(cl_target),
+        controls=tuple(c["controls"]),
+        surfaces=tuple(c["surfaces"]),
+        mesh=c["mesh"],
+        nchord=int(nchord),
+        nspan_density=float(nspan_density),
+        seconds=time.perf_counter() - t0,
+        solve_seconds=float(sum(x["seconds"] for x in cases)),
+        avl_path=None if workdir is None else Path(wd) / "aircraft.avl",
+        log=log,
+        richardson=rich,
+        raw={"cases": cases, "sizes": model.sizes()},
+    )
+
+
+__all__ = ["AvlResult", "AvlRunError", "INSTALL_HINT", "optvl_available", "run_avl"]
