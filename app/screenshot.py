@@ -1,0 +1,473 @@
+"""Screenshots of the app in a real headless browser (Chromium driven by Playwright).
+
+The recipe (``shared/notes/viser.md`` §5): software WebGL via SwiftShader, no environment map
+(its PMREM costs ~5 s on SwiftShader), the "software rendering" toast hidden with CSS, the first
+frame discarded, then wait until two consecutive frames are identical.
+
+Reusable pieces for the browser tests: :class:`Browser` (one Chromium, many pages),
+:class:`SceneView` (one page on one viser server: camera, capture, wait, projection),
+:func:`camera_preset` (iso/top/front/side framing a bounding box).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from geometry.errors import StripsynthError
+
+if TYPE_CHECKING:
+    import viser
+
+    from geometry.aircraft import Aircraft
+    from geometry.assembly import Assembly
+
+VIEWS: tuple[str, ...] = ("iso", "top", "front", "side")
+
+#: Explicit flags so the renderer is SwiftShader even on machines with a GPU (identical pixels).
+BROWSER_ARGS: tuple[str, ...] = (
+    "--headless=new",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-dev-shm-usage",
+)
+
+#: The client shows a "Software WebGL rendering detected" toast on every SwiftShader run.
+HIDE_TOAST_CSS = ".mantine-Notifications-root{display:none !important}"
+
+#: Toggles the control panel (the mantine Paper holding the connection status icon).
+_PANEL_JS = """(hidden) => {
+  const icon = document.querySelector('.tabler-icon-cloud-check, .tabler-icon-cloud-off');
+  const panel = icon && icon.closest('.mantine-Paper-root');
+  if (!panel) return false;
+  panel.style.visibility = hidden ? 'hidden' : 'visible';
+  return true;
+}"""
+
+_INSTALL_HINT = (
+    "install one with `apt-get install -y chromium` (Debian/Ubuntu), or "
+    "`pip install playwright && playwright install chromium`, "
+    "or point STRIPSYNTH_BROWSER at a Chromium/Chrome executable"
+)
+
+
+class BrowserNotFoundError(StripsynthError):
+    """No Chromium-family browser (or no Playwright) is available for headless rendering."""
+
+
+class RenderTimeoutError(StripsynthError):
+    """The scene did not render or did not settle within the timeout."""
+
+
+# --------------------------------------------------------------------------- browser discovery
+
+
+def find_browser() -> str:
+    """Path of a Chromium-family executable: ``$STRIPSYNTH_BROWSER``, then ``chromium`` /
+    ``chromium-browser`` / ``google-chrome`` on ``PATH``, then Playwright's own download.
+
+    Raises :class:`BrowserNotFoundError` naming how to install one."""
+    env = os.environ.get("STRIPSYNTH_BROWSER")
+    if env:
+        if Path(env).is_file() and os.access(env, os.X_OK):
+            return env
+        raise BrowserNotFoundError(
+            f"STRIPSYNTH_BROWSER={env} is not an executable; {_INSTALL_HINT}"
+        )
+    for name in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable"):
+        found = shutil.which(name)
+        if found:
+            return found
+    bundled = _playwright_bundled_chromium()
+    if bundled:
+        return bundled
+    raise BrowserNotFoundError(f"no Chromium browser found; {_INSTALL_HINT}")
+
+
+def _playwright_bundled_chromium() -> str | None:
+    """Playwright's downloaded Chromium if ``playwright install chromium`` was run."""
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        return None
+    try:
+        with sync_playwright() as p:
+            path = p.chromium.executable_path
+    except Exception:  # no driver / no browser download: treat as absent
+        return None
+    return path if path and Path(path).is_file() else None
+
+
+def _require_playwright():
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError as e:
+        raise BrowserNotFoundError(
+            "headless rendering needs Playwright: `pip install playwright` "
+            "(the browser itself: `apt-get install -y chromium`)"
+        ) from e
+    return sync_playwright
+
+
+# --------------------------------------------------------------------------- camera
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    """A viser camera in world coordinates; ``fov`` vertical, radians."""
+
+    position: np.ndarray
+    look_at: np.ndarray
+    up: np.ndarray
+    fov: float = math.radians(40.0)
+
+
+#: View direction (from the target towards the camera) and screen-up, in *body* axes
+#: (x forward, y right, z down).  "side" looks at the left side; "front" from ahead.
+_VIEW_DIRS: dict[str, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    "iso": ((-1.0, -1.0, -0.8), (0.0, 0.0, -1.0)),
+    "top": ((0.0, 0.0, -1.0), (1.0, 0.0, 0.0)),
+    "front": ((1.0, 0.0, 0.0), (0.0, 0.0, -1.0)),
+    "side": ((0.0, -1.0, 0.0), (0.0, 0.0, -1.0)),
+}
+
+#: Body axes -> viser world (z up): a half turn about x.  Overridden by the app's own mapping
+#: (``app.scene.BODY_TO_WORLD``) when it defines one, so screenshots frame what the app draws.
+_DEFAULT_BODY_TO_WORLD = np.diag([1.0, -1.0, -1.0])
+
+
+def body_to_world_matrix() -> np.ndarray:
+    """The rotation the app uses to place body-axis geometry in the viser scene."""
+    try:
+        from app import scene as app_scene  # the app helper's module, optional here
+    except Exception:
+        return _DEFAULT_BODY_TO_WORLD
+    m = getattr(app_scene, "BODY_TO_WORLD", None)
+    return np.asarray(m, dtype=float) if m is not None else _DEFAULT_BODY_TO_WORLD
+
+
+def camera_preset(
+    view: str,
+    lo: Iterable[float],
+    hi: Iterable[float],
+    aspect: float = 1.6,
+    fov: float = math.radians(40.0),
+    margin: float = 1.08,
+    body_to_world: np.ndarray | None = None,
+) -> CameraPose:
+    """Camera for ``view`` framing the world-space box ``lo..hi`` at image ``aspect`` (w/h).
+
+    The distance is the smallest at which every box corner is inside the frustum (times
+    ``margin``), so the aircraft fills the picture whatever its proportions."""
+    if view not in _VIEW_DIRS:
+        raise StripsynthError(f"unknown view '{view}' (choose from {', '.join(VIEWS)})")
+    r = _DEFAULT_BODY_TO_WORLD if body_to_world is None else np.asarray(body_to_world, float)
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    center = 0.5 * (lo + hi)
+    back, up = (r @ np.asarray(v, float) for v in _VIEW_DIRS[view])
+    back /= np.linalg.norm(back)
+    up = up - (up @ back) * back
+    up /= np.linalg.norm(up)
+    right = np.cross(-back, up)
+    corners = np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+    rel = corners - center
+    tan_v = math.tan(fov / 2)
+    tan_h = tan_v * aspect
+    # corner at depth d - (rel.back) must satisfy |rel.up| <= tan_v * depth (same for right)
+    need = np.maximum(np.abs(rel @ up) / tan_v, np.abs(rel @ right) / tan_h) + rel @ back
+    dist = max(float(need.max()) * margin, 1e-3)
+    return CameraPose(position=center + dist * back, look_at=center, up=up, fov=fov)
+
+
+def aircraft_bounds(aircraft: Aircraft, body_to_world: np.ndarray | None = None):
+    """World-space axis-aligned bounds ``(lo, hi)`` of the panels and bodies of ``aircraft``."""
+    r = body_to_world_matrix() if body_to_world is None else np.asarray(body_to_world, float)
+    pts: list[np.ndarray] = []
+    aft = np.array([-1.0, 0.0, 0.0])  # chords run LE -> TE, i.e. aft, give or take incidence
+    for p in aircraft.panels:
+        le0, le1 = np.asarray(p.le_start, float), np.asarray(p.le_end, float)
+        pts += [le0, le1, le0 + p.chord_start * aft, le1 + p.chord_end * aft]
+    for b in aircraft.bodies:
+        for end in (np.asarray(b.start, float), np.asarray(b.end, float)):
+            pts += [end + d * b.diameter / 2 for d in np.vstack([np.eye(3), -np.eye(3)])]
+    if not pts:
+        return -np.ones(3), np.ones(3)
+    world = np.asarray(pts) @ r.T
+    return world.min(axis=0), world.max(axis=0)
+
+
+def project(points: np.ndarray, position, wxyz, fov: float, size: tuple[int, int]) -> np.ndarray:
+    """Pixel coordinates ``(N, 2)`` of world ``points`` for a viser camera (OpenCV convention:
+    camera x right, y down, z forward); ``size`` is (width, height) of the canvas."""
+    from viser import transforms as tf
+
+    w, h = size
+    pc = (np.asarray(points, float).reshape(-1, 3) - np.asarray(position, float)) @ (
+        tf.SO3(np.asarray(wxyz, float)).as_matrix()
+    )  # R^T (p - t) for every row
+    f = (h / 2) / math.tan(fov / 2)
+    return np.stack([f * pc[:, 0] / pc[:, 2] + w / 2, f * pc[:, 1] / pc[:, 2] + h / 2], axis=1)
+
+
+# --------------------------------------------------------------------------- browser + page
+
+
+class Browser:
+    """One headless Chromium for many pages (the tests share one per session).
+
+    Use as a context manager, or call :meth:`close`."""
+
+    def __init__(self, executable: str | None = None, args: Iterable[str] = BROWSER_ARGS):
+        sync_playwright = _require_playwright()
+        self.executable = executable or find_browser()
+        self._pw = sync_playwright().start()
+        try:
+            self._browser = self._pw.chromium.launch(
+                executable_path=self.executable, args=list(args)
+            )
+        except Exception as e:
+            self._pw.stop()
+            raise BrowserNotFoundError(
+                f"could not start {self.executable}: {str(e).splitlines()[0]}; {_INSTALL_HINT}"
+            ) from e
+
+    def view(
+        self, server: viser.ViserServer, size: tuple[int, int] = (1280, 800), timeout: float = 60.0
+    ) -> SceneView:
+        """Open ``server`` in a new page of ``size`` (width, height) and wait for its client."""
+        return SceneView(self._browser, server, size, timeout)
+
+    def close(self) -> None:
+        try:
+            self._browser.close()
+        finally:
+            self._pw.stop()
+
+    def __enter__(self) -> Browser:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class SceneView:
+    """One browser page connected to one viser server, with its :attr:`client` handle."""
+
+    def __init__(
+        self, browser: Any, server: viser.ViserServer, size: tuple[int, int], timeout: float
+    ):
+        self.server, self.size, self.timeout = server, (int(size[0]), int(size[1])), timeout
+        self._context = browser.new_context(
+            viewport={"width": self.size[0], "height": self.size[1]}, device_scale_factor=1
+        )
+        try:
+            self.page = self._context.new_page()
+            self.page.set_default_timeout(timeout * 1000)
+            known = set(server.get_clients())
+            self.page.goto(f"http://127.0.0.1:{server.get_port()}/")
+            self.page.add_style_tag(content=HIDE_TOAST_CSS)
+            self.client = self._wait_client(known)
+            self._echo: list[np.ndarray] = []  # camera positions reported by the browser
+            self.client.camera.on_update(lambda c: self._echo.append(np.array(c.position)))
+            self.page.mouse.move(1, 1)  # a hovered gizmo is drawn highlighted
+        except BaseException:
+            self._context.close()
+            raise
+
+    def _wait_client(self, known: set[int]):
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < self.timeout:
+            new = [c for cid, c in self.server.get_clients().items() if cid not in known]
+            if new:
+                # the camera state arrives in the client's first message; wait for it
+                cam = new[0].camera
+                while time.monotonic() - t0 < self.timeout:
+                    if cam._state.update_timestamp != 0.0:
+                        return new[0]
+                    time.sleep(0.02)
+            time.sleep(0.02)
+        raise RenderTimeoutError(f"the browser did not connect within {self.timeout:.0f} s")
+
+    # ---- overlays
+
+    def set_panel_visible(self, visible: bool) -> None:
+        """Show or hide the control panel (hidden for clean scene shots)."""
+        self.page.wait_for_selector(".tabler-icon-cloud-check, .tabler-icon-cloud-off")
+        self.page.evaluate(_PANEL_JS, not visible)
+
+    # ---- camera
+
+    def set_camera(self, pose: CameraPose, settle_timeout: float = 10.0) -> None:
+        """Move the client camera and wait until the browser reports the new pose."""
+        cam = self.client.camera
+        self._echo.clear()
+        with self.server.atomic():
+            cam.fov = pose.fov
+            cam.up_direction = pose.up
+            cam.position = pose.position
+            cam.look_at = pose.look_at
+        self.server.flush()
+        t0 = time.monotonic()
+        target = np.asarray(pose.position, float)
+        tol = 1e-3 * max(1.0, float(np.linalg.norm(target - pose.look_at)))
+        while time.monotonic() - t0 < settle_timeout:
+            if self._echo and np.linalg.norm(self._echo[-1] - target) < tol:
+                return
+            time.sleep(0.02)
+        # not fatal: the stability wait below still requires two identical frames
+
+    def camera_preset(self, view: str, lo, hi, **kw) -> CameraPose:
+        """Set the ``view`` preset framing world bounds ``lo..hi``; returns the pose."""
+        pose = camera_preset(view, lo, hi, aspect=self.size[0] / self.size[1], **kw)
+        self.set_camera(pose)
+        return pose
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """Page pixel coordinates of world ``points`` with the client's current camera."""
+        cam = self.client.camera
+        return project(points, cam.position, cam.wxyz, cam.fov, self.size)
+
+    # ---- pixels
+
+    def frame(self) -> np.ndarray:
+        """The page as an (H, W, 3) uint8 array."""
+        import imageio.v3 as iio
+
+        png = self.page.screenshot(animations="disabled", caret="hide")
+        return iio.imread(io.BytesIO(png))[..., :3]
+
+    def wait_stable(
+        self,
+        predicate: Callable[[np.ndarray], bool] | None = None,
+        timeout: float | None = None,
+        interval: float = 0.1,
+    ) -> np.ndarray:
+        """Capture until two consecutive frames are identical (and satisfy ``predicate``).
+
+        The first frame is always discarded: right after a change it may show a half-decoded
+        scene or the previous camera."""
+        timeout = self.timeout if timeout is None else timeout
+        t0 = time.monotonic()
+        self.frame()  # discard
+        prev = None
+        while time.monotonic() - t0 < timeout:
+            time.sleep(interval)
+            cur = self.frame()
+            if (
+                prev is not None
+                and np.array_equal(cur, prev)
+                and (predicate is None or predicate(cur))
+            ):
+                return cur
+            prev = cur
+        raise RenderTimeoutError(f"the scene did not settle within {timeout:.0f} s")
+
+    def close(self) -> None:
+        self._context.close()
+
+    def __enter__(self) -> SceneView:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def has_content(img: np.ndarray, background: int = 245, min_fraction: float = 0.002) -> bool:
+    """True if more than ``min_fraction`` of the pixels differ from a light background."""
+    return bool((img.min(axis=2) < background).mean() > min_fraction)
+
+
+def write_png(img: np.ndarray, out_png: str | os.PathLike) -> Path:
+    """Write ``img`` as PNG atomically (temp file in the same directory, then rename)."""
+    import imageio.v3 as iio
+
+    out = Path(out_png)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".png", dir=out.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(iio.imwrite("<bytes>", img, extension=".png"))
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return out
+
+
+# --------------------------------------------------------------------------- the command
+
+
+def _load(path_or_assembly: str | os.PathLike | Assembly) -> Assembly:
+    if isinstance(path_or_assembly, (str, os.PathLike)):
+        from geometry.assembly import load_assembly
+
+        return load_assembly(path_or_assembly)
+    return path_or_assembly
+
+
+def scene_bounds(assembly: Assembly):
+    """World bounds of the aircraft the app will draw for ``assembly`` (body axes mapped with
+    the app's own rotation)."""
+    from geometry.layout import build_aircraft
+
+    return aircraft_bounds(build_aircraft(assembly))
+
+
+def screenshot(
+    path_or_assembly: str | os.PathLike | Assembly,
+    out_png: str | os.PathLike,
+    view: str = "iso",
+    size: tuple[int, int] = (1280, 800),
+    timeout: float = 60.0,
+    panel: bool = False,
+    browser: Browser | None = None,
+) -> Path:
+    """Render the app's scene for an assembly file (or :class:`Assembly`) to ``out_png``.
+
+    Starts the app on a free loopback port, opens it in headless Chromium, hides the toast (and
+    the control panel unless ``panel``), frames the aircraft with the ``view`` preset
+    (iso/top/front/side), waits for a stable frame, writes the PNG atomically and shuts
+    everything down, also on error.  ``browser`` reuses an open :class:`Browser`."""
+    if view not in VIEWS:
+        raise StripsynthError(f"unknown view '{view}' (choose from {', '.join(VIEWS)})")
+    from app.server import create_app
+
+    assembly = _load(path_or_assembly)
+    lo, hi = scene_bounds(assembly)
+    own = browser is None
+    if own:
+        browser = Browser()  # before the server: a missing browser fails fast
+    app = None
+    try:
+        app = create_app(assembly, host="127.0.0.1", port=0)
+        app.wait_idle(timeout)
+        with browser.view(app.server, size, timeout) as v:
+            v.set_panel_visible(panel)
+            v.camera_preset(view, lo, hi)
+            img = v.wait_stable(has_content, timeout=timeout)
+        return write_png(img, out_png)
+    finally:
+        try:
+            if app is not None:
+                app.stop()
+        finally:
+            if own:
+                browser.close()
