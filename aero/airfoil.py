@@ -172,6 +172,14 @@ def load_polar(name: str, base_dir: str | Path | None = None) -> dict:
     return _load_polar(str(pol), pol.stat().st_mtime, str(dat), dat.stat().st_mtime)
 
 
+def _re_text(re: float) -> str:
+    """Reynolds number as ``2.0e5`` / ``1.55e5`` (3 significant figures, trailing zeros cut)."""
+    mant, exp = f"{re:.2e}".split("e")
+    mant = mant.rstrip("0")
+    mant = mant + "0" if mant.endswith(".") else mant
+    return f"{mant}e{int(exp)}"
+
+
 def viscous(name: str, reynolds: float, base_dir: str | Path | None = None) -> SectionData:
     """Viscous section data of airfoil ``name`` at chord Reynolds number ``reynolds``.
 
@@ -187,10 +195,10 @@ def viscous(name: str, reynolds: float, base_dir: str | Path | None = None) -> S
         raise ValueError(f"Reynolds number must be positive, got {reynolds}")
     lre = np.clip(math.log10(re), math.log10(re_grid[0]), math.log10(re_grid[-1]))
     vals = {k: float(np.interp(lre, np.log10(re_grid), v)) for k, v in table.items()}
-    src = f"{doc['generator']} Re={re:.2e}"
     re_used = 10.0**lre
+    src = f"{doc['source']} Re={_re_text(re)}"
     if abs(re_used - re) > 1e-9 * re:
-        src += f" (clamped to grid edge {re_used:.2e})"
+        src += f" (clamped to the grid edge Re={_re_text(re_used)})"
     return SectionData(
         name=name,
         **vals,

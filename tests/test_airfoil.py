@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from pathlib import Path
@@ -10,6 +11,7 @@ import numpy as np
 import pytest
 
 from aero import airfoil as af
+from geometry.airfoils import AIRFOIL_DIR
 
 SHIPPED = ("psu94097", "n63010a")
 
@@ -214,3 +216,81 @@ def test_section_data_picks_up_edited_file(tmp_path):
     os.utime(f, (st.st_atime, st.st_mtime + 10))
     s2, _ = af.section_data("foil", inviscid=True, base_dir=tmp_path)
     assert s1.cl0 == 0.0 and s2.cl0 > 0.3
+
+
+# ---------------------------------------------------------------- stored viscous polars
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_stored_polar_file_metadata(name):
+    path = AIRFOIL_DIR / f"{name}.polar.json"
+    doc = json.loads(path.read_text())
+    assert doc["format"] == "stripsynth-polar-1" and doc["airfoil"] == name
+    assert doc["source"].startswith("neuralfoil 0.3.3")
+    assert doc["generator"]["script"] == "aero.generate_polars"
+    assert doc["generator"]["tool"] == "neuralfoil 0.3.3" and doc["generator"]["model_size"]
+    assert len(doc["date"]) == 10
+    assert doc["coordinates_sha256"] == af.file_sha256(AIRFOIL_DIR / f"{name}.dat")
+    re_ = [r["reynolds"] for r in doc["rows"]]
+    assert re_ == sorted(re_) and re_[0] <= 3e4 and re_[-1] >= 1e6
+    n_alpha = len(doc["alpha_deg"])
+    for r in doc["rows"]:
+        for k in af.ROW_FIELDS:
+            assert math.isfinite(r[k])
+        assert r["alpha_min_deg"] < 0 < r["alpha_max_deg"]
+        assert all(len(v) == n_alpha for v in r["sweep"].values())
+
+
+def test_stored_polars_are_physical_at_strip_reynolds():
+    # Re 1.5e5-2.6e5 (the strips): lift slope near 2 pi, a positive drag bucket, stall sensible.
+    for re_ in (1.5e5, 2e5, 2.6e5):
+        w = af.viscous("psu94097", re_)
+        assert 5.8 < w.cl_alpha < 7.0
+        assert math.degrees(w.alpha_zero_lift) == pytest.approx(-4.45, abs=0.2)  # note: -4.45
+        assert -0.13 < w.cm0 < -0.09
+        cd_min = w.cd0 - w.cd1**2 / (4 * w.cd2)
+        assert w.cd2 > 0 and 0.006 < cd_min < 0.02
+        assert 1.2 < w.cl_max < 1.7 and 10 < w.alpha_max_deg < 16
+        t = af.viscous("n63010a", re_)
+        assert abs(t.cl0) < 1e-6 and abs(t.cm0) < 1e-6
+        assert 5.8 < t.cl_alpha < 7.6 and 0.004 < t.cd0 < 0.015
+        assert t.alpha_max_deg == pytest.approx(-t.alpha_min_deg)
+
+
+def test_viscous_equals_stored_rows_on_the_grid():
+    doc = json.loads((AIRFOIL_DIR / "psu94097.polar.json").read_text())
+    for r in doc["rows"]:
+        s = af.viscous("psu94097", r["reynolds"])
+        for k in af.ROW_FIELDS:
+            assert getattr(s, k) == r[k], (r["reynolds"], k)
+        assert "clamped" not in s.source and s.reynolds == r["reynolds"]
+
+
+def test_viscous_interpolation_is_continuous_and_clamped():
+    re_ = np.geomspace(3e4, 1e6, 4001)
+    cl0 = np.array([af.viscous("psu94097", r).cl0 for r in re_])
+    doc = json.loads((AIRFOIL_DIR / "psu94097.polar.json").read_text())
+    rows = doc["rows"]
+    # linear in log Re between rows: steps bounded by the local row-to-row slope
+    max_jump = max(abs(b["cl0"] - a["cl0"]) for a, b in zip(rows, rows[1:], strict=False))
+    assert np.max(np.abs(np.diff(cl0))) < 0.02 * max_jump
+    mid = math.sqrt(rows[3]["reynolds"] * rows[4]["reynolds"])
+    assert af.viscous("psu94097", mid).cl0 == pytest.approx(0.5 * (rows[3]["cl0"] + rows[4]["cl0"]))
+    lo, hi = af.viscous("psu94097", 1e4), af.viscous("psu94097", 5e6)
+    assert "clamped" in lo.source and "clamped" in hi.source
+    assert lo.cl0 == rows[0]["cl0"] and hi.cl0 == rows[-1]["cl0"]
+    assert lo.reynolds == 1e4
+
+
+def test_section_data_viscous_uses_stored_polar():
+    s, warn = af.section_data("psu94097", 2.03e5)
+    assert warn is None and s.source == "neuralfoil 0.3.3 xlarge Re=2.03e5"
+    assert s == af.viscous("psu94097", 2.03e5)
+
+
+def test_stale_polar_is_not_used(tmp_path):
+    # a user copy of a shipped airfoil, edited, with the old polar beside it: fall back + warn
+    (tmp_path / "psu94097.dat").write_text((AIRFOIL_DIR / "psu94097.dat").read_text() + "\n")
+    (tmp_path / "psu94097.polar.json").write_text((AIRFOIL_DIR / "psu94097.polar.json").read_text())
+    s, warn = af.section_data("psu94097", 2e5, base_dir=tmp_path)
+    assert s.source == "thin-airfoil" and warn is not None and "other coordinates" in warn
