@@ -58,6 +58,25 @@ class Panel:
         return d / np.linalg.norm(d)
 
     @property
+    def chord_vec(self) -> np.ndarray:
+        """Unit vector leading edge -> trailing edge, incidence included (conventions): aft (-x)
+        made perpendicular to the span, then rotated by ``incidence_deg`` about ``span_vec``
+        (right hand, so a positive incidence moves the leading edge towards ``normal``)."""
+        s = self.span_vec
+        c0 = np.array([-1.0, 0.0, 0.0])
+        c0 = c0 - np.dot(c0, s) * s
+        c0 /= np.linalg.norm(c0)
+        n0 = np.cross(c0, s)
+        th = np.radians(self.incidence_deg)
+        return np.cos(th) * c0 - np.sin(th) * n0
+
+    @property
+    def normal(self) -> np.ndarray:
+        """Unit ``chord_vec x span_vec``: the lifting side (-z on a wing, -y on a fin)."""
+        n = np.cross(self.chord_vec, self.span_vec)
+        return n / np.linalg.norm(n)
+
+    @property
     def length(self) -> float:
         """Length along the leading edge [m]."""
         return float(np.linalg.norm(np.asarray(self.le_end) - np.asarray(self.le_start)))
@@ -104,6 +123,14 @@ class Aircraft:
     occupied_ports: frozenset[tuple[str, str]] = frozenset()
     unattached: tuple[str, ...] = ()  # module ids excluded from analysis (no path to the root)
     point_masses: tuple[tuple[str, float, np.ndarray], ...] = ()  # (name, kg, position m)
+    # child id -> (host id, host port) for every module with a valid attach (attached or not)
+    attachments: dict[str, tuple[str, str]] = field(default_factory=dict)
+    # Unattached modules, drawn where they lie (their ``position``), never analysed:
+    detached_panels: tuple[Panel, ...] = ()
+    detached_bodies: tuple[Body, ...] = ()
+    detached_params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    detached_types: dict[str, str] = field(default_factory=dict)
+    base_dir: str | None = None  # directory searched first for airfoil files (the assembly's)
 
     def panels_of(self, module_id: str) -> tuple[Panel, ...]:
         return tuple(p for p in self.panels if p.module_id == module_id)
