@@ -24,7 +24,7 @@ import numpy as np
 import trimesh
 
 from geometry.aircraft import Aircraft, Body, ControlSurface, Panel
-from geometry.airfoils import upper_lower
+from geometry.airfoils import airfoil_path, upper_lower
 from geometry.errors import StripsynthError
 
 #: Airfoil files with at most this many distinct x stations are lofted at their own stations
@@ -105,19 +105,25 @@ def _frame(le_start: tuple, le_end: tuple, incidence_deg: float):
     return c, s, np.cross(c, s)
 
 
+def _airfoil_source(name: str, base_dir: str | None) -> tuple[str, float]:
+    """(path, mtime) of an airfoil file: part of the cache keys, so an edited file re-meshes."""
+    path = airfoil_path(name, base_dir)
+    return str(path), path.stat().st_mtime
+
+
 @lru_cache(maxsize=64)
-def _surfaces(airfoil: str, base_dir: str | None) -> tuple[np.ndarray, np.ndarray]:
-    upper, lower = upper_lower(airfoil, base_dir)
-    return upper, lower
+def _surfaces(source: tuple[str, float]) -> tuple[np.ndarray, np.ndarray]:
+    path = Path(source[0])
+    return upper_lower(path.stem, path.parent)  # the file's own directory is searched first
 
 
-def _stations(airfoil: str, base_dir: str | None, xa: float, xb: float):
+def _stations(source: tuple[str, float], xa: float, xb: float):
     """Stations ``x`` in [xa, xb] with lower/upper y [chord units].
 
     The file's own stations are used when there are few (inserting points on the coordinate
     polygon's edges keeps its area exact); denser files are resampled cosine-spaced.
     """
-    upper, lower = _surfaces(airfoil, base_dir)
+    upper, lower = _surfaces(source)
     xs = np.union1d(upper[:, 0], lower[:, 0])
     xs = xs[(xs > xa + 1e-9) & (xs < xb - 1e-9)]
     if len(np.union1d(upper[:, 0], lower[:, 0])) > MAX_FILE_STATIONS:
@@ -198,28 +204,27 @@ def _panel_key(panel: Panel, base_dir: str | None) -> tuple:
         float(panel.chord_start),
         float(panel.chord_end),
         float(panel.incidence_deg),
-        str(panel.airfoil),
-        base_dir,
+        _airfoil_source(str(panel.airfoil), base_dir),
         cf,
     )
 
 
 @lru_cache(maxsize=1024)
 def _panel_pieces(key: tuple) -> _PanelPieces:
-    le_start, le_end, c_start, c_end, incidence, airfoil, base_dir, cf = key
+    le_start, le_end, c_start, c_end, incidence, source, cf = key
     frame = _frame(le_start, le_end, incidence)
     le = (np.array(le_start), np.array(le_end))
     chords = (c_start, c_end)
 
     def piece(xa: float, xb: float) -> trimesh.Trimesh:
-        return _loft(frame, le, chords, *_stations(airfoil, base_dir, xa, xb))
+        return _loft(frame, le, chords, *_stations(source, xa, xb))
 
     if cf is None or cf <= 0.0:
         return _PanelPieces(piece(0.0, 1.0), None, None, None)
     x_h = ALL_FLYING_HINGE if cf >= 1.0 else 1.0 - cf
     fixed = None if cf >= 1.0 else piece(0.0, x_h)
     control = piece(0.0, 1.0) if cf >= 1.0 else piece(x_h, 1.0)
-    upper, lower = _surfaces(airfoil, base_dir)
+    upper, lower = _surfaces(source)
     y_h = 0.5 * (
         np.interp(x_h, upper[:, 0], upper[:, 1]) + np.interp(x_h, lower[:, 0], lower[:, 1])
     )
@@ -249,12 +254,15 @@ def _body_mesh(key: tuple) -> trimesh.Trimesh:
     if kind == "pod":
         axis = end - start
         length = float(np.linalg.norm(axis))
-        # Capsule of overall length `length` (hemispheres included), centred between the ends.
+        # Capsule of overall length `length` (hemispheres included), centred between the ends;
+        # a pod shorter than its diameter becomes an ellipsoid of revolution.
         tf = trimesh.geometry.align_vectors([0.0, 0.0, 1.0], axis / length)
         tf[:3, 3] = 0.5 * (start + end)
         mesh = trimesh.creation.capsule(
             height=max(length - diameter, 0.0), radius=r, count=[POD_RINGS, BODY_SECTIONS]
         )
+        if length < diameter:
+            mesh.apply_scale([1.0, 1.0, length / diameter])
         mesh.apply_transform(tf)
     else:  # boom (and any other body): a plain cylinder
         mesh = trimesh.creation.cylinder(radius=r, segment=[start, end], sections=BODY_SECTIONS)

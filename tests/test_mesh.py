@@ -237,6 +237,46 @@ def test_bodies_closed_form_sizes():
     assert 0.95 * smooth < p.volume < smooth
 
 
+def test_short_pod_is_ellipsoid():
+    pod = Body("p", "pod", np.array([0.05, 0.0, 0.0]), np.array([0.0, 0.0, 0.0]), 0.08)
+    m = M.body_mesh(pod)
+    assert_closed("pod", m)
+    assert np.allclose(m.bounds, [[0.0, -0.04, -0.04], [0.05, 0.04, 0.04]], atol=1e-12)
+
+
+def test_vtail_panels_closed_and_normals():
+    """V-tail panels ordered left -> right (left tip -> root, root -> right tip)."""
+    d = np.radians(40.0)
+    root = np.array([-0.8, 0.0, -0.05])
+    tip_l = root + 0.45 * np.array([0.0, -np.cos(d), -np.sin(d)])
+    tip_r = root + 0.45 * np.array([0.0, np.cos(d), -np.sin(d)])
+    rv = ctrl("ruddervator", 0.3, {"elevator": 1.0, "rudder": 1.0})
+    left = Panel("vt", "vt", "vtail", tip_l, root, 0.15, 0.15, 0.0, "n63010a", rv)
+    right = Panel("vt", "vt", "vtail", root, tip_r, 0.15, 0.15, 0.0, "n63010a", rv)
+    for p, side in ((left, -1.0), (right, 1.0)):
+        _, _, n = M.panel_frame(p)
+        assert n[2] < 0 and np.sign(n[1]) == -side  # lifting side up and inboard
+        for m in M.panel_meshes(p):
+            assert_closed("vtail", m)
+
+
+def test_user_airfoil_in_base_dir_and_file_edits(tmp_path):
+    src = load_coordinates("n63010a")
+    np.savetxt(tmp_path / "thick.dat", src * [1.0, 2.0], header="thick", comments="")
+    p = wing("w", 0.0, 0.5, airfoil="thick", chord=0.2)
+    thin, _ = M.panel_meshes(wing("w", 0.0, 0.5, airfoil="n63010a", chord=0.2))
+    thick, _ = M.panel_meshes(p, str(tmp_path))
+    assert thick.volume == pytest.approx(2.0 * thin.volume, rel=1e-9)
+    # editing the file (new mtime) re-meshes instead of serving the cached solid
+    np.savetxt(tmp_path / "thick.dat", src * [1.0, 3.0], header="thick", comments="")
+    st = (tmp_path / "thick.dat").stat()
+    os.utime(tmp_path / "thick.dat", ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    thicker, _ = M.panel_meshes(p, str(tmp_path))
+    assert thicker.volume == pytest.approx(3.0 * thin.volume, rel=1e-9)
+    with pytest.raises(StripsynthError, match="unknown airfoil"):
+        M.panel_meshes(wing("w", 0.0, 0.5, airfoil="nope"))
+
+
 # ------------------------------------------------------------------------------- controls
 
 
