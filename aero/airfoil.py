@@ -78,7 +78,7 @@ def _stall_estimate(alpha_l0: float, alpha_ideal: float, thickness: float):
     ``alpha_ideal +- d`` with ``d = 100 * t/c`` deg clipped to 6..12 deg (NACA 0010: +-10 deg,
     roughly its low-Re stall angle), and ``cl_max = 0.75 * 2 pi (alpha_max - alpha_L0)`` (the
     real lift curve bends over before stall).  Calibrated on the two shipped airfoils against
-    NeuralFoil at Re 2e5 (stall angle within ~1 deg, cl_max within ~10 %); ``alpha_ideal`` is
+    NeuralFoil at Re 2e5 (stall angle within ~1.5 deg, cl_max within ~2 %); ``alpha_ideal`` is
     sensitive to the leading-edge points of the file, so treat this as a rough estimate, for
     warnings only.
     """

@@ -294,3 +294,23 @@ def test_stale_polar_is_not_used(tmp_path):
     (tmp_path / "psu94097.polar.json").write_text((AIRFOIL_DIR / "psu94097.polar.json").read_text())
     s, warn = af.section_data("psu94097", 2e5, base_dir=tmp_path)
     assert s.source == "thin-airfoil" and warn is not None and "other coordinates" in warn
+
+
+def test_generator_reduction_recovers_synthetic_polar():
+    # The reduction (no NeuralFoil needed): a linear lift curve that stalls at 12 deg and a
+    # quadratic drag polar must come back exactly; stall found at the cl maximum.
+    from aero.generate_polars import ALPHA_SWEEP_DEG, reduce_sweep
+
+    a = ALPHA_SWEEP_DEG
+    lin = 0.4 + 6.0 * np.radians(a)
+    cl = np.where(a <= 12, lin, 0.4 + 6.0 * np.radians(12.0) - 0.05 * (a - 12))
+    cl = np.where(a >= -8, cl, 0.4 + 6.0 * np.radians(-8.0) + 0.05 * (-8 - a))
+    cd = 0.012 - 0.01 * cl + 0.02 * cl**2
+    cd = np.where((a > 12) | (a < -8), 0.1, cd)
+    r = reduce_sweep(a, cl, cd, -0.1 + 0 * a, symmetric=False)
+    assert r["cl0"] == pytest.approx(0.4, abs=1e-12)
+    assert r["cl_alpha"] == pytest.approx(6.0, abs=1e-10)
+    assert r["cm0"] == pytest.approx(-0.1)
+    assert (r["cd0"], r["cd1"], r["cd2"]) == pytest.approx((0.012, -0.01, 0.02), abs=1e-10)
+    assert r["alpha_max_deg"] == 12.0 and r["alpha_min_deg"] == -8.0
+    assert r["cl_max"] == pytest.approx(0.4 + 6.0 * np.radians(12.0))
