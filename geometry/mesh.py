@@ -435,19 +435,28 @@ def aircraft_scene(
     return scene
 
 
+def export_bytes(
+    aircraft: Aircraft, file_type: str, deflections: dict[str, float] | None = None
+) -> bytes:
+    """The assembled aircraft as ``file_type`` "stl" (binary, one mesh) or "glb" (coloured
+    scene) file contents."""
+    kind = file_type.lower().lstrip(".")
+    if kind == "stl":
+        return aircraft_mesh(aircraft, deflections).export(file_type="stl")
+    if kind == "glb":
+        return aircraft_scene(aircraft, deflections).export(file_type="glb")
+    raise MeshExportError(f"unknown mesh file type '{file_type}' (use .stl or .glb)")
+
+
 def export_mesh(
     aircraft: Aircraft, path: str | os.PathLike, deflections: dict[str, float] | None = None
 ) -> Path:
     """Write the assembled aircraft to ``path``: ``.stl`` (binary, one mesh) or ``.glb``
     (coloured scene), atomically (temporary file beside it, then ``os.replace``)."""
     path = Path(path)
-    suffix = path.suffix.lower()
-    if suffix == ".stl":
-        data = aircraft_mesh(aircraft, deflections).export(file_type="stl")
-    elif suffix == ".glb":
-        data = aircraft_scene(aircraft, deflections).export(file_type="glb")
-    else:
+    if path.suffix.lower() not in (".stl", ".glb"):
         raise MeshExportError(f"{path}: unknown mesh file type '{path.suffix}' (use .stl or .glb)")
+    data = export_bytes(aircraft, path.suffix, deflections)
     try:
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     except OSError as e:

@@ -217,7 +217,10 @@ def test_reference_aircraft_mass(path):
 
 
 def test_warm_mass_properties_fast():
-    ac = twin()
+    """Aero budget: < 5 ms for the 5-segment twin-tail aircraft, warm."""
+    from test_mesh import five_segment_twin
+
+    ac = five_segment_twin()
     MP.mass_properties(ac)
     t0 = time.perf_counter()
     for _ in range(50):

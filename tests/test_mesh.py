@@ -277,6 +277,22 @@ def test_user_airfoil_in_base_dir_and_file_edits(tmp_path):
         M.panel_meshes(wing("w", 0.0, 0.5, airfoil="nope"))
 
 
+def test_dense_airfoil_file_is_resampled(tmp_path):
+    """A 201-point-per-side NACA 2412 is resampled to ~61 stations, area within 1e-3."""
+    x = 0.5 * (1.0 - np.cos(np.linspace(0.0, np.pi, 201)))
+    t = 0.6 * (0.2969 * np.sqrt(x) - 0.126 * x - 0.3516 * x**2 + 0.2843 * x**3 - 0.1036 * x**4)
+    yc = np.where(x < 0.4, 0.02 / 0.16 * (0.8 * x - x**2), 0.02 / 0.36 * (0.2 + 0.8 * x - x**2))
+    pts = np.vstack([np.c_[x, yc + t][::-1], np.c_[x, yc - t][1:]])
+    np.savetxt(tmp_path / "dense.dat", pts, header="NACA 2412", comments="")
+    area, _ = shoelace(pts)
+    p = wing("w", 0.0, 0.5, ctrl("flap", 0.3, {"flap": 1.0}), chord=0.2, airfoil="dense")
+    fixed, control = M.panel_meshes(p, str(tmp_path))
+    for m in (fixed, control):
+        assert_closed("dense", m)
+    assert len(fixed.vertices) + len(control.vertices) < 4 * (M.RESAMPLED_STATIONS + 10)
+    assert fixed.volume + control.volume == pytest.approx(0.2**2 * 0.5 * area, rel=1e-3)
+
+
 # ------------------------------------------------------------------------------- controls
 
 
@@ -358,8 +374,14 @@ def test_cache_reuses_unchanged_panels():
     assert after["left1"].fixed is not before["left1"].fixed
 
 
+def five_segment_twin() -> Aircraft:
+    path = ASSETS / "aircraft" / "5seg_twin.toml"
+    return reference_aircraft(path) if path.is_file() else twin()
+
+
 def test_warm_meshing_is_fast():
-    ac = twin()
+    """GUI budget: < 20 ms to mesh the 5-segment twin-tail aircraft after warm-up."""
+    ac = five_segment_twin()
     M.aircraft_mesh(ac)
     t0 = time.perf_counter()
     for _ in range(20):
@@ -392,6 +414,14 @@ def test_export_round_trip_bounds(tmp_path, suffix):
         assert colors["right1/control0"] == M.COLOR_CONTROL[:3]
         assert colors["pod/body0"] == M.COLOR_BODY[:3]
         assert colors["center/surface0"] == M.COLOR_SURFACE[:3]
+
+
+def test_export_bytes_matches_file(tmp_path):
+    ac = twin()
+    data = M.export_bytes(ac, "stl")
+    assert M.export_mesh(ac, tmp_path / "a.STL").read_bytes() == data
+    with pytest.raises(M.MeshExportError, match="unknown mesh file type"):
+        M.export_bytes(ac, "ply")
 
 
 def test_export_unknown_suffix(tmp_path):
