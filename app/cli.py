@@ -57,10 +57,33 @@ def cmd_validate(args) -> int:
     return EXIT_BAD_INPUT if bad else 0
 
 
-def cmd_modules(args) -> int:
-    from geometry.catalog import describe_catalog
+def _field_lines(specs, indent: str = "  ") -> list[str]:
+    lines = []
+    for f in specs.values():
+        if f.fields:
+            lines.append(
+                f"{indent}{f.name}: {f.description}" + (" (optional)" if f.optional else "")
+            )
+            lines += _field_lines(f.fields, indent + "  ")
+            continue
+        default = "" if f.default is None else f" = {f.default!r}"
+        unit = f" [{f.unit}]" if f.unit else ""
+        if f.choices:
+            rng = "one of " + "|".join(f.choices)
+        else:
+            rng = f.range_text() if f.type in ("float", "int") else f"({f.type})"
+        lines.append(f"{indent}{f.name}{unit}{default}  {rng}  {f.description}".rstrip())
+    return lines
 
-    print(describe_catalog())
+
+def cmd_modules(args) -> int:
+    from geometry.catalog import load_catalog
+
+    for t in load_catalog().values():
+        print(f"{t.name}: {t.description}")
+        print(f"  attaches to a '{t.attaches_to}' port; ports: " + (", ".join(t.ports) or "none"))
+        print("\n".join(_field_lines(t.fields)))
+        print()
     return 0
 
 
