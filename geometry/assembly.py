@@ -498,7 +498,10 @@ def validate(asm: Assembly) -> Assembly:
         _validate_design(asm.design)
         _validate_analysis(asm.analysis)
         for pm in asm.masses:
-            _check_number(pm.mass, 0.0, 20.0, "kg", True, f"mass.{pm.name}")
+            try:
+                _check_number(pm.mass, 0.0, 20.0, "kg", True, "mass.mass")
+            except AssemblyError as e:
+                raise _err(f"point mass '{pm.name}': {e.message}", field="mass.mass") from None
         _validate_modules(asm)
         ac = build_aircraft(asm)
         check_intersections(ac)
