@@ -1,0 +1,439 @@
+"""``stripsynth report FILE -o DIR``: a readable report of one assembly, for people and build logs.
+
+Writes into ``DIR``: ``report.md`` (images as files beside it), ``report.html`` (self-contained:
+images embedded as base64, no network), the figures as PNG, and the PX4 ``.params`` /
+ArduPilot ``.parm`` files.  Every file is written atomically (temp file + rename), so an
+interrupted run never leaves a half-written file.  Bad input raises
+:class:`~geometry.errors.StripsynthError` with its one-line message (the CLI exits 2).
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import html
+import os
+import re
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from geometry.errors import StripsynthError
+
+if TYPE_CHECKING:
+    from app.pipeline import PipelineResult
+    from geometry.aircraft import Aircraft
+    from geometry.assembly import Assembly
+
+Progress = Callable[[str], Any]
+
+
+# --------------------------------------------------------------------------- atomic files
+
+
+def write_atomic(path: Path, data: bytes | str) -> Path:
+    """Write ``data`` to ``path`` via a temp file in the same directory and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(raw)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _save_fig(fig, path: Path, dpi: int = 110) -> Path:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return write_atomic(path, buf.getvalue())
+
+
+# --------------------------------------------------------------------------- markdown -> html
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;
+margin:2em auto;padding:0 1em;color:#1d2733;line-height:1.45}
+h1{border-bottom:2px solid #cfd8e3;padding-bottom:.2em}
+h2{margin-top:1.8em;border-bottom:1px solid #e3e8ee}
+table{border-collapse:collapse;margin:.6em 0;font-size:.92em}
+th,td{border:1px solid #cfd8e3;padding:.25em .6em}th{background:#f1f4f8}
+td:not(:first-child){text-align:right;font-variant-numeric:tabular-nums}
+img{max-width:100%;border:1px solid #e3e8ee}pre{background:#f6f8fa;padding:.8em;overflow-x:auto;
+font-size:.85em}code{background:#f6f8fa;padding:0 .2em}.warn{color:#9a5b00}.err{color:#b00020}
+"""
+
+
+def _inline(text: str) -> str:
+    """Escape and render the inline markdown this report uses: `code`, **bold**, [a](b)."""
+    out = html.escape(text, quote=False)
+    out = re.sub(r"`([^`]+)`", r"<code>\1</code>", out)
+    out = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", out)
+    return re.sub(r"\[([^\]]+)\]\(([^)\s]+)\)", r'<a href="\2">\1</a>', out)
+
+
+def _li_class(item: str) -> str:
+    """Problems list items are coloured by severity."""
+    if item.startswith("error"):
+        return ' class="err"'
+    return ' class="warn"' if item.startswith("warning") else ""
+
+
+def markdown_to_html(md: str, title: str, images: dict[str, bytes]) -> str:
+    """Render the markdown subset :func:`write_report` produces (headings, paragraphs, bullet
+    lists, GFM tables, fenced code, images) to one HTML page; images whose source is a key of
+    ``images`` are embedded as base64 data URIs so the page is self-contained."""
+    lines = md.splitlines()
+    out: list[str] = []
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        if line.startswith("```"):
+            j = i + 1
+            while j < len(lines) and not lines[j].startswith("```"):
+                j += 1
+            out.append("<pre><code>" + html.escape("\n".join(lines[i + 1 : j])) + "</code></pre>")
+            i = j + 1
+            continue
+        m = re.match(r"^(#{1,6}) (.*)$", line)
+        if m:
+            n = len(m.group(1))
+            out.append(f"<h{n}>{_inline(m.group(2))}</h{n}>")
+            i += 1
+            continue
+        m = re.match(r"^!\[([^\]]*)\]\(([^)]+)\)$", line)
+        if m:
+            alt, src = m.group(1), m.group(2)
+            if src in images:
+                src = "data:image/png;base64," + base64.b64encode(images[src]).decode("ascii")
+            out.append(f'<p><img alt="{html.escape(alt)}" src="{html.escape(src)}"></p>')
+            i += 1
+            continue
+        if line.startswith("|"):
+            rows = []
+            while i < len(lines) and lines[i].startswith("|"):
+                cells = [c.strip() for c in lines[i].strip().strip("|").split("|")]
+                if not all(re.fullmatch(r":?-{3,}:?", c) for c in cells):
+                    rows.append(cells)
+                i += 1
+            head, body = rows[0], rows[1:]
+            t = [
+                "<table><thead><tr>"
+                + "".join(f"<th>{_inline(c)}</th>" for c in head)
+                + "</tr></thead><tbody>"
+            ]
+            t += ["<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in r) + "</tr>" for r in body]
+            out.append("".join(t) + "</tbody></table>")
+            continue
+        if line.startswith("- "):
+            items = []
+            while i < len(lines) and lines[i].startswith("- "):
+                items.append(lines[i][2:])
+                i += 1
+            out.append(
+                "<ul>" + "".join(f"<li{_li_class(s)}>{_inline(s)}</li>" for s in items) + "</ul>"
+            )
+            continue
+        if not line.strip():
+            i += 1
+            continue
+        para = []
+        while i < len(lines) and lines[i].strip() and not re.match(r"^(#|\||```|- |!\[)", lines[i]):
+            para.append(lines[i])
+            i += 1
+        out.append("<p>" + _inline(" ".join(para)) + "</p>")
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
+        + "\n".join(out)
+        + "\n</body></html>\n"
+    )
+
+
+# --------------------------------------------------------------------------- sections
+
+
+def _fmt_value(v: Any, unit: str) -> str:
+    if isinstance(v, float):
+        s = f"{v:g}"
+    elif isinstance(v, dict):
+        return (
+            "{" + ", ".join(f"{k}={_fmt_value(x, '')}" for k, x in v.items() if x is not None) + "}"
+        )
+    else:
+        s = str(v)
+    return f"{s} {unit}".strip()
+
+
+def _param_text(type_name: str, params: dict[str, Any]) -> str:
+    """``span 0.5 m, chord 0.25 m, ...`` with the catalog's units; nested tables inline."""
+    try:
+        from geometry.catalog import module_type
+
+        fields = module_type(type_name).fields
+    except Exception:  # unknown type: the assembly validation already said so
+        fields = {}
+    parts = []
+    for k, v in params.items():
+        if v is None:
+            continue
+        spec = fields.get(k)
+        if isinstance(v, dict) and spec is not None:
+            sub = ", ".join(
+                f"{sk} {_fmt_value(sv, spec.fields[sk].unit if sk in spec.fields else '')}"
+                for sk, sv in v.items()
+                if sv is not None and not isinstance(sv, dict)
+            )
+            parts.append(f"{k}: ({sub})")
+        else:
+            parts.append(f"{k} {_fmt_value(v, spec.unit if spec else '')}")
+    return ", ".join(parts)
+
+
+def modules_table(assembly: Assembly, aircraft: Aircraft | None) -> str:
+    """Markdown table of the modules: id, type, where attached, every resolved field."""
+    rows = ["| module | type | attached to | fields |", "|---|---|---|---|"]
+    unattached = set(aircraft.unattached) if aircraft is not None else set()
+    for m in assembly.modules:
+        params = {}
+        if aircraft is not None:
+            params = aircraft.module_params.get(m.id) or aircraft.detached_params.get(m.id) or {}
+        where = m.attach or ("root" if m is assembly.modules[0] else "—")
+        if m.id in unattached:
+            where += " (**unattached: not analysed**)"
+        text = _param_text(m.type, params).replace("|", "/")
+        rows.append(f"| `{m.id}` | {m.type} | {where} | {text} |")
+    return "\n".join(rows)
+
+
+def _inertia_table(aero) -> str:
+    i = aero.mass.inertia
+    rows = ["| kg m² | x | y | z |", "|---|---|---|---|"]
+    for name, r in zip("xyz", i, strict=True):
+        rows.append(f"| {name} | " + " | ".join(f"{v:+.5f}" for v in r) + " |")
+    return "\n".join(rows)
+
+
+def _timings_text(pipe: PipelineResult, extra: dict[str, float]) -> str:
+    t = {**pipe.timings, **extra}
+    return ", ".join(f"{k} {v:.2f} s" for k, v in t.items())
+
+
+# --------------------------------------------------------------------------- the report
+
+
+def _load(path: str | os.PathLike) -> Assembly:
+    from geometry.assembly import load_assembly
+
+    return load_assembly(path)
+
+
+def _provenance(pipe: PipelineResult, content: bytes):
+    from synth.export import Provenance
+
+    aero = pipe.aero
+    return Provenance(
+        assembly_name=pipe.assembly.name,
+        content_hash=hashlib.sha256(content).hexdigest(),
+        airspeed=aero.airspeed,
+        max_deflection_deg=dict(aero.max_deflection_deg),
+        aero_model=aero.model,
+    )
+
+
+def _synth_figures(synth) -> dict[str, Any]:
+    """The synthesis figures by file stem, from :mod:`synth.figures`."""
+    from synth import figures
+
+    return {
+        "steps": figures.step_response_figure(synth),
+        "tradeoff": figures.deflection_vs_wn_figure(synth),
+        "poles": figures.pole_map_figure(synth),
+    }
+
+
+def write_report(
+    assembly_path: str | os.PathLike,
+    out_dir: str | os.PathLike,
+    progress: Progress = print,
+) -> dict[str, Path]:
+    """Analyse ``assembly_path`` and write the report into ``out_dir`` (created if needed).
+
+    Returns the written files by role: ``md``, ``html``, ``views``, ``lift``, ``steps``,
+    ``tradeoff``, ``poles``, ``px4``, ``ardupilot`` (the last five only when gains could be
+    designed).  ``progress`` gets one line per stage.  Raises :class:`StripsynthError` when the
+    file is invalid or the aircraft cannot be analysed (no trim)."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)  # headless; a no-op if a backend is already chosen
+
+    from app import views
+    from app.pipeline import run_pipeline
+
+    out = Path(out_dir)
+    src = Path(assembly_path)
+    t_start = time.perf_counter()
+    progress(f"report: reading {src}")
+    content = src.read_bytes()
+    assembly = _load(src)
+
+    progress("report: analysis (geometry, aerodynamics, gains)")
+    pipe = run_pipeline(assembly)
+    if pipe.aero is None:
+        raise StripsynthError(
+            "; ".join(pipe.errors) or f"{src}: the aircraft could not be analysed"
+        )
+    aero, synth = pipe.aero, pipe.synth
+    out.mkdir(parents=True, exist_ok=True)
+    written: dict[str, Path] = {}
+    images: dict[str, bytes] = {}
+    extra_t: dict[str, float] = {}
+
+    def figure(key: str, fig, stem: str) -> str:
+        p = _save_fig(fig, out / f"{stem}.png")
+        fig.clear()
+        written[key] = p
+        images[p.name] = p.read_bytes()
+        return p.name
+
+    t0 = time.perf_counter()
+    progress("report: top / side / front views with strips")
+    views_png = figure("views", views.views_figure_for(aero), "views")
+    progress("report: spanwise lift distribution at trim")
+    lift_png = figure("lift", views.lift_distribution_figure(aero), "lift_distribution")
+    extra_t["views"] = time.perf_counter() - t0
+
+    synth_pngs: dict[str, str] = {}
+    params_texts: dict[str, tuple[str, str]] = {}
+    if synth is not None and synth.axes:
+        t0 = time.perf_counter()
+        progress("report: step responses, deflection vs wn, pole map")
+        for key, fig in _synth_figures(synth).items():
+            synth_pngs[key] = figure(key, fig, key)
+        extra_t["synth figures"] = time.perf_counter() - t0
+
+        progress("report: PX4 .params and ArduPilot .parm")
+        from synth.export import ardupilot_parm_text, px4_params_text
+
+        prov = _provenance(pipe, content)
+        stem = src.stem
+        for key, suffix, text in (
+            ("px4", ".params", px4_params_text(synth, prov)),
+            ("ardupilot", ".parm", ardupilot_parm_text(synth, prov)),
+        ):
+            written[key] = write_atomic(out / f"{stem}{suffix}", text)
+            params_texts[key] = (written[key].name, text)
+
+    progress("report: report.md, report.html")
+    md = _markdown(pipe, src, content, views_png, lift_png, synth_pngs, params_texts)
+    md = md.replace("@@TIMINGS@@", _timings_text(pipe, {**extra_t}))
+    written["md"] = write_atomic(out / "report.md", md)
+    written["html"] = write_atomic(
+        out / "report.html", markdown_to_html(md, f"stripsynth report: {assembly.name}", images)
+    )
+    progress(f"report: done in {time.perf_counter() - t_start:.1f} s ({out})")
+    return written
+
+
+def _markdown(
+    pipe: PipelineResult,
+    src: Path,
+    content: bytes,
+    views_png: str,
+    lift_png: str,
+    synth_pngs: dict[str, str],
+    params_texts: dict[str, tuple[str, str]],
+) -> str:
+    from app.summary import aircraft_text, derivatives_text, gains_text, modes_text
+
+    try:
+        from importlib.metadata import version
+
+        ver = version("stripsynth")
+    except Exception:
+        ver = "?"
+    aero, synth, asm = pipe.aero, pipe.synth, pipe.assembly
+    sha = hashlib.sha256(content).hexdigest()
+    md = [
+        f"# {asm.name}",
+        "",
+        f"stripsynth {ver} report of `{src.name}` (sha256 `{sha[:16]}`): {aero.model} strip model"
+        f"{' (inviscid)' if aero.inviscid else ''}, {aero.strips.n} strips, design point "
+        f"V = {aero.airspeed:.2f} m/s, ρ = {aero.density:.4f} kg/m³. "
+        "Units and signs: body axes x forward, y right, z down; derivatives in stability axes "
+        "per radian (AVL convention).",
+        "",
+    ]
+    if pipe.errors or pipe.warnings:
+        md += ["## Problems", ""]
+        md += [f"- error: {e}" for e in pipe.errors]
+        md += [f"- warning: {w}" for w in pipe.warnings]
+        md += [""]
+    md += [
+        "## Modules",
+        "",
+        modules_table(asm, pipe.aircraft),
+        "",
+        "## Mass, references and trim",
+        "",
+        aircraft_text(aero, markdown=True),
+        "",
+        "Inertia tensor about the CG, body axes (off-diagonal entries are −Ixy, −Ixz, −Iyz):",
+        "",
+        _inertia_table(aero),
+        "",
+        "## Views",
+        "",
+        "Strips drawn as their quarter-chord segments, coloured by the local section lift "
+        "coefficient at trim; control surfaces in orange; CG (circle) and neutral point "
+        "(triangle).",
+        "",
+        f"![top, front and side views]({views_png})",
+        "",
+        "## Spanwise lift distribution at trim",
+        "",
+        f"![spanwise lift distribution]({lift_png})",
+        "",
+        "## Stability derivatives",
+        "",
+        derivatives_text(aero, markdown=True),
+        "",
+        "## Modes",
+        "",
+        modes_text(aero, markdown=True),
+        "",
+    ]
+    if synth is not None:
+        md += [
+            "## Rate-loop gains",
+            "",
+            f"PX4 units, valid at the trim airspeed {synth.airspeed:.1f} m/s; actuator time "
+            f"constant {synth.actuator_tau * 1000:.0f} ms, sample time "
+            f"{synth.sample_time * 1000:.1f} ms.",
+            "",
+            gains_text(synth, markdown=True),
+            "",
+        ]
+        captions = {
+            "steps": "Step responses (rate command, response, deflection with its limit)",
+            "tradeoff": "Peak deflection against the closed-loop natural frequency",
+            "poles": "Closed-loop poles",
+        }
+        for key, name in synth_pngs.items():
+            md += [f"### {captions[key]}", "", f"![{captions[key]}]({name})", ""]
+    if params_texts:
+        md += ["## Autopilot parameter files", ""]
+        for key, (name, text) in params_texts.items():
+            label = "PX4 / QGroundControl" if key == "px4" else "ArduPilot"
+            md += [f"{label}: [{name}]({name})", "", "```", text.rstrip("\n"), "```", ""]
+    md += ["## Run", "", "Stage times: @@TIMINGS@@.", ""]
+    return "\n".join(md)
