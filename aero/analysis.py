@@ -1,0 +1,204 @@
+"""``analyze()``: assembly (or aircraft + flight point) -> :class:`~aero.result.AeroResult`.
+
+Strips -> 2D section data per surface Reynolds number -> the chosen 3D model (``coupled``
+default, or ``classic``) -> trim -> one batched evaluation of every perturbation for the
+stability derivatives and the 6-DOF linear model -> modes.  The coupled model's factored
+influence matrix is cached per strip geometry (:func:`aero.coupled.cached_elements`), so
+re-analysing after an edit that leaves the geometry alone (mass, CG, airspeed) skips it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from aero.airfoil import section_data
+from aero.classic import ClassicModel
+from aero.coupled import N_FLAP, N_MAIN, CoupledModel
+from aero.derivatives import coefficients, derivative_states, derivatives_from
+from aero.errors import AeroError
+from aero.forces import section_arrays
+from aero.linear import linear_from_loads, linear_states, name_modes
+from aero.result import AeroResult, SectionData, StripLoads, Trim
+from aero.trim import PITCH_INPUT, body_velocity, trim
+from geometry.aircraft import Aircraft
+from geometry.conventions import reynolds
+from geometry.mass import MassProperties, mass_properties
+from geometry.strips import DEFAULT_DENSITY, Strips, make_strips
+
+MODELS = ("coupled", "classic")
+
+
+def surface_sections(
+    aircraft: Aircraft, strips: Strips, airspeed: float, density: float, inviscid: bool,
+    altitude: float = 0.0,
+) -> tuple[list[SectionData], dict[str, SectionData], dict[str, SectionData], list[str]]:  # fmt: skip
+    """SectionData per strip: each (surface, airfoil) at the surface's area-weighted mean chord
+    Reynolds number.  Returns (per strip, by airfoil name [largest surface using it],
+    by "surface:airfoil", warnings)."""
+    per = [None] * strips.n
+    by_name: dict[str, SectionData] = {}
+    by_surf: dict[str, SectionData] = {}
+    area_of: dict[str, float] = {}
+    warns: list[str] = []
+    base = getattr(aircraft, "base_dir", None)
+    for s in range(len(strips.surface_names)):
+        for a in range(len(strips.airfoil_names)):
+            m = (strips.surface == s) & (strips.airfoil == a)
+            if not np.any(m):
+                continue
+            name = strips.airfoil_names[a]
+            area = float(strips.area[m].sum())
+            cbar = float((strips.chord[m] * strips.area[m]).sum() / area)
+            re = float(reynolds(airspeed, cbar, density, altitude))
+            sd, w = section_data(name, None if inviscid else re, inviscid=inviscid, base_dir=base)
+            if w and w not in warns:
+                warns.append(w)
+            by_surf[f"{strips.surface_names[s]}:{name}"] = sd
+            if area > area_of.get(name, -1.0):
+                by_name[name], area_of[name] = sd, area
+            for i in np.flatnonzero(m):
+                per[i] = sd
+    return per, by_name, by_surf, warns
+
+
+def analyze(
+    source,
+    *,
+    model: str | None = None,
+    inviscid: bool = False,
+    density: float | None = None,
+    spacing: str | None = None,
+    airspeed: float | None = None,
+    air_density: float | None = None,
+    mass: MassProperties | None = None,
+    strips: Strips | None = None,
+    chordwise: tuple[int, int] = (N_MAIN, N_FLAP),
+) -> AeroResult:
+    """Analyse an :class:`~geometry.assembly.Assembly` or an :class:`Aircraft`.
+
+    ``model`` "coupled" | "classic" (default: the assembly's ``[analysis] model``, else
+    coupled); ``inviscid`` thin-airfoil section data, no profile drag; ``density`` strips per
+    metre of panel (default the assembly's ``strip_density`` / ``DEFAULT_DENSITY``);
+    ``spacing`` "uniform" | "cosine"; ``airspeed`` [m/s] and ``air_density`` [kg/m^3] override
+    the assembly's flight point (required for a bare Aircraft); ``mass`` overrides
+    :func:`mass_properties`; ``strips`` bypasses :func:`make_strips`; ``chordwise`` the
+    (ahead, behind hinge) element counts of control strips in the coupled model ((1, 0): plain).
+    Raises :class:`AeroError` when the aircraft cannot be trimmed.
+    """
+    altitude = 0.0
+    if isinstance(source, Aircraft):
+        aircraft = source
+        params: dict = {}
+        if airspeed is None:
+            raise AeroError("analyze(aircraft) needs airspeed=")
+        rho = air_density if air_density is not None else 1.225
+    else:
+        from geometry.layout import build_aircraft
+
+        aircraft = build_aircraft(source)
+        params = source.analysis_params
+        airspeed = source.airspeed if airspeed is None else airspeed
+        rho = source.density if air_density is None else air_density
+        altitude = source.altitude
+    model = model or params.get("model", "coupled")
+    if model not in MODELS:
+        raise AeroError(f"unknown aero model {model!r} (choose {', '.join(MODELS)})")
+    density = density or params.get("strip_density", DEFAULT_DENSITY)
+    spacing = spacing or params.get("spacing", "uniform")
+    if not aircraft.panels:
+        raise AeroError("no lifting surface attached")
+    if strips is None:
+        strips = make_strips(aircraft, density, spacing=spacing)
+    mp = mass if mass is not None else mass_properties(aircraft)
+    ref = aircraft.reference
+    per, by_name, by_surf, warns = surface_sections(
+        aircraft, strips, airspeed, rho, inviscid, altitude
+    )
+    sec = section_arrays(strips, per, inviscid)
+    if model == "coupled":
+        ev = CoupledModel(strips, sec, mp.cg, rho, *chordwise)
+    else:
+        ev = ClassicModel(aircraft, strips, sec, mp.cg, rho)
+    inputs = ev.inputs
+    maxdef = {k: aircraft.max_deflection_deg(k) for k in inputs}
+    lim = np.radians(maxdef[PITCH_INPUT]) if PITCH_INPUT in maxdef else None
+    tp = trim(ev, airspeed, mp.mass, ref.c, lim)
+    # strip loads at trim and the airfoil range check
+    det = ev.evaluate(body_velocity(airspeed, tp.alpha), np.zeros((1, 3)), tp.controls[None],
+                      detail=True)  # fmt: skip
+    a_loc = det.alpha[0]
+    over = (a_loc > sec.alpha_max) | (a_loc < sec.alpha_min)
+    kinds = np.array([aircraft.panels[p].kind for p in strips.panel])
+    if np.any(over):
+        worst = int(np.argmax(np.maximum(a_loc - sec.alpha_max, sec.alpha_min - a_loc)))
+        sname = strips.surface_names[strips.surface[worst]]
+        msg = (f"at trim, surface '{sname}' reaches a local alpha of "
+               f"{np.degrees(a_loc[worst]):.1f} deg, outside its airfoil's valid range "
+               f"{np.degrees(sec.alpha_min[worst]):.1f}..{np.degrees(sec.alpha_max[worst]):.1f} deg")  # fmt: skip
+        if np.any(over & (kinds == "wing")):
+            raise AeroError(msg + f" (trim alpha {np.degrees(tp.alpha):.1f} deg at "
+                            f"{airspeed:.1f} m/s: too slow or too heavy)")  # fmt: skip
+        warns.append(msg)
+    # one batched evaluation: derivative perturbations + 6-DOF perturbations
+    db = derivative_states(airspeed, tp.alpha, tp.controls, inputs, ref)
+    lv, lo, lc, lsteps = linear_states(airspeed, tp.alpha, tp.controls, ref.b)
+    nd = db.vel.shape[0]
+    ld = ev.evaluate(np.vstack([db.vel, lv]), np.vstack([db.omega, lo]),
+                     np.vstack([db.controls, lc]))  # fmt: skip
+    from aero.forces import Loads
+
+    dl = Loads(ld.force[:nd], ld.moment[:nd])
+    der = derivatives_from(coefficients(dl, db.vel, rho, ref), db)
+    cla, cma = der["CL_alpha"], der["Cm_alpha"]
+    x_np = float(mp.cg[0] + ref.c * cma / cla)  # body x forward: Cm_a = CL_a (x_np - x_cg)/c
+    sm = float((mp.cg[0] - x_np) / ref.c)
+    lin, _, _ = linear_from_loads(ld.force[nd:], ld.moment[nd:], lv, lo, lsteps, tp, airspeed,
+                                  mp.mass, mp.inertia, inputs)  # fmt: skip
+    modes = name_modes(np.linalg.eigvals(lin.lon.A), np.linalg.eigvals(lin.lat.A))
+    q = 0.5 * rho * airspeed**2
+    ctl_deg = {k: float(np.degrees(tp.controls[i])) for i, k in enumerate(inputs)}
+    tr = Trim(
+        alpha_deg=float(np.degrees(tp.alpha)),
+        CL=der["CL_trim"],
+        CD=der["CD_trim"],
+        controls_deg=ctl_deg,
+        elevator_deg=ctl_deg.get(PITCH_INPUT, 0.0),
+        iterations=tp.iterations,
+    )
+    loads = StripLoads(
+        cl=det.cl[0],
+        alpha_deg=np.degrees(a_loc),
+        lift_per_span=det.lift_per_span[0],
+        force=det.strip_force[0],
+    )
+    if sm < 0:
+        warns.append(f"statically unstable: static margin {100 * sm:.1f} % of c")
+    return AeroResult(
+        model=model,
+        inviscid=inviscid,
+        aircraft=aircraft,
+        strips=strips,
+        mass=mp,
+        reference=ref,
+        airspeed=float(airspeed),
+        density=float(rho),
+        airfoils=by_name,
+        trim=tr,
+        derivatives=der,
+        neutral_point_x=x_np,
+        static_margin=sm,
+        linear=lin,
+        modes=modes,
+        strip_loads=loads,
+        max_deflection_deg=maxdef,
+        warnings=tuple(warns),
+        extra={
+            "thrust": tp.thrust,
+            "dynamic_pressure": q,
+            "airfoils_by_surface": by_surf,
+            "strip_density": density,
+            "spacing": spacing,
+            "chordwise": tuple(chordwise) if model == "coupled" else None,
+            "trim_residual": tp.residual.tolist(),
+        },
+    )
