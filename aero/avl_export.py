@@ -52,7 +52,11 @@ from geometry.mass import MassProperties
 LIMITS = {"vortices": 5000, "strips": 500, "sections": 301, "surfaces": 100, "controls": 30}
 MAX_CHORDWISE = 50
 DEFAULT_NCHORD = 8
-DEFAULT_SPAN_DENSITY = 40.0  # strips per metre of panel length
+DEFAULT_SPAN_DENSITY = 40.0  # strips per metre of panel length (wing)
+#: Tails need ~3x the wing's strip density: Cm_alpha and Cm_q were 4 % from converged with tails
+#: at 40 /m and < 1 % at 120 /m, while wing density beyond 40 /m changed nothing (docs/avl.md).
+DEFAULT_DENSITY_BY_KIND = {"horizontal": 120.0, "vertical": 120.0, "vtail": 120.0}
+DEFAULT_CSPACE = 0.0  # uniform chordwise: control derivatives converge cleanly as 1/N
 _JOIN_TOL = 1e-6  # m, joint coincidence
 _SPACE = {"uniform": 0.0, "cosine": 1.0}
 
@@ -201,6 +205,48 @@ def _free_ends(aircraft: Aircraft) -> set[tuple[int, int]]:
     return free
 
 
+def _attachments(aircraft: Aircraft) -> dict[int, list[float]]:
+    """Panel index -> fractions along its leading edge where another panel's end touches it
+    (a fin standing on a tailplane): a section goes there so that the other panel's trailing
+    leg runs along a strip edge, not through a control point."""
+    ends = [np.asarray(pt, float) for p in aircraft.panels for pt in (p.le_start, p.le_end)]
+    out: dict[int, list[float]] = {}
+    for i, p in enumerate(aircraft.panels):
+        a, d = np.asarray(p.le_start, float), np.asarray(p.le_end, float) - np.asarray(p.le_start)
+        for pt in ends:
+            t = float(np.dot(pt - a, d) / np.dot(d, d))
+            if 0.02 < t < 0.98 and np.linalg.norm(a + t * d - pt) < 1e-4:
+                out.setdefault(i, []).append(t)
+    return out
+
+
+def _components(aircraft: Aircraft) -> dict[int, int]:
+    """Panel index -> AVL component (1-based): panels connected through shared or touching
+    points form one component (a wing; a fin standing on its tailplane), so that AVL treats
+    their mutual influence without the finite vortex core used between separate components."""
+    n = len(aircraft.panels)
+    parent = list(range(n))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    segs = [(np.asarray(p.le_start, float), np.asarray(p.le_end, float)) for p in aircraft.panels]
+    for i, (a, b) in enumerate(segs):
+        for j in range(n):
+            if j == i:
+                continue
+            for pt in segs[j]:
+                d = b - a
+                t = min(1.0, max(0.0, float(np.dot(pt - a, d) / np.dot(d, d))))
+                if np.linalg.norm(a + t * d - pt) < 1e-4:
+                    parent[find(i)] = find(j)
+    roots = {r: k + 1 for k, r in enumerate(dict.fromkeys(find(i) for i in range(n)))}
+    return {i: roots[find(i)] for i in range(n)}
+
+
 def avl_model(
     aircraft: Aircraft,
     *,
@@ -211,11 +257,16 @@ def avl_model(
     spacing: str = "uniform",
     min_span: int = 2,
     tip_fraction: float = 0.1,
+    cspace: float = DEFAULT_CSPACE,
+    density_by_kind: Mapping[str, float] | None = None,
     cdp: float = 0.0,
     airfoil_dir: str | Path | None = None,
 ) -> AvlModel:
     """Build the AVL model of ``aircraft`` (see the module docstring for the choices).
 
+    ``density_by_kind``: strips per metre per panel kind ("wing", "horizontal", "vertical",
+    "vtail"), overriding ``nspan_density``; default :data:`DEFAULT_DENSITY_BY_KIND` for tails.
+    ``cspace``: AVL chordwise spacing parameter (1 cosine, 0 uniform).
     ``tip_fraction``: length of the extra sine-spaced interval at each free tip, as a fraction
     of that panel's length (0 disables it).  ``airfoil_dir``: where the assembly's own airfoil
     files live (geometry.airfoils search order).
@@ -227,10 +278,10 @@ def avl_model(
     if not aircraft.panels:
         raise AvlExportError("the aircraft has no lifting panels")
     sspace = _SPACE[spacing]
+    dens = dict(DEFAULT_DENSITY_BY_KIND if density_by_kind is None else density_by_kind)
     free = _free_ends(aircraft) if tip_fraction > 0 else set()
-    components = {
-        sid: k + 1 for k, sid in enumerate(dict.fromkeys(p.surface_id for p in aircraft.panels))
-    }
+    attached = _attachments(aircraft)
+    components = _components(aircraft)
     airfoils: dict[str, np.ndarray] = {}
 
     def claf(name: str) -> float | None:
@@ -251,17 +302,20 @@ def avl_model(
         pts: list[tuple[np.ndarray, float, int, float]] = []  # (LE, chord, nspan, sspace)
         for i, p in zip(run, panels, strict=True):
             a, b = np.asarray(p.le_start, float), np.asarray(p.le_end, float)
-            n = nspan_density * p.length  # strips this panel would get at uniform density
+            n = dens.get(p.kind, nspan_density) * p.length  # strips at uniform density
             tip0, tip1 = (i, 0) in free, (i, 1) in free
-            # breakpoints along the panel; a free tip gets a short sine-spaced interval bunched
-            # at the tip (+sine bunches at an interval's start, -sine at its end)
-            brk = [0.0] + ([tip_fraction] if tip0 else []) + ([1 - tip_fraction] if tip1 else [])
+            # breakpoints along the panel: attachments of other panels, and at a free tip a
+            # short sine-spaced interval bunched at the tip (+sine bunches at an interval's
+            # start, -sine at its end)
+            lo, hi = (tip_fraction if tip0 else 0.0), (1 - tip_fraction if tip1 else 1.0)
+            inner = sorted({round(t, 6) for t in attached.get(i, []) if lo + 1e-3 < t < hi - 1e-3})
+            brk = [0.0] + ([lo] if tip0 else []) + inner + ([hi] if tip1 else []) + [1.0]
             cuts = []
-            for k, f0 in enumerate(brk):
-                f1 = brk[k + 1] if k + 1 < len(brk) else 1.0
+            for k in range(len(brk) - 1):
+                f0, f1 = brk[k], brk[k + 1]
                 if tip0 and k == 0:
                     cuts.append((f0, max(3, math.ceil(2 * n * (f1 - f0))), 2.0))
-                elif tip1 and k == len(brk) - 1:
+                elif tip1 and k == len(brk) - 2:
                     cuts.append((f0, max(3, math.ceil(2 * n * (f1 - f0))), -2.0))
                 else:
                     cuts.append((f0, max(min_span, math.ceil(n * (f1 - f0) - 1e-9)), sspace))
@@ -283,9 +337,9 @@ def avl_model(
         surfaces.append(
             AvlSurface(
                 _stem(name),
-                components[p0.surface_id],
+                components[run[0]],
                 int(nchord),
-                1.0,
+                float(cspace),
                 tuple(sections),
                 tuple(run),
             )  # fmt: skip

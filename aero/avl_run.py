@@ -14,8 +14,11 @@ radian (AVL's control derivatives are per degree and are converted), rates per `
 
 Richardson option: AVL's control derivatives converge only ~1/N with the chordwise count (the
 hinge jump is smeared over one panel), so with ``richardson=True`` the aircraft is also solved at
-``2 * nchord`` and ``2 f(2N) - f(N)`` is reported for every derivative in ``richardson``
-(``derivatives`` stays the plain ``nchord`` lattice).
+``2 * nchord``; ``derivatives`` then holds ``2 f(2N) - f(N)`` for the control derivatives and the
+``2N`` values for everything else (those converge faster than 1/N, so extrapolating them would
+overshoot), ``trim`` is the ``2N`` trim, and ``derivatives_n`` keeps the plain ``N`` values.
+``nchord=4, richardson=True`` (:data:`VALIDATION_LATTICE`) is within 0.5 % of the same
+extrapolation from 8 and 16 chordwise at a tenth of the cost (``docs/avl.md``).
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ from geometry.mass import MassProperties
 
 WORKER = Path(__file__).resolve().parent / "_avl_worker.py"
 INSTALL_HINT = "AVL comparison needs OptVL: pip install stripsynth[avl]  (or: pip install optvl)"
+#: The lattice the comparison, the report and the tests use.
+VALIDATION_LATTICE: dict[str, Any] = {"nchord": 4, "richardson": True}
 _PER_DEG = 180.0 / math.pi  # AVL control derivative per deg -> per rad
 
 #: our key -> (OptVL dictionary, OptVL key, factor).  "{c}" is filled with the control name.
@@ -106,7 +111,8 @@ class AvlResult:
     solve_seconds: float  # OptVL load + trim + derivatives, inside the worker
     avl_path: Path | None  # kept export (None when it was in a temporary directory)
     log: str  # AVL's Fortran output
-    richardson: dict[str, float] | None = None  # 2 f(2N) - f(N) per key, if requested
+    richardson: bool = False
+    derivatives_n: dict[str, float] | None = None  # plain N-lattice values when richardson
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
 
     def to_json(self) -> dict[str, Any]:
@@ -121,7 +127,7 @@ class AvlResult:
                 "controls_deg": dict(self.trim.controls_deg),
             },
             "derivatives": dict(self.derivatives),
-            "richardson": None if self.richardson is None else dict(self.richardson),
+            "richardson": self.richardson,
             "neutral_point_x": self.neutral_point_x,
             "static_margin": self.static_margin,
             "lattice": {"nchord": self.nchord, "nspan_density": self.nspan_density, **self.mesh},
@@ -153,7 +159,7 @@ def _check_log(log: str) -> None:
         raise AvlRunError("AVL reported: " + " | ".join(dict.fromkeys(bad))[:600])
 
 
-def _convert(case: dict, controls: tuple[str, ...]) -> tuple[dict[str, float], dict[str, float]]:
+def _convert(case: dict) -> tuple[dict[str, float], dict[str, float]]:
     def pick(table):
         out = {}
         for key, (blk, k, fac) in table.items():
@@ -266,12 +272,15 @@ def run_avl(
         workdir=workdir,
         timeout=timeout,
     )
-    c = cases[0]
-    derivs, extra = _convert(c, model.controls)
-    rich = None
+    c = cases[-1]  # the finest lattice solved: trim and non-control derivatives come from it
+    derivs, extra = _convert(c)
+    derivs_n = None
     if richardson:
-        d2, _ = _convert(cases[1], model.controls)
-        rich = {k: 2.0 * d2[k] - derivs[k] for k in derivs}
+        derivs_n, extra_n = _convert(cases[0])
+        for table, coarse in ((derivs, derivs_n), (extra, extra_n)):
+            for k in table:
+                if "_delta_" in k:  # ~1/N in the chordwise count: extrapolate
+                    table[k] = 2.0 * table[k] - coarse[k]
     forces, stab = c["forces"], c["stab"]
     defl = {k: float(v) for k, v in c["deflections"].items()}
     if "elevator" in defl and abs(forces["Cm"]) > 1e-4:
@@ -299,12 +308,13 @@ def run_avl(
         surfaces=tuple(c["surfaces"]),
         mesh=c["mesh"],
         nchord=int(nchord),
+        richardson=bool(richardson),
         nspan_density=float(nspan_density),
         seconds=time.perf_counter() - t0,
         solve_seconds=float(sum(x["seconds"] for x in cases)),
         avl_path=None if workdir is None else Path(wd) / "aircraft.avl",
         log=log,
-        richardson=rich,
+        derivatives_n=None if derivs_n is None else {k: derivs_n[k] for k in DERIVATIVE_KEYS},
         raw={"cases": cases, "sizes": model.sizes()},
     )
 
