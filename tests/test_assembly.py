@@ -333,3 +333,13 @@ def test_errors_are_one_line_with_file(tmp_path):
     with pytest.raises(AssemblyError) as e:
         load_assembly(p)
     assert re.fullmatch(rf"{re.escape(str(p))}: module 'c': field 'type': .+", str(e.value))
+
+
+def test_format_doc_example_is_valid():
+    doc = (Path(__file__).parent.parent / "docs" / "format.md").read_text()
+    example = doc.split("```toml\n", 1)[1].split("```", 1)[0]
+    a = parse_assembly(example, "format.md")
+    ac = build_aircraft(a)
+    assert ac.unattached == ("spare",) and ac.reference.S == pytest.approx(0.375)
+    assert a.design_params["pitch"] == {"wn": "auto", "zeta": 0.7, "step_deg_s": 30.0}
+    assert a.masses[0].name == "camera"
