@@ -156,7 +156,7 @@ class Assembly:
             if m.id == module_id:
                 return m
         raise AssemblyError(
-            f"no module '{module_id}' (modules: {', '.join(self.ids)})",
+            f"no such module (modules: {', '.join(self.ids)})",
             file=self.source,
             module=module_id,
         )
@@ -518,6 +518,17 @@ def _replace_module(asm: Assembly, new: ModuleSpec) -> tuple[ModuleSpec, ...]:
     return tuple(new if m.id == new.id else m for m in asm.modules)
 
 
+def _plain(v: Any) -> Any:
+    """Values as TOML can hold them: numpy scalars -> Python, tuples -> lists, dicts copied."""
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_plain(x) for x in v]
+    if hasattr(v, "item") and callable(v.item):  # numpy scalar (GUI widgets may hand these)
+        return v.item()
+    return v
+
+
 def _new_id(asm: Assembly, type_name: str) -> str:
     n = 1
     while f"{type_name}{n}" in asm.ids:
@@ -536,7 +547,7 @@ def add_module(
     """Append a module (id like "wing_segment3" when ``module_id`` is None)."""
     mid = module_id if module_id is not None else _new_id(asm, type)
     pos = None if position is None else tuple(float(x) for x in position)
-    spec = ModuleSpec(mid, type, attach, copy.deepcopy(params or {}), pos)
+    spec = ModuleSpec(mid, type, attach, _plain(params or {}), pos)
     return validate(replace(asm, modules=(*asm.modules, spec)))
 
 
@@ -592,7 +603,7 @@ def set_field(asm: Assembly, module_id: str, field: str, value: Any) -> Assembly
             file=asm.source, module=module_id, field=field,
         )  # fmt: skip
     params = copy.deepcopy(m.params)
-    _set_path(params, field.split("."), value)
+    _set_path(params, field.split("."), _plain(value))
     return validate(replace(asm, modules=_replace_module(asm, replace(m, params=params))))
 
 
@@ -616,7 +627,7 @@ def set_attach(
 
 def set_flight(asm: Assembly, key: str, value: Any) -> Assembly:
     """Set ``[flight]`` ``key`` (None removes it); setting altitude drops density and vice versa."""
-    flight = dict(asm.flight)
+    flight, value = dict(asm.flight), _plain(value)
     if value is None:
         flight.pop(key, None)
     else:
@@ -630,14 +641,14 @@ def set_flight(asm: Assembly, key: str, value: Any) -> Assembly:
 def set_design(asm: Assembly, path: str, value: Any) -> Assembly:
     """Set a ``[design]`` value by dotted path ("actuator_tau", "roll.wn"); None removes it."""
     design = copy.deepcopy(asm.design)
-    _set_path(design, path.split("."), value)
+    _set_path(design, path.split("."), _plain(value))
     return validate(replace(asm, design=design))
 
 
 def set_analysis(asm: Assembly, key: str, value: Any) -> Assembly:
     """Set an ``[analysis]`` value ("model", "strip_density", "spacing"); None removes it."""
     analysis = dict(asm.analysis)
-    _set_path(analysis, [key], value)
+    _set_path(analysis, [key], _plain(value))
     return validate(replace(asm, analysis=analysis))
 
 

@@ -7,6 +7,7 @@ y right, z down ("up" is -z).  Lengths m, angles rad inside (degrees in params).
 from __future__ import annotations
 
 import math
+import threading
 from collections import OrderedDict
 from typing import Any
 
@@ -24,6 +25,7 @@ DETACHED_STEP = np.array([0.0, 0.8, 0.0])
 
 _CACHE: OrderedDict[int, tuple[Any, Aircraft]] = OrderedDict()
 _CACHE_SIZE = 32
+_CACHE_LOCK = threading.Lock()  # the GUI session builds from a worker thread too
 
 
 def _outboard(sign: float, dihedral_deg: float) -> np.ndarray:
@@ -207,15 +209,17 @@ def build_aircraft(asm) -> Aircraft:
     """Resolve an (already validated) :class:`~geometry.assembly.Assembly` into body axes.
 
     Results are cached per Assembly object (assemblies are immutable; edits make new ones)."""
-    key = id(asm)
-    hit = _CACHE.get(key)
-    if hit is not None and hit[0] is asm:
-        _CACHE.move_to_end(key)
-        return hit[1]
+    key = id(asm)  # safe: the cache holds the assembly, so its id cannot be reused meanwhile
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None and hit[0] is asm:
+            _CACHE.move_to_end(key)
+            return hit[1]
     ac = _build(asm)
-    _CACHE[key] = (asm, ac)
-    if len(_CACHE) > _CACHE_SIZE:
-        _CACHE.popitem(last=False)
+    with _CACHE_LOCK:
+        _CACHE[key] = (asm, ac)
+        while len(_CACHE) > _CACHE_SIZE:
+            _CACHE.popitem(last=False)
     return ac
 
 

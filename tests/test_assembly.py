@@ -218,7 +218,7 @@ def test_remove_module_detaches_children_where_they_lie(asm3):
     assert q.le_start == pytest.approx([0.0, 0.75, 0.0]) and q.le_end == pytest.approx([0, 1.25, 0])
     with pytest.raises(AssemblyError, match="root"):
         remove_module(a, "center")
-    with pytest.raises(AssemblyError, match="no module 'nope'"):
+    with pytest.raises(AssemblyError, match="module 'nope': no such module"):
         remove_module(a, "nope")
 
 
@@ -343,3 +343,14 @@ def test_format_doc_example_is_valid():
     assert ac.unattached == ("spare",) and ac.reference.S == pytest.approx(0.375)
     assert a.design_params["pitch"] == {"wn": "auto", "zeta": 0.7, "step_deg_s": 30.0}
     assert a.masses[0].name == "camera"
+
+
+def test_numpy_values_are_stored_as_python(asm3, tmp_path):
+    import numpy as np
+
+    a = set_field(asm3, "right1", "span", np.float64(0.6))
+    a = set_field(a, "right1", "control.max_deflection", np.int64(15))
+    assert type(a.module("right1").params["span"]) is float
+    assert type(a.module("right1").params["control"]["max_deflection"]) is int
+    save_assembly(a, tmp_path / "a.toml")
+    assert load_assembly(tmp_path / "a.toml") == a
