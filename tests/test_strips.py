@@ -145,3 +145,28 @@ def test_strips_fast():
     for _ in range(20):
         make_strips(ac)
     assert (time.perf_counter() - t0) / 20 < 0.01
+
+
+def test_mirror_image_aircraft_gives_mirrored_strips():
+    """An asymmetric aircraft and its mirror image (every right built on the left instead)."""
+    head = 'format = 1\n[flight]\nairspeed = 15.0\n[[module]]\nid = "c"\ntype = "wing_segment"\n'
+
+    def side(s, port, boom):
+        return (
+            head
+            + f'[[module]]\nid = "s"\ntype = "wing_segment"\nattach = "c.{port}"\n'
+            + 'dihedral = 6.0\nincidence = 2.0\nspan = 0.7\ncontrol = { type = "elevon" }\n'
+            + f'[[module]]\nid = "t"\ntype = "vtail"\nattach = "s.{boom}"\n'
+        )
+
+    right = make_strips(build_aircraft(parse_assembly(side("right", "right", "boom_right"))))
+    left = make_strips(build_aircraft(parse_assembly(side("left", "left", "boom_left"))))
+    assert right.n == left.n
+    index = {tuple(np.round(q, 9)): i for i, q in enumerate(left.r_qc)}
+    for i in range(right.n):
+        j = index[tuple(np.round(_mirror(right.r_qc[i]), 9))]
+        assert left.r_a[j] == pytest.approx(_mirror(right.r_b[i]), abs=1e-12)
+        assert left.normal[j] == pytest.approx(_mirror(right.normal[i]), abs=1e-12)
+        assert left.chord_vec[j] == pytest.approx(_mirror(right.chord_vec[i]), abs=1e-12)
+        for k, sign in (("aileron", -1), ("elevator", 1), ("rudder", -1), ("flap", 1)):
+            assert left.control_gain[k][j] == sign * right.control_gain[k][i]
