@@ -431,21 +431,15 @@ def scene_bounds(assembly: Assembly):
     return aircraft_bounds(build_aircraft(assembly))
 
 
-def screenshot(
+def render(
     path_or_assembly: str | os.PathLike | Assembly,
-    out_png: str | os.PathLike,
     view: str = "iso",
     size: tuple[int, int] = (1280, 800),
     timeout: float = 60.0,
     panel: bool = False,
     browser: Browser | None = None,
-) -> Path:
-    """Render the app's scene for an assembly file (or :class:`Assembly`) to ``out_png``.
-
-    Starts the app on a free loopback port, opens it in headless Chromium, hides the toast (and
-    the control panel unless ``panel``), frames the aircraft with the ``view`` preset
-    (iso/top/front/side), waits for a stable frame, writes the PNG atomically and shuts
-    everything down, also on error.  ``browser`` reuses an open :class:`Browser`."""
+) -> np.ndarray:
+    """The app's page for an assembly as an (H, W, 3) array: see :func:`screenshot`."""
     if view not in VIEWS:
         raise StripsynthError(f"unknown view '{view}' (choose from {', '.join(VIEWS)})")
     from app.server import create_app
@@ -462,8 +456,7 @@ def screenshot(
         with browser.view(app.server, size, timeout) as v:
             v.set_panel_visible(panel)
             v.camera_preset(view, lo, hi)
-            img = v.wait_stable(has_content, timeout=timeout)
-        return write_png(img, out_png)
+            return v.wait_stable(has_content, timeout=timeout)
     finally:
         try:
             if app is not None:
@@ -471,3 +464,30 @@ def screenshot(
         finally:
             if own:
                 browser.close()
+
+
+def screenshot(
+    path_or_assembly: str | os.PathLike | Assembly,
+    out_png: str | os.PathLike,
+    view: str = "iso",
+    size: tuple[int, int] = (1280, 800),
+    timeout: float = 60.0,
+    panel: bool = False,
+    browser: Browser | None = None,
+) -> Path:
+    """Render the app's scene for an assembly file (or :class:`Assembly`) to ``out_png``.
+
+    Starts the app on a free loopback port, opens it in headless Chromium, hides the toast (and
+    the control panel unless ``panel``), frames the aircraft with the ``view`` preset
+    (iso/top/front/side), waits for a stable frame, writes the PNG atomically and shuts
+    everything down, also on error.  ``browser`` reuses an open :class:`Browser`."""
+    return write_png(render(path_or_assembly, view, size, timeout, panel, browser), out_png)
+
+
+def compare_images(a: np.ndarray, b: np.ndarray, threshold: int = 48) -> tuple[float, float]:
+    """``(mean absolute difference, fraction of pixels differing by more than threshold in
+    some channel)`` of two same-sized RGB images; a size mismatch counts as totally different."""
+    if a.shape != b.shape:
+        return 255.0, 1.0
+    d = np.abs(a[..., :3].astype(np.int16) - b[..., :3].astype(np.int16))
+    return float(d.mean()), float((d.max(axis=2) > threshold).mean())

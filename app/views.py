@@ -148,6 +148,8 @@ def draw_view(
             lo, hi = cl_range or (float(np.min(cl)), float(np.max(cl)))
             if hi - lo < 1e-6:
                 lo, hi = lo - 0.05, hi + 0.05
+            if lo < 0 < hi:  # diverging map: white at cl = 0
+                lo, hi = -max(-lo, hi), max(-lo, hi)
             lines = LineCollection(segs, cmap=CL_CMAP, linewidths=2.2, zorder=4)
             lines.set_array(np.asarray(cl, float))
             lines.set_clim(lo, hi)
