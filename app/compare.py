@@ -1,0 +1,294 @@
+"""Side-by-side comparison of our strip-theory analysis with AVL (``analyze --compare avl``).
+
+``compare(aero, avl)`` lines up every derivative (ours, AVL, difference in % of AVL, or the
+absolute difference where AVL's value is near zero), trim, static margin and — when synthesis
+is available — the rate-loop gains and step metrics designed from both models.
+
+How the AVL linear model is built (for the AVL gains): AVL gives non-dimensional derivatives,
+not a state space.  We take *our* linear model and replace its aerodynamics by AVL's where they
+are compared: for every state / input the acceleration change implied by ``AVL - ours`` in each
+of :data:`aero.result.DERIVATIVE_KEYS` (stability axes -> body axes, ``q S`` and ``b``/``c``,
+divided by mass and inertia) is added to the columns of ``A`` and ``B``.  Everything not in the
+key set (u-derivatives, drag, gravity, thrust, kinematics, small cross terms) stays ours, so a
+gain difference is caused by the derivative differences alone.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+
+from aero.result import DERIVATIVE_KEYS, AeroResult, LinearModel
+from geometry.conventions import body_to_stability
+
+#: Below these |AVL| values a derivative is "near zero": the absolute difference is reported.
+NEAR_ZERO = 0.02
+#: The derivatives the accuracy target applies to (issue 7).
+KEY_DERIVATIVES: tuple[str, ...] = (
+    "CL_alpha", "Cm_alpha", "Cl_p", "Cm_q", "Cn_r", "Cn_beta", "Cl_delta_a", "Cm_delta_e",
+    "Cn_delta_r",
+)  # fmt: skip
+GAIN_KEYS = ("P", "I", "FF")
+
+# coefficient -> {variable: derivative key}; variables: alpha, beta, p, q, r (hat rates), inputs
+_COEF: dict[str, dict[str, str]] = {
+    "CL": {"alpha": "CL_alpha", "q": "CL_q", "elevator": "CL_delta_e"},
+    "CY": {"beta": "CY_beta", "r": "CY_r", "rudder": "CY_delta_r"},
+    "Cl": {"beta": "Cl_beta", "p": "Cl_p", "r": "Cl_r", "aileron": "Cl_delta_a",
+           "rudder": "Cl_delta_r"},
+    "Cm": {"alpha": "Cm_alpha", "q": "Cm_q", "elevator": "Cm_delta_e"},
+    "Cn": {"beta": "Cn_beta", "p": "Cn_p", "r": "Cn_r", "aileron": "Cn_delta_a",
+           "rudder": "Cn_delta_r"},
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Row:
+    """One compared quantity: ``diff_pct`` (% of |AVL|) or, near zero, ``diff_abs``."""
+
+    key: str
+    ours: float
+    avl: float
+    diff_pct: float | None
+    diff_abs: float
+
+    @property
+    def sign_ok(self) -> bool:
+        """Same sign (or both near zero)."""
+        if abs(self.avl) < NEAR_ZERO and abs(self.ours) < NEAR_ZERO:
+            return True
+        return math.copysign(1.0, self.ours) == math.copysign(1.0, self.avl)
+
+    def text(self) -> str:
+        if self.diff_pct is None:
+            return f"{self.diff_abs:+.4f} (abs)"
+        return f"{self.diff_pct:+.1f} %"
+
+
+def row(key: str, ours: float, avl: float, floor: float = NEAR_ZERO) -> Row:
+    """A :class:`Row`; the % difference is left out when ``|avl| < floor``."""
+    ours, avl = float(ours), float(avl)
+    pct = None if abs(avl) < floor else 100.0 * (ours - avl) / abs(avl)
+    return Row(key, ours, avl, pct, ours - avl)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Ours vs AVL for one aircraft (see the module docstring)."""
+
+    name: str
+    model: str  # our 3D model
+    derivatives: tuple[Row, ...]
+    trim: tuple[Row, ...]
+    static_margin: Row
+    gains: dict[str, tuple[Row, ...]] = field(default_factory=dict)  # axis -> P, I, FF rows
+    step: dict[str, tuple[Row, ...]] = field(default_factory=dict)  # axis -> step metric rows
+    avl_json: dict[str, Any] = field(default_factory=dict)  # the ``avl`` block
+    notes: tuple[str, ...] = ()
+
+    def get(self, key: str) -> Row:
+        for r in self.derivatives:
+            if r.key == key:
+                return r
+        raise KeyError(key)
+
+    def worst(self, keys: tuple[str, ...] = KEY_DERIVATIVES) -> Row:
+        """The key derivative with the largest |% difference|."""
+        rows = [self.get(k) for k in keys if self.get(k).diff_pct is not None]
+        return max(rows, key=lambda r: abs(r.diff_pct))
+
+    def to_json(self) -> dict[str, Any]:
+        def rj(r: Row) -> dict[str, Any]:
+            return {"ours": r.ours, "avl": r.avl, "diff_pct": r.diff_pct, "diff_abs": r.diff_abs}
+
+        return {
+            "name": self.name,
+            "model": self.model,
+            "derivatives": {r.key: rj(r) for r in self.derivatives},
+            "trim": {r.key: rj(r) for r in self.trim},
+            "static_margin": rj(self.static_margin),
+            "gains": {a: {r.key: rj(r) for r in rows} for a, rows in self.gains.items()},
+            "step": {a: {r.key: rj(r) for r in rows} for a, rows in self.step.items()},
+            "avl": self.avl_json,
+            "notes": list(self.notes),
+        }
+
+    def to_markdown(self, title: bool = True) -> str:
+        out = [f"### {self.name} — `{self.model}` vs AVL", ""] if title else []
+
+        def table(head: str, rows) -> list[str]:
+            t = [f"| {head} | ours | AVL | difference |", "|---|---:|---:|---:|"]
+            for r in rows:
+                flag = "" if r.sign_ok else " **sign**"
+                t.append(f"| {r.key} | {r.ours:.4g} | {r.avl:.4g} | {r.text()}{flag} |")
+            return t + [""]
+
+        out += table("derivative (per rad)", self.derivatives)
+        out += table("trim", (*self.trim, self.static_margin))
+        if self.gains:
+            rows = [Row(f"{a} {r.key}", r.ours, r.avl, r.diff_pct, r.diff_abs)
+                    for a, rs in self.gains.items() for r in rs]  # fmt: skip
+            out += table("gain (PX4 units)", rows)
+        if self.step:
+            rows = [Row(f"{a} {r.key}", r.ours, r.avl, r.diff_pct, r.diff_abs)
+                    for a, rs in self.step.items() for r in rs]  # fmt: skip
+            out += table("step (full model)", rows)
+        out += [f"- {n}" for n in self.notes]
+        return "\n".join(out).rstrip() + "\n"
+
+    def dumps(self) -> str:
+        return json.dumps(self.to_json(), indent=2)
+
+
+# ---------------------------------------------------------------- AVL linear model
+
+
+def _delta_acc(aero: AeroResult, d: dict[str, float], var: str, unit: float) -> np.ndarray:
+    """Body-axis acceleration change (6,) [forces/m; I^-1 moments] per unit of ``var``
+    (in coefficient variables) for derivative differences ``d``; ``unit`` scales it to the
+    state."""
+    q = 0.5 * aero.density * aero.airspeed**2
+    ref = aero.reference
+    dc = {c: d.get(m.get(var, ""), 0.0) * unit for c, m in _COEF.items()}
+    R = body_to_stability(math.radians(aero.trim.alpha_deg))  # body -> stability
+    f_s = q * ref.S * np.array([0.0, dc["CY"], -dc["CL"]])
+    m_s = q * ref.S * np.array([ref.b * dc["Cl"], ref.c * dc["Cm"], ref.b * dc["Cn"]])
+    f_b, m_b = R.T @ f_s, R.T @ m_s
+    inertia = np.asarray(aero.mass.inertia, float)
+    return np.concatenate([f_b / aero.mass.mass, np.linalg.solve(inertia, m_b)])
+
+
+def avl_linear_model(aero: AeroResult, avl_derivatives: dict[str, float]) -> LinearModel:
+    """Our linear model with its compared aerodynamics replaced by AVL's (module docstring)."""
+    lin = aero.linear
+    V, ref = aero.airspeed, aero.reference
+    a0 = math.radians(aero.trim.alpha_deg)
+    d = {k: float(avl_derivatives[k]) - float(aero.derivatives[k]) for k in DERIVATIVE_KEYS}
+    R = body_to_stability(a0)
+    # coefficient variables per unit body state: alpha = atan2(w, u), beta = asin(v / V),
+    # hat rates from the stability-axis rates
+    per_state: dict[str, list[tuple[str, float]]] = {
+        "u": [("alpha", -math.sin(a0) / V)],
+        "w": [("alpha", math.cos(a0) / V)],
+        "v": [("beta", 1.0 / V)],
+        "p": [("p", R[0, 0] * ref.b / (2 * V)), ("r", R[2, 0] * ref.b / (2 * V))],
+        "q": [("q", ref.c / (2 * V))],
+        "r": [("p", R[0, 2] * ref.b / (2 * V)), ("r", R[2, 2] * ref.b / (2 * V))],
+    }
+    rows = {"u": 0, "v": 1, "w": 2, "p": 3, "q": 4, "r": 5}  # acceleration row per state name
+
+    def patch(sys: control.StateSpace, inputs: tuple[str, ...]) -> control.StateSpace:
+        states = [str(s) for s in sys.state_labels]
+        A, B = np.array(sys.A, float), np.array(sys.B, float)
+        for j, s in enumerate(states):
+            for var, unit in per_state.get(s, []):
+                acc = _delta_acc(aero, d, var, unit)
+                for i, si in enumerate(states):
+                    if si in rows:
+                        A[i, j] += acc[rows[si]]
+        for j, name in enumerate(inputs):
+            acc = _delta_acc(aero, d, name, 1.0)
+            for i, si in enumerate(states):
+                if si in rows:
+                    B[i, j] += acc[rows[si]]
+        outputs = [str(o) for o in sys.output_labels]
+        return control.ss(A, B, sys.C, sys.D, states=states, inputs=list(inputs),
+                          outputs=outputs, name=f"{sys.name}_avl")  # fmt: skip
+
+    return LinearModel(
+        lon=patch(lin.lon, tuple(lin.lon_inputs)),
+        lat=patch(lin.lat, tuple(lin.lat_inputs)),
+        lon_inputs=lin.lon_inputs,
+        lat_inputs=lin.lat_inputs,
+        dimensional=dict(lin.dimensional),  # ours: not used by synthesis
+        airspeed=lin.airspeed,
+        alpha0=lin.alpha0,
+        theta0=lin.theta0,
+    )
+
+
+# ---------------------------------------------------------------- comparison
+
+
+def _synth_rows(ours_s, avl_s) -> tuple[dict, dict, list[str]]:
+    gains, step, notes = {}, {}, []
+    for axis in ("roll", "pitch", "yaw"):
+        a, b = ours_s.axes.get(axis), avl_s.axes.get(axis)
+        if a is None or b is None:
+            why = ours_s.errors.get(axis) or avl_s.errors.get(axis)
+            if why:
+                notes.append(f"{axis}: not designed ({why})")
+            continue
+        # gains that are ~0 (e.g. roll P when the airframe damps itself) get an absolute diff
+        gains[axis] = tuple(row(k, getattr(a, k), getattr(b, k), 1e-3) for k in GAIN_KEYS) + (
+            row("wn", a.wn, b.wn, 1e-9),
+        )
+        step[axis] = (
+            row("rise_time", a.full.rise_time, b.full.rise_time, 1e-9),
+            row("overshoot", a.full.overshoot, b.full.overshoot, 1.0),
+            row(
+                "peak_deflection_deg", a.full.peak_deflection_deg, b.full.peak_deflection_deg, 1e-9
+            ),
+        )
+    return gains, step, notes
+
+
+def compare(aero: AeroResult, avl, *, design: dict | None = None, synth: bool = True) -> Comparison:
+    """Ours (``aero``) vs AVL (``avl``: :class:`aero.avl_run.AvlResult`).
+
+    ``synth``: also design the rate loops from both models (``synth.design``; skipped with a
+    note when synthesis is unavailable or fails).
+    """
+    drows = tuple(row(k, aero.derivatives[k], avl.derivatives[k]) for k in DERIVATIVE_KEYS)
+    trows = (
+        row("alpha_deg", aero.trim.alpha_deg, avl.trim.alpha_deg, 0.5),
+        row("CL", aero.trim.CL, avl.trim.CL, 1e-6),
+        row("elevator_deg", aero.trim.elevator_deg, avl.trim.elevator_deg, 0.5),
+        row("neutral_point_x", aero.neutral_point_x, avl.neutral_point_x, 0.05),
+    )
+    sm = row("static_margin", aero.static_margin, avl.static_margin, 0.02)
+    gains, step, notes = {}, {}, []
+    avl_json = avl.to_json()
+    if synth:
+        try:
+            from synth.design import synthesize, synthesize_result
+
+            ours_s = synthesize_result(aero, design)
+            lin = avl_linear_model(aero, avl.derivatives)
+            avl_s = synthesize(lin, dict(aero.max_deflection_deg), design, aero.airspeed)
+            gains, step, notes = _synth_rows(ours_s, avl_s)
+            sj = avl_s.to_json()
+            avl_json.update(gains=sj["gains"], step=sj["step"], margins=sj["margins"])
+        except Exception as e:  # synthesis is optional here; the derivative table still stands
+            notes.append(f"gains not compared: {type(e).__name__}: {e}")
+    name = getattr(aero.aircraft, "name", "") or "aircraft"
+    return Comparison(name, aero.model, drows, trows, sm, gains, step, avl_json, tuple(notes))
+
+
+def compare_assembly(assembly, *, model: str = "coupled", design: dict | None = None,
+                     avl_kw: dict | None = None, synth: bool = True):  # fmt: skip
+    """Analyse ``assembly`` like for like (``--inviscid``; AVL's CLAF from the same section
+    lift slopes, same trim) and compare.  Returns ``(Comparison, AeroResult, AvlResult)``."""
+    from aero.analysis import analyze
+    from aero.avl_run import VALIDATION_LATTICE, run_avl
+
+    aero = analyze(assembly, model=model, inviscid=True)
+    kw = dict(VALIDATION_LATTICE)
+    kw.update(avl_kw or {})
+    avl = run_avl(
+        aero.aircraft,
+        airspeed=aero.airspeed,
+        density=aero.density,
+        mass=aero.mass,
+        section_data=aero.airfoils,
+        airfoil_dir=getattr(aero.aircraft, "base_dir", None),
+        **kw,
+    )
+    if design is None:
+        design = getattr(assembly, "design", None)
+    return compare(aero, avl, design=design, synth=synth), aero, avl
