@@ -1,0 +1,488 @@
+"""GUI panels of the configurator (server-level ``server.gui``: every tab sees the same).
+
+Widgets are built once and updated by value; only the Properties panel is rebuilt, when the
+selection (or the set of fields it shows) changes. Callbacks are thin: they call the controller
+(:class:`app.server.StripsynthApp`), which calls the session. Labels are stable; the browser tests
+click them (listed in ``docs/app.md``).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import viser
+import viser.uplot as vu
+
+from app.scene import legend_html
+
+if TYPE_CHECKING:
+    from app.session import SessionState
+    from geometry.catalog import FieldSpec
+
+#: Palette button label per catalog type (anything else: "Add <type>").
+ADD_LABELS = {
+    "wing_segment": "Add wing segment",
+    "tail": "Add tail",
+    "vtail": "Add V-tail",
+    "pod": "Add pod",
+}
+#: Download buttons: label -> export kind of ``Session.export``.
+DOWNLOADS = {
+    "Download .toml": "toml",
+    "Download .params": "params",
+    "Download .parm": "parm",
+    "Download .stl": "stl",
+    "Download .glb": "glb",
+    "Download .avl": "avl",
+    "Download report": "report",
+}
+AXES = ("roll", "pitch", "yaw")
+PREVIEW_INPUTS = ("aileron", "elevator", "rudder")
+NO_CONTROL = "none"
+
+
+def field_label(path: str, spec: FieldSpec) -> str:
+    """``"span [m]"``, ``"horizontal.chord [m]"``, ``"control.chord_fraction"``."""
+    return f"{path} [{spec.unit}]" if spec.unit else path
+
+
+def _step(spec: FieldSpec) -> float:
+    return {"m": 0.01, "deg": 0.5, "kg": 0.01}.get(spec.unit, 0.01)
+
+
+def known_airfoils() -> list[str]:
+    from geometry.airfoils import available_airfoils
+
+    return list(available_airfoils())
+
+
+def _airfoils(current: str) -> list[str]:
+    try:
+        names = known_airfoils()
+    except Exception:
+        names = []
+    return sorted({*names, current})
+
+
+@dataclass
+class _Field:
+    path: str
+    spec: FieldSpec
+    handle: Any
+    error: Any
+
+
+@dataclass
+class Panels:
+    """Every panel; ``app`` is the controller (see module docstring)."""
+
+    server: viser.ViserServer
+    app: Any
+    module_types: tuple[str, ...]
+    fields: dict[str, _Field] = field(default_factory=dict)
+    _shape: tuple | None = None  # what the Properties panel was built for
+    _lock: threading.RLock = field(default_factory=threading.RLock)
+
+    def __post_init__(self) -> None:
+        gui = self.server.gui
+        gui.configure_theme(show_logo=False, show_share_button=False, control_width="large",
+                            dark_mode=False)  # fmt: skip
+        self.status = gui.add_markdown("**stripsynth** — starting…")
+        with gui.add_folder("File"):
+            self._file_panel(gui)
+        with gui.add_folder("Modules"):
+            self._palette(gui)
+        with gui.add_folder("View", expand_by_default=False):
+            self._view_panel(gui)
+        tabs = gui.add_tab_group()
+        self.tab_props = tabs.add_tab("Properties", viser.Icon.ADJUSTMENTS)
+        with self.tab_props:
+            self.props_head = gui.add_markdown("")
+            self.props_box = gui.add_folder("Module", order=1000.0)
+            with gui.add_folder("Flight", order=2000.0):
+                self._flight_panel(gui)
+        with tabs.add_tab("Derivatives", viser.Icon.TABLE):
+            self.deriv = gui.add_markdown("_no analysis yet_")
+            self.avl_button = gui.add_button("Verify with AVL", icon=viser.Icon.CHECKS)
+            self.avl_button.on_click(lambda e: self.app.verify_avl(e.client))
+            self.avl_status = gui.add_markdown("")
+        with tabs.add_tab("Gains", viser.Icon.ADJUSTMENTS_ALT):
+            self._gains_panel(gui)
+        with tabs.add_tab("Steps", viser.Icon.CHART_LINE):
+            self._steps_panel(gui)
+
+    # ---------------------------------------------------------------- building
+    def _file_panel(self, gui) -> None:
+        app = self.app
+        row = [("New", viser.Icon.FILE), ("Save", viser.Icon.DEVICE_FLOPPY)]
+        for label, icon in row:
+            b = gui.add_button(label, icon=icon)
+            b.on_click(lambda e, lab=label: app.file_action(lab, e.client))
+        self.open_button = gui.add_upload_button("Open", icon=viser.Icon.FOLDER_OPEN,
+                                                 mime_type=".toml,text/plain,*/*")  # fmt: skip
+        self.open_button.on_upload(lambda e: app.open_upload(e.target.value, e.client))
+        self.save_path = gui.add_text("Save as path", initial_value="")
+        b = gui.add_button("Save as", icon=viser.Icon.DEVICE_FLOPPY)
+        b.on_click(lambda e: app.file_action("Save as", e.client))
+        self.undo_button = gui.add_button("Undo", icon=viser.Icon.ARROW_BACK_UP, disabled=True)
+        self.undo_button.on_click(lambda e: app.undo())
+        self.redo_button = gui.add_button("Redo", icon=viser.Icon.ARROW_FORWARD_UP,
+                                          disabled=True)  # fmt: skip
+        self.redo_button.on_click(lambda e: app.redo())
+        with gui.add_folder("Downloads", expand_by_default=False):
+            for label, kind in DOWNLOADS.items():
+                b = gui.add_button(label, icon=viser.Icon.DOWNLOAD)
+                b.on_click(lambda e, k=kind: app.download(k, e.client))
+        self.file_msg = gui.add_markdown("")
+
+    def _palette(self, gui) -> None:
+        app = self.app
+        self.add_buttons = {}
+        for t in self.module_types:
+            b = gui.add_button(ADD_LABELS.get(t, f"Add {t}"), icon=viser.Icon.PLUS)
+            b.on_click(lambda e, tt=t: app.add(tt, e.client))
+            self.add_buttons[t] = b
+        self.delete_button = gui.add_button("Delete", icon=viser.Icon.TRASH, color="red")
+        self.delete_button.on_click(lambda e: app.delete(e.client))
+        self.mirror_button = gui.add_button("Mirror", icon=viser.Icon.FLIP_VERTICAL)
+        self.mirror_button.on_click(lambda e: app.mirror(e.client))
+        self.mirror_edits = gui.add_checkbox("Edit mirrored pairs together", True)
+        self.mirror_edits.on_update(lambda e: app.set_mirror_edits(e.target.value))
+        self.selected = gui.add_dropdown("Selected module", options=("(none)",))
+        self.selected.on_update(lambda e: app.select_from_gui(e.target.value))
+        self.palette_msg = gui.add_markdown("")
+
+    def _view_panel(self, gui) -> None:
+        self.preview = {}
+        for name in PREVIEW_INPUTS:
+            s = gui.add_slider(f"{name} preview [deg]", min=-30.0, max=30.0, step=1.0,
+                               initial_value=0.0)  # fmt: skip
+            s.on_update(lambda e: self.app.set_preview(self.preview_values()))
+            self.preview[name] = s
+        self.show_strips = gui.add_checkbox("Show strips", True)
+        self.show_strips.on_update(lambda e: self.app.set_strips_visible(e.target.value))
+        self.legend = gui.add_html(legend_html(0.0, 1.0, False))
+        gui.add_markdown("_Click a module to select it; drag it onto a port to attach, "
+                         "away from everything to detach._")  # fmt: skip
+
+    def preview_values(self) -> dict[str, float]:
+        return {k: float(np.radians(s.value)) for k, s in self.preview.items()}
+
+    def _flight_panel(self, gui) -> None:
+        self.flight = {}
+        for key, label in (("airspeed", "airspeed [m/s]"), ("altitude", "altitude [m]")):
+            h = gui.add_number(label, initial_value=0.0, step=0.5)
+            err = gui.add_markdown("", visible=False)
+            h.on_update(lambda e, k=key: self._flight_edit(k, e.target.value))
+            self.flight[key] = (h, err)
+
+    def _flight_edit(self, key: str, value: Any) -> None:
+        err = self.app.set_flight(key, value)
+        self._show_error(self.flight[key][1], err)
+
+    def _gains_panel(self, gui) -> None:
+        self.design = {}
+        for axis in AXES:
+            with gui.add_folder(f"{axis} loop"):
+                mode = gui.add_dropdown(f"{axis} wn mode", options=("auto", "fixed"))
+                wn = gui.add_number(f"{axis} wn [rad/s]", initial_value=10.0, step=0.5)
+                zeta = gui.add_number(f"{axis} zeta", initial_value=0.7, step=0.05)
+                err = gui.add_markdown("", visible=False)
+                mode.on_update(lambda e, a=axis: self._design_edit(a, "mode"))
+                wn.on_update(lambda e, a=axis: self._design_edit(a, "wn"))
+                zeta.on_update(lambda e, a=axis: self._design_edit(a, "zeta"))
+                self.design[axis] = {"mode": mode, "wn": wn, "zeta": zeta, "error": err}
+        self.gains = gui.add_markdown("_no gains yet_")
+
+    def _design_edit(self, axis: str, what: str) -> None:
+        if getattr(self._updating, "on", False):
+            return
+        d = self.design[axis]
+        if what == "zeta":
+            err = self.app.set_design(f"{axis}.zeta", d["zeta"].value)
+        elif d["mode"].value == "auto":
+            err = self.app.set_design(f"{axis}.wn", "auto")
+        else:
+            err = self.app.set_design(f"{axis}.wn", d["wn"].value)
+        self._show_error(d["error"], err)
+
+    def _steps_panel(self, gui) -> None:
+        self.steps = {}
+        empty = (np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2))
+        x = {"x": vu.Scale(time=False)}
+        for axis in AXES:
+            with gui.add_folder(f"{axis} step"):
+                rate = gui.add_uplot(
+                    empty,
+                    (vu.Series(label="t [s]"),
+                     vu.Series(label="command [deg/s]", stroke="#888", dash=(6, 4), width=1.5),
+                     vu.Series(label="rate [deg/s]", stroke="#1f77b4", width=2),
+                     vu.Series(label="rate, reduced [deg/s]", stroke="#2ca02c", width=1.2)),
+                    scales=x, title=f"{axis} rate", aspect=1.8,
+                )  # fmt: skip
+                defl = gui.add_uplot(
+                    empty,
+                    (vu.Series(label="t [s]"),
+                     vu.Series(label="deflection [deg]", stroke="#ff7f0e", width=2),
+                     vu.Series(label="+limit [deg]", stroke="#d62728", dash=(4, 4), width=1),
+                     vu.Series(label="-limit [deg]", stroke="#d62728", dash=(4, 4), width=1)),
+                    scales=x, title=f"{axis} deflection", aspect=1.8,
+                )  # fmt: skip
+                note = gui.add_markdown("")
+                self.steps[axis] = (rate, defl, note)
+
+    _updating = threading.local()  # set while values are pushed from Python (not user edits)
+
+    # ---------------------------------------------------------------- properties
+    def _show_error(self, md: Any, err: str | None) -> None:
+        md.content = f"<span style='color:#c00'>⚠ {err}</span>" if err else ""
+        md.visible = bool(err)
+
+    def _shape_of(self, state: SessionState) -> tuple | None:
+        sel = state.selection
+        if sel is None or sel not in state.assembly.ids:
+            return None
+        m = state.assembly.module(sel)
+        has_ctrl = "control" in m.params and m.params["control"] is not None
+        return (sel, m.type, has_ctrl)
+
+    def show_properties(self, state: SessionState) -> None:
+        """(Re)build or refresh the Properties panel for the selection."""
+        with self._lock:
+            shape = self._shape_of(state)
+            if shape != self._shape:
+                self._build_properties(state, shape)
+            self._refresh_properties(state)
+
+    def _build_properties(self, state: SessionState, shape: tuple | None) -> None:
+        from geometry.catalog import module_type
+
+        gui = self.server.gui
+        self.props_box.remove()
+        self.fields = {}
+        self._shape = shape
+        with self.tab_props:
+            self.props_box = gui.add_folder("Module", order=1000.0)
+        if shape is None:
+            self.props_head.content = "_Select a module (click it, or pick it in Modules)._"
+            return
+        mid, tname, has_ctrl = shape
+        mt = module_type(tname)
+        with self.props_box:
+            self._build_fields(gui, mid, mt.fields, "", has_ctrl)
+
+    def _build_fields(self, gui, mid: str, specs: dict, prefix: str, has_ctrl: bool) -> None:
+        for name, spec in specs.items():
+            path = prefix + name
+            if spec.type == "table":
+                if spec.optional:
+                    choices = spec.fields["type"].choices if "type" in spec.fields else ()
+                    h = gui.add_dropdown(f"{path}.type", options=(NO_CONTROL, *choices))
+                    self._add_field(gui, mid, f"{path}.type", spec.fields.get("type"), h,
+                                    optional_table=path)  # fmt: skip
+                    if has_ctrl:
+                        sub = {k: v for k, v in spec.fields.items() if k != "type"}
+                        self._build_fields(gui, mid, sub, path + ".", has_ctrl)
+                else:
+                    self._build_fields(gui, mid, spec.fields, path + ".", has_ctrl)
+                continue
+            label = field_label(path, spec)
+            if spec.type == "float":
+                h = gui.add_number(label, initial_value=float(spec.default or 0.0),
+                                   step=_step(spec))  # fmt: skip
+            elif spec.type == "choice":
+                h = gui.add_dropdown(label, options=spec.choices or ("",))
+            elif spec.type == "airfoil":
+                h = gui.add_dropdown(label, options=_airfoils(str(spec.default)))
+            else:
+                h = gui.add_text(label, initial_value=str(spec.default or ""))
+            self._add_field(gui, mid, path, spec, h)
+
+    def _add_field(self, gui, mid: str, path: str, spec, handle, optional_table=None) -> None:
+        err = gui.add_markdown("", visible=False)
+        f = _Field(path, spec, handle, err)
+        self.fields[path] = f
+
+        def changed(e, f=f) -> None:
+            if getattr(self._updating, "on", False):
+                return
+            v = e.target.value
+            if optional_table is not None:  # the optional table's type: "none" removes it
+                msg = self.app.set_field(mid, optional_table if v == NO_CONTROL else path,
+                                         None if v == NO_CONTROL else v)  # fmt: skip
+            else:
+                msg = self.app.set_field(mid, path, v)
+            self._show_error(f.error, msg)
+
+        handle.on_update(changed)
+
+    def _refresh_properties(self, state: SessionState) -> None:
+        if self._shape is None:
+            return
+        from geometry.catalog import resolve_params
+
+        mid = self._shape[0]
+        m = state.assembly.module(mid)
+        params = resolve_params(m.type, m.params)
+        where = (
+            f"attached to `{m.attach}`"
+            if m.attach
+            else ("**root**" if m is state.assembly.modules[0] else "**unattached** (not analysed)")
+        )
+        partner = self.app.session.partner(mid)
+        pair = f" · mirrored with `{partner}`" if partner else ""
+        self.props_head.content = f"**{mid}** ({m.type}) — {where}{pair}"
+        self._updating.on = True
+        try:
+            for path, f in self.fields.items():
+                v: Any = params
+                for part in path.split("."):
+                    v = v.get(part) if isinstance(v, dict) else None
+                if path.endswith(".type") and f.spec is not None and v is None:
+                    v = NO_CONTROL
+                if v is None:
+                    continue
+                if f.error.visible:  # keep what the user typed next to its error
+                    continue
+                if f.spec is not None and f.spec.type == "airfoil":
+                    opts = _airfoils(str(v))
+                    if tuple(opts) != tuple(f.handle.options):
+                        f.handle.options = opts
+                try:
+                    f.handle.value = float(v) if isinstance(v, int | float) else v
+                except Exception:
+                    pass
+        finally:
+            self._updating.on = False
+
+    # ---------------------------------------------------------------- per-state rendering
+    def render(self, state: SessionState) -> None:
+        """Everything but the 3D scene, from one state (called inside ``server.atomic()``)."""
+        with self._lock:
+            self.render_file_state(state)
+            self.show_properties(state)
+            self._render_flight(state)
+            self._render_results(state)
+
+    def render_file_state(self, state: SessionState) -> None:
+        self.undo_button.disabled = not state.can_undo
+        self.redo_button.disabled = not state.can_redo
+        ids = ("(none)", *state.assembly.ids)
+        if tuple(self.selected.options) != ids:
+            self.selected.options = ids
+        self._updating.on = True
+        try:
+            self.selected.value = state.selection or "(none)"
+        finally:
+            self._updating.on = False
+        self.status.content = status_text(state)
+
+    def _render_flight(self, state: SessionState) -> None:
+        asm = state.assembly
+        self._updating.on = True
+        try:
+            vals = {"airspeed": asm.airspeed, "altitude": asm.altitude}
+            for k, (h, err) in self.flight.items():
+                if not err.visible:
+                    h.value = float(vals[k])
+            design = asm.design_params
+            synth = state.valid.synth if state.valid is not None else None
+            for axis, d in self.design.items():
+                if d["error"].visible:
+                    continue
+                wn = design[axis]["wn"]
+                d["mode"].value = "auto" if wn == "auto" else "fixed"
+                if wn != "auto":
+                    d["wn"].value = float(wn)
+                elif synth is not None and axis in synth.axes:
+                    d["wn"].value = round(float(synth.axes[axis].wn), 3)
+                d["zeta"].value = float(design[axis]["zeta"])
+        finally:
+            self._updating.on = False
+
+    def _render_results(self, state: SessionState) -> None:
+        from app import summary
+
+        shown = state.valid or state.result
+        aero = shown.aero if shown is not None else None
+        synth = shown.synth if shown is not None else None
+        stale = "\n\n_⚠ stale: showing the last valid analysis._" if state.stale else ""
+        if aero is not None:
+            ref = self.app.avl_reference(shown)
+            self.deriv.content = (
+                "#### Trim and stability\n" + summary.aircraft_text(aero, markdown=True)
+                + "\n\n#### Derivatives (stability axes)\n"
+                + summary.derivatives_text(aero, markdown=True, reference=ref)
+                + "\n\n#### Modes\n" + summary.modes_text(aero, markdown=True) + stale
+            )  # fmt: skip
+        else:
+            self.deriv.content = "_no analysis_" + _errors_md(state)
+        if synth is not None:
+            warn = [f"- {w}" for w in synth.warnings]
+            for a in synth.axes.values():
+                warn += [f"- {a.axis}: {w}" for w in a.warnings]
+            self.gains.content = (
+                "#### Rate-loop gains (PX4 units)\n" + summary.gains_text(synth, markdown=True)
+                + ("\n\n**Warnings**\n" + "\n".join(warn) if warn else "") + stale
+            )  # fmt: skip
+        else:
+            self.gains.content = "_no gains_" + _errors_md(state)
+        self._render_steps(synth)
+        lo, hi = self.app.scene.cl_range
+        self.legend.content = legend_html(lo, hi, state.stale)
+
+    def _render_steps(self, synth) -> None:
+        for axis, (rate, defl, note) in self.steps.items():
+            a = synth.axes.get(axis) if synth is not None else None
+            if a is None:
+                why = synth.errors.get(axis, "not designed") if synth is not None else "no gains"
+                note.content = f"_{axis}: {why}_"
+                z = np.zeros(2)
+                rate.data, defl.data = (z, z, z, z), (z, z, z, z)
+                continue
+            f, r = a.full, a.reduced
+            t = np.asarray(f.t, float)
+            red = np.interp(t, np.asarray(r.t, float), np.degrees(np.asarray(r.rate, float)))
+            rate.data = (t, np.degrees(f.rate_cmd), np.degrees(f.rate), red)
+            lim = np.full_like(t, a.max_deflection_deg)
+            defl.data = (t, np.degrees(f.deflection), lim, -lim)
+            note.content = (
+                f"rise {f.rise_time:.3f} s · overshoot {f.overshoot:.1f} % · settling "
+                f"{f.settling_time:.2f} s · peak {f.peak_deflection_deg:.1f}° of "
+                f"±{a.max_deflection_deg:.0f}°"
+            )
+
+
+def _errors_md(state: SessionState) -> str:
+    r = state.result
+    if r is None or not r.errors:
+        return ""
+    return "\n\n" + "\n".join(f"- ⚠ {e}" for e in r.errors)
+
+
+def status_text(state: SessionState) -> str:
+    """The status line at the top: file, dirty flag, analysis state, errors."""
+    name = state.path.name if state.path else "untitled"
+    dirty = " •" if state.dirty else ""
+    head = f"**{state.assembly.name}** — `{name}`{dirty}"
+    r = state.result
+    if r is None:
+        line = "computing…"
+    elif not state.current:
+        line = "computing…"
+    elif state.stale:
+        line = "⚠ **stale**: the current assembly failed; showing the last valid analysis"
+    elif r.errors:
+        line = "⚠ analysis incomplete"
+    else:
+        t = sum(r.timings.values()) * 1000 if r.timings else 0.0
+        line = f"✓ up to date ({t:.0f} ms)"
+    errs = "".join(f"\n- ⚠ {e}" for e in (r.errors if r is not None else ()))
+    return f"{head}\n\n{line}{errs}"
+
+
+Callback = Callable[..., Any]

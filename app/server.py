@@ -1,0 +1,410 @@
+"""The browser configurator: a viser server over one :class:`~app.session.Session`.
+
+``serve()`` blocks (the ``stripsynth serve`` command); ``create_app()`` returns a running
+:class:`StripsynthApp` (tests, screenshots). The scene and the GUI are server-level, so every
+browser tab shows the same assembly and edits from any tab reach all of them; only modals
+(recovery), notifications and downloads are per tab.
+
+Threads: viser calls our ``def`` callbacks on its thread pool; they only call session methods
+(short, locked edits) and small GUI updates. The session's worker thread computes and then calls
+:meth:`StripsynthApp._on_session` with the result, which renders scene + panels inside one
+``server.atomic()`` block. Scene drags are ``async`` callbacks (ordered on the event loop) that
+only move nodes; the drop itself runs on a pool thread.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import io
+import logging
+import os
+import threading
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import viser
+
+from app.panels import Panels
+from app.recovery import Recovery, RecoveryStore
+from app.scene import SceneView, aircraft_meshes, world_to_body
+from app.session import Session, SessionState
+from geometry.errors import StripsynthError
+
+log = logging.getLogger(__name__)
+
+
+class StripsynthApp:
+    """A running configurator: ``server`` (ViserServer), ``session``, ``port``, ``url``."""
+
+    def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 0,
+                 verbose: bool = False):  # fmt: skip
+        from geometry.catalog import load_catalog
+
+        self.session = session
+        with contextlib.redirect_stdout(io.StringIO()):  # viser prints a banner regardless
+            self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
+        self.host = host
+        self.port = self.server.get_port()
+        shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
+        self.url = f"http://{shown}:{self.port}/"
+        self._ui = threading.RLock()  # every GUI / scene mutation from our threads
+        self._drag: dict[str, dict[str, Any]] = {}
+        self._avl: dict[int, Any] = {}  # id(result.assembly) -> (assembly, comparison)
+        self._avl_busy = False
+        self._pending_recovery: Recovery | None = None
+        self._modals: dict[int, Any] = {}
+        self.last_download: tuple[str, bytes] | None = None  # for tests without a browser
+        self.last_message: str = ""
+        self.pushes = 0  # full renders done (benchmark / tests)
+        with self._ui:
+            self.scene = SceneView(self.server, on_click=self._on_click, on_drag=self._on_drag)
+            self.panels = Panels(self.server, self, tuple(load_catalog()))
+        self.server.on_client_connect(self._on_connect)
+        self._unsubscribe = session.subscribe(self._on_session)
+        session.start()
+
+    # ------------------------------------------------------------------ lifecycle
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """True once the worker is idle and the newest state has been pushed."""
+        ok = self.session.wait_idle(timeout)
+        with self._ui:
+            self.server.flush()
+        return ok
+
+    def stop(self) -> None:
+        """Stop the worker (joined), the server (threads joined); remove a clean recovery."""
+        self._unsubscribe()
+        self.session.close()
+        with contextlib.redirect_stdout(io.StringIO()):
+            self.server.stop()
+
+    # ------------------------------------------------------------------ rendering
+    def _on_session(self, event: str, state: SessionState) -> None:
+        if event == "result":
+            self._render(state)
+        else:  # edit / selection / file: quick feedback before the analysis arrives
+            with self._ui, self.server.atomic():
+                self.scene.set_selection(state.selection)
+                self.panels.render_file_state(state)
+                self.panels.show_properties(state)
+
+    def _render(self, state: SessionState) -> None:
+        t0 = time.perf_counter()
+        r, valid = state.result, state.valid
+        aircraft = (r.aircraft if r is not None else None) or (valid.aircraft if valid else None)
+        meshes = aircraft_meshes(aircraft) if aircraft is not None else {}
+        with self._ui, self.server.atomic():
+            self.scene.set_selection(state.selection)
+            self.scene.set_modules(meshes)
+            aero = valid.aero if valid is not None else None
+            self.scene.set_analysis(aero, state.stale)
+            # panels show the newest assembly (the user may have typed on meanwhile)
+            self.panels.render(self.session.state())
+            self.pushes += 1
+        log.debug("render %.1f ms", 1000 * (time.perf_counter() - t0))
+
+    def _rerender(self) -> None:
+        self._render(self.session.state())
+
+    # ------------------------------------------------------------------ messages
+    def _say(self, msg: str, client: Any = None, error: bool = True, where: Any = None) -> None:
+        self.last_message = msg
+        if where is not None:
+            color = "#c00" if error else "#070"
+            where.content = f"<span style='color:{color}'>{'⚠ ' if error else ''}{msg}</span>"
+        if client is not None:
+            try:
+                client.add_notification("stripsynth", msg, color="red" if error else "green",
+                                        auto_close_seconds=6.0)  # fmt: skip
+            except Exception:
+                pass
+
+    def _guard(self, fn, client: Any = None, where: Any = None) -> str | None:
+        """Run a session call; a user error becomes a message (returned), never a crash."""
+        try:
+            fn()
+            if where is not None:
+                where.content = ""
+            return None
+        except StripsynthError as e:
+            self._say(str(e), client, where=where)
+            return str(e)
+        except Exception as e:  # a bug: keep serving, say what happened
+            log.error("%s", traceback.format_exc())
+            msg = f"internal error: {type(e).__name__}: {e}"
+            self._say(msg, client, where=where)
+            return msg
+
+    # ------------------------------------------------------------------ palette / edits
+    def add(self, type_name: str, client: Any = None) -> str | None:
+        return self._guard(lambda: self.session.add_module(type_name), client,
+                           self.panels.palette_msg)  # fmt: skip
+
+    def delete(self, client: Any = None) -> str | None:
+        return self._guard(lambda: self.session.delete(), client, self.panels.palette_msg)
+
+    def mirror(self, client: Any = None) -> str | None:
+        return self._guard(lambda: self.session.mirror(), client, self.panels.palette_msg)
+
+    def set_mirror_edits(self, on: bool) -> None:
+        self.session.mirror_edits = bool(on)
+
+    def select_from_gui(self, value: str) -> None:
+        if getattr(self.panels._updating, "on", False):
+            return
+        sel = None if value == "(none)" else value
+        self._guard(lambda: self.session.select(sel))
+
+    def set_field(self, module_id: str, path: str, value: Any) -> str | None:
+        """A Properties edit: the error text (shown under the field) or None."""
+        return self._guard(lambda: self.session.set_field(module_id, path, value))
+
+    def set_flight(self, key: str, value: Any) -> str | None:
+        return self._guard(lambda: self.session.set_flight(key, value))
+
+    def set_design(self, path: str, value: Any) -> str | None:
+        return self._guard(lambda: self.session.set_design(path, value))
+
+    def undo(self) -> None:
+        self.session.undo()
+
+    def redo(self) -> None:
+        self.session.redo()
+
+    # ------------------------------------------------------------------ view
+    def set_preview(self, deflections: dict[str, float]) -> None:
+        with self._ui:
+            self.scene.set_preview(deflections)
+
+    def set_strips_visible(self, on: bool) -> None:
+        with self._ui:
+            if self.scene.strips is not None:
+                self.scene.strips.visible = bool(on)
+
+    def _on_click(self, module_id: str) -> None:
+        self._guard(lambda: self.session.select(module_id))
+
+    async def _on_drag(self, module_id: str, e: Any) -> None:
+        """Move the module with the pointer, highlight the port it would snap to; on release
+        hand the drop to a pool thread (the edit validates geometry: not for the event loop)."""
+        s = self.session
+        try:
+            if e.phase == "start":
+                if module_id == s.assembly.modules[0].id:
+                    return  # the root stays where it is (it defines the body axes)
+                ac = s.aircraft()
+                t = s.assembly.module(module_id).type
+                ports = s._ops.free_ports(ac, t, exclude=module_id)
+                pts = [ac.ports[tuple(a.split(".", 1))] for a in ports]
+                self._drag[module_id] = {
+                    "start": np.array(e.start_position, float),
+                    "join": s.join_point(module_id),
+                    "off": np.zeros(3),
+                }
+                self.scene.show_ports(np.array(pts) if pts else None)
+                return
+            d = self._drag.get(module_id)
+            if d is None:
+                return
+            d["off"] = world_to_body(np.array(e.end_position, float) - d["start"])
+            if e.phase == "update":
+                self.scene.move_module(module_id, d["off"])
+                cand = s.candidate_port(module_id, d["join"] + d["off"])
+                self.scene.show_candidate(cand.position if cand is not None else None)
+                return
+            # end
+            self._drag.pop(module_id, None)
+            self.scene.show_ports(None)
+            self.scene.show_candidate(None)
+            pos = d["join"] + d["off"]
+            loop = asyncio.get_running_loop()
+            loop.run_in_executor(None, self.drop, module_id, pos, e.client)
+        except Exception:
+            log.error("drag failed:\n%s", traceback.format_exc())
+
+    def drop(self, module_id: str, position, client: Any = None) -> str | None:
+        """Release a dragged module with its join point at ``position`` (body axes)."""
+        err = self._guard(lambda: self.session.drag_release(module_id, position), client,
+                          self.panels.palette_msg)  # fmt: skip
+        if err is not None:
+            with self._ui:
+                self.scene.reset_offset(module_id)
+        return err
+
+    # ------------------------------------------------------------------ files
+    def file_action(self, label: str, client: Any = None) -> str | None:
+        s, where = self.session, self.panels.file_msg
+        if label == "New":
+            return self._guard(s.new, client, where)
+        if label == "Save":
+            return self._guard(lambda: self._saved(s.save(), client), client, where)
+        if label == "Save as":
+            p = self.panels.save_path.value.strip()
+            if not p:
+                self._say("type a file path into 'Save as path' first", client, where=where)
+                return "no path"
+            path = Path(os.path.expanduser(p))
+            if path.suffix != ".toml":
+                path = path.with_suffix(".toml")
+            return self._guard(lambda: self._saved(s.save(path), client), client, where)
+        raise ValueError(label)
+
+    def _saved(self, path: Path, client: Any) -> None:
+        self._say(f"saved {path}", client, error=False, where=self.panels.file_msg)
+
+    def open_upload(self, uploaded: Any, client: Any = None) -> str | None:
+        """An uploaded assembly file (size-limited, same validation as the CLI)."""
+        return self._guard(lambda: self.session.open_bytes(uploaded.name, uploaded.content),
+                           client, self.panels.file_msg)  # fmt: skip
+
+    def download(self, kind: str, client: Any = None) -> str | None:
+        def go() -> None:
+            data = self.session.export(kind)
+            name = self.session.export_filename(kind)
+            self.last_download = (name, data)
+            if client is not None:
+                client.send_file_download(name, data, save_immediately=True)
+
+        return self._guard(go, client, self.panels.file_msg)
+
+    # ------------------------------------------------------------------ AVL comparison
+    def avl_reference(self, result: Any) -> dict[str, float] | None:
+        hit = self._avl.get(id(result.assembly)) if result is not None else None
+        if hit is None or hit[0] is not result.assembly:
+            return None
+        comp = hit[1]
+        for attr in ("avl_derivatives", "derivatives"):
+            d = getattr(comp, attr, None)
+            if isinstance(d, dict):
+                return d
+        avl = getattr(comp, "avl", None)
+        if avl is not None and isinstance(getattr(avl, "derivatives", None), dict):
+            return avl.derivatives
+        try:
+            return dict(comp.to_json().get("derivatives", {})) or None
+        except Exception:
+            return None
+
+    def verify_avl(self, client: Any = None) -> None:
+        """Run the AVL comparison on a background thread (it takes seconds)."""
+        md = self.panels.avl_status
+        if self._avl_busy:
+            return
+        try:
+            from app.compare import compare_with_avl
+        except Exception as e:
+            self._say(f"AVL comparison unavailable: {e}", client, where=md)
+            return
+        r = self.session.valid_result
+        if r is None or r.aero is None:
+            self._say("no valid analysis to compare", client, where=md)
+            return
+        self._avl_busy = True
+        md.content = "running AVL…"
+
+        def run() -> None:
+            try:
+                comp = compare_with_avl(r, progress=lambda m: setattr(md, "content", str(m)))
+                self._avl[id(r.assembly)] = (r.assembly, comp)
+                md.content = "AVL comparison done: see the AVL column"
+                self._rerender()
+            except Exception as e:
+                log.error("%s", traceback.format_exc())
+                self._say(f"AVL comparison failed: {e}", client, where=md)
+            finally:
+                self._avl_busy = False
+
+        threading.Thread(target=run, name="stripsynth-avl", daemon=True).start()
+
+    # ------------------------------------------------------------------ recovery
+    def offer_recovery(self, rec: Recovery) -> None:
+        """Ask every (current and future) tab whether to restore ``rec``."""
+        self._pending_recovery = rec
+        for client in self.server.get_clients().values():
+            self._show_recovery(client)
+
+    def _on_connect(self, client: Any) -> None:
+        if self._pending_recovery is not None:
+            self._show_recovery(client)
+
+    def _show_recovery(self, client: Any) -> None:
+        rec = self._pending_recovery
+        if rec is None or client.client_id in self._modals:
+            return
+        with client.gui.add_modal("Restore unsaved changes?") as modal:
+            client.gui.add_markdown(f"Found {rec.describe()}.")
+            client.gui.add_button("Restore").on_click(lambda _e: self.resolve_recovery(True))
+            client.gui.add_button("Discard").on_click(lambda _e: self.resolve_recovery(False))
+        self._modals[client.client_id] = modal
+
+    def resolve_recovery(self, restore: bool) -> None:
+        rec, self._pending_recovery = self._pending_recovery, None
+        for m in self._modals.values():
+            with contextlib.suppress(Exception):
+                m.close()
+        self._modals.clear()
+        if rec is None:
+            return
+        if restore:
+            self._guard(lambda: self.session.restore(rec))
+        else:
+            with contextlib.suppress(OSError):
+                rec.path.unlink()
+
+
+def _session_for(path_or_assembly: Any, recovery: RecoveryStore | bool | None) -> Session:
+    return Session(path_or_assembly, recovery=recovery, start=False)
+
+
+def create_app(
+    path_or_assembly: Any = None,
+    host: str = "127.0.0.1",
+    port: int = 0,
+    *,
+    recovery: RecoveryStore | bool | None = True,
+    offer_recovery: bool = True,
+) -> StripsynthApp:
+    """A running app (non-blocking) on ``host:port`` (0: a free port; see ``.port``/``.url``).
+    ``recovery``: a RecoveryStore, True (default directory) or False/None (no autosave)."""
+    session = _session_for(path_or_assembly, recovery)
+    app = StripsynthApp(session, host=host, port=port)
+    if offer_recovery:
+        rec = session.find_recovery()
+        if rec is not None:
+            app.offer_recovery(rec)
+    return app
+
+
+def serve(
+    path: str | os.PathLike | None = None,
+    host: str = "127.0.0.1",
+    port: int = 8080,
+    open_recovery: bool | None = None,
+) -> None:
+    """Run the configurator until Ctrl+C. ``open_recovery``: None asks in the browser when a
+    recovery file exists, True restores it at once, False ignores (keeps) it."""
+    app = create_app(path, host=host, port=port, offer_recovery=False)
+    rec = app.session.find_recovery()
+    if rec is not None:
+        print(f"stripsynth: found {rec.describe()}")
+        if open_recovery is True:
+            app.session.restore(rec)
+            app._pending_recovery = None
+            print("stripsynth: restored it (unsaved)")
+        elif open_recovery is None:
+            app.offer_recovery(rec)
+            print("stripsynth: the browser will offer to restore it")
+    print(f"stripsynth: serving {app.session.assembly.name!r} at {app.url}  (Ctrl+C to stop)")
+    if host not in ("127.0.0.1", "localhost", "::1"):
+        print(f"stripsynth: listening on {host}: reachable from other machines")
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        print("\nstripsynth: stopping")
+    finally:
+        app.stop()

@@ -1,0 +1,815 @@
+"""The headless configurator session: assembly, undo history, file, selection, one worker.
+
+The GUI (``app.server``), the tests and the benchmark drive this object; it never imports viser.
+
+Threading model
+---------------
+Edits run in the caller's thread (a viser callback, a test): they apply a pure edit op of
+``geometry.assembly`` under a short lock, bump ``version`` and wake the worker. The single worker
+thread always computes the *newest* assembly (bursts of slider events coalesce into one run),
+then calls the result listeners with a :class:`SessionState` snapshot *from the worker thread*
+(the GUI renders there, so the viser event loop never waits on analysis), then autosaves.
+:meth:`wait_idle` returns once the newest version has been computed and published.
+
+Mirrored pairs
+--------------
+Two modules are a pair when their ids differ only by ``left`` <-> ``right`` (``left1`` /
+``right1``, ``tail_left1`` / ``tail_right1``) or by a ``_l`` / ``_r`` suffix, or when
+:meth:`Session.mirror` paired them explicitly (a session-level mapping, not saved in the file;
+modules added by the session get side-named ids so pairs survive save/open). With
+``mirror_edits`` on (the default), :meth:`Session.set_field` on one applies to both, in one
+undo step.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import os
+import tempfile
+import threading
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from app.recovery import Recovery, RecoveryStore
+from geometry.errors import AssemblyError, StripsynthError
+
+if TYPE_CHECKING:
+    from app.pipeline import PipelineResult
+    from geometry.aircraft import Aircraft
+    from geometry.assembly import Assembly
+
+log = logging.getLogger(__name__)
+
+#: Undo steps kept (the issue asks for at least 50).
+HISTORY_LIMIT = 200
+#: A dragged module snaps to a free compatible port when its join point is this close [m].
+SNAP_RADIUS = 0.12
+#: Largest assembly file accepted from an upload [bytes].
+MAX_UPLOAD_BYTES = 1_000_000
+#: Export kinds of :meth:`Session.export` -> file suffix.
+EXPORT_KINDS = {
+    "toml": ".toml",
+    "params": ".params",
+    "parm": ".parm",
+    "stl": ".stl",
+    "glb": ".glb",
+    "avl": ".avl",
+    "report": ".html",
+}
+
+
+class SessionError(StripsynthError):
+    """A session operation that cannot be done now (nothing to save to, no gains yet...)."""
+
+
+@dataclass(frozen=True)
+class PortCandidate:
+    """A free compatible port a dragged module would snap to."""
+
+    attach: str  # "host.port"
+    position: np.ndarray  # (3,) body axes [m], where the host port is
+    distance: float  # m, from the dragged module's join point
+
+
+@dataclass(frozen=True)
+class SessionState:
+    """What listeners get: a consistent snapshot (never mutated)."""
+
+    version: int  # edit counter of ``assembly``
+    assembly: Assembly
+    result: PipelineResult | None  # newest computed result (may be older than ``assembly``)
+    valid: PipelineResult | None  # newest result with an aero analysis and gains
+    path: Path | None
+    dirty: bool
+    selection: str | None
+    can_undo: bool
+    can_redo: bool
+    computed_version: int = -1  # version ``result`` belongs to
+
+    @property
+    def stale(self) -> bool:
+        """The newest computed assembly failed: ``valid`` is an older analysis."""
+        return self.valid is not None and self.valid is not self.result
+
+    @property
+    def current(self) -> bool:
+        """``result`` belongs to ``assembly`` (nothing newer is being computed)."""
+        return self.computed_version == self.version
+
+
+def _is_valid(result: PipelineResult) -> bool:
+    return result.aero is not None and result.synth is not None
+
+
+def mirror_id(module_id: str) -> str | None:
+    """The naming partner of ``module_id`` (left <-> right, ``_l`` <-> ``_r``), else None."""
+    if "left" in module_id:
+        return module_id.replace("left", "right")
+    if "right" in module_id:
+        return module_id.replace("right", "left")
+    for a, b in (("_l", "_r"), ("_r", "_l"), ("_L", "_R"), ("_R", "_L")):
+        if module_id.endswith(a):
+            return module_id[: -len(a)] + b
+    return None
+
+
+def mirror_port(port: str) -> str:
+    """``right`` <-> ``left`` in a port name (``boom_left`` -> ``boom_right``)."""
+    if "left" in port:
+        return port.replace("left", "right")
+    if "right" in port:
+        return port.replace("right", "left")
+    return port
+
+
+def default_compute(assembly: Assembly) -> PipelineResult:
+    from app.pipeline import run_pipeline
+
+    return run_pipeline(assembly)
+
+
+def _failed(assembly: Assembly, message: str) -> PipelineResult:
+    from app.pipeline import PipelineResult
+
+    return PipelineResult(assembly, None, None, None, errors=(message,))
+
+
+Listener = Callable[[str, SessionState], None]
+
+
+@dataclass
+class _Worker:
+    thread: threading.Thread | None = None
+    stop: bool = False
+    busy: bool = False
+    computed: int = -1  # version of the newest computed result
+    published: int = -1  # version of the newest published result
+    autosaved: int = 0  # version last autosaved (0: the loaded file needs no recovery)
+    owns_recovery: bool = False  # this session wrote the recovery file (so it may remove it)
+    timings: list[float] = field(default_factory=list)  # compute+publish seconds, newest last
+
+
+class Session:
+    """One user's configurator state (see the module docstring).
+
+    ``compute`` (default :func:`app.pipeline.run_pipeline`) maps an assembly to a result;
+    ``recovery`` is a :class:`RecoveryStore`, or None to disable autosave; ``start=False``
+    leaves the worker stopped until :meth:`start` (tests of pure edits)."""
+
+    def __init__(
+        self,
+        assembly: Assembly | str | os.PathLike | None = None,
+        path: str | os.PathLike | None = None,
+        *,
+        compute: Callable[[Assembly], PipelineResult] | None = None,
+        recovery: RecoveryStore | None | bool = True,
+        start: bool = True,
+        mirror_edits: bool = True,
+    ):
+        from geometry import assembly as ops
+
+        self._ops = ops
+        if assembly is None:
+            assembly = ops.DEFAULT_AIRCRAFT
+        if isinstance(assembly, str | os.PathLike):
+            path = assembly if path is None else path
+            assembly = ops.load_assembly(assembly)
+        self._lock = threading.RLock()
+        self._cond = threading.Condition(self._lock)
+        self._assembly: Assembly = assembly
+        self._saved: Assembly | None = assembly  # what the file on disk holds (dirty = differs)
+        self._path: Path | None = Path(path) if path is not None else None
+        self._undo: list[tuple[Assembly, str | None]] = []
+        self._redo: list[tuple[Assembly, str | None]] = []
+        self._selection: str | None = None
+        self._version = 0
+        self._result: PipelineResult | None = None
+        self._valid: PipelineResult | None = None
+        self._pairs: dict[str, str] = {}  # explicit mirror pairs (both directions)
+        self.mirror_edits = mirror_edits
+        self._compute = compute or default_compute
+        self._listeners: list[Listener] = []
+        self._w = _Worker()
+        self._aircraft_cache: tuple[Assembly, Aircraft] | None = None
+        if recovery is True:
+            recovery = RecoveryStore()
+        self.recovery: RecoveryStore | None = recovery or None
+        if start:
+            self.start()
+
+    # ------------------------------------------------------------------ properties / snapshot
+    @property
+    def assembly(self) -> Assembly:
+        return self._assembly
+
+    @property
+    def path(self) -> Path | None:
+        return self._path
+
+    @property
+    def dirty(self) -> bool:
+        return self._saved is None or self._assembly != self._saved
+
+    @property
+    def selection(self) -> str | None:
+        return self._selection
+
+    @property
+    def version(self) -> int:
+        return self._version
+
+    @property
+    def result(self) -> PipelineResult | None:
+        return self._result
+
+    @property
+    def valid_result(self) -> PipelineResult | None:
+        return self._valid
+
+    @property
+    def timings(self) -> list[float]:
+        """Worker seconds per run (compute + publish), newest last (benchmark)."""
+        return list(self._w.timings)
+
+    def state(self) -> SessionState:
+        with self._lock:
+            return SessionState(
+                version=self._version,
+                assembly=self._assembly,
+                result=self._result,
+                valid=self._valid,
+                path=self._path,
+                dirty=self.dirty,
+                selection=self._selection,
+                can_undo=bool(self._undo),
+                can_redo=bool(self._redo),
+                computed_version=self._w.computed,
+            )
+
+    def subscribe(self, listener: Listener) -> Callable[[], None]:
+        """Call ``listener(event, state)`` on "edit" / "selection" / "file" (caller's thread)
+        and "result" (worker thread). Returns an unsubscribe function."""
+        self._listeners.append(listener)
+        return lambda: self._listeners.remove(listener)
+
+    def _emit(self, event: str, state: SessionState | None = None) -> None:
+        state = state or self.state()
+        for fn in list(self._listeners):
+            try:
+                fn(event, state)
+            except Exception:  # a broken view must not take the session down
+                log.error("session listener failed on %s:\n%s", event, traceback.format_exc())
+
+    # ------------------------------------------------------------------ worker
+    def start(self) -> None:
+        """Start the worker (idempotent)."""
+        with self._lock:
+            if self._w.thread is not None:
+                return
+            self._w.stop = False
+            self._w.thread = threading.Thread(
+                target=self._run, name="stripsynth-session", daemon=True
+            )
+            self._w.thread.start()
+
+    def close(self, timeout: float = 10.0) -> None:
+        """Stop and join the worker; remove the recovery file unless there are unsaved edits."""
+        with self._cond:
+            self._w.stop = True
+            self._cond.notify_all()
+            t = self._w.thread
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout)
+        with self._lock:
+            self._w.thread = None
+        if self.recovery is not None and self._w.owns_recovery and not self.dirty:
+            self.recovery.remove(self._path)
+
+    def wait_idle(self, timeout: float = 30.0) -> bool:
+        """Block until the newest assembly has been computed and published (True), or timeout."""
+        with self._cond:
+            if self._w.thread is None:
+                return self._w.published == self._version
+            return self._cond.wait_for(
+                lambda: self._w.published == self._version and not self._w.busy, timeout
+            )
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                self._cond.wait_for(lambda: self._w.stop or self._w.computed != self._version)
+                if self._w.stop:
+                    return
+                version, asm = self._version, self._assembly
+                self._w.busy = True
+            t0 = time.perf_counter()
+            try:
+                result = self._compute(asm)
+            except Exception as e:  # the pipeline collects user errors; this is a bug
+                log.error("pipeline crashed:\n%s", traceback.format_exc())
+                result = _failed(asm, f"internal error: {type(e).__name__}: {e}")
+            with self._cond:
+                self._result = result
+                if _is_valid(result):
+                    self._valid = result
+                self._w.computed = version
+                state = self.state()
+            self._emit("result", state)
+            with self._cond:
+                self._w.published = version
+                self._w.busy = False
+                self._w.timings.append(time.perf_counter() - t0)
+                del self._w.timings[:-1000]
+                self._cond.notify_all()
+            self._autosave()
+
+    def _autosave(self) -> None:
+        if self.recovery is None:
+            return
+        with self._lock:
+            if self._w.autosaved == self._version:
+                return
+            version, asm, path, dirty = self._version, self._assembly, self._path, self.dirty
+        try:
+            if dirty:
+                self.recovery.write(self._ops.dumps_assembly(asm), path)
+                self._w.owns_recovery = True
+            elif self._w.owns_recovery:  # undone back to the saved file
+                self.recovery.remove(path)
+            self._w.autosaved = version
+        except OSError as e:
+            log.warning("autosave failed: %s", e)
+
+    # ------------------------------------------------------------------ edit plumbing
+    def _set(self, new: Assembly, selection: str | None, *, record: bool = True) -> bool:
+        """Make ``new`` current (one undo step unless ``record`` is False). Lock held."""
+        if new == self._assembly and selection == self._selection:
+            return False
+        if record:
+            self._undo.append((self._assembly, self._selection))
+            del self._undo[:-HISTORY_LIMIT]
+            self._redo.clear()
+        self._assembly = new
+        if selection is not None and selection not in new.ids:
+            selection = None
+        self._selection = selection
+        self._version += 1
+        self._cond.notify_all()
+        return True
+
+    def _edit(self, fn: Callable[[Assembly], Assembly], selection: Any = ...) -> Assembly:
+        """Apply a pure edit op; AssemblyError propagates and nothing changes."""
+        with self._lock:
+            new = fn(self._assembly)
+            sel = self._selection if selection is ... else selection
+            changed = self._set(new, sel)
+        if changed:
+            self._emit("edit")
+        return new
+
+    def aircraft(self) -> Aircraft:
+        """The current assembly's aircraft (cached per assembly; cheap, no analysis)."""
+        from geometry.layout import build_aircraft
+
+        asm = self._assembly
+        cache = self._aircraft_cache
+        if cache is not None and cache[0] is asm:
+            return cache[1]
+        ac = build_aircraft(asm)
+        self._aircraft_cache = (asm, ac)
+        return ac
+
+    def _module(self, module_id: str):
+        return self._assembly.module(module_id)
+
+    def _root_id(self) -> str:
+        return self._assembly.modules[0].id
+
+    # ------------------------------------------------------------------ selection
+    def select(self, module_id: str | None) -> None:
+        """Select a module (None clears). Unknown ids raise AssemblyError."""
+        with self._lock:
+            if module_id is not None:
+                self._module(module_id)
+            if module_id == self._selection:
+                return
+            self._selection = module_id
+        self._emit("selection")
+
+    # ------------------------------------------------------------------ mirror pairs
+    def partner(self, module_id: str) -> str | None:
+        """The mirrored partner of ``module_id`` if it exists in the assembly."""
+        ids = self._assembly.ids
+        p = self._pairs.get(module_id) or mirror_id(module_id)
+        return p if p in ids and p != module_id else None
+
+    def _side(self, module_id: str) -> str | None:
+        from geometry.layout import placement
+
+        y = float(placement(self.aircraft(), module_id)[1])
+        return "right" if y > 1e-6 else "left" if y < -1e-6 else None
+
+    def _new_id(self, type_name: str, side: str | None) -> str:
+        ids = set(self._assembly.ids)
+        stem = {"wing_segment": ""}.get(type_name, f"{type_name}_")
+        if side is None:
+            stem = type_name
+        n = 1
+        while f"{stem}{side or ''}{n}" in ids or (side and f"{stem}{_other(side)}{n}" in ids):
+            n += 1
+        return f"{stem}{side or ''}{n}"
+
+    def _mirrored_attach(self, asm: Assembly, attach: str) -> str:
+        host, port = attach.split(".", 1)
+        mhost = self.partner(host) or host
+        return f"{mhost}.{mirror_port(port)}"
+
+    # ------------------------------------------------------------------ edit operations
+    def add_module(self, type_name: str, near: str | None = None) -> str:
+        """Add a ``type_name`` module at the free compatible port of ``near`` (default: the
+        selection) nearest to it, else of the root, else the nearest free one anywhere (ports
+        where it would intersect something are skipped), else unattached beside the aircraft.
+        Selects it and returns its id."""
+        from geometry.layout import placement
+
+        with self._lock:
+            ac = self.aircraft()
+            near = near or self._selection or self._root_id()
+            self._assembly.module(near)
+            free = self._ops.free_ports(ac, type_name)
+            ref = np.asarray(placement(ac, near), float)
+
+            def dist(a: str) -> float:
+                h, p = a.split(".", 1)
+                return float(np.linalg.norm(np.asarray(ac.ports[(h, p)]) - ref))
+
+            def owner(a: str) -> str:
+                return a.split(".", 1)[0]
+
+            root = self._root_id()
+            # preference order: the selection's ports, the root's, then any, nearest first
+            order = sorted(free, key=lambda a: (owner(a) != near, owner(a) != root, dist(a)))
+            pts = np.array(list(ac.ports.values()) or [[0.0, 0.0, 0.0]])
+            beside = (float(pts[:, 0].mean()), float(pts[:, 1].max()) + 0.8, 0.0)
+            tries: list[tuple[str | None, tuple | None, str]] = []
+            for a in order:
+                h, p = a.split(".", 1)
+                y = float(np.asarray(ac.ports[(h, p)])[1])
+                side = "right" if y > 1e-6 else "left" if y < -1e-6 else None
+                tries.append((a, None, self._new_id(type_name, side)))
+            tries.append((None, beside, self._new_id(type_name, None)))
+        first: AssemblyError | None = None
+        for attach, position, mid in tries:
+            try:
+                # outside the lock-held block above, so listeners never run under it
+                self._edit(
+                    lambda a, at=attach, pos=position, i=mid: self._ops.add_module(
+                        a, type_name, attach=at, module_id=i, position=pos
+                    ),
+                    selection=mid,
+                )
+                return mid
+            except AssemblyError as e:
+                first = first or e
+        assert first is not None
+        raise first
+
+    def _subtree(self, module_id: str) -> list[str]:
+        kids = [module_id]
+        for m in self._assembly.modules:
+            if m.host is not None and m.host[0] in kids and m.id not in kids:
+                kids.append(m.id)
+        return kids
+
+    def delete(self, module_id: str | None = None) -> None:
+        """Remove a module (default: the selection); what hung on it becomes unattached."""
+        module_id = module_id or self._selection
+        if module_id is None:
+            raise SessionError("nothing selected to delete")
+        self._edit(lambda a: self._ops.remove_module(a, module_id), selection=None)
+
+    def mirror(self, module_id: str | None = None) -> str:
+        """Create (or re-sync) the mirrored partner of a module; returns the partner's id.
+        The partner gets the same params, the mirrored port (its host's partner, or the same
+        host on the symmetry plane) and, when unattached, the mirrored position."""
+        module_id = module_id or self._selection
+        if module_id is None:
+            raise SessionError("select a module to mirror")
+        with self._lock:
+            asm = self._assembly
+            m = asm.module(module_id)
+            if module_id == self._root_id():
+                raise SessionError(f"'{module_id}' is the root (on the symmetry plane)")
+            side = self._side(module_id)
+            existing = self.partner(module_id)
+            if existing is None and side is None:
+                raise SessionError(f"'{module_id}' lies on the symmetry plane: nothing to mirror")
+            pid = existing or mirror_id(module_id) or f"{module_id}_mirror"
+            attach = self._mirrored_attach(asm, m.attach) if m.attach else None
+            pos = None
+            if m.attach is None and m.position is not None:
+                pos = (m.position[0], -m.position[1], m.position[2])
+
+        def op(a: Assembly) -> Assembly:
+            if existing is not None:
+                p = a.module(existing)
+                mods = tuple(
+                    replace(p, params=copy.deepcopy(m.params)) if x.id == existing else x
+                    for x in a.modules
+                )
+                return self._ops.validate(replace(a, modules=mods))
+            return self._ops.add_module(
+                a, m.type, attach=attach, module_id=pid, params=m.params, position=pos
+            )
+
+        self._edit(op)
+        self._pairs[module_id], self._pairs[pid] = pid, module_id
+        return pid
+
+    def _coerce(self, module_id: str, field_path: str, value: Any) -> Any:
+        """Text from a GUI field -> the catalog type (numbers for float fields)."""
+        from geometry.catalog import module_type
+
+        spec = module_type(self._module(module_id).type).field_spec(field_path)
+        if spec.type == "float" and isinstance(value, str):
+            try:
+                return float(value.strip())
+            except ValueError:
+                raise AssemblyError(
+                    f"must be a number in {spec.range_text()}, got '{value}'",
+                    module=module_id,
+                    field=field_path,
+                ) from None
+        if spec.type == "float" and isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        return value
+
+    def set_field(self, module_id: str, field_path: str, value: Any) -> None:
+        """Set a module field (dotted path, file units); the mirrored partner too (one undo
+        step). A bad value raises AssemblyError and nothing changes. ``None`` resets the field
+        to the catalog default (or removes an optional table)."""
+        try:
+            from geometry.catalog import module_type
+
+            module_type(self._module(module_id).type).field_spec(field_path)
+        except KeyError:
+            raise AssemblyError("no such field", module=module_id, field=field_path) from None
+        if value is not None:
+            value = self._coerce(module_id, field_path, value)
+        partner = self.partner(module_id) if self.mirror_edits else None
+
+        def op(a: Assembly) -> Assembly:
+            a = self._ops.set_field(a, module_id, field_path, value)
+            if partner is not None:
+                a = self._ops.set_field(a, partner, field_path, value)
+            return a
+
+        self._edit(op)
+
+    def set_flight(self, key: str, value: Any) -> None:
+        self._edit(lambda a: self._ops.set_flight(a, key, value))
+
+    def set_design(self, path: str, value: Any) -> None:
+        """``[design]`` value by dotted path ("roll.wn" = number or "auto", "pitch.zeta")."""
+        self._edit(lambda a: self._ops.set_design(a, path, value))
+
+    # ------------------------------------------------------------------ drag and drop
+    def join_point(self, module_id: str) -> np.ndarray:
+        """Where the module is now (``layout.placement``: the point a drag moves) [m]."""
+        from geometry.layout import placement
+
+        return np.asarray(placement(self.aircraft(), module_id), float)
+
+    def candidate_port(self, module_id: str, position) -> PortCandidate | None:
+        """The free compatible port the module would snap to if dropped with its join point at
+        ``position`` (body axes), or None. Its own current port counts as free."""
+        from geometry.assembly import own_join_port
+
+        with self._lock:
+            ac = self.aircraft()
+            m = self._module(module_id)
+            if module_id == self._root_id():
+                return None
+            delta = np.asarray(position, float) - self.join_point(module_id)
+            cands = self._ops.free_ports(ac, m.type, exclude=module_id)
+            if m.attach is not None and m.attach not in cands:
+                cands.append(m.attach)
+            best = None
+            for a in cands:
+                host, port = a.split(".", 1)
+                hp = ac.ports.get((host, port))
+                own = ac.ports.get((module_id, own_join_port(m.type, port)))
+                if hp is None:
+                    continue
+                # the port the module would join with, moved by the drag
+                mine = (np.asarray(own) if own is not None else self.join_point(module_id)) + delta
+                d = float(np.linalg.norm(np.asarray(hp) - mine))
+                if d <= SNAP_RADIUS and (best is None or d < best.distance):
+                    best = PortCandidate(a, np.asarray(hp, float), d)
+            return best
+
+    def drag_release(self, module_id: str, position) -> str | None:
+        """Drop a dragged module with its join point at ``position``: attach it to the
+        candidate port (returned), or detach it to lie there (returns None)."""
+        cand = self.candidate_port(module_id, position)
+        if cand is not None:
+            if cand.attach != self._module(module_id).attach:
+                self._edit(lambda a: self._ops.set_attach(a, module_id, cand.attach))
+            self.select(module_id)
+            return cand.attach
+        if module_id == self._root_id():
+            raise SessionError(f"'{module_id}' is the root: it cannot be detached")
+        pos = tuple(float(v) for v in position)
+        self._edit(lambda a: self._ops.set_attach(a, module_id, None, position=pos), module_id)
+        return None
+
+    # ------------------------------------------------------------------ history
+    def undo(self) -> bool:
+        with self._lock:
+            if not self._undo:
+                return False
+            asm, sel = self._undo.pop()
+            self._redo.append((self._assembly, self._selection))
+            self._set(asm, sel, record=False)
+        self._emit("edit")
+        return True
+
+    def redo(self) -> bool:
+        with self._lock:
+            if not self._redo:
+                return False
+            asm, sel = self._redo.pop()
+            self._undo.append((self._assembly, self._selection))
+            self._set(asm, sel, record=False)
+        self._emit("edit")
+        return True
+
+    # ------------------------------------------------------------------ files
+    def _replace_all(self, asm: Assembly, path: Path | None, saved: Assembly | None) -> None:
+        """New document: history cleared (undo does not cross files)."""
+        with self._lock:
+            old_path, was_dirty = self._path, self.dirty
+            if self.recovery is not None and not was_dirty and self._w.owns_recovery:
+                self.recovery.remove(old_path)
+            self._w.owns_recovery = False
+            self._undo.clear()
+            self._redo.clear()
+            self._pairs.clear()
+            self._path, self._saved = path, saved
+            self._set(asm, None, record=False)
+            if self._version == self._w.published:  # identical assembly: still republish
+                self._version += 1
+                self._cond.notify_all()
+        self._emit("file")
+
+    def new(self) -> None:
+        """Start from the default aircraft, untitled (Save needs a path)."""
+        asm = self._ops.load_assembly(self._ops.DEFAULT_AIRCRAFT)
+        asm = replace(asm, source=None)
+        self._replace_all(asm, None, asm)
+
+    def open(self, path: str | os.PathLike) -> None:
+        """Load an assembly file (AssemblyError on a bad file; nothing changes then)."""
+        asm = self._ops.load_assembly(path)
+        self._replace_all(asm, Path(path), asm)
+
+    def open_bytes(self, name: str, content: bytes) -> None:
+        """Load an uploaded file (size-limited, same validation as the CLI); untitled."""
+        if len(content) > MAX_UPLOAD_BYTES:
+            raise SessionError(
+                f"{name}: {len(content)} bytes is too large for an assembly file "
+                f"(limit {MAX_UPLOAD_BYTES})"
+            )
+        try:
+            text = content.decode("utf-8")
+        except UnicodeDecodeError:
+            raise AssemblyError("not a UTF-8 text file", file=name) from None
+        asm = self._ops.parse_assembly(text, source=name)
+        asm = replace(asm, source=None)
+        self._replace_all(asm, None, None)
+
+    def restore(self, recovery: Recovery) -> None:
+        """Load a recovery file's assembly in place of the current one (unsaved: dirty)."""
+        text = recovery.text()
+        asm = self._ops.parse_assembly(text, source=str(recovery.path))
+        asm = replace(asm, source=str(recovery.original) if recovery.original else None)
+        with self._lock:
+            self._undo.append((self._assembly, self._selection))
+            self._redo.clear()
+            self._set(asm, None, record=False)
+        self._emit("file")
+
+    def save(self, path: str | os.PathLike | None = None) -> Path:
+        """Write the assembly (atomic) to ``path`` or the current file; becomes the file."""
+        target = Path(path) if path is not None else self._path
+        if target is None:
+            raise SessionError("the assembly has no file yet: use Save as")
+        with self._lock:
+            asm = self._assembly
+            old = self._path
+        self._ops.save_assembly(asm, target)
+        with self._lock:
+            self._saved = asm
+            self._path = target
+        if self.recovery is not None:
+            self.recovery.remove(target)
+            if old != target:
+                self.recovery.remove(old)
+        self._emit("file")
+        return target
+
+    def find_recovery(self) -> Recovery | None:
+        """A recovery file left for the current path (e.g. after a crash)."""
+        if self.recovery is None:
+            return None
+        return self.recovery.find(self._path)
+
+    def discard_recovery(self) -> None:
+        if self.recovery is not None:
+            self.recovery.remove(self._path)
+
+    # ------------------------------------------------------------------ exports
+    def export_filename(self, kind: str) -> str:
+        stem = (
+            self._path.stem
+            if self._path
+            else "".join(c if c.isalnum() or c in "-_" else "_" for c in self._assembly.name)
+            or "aircraft"
+        )
+        return stem + EXPORT_KINDS[kind]
+
+    def _current_result(self) -> PipelineResult:
+        """The result of the current assembly (waits briefly for the worker)."""
+        self.wait_idle(60.0)
+        with self._lock:
+            r = self._result
+            if r is None or r.assembly != self._assembly:
+                raise SessionError("the analysis of the current assembly is not ready yet")
+            return r
+
+    def provenance(self, result: PipelineResult):
+        import hashlib
+
+        from synth.export import Provenance
+
+        text = self._ops.dumps_assembly(result.assembly).encode()
+        aero = result.aero
+        return Provenance(
+            assembly_name=result.assembly.name,
+            content_hash=hashlib.sha256(text).hexdigest(),
+            airspeed=aero.airspeed,
+            max_deflection_deg=dict(aero.max_deflection_deg),
+            aero_model=aero.model,
+        )
+
+    def export(self, kind: str) -> bytes:
+        """The current assembly as ``kind`` (see :data:`EXPORT_KINDS`) -> file bytes.
+        Gains and AVL need the current analysis; a failed one raises SessionError."""
+        if kind not in EXPORT_KINDS:
+            raise SessionError(f"unknown export '{kind}' (choose from {', '.join(EXPORT_KINDS)})")
+        asm = self._assembly
+        if kind == "toml":
+            return self._ops.dumps_assembly(asm).encode()
+        if kind in ("stl", "glb"):
+            from geometry.mesh import export_mesh
+
+            with tempfile.TemporaryDirectory() as d:
+                p = export_mesh(self.aircraft(), Path(d) / f"aircraft.{kind}")
+                return Path(p).read_bytes()
+        r = self._current_result()
+        if kind in ("params", "parm"):
+            if r.synth is None or r.aero is None:
+                raise SessionError("no gains: " + ("; ".join(r.errors) or "synthesis failed"))
+            from synth import export as sx
+
+            fn = sx.px4_params_text if kind == "params" else sx.ardupilot_parm_text
+            return fn(r.synth, self.provenance(r)).encode()
+        if kind == "avl":
+            if r.aircraft is None:
+                raise SessionError("no aircraft: " + "; ".join(r.errors))
+            from aero.avl_export import avl_text
+
+            kw: dict[str, Any] = {}
+            if r.aero is not None:
+                kw = {"section_data": r.aero.airfoils, "mass": r.aero.mass}
+            return avl_text(r.aircraft, **kw).encode()
+        # report
+        from app import report  # another helper's module; its API may still be growing
+
+        fn = getattr(report, "report_html", None)
+        if fn is not None:
+            return fn(r).encode()
+        with tempfile.TemporaryDirectory() as d:
+            report.write_report(r.assembly, d)
+            return (Path(d) / "report.html").read_bytes()
+
+
+def _other(side: str) -> str:
+    return "left" if side == "right" else "right"
