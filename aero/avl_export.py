@@ -259,6 +259,7 @@ def avl_model(
     tip_fraction: float = 0.1,
     cspace: float = DEFAULT_CSPACE,
     density_by_kind: Mapping[str, float] | None = None,
+    components: str = "connected",
     cdp: float = 0.0,
     airfoil_dir: str | Path | None = None,
 ) -> AvlModel:
@@ -266,6 +267,10 @@ def avl_model(
 
     ``density_by_kind``: strips per metre per panel kind ("wing", "horizontal", "vertical",
     "vtail"), overriding ``nspan_density``; default :data:`DEFAULT_DENSITY_BY_KIND` for tails.
+    ``components``: "connected" (default: touching panels, e.g. a fin on its tailplane, form
+    one AVL component) or "surface" (one component per ``surface_id``; AVL then applies its
+    finite vortex core between fin and tailplane, which suppresses the endplate effect and
+    does not converge with the lattice — kept only to show the sensitivity, docs/avl.md).
     ``cspace``: AVL chordwise spacing parameter (1 cosine, 0 uniform).
     ``tip_fraction``: length of the extra sine-spaced interval at each free tip, as a fraction
     of that panel's length (0 disables it).  ``airfoil_dir``: where the assembly's own airfoil
@@ -281,7 +286,15 @@ def avl_model(
     dens = dict(DEFAULT_DENSITY_BY_KIND if density_by_kind is None else density_by_kind)
     free = _free_ends(aircraft) if tip_fraction > 0 else set()
     attached = _attachments(aircraft)
-    components = _components(aircraft)
+    if components == "connected":
+        comp = _components(aircraft)
+    elif components == "surface":
+        ids = {
+            sid: k + 1 for k, sid in enumerate(dict.fromkeys(p.surface_id for p in aircraft.panels))
+        }
+        comp = {i: ids[p.surface_id] for i, p in enumerate(aircraft.panels)}
+    else:
+        raise ValueError(f"components must be 'connected' or 'surface', not {components!r}")
     airfoils: dict[str, np.ndarray] = {}
 
     def claf(name: str) -> float | None:
@@ -337,7 +350,7 @@ def avl_model(
         surfaces.append(
             AvlSurface(
                 _stem(name),
-                components[run[0]],
+                comp[run[0]],
                 int(nchord),
                 float(cspace),
                 tuple(sections),

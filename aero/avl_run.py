@@ -170,6 +170,43 @@ def _convert(case: dict) -> tuple[dict[str, float], dict[str, float]]:
     return pick(_KEYS), pick(_EXTRA)
 
 
+def solve_files(
+    workdir: str | Path,
+    geometry: list[str],
+    *,
+    airspeed: float,
+    density: float,
+    CL: float,
+    trim_control: str | None = "elevator",
+    timeout: float = 120.0,
+) -> tuple[list[dict], str]:
+    """Solve the ``.avl`` files ``geometry`` (names relative to ``workdir``, which must hold
+    their airfoil files) in one worker process; returns the raw cases and AVL's output."""
+    wd = Path(workdir)
+    spec = {"geometry": list(geometry), "velocity": airspeed, "density": density, "CL": CL}
+    spec["trim_control"] = trim_control
+    (wd / "run_spec.json").write_text(json.dumps(spec), encoding="utf-8")
+    try:
+        proc = subprocess.run(
+            [sys.executable, str(WORKER), "run_spec.json", "run_out.json"],
+            cwd=wd,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+        )
+    except subprocess.TimeoutExpired as e:
+        raise AvlRunError(f"AVL run timed out after {timeout:g} s") from e
+    log = proc.stdout + proc.stderr
+    if proc.returncode != 0:
+        if "No module named 'optvl'" in log:
+            raise AvlRunError(INSTALL_HINT)
+        tail = "\n".join(log.strip().splitlines()[-8:])
+        raise AvlRunError(f"AVL worker failed (exit {proc.returncode}):\n{tail}")
+    _check_log(proc.stdout)
+    cases = json.loads((wd / "run_out.json").read_text(encoding="utf-8"))["cases"]
+    return cases, log
+
+
 def run_model(
     model: AvlModel,
     *,
@@ -197,27 +234,8 @@ def run_model(
         if models_2n is not None:
             geos.append(write_model(models_2n, wd / f"{stem}_2n.avl")[0].name)
         trim = "elevator" if "elevator" in model.controls else None
-        spec = {"geometry": geos, "velocity": airspeed, "density": density, "CL": CL}
-        spec["trim_control"] = trim
-        (wd / "run_spec.json").write_text(json.dumps(spec), encoding="utf-8")
-        try:
-            proc = subprocess.run(
-                [sys.executable, str(WORKER), "run_spec.json", "run_out.json"],
-                cwd=wd,
-                capture_output=True,
-                text=True,
-                timeout=timeout,
-            )
-        except subprocess.TimeoutExpired as e:
-            raise AvlRunError(f"AVL run timed out after {timeout:g} s") from e
-        log = proc.stdout + proc.stderr
-        if proc.returncode != 0:
-            if "No module named 'optvl'" in log:
-                raise AvlRunError(INSTALL_HINT)
-            tail = "\n".join(log.strip().splitlines()[-8:])
-            raise AvlRunError(f"AVL worker failed (exit {proc.returncode}):\n{tail}")
-        _check_log(proc.stdout)
-        cases = json.loads((wd / "run_out.json").read_text(encoding="utf-8"))["cases"]
+        cases, log = solve_files(wd, geos, airspeed=airspeed, density=density, CL=CL,
+                                 trim_control=trim, timeout=timeout)  # fmt: skip
         return cases, log, wd, time.perf_counter() - t0
     finally:
         if tmp is not None:
