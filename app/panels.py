@@ -142,7 +142,9 @@ class Panels:
     def _palette(self, gui) -> None:
         app = self.app
         self.add_buttons = {}
-        for t in self.module_types:
+        types = [t for t in ADD_LABELS if t in self.module_types]
+        types += [t for t in self.module_types if t not in ADD_LABELS]
+        for t in types:
             b = gui.add_button(ADD_LABELS.get(t, f"Add {t}"), icon=viser.Icon.PLUS)
             b.on_click(lambda e, tt=t: app.add(tt, e.client))
             self.add_buttons[t] = b

@@ -61,6 +61,8 @@ STALE_GREY = (150, 150, 150)
 #: Strips are drawn this fraction of the local chord off the surface (the quarter-chord line is
 #: inside the airfoil, where the mesh would hide it).
 STRIP_OFFSET = 0.09
+#: Fraction of the chord (from the leading edge) the chordwise strip ticks cover.
+CHORDWISE_FRACTION = 0.5
 
 
 def quat_about(axis: np.ndarray, angle: float) -> tuple[float, float, float, float]:
@@ -250,7 +252,8 @@ class SceneView:
         off = (STRIP_OFFSET * s.chord)[:, None] * s.normal
         qa, qb = s.r_a + off, s.r_b + off
         le = s.r_le + off
-        te = le + s.chord[:, None] * s.chord_vec
+        # chordwise ticks over the front half only: the rear shows the mesh, controls, selection
+        te = le + (CHORDWISE_FRACTION * s.chord)[:, None] * s.chord_vec
         pts = np.concatenate([np.stack([qa, qb], 1), np.stack([le, te], 1)]).astype(np.float32)
         col = cl_colors(cl, lo, hi)
         if stale:

@@ -273,29 +273,21 @@ class StripsynthApp:
 
     # ------------------------------------------------------------------ AVL comparison
     def avl_reference(self, result: Any) -> dict[str, float] | None:
+        """AVL derivatives of ``result``'s assembly if "Verify with AVL" has run on it."""
         hit = self._avl.get(id(result.assembly)) if result is not None else None
         if hit is None or hit[0] is not result.assembly:
             return None
-        comp = hit[1]
-        for attr in ("avl_derivatives", "derivatives"):
-            d = getattr(comp, attr, None)
-            if isinstance(d, dict):
-                return d
-        avl = getattr(comp, "avl", None)
-        if avl is not None and isinstance(getattr(avl, "derivatives", None), dict):
-            return avl.derivatives
-        try:
-            return dict(comp.to_json().get("derivatives", {})) or None
-        except Exception:
-            return None
+        rows = getattr(hit[1], "derivatives", ())
+        return {r.key: r.avl for r in rows} or None
 
-    def verify_avl(self, client: Any = None) -> None:
-        """Run the AVL comparison on a background thread (it takes seconds)."""
+    def verify_avl(self, client: Any = None, wait: bool = False) -> None:
+        """Run the AVL comparison (OptVL, seconds) on a background thread; the Derivatives
+        table then gets an AVL column. ``wait`` joins it (tests)."""
         md = self.panels.avl_status
         if self._avl_busy:
             return
         try:
-            from app.compare import compare_with_avl
+            from app.compare import compare_assembly
         except Exception as e:
             self._say(f"AVL comparison unavailable: {e}", client, where=md)
             return
@@ -308,9 +300,12 @@ class StripsynthApp:
 
         def run() -> None:
             try:
-                comp = compare_with_avl(r, progress=lambda m: setattr(md, "content", str(m)))
+                comp = compare_assembly(r.assembly, model=r.aero.model)[0]
                 self._avl[id(r.assembly)] = (r.assembly, comp)
-                md.content = "AVL comparison done: see the AVL column"
+                md.content = (
+                    "AVL comparison done (AVL run like for like: inviscid sections; the diff "
+                    "column compares with the values shown)"
+                )
                 self._rerender()
             except Exception as e:
                 log.error("%s", traceback.format_exc())
@@ -318,7 +313,10 @@ class StripsynthApp:
             finally:
                 self._avl_busy = False
 
-        threading.Thread(target=run, name="stripsynth-avl", daemon=True).start()
+        t = threading.Thread(target=run, name="stripsynth-avl", daemon=True)
+        t.start()
+        if wait:
+            t.join()
 
     # ------------------------------------------------------------------ recovery
     def offer_recovery(self, rec: Recovery) -> None:

@@ -601,7 +601,7 @@ class Session:
             cands = self._ops.free_ports(ac, m.type, exclude=module_id)
             if m.attach is not None and m.attach not in cands:
                 cands.append(m.attach)
-            best = None
+            best, best_rank = None, 0.0
             for a in cands:
                 host, port = a.split(".", 1)
                 hp = ac.ports.get((host, port))
@@ -611,8 +611,10 @@ class Session:
                 # the port the module would join with, moved by the drag
                 mine = (np.asarray(own) if own is not None else self.join_point(module_id)) + delta
                 d = float(np.linalg.norm(np.asarray(hp) - mine))
-                if d <= SNAP_RADIUS and (best is None or d < best.distance):
-                    best = PortCandidate(a, np.asarray(hp, float), d)
+                # coincident ports (center.boom_left = left1.boom_right): keep the current one
+                rank = d - (1e-3 if a == m.attach else 0.0)
+                if d <= SNAP_RADIUS and (best is None or rank < best_rank):
+                    best, best_rank = PortCandidate(a, np.asarray(hp, float), d), rank
             return best
 
     def drag_release(self, module_id: str, position) -> str | None:
@@ -800,15 +802,16 @@ class Session:
             if r.aero is not None:
                 kw = {"section_data": r.aero.airfoils, "mass": r.aero.mass}
             return avl_text(r.aircraft, **kw).encode()
-        # report
-        from app import report  # another helper's module; its API may still be growing
+        # report (app.report works from a file: the saved one when clean, else a temp copy)
+        from app.report import write_report
 
-        fn = getattr(report, "report_html", None)
-        if fn is not None:
-            return fn(r).encode()
         with tempfile.TemporaryDirectory() as d:
-            report.write_report(r.assembly, d)
-            return (Path(d) / "report.html").read_bytes()
+            src = self._path if (self._path is not None and not self.dirty) else None
+            if src is None:
+                src = Path(d) / "aircraft.toml"
+                src.write_text(self._ops.dumps_assembly(asm), encoding="utf-8")
+            files = write_report(src, Path(d) / "report", progress=lambda _m: None)
+            return Path(files["html"]).read_bytes()
 
 
 def _other(side: str) -> str:

@@ -1,0 +1,132 @@
+"""The viser app without a browser: it starts on port 0, builds GUI and scene, GUI callbacks drive
+the session (assigning ``.value`` fires them synchronously), and it stops cleanly."""
+
+from __future__ import annotations
+
+import threading
+import urllib.request
+
+import numpy as np
+import pytest
+
+from app.recovery import RecoveryStore
+from app.server import create_app
+from geometry.assembly import DEFAULT_AIRCRAFT
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    store = RecoveryStore(tmp_path_factory.mktemp("recovery"))
+    a = create_app(recovery=store)
+    assert a.wait_idle(120)
+    yield a
+    a.stop()
+
+
+def test_serves_http_on_loopback(app):
+    assert app.port > 0 and app.url == f"http://127.0.0.1:{app.port}/"
+    with urllib.request.urlopen(app.url, timeout=10) as r:
+        assert r.status == 200
+
+
+def test_scene_shows_modules_strips_and_markers(app):
+    sc = app.server.scene
+    for mid in app.session.assembly.ids:
+        assert sc.get_handle_by_name(f"/aircraft/m/{mid}") is not None
+    strips = sc.get_handle_by_name("/aircraft/strips")
+    n = app.session.result.aero.strips.n
+    assert strips.points.shape == (2 * n, 2, 3)
+    assert len(np.unique(strips.colors.reshape(-1, 3), axis=0)) > 5  # coloured by cl
+    assert sc.get_handle_by_name("/aircraft/cg").visible
+    assert sc.get_handle_by_name("/aircraft").wxyz == pytest.approx((0.0, 1.0, 0.0, 0.0))
+
+
+def test_panels_show_derivatives_gains_and_steps(app):
+    p = app.panels
+    assert "CLα" in p.deriv.content and "static margin" in p.deriv.content
+    assert "verdict" in p.deriv.content
+    assert "| roll |" in p.gains.content
+    rate, defl, _ = p.steps["pitch"]
+    assert len(rate.data) == 4 and len(rate.data[0]) > 10
+    assert "up to date" in p.status.content or "incomplete" in p.status.content
+
+
+def test_palette_button_adds_a_module_and_undo_removes_it(app):
+    s = app.session
+    n, pushes = len(s.assembly.ids), app.pushes
+    app.panels.add_buttons["wing_segment"].value = True  # fires the click callback
+    assert len(s.assembly.ids) == n + 1
+    assert app.wait_idle(120) and app.pushes > pushes
+    new = s.assembly.ids[-1]
+    assert app.server.scene.get_handle_by_name(f"/aircraft/m/{new}") is not None
+    assert app.panels.props_head.content.startswith(f"**{new}**")
+    app.panels.undo_button.value = True
+    assert len(s.assembly.ids) == n
+    assert app.wait_idle(120)
+    assert app.server.scene.get_handle_by_name(f"/aircraft/m/{new}") is None
+
+
+def test_properties_field_edit_and_bad_value(app):
+    s = app.session
+    s.select("right1")
+    f = app.panels.fields["span"]
+    assert f.handle.label == "span [m]"
+    f.handle.value = 0.55
+    assert s.assembly.module("right1").params["span"] == pytest.approx(0.55)
+    before = s.assembly
+    f.handle.value = -1.0
+    assert s.assembly is before  # not applied
+    assert f.error.visible and "out of range" in f.error.content
+    f.handle.value = 0.5
+    assert not f.error.visible
+    assert app.wait_idle(120)
+    s.undo()
+    s.undo()
+    assert app.wait_idle(120)
+
+
+def test_drop_onto_port_and_away(app):
+    s = app.session
+    jp = s.join_point("tail_r")
+    assert app.drop("tail_r", jp + [0.0, 2.5, 0.0]) is None
+    assert s.assembly.module("tail_r").attach is None
+    assert app.wait_idle(120)
+    port = s.aircraft().ports[("center", "boom_right")]
+    assert app.drop("tail_r", np.asarray(port) + [0.02, 0.0, 0.0]) is None
+    assert s.assembly.module("tail_r").attach == "center.boom_right"
+    assert app.wait_idle(120)
+
+
+def test_download_and_save_as(app, tmp_path):
+    app.panels.server.gui  # noqa: B018 (the panels are built)
+    assert app.download("toml") is None
+    name, data = app.last_download
+    assert name.endswith(".toml") and data.startswith(b"format = 1")
+    app.panels.save_path.value = str(tmp_path / "saved")
+    assert app.file_action("Save as") is None
+    assert (tmp_path / "saved.toml").is_file() and app.session.path == tmp_path / "saved.toml"
+
+
+def test_recovery_is_offered_and_restored(tmp_path):
+    store = RecoveryStore(tmp_path / "rec")
+    src = tmp_path / "plane.toml"
+    src.write_bytes(DEFAULT_AIRCRAFT.read_bytes())
+    text = src.read_text().replace('name = "', 'name = "recovered ', 1)
+    store.write(text, src)
+    a = create_app(src, recovery=store)
+    try:
+        assert a._pending_recovery is not None
+        a.resolve_recovery(True)
+        assert a.session.assembly.name.startswith("recovered") and a.session.dirty
+        assert a.wait_idle(120)
+    finally:
+        a.stop()
+
+
+def test_stop_joins_threads(tmp_path):
+    before = set(threading.enumerate())
+    a = create_app(recovery=RecoveryStore(tmp_path))
+    assert a.wait_idle(120)
+    a.stop()
+    left = [t for t in threading.enumerate() if t not in before and t.is_alive()]
+    assert not [t for t in left if "stripsynth" in t.name or "viser" in t.name.lower()], left
