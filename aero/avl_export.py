@@ -374,7 +374,7 @@ def avl_model(
 
 
 def _f(v: float) -> str:
-    return f"{v:.6g}" if v != 0 else "0.0"
+    return f"{v:.8g}" if v != 0 else "0.0"
 
 
 def render(model: AvlModel) -> str:

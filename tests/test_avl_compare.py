@@ -1,0 +1,111 @@
+"""Live AVL (OptVL) runs of the reference aircraft: loading, signs, tolerances, JSON block.
+
+One OptVL subprocess per aircraft (cached for the module), validation lattice (4 + 8 chordwise,
+Richardson for the control derivatives): ~2-5 s per aircraft on 2 cores.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+from pathlib import Path
+
+import pytest
+
+from aero.avl_run import AvlRunError, optvl_available, solve_files
+from aero.result import DERIVATIVE_KEYS
+from app.compare import KEY_DERIVATIVES, compare_assembly
+from geometry.assembly import load_assembly
+
+pytestmark = pytest.mark.skipif(not optvl_available(), reason="optvl not installed")
+
+ROOT = Path(__file__).resolve().parent.parent
+REFERENCE = ("3seg_twin", "5seg_twin", "5seg_vtail")
+
+#: Expected signs (AVL's conventions = ours) of the key derivatives.
+SIGNS = {"CL_alpha": 1, "Cm_alpha": -1, "Cl_p": -1, "Cm_q": -1, "Cn_r": -1, "Cn_beta": 1,
+         "Cl_delta_a": -1, "Cm_delta_e": -1, "Cn_delta_r": 1, "CY_beta": -1, "Cl_beta": -1,
+         "CL_q": 1, "CL_delta_e": 1, "CY_delta_r": -1}  # fmt: skip
+
+#: |ours - AVL| / |AVL| in % reached by `coupled` (docs/validation.md shows the same runs);
+#: the twin-tail fin terms miss the 10 % target (fin/tailplane endplate effect, see the report).
+TOL_PCT = {
+    "3seg_twin": {"CL_alpha": 2, "Cm_alpha": 8, "Cl_p": 2, "Cm_q": 4, "Cn_r": 18, "Cn_beta": 18,
+                  "Cl_delta_a": 2, "Cm_delta_e": 5, "Cn_delta_r": 13},
+    "5seg_twin": {"CL_alpha": 2, "Cm_alpha": 10, "Cl_p": 2, "Cm_q": 4, "Cn_r": 17, "Cn_beta": 18,
+                  "Cl_delta_a": 2, "Cm_delta_e": 5, "Cn_delta_r": 13},
+    "5seg_vtail": {k: 3 for k in KEY_DERIVATIVES},
+}  # fmt: skip
+#: Gains designed from ours vs from AVL's derivatives (same synthesis); yaw is more sensitive
+#: (its bandwidth choice reacts to Cn_r, Cn_beta and the fin terms) and gets the looser bound.
+GAIN_TOL_PCT = {"roll": 10.0, "pitch": 10.0, "yaw": 20.0}
+
+
+@cache
+def _run(name: str):
+    asm = load_assembly(ROOT / "assets" / "aircraft" / f"{name}.toml")
+    return compare_assembly(asm, model="coupled")
+
+
+@pytest.mark.parametrize("name", REFERENCE)
+def test_avl_loads_reference(name):
+    cmp, aero, avl = _run(name)
+    case = avl.raw["cases"][-1]
+    ref = case["reference"]
+    assert ref["Sref"] == pytest.approx(aero.reference.S, rel=1e-6)
+    assert ref["Bref"] == pytest.approx(aero.reference.b, rel=1e-6)
+    assert ref["Cref"] == pytest.approx(aero.reference.c, rel=1e-6)
+    assert set(avl.controls) == set(aero.aircraft.control_inputs)
+    assert len(avl.surfaces) == avl.raw["sizes"]["surfaces"]
+    assert avl.mesh["strips"] == avl.raw["sizes"]["strips"]
+    assert "error" not in avl.log.lower()
+    assert avl.trim.CL == pytest.approx(avl.CL_target, rel=1e-4)
+
+
+@pytest.mark.parametrize("name", REFERENCE)
+def test_signs_and_tolerances(name):
+    cmp, aero, avl = _run(name)
+    assert set(avl.derivatives) == set(DERIVATIVE_KEYS)
+    for key, sign in SIGNS.items():
+        assert math.copysign(1, avl.derivatives[key]) == sign, f"AVL {key}"
+        assert math.copysign(1, aero.derivatives[key]) == sign, f"ours {key}"
+    for key, tol in TOL_PCT[name].items():
+        r = cmp.get(key)
+        assert abs(r.diff_pct) <= tol, f"{key}: {r.ours:.4g} vs AVL {r.avl:.4g} ({r.text()})"
+    assert math.copysign(1, aero.static_margin) == math.copysign(1, avl.static_margin)
+    assert abs(cmp.static_margin.diff_abs) < 0.02  # 2 % MAC
+
+
+@pytest.mark.parametrize("name", REFERENCE)
+def test_gains_both_ways(name):
+    cmp, _, _ = _run(name)
+    assert {"roll", "pitch"} <= set(cmp.gains), cmp.notes
+    for axis, rows in cmp.gains.items():
+        for r in rows:
+            if r.diff_pct is not None:  # gains ~0 (roll P) are compared absolutely
+                assert abs(r.diff_pct) <= GAIN_TOL_PCT[axis], f"{axis} {r.key}: {r.text()}"
+
+
+def test_json_block_and_markdown():
+    cmp, aero, avl = _run("5seg_vtail")
+    j = cmp.to_json()
+    assert set(j["avl"]["derivatives"]) == set(aero.derivatives) & set(DERIVATIVE_KEYS)
+    assert {"roll", "pitch"} <= set(j["avl"]["gains"])
+    assert set(j["avl"]["step"]) == set(j["avl"]["gains"])
+    assert j["avl"]["richardson"] is True
+    md = cmp.to_markdown()
+    assert "Cm_delta_e" in md and "**sign**" not in md
+    # Richardson: the extrapolated control derivatives are larger than the plain 4-chordwise
+    for k in ("Cl_delta_a", "Cm_delta_e", "Cn_delta_r"):
+        assert abs(avl.derivatives[k]) > abs(avl.derivatives_n[k])
+
+
+def test_missing_airfoil_file_raises(tmp_path):
+    from aero.avl_export import avl_model, write_model
+    from geometry.layout import build_aircraft
+
+    ac = build_aircraft(load_assembly(ROOT / "assets" / "aircraft" / "3seg_twin.toml"))
+    write_model(avl_model(ac, nchord=2, nspan_density=10, density_by_kind={}), tmp_path / "a.avl")
+    (tmp_path / "n63010a.dat").unlink()
+    with pytest.raises(AvlRunError, match="(?i)error"):
+        solve_files(tmp_path, ["a.avl"], airspeed=15.0, density=1.225, CL=0.3)
