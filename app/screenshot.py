@@ -162,56 +162,90 @@ def body_to_world_matrix() -> np.ndarray:
     return np.asarray(m, dtype=float) if m is not None else _DEFAULT_BODY_TO_WORLD
 
 
+#: Vertical field of view per preset: narrow for the axis views, which then look nearly
+#: orthographic (a wide angle makes the near wing tip loom in the side view).
+PRESET_FOV: dict[str, float] = {
+    "iso": math.radians(35.0),
+    "top": math.radians(12.0),
+    "front": math.radians(12.0),
+    "side": math.radians(12.0),
+}
+
+
+def box_corners(lo: Iterable[float], hi: Iterable[float]) -> np.ndarray:
+    """The 8 corners (8, 3) of the axis-aligned box ``lo..hi``."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+
+
 def camera_preset(
     view: str,
-    lo: Iterable[float],
-    hi: Iterable[float],
+    points: np.ndarray,
     aspect: float = 1.6,
-    fov: float = math.radians(40.0),
-    margin: float = 1.08,
+    fov: float | None = None,
+    margin: float = 1.06,
     body_to_world: np.ndarray | None = None,
 ) -> CameraPose:
-    """Camera for ``view`` framing the world-space box ``lo..hi`` at image ``aspect`` (w/h).
+    """Camera for ``view`` framing world-space ``points`` (N, 3) at image ``aspect`` (w/h).
 
-    The distance is the smallest at which every box corner is inside the frustum (times
-    ``margin``), so the aircraft fills the picture whatever its proportions."""
+    The camera looks along the preset direction; its target is moved sideways until the
+    points' projection is centred, and its distance is the smallest at which every point is
+    inside the frustum (times ``margin``), so the aircraft fills the picture."""
     if view not in _VIEW_DIRS:
         raise StripsynthError(f"unknown view '{view}' (choose from {', '.join(VIEWS)})")
+    fov = PRESET_FOV[view] if fov is None else fov
     r = _DEFAULT_BODY_TO_WORLD if body_to_world is None else np.asarray(body_to_world, float)
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    center = 0.5 * (lo + hi)
+    pts = np.asarray(points, float).reshape(-1, 3)
     back, up = (r @ np.asarray(v, float) for v in _VIEW_DIRS[view])
     back /= np.linalg.norm(back)
     up = up - (up @ back) * back
     up /= np.linalg.norm(up)
     right = np.cross(-back, up)
-    corners = np.array(
-        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-    )
-    rel = corners - center
     tan_v = math.tan(fov / 2)
     tan_h = tan_v * aspect
-    # corner at depth d - (rel.back) must satisfy |rel.up| <= tan_v * depth (same for right)
-    need = np.maximum(np.abs(rel @ up) / tan_v, np.abs(rel @ right) / tan_h) + rel @ back
-    dist = max(float(need.max()) * margin, 1e-3)
+    center = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+
+    def fit(center: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        rel = pts - center
+        x, y, z = rel @ right, rel @ up, rel @ back
+        # a point at depth (dist - z) is inside if |x| <= tan_h * depth and |y| <= tan_v * depth
+        dist = max(float(np.max(np.maximum(np.abs(x) / tan_h, np.abs(y) / tan_v) + z)), 1e-3)
+        depth = dist - z
+        return dist, x / (depth * tan_h), y / (depth * tan_v)  # normalised image coordinates
+
+    for _ in range(6):  # centre the projection (perspective makes it lopsided); converges fast
+        dist, u, v = fit(center)
+        du, dv = 0.5 * (u.max() + u.min()), 0.5 * (v.max() + v.min())
+        center = center + (right * du * tan_h + up * dv * tan_v) * dist
+    dist = fit(center)[0]
+    dist *= margin
     return CameraPose(position=center + dist * back, look_at=center, up=up, fov=fov)
 
 
-def aircraft_bounds(aircraft: Aircraft, body_to_world: np.ndarray | None = None):
-    """World-space axis-aligned bounds ``(lo, hi)`` of the panels and bodies of ``aircraft``."""
+def aircraft_points(aircraft: Aircraft, body_to_world: np.ndarray | None = None) -> np.ndarray:
+    """World-space outline points (N, 3) of every panel and body the app draws (detached
+    modules included): what a camera preset has to keep in the picture."""
     r = body_to_world_matrix() if body_to_world is None else np.asarray(body_to_world, float)
     pts: list[np.ndarray] = []
-    aft = np.array([-1.0, 0.0, 0.0])  # chords run LE -> TE, i.e. aft, give or take incidence
-    for p in aircraft.panels:
-        le0, le1 = np.asarray(p.le_start, float), np.asarray(p.le_end, float)
-        pts += [le0, le1, le0 + p.chord_start * aft, le1 + p.chord_end * aft]
-    for b in aircraft.bodies:
+    panels = (*aircraft.panels, *getattr(aircraft, "detached_panels", ()))
+    bodies = (*aircraft.bodies, *getattr(aircraft, "detached_bodies", ()))
+    for p in panels:
+        le0, le1, c = np.asarray(p.le_start, float), np.asarray(p.le_end, float), p.chord_vec
+        pts += [le0, le1, le0 + p.chord_start * c, le1 + p.chord_end * c]
+    for b in bodies:
         for end in (np.asarray(b.start, float), np.asarray(b.end, float)):
             pts += [end + d * b.diameter / 2 for d in np.vstack([np.eye(3), -np.eye(3)])]
     if not pts:
-        return -np.ones(3), np.ones(3)
-    world = np.asarray(pts) @ r.T
-    return world.min(axis=0), world.max(axis=0)
+        return box_corners(-np.ones(3), np.ones(3))
+    return np.asarray(pts) @ r.T
+
+
+def aircraft_bounds(aircraft: Aircraft, body_to_world: np.ndarray | None = None):
+    """World-space axis-aligned bounds ``(lo, hi)`` of :func:`aircraft_points`."""
+    pts = aircraft_points(aircraft, body_to_world)
+    return pts.min(axis=0), pts.max(axis=0)
 
 
 def project(points: np.ndarray, position, wxyz, fov: float, size: tuple[int, int]) -> np.ndarray:
@@ -334,9 +368,9 @@ class SceneView:
             time.sleep(0.02)
         # not fatal: the stability wait below still requires two identical frames
 
-    def camera_preset(self, view: str, lo, hi, **kw) -> CameraPose:
-        """Set the ``view`` preset framing world bounds ``lo..hi``; returns the pose."""
-        pose = camera_preset(view, lo, hi, aspect=self.size[0] / self.size[1], **kw)
+    def camera_preset(self, view: str, points: np.ndarray, **kw) -> CameraPose:
+        """Set the ``view`` preset framing world ``points`` (N, 3); returns the pose."""
+        pose = camera_preset(view, points, aspect=self.size[0] / self.size[1], **kw)
         self.set_camera(pose)
         return pose
 
@@ -423,12 +457,12 @@ def _load(path_or_assembly: str | os.PathLike | Assembly) -> Assembly:
     return path_or_assembly
 
 
-def scene_bounds(assembly: Assembly):
-    """World bounds of the aircraft the app will draw for ``assembly`` (body axes mapped with
-    the app's own rotation)."""
+def scene_points(assembly: Assembly) -> np.ndarray:
+    """World outline points of the aircraft the app will draw for ``assembly`` (body axes
+    mapped with the app's own rotation)."""
     from geometry.layout import build_aircraft
 
-    return aircraft_bounds(build_aircraft(assembly))
+    return aircraft_points(build_aircraft(assembly))
 
 
 def render(
@@ -445,17 +479,18 @@ def render(
     from app.server import create_app
 
     assembly = _load(path_or_assembly)
-    lo, hi = scene_bounds(assembly)
+    points = scene_points(assembly)
     own = browser is None
     if own:
         browser = Browser()  # before the server: a missing browser fails fast
     app = None
     try:
-        app = create_app(assembly, host="127.0.0.1", port=0)
+        # no autosave and no recovery modal: a screenshot must not touch the user's recovery file
+        app = create_app(assembly, host="127.0.0.1", port=0, recovery=False, offer_recovery=False)
         app.wait_idle(timeout)
         with browser.view(app.server, size, timeout) as v:
             v.set_panel_visible(panel)
-            v.camera_preset(view, lo, hi)
+            v.camera_preset(view, points)
             return v.wait_stable(has_content, timeout=timeout)
     finally:
         try:

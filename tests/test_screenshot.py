@@ -11,7 +11,16 @@ import numpy as np
 import pytest
 
 from app import screenshot as shot
-from app.screenshot import VIEWS, Browser, camera_preset, has_content, project, write_png
+from app.screenshot import (
+    PRESET_FOV,
+    VIEWS,
+    Browser,
+    box_corners,
+    camera_preset,
+    has_content,
+    project,
+    write_png,
+)
 
 viser = pytest.importorskip("viser")
 trimesh = pytest.importorskip("trimesh")
@@ -24,10 +33,8 @@ trimesh = pytest.importorskip("trimesh")
 def test_preset_frames_the_box(view):
     lo, hi = np.array([-1.0, -3.0, -0.2]), np.array([0.5, 3.0, 0.4])
     size = (1280, 800)
-    pose = camera_preset(view, lo, hi, aspect=size[0] / size[1])
-    corners = np.array(
-        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
-    )
+    corners = box_corners(lo, hi)
+    pose = camera_preset(view, corners, aspect=size[0] / size[1])
     wxyz = _wxyz(pose)
     px = project(corners, pose.position, wxyz, pose.fov, size)
     assert (
@@ -37,20 +44,22 @@ def test_preset_frames_the_box(view):
     )
     # tight: the box spans most of the limiting image dimension
     extent = px.max(axis=0) - px.min(axis=0)
-    assert max(extent[0] / size[0], extent[1] / size[1]) > 0.6
-    np.testing.assert_allclose(pose.look_at, (lo + hi) / 2)
+    assert max(extent[0] / size[0], extent[1] / size[1]) > 0.85
+    # centred: the projection's bounding box is in the middle of the image
+    mid = 0.5 * (px.max(axis=0) + px.min(axis=0))
+    np.testing.assert_allclose(mid, np.array(size) / 2, atol=0.01 * size[0])
 
 
 def test_preset_directions():
-    lo, hi = -np.ones(3), np.ones(3)
-    top = camera_preset("top", lo, hi)
+    box = box_corners(-np.ones(3), np.ones(3))
+    top = camera_preset("top", box)
     assert top.position[2] > 3 and np.allclose(top.position[:2], 0)  # world z is up
-    front = camera_preset("front", lo, hi)
+    front = camera_preset("front", box)
     assert front.position[0] > 3  # ahead of the aircraft (body x forward = world x)
-    side = camera_preset("side", lo, hi)
+    side = camera_preset("side", box)
     assert side.position[1] > 3  # body left (-y) is world +y with the half turn about x
     with pytest.raises(shot.StripsynthError, match="unknown view"):
-        camera_preset("bottom", lo, hi)
+        camera_preset("bottom", box)
 
 
 def test_find_browser_error_names_the_install(monkeypatch):
@@ -131,7 +140,7 @@ def test_browser_projection_and_stability(browser, server):
     size = (640, 400)
     with browser.view(server, size, timeout=60) as v:
         v.set_panel_visible(False)
-        v.camera_preset("iso", (-0.6, -3.0, -0.1), (0.6, 3.0, 0.7))
+        v.camera_preset("iso", box_corners((-0.6, -3.0, -0.1), (0.6, 3.0, 0.7)), margin=2.0)
         img = v.wait_stable(lambda a: _red(a).mean() > 0.01 and _blue(a).any())
         assert img.shape == (size[1], size[0], 3)
         # the marker's centre, projected with the client camera, lands on blue pixels
@@ -156,7 +165,7 @@ def test_top_view_puts_span_horizontal(browser, server):
     size = (640, 400)
     with browser.view(server, size, timeout=60) as v:
         v.set_panel_visible(False)
-        v.camera_preset("top", (-0.6, -3.0, -0.075), (0.6, 3.0, 0.075))
+        v.camera_preset("top", box_corners((-0.6, -3.0, -0.075), (0.6, 3.0, 0.075)))
         red = _red(v.wait_stable(lambda a: _red(a).mean() > 0.05))
         rows, cols = np.nonzero(red)
         width, height = np.ptp(cols), np.ptp(rows)
@@ -176,5 +185,8 @@ def _wxyz(pose) -> np.ndarray:
     return tf.SO3.from_matrix(np.stack([x, y, z], axis=1)).wxyz
 
 
-def test_pose_fov_default():
-    assert math.isclose(camera_preset("iso", -np.ones(3), np.ones(3)).fov, math.radians(40))
+def test_preset_fov():
+    box = box_corners(-np.ones(3), np.ones(3))
+    for view in VIEWS:
+        assert math.isclose(camera_preset(view, box).fov, PRESET_FOV[view])
+    assert math.isclose(camera_preset("iso", box, fov=math.radians(50)).fov, math.radians(50))
