@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import viser
 
-from app.panels import Panels
+from app.panels import Panels, status_text
 from app.recovery import Recovery, RecoveryStore
 from app.scene import SceneView, aircraft_meshes, world_to_body
 from app.session import Session, SessionState
@@ -60,6 +60,7 @@ class StripsynthApp:
         self.last_download: tuple[str, bytes] | None = None  # for tests without a browser
         self.last_message: str = ""
         self.pushes = 0  # full renders done (benchmark / tests)
+        self.geometry_pushed: tuple[int, float] = (-1, 0.0)  # (version, perf_counter) phase 1
         with self._ui:
             self.scene = SceneView(self.server, on_click=self._on_click, on_drag=self._on_drag)
             self.panels = Panels(self.server, self, tuple(load_catalog()))
@@ -86,6 +87,8 @@ class StripsynthApp:
     def _on_session(self, event: str, state: SessionState) -> None:
         if event == "result":
             self._render(state)
+        elif event == "geometry":
+            self._render_geometry(state)
         else:  # edit / selection / file: quick feedback before the analysis arrives
             with self._ui, self.server.atomic():
                 self.scene.set_selection(state.selection)
@@ -106,6 +109,20 @@ class StripsynthApp:
             self.panels.render(self.session.state())
             self.pushes += 1
         log.debug("render %.1f ms", 1000 * (time.perf_counter() - t0))
+
+    def _render_geometry(self, state: SessionState) -> None:
+        """Phase 1 of a push: the edited aircraft's meshes, before its analysis is done."""
+        from geometry.layout import build_aircraft
+
+        try:
+            meshes = aircraft_meshes(build_aircraft(state.assembly))
+        except StripsynthError:
+            return
+        with self._ui, self.server.atomic():
+            self.scene.set_selection(state.selection)
+            self.scene.set_modules(meshes)
+            self.panels.status.content = status_text(state)
+        self.geometry_pushed = (state.version, time.perf_counter())
 
     def _rerender(self) -> None:
         self._render(self.session.state())

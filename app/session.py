@@ -254,8 +254,9 @@ class Session:
             )
 
     def subscribe(self, listener: Listener) -> Callable[[], None]:
-        """Call ``listener(event, state)`` on "edit" / "selection" / "file" (caller's thread)
-        and "result" (worker thread). Returns an unsubscribe function."""
+        """Call ``listener(event, state)`` on "edit" / "selection" / "file" (caller's thread),
+        "geometry" (worker thread, before computing ``state.assembly``) and "result" (worker
+        thread, ``state.result`` computed). Returns an unsubscribe function."""
         self._listeners.append(listener)
         return lambda: self._listeners.remove(listener)
 
@@ -309,7 +310,10 @@ class Session:
                     return
                 version, asm = self._version, self._assembly
                 self._w.busy = True
+                state = self.state()
             t0 = time.perf_counter()
+            # phase 1: the new geometry (cheap) goes out before the analysis (slow) runs
+            self._emit("geometry", state)
             try:
                 result = self._compute(asm)
             except Exception as e:  # the pipeline collects user errors; this is a bug
