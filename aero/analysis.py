@@ -16,7 +16,7 @@ from aero.classic import ClassicModel
 from aero.coupled import N_FLAP, N_MAIN, CoupledModel
 from aero.derivatives import coefficients, derivative_states, derivatives_from
 from aero.errors import AeroError
-from aero.forces import section_arrays
+from aero.forces import refine_junctions, section_arrays
 from aero.linear import linear_from_loads, linear_states, name_modes
 from aero.result import AeroResult, SectionData, StripLoads, Trim
 from aero.trim import PITCH_INPUT, body_velocity, trim
@@ -108,7 +108,7 @@ def analyze(
     if not aircraft.panels:
         raise AeroError("no lifting surface attached")
     if strips is None:
-        strips = make_strips(aircraft, density, spacing=spacing)
+        strips = refine_junctions(make_strips(aircraft, density, spacing=spacing), aircraft)
     mp = mass if mass is not None else mass_properties(aircraft)
     ref = aircraft.reference
     per, by_name, by_surf, warns = surface_sections(

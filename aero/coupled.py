@@ -68,7 +68,7 @@ from geometry.strips import Strips
 #: Vortex core radius as a fraction of the strip width.
 CORE_FRACTION = 0.1
 #: Chordwise elements ahead of / behind the hinge on control-surface strips (0 < cf < 1).
-N_MAIN = 3
+N_MAIN = 2
 N_FLAP = 2
 
 _FOUR_PI = 4.0 * np.pi
@@ -79,44 +79,46 @@ _FOUR_PI = 4.0 * np.pi
 # --------------------------------------------------------------------------------------------
 
 
-def _segment(p: np.ndarray, a: np.ndarray, b: np.ndarray, rc: np.ndarray) -> np.ndarray:
-    """Velocity (P,E,3) at points p (P,3) of unit-strength segments a->b (E,3), core rc (E,)."""
-    r1 = p[:, None, :] - a[None, :, :]
-    r2 = p[:, None, :] - b[None, :, :]
-    r0 = b - a
-    cr = np.cross(r1, r2)
-    l02 = np.einsum("ek,ek->e", r0, r0)
-    h2 = np.einsum("pek,pek->pe", cr, cr) / l02
-    n1 = np.sqrt(np.einsum("pek,pek->pe", r1, r1))
-    n2 = np.sqrt(np.einsum("pek,pek->pe", r2, r2))
-    n1 = np.where(n1 < 1e-12, 1e-12, n1)
-    n2 = np.where(n2 < 1e-12, 1e-12, n2)
-    dot = np.einsum("ek,pek->pe", r0, r1) / n1 - np.einsum("ek,pek->pe", r0, r2) / n2
-    k = dot / (l02 * np.sqrt(h2 * h2 + rc**4) * _FOUR_PI)
-    return cr * k[..., None]
-
-
-def _semi_infinite(p: np.ndarray, a: np.ndarray, u: np.ndarray, rc: np.ndarray) -> np.ndarray:
-    """Velocity (P,E,3) of unit vortices from a (E,3) to infinity along unit u (3,)."""
-    r1 = p[:, None, :] - a[None, :, :]
-    cr = np.cross(u[None, None, :], r1)
-    h2 = np.einsum("pek,pek->pe", cr, cr)
-    n1 = np.sqrt(np.einsum("pek,pek->pe", r1, r1))
-    n1 = np.where(n1 < 1e-12, 1e-12, n1)
-    k = (1.0 + np.einsum("k,pek->pe", u, r1) / n1) / (np.sqrt(h2 * h2 + rc**4) * _FOUR_PI)
-    return cr * k[..., None]
+def _components(p: np.ndarray, a: np.ndarray):
+    return [p[:, None, k] - a[None, :, k] for k in range(3)]
 
 
 def horseshoe_velocity(
-    p: np.ndarray, a: np.ndarray, b: np.ndarray, rc: np.ndarray, chunk: int = 256
+    p: np.ndarray, a: np.ndarray, b: np.ndarray, rc: np.ndarray, chunk: int = 128
 ) -> np.ndarray:
-    """Velocity (P,E,3) [m/s per unit Gamma] at points p of horseshoes (inf -> a -> b -> inf)."""
+    """Velocity (P,E,3) [m/s per unit Gamma] at points p (P,3) of horseshoes (E) that come from
+    infinity along ``AFT`` to ``a``, run ``a -> b`` and leave from ``b`` to infinity; Vatistas
+    (n = 2) core of radius ``rc`` (E,).  Written out by components (no np.cross) for speed."""
+    ux, uy, uz = (float(v) for v in AFT)
+    r0 = b - a
+    l02 = np.einsum("ek,ek->e", r0, r0)
+    rc4 = rc**4
     out = np.empty((p.shape[0], a.shape[0], 3))
     for s in range(0, p.shape[0], chunk):
         q = p[s : s + chunk]
-        out[s : s + chunk] = (
-            _segment(q, a, b, rc) + _semi_infinite(q, b, AFT, rc) - _semi_infinite(q, a, AFT, rc)
-        )
+        x1, y1, z1 = _components(q, a)
+        x2, y2, z2 = _components(q, b)
+        n1 = np.sqrt(x1 * x1 + y1 * y1 + z1 * z1) + 1e-15
+        n2 = np.sqrt(x2 * x2 + y2 * y2 + z2 * z2) + 1e-15
+        # bound leg a -> b
+        cx, cy, cz = y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2
+        h2 = (cx * cx + cy * cy + cz * cz) / l02
+        dot = (r0[:, 0] * x1 + r0[:, 1] * y1 + r0[:, 2] * z1) / n1 - (
+            r0[:, 0] * x2 + r0[:, 1] * y2 + r0[:, 2] * z2
+        ) / n2
+        k = dot / (l02 * np.sqrt(h2 * h2 + rc4) * _FOUR_PI)
+        vx, vy, vz = cx * k, cy * k, cz * k
+        # trailing legs: + (b -> inf along u), - (a -> inf along u)
+        for (x, y, z, n), sign in (((x2, y2, z2, n2), 1.0), ((x1, y1, z1, n1), -1.0)):
+            cx, cy, cz = uy * z - uz * y, uz * x - ux * z, ux * y - uy * x
+            h2 = cx * cx + cy * cy + cz * cz
+            k = sign * (1.0 + (ux * x + uy * y + uz * z) / n) / (np.sqrt(h2 * h2 + rc4) * _FOUR_PI)
+            vx += cx * k
+            vy += cy * k
+            vz += cz * k
+        out[s : s + chunk, :, 0] = vx
+        out[s : s + chunk, :, 1] = vy
+        out[s : s + chunk, :, 2] = vz
     return out
 
 
@@ -152,42 +154,24 @@ def calibrate(cf: float, cla: float, tau: float, n_main: int, n_flap: int) -> tu
     def lift_slope(s):
         return 2.0 * _solve_2d(edges, s, ones) - cla
 
-    s = brentq(lift_slope, 0.05, 5.0, xtol=1e-13)
+    s = brentq(lift_slope, 0.2, 1.45, xtol=1e-13)
     flap = np.zeros(n)
     flap[n_main:] = 1.0
     cl_flap = 2.0 * _solve_2d(edges, s, flap)
     return s, cla * tau / cl_flap
 
 
-@dataclass(frozen=True, eq=False)
-class Elements:
-    """Horseshoe elements (E of them, grouped by strip, contiguous) and their factored system."""
-
-    strip: np.ndarray  # (E,) owning strip
-    start: np.ndarray  # (N,) first element of each strip (for reduceat)
-    r_a: np.ndarray  # (E,3)
-    r_b: np.ndarray
-    r_mid: np.ndarray
-    r_col: np.ndarray
-    normal: np.ndarray  # (E,3)
-    flap_weight: np.ndarray  # (E,) multiplies eta delta_f * |V_perp| in the RHS
-    resolved: np.ndarray  # (N,) bool, strip is chordwise-resolved
-    lu: tuple
-    vel_mid: np.ndarray  # (3,E,E) induced velocity at bound midpoints per unit Gamma
-
-
-def build_elements(
-    strips: Strips, sec: SectionArrays, n_main: int = N_MAIN, n_flap: int = N_FLAP
-) -> Elements:
-    """Elements of every strip, influence matrices, LU factors."""
+def _layout(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int):
+    """Horseshoe elements of every strip: (strip index, r_a, r_b, r_col, flap weight) (E,...).
+    Control strips (0 < cf < 1) get ``n_main + n_flap`` chordwise elements when that is > 1."""
     cf = np.asarray(strips.control_chord_fraction, dtype=float)
     resolved = (cf > 0.0) & (cf < 1.0) & (n_main + n_flap > 1)
     d1 = strips.chord * sec.cla / (4.0 * np.pi)  # single-element collocation distance
-    rows = []  # (strip, shift of bound leg from c/4 [m], collocation behind bound [m], flapw)
+    rows = []  # (strip, shift of bound leg from c/4 [m], collocation behind bound [m], flap w)
     for i in range(strips.n):
         c = strips.chord[i]
         if not resolved[i]:
-            rows.append((i, 0.0, d1[i], sec.tau[i], 0.0))
+            rows.append((i, 0.0, d1[i], sec.tau[i]))
             continue
         s, k = calibrate(
             round(float(cf[i]), 6), float(sec.cla[i]), float(sec.tau[i]), n_main, n_flap
@@ -196,40 +180,86 @@ def build_elements(
         for e in range(len(edges) - 1):
             dx = edges[e + 1] - edges[e]
             xv = edges[e] + 0.25 * dx
-            rows.append((i, (xv - 0.25) * c, 0.5 * s * dx * c, k if e >= n_main else 0.0, 0.0))
+            rows.append((i, (xv - 0.25) * c, 0.5 * s * dx * c, k if e >= n_main else 0.0))
     arr = np.array(rows)
     idx = arr[:, 0].astype(int)
     shift = arr[:, 1][:, None] * strips.chord_vec[idx]
     r_a = strips.r_a[idx] + shift
     r_b = strips.r_b[idx] + shift
-    r_mid = 0.5 * (r_a + r_b)
-    r_col = r_mid + arr[:, 2][:, None] * strips.chord_vec[idx]
-    normal = strips.normal[idx]
+    r_col = 0.5 * (r_a + r_b) + arr[:, 2][:, None] * strips.chord_vec[idx]
+    return idx, r_a, r_b, r_col, arr[:, 3]
+
+
+def _normalwash(strips: Strips, idx, r_a, r_b, r_col) -> np.ndarray:
     rc = CORE_FRACTION * strips.width[idx]
     a = horseshoe_velocity(r_col, r_a, r_b, rc)
-    an = np.einsum("pek,pk->pe", a, normal)
-    vm = horseshoe_velocity(r_mid, r_a, r_b, rc)
-    start = np.searchsorted(idx, np.arange(strips.n))
-    return Elements(
-        strip=idx,
-        start=start,
-        r_a=r_a,
-        r_b=r_b,
-        r_mid=r_mid,
-        r_col=r_col,
-        normal=normal,
-        flap_weight=arr[:, 3],
-        resolved=resolved,
-        lu=lu_factor(an),
-        vel_mid=np.ascontiguousarray(np.moveaxis(vm, 2, 0)),
-    )
+    return np.einsum("pek,pk->pe", a, strips.normal[idx])
+
+
+def flap_factors(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int) -> np.ndarray:
+    """3D flap-effectiveness factor ``kappa`` per strip (1 where no flap): for each flapped
+    panel, the ratio of the circulation a unit flap deflection produces on that panel with
+    chordwise-resolved control strips (``n_main + n_flap`` elements, see module docstring) to
+    what the one-point strips give with the 2D ``tau``, all other strips present in both."""
+    kappa = np.ones(strips.n)
+    cf = np.asarray(strips.control_chord_fraction, dtype=float)
+    flapped = (cf > 0.0) & (cf < 1.0)
+    if n_main + n_flap <= 1 or not np.any(flapped):
+        return kappa
+    panels = np.unique(strips.panel[flapped])
+    plain = _layout(strips, sec, 1, 0)
+    res = _layout(strips, sec, n_main, n_flap)
+    w = strips.width
+    v_perp = 1.0  # unit free stream along the chord: the RHS scale cancels in the ratio
+    sums = []
+    for idx, _, _, _, fw in (plain, res):
+        an = _normalwash(strips, *plain[:4]) if idx is plain[0] else _normalwash(strips, *res[:4])
+        rhs = np.zeros((len(idx), len(panels)))
+        for j, p in enumerate(panels):
+            on = strips.panel[idx] == p
+            rhs[on, j] = -v_perp * fw[on]
+        gam = lu_solve(lu_factor(an), rhs)
+        g_strip = np.zeros((strips.n, len(panels)))
+        np.add.at(g_strip, idx, gam)
+        sums.append(np.array([(g_strip[strips.panel == p, j] * w[strips.panel == p]).sum()
+                              for j, p in enumerate(panels)]))  # fmt: skip
+    for j, p in enumerate(panels):
+        kappa[(strips.panel == p) & flapped] = sums[1][j] / sums[0][j]
+    return kappa
+
+
+@dataclass(frozen=True, eq=False)
+class Elements:
+    """One horseshoe per strip and the factored system's solution operator."""
+
+    r_col: np.ndarray  # (N,3) collocation points
+    flap_weight: np.ndarray  # (N,) tau * kappa: multiplies eta delta_f |V_perp| in the RHS
+    kappa: np.ndarray  # (N,) 3D flap-effectiveness factor
+    op: np.ndarray  # (4N,N) [A^-1; Bx A^-1; By A^-1; Bz A^-1]: rhs -> (Gamma, induced velocity)
+
+
+def build_elements(
+    strips: Strips, sec: SectionArrays, n_main: int = N_MAIN, n_flap: int = N_FLAP
+) -> Elements:
+    """Influence matrices, LU factors and the solution operator of the one-horseshoe-per-strip
+    system, with flap factors from a chordwise-resolved solve (``n_main + n_flap > 1``)."""
+    kappa = flap_factors(strips, sec, n_main, n_flap)
+    idx, r_a, r_b, r_col, fw = _layout(strips, sec, 1, 0)
+    an = _normalwash(strips, idx, r_a, r_b, r_col)
+    rc = CORE_FRACTION * strips.width
+    vm = horseshoe_velocity(strips.r_qc, r_a, r_b, rc)
+    # Solution operator from the LU factors: one (4N x N) @ (N x B) product then gives both the
+    # circulations and the induced velocities at the bound midpoints for B right-hand sides.
+    ainv = lu_solve(lu_factor(an), np.eye(strips.n))
+    op = np.concatenate([ainv] + [vm[:, :, k] @ ainv for k in range(3)])
+    return Elements(r_col=r_col, flap_weight=fw * kappa, kappa=kappa, op=op)
 
 
 def geometry_key(strips: Strips, sec: SectionArrays, *extra) -> str:
     """Hash of everything the influence matrix depends on (for the caller's cache)."""
     h = hashlib.sha1()
     for arr in (strips.r_a, strips.r_b, strips.chord, strips.chord_vec, strips.normal,
-                strips.width, strips.control_chord_fraction, sec.cla, sec.tau):  # fmt: skip
+                strips.width, strips.control_chord_fraction, strips.panel, sec.cla, sec.tau):  # fmt: skip
         h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
     h.update(repr(extra).encode())
     return h.hexdigest()
@@ -271,6 +301,7 @@ class CoupledModel:
         self.strips, self.sec, self.cg, self.density = strips, sec, np.asarray(cg, float), density
         self.inputs = sec.inputs
         self.el = cached_elements(strips, sec, n_main, n_flap)
+        self._dl = strips.r_b - strips.r_a
 
     def evaluate(
         self, vel: np.ndarray, omega: np.ndarray, controls: np.ndarray, detail: bool = False
@@ -280,45 +311,34 @@ class CoupledModel:
         vel = np.atleast_2d(vel)
         omega = np.atleast_2d(omega)
         controls = np.atleast_2d(controls).reshape(vel.shape[0], len(self.inputs))
-        idx = el.strip
-        delta_f = flap_deflection(controls, sec)  # (B,N)
-        d_eff = effective_flap(delta_f)
+        n = st.n
+        d_eff = effective_flap(flap_deflection(controls, sec))  # (B,N)
         # boundary condition at the collocation points
-        vcol = point_velocity(el.r_col, self.cg, vel, omega)  # (B,E,3)
-        vn = np.einsum("bek,ek->be", vcol, el.normal)
-        vp = in_plane(vcol, st.span_vec[idx])
-        vpm = np.sqrt(np.einsum("bek,bek->be", vp, vp))
-        rhs = -(vn + vpm * (-sec.alpha_l0[idx] + el.flap_weight * d_eff[:, idx]))
-        gam = lu_solve(el.lu, rhs.T)  # (E,B)
+        vcol = point_velocity(el.r_col, self.cg, vel, omega)  # (B,N,3)
+        vn = np.einsum("bnk,nk->bn", vcol, st.normal)
+        vp = in_plane(vcol, st.span_vec)
+        vpm = np.sqrt(np.einsum("bnk,bnk->bn", vp, vp))
+        rhs = -(vn + vpm * (-sec.alpha_l0 + el.flap_weight * d_eff))
+        sol = el.op @ np.ascontiguousarray(rhs.T)  # (4N,B): Gamma, then induced u, v, w
+        g = sol[:n].T  # (B,N)
         # Kutta-Joukowski with the total velocity at the bound midpoints
-        vind = np.stack([el.vel_mid[k] @ gam for k in range(3)], axis=-1)  # (E,B,3)
-        vmid = point_velocity(el.r_mid, self.cg, vel, omega) + np.swapaxes(vind, 0, 1)
-        g = gam.T  # (B,E)
-        f_el = rho * g[..., None] * np.cross(vmid, (el.r_b - el.r_a)[None])
-        # strip level: circulation, flow, cl, profile drag, section moment
-        f_kj = np.add.reduceat(f_el, el.start, axis=1)
-        g_s = np.add.reduceat(g, el.start, axis=1)
-        vs = np.add.reduceat(vmid, el.start, axis=1) / np.bincount(idx)[None, :, None]
-        vsp = in_plane(vs, st.span_vec)
+        vind = sol[n:].reshape(3, n, -1).transpose(2, 1, 0)  # (B,N,3)
+        vmid = point_velocity(st.r_qc, self.cg, vel, omega) + vind
+        f_kj = rho * g[..., None] * np.cross(vmid, self._dl[None])
+        # profile drag and section moment from the in-plane local flow
+        vsp = in_plane(vmid, st.span_vec)
         vsm = np.sqrt(np.einsum("bnk,bnk->bn", vsp, vsp))
-        cl = 2.0 * g_s / (vsm * st.chord)
-        plain = ~el.resolved
-        dcm_q = np.where(plain, -sec.cla / 16.0 * pitch_rate_camber(st, omega, vsm), 0.0)
-        drag, mom = profile_and_moment(
-            st, sec, vsp, cl, d_eff, dcm_q, rho, cm_delta=np.where(plain, sec.cm_delta, 0.0)
-        )
-        arm_el = el.r_mid - self.cg
-        force = f_el.sum(axis=1) + drag.sum(axis=1)
-        moment = (
-            np.cross(arm_el[None], f_el).sum(axis=1)
-            + np.cross((st.r_qc - self.cg)[None], drag).sum(axis=1)
-            + mom.sum(axis=1)
-        )
+        cl = 2.0 * g / (vsm * st.chord)
+        dcm_q = -sec.cla / 16.0 * pitch_rate_camber(st, omega, vsm)
+        drag, mom = profile_and_moment(st, sec, vsp, cl, d_eff, dcm_q, rho)
+        f = f_kj + drag
+        force = f.sum(axis=1)
+        moment = np.cross((st.r_qc - self.cg)[None], f).sum(axis=1) + mom.sum(axis=1)
         if not detail:
             return Loads(force, moment)
         lift_dir = np.cross(vsp, st.span_vec[None])
         lift_dir /= np.linalg.norm(lift_dir, axis=-1, keepdims=True)
         lps = np.einsum("bnk,bnk->bn", f_kj, lift_dir) / st.width
         # effective angle (induced flow included, flap excluded)
-        alpha_eff = cl / sec.cla + sec.alpha_l0 - sec.tau * d_eff
-        return Loads(force, moment, cl, alpha_eff, f_kj + drag, lps)
+        alpha_eff = cl / sec.cla + sec.alpha_l0 - el.flap_weight * d_eff
+        return Loads(force, moment, cl, alpha_eff, f, lps)

@@ -166,3 +166,67 @@ def profile_and_moment(
 def effective_flap(delta_f: np.ndarray) -> np.ndarray:
     """``eta(delta_f) * delta_f``: the deflection after the large-deflection correction."""
     return large_deflection_factor(delta_f) * delta_f
+
+
+def refine_junctions(strips: Strips, aircraft, tol: float = 0.05) -> Strips:
+    """Split strips so that every junction -- the end (root/tip) of one surface's panel lying on
+    another surface's strip, like a fin standing on a tailplane -- falls on a strip edge.
+
+    A panel end inside a strip puts that panel's end trailing vortex through the strip's
+    collocation point; the single-point boundary condition then depends on where the junction
+    happens to fall (Cn_beta of a fin on a tailplane changed by 20 % between strip counts).
+    Splits are made where the end projects to ``tol < t < 1 - tol`` of the strip's width and
+    lies in its plane (within 2 % of its chord) and over its chord."""
+    ends = []
+    for k, p in enumerate(aircraft.panels):
+        for r in (p.le_start, p.le_end):
+            ends.append((k, np.asarray(r, float)))
+    surf_of_panel = {}
+    for i in range(strips.n):
+        surf_of_panel.setdefault(int(strips.panel[i]), int(strips.surface[i]))
+    cuts: dict[int, list[float]] = {}
+    for k, pt in ends:
+        sk = surf_of_panel.get(k)
+        rel = pt[None, :] - strips.r_le  # from each strip's mid leading edge
+        t = np.einsum("nk,nk->n", rel, strips.span_vec) / strips.width + 0.5
+        dn = np.abs(np.einsum("nk,nk->n", rel, strips.normal))
+        dc = np.einsum("nk,nk->n", rel, strips.chord_vec)
+        hit = (strips.surface != sk) & (t > tol) & (t < 1 - tol) & (dn < 0.02 * strips.chord)
+        hit &= (dc > -0.01 * strips.chord) & (dc < 1.01 * strips.chord)
+        for i in np.flatnonzero(hit):
+            cuts.setdefault(int(i), []).append(float(t[i]))
+    if not cuts:
+        return strips
+    order, frac = [], []  # source strip and (t0, t1) of each new strip
+    for i in range(strips.n):
+        ts = [0.0] + sorted(set(np.round(cuts.get(i, []), 9))) + [1.0]
+        for t0, t1 in zip(ts[:-1], ts[1:], strict=True):
+            order.append(i)
+            frac.append((t0, t1))
+    idx = np.array(order)
+    f = np.array(frac)
+    d = strips.r_b - strips.r_a
+    r_a = strips.r_a[idx] + f[:, :1] * d[idx]
+    r_b = strips.r_a[idx] + f[:, 1:] * d[idx]
+    tm = f.mean(axis=1)[:, None] - 0.5
+    from dataclasses import replace
+
+    return replace(
+        strips,
+        r_a=r_a,
+        r_b=r_b,
+        r_qc=0.5 * (r_a + r_b),
+        r_le=strips.r_le[idx] + tm * strips.width[idx, None] * strips.span_vec[idx],
+        chord=strips.chord[idx],
+        width=np.linalg.norm(r_b - r_a, axis=1),
+        chord_vec=strips.chord_vec[idx],
+        span_vec=strips.span_vec[idx],
+        normal=strips.normal[idx],
+        airfoil=strips.airfoil[idx],
+        panel=strips.panel[idx],
+        surface=strips.surface[idx],
+        module=strips.module[idx],
+        control_chord_fraction=strips.control_chord_fraction[idx],
+        max_deflection=strips.max_deflection[idx],
+        control_gain={k: v[idx] for k, v in strips.control_gain.items()},
+    )
