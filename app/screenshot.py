@@ -172,6 +172,22 @@ PRESET_FOV: dict[str, float] = {
 }
 
 
+def pose_wxyz(pose: CameraPose) -> np.ndarray:
+    """The camera orientation viser derives from a pose (OpenCV: z forward, y down, x right)."""
+    from viser import transforms as tf
+
+    z = np.asarray(pose.look_at, float) - np.asarray(pose.position, float)
+    z /= np.linalg.norm(z)
+    y = -(np.asarray(pose.up, float) - (np.asarray(pose.up, float) @ z) * z)
+    y /= np.linalg.norm(y)
+    return tf.SO3.from_matrix(np.stack([np.cross(y, z), y, z], axis=1)).wxyz
+
+
+def project_pose(points: np.ndarray, pose: CameraPose, size: tuple[int, int]) -> np.ndarray:
+    """Pixel coordinates (N, 2) of world ``points`` seen by ``pose`` in an image of ``size``."""
+    return project(points, pose.position, pose_wxyz(pose), pose.fov, size)
+
+
 def box_corners(lo: Iterable[float], hi: Iterable[float]) -> np.ndarray:
     """The 8 corners (8, 3) of the axis-aligned box ``lo..hi``."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
@@ -465,17 +481,20 @@ def scene_points(assembly: Assembly) -> np.ndarray:
     return aircraft_points(build_aircraft(assembly))
 
 
-def render(
+def render_views(
     path_or_assembly: str | os.PathLike | Assembly,
-    view: str = "iso",
+    views: Iterable[str] = ("iso",),
     size: tuple[int, int] = (1280, 800),
     timeout: float = 60.0,
     panel: bool = False,
     browser: Browser | None = None,
-) -> np.ndarray:
-    """The app's page for an assembly as an (H, W, 3) array: see :func:`screenshot`."""
-    if view not in VIEWS:
-        raise StripsynthError(f"unknown view '{view}' (choose from {', '.join(VIEWS)})")
+) -> dict[str, np.ndarray]:
+    """The app's page for an assembly as (H, W, 3) arrays, one per preset in ``views``, from
+    one app and one page (see :func:`screenshot`)."""
+    views = tuple(views)
+    for view in views:
+        if view not in VIEWS:
+            raise StripsynthError(f"unknown view '{view}' (choose from {', '.join(VIEWS)})")
     from app.server import create_app
 
     assembly = _load(path_or_assembly)
@@ -488,10 +507,13 @@ def render(
         # no autosave and no recovery modal: a screenshot must not touch the user's recovery file
         app = create_app(assembly, host="127.0.0.1", port=0, recovery=False, offer_recovery=False)
         app.wait_idle(timeout)
+        out = {}
         with browser.view(app.server, size, timeout) as v:
             v.set_panel_visible(panel)
-            v.camera_preset(view, points)
-            return v.wait_stable(has_content, timeout=timeout)
+            for view in views:
+                v.camera_preset(view, points)
+                out[view] = v.wait_stable(has_content, timeout=timeout)
+        return out
     finally:
         try:
             if app is not None:
@@ -499,6 +521,18 @@ def render(
         finally:
             if own:
                 browser.close()
+
+
+def render(
+    path_or_assembly: str | os.PathLike | Assembly,
+    view: str = "iso",
+    size: tuple[int, int] = (1280, 800),
+    timeout: float = 60.0,
+    panel: bool = False,
+    browser: Browser | None = None,
+) -> np.ndarray:
+    """The app's page for an assembly as an (H, W, 3) array: see :func:`screenshot`."""
+    return render_views(path_or_assembly, (view,), size, timeout, panel, browser)[view]
 
 
 def screenshot(

@@ -18,7 +18,7 @@ from app.screenshot import (
     box_corners,
     camera_preset,
     has_content,
-    project,
+    project_pose,
     write_png,
 )
 
@@ -35,8 +35,7 @@ def test_preset_frames_the_box(view):
     size = (1280, 800)
     corners = box_corners(lo, hi)
     pose = camera_preset(view, corners, aspect=size[0] / size[1])
-    wxyz = _wxyz(pose)
-    px = project(corners, pose.position, wxyz, pose.fov, size)
+    px = project_pose(corners, pose, size)
     assert (
         np.all(px >= -0.5)
         and np.all(px[:, 0] <= size[0] + 0.5)
@@ -140,12 +139,15 @@ def test_browser_projection_and_stability(browser, server):
     size = (640, 400)
     with browser.view(server, size, timeout=60) as v:
         v.set_panel_visible(False)
-        v.camera_preset("iso", box_corners((-0.6, -3.0, -0.1), (0.6, 3.0, 0.7)), margin=2.0)
+        pose = v.camera_preset("iso", box_corners((-0.6, -3.0, -0.1), (0.6, 3.0, 0.7)), margin=2.0)
         img = v.wait_stable(lambda a: _red(a).mean() > 0.01 and _blue(a).any())
         assert img.shape == (size[1], size[0], 3)
         # the marker's centre, projected with the client camera, lands on blue pixels
         u, w = v.project(np.array([[0.0, 2.5, 0.4]]))[0].round().astype(int)
         assert _blue(img[w - 2 : w + 3, u - 2 : u + 3]).mean() > 0.8
+        # the browser adopted the pose exactly: projecting with the pose alone agrees
+        p = np.array([[0.0, 2.5, 0.4], [0.6, -3.0, -0.1]])
+        np.testing.assert_allclose(project_pose(p, pose, size), v.project(p), atol=0.5)
         # the hidden panel and toast leave the top corners blank
         assert not has_content(img[: size[1] // 4, -size[0] // 3 :], min_fraction=0.0)
         assert not has_content(img[: size[1] // 4, : size[0] // 3], min_fraction=0.0)
@@ -171,18 +173,6 @@ def test_top_view_puts_span_horizontal(browser, server):
         width, height = np.ptp(cols), np.ptp(rows)
         assert width > 0.85 * size[0]  # framed tightly: span fills the width
         assert 2 < width / height < 8  # chord 1.2 m vs span 6 m, in perspective
-
-
-def _wxyz(pose) -> np.ndarray:
-    """The camera quaternion viser would compute for ``pose`` (OpenCV: z forward, y down)."""
-    from viser import transforms as tf
-
-    z = pose.look_at - pose.position
-    z = z / np.linalg.norm(z)
-    y = -(pose.up - (pose.up @ z) * z)
-    y /= np.linalg.norm(y)
-    x = np.cross(y, z)
-    return tf.SO3.from_matrix(np.stack([x, y, z], axis=1)).wxyz
 
 
 def test_preset_fov():
