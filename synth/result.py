@@ -34,7 +34,10 @@ class AxisDesign:
     wn: float  # rad/s, target closed-loop natural frequency
     zeta: float
     wn_mode: str  # "auto" | "fixed"
-    limited_by: str  # "deflection" | "actuator" | "fixed"
+    # "deflection" (peak deflection = limit) | "actuator" (margins with the actuator lag and the
+    # sample delay) | "sample_rate" (wn <= pi / (10 Ts)) | "feasibility" (lowest wn with
+    # positive gains) | "fixed" (wn from [design])
+    limited_by: str
     P: float  # PX4 units: normalised output per rad/s
     I: float  # per rad
     FF: float  # per rad/s
@@ -48,8 +51,29 @@ class AxisDesign:
     gain_margin_db: float
     phase_margin_deg: float
     trade_wn: np.ndarray  # rad/s, the peak-deflection vs wn curve
-    trade_peak_deg: np.ndarray  # deg
+    trade_peak_deg: np.ndarray  # deg (nan where the placement is infeasible or unstable)
     warnings: tuple[str, ...] = ()
+    # --- added by the synthesis (defaults keep the contract's constructor valid) ---
+    sign: float = 1.0  # control input = sign * torque-convention deflection
+    command_requested: float = float("nan")  # rad/s, the [design] step (command may be smaller)
+    wn_min: float = float("nan")  # rad/s, lowest wn with positive gains (feasibility bound)
+    wn_max: float = float("nan")  # rad/s, hard cap pi / (10 Ts)
+    third_pole: float | None = None  # 1/s, s = -third_pole (second-order plants)
+    gain_margin_reduced_db: float = float("nan")
+    phase_margin_reduced_deg: float = float("nan")
+    gain_crossover: float = float("nan")  # rad/s, full model
+    gain_reduction_margin_db: float = float("-inf")  # full model, open-loop unstable plants
+    stable_full: bool = True
+    targets_met: bool = True
+    target_notes: tuple[str, ...] = ()  # why a target is missed
+    trade_phase_margin_deg: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    trade_model: str = "reduced"  # the model the trade curve (and the wn choice) used
+    poles: dict[str, np.ndarray] = field(default_factory=dict)  # "target" | "reduced" | "full"
+
+    @property
+    def limit_rad(self) -> float:
+        """``max_deflection`` [rad]."""
+        return float(np.radians(self.max_deflection_deg))
 
 
 @dataclass(frozen=True)
@@ -66,6 +90,10 @@ class SynthResult:
     def to_json(self) -> dict[str, Any]:
         """The ``gains``, ``step`` and ``margins`` blocks of ``analyze --json``."""
         gains, step, margins = {}, {}, {}
+
+        def num(x):  # JSON has no inf / nan
+            return float(x) if x is not None and np.isfinite(x) else None
+
         for name, a in self.axes.items():
             gains[name] = {
                 "wn": a.wn,
@@ -77,21 +105,32 @@ class SynthResult:
                 "ki_rad": a.ki_rad,
                 "ff_rad": a.ff_rad,
                 "limited_by": a.limited_by,
+                "wn_mode": a.wn_mode,
+                "control_input": a.control_input,
+                "max_deflection_deg": a.max_deflection_deg,
+                "step_deg_s": float(np.degrees(a.command)),
+                "targets_met": a.targets_met,
             }
             step[name] = {
                 m.model: {
-                    "rise_time": m.rise_time,
-                    "overshoot": m.overshoot,
-                    "settling_time": m.settling_time,
-                    "peak_deflection_deg": m.peak_deflection_deg,
+                    "rise_time": num(m.rise_time),
+                    "overshoot": num(m.overshoot),
+                    "settling_time": num(m.settling_time),
+                    "peak_deflection_deg": num(m.peak_deflection_deg),
                     "model": m.model,
                 }
                 for m in (a.reduced, a.full)
             }
             # the contract's flat keys report the full model
             step[name].update({k: v for k, v in step[name]["full"].items()})
-            margins[name] = {
-                "gain_margin_db": a.gain_margin_db,
-                "phase_margin_deg": a.phase_margin_deg,
+            margins[name] = {  # full model; inf (never crossed) -> None
+                "gain_margin_db": num(a.gain_margin_db),
+                "phase_margin_deg": num(a.phase_margin_deg),
+                "reduced": {
+                    "gain_margin_db": num(a.gain_margin_reduced_db),
+                    "phase_margin_deg": num(a.phase_margin_reduced_deg),
+                },
+                "gain_reduction_margin_db": num(a.gain_reduction_margin_db),
+                "stable": a.stable_full,
             }
         return {"gains": gains, "step": step, "margins": margins, "synth_errors": self.errors}

@@ -1,0 +1,463 @@
+"""``synthesize()``: the three rate loops from a linear model, bandwidth chosen per axis.
+
+Bandwidth rule (per axis, unless ``wn`` is fixed in ``[design]``): the highest ``wn`` for which,
+on the reduced plant *with* the actuator lag and the sample delay,
+
+1. the placement is feasible (``kp >= 0``, ``ki > 0``, third pole stable; this sets a lower
+   bound ``wn_min``, about the airframe's own mode: ``|L_p| / (2 zeta)`` in roll),
+2. the closed loop is stable with gain margin >= 7 dB and phase margin >= 46 deg (the 6 dB /
+   45 deg warning thresholds plus 1 dB / 1 deg of headroom for the full model;
+   ``limited_by = "actuator"``: the actuator lag and the delay eat the phase),
+3. the reference rate step keeps the peak surface deflection <= ``max_deflection``
+   (``limited_by = "deflection"``; the peak is the limit there, to the bisection tolerance of
+   1e-3 in wn, about 0.1 % in peak),
+4. ``wn <= pi / (10 Ts)`` (``limited_by = "sample_rate"``: ten samples per half period).
+
+The search evaluates a log grid of wn (kept as the trade curve: peak deflection and phase margin
+vs wn), then bisects between the last good and the first bad grid point.  If the reference step
+needs more than :data:`STEADY_HEADROOM` of the limit in *steady state* (no bandwidth can fix
+that), the step is reduced to that level, with a warning.  A warning is also given when the
+deflection limits wn to below :data:`SLUGGISH_WN`, or to the feasibility bound.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+
+from synth import gains as _gains
+from synth import plants as _plants
+from synth import response as _resp
+from synth.plants import AXIS_INPUT, SynthError
+from synth.result import AXES, AxisDesign, SynthResult
+
+DEFAULT_STEP_DEG_S: dict[str, float] = {"roll": 60.0, "pitch": 30.0, "yaw": 20.0}
+DEFAULT_ZETA = 0.7
+DEFAULT_TAU = 0.05  # s
+DEFAULT_TS = 0.004  # s
+#: Below this closed-loop wn [rad/s] a deflection-limited axis is reported as sluggish.
+SLUGGISH_WN = 3.0
+#: The reference step may use at most this fraction of the limit in steady state.
+STEADY_HEADROOM = 0.8
+#: Trade-curve grid: from this wn [rad/s] up to the sample-rate cap, this many points.
+GRID_WN_MIN = 0.5
+GRID_POINTS = 28
+#: The bandwidth search asks this much more than the 6 dB / 45 deg warning thresholds.
+DESIGN_HEADROOM_DB = 1.0
+DESIGN_HEADROOM_DEG = 1.0
+#: Relative bisection tolerance on wn (the peak deflection then matches the limit to ~0.1 %).
+WN_RTOL = 1e-3
+#: Full-model targets: overshoot within this many % points and rise time within this factor of
+#: the reduced model's, peak deflection within this factor of the limit.
+TARGET_OVERSHOOT_PTS = 10.0
+TARGET_RISE_FACTOR = 1.5
+TARGET_PEAK_FACTOR = 1.1
+
+
+@dataclass(frozen=True)
+class AxisSpec:
+    """``[design.<axis>]``: ``wn`` [rad/s] or None for "auto", ``zeta``, step [deg/s]."""
+
+    wn: float | None = None
+    zeta: float = DEFAULT_ZETA
+    step_deg_s: float = 60.0
+
+
+@dataclass(frozen=True)
+class DesignSpec:
+    """The assembly's ``[design]`` table with defaults."""
+
+    actuator_tau: float = DEFAULT_TAU  # s
+    sample_time: float = DEFAULT_TS  # s
+    axes: dict[str, AxisSpec] = field(
+        default_factory=lambda: {a: AxisSpec(step_deg_s=DEFAULT_STEP_DEG_S[a]) for a in AXES}
+    )
+
+    @classmethod
+    def from_dict(cls, design: dict[str, Any] | None) -> DesignSpec:
+        """Parse ``[design]`` (missing keys take the defaults; ``wn = "auto"`` is None)."""
+        d = dict(design or {})
+
+        def number(value, name: str, low: float = 0.0, strict: bool = True) -> float:
+            try:
+                x = float(value)
+            except (TypeError, ValueError):
+                raise SynthError(f"[design] {name}: not a number: {value!r}") from None
+            if not math.isfinite(x) or x < low or (strict and x == low):
+                raise SynthError(f"[design] {name}: must be {'>' if strict else '>='} {low}")
+            return x
+
+        axes = {}
+        for a in AXES:
+            sub = dict(d.get(a) or {})
+            wn = sub.get("wn", "auto")
+            auto = wn is None or (isinstance(wn, str) and wn.strip().lower() == "auto")
+            axes[a] = AxisSpec(
+                wn=None if auto else number(wn, f"{a}.wn"),
+                zeta=number(sub.get("zeta", DEFAULT_ZETA), f"{a}.zeta"),
+                step_deg_s=number(sub.get("step_deg_s", DEFAULT_STEP_DEG_S[a]), f"{a}.step_deg_s"),
+            )
+        return cls(
+            actuator_tau=number(d.get("actuator_tau", DEFAULT_TAU), "actuator_tau", strict=False),
+            sample_time=number(d.get("sample_time", DEFAULT_TS), "sample_time", strict=False),
+            axes=axes,
+        )
+
+    @property
+    def wn_cap(self) -> float:
+        """Sample-rate cap ``pi / (10 Ts)`` [rad/s] (100 rad/s for a continuous loop)."""
+        return math.pi / (10.0 * self.sample_time) if self.sample_time > 0 else 100.0
+
+
+@dataclass(frozen=True)
+class _Point:
+    """One wn evaluated for the bandwidth search."""
+
+    wn: float
+    gains: _gains.RateGains
+    peak: float  # rad (inf if unstable / infeasible)
+    margins: _resp.Margins | None
+
+    def failure(self, limit: float) -> str | None:
+        """Why this wn is not acceptable (None if it is)."""
+        if not self.gains.feasible:
+            return "feasibility"
+        if self.margins is None or not math.isfinite(self.peak) or not _design_ok(self.margins):
+            return "actuator"  # unstable, or margins lost to the actuator lag and the delay
+        if self.peak > limit:
+            return "deflection"
+        return None
+
+
+def _design_ok(m: _resp.Margins) -> bool:
+    """The search's margin rule: the warning thresholds plus DESIGN_HEADROOM_* (so that the
+    full model, slightly different from the searched one, still clears the thresholds)."""
+    return (
+        m.gain_margin_db >= _resp.MIN_GAIN_MARGIN_DB + DESIGN_HEADROOM_DB
+        and m.gain_reduction_db <= -(_resp.MIN_GAIN_MARGIN_DB + DESIGN_HEADROOM_DB)
+        and m.phase_margin_deg >= _resp.MIN_PHASE_MARGIN_DEG + DESIGN_HEADROOM_DEG
+    )
+
+
+class _Search:
+    """Evaluates wn on one axis' reduced plant with actuator and delay (cached frequency
+    response: only the PI factor changes with wn)."""
+
+    def __init__(self, plant, aug, zeta: float, tau: float, command: float, omega):
+        self.plant, self.aug, self.zeta, self.tau, self.command = plant, aug, zeta, tau, command
+        self.omega = omega
+        self.G = _resp.rate_frequency_response(aug, omega)
+
+    def feasible(self, wn: float) -> bool:
+        """Positive gains and a stable closed loop (no response computed)."""
+        g = _gains.place(self.plant, wn, self.zeta)
+        return g.feasible and _resp.is_stable(_resp.close_loop(self.aug, g).poles)
+
+    def __call__(self, wn: float) -> _Point:
+        g = _gains.place(self.plant, wn, self.zeta)
+        if not g.feasible:
+            return _Point(wn, g, math.inf, None)
+        cl = _resp.close_loop(self.aug, g)
+        peak = _resp.peak_surface(cl, g, self.tau, self.command)
+        if not math.isfinite(peak):
+            return _Point(wn, g, peak, None)
+        loop = _resp.pi_frequency_response(g, self.omega) * self.G
+        return _Point(wn, g, peak, _resp.margins_from_response(self.omega, loop))
+
+
+def _bisect(search: _Search, p_lo: _Point, p_hi: _Point, ok) -> tuple[_Point, _Point]:
+    """Shrink ``[p_lo, p_hi]`` (``ok(p_lo)``, not ``ok(p_hi)``) to relative width WN_RTOL."""
+    while (p_hi.wn - p_lo.wn) > WN_RTOL * p_lo.wn:
+        mid = search(math.sqrt(p_lo.wn * p_hi.wn))
+        if ok(mid):
+            p_lo = mid
+        else:
+            p_hi = mid
+    return p_lo, p_hi
+
+
+@dataclass(frozen=True)
+class Bandwidth:
+    """The chosen wn of one axis and the trade curve behind it."""
+
+    wn: float
+    limited_by: str
+    wn_min: float
+    grid: np.ndarray  # rad/s
+    peak_deg: np.ndarray  # deg, nan where infeasible / unstable
+    phase_margin_deg: np.ndarray  # deg, nan where infeasible / unstable
+    warnings: tuple[str, ...] = ()
+
+
+def choose_bandwidth(
+    plant: _plants.RatePlant,
+    aug: control.StateSpace,
+    zeta: float,
+    command: float,
+    limit: float,
+    spec: DesignSpec,
+    fixed_wn: float | None = None,
+) -> Bandwidth:
+    """The bandwidth rule of the module docstring; ``command`` [rad/s], ``limit`` [rad]."""
+    omega = _resp.frequency_grid(spec.sample_time)
+    search = _Search(plant, aug, zeta, spec.actuator_tau, command, omega)
+    cap = spec.wn_cap
+    grid = np.geomspace(min(GRID_WN_MIN, 0.5 * cap), cap, GRID_POINTS)
+    points = [search(w) for w in grid]
+    peak_deg = np.array([math.degrees(p.peak) if p.margins else math.nan for p in points])
+    pm = np.array([p.margins.phase_margin_deg if p.margins else math.nan for p in points])
+    axis = plant.axis
+
+    feas = [p.gains.feasible and p.margins is not None for p in points]
+    if not any(feas):
+        raise SynthError(
+            f"{axis}: no wn in [{grid[0]:.2g}, {cap:.3g}] rad/s gives positive, stable PI gains "
+            f"at zeta = {zeta:g}"
+        )
+    i0 = feas.index(True)
+    wn_min = grid[i0] if i0 == 0 else _refine_feasible(search, grid[i0 - 1], grid[i0])
+    trade = (grid, peak_deg, pm)
+    if fixed_wn is not None:
+        return Bandwidth(fixed_wn, "fixed", wn_min, *trade)
+
+    # candidates: acceptable grid points below the first one over the deflection limit (the
+    # margins need not be monotonic in wn on the full lateral model, the peak deflection is)
+    over = [i for i in range(i0, len(points)) if points[i].peak > limit]
+    i_def = over[0] if over else len(points)
+    good = [i for i in range(i0, i_def) if points[i].failure(limit) is None]
+    warn: list[str] = []
+    ok = lambda p: p.failure(limit) is None  # noqa: E731
+    if not good:
+        first = search(wn_min)
+        reason = first.failure(limit)
+        if reason is not None:
+            why = {
+                "deflection": f"the {math.degrees(command):.0f} deg/s step needs "
+                f"{math.degrees(first.peak):.1f} deg > {math.degrees(limit):.1f} deg even at",
+                "actuator": "gain/phase margins below 6 dB / 45 deg (actuator lag and delay) "
+                "even at",
+            }.get(reason, "infeasible at")
+            warn.append(f"{why} the lowest feasible wn = {wn_min:.2f} rad/s; using it")
+            return Bandwidth(wn_min, reason, wn_min, *trade, tuple(warn))
+        lo, hi = first, points[i0]
+    else:
+        top = good[-1]
+        if top == len(points) - 1:
+            return Bandwidth(cap, "sample_rate", wn_min, *trade)
+        lo, hi = points[top], points[top + 1]
+    p_lo, p_hi = _bisect(search, lo, hi, ok)
+    limited = p_hi.failure(limit) or "deflection"
+    wn = p_lo.wn
+    if limited == "deflection" and wn < SLUGGISH_WN:
+        warn.append(
+            f"deflection limits wn to {wn:.2f} rad/s (< {SLUGGISH_WN:g}): sluggish; more control "
+            "power or a larger max_deflection would help"
+        )
+    return Bandwidth(wn, limited, wn_min, *trade, tuple(warn))
+
+
+def _refine_feasible(search: _Search, bad_wn: float, good_wn: float) -> float:
+    """Lowest feasible wn between an infeasible and a feasible grid point (bisection)."""
+    lo, hi = bad_wn, good_wn
+    while hi - lo > WN_RTOL * lo:
+        mid = math.sqrt(lo * hi)
+        if search.feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def _targets(a_red, a_full, margins, stable: bool, limit_deg: float) -> tuple[str, ...]:
+    """Why the full model misses the targets (empty: met)."""
+    notes = []
+    if not stable:
+        notes.append("full-model closed loop unstable")
+    if margins.gain_margin_db < _resp.MIN_GAIN_MARGIN_DB:
+        notes.append(f"gain margin {margins.gain_margin_db:.1f} dB < 6 dB")
+    if margins.gain_reduction_db > -_resp.MIN_GAIN_MARGIN_DB:
+        notes.append(f"gain reduction margin {margins.gain_reduction_db:.1f} dB > -6 dB")
+    if margins.phase_margin_deg < _resp.MIN_PHASE_MARGIN_DEG:
+        notes.append(f"phase margin {margins.phase_margin_deg:.1f} deg < 45 deg")
+    if a_full.overshoot > a_red.overshoot + TARGET_OVERSHOOT_PTS:
+        notes.append(f"overshoot {a_full.overshoot:.0f} % (reduced model {a_red.overshoot:.0f} %)")
+    if not a_full.rise_time <= TARGET_RISE_FACTOR * a_red.rise_time:
+        notes.append(f"rise time {a_full.rise_time:.3g} s (reduced model {a_red.rise_time:.3g} s)")
+    if a_full.peak_deflection_deg > TARGET_PEAK_FACTOR * limit_deg:
+        notes.append(f"peak deflection {a_full.peak_deflection_deg:.1f} deg > {limit_deg:g} deg")
+    return tuple(notes)
+
+
+def _steady_deflection(aug: control.StateSpace) -> float:
+    """Steady-state deflection per unit steady rate [rad per rad/s] of ``aug`` (0 if the model
+    has no finite positive DC gain, e.g. a neutral spiral)."""
+    A, B, C = (np.asarray(m, float) for m in (aug.A, aug.B, aug.C))
+    try:
+        dc = float(-(C[0] @ np.linalg.solve(A, B[:, 0])))
+    except np.linalg.LinAlgError:
+        return 0.0
+    return 1.0 / dc if np.isfinite(dc) and dc > 1e-12 else 0.0
+
+
+def design_axis(linear, axis: str, max_deflection_deg: float, spec: DesignSpec) -> AxisDesign:
+    """Design one rate loop; raises :class:`SynthError` when the axis cannot be designed."""
+    aspec = spec.axes[axis]
+    plant = _plants.reduced_plant(linear, axis)
+    if not (max_deflection_deg and max_deflection_deg > 0):
+        raise SynthError(f"{axis}: max deflection of the {AXIS_INPUT[axis]} must be > 0 deg")
+    full, sign = _plants.full_plant(linear, axis)
+    tau, ts = spec.actuator_tau, spec.sample_time
+    aug_red = _plants.with_actuator(plant.ss, tau, ts)
+    aug_full = _plants.with_actuator(full, tau, ts)
+    limit = math.radians(max_deflection_deg)
+    requested = math.radians(aspec.step_deg_s)
+    command, warn = requested, []
+    # yaw: the Dutch-roll plant settles in a flat turn (plants docstring), so its bandwidth is
+    # searched on the full lateral model, where the aircraft banks into a coordinated turn
+    search_model = "full" if axis == "yaw" else "reduced"
+    aug_search = aug_full if search_model == "full" else aug_red
+    per_rate = _steady_deflection(aug_search)  # rad per rad/s in steady state
+    steady = per_rate * requested
+    if steady > STEADY_HEADROOM * limit:
+        command = STEADY_HEADROOM * limit / per_rate
+        warn.append(
+            f"the {aspec.step_deg_s:g} deg/s reference step needs {math.degrees(steady):.1f} deg "
+            f"of {plant.control_input} in steady state (limit {max_deflection_deg:g} deg): the "
+            f"bandwidth is chosen for a {math.degrees(command):.1f} deg/s step "
+            f"({STEADY_HEADROOM:.0%} of the limit)"
+        )
+    bw = choose_bandwidth(plant, aug_search, aspec.zeta, command, limit, spec, aspec.wn)
+    warn += list(bw.warnings)
+    g = _gains.place(plant, bw.wn, aspec.zeta)
+    if not g.feasible:
+        raise SynthError(
+            f"{axis}: wn = {bw.wn:g} rad/s (fixed in [design]) needs kp = {g.kp:.3g}, ki = "
+            f"{g.ki:.3g}"
+            + (f", third pole {-g.third_pole:.3g}" if g.third_pole else "")
+            + f": use wn >= {bw.wn_min:.2f} rad/s at zeta = {aspec.zeta:g}"
+        )
+    P, I, FF = _gains.to_px4(g, limit)
+
+    t = _resp.display_time(g, tau)
+    cl_red, cl_full = _resp.close_loop(aug_red, g), _resp.close_loop(aug_full, g)
+    poles_full = cl_full.poles
+    stable = _resp.is_stable(poles_full)
+    red = _resp.step_response(cl_red, command, t, "reduced", sign)
+    ful = _resp.step_response(cl_full, command, t, "full", sign)
+    omega = _resp.frequency_grid(ts)
+    m_red = _resp.loop_margins(aug_red, g, omega)
+    m_full = _resp.loop_margins(aug_full, g, omega)
+    if not stable:
+        warn.append("UNSTABLE on the full model with these gains: do not fly them")
+    if m_full.gain_margin_db < _resp.MIN_GAIN_MARGIN_DB:
+        warn.append(f"gain margin {m_full.gain_margin_db:.1f} dB < 6 dB (full model)")
+    if m_full.gain_reduction_db > -_resp.MIN_GAIN_MARGIN_DB:
+        warn.append(f"gain reduction margin {m_full.gain_reduction_db:.1f} dB > -6 dB (full model)")
+    if m_full.phase_margin_deg < _resp.MIN_PHASE_MARGIN_DEG:
+        warn.append(f"phase margin {m_full.phase_margin_deg:.1f} deg < 45 deg (full model)")
+    notes = _targets(red, ful, m_full, stable, max_deflection_deg)
+    reduced_poles = np.linalg.eigvals(
+        _resp.close_loop(_plants.with_actuator(plant.ss, 0.0, 0.0), g).A
+    )
+    return AxisDesign(
+        axis=axis,
+        control_input=plant.control_input,
+        wn=float(bw.wn),
+        zeta=float(aspec.zeta),
+        wn_mode="auto" if aspec.wn is None else "fixed",
+        limited_by=bw.limited_by,
+        P=float(P),
+        I=float(I),
+        FF=float(FF),
+        kp_rad=float(g.kp),
+        ki_rad=float(g.ki),
+        ff_rad=float(g.ff),
+        max_deflection_deg=float(max_deflection_deg),
+        command=float(command),
+        reduced=red,
+        full=ful,
+        gain_margin_db=float(m_full.gain_margin_db),
+        phase_margin_deg=float(m_full.phase_margin_deg),
+        trade_wn=bw.grid,
+        trade_peak_deg=bw.peak_deg,
+        warnings=tuple(warn),
+        sign=sign,
+        command_requested=float(requested),
+        wn_min=float(bw.wn_min),
+        wn_max=float(spec.wn_cap),
+        third_pole=g.third_pole,
+        gain_margin_reduced_db=float(m_red.gain_margin_db),
+        phase_margin_reduced_deg=float(m_red.phase_margin_deg),
+        gain_crossover=float(m_full.gain_crossover),
+        gain_reduction_margin_db=float(m_full.gain_reduction_db),
+        stable_full=stable,
+        targets_met=not notes,
+        target_notes=notes,
+        trade_phase_margin_deg=bw.phase_margin_deg,
+        trade_model=search_model,
+        poles={
+            "target": g.target_poles(),
+            "placed": reduced_poles,  # reduced plant, no actuator: equals "target"
+            "reduced": cl_red.poles,  # with actuator and delay
+            "full": poles_full,
+        },
+    )
+
+
+def synthesize(
+    linear,
+    max_deflection_deg: dict[str, float],
+    design: dict | None = None,
+    airspeed: float | None = None,
+) -> SynthResult:
+    """Rate-loop gains for every axis that can be designed.
+
+    ``linear``: :class:`aero.result.LinearModel`; ``max_deflection_deg``: control input ->
+    deflection at ``|u| = 1`` [deg]; ``design``: the assembly's ``[design]`` table (None:
+    defaults); ``airspeed`` [m/s]: the trim airspeed (default ``linear.airspeed``).  An axis that
+    cannot be designed is recorded in ``errors[axis]``; the others are still designed.
+    """
+    spec = DesignSpec.from_dict(design)
+    axes: dict[str, AxisDesign] = {}
+    errors: dict[str, str] = {}
+    for axis in AXES:
+        try:
+            limit = max_deflection_deg.get(AXIS_INPUT[axis], 0.0)
+            axes[axis] = design_axis(linear, axis, limit, spec)
+        except SynthError as e:
+            msg = str(e)
+            errors[axis] = msg[len(axis) + 2 :] if msg.startswith(f"{axis}: ") else msg
+    warnings = tuple(f"{n}: {w}" for n, a in axes.items() for w in a.warnings)
+    return SynthResult(
+        axes=axes,
+        actuator_tau=spec.actuator_tau,
+        sample_time=spec.sample_time,
+        airspeed=float(linear.airspeed if airspeed is None else airspeed),
+        errors=errors,
+        warnings=warnings,
+    )
+
+
+def synthesize_result(aero, design: dict | None = None) -> SynthResult:
+    """:func:`synthesize` on an :class:`aero.result.AeroResult` (its linear model, deflection
+    limits and airspeed)."""
+    return synthesize(aero.linear, dict(aero.max_deflection_deg), design, aero.airspeed)
+
+
+def synthesize_strict(
+    linear,
+    max_deflection_deg: dict[str, float],
+    design: dict | None = None,
+    airspeed: float | None = None,
+    axes: tuple[str, ...] = AXES,
+) -> SynthResult:
+    """:func:`synthesize`, raising :class:`SynthError` if any of ``axes`` could not be designed."""
+    result = synthesize(linear, max_deflection_deg, design, airspeed)
+    missing = [a for a in axes if a in result.errors]
+    if missing:
+        raise SynthError("; ".join(f"{a}: {result.errors[a]}" for a in missing))
+    return result
