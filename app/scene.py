@@ -155,11 +155,12 @@ class SceneView:
 
             handle.on_drag(drag)
 
-    def _add_module(self, mid: str, mm: ModuleMesh) -> _ModuleNodes:
+    def _add_module(self, mid: str, mm: ModuleMesh, frame: Any = None) -> _ModuleNodes:
         sc = self.server.scene
         base = f"/aircraft/m/{mid}"
         surf, body, opacity = self._colors(mid, mm.attached)
-        frame = sc.add_frame(base, show_axes=False)
+        if frame is None:
+            frame = sc.add_frame(base, show_axes=False)
         fixed = None
         if len(mm.fixed.faces):
             fixed = sc.add_mesh_simple(f"{base}/fixed", np.asarray(mm.fixed.vertices, np.float32),
@@ -198,9 +199,16 @@ class SceneView:
             if nodes is not None and _same(nodes.key, _mesh_key(mm)):
                 nodes.frame.position = (0.0, 0.0, 0.0)  # a drag that changed nothing
                 continue
+            frame = None
             if nodes is not None:
-                nodes.frame.remove()
-            self.modules[mid] = self._add_module(mid, mm)
+                # keep the module's frame node and replace its children: a re-added frame did
+                # not reliably drop the client-side offset of a finished drag
+                for h in (nodes.fixed, *(c[0] for c in nodes.controls), *nodes.bodies):
+                    if h is not None:
+                        h.remove()
+                frame = nodes.frame
+                frame.position = (0.0, 0.0, 0.0)
+            self.modules[mid] = self._add_module(mid, mm, frame)
         self._recolor()
 
     def _recolor(self) -> None:
