@@ -168,7 +168,10 @@ def avl_linear_model(aero: AeroResult, avl_derivatives: dict[str, float]) -> Lin
     lin = aero.linear
     V, ref = aero.airspeed, aero.reference
     a0 = math.radians(aero.trim.alpha_deg)
-    d = {k: float(avl_derivatives[k]) - float(aero.derivatives[k]) for k in DERIVATIVE_KEYS}
+    d = {
+        k: float(avl_derivatives.get(k, 0.0)) - float(aero.derivatives.get(k, 0.0))
+        for k in DERIVATIVE_KEYS
+    }
     R = body_to_stability(a0)
     # coefficient variables per unit body state: alpha = atan2(w, u), beta = asin(v / V),
     # hat rates from the stability-axis rates
@@ -244,7 +247,10 @@ def compare(aero: AeroResult, avl, *, design: dict | None = None, synth: bool = 
     ``synth``: also design the rate loops from both models (``synth.design``; skipped with a
     note when synthesis is unavailable or fails).
     """
-    drows = tuple(row(k, aero.derivatives[k], avl.derivatives[k]) for k in DERIVATIVE_KEYS)
+    # a derivative of an absent control is 0 on both sides (our result may omit the key)
+    drows = tuple(
+        row(k, aero.derivatives.get(k, 0.0), avl.derivatives.get(k, 0.0)) for k in DERIVATIVE_KEYS
+    )
     trows = (
         row("alpha_deg", aero.trim.alpha_deg, avl.trim.alpha_deg, 0.5),
         row("CL", aero.trim.CL, avl.trim.CL, 1e-6),

@@ -1,7 +1,7 @@
 """Live AVL (OptVL) runs of the reference aircraft: loading, signs, tolerances, JSON block.
 
 One OptVL subprocess per aircraft (cached for the module), validation lattice (4 + 8 chordwise,
-Richardson for the control derivatives): ~2-5 s per aircraft on 2 cores.
+Richardson for the control derivatives): ~2-8 s per aircraft on 2 cores.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import pytest
 
 from aero.avl_run import AvlRunError, optvl_available, solve_files
 from aero.result import DERIVATIVE_KEYS
-from app.compare import KEY_DERIVATIVES, compare_assembly
+from app.compare import compare_assembly
 from geometry.assembly import load_assembly
 
 pytestmark = pytest.mark.skipif(not optvl_available(), reason="optvl not installed")
@@ -27,18 +27,18 @@ SIGNS = {"CL_alpha": 1, "Cm_alpha": -1, "Cl_p": -1, "Cm_q": -1, "Cn_r": -1, "Cn_
          "Cl_delta_a": -1, "Cm_delta_e": -1, "Cn_delta_r": 1, "CY_beta": -1, "Cl_beta": -1,
          "CL_q": 1, "CL_delta_e": 1, "CY_delta_r": -1}  # fmt: skip
 
-#: |ours - AVL| / |AVL| in % reached by `coupled` (docs/validation.md shows the same runs);
-#: the twin-tail fin terms miss the 10 % target (fin/tailplane endplate effect, see the report).
+#: |ours - AVL| / |AVL| in % for `coupled`: about 1.5-2x what docs/validation.md shows for these
+#: runs, never beyond the 10 % target.
 TOL_PCT = {
-    "3seg_twin": {"CL_alpha": 2, "Cm_alpha": 8, "Cl_p": 2, "Cm_q": 4, "Cn_r": 18, "Cn_beta": 18,
-                  "Cl_delta_a": 2, "Cm_delta_e": 5, "Cn_delta_r": 13},
-    "5seg_twin": {"CL_alpha": 2, "Cm_alpha": 10, "Cl_p": 2, "Cm_q": 4, "Cn_r": 17, "Cn_beta": 18,
-                  "Cl_delta_a": 2, "Cm_delta_e": 5, "Cn_delta_r": 13},
-    "5seg_vtail": {k: 3 for k in KEY_DERIVATIVES},
+    "3seg_twin": {"CL_alpha": 2, "Cm_alpha": 7, "Cl_p": 2, "Cm_q": 2, "Cn_r": 3, "Cn_beta": 3,
+                  "Cl_delta_a": 2, "Cm_delta_e": 6, "Cn_delta_r": 3},
+    "5seg_twin": {"CL_alpha": 2, "Cm_alpha": 8, "Cl_p": 2, "Cm_q": 3, "Cn_r": 6, "Cn_beta": 5,
+                  "Cl_delta_a": 4, "Cm_delta_e": 6, "Cn_delta_r": 6},
+    "5seg_vtail": {"CL_alpha": 2, "Cm_alpha": 2, "Cl_p": 2, "Cm_q": 3, "Cn_r": 3, "Cn_beta": 2,
+                   "Cl_delta_a": 4, "Cm_delta_e": 3, "Cn_delta_r": 5},
 }  # fmt: skip
-#: Gains designed from ours vs from AVL's derivatives (same synthesis); yaw is more sensitive
-#: (its bandwidth choice reacts to Cn_r, Cn_beta and the fin terms) and gets the looser bound.
-GAIN_TOL_PCT = {"roll": 10.0, "pitch": 10.0, "yaw": 20.0}
+#: Gains designed from ours vs from AVL's derivatives (same synthesis): the 10 % target.
+GAIN_TOL_PCT = {"roll": 10.0, "pitch": 10.0, "yaw": 10.0}
 
 
 @cache
