@@ -32,7 +32,7 @@ from app.panels import Panels, status_text
 from app.recovery import Recovery, RecoveryStore
 from app.scene import SceneView, aircraft_meshes, world_to_body
 from app.session import Session, SessionState
-from geometry.errors import StripsynthError
+from geometry.errors import AssemblyError, StripsynthError
 
 log = logging.getLogger(__name__)
 
@@ -178,7 +178,14 @@ class StripsynthApp:
 
     def set_field(self, module_id: str, path: str, value: Any) -> str | None:
         """A Properties edit: the error text (shown under the field) or None."""
-        return self._guard(lambda: self.session.set_field(module_id, path, value))
+        try:
+            self.session.set_field(module_id, path, value)
+            return None
+        except AssemblyError as e:  # shown under the field: module and file are evident there
+            other = e.module not in (None, module_id) or e.field not in (None, path)
+            return str(e).split(": ", 1)[-1] if other else e.message
+        except StripsynthError as e:
+            return str(e)
 
     def set_flight(self, key: str, value: Any) -> str | None:
         return self._guard(lambda: self.session.set_flight(key, value))
