@@ -166,7 +166,8 @@ class _Search:
         if not math.isfinite(peak):
             return _Point(wn, g, peak, None)
         loop = _resp.pi_frequency_response(g, self.omega) * self.G
-        return _Point(wn, g, peak, _resp.margins_from_response(self.omega, loop))
+        m = _resp.margins_from_response(self.omega, loop, _resp.SLOW_FRACTION * wn)
+        return _Point(wn, g, peak, m)
 
 
 def _bisect(search: _Search, p_lo: _Point, p_hi: _Point, ok) -> tuple[_Point, _Point]:
@@ -292,17 +293,6 @@ def _targets(a_red, a_full, margins, stable: bool, limit_deg: float) -> tuple[st
     return tuple(notes)
 
 
-def _steady_deflection(aug: control.StateSpace) -> float:
-    """Steady-state deflection per unit steady rate [rad per rad/s] of ``aug`` (0 if the model
-    has no finite positive DC gain, e.g. a neutral spiral)."""
-    A, B, C = (np.asarray(m, float) for m in (aug.A, aug.B, aug.C))
-    try:
-        dc = float(-(C[0] @ np.linalg.solve(A, B[:, 0])))
-    except np.linalg.LinAlgError:
-        return 0.0
-    return 1.0 / dc if np.isfinite(dc) and dc > 1e-12 else 0.0
-
-
 def design_axis(linear, axis: str, max_deflection_deg: float, spec: DesignSpec) -> AxisDesign:
     """Design one rate loop; raises :class:`SynthError` when the axis cannot be designed."""
     aspec = spec.axes[axis]
@@ -316,12 +306,9 @@ def design_axis(linear, axis: str, max_deflection_deg: float, spec: DesignSpec) 
     limit = math.radians(max_deflection_deg)
     requested = math.radians(aspec.step_deg_s)
     command, warn = requested, []
-    # yaw: the Dutch-roll plant settles in a flat turn (plants docstring), so its bandwidth is
-    # searched on the full lateral model, where the aircraft banks into a coordinated turn
-    search_model = "full" if axis == "yaw" else "reduced"
-    aug_search = aug_full if search_model == "full" else aug_red
-    per_rate = _steady_deflection(aug_search)  # rad per rad/s in steady state
-    steady = per_rate * requested
+    search_model, aug_search = "reduced", aug_red
+    per_rate = abs(_gains.feedforward(plant))  # steady-state deflection per rad/s (yaw: in a
+    steady = per_rate * requested  # coordinated turn; plants docstring)
     if steady > STEADY_HEADROOM * limit:
         command = STEADY_HEADROOM * limit / per_rate
         warn.append(
@@ -345,7 +332,14 @@ def design_axis(linear, axis: str, max_deflection_deg: float, spec: DesignSpec) 
     t = _resp.display_time(g, tau)
     cl_red, cl_full = _resp.close_loop(aug_red, g), _resp.close_loop(aug_full, g)
     poles_full = cl_full.poles
-    stable = _resp.is_stable(poles_full)
+    stable = _resp.rate_loop_stable(poles_full, g.wn)
+    for lam in _resp.slow_divergent(poles_full, g.wn):
+        if lam.imag >= 0:
+            warn.append(
+                f"slow divergent mode {lam.real:+.3f}{lam.imag:+.3f}j 1/s on the full model "
+                f"(time to double {math.log(2) / lam.real:.0f} s): an outer (attitude) loop "
+                "must hold it"
+            )
     red = _resp.step_response(cl_red, command, t, "reduced", sign)
     ful = _resp.step_response(cl_full, command, t, "full", sign)
     omega = _resp.frequency_grid(ts)
@@ -353,6 +347,11 @@ def design_axis(linear, axis: str, max_deflection_deg: float, spec: DesignSpec) 
     m_full = _resp.loop_margins(aug_full, g, omega)
     if not stable:
         warn.append("UNSTABLE on the full model with these gains: do not fly them")
+    if g.zeta_placed is not None:
+        warn.append(
+            f"the airframe's damping exceeds the target: P = 0, the pair placed at wn "
+            f"{g.wn:.2f} rad/s has zeta {g.zeta_placed:.2f} > {aspec.zeta:g}"
+        )
     if m_full.gain_margin_db < _resp.MIN_GAIN_MARGIN_DB:
         warn.append(f"gain margin {m_full.gain_margin_db:.1f} dB < 6 dB (full model)")
     if m_full.gain_reduction_db > -_resp.MIN_GAIN_MARGIN_DB:

@@ -20,7 +20,10 @@ Pole placement (no actuator, no delay: the reduced plant itself)
 
 * first order ``n0 / (s + d0)``: closed loop ``s^2 + (d0 + n0 kp) s + n0 ki`` ->
   ``kp = (2 zeta wn - d0) / n0`` and ``ki = wn^2 / n0`` (roll: ``d0 = -L_p``, ``n0 = |L_da|``,
-  i.e. ``kp = (2 zeta wn + L_p) / |L_da|``, ``ki = wn^2 / |L_da|``).
+  i.e. ``kp = (2 zeta wn + L_p) / |L_da|``, ``ki = wn^2 / |L_da|``).  When ``2 zeta wn <
+  |L_p|`` (a well-damped wing whose roll mode is faster than the target) this P would be
+  negative: P is set to 0 and the pair is placed at ``wn`` with the airframe's damping
+  ``zeta_placed = |L_p| / (2 wn) > zeta`` (reported; the target poles then use it).
 * second order ``(n1 s + n0) / (s^2 + d1 s + d0)``: the PI loop is third order,
   ``s^3 + (d1 + n1 kp) s^2 + (d0 + n0 kp + n1 ki) s + n0 ki``.  We place the **dominant pair** at
   ``s^2 + 2 zeta wn s + wn^2`` and let the third pole be real at ``s = -p3``; matching
@@ -65,6 +68,7 @@ class RateGains:
     ki: float  # rad per rad
     ff: float  # rad per rad/s
     third_pole: float | None = None  # s = -third_pole [1/s], second-order plants only
+    zeta_placed: float | None = None  # damping actually placed if above zeta (kp clamped at 0)
 
     @property
     def feasible(self) -> bool:
@@ -74,7 +78,7 @@ class RateGains:
 
     def target_poles(self) -> np.ndarray:
         """The placed closed-loop poles of the reduced plant (pair, then the third if any)."""
-        w, z = self.wn, self.zeta
+        w, z = self.wn, self.zeta if self.zeta_placed is None else self.zeta_placed
         pair = np.roots([1.0, 2.0 * z * w, w * w]).astype(complex)
         extra = [] if self.third_pole is None else [-self.third_pole]
         return np.concatenate([pair, np.asarray(extra, complex)])
@@ -83,7 +87,7 @@ class RateGains:
         """All three gains times ``factor`` (e.g. ``1 / max_deflection`` for PX4 units)."""
         return RateGains(
             self.wn, self.zeta, self.kp * factor, self.ki * factor, self.ff * factor,
-            self.third_pole,
+            self.third_pole, self.zeta_placed,
         )  # fmt: skip
 
 
@@ -103,7 +107,10 @@ def place(plant: RatePlant, wn: float, zeta: float) -> RateGains:
     ff = feedforward(plant)
     if plant.order == 1:
         n0, d0 = plant.num[0], plant.den[1]
-        return RateGains(wn, zeta, (2.0 * zeta * wn - d0) / n0, wn * wn / n0, ff)
+        kp = (2.0 * zeta * wn - d0) / n0
+        if kp < 0.0:  # the airframe's own damping exceeds 2 zeta wn: P = 0, more damping
+            return RateGains(wn, zeta, 0.0, wn * wn / n0, ff, None, d0 / (2.0 * wn))
+        return RateGains(wn, zeta, kp, wn * wn / n0, ff)
     n1, n0 = plant.num
     _, d1, d0 = plant.den
     M = np.array([[n1, 0.0, -1.0], [n0, n1, -2.0 * zeta * wn], [0.0, n0, -wn * wn]])

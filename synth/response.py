@@ -31,6 +31,13 @@ MIN_PHASE_MARGIN_DEG = 45.0
 #: A closed-loop eigenvalue with real part below this (relative to the fastest mode) is stable;
 #: up to +this it is *neutral* (the attitude under a pure rate loop) and still accepted.
 NEUTRAL_TOL = 1e-7
+#: Modes slower than this fraction of the loop's wn (and doubling in more than 1/SLOW_GROWTH s)
+#: belong to the outer loops (spiral, phugoid: the attitude / TECS loops hold them): a slow
+#: divergence there does not make the *rate* loop unstable (it is warned about), and loop-gain
+#: crossings below that frequency are not counted as the rate loop's margins (python-control's
+#: ``epsw``).
+SLOW_FRACTION = 0.1
+SLOW_GROWTH = 0.2  # 1/s
 
 
 @dataclass(frozen=True)
@@ -87,6 +94,20 @@ def is_stable(poles: np.ndarray) -> bool:
     return bool(np.all(poles.real <= NEUTRAL_TOL * scale))
 
 
+def slow_divergent(poles: np.ndarray, wn: float) -> np.ndarray:
+    """Unstable poles slow enough to be the outer loops' business (:data:`SLOW_FRACTION`)."""
+    scale = max(1.0, float(np.max(np.abs(poles)))) if poles.size else 1.0
+    bad = poles[poles.real > NEUTRAL_TOL * scale]
+    return bad[(np.abs(bad) < SLOW_FRACTION * wn) & (bad.real < SLOW_GROWTH)]
+
+
+def rate_loop_stable(poles: np.ndarray, wn: float) -> bool:
+    """Stable apart from :func:`slow_divergent` outer-loop modes."""
+    scale = max(1.0, float(np.max(np.abs(poles)))) if poles.size else 1.0
+    n_bad = int(np.sum(poles.real > NEUTRAL_TOL * scale))
+    return n_bad == len(slow_divergent(poles, wn))
+
+
 def step_outputs(cl: ClosedLoop, t: np.ndarray, rows: slice | None = None) -> np.ndarray:
     """Unit-step response of the outputs ``rows`` (default all), shape ``(n_rows, len(t))``."""
     C, D = (cl.C, cl.D) if rows is None else (cl.C[rows], cl.D[rows])
@@ -106,18 +127,14 @@ def step_outputs(cl: ClosedLoop, t: np.ndarray, rows: slice | None = None) -> np
     return np.atleast_2d(resp.outputs)
 
 
-def time_grid(gains: RateGains, tau: float, poles: np.ndarray | None = None) -> np.ndarray:
-    """Times [s] for the peak search: dense over the placed pair's transient (10 / (zeta wn) plus
-    the actuator's 10 tau), sparse out to the slowest pole's 5 time constants (<= 60 s)."""
-    t_fast = 10.0 / (gains.zeta * gains.wn) + 10.0 * tau
-    dense = np.linspace(0.0, t_fast, 400)
-    if poles is None or not poles.size:
-        return dense
-    slow = np.abs(poles.real[np.abs(poles.real) > 1e-9])
-    t_end = min(5.0 / slow.min(), 60.0) if slow.size else t_fast
-    if t_end <= t_fast:
-        return dense
-    return np.concatenate([dense, np.linspace(t_fast, t_end, 151)[1:]])
+def time_grid(gains: RateGains, tau: float) -> np.ndarray:
+    """Times [s] of the transient window the peak deflection is taken over: the placed pair's
+    10 / (zeta wn) (about 7 time constants) plus the actuator's 10 tau, 400 points.
+
+    Not the steady state: for roll and pitch the window already covers it (the feed-forward
+    deflection), while the yaw plant's steady state is an artifact of holding the bank (a flat
+    turn, :mod:`synth.plants`) that a slow third pole only reaches after many seconds."""
+    return np.linspace(0.0, 10.0 / (gains.zeta * gains.wn) + 10.0 * tau, 400)
 
 
 def steady_state(cl: ClosedLoop) -> np.ndarray | None:
@@ -131,13 +148,13 @@ def steady_state(cl: ClosedLoop) -> np.ndarray | None:
 def peak_surface(cl: ClosedLoop, gains: RateGains, tau: float, command: float) -> float:
     """Peak |surface deflection| [rad] for a rate step of ``command`` [rad/s] (inf if unstable).
 
-    The maximum over :func:`time_grid` (refined by a parabola through the largest sample and
-    its neighbours) and the steady state.
+    The maximum over :func:`time_grid`, refined by a parabola through the largest sample and
+    its neighbours.
     """
     poles = cl.poles
     if not is_stable(poles):
         return math.inf
-    t = time_grid(gains, tau, poles)
+    t = time_grid(gains, tau)
     y = np.abs(step_outputs(cl, t, slice(1, 2))[0])
     i = int(np.argmax(y))
     peak = float(y[i])
@@ -146,9 +163,6 @@ def peak_surface(cl: ClosedLoop, gains: RateGains, tau: float, command: float) -
         den = a - 2.0 * b + c
         if den < 0.0:
             peak = float(b - 0.125 * (a - c) ** 2 / den)
-    ss = steady_state(cl)
-    if ss is not None:
-        peak = max(peak, abs(float(ss[1])))
     return peak * abs(command)
 
 
@@ -190,9 +204,9 @@ def step_response(
 
 def display_time(gains: RateGains, tau: float) -> np.ndarray:
     """Times [s] for the reported responses: 12 / (zeta wn) plus 10 tau, or 4 time constants of
-    a slow third pole, at most 30 s; 1000 points."""
+    the third pole unless it is an outer-loop-slow one, at most 30 s; 1000 points."""
     t_end = 12.0 / (gains.zeta * gains.wn) + 10.0 * tau
-    if gains.third_pole:
+    if gains.third_pole and gains.third_pole > SLOW_FRACTION * gains.wn:
         t_end = max(t_end, 4.0 / gains.third_pole)
     return np.linspace(0.0, min(t_end, 30.0), 1000)
 
@@ -246,7 +260,7 @@ def pi_frequency_response(gains: RateGains, omega: np.ndarray) -> np.ndarray:
     return gains.kp + gains.ki / (1j * omega)
 
 
-def margins_from_response(omega: np.ndarray, loop: np.ndarray) -> Margins:
+def margins_from_response(omega: np.ndarray, loop: np.ndarray, w_min: float = 0.0) -> Margins:
     """Gain and phase margins from a loop frequency response, by log-linear interpolation
     between grid points: the phase margin as ``control.stability_margins`` (the gain crossover
     closest to instability), the gain margins split into increase / reduction (:class:`Margins`;
@@ -256,7 +270,7 @@ def margins_from_response(omega: np.ndarray, loop: np.ndarray) -> Margins:
     lw, lm = np.log(omega), np.log(np.maximum(mag, 1e-300))
     pm, wgc = math.inf, math.nan
     idx = np.nonzero(np.signbit(lm[:-1]) != np.signbit(lm[1:]))[0]
-    for i in idx:
+    for i in idx[omega[idx] >= w_min]:
         f = lm[i] / (lm[i] - lm[i + 1])
         ph = phase[i] + f * (phase[i + 1] - phase[i])
         m = (ph + 180.0 + 180.0) % 360.0 - 180.0  # phase margin wrapped to [-180, 180)
@@ -264,7 +278,8 @@ def margins_from_response(omega: np.ndarray, loop: np.ndarray) -> Margins:
             pm, wgc = m, float(np.exp(lw[i] + f * (lw[i + 1] - lw[i])))
     gm_db, wpc, red_db = math.inf, math.nan, -math.inf
     k = np.floor((phase + 180.0) / 360.0)  # phase crosses -180 + 360 k between changes of k
-    for i in np.nonzero(k[:-1] != k[1:])[0]:
+    ks = np.nonzero(k[:-1] != k[1:])[0]
+    for i in ks[omega[ks] >= w_min]:
         target = 360.0 * max(k[i], k[i + 1]) - 180.0
         f = (target - phase[i]) / (phase[i + 1] - phase[i])
         g = -20.0 * (lm[i] + f * (lm[i + 1] - lm[i])) / math.log(10.0)
@@ -279,12 +294,12 @@ def loop_margins(
     aug: control.StateSpace, gains: RateGains, omega: np.ndarray | None = None
 ) -> Margins:
     """Gain and phase margins of ``(kp + ki/s) * rate/command`` (the feed-forward is outside
-    the loop and does not change them), on :func:`frequency_grid` (a test checks them against
-    ``control.stability_margins``)."""
+    the loop and does not change them), on :func:`frequency_grid`, crossings below
+    ``SLOW_FRACTION * wn`` ignored (a test checks them against ``control.stability_margins``)."""
     if omega is None:
         omega = frequency_grid(1e-3)
     loop = pi_frequency_response(gains, omega) * rate_frequency_response(aug, omega)
-    return margins_from_response(omega, loop)
+    return margins_from_response(omega, loop, SLOW_FRACTION * gains.wn)
 
 
 def loop_margins_control(aug: control.StateSpace, gains: RateGains) -> Margins:

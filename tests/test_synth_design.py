@@ -39,7 +39,10 @@ def test_pole_placement_puts_reduced_poles_at_target(lin, axis, zeta):
         # close the loop on the reduced state space (no actuator / delay), independently of
         # the polynomial algebra used for the placement
         poles = R.close_loop(plant.ss, g).poles
-        pair = np.roots([1.0, 2 * zeta * wn, wn * wn])
+        z = zeta if g.zeta_placed is None else g.zeta_placed  # roll: P clamped at 0
+        if g.zeta_placed is not None:
+            assert g.kp == 0.0 and g.zeta_placed > zeta
+        pair = np.roots([1.0, 2 * z * wn, wn * wn])
         for p in pair:
             assert np.min(np.abs(poles - p)) <= 1e-9 * wn
         if plant.order == 2:
@@ -150,13 +153,15 @@ def test_deflection_limited_wn_hits_the_limit(lin, axis, limit):
     sysm = plant.ss if a.trade_model == "reduced" else P.full_plant(lin, axis)[0]
     aug = P.with_actuator(sysm, res.actuator_tau, res.sample_time)
     g = G.place(plant, a.wn, a.zeta)
-    t = np.linspace(0.0, 40.0, 200001)
+    # over the documented transient window, 20x finer than the search's grid
+    t = np.linspace(0.0, R.time_grid(g, res.actuator_tau)[-1], 8001)
     y = R.step_outputs(R.close_loop(aug, g), t)[1] * a.command
     peak = math.degrees(np.max(np.abs(y)))
     assert peak == pytest.approx(limit, rel=0.01)
     # and a slightly higher wn would exceed it
     g2 = G.place(plant, a.wn * 1.02, a.zeta)
-    y2 = R.step_outputs(R.close_loop(aug, g2), t)[1] * a.command
+    t2 = np.linspace(0.0, R.time_grid(g2, res.actuator_tau)[-1], 8001)
+    y2 = R.step_outputs(R.close_loop(aug, g2), t2)[1] * a.command
     assert math.degrees(np.max(np.abs(y2))) > limit
 
 
@@ -193,7 +198,8 @@ def test_full_model_stable_with_margins(lin):
         assert np.all(a.poles["full"].real < 1e-6)
         assert a.gain_margin_db >= 6.0 - 0.5 and a.phase_margin_deg >= 45.0 - 0.5
         assert a.full.rise_time < 1.0 and np.isfinite(a.full.peak_deflection_deg)
-        assert abs(a.full.rate[-1] / a.command - 1.0) < 0.05
+        if a.axis != "yaw":  # yaw's one-loop steady state is a flat turn (synth.plants)
+            assert abs(a.full.rate[-1] / a.command - 1.0) < 0.05
 
 
 def test_margins_match_python_control(lin):
@@ -231,8 +237,9 @@ def test_fixed_wn_and_zeta_are_used(lin):
 
 
 def test_infeasible_fixed_wn_is_an_error(lin):
-    res = synthesize(lin, MAX_DEFL, {"roll": {"wn": 3.0}})
-    assert "roll" in res.errors and "wn >=" in res.errors["roll"]
+    res = synthesize(lin, MAX_DEFL, {"pitch": {"wn": 5.0}})  # below the short period
+    assert "pitch" in res.errors and "wn >=" in res.errors["pitch"]
+    assert set(res.axes) == {"roll", "yaw"}
 
 
 def test_design_table_parsing():
