@@ -46,6 +46,8 @@ BODY_TO_WORLD = np.diag([1.0, -1.0, -1.0])
 #: The same rotation as a quaternion (w, x, y, z) for the ``/aircraft`` node.
 AIRCRAFT_WXYZ = (0.0, 1.0, 0.0, 0.0)
 
+# Meshes receive no shadows: thin lofted surfaces self-shadow into black "acne" under viser's
+# directional light (they still cast the ground shadow).
 COLOR_SURFACE = (185, 195, 210)
 COLOR_CONTROL = (255, 140, 0)
 COLOR_BODY = (95, 95, 105)
@@ -165,7 +167,7 @@ class SceneView:
         if len(mm.fixed.faces):
             fixed = sc.add_mesh_simple(f"{base}/fixed", np.asarray(mm.fixed.vertices, np.float32),
                                        np.asarray(mm.fixed.faces, np.uint32), color=surf,
-                                       opacity=opacity, flat_shading=False)  # fmt: skip
+                                       opacity=opacity, receive_shadow=False)  # fmt: skip
             self._bind(fixed, mid)
         controls = []
         for k, cm in enumerate(mm.controls):
@@ -175,14 +177,14 @@ class SceneView:
             h = sc.add_mesh_simple(f"{base}/c{k}/mesh",
                                    np.asarray(cm.mesh.vertices - a, np.float32),
                                    np.asarray(cm.mesh.faces, np.uint32), color=color,
-                                   opacity=opacity)  # fmt: skip
+                                   opacity=opacity, receive_shadow=False)  # fmt: skip
             self._bind(h, mid)
             controls.append((hinge, h, cm))
         bodies = []
         for k, b in enumerate(mm.bodies):
             h = sc.add_mesh_simple(f"{base}/b{k}", np.asarray(b.vertices, np.float32),
                                    np.asarray(b.faces, np.uint32), color=body,
-                                   opacity=opacity)  # fmt: skip
+                                   opacity=opacity, receive_shadow=False)  # fmt: skip
             self._bind(h, mid)
             bodies.append(h)
         nodes = _ModuleNodes(_mesh_key(mm), frame, fixed, controls, bodies, mm.attached)

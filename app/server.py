@@ -181,9 +181,8 @@ class StripsynthApp:
         try:
             self.session.set_field(module_id, path, value)
             return None
-        except AssemblyError as e:  # shown under the field: module and file are evident there
-            other = e.module not in (None, module_id) or e.field not in (None, path)
-            return str(e).split(": ", 1)[-1] if other else e.message
+        except AssemblyError as e:  # shown under the field: drop the file path, keep the rest
+            return str(e).split(": ", 1)[-1] if e.file else str(e)
         except StripsynthError as e:
             return str(e)
 
