@@ -1,0 +1,101 @@
+"""Matplotlib figures of a :class:`synth.result.SynthResult` (Agg; each builder returns a Figure).
+
+Used by the headless report and available to the app: step responses per axis, the
+peak-deflection vs wn trade curves, and the closed-loop pole map.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from synth.result import SynthResult  # noqa: E402
+
+_COLORS = {"reduced": "tab:blue", "full": "tab:orange"}
+_AXIS_COLORS = {"roll": "tab:blue", "pitch": "tab:green", "yaw": "tab:purple"}
+
+
+def step_figure(synth: SynthResult) -> Figure:
+    """Per axis: commanded and achieved rate [deg/s] (reduced and full model) above the surface
+    deflection [deg] with its limit."""
+    axes = list(synth.axes.values())
+    fig = Figure(figsize=(4.2 * max(1, len(axes)), 6.0), layout="constrained")
+    if not axes:
+        fig.text(0.5, 0.5, "no axis designed", ha="center")
+        return fig
+    grid = fig.subplots(2, len(axes), squeeze=False, sharex="col")
+    for j, a in enumerate(axes):
+        top, bot = grid[0, j], grid[1, j]
+        top.plot(a.reduced.t, np.degrees(a.reduced.rate_cmd), "k--", lw=1, label="command")
+        for r in (a.reduced, a.full):
+            top.plot(r.t, np.degrees(r.rate), color=_COLORS[r.model], label=r.model)
+            bot.plot(r.t, np.degrees(r.deflection), color=_COLORS[r.model], label=r.model)
+        for s in (1, -1):
+            bot.axhline(s * a.max_deflection_deg, color="tab:red", ls=":", lw=1)
+        top.set_title(
+            f"{a.axis}: wn {a.wn:.1f} rad/s ({a.limited_by}), PM {a.phase_margin_deg:.0f} deg"
+        )
+        top.set_ylabel("rate [deg/s]")
+        bot.set_ylabel(f"{a.control_input} [deg]")
+        bot.set_xlabel("t [s]")
+        top.legend(fontsize=8)
+        top.grid(alpha=0.3)
+        bot.grid(alpha=0.3)
+    return fig
+
+
+def trade_figure(synth: SynthResult) -> Figure:
+    """Peak surface deflection [deg] vs wn [rad/s] per axis, the limit, and the chosen wn."""
+    fig = Figure(figsize=(6.0, 4.0), layout="constrained")
+    ax = fig.subplots()
+    for a in synth.axes.values():
+        ok = np.isfinite(a.trade_peak_deg)
+        (line,) = ax.semilogx(a.trade_wn[ok], a.trade_peak_deg[ok], "o-", ms=3, label=a.axis)
+        ax.axhline(a.max_deflection_deg, color=line.get_color(), ls=":", lw=1)
+        peak = np.interp(a.wn, a.trade_wn[ok], a.trade_peak_deg[ok]) if ok.any() else np.nan
+        ax.plot([a.wn], [peak], "*", ms=12, color=line.get_color())
+    ax.set_xlabel("target wn [rad/s]")
+    ax.set_ylabel("peak deflection for the reference step [deg]")
+    ax.set_title("deflection vs bandwidth (dotted: limits, star: chosen)")
+    ax.grid(alpha=0.3, which="both")
+    if synth.axes:
+        ax.legend()
+    return fig
+
+
+def pole_figure(synth: SynthResult) -> Figure:
+    """Closed-loop poles per axis: placed target, reduced model with actuator and delay, full
+    model (the Pade delay's fast poles are outside the view)."""
+    fig = Figure(figsize=(6.0, 5.0), layout="constrained")
+    ax = fig.subplots()
+    marks = {"target": ("x", 60), "reduced": ("o", 30), "full": ("+", 60)}
+    lim = 1.0
+    for a in synth.axes.values():
+        for key, (m, size) in marks.items():
+            p = np.asarray(a.poles.get(key, []), complex)
+            p = p[np.abs(p) < 4.0 * a.wn]
+            if not p.size:
+                continue
+            lim = max(lim, float(np.max(np.abs(p))))
+            ax.scatter(p.real, p.imag, marker=m, s=size, color=_AXIS_COLORS.get(a.axis),
+                       label=f"{a.axis} {key}")  # fmt: skip
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlim(-1.1 * lim, 0.2 * lim)
+    ax.set_ylim(-1.1 * lim, 1.1 * lim)
+    ax.set_xlabel("real [1/s]")
+    ax.set_ylabel("imag [rad/s]")
+    ax.set_title("closed-loop poles")
+    ax.grid(alpha=0.3)
+    if synth.axes:
+        ax.legend(fontsize=7, ncol=3)
+    return fig
+
+
+def all_figures(synth: SynthResult) -> dict[str, Figure]:
+    """``{"steps", "trade", "poles"}`` figures."""
+    return {"steps": step_figure(synth), "trade": trade_figure(synth), "poles": pole_figure(synth)}

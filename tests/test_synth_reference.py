@@ -1,0 +1,71 @@
+"""Synthesis on the three reference aircraft (aero.analysis.analyze): every axis designed,
+positive gains, rate loops stable on the full model with margins reported, export round trip."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from pathlib import Path
+
+import pytest
+
+from synth import export as X
+from synth.design import synthesize_result
+from synth.result import AXES
+
+ROOT = Path(__file__).resolve().parents[1]
+AIRCRAFT = ("3seg_twin", "5seg_twin", "5seg_vtail")
+
+
+@pytest.fixture(scope="module", params=AIRCRAFT)
+def case(request):
+    analysis = pytest.importorskip("aero.analysis")
+    from geometry.assembly import load_assembly
+
+    path = ROOT / "assets" / "aircraft" / f"{request.param}.toml"
+    asm = load_assembly(str(path))
+    aero = analysis.analyze(asm)
+    return path, aero, synthesize_result(aero, getattr(asm, "design", None))
+
+
+def test_every_axis_designed_with_positive_gains(case):
+    _, _, res = case
+    assert not res.errors
+    assert set(res.axes) == set(AXES)
+    for a in res.axes.values():
+        assert a.P >= 0 and a.I > 0 and a.FF > 0
+        assert 0 < a.wn <= a.wn_max
+
+
+def test_full_model_rate_loops_stable_with_margins(case):
+    _, _, res = case
+    for a in res.axes.values():
+        assert a.stable_full, a.axis
+        assert math.isfinite(a.gain_margin_db) and math.isfinite(a.phase_margin_deg)
+        # the search keeps 7 dB / 46 deg on the reduced model; the full model stays close
+        assert a.gain_margin_db > 6.0 and a.phase_margin_deg > 44.0, a.axis
+        assert math.isfinite(a.full.peak_deflection_deg)
+
+
+def test_roll_and_pitch_track_on_the_full_model(case):
+    _, _, res = case
+    for axis in ("roll", "pitch"):
+        a = res.axes[axis]
+        assert a.full.rise_time < 0.5
+        i = a.full.t.searchsorted(0.8 * a.full.t[-1])
+        assert abs(a.full.rate[i] / a.command - 1.0) < 0.1, axis
+
+
+def test_export_round_trip(case, tmp_path):
+    path, aero, res = case
+    prov = X.Provenance(
+        assembly_name=aero.aircraft.name,
+        content_hash=hashlib.sha256(path.read_bytes()).hexdigest(),
+        airspeed=aero.airspeed,
+        max_deflection_deg=dict(aero.max_deflection_deg),
+        aero_model=aero.model,
+    )
+    X.write_px4(res, tmp_path / "a.params", prov)
+    got = X.read_px4(tmp_path / "a.params")
+    assert got["FW_RR_P"] == X.printed(res.axes["roll"].P)
+    assert got["FW_AIRSPD_TRIM"] == pytest.approx(aero.airspeed, rel=1e-5)
