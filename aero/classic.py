@@ -28,6 +28,7 @@ import numpy as np
 from aero.forces import (
     Loads,
     SectionArrays,
+    cross,
     effective_flap,
     flap_deflection,
     in_plane,
@@ -124,7 +125,7 @@ class ClassicModel:
             wm = self.is_wing & (st.surface == self.wing_surface)
             cl_w = (qa[:, wm] * cl[:, wm]).sum(axis=1) / (qinf * self.s_w)
             eps = 2.0 * cl_w / (np.pi * self.ar_w)
-            d = np.cross(Y_AXIS[None], -vel / vinf[:, None])  # down, normal to the free stream
+            d = cross(Y_AXIS[None], -vel / vinf[:, None])  # down, normal to the free stream
             d /= np.linalg.norm(d, axis=1, keepdims=True)
             wash = (eps * vinf)[:, None, None] * d[:, None, :] * self.in_wash[None, :, None]
             vcol = vcol + wash
@@ -135,14 +136,14 @@ class ClassicModel:
         qa = 0.5 * rho * vpm2 * st.area
         cl_s = (qa * cl) @ self._onehot / (qinf[:, None] * self.surf_area[None])  # (B,S)
         cdi = cl * (cl_s / (np.pi * self.e * self.ar[None]))[:, st.surface]
-        lift_dir = np.cross(vp, st.span_vec[None])
+        lift_dir = cross(vp, st.span_vec[None])
         lift_dir /= np.linalg.norm(lift_dir, axis=-1, keepdims=True)
         lift = (qa * cl)[..., None] * lift_dir
         dcm_q = -sec.cla / 16.0 * pitch_rate_camber(st, omega, np.sqrt(vpm2))
         drag, mom = profile_and_moment(st, sec, vp, cl, d_eff, dcm_q, rho, extra_cd=cdi)
         f = lift + drag
         force = f.sum(axis=1)
-        moment = np.cross((st.r_qc - self.cg)[None], f).sum(axis=1) + mom.sum(axis=1)
+        moment = cross((st.r_qc - self.cg)[None], f).sum(axis=1) + mom.sum(axis=1)
         if not detail:
             return Loads(force, moment)
         return Loads(force, moment, cl, alpha, f, (qa * cl) / st.width)

@@ -55,6 +55,7 @@ from scipy.optimize import brentq
 from aero.forces import (
     Loads,
     SectionArrays,
+    cross,
     effective_flap,
     flap_deflection,
     in_plane,
@@ -67,6 +68,15 @@ from geometry.strips import Strips
 
 #: Vortex core radius as a fraction of the strip width.
 CORE_FRACTION = 0.1
+#: Smallest core radius as a fraction of the strip chord.
+CORE_CHORD_FRACTION = 0.0
+
+
+def core_radius(strips: Strips) -> np.ndarray:
+    """Vortex core radius of each strip's horseshoe [m]."""
+    return np.maximum(CORE_FRACTION * strips.width, CORE_CHORD_FRACTION * strips.chord)
+
+
 #: Chordwise elements ahead of / behind the hinge on control-surface strips (0 < cf < 1).
 N_MAIN = 2
 N_FLAP = 2
@@ -191,7 +201,7 @@ def _layout(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int):
 
 
 def _normalwash(strips: Strips, idx, r_a, r_b, r_col) -> np.ndarray:
-    rc = CORE_FRACTION * strips.width[idx]
+    rc = core_radius(strips)[idx]
     a = horseshoe_velocity(r_col, r_a, r_b, rc)
     return np.einsum("pek,pk->pe", a, strips.normal[idx])
 
@@ -246,7 +256,7 @@ def build_elements(
     kappa = flap_factors(strips, sec, n_main, n_flap)
     idx, r_a, r_b, r_col, fw = _layout(strips, sec, 1, 0)
     an = _normalwash(strips, idx, r_a, r_b, r_col)
-    rc = CORE_FRACTION * strips.width
+    rc = core_radius(strips)
     vm = horseshoe_velocity(strips.r_qc, r_a, r_b, rc)
     # Solution operator from the LU factors: one (4N x N) @ (N x B) product then gives both the
     # circulations and the induced velocities at the bound midpoints for B right-hand sides.
@@ -324,7 +334,7 @@ class CoupledModel:
         # Kutta-Joukowski with the total velocity at the bound midpoints
         vind = sol[n:].reshape(3, n, -1).transpose(2, 1, 0)  # (B,N,3)
         vmid = point_velocity(st.r_qc, self.cg, vel, omega) + vind
-        f_kj = rho * g[..., None] * np.cross(vmid, self._dl[None])
+        f_kj = rho * g[..., None] * cross(vmid, self._dl[None])
         # profile drag and section moment from the in-plane local flow
         vsp = in_plane(vmid, st.span_vec)
         vsm = np.sqrt(np.einsum("bnk,bnk->bn", vsp, vsp))
@@ -333,10 +343,10 @@ class CoupledModel:
         drag, mom = profile_and_moment(st, sec, vsp, cl, d_eff, dcm_q, rho)
         f = f_kj + drag
         force = f.sum(axis=1)
-        moment = np.cross((st.r_qc - self.cg)[None], f).sum(axis=1) + mom.sum(axis=1)
+        moment = cross((st.r_qc - self.cg)[None], f).sum(axis=1) + mom.sum(axis=1)
         if not detail:
             return Loads(force, moment)
-        lift_dir = np.cross(vsp, st.span_vec[None])
+        lift_dir = cross(vsp, st.span_vec[None])
         lift_dir /= np.linalg.norm(lift_dir, axis=-1, keepdims=True)
         lps = np.einsum("bnk,bnk->bn", f_kj, lift_dir) / st.width
         # effective angle (induced flow included, flap excluded)

@@ -63,8 +63,12 @@ def section_arrays(
 ) -> SectionArrays:
     """Gather ``sections[i]`` (one per strip) into arrays; flap theory from the chord fraction."""
 
-    def col(attr):
-        return np.array([getattr(s, attr) for s in sections], dtype=float)
+    uniq: dict[int, int] = {}
+    which = np.array([uniq.setdefault(id(s), len(uniq)) for s in sections], dtype=int)
+    table = list({id(s): s for s in sections}.values())
+
+    def col(attr):  # per unique section, then gathered (sections repeat per surface)
+        return np.array([getattr(s, attr) for s in table], dtype=float)[which]
 
     cf = np.asarray(strips.control_chord_fraction, dtype=float)
     has = cf > 0.0
@@ -110,12 +114,19 @@ class Loads:
     lift_per_span: np.ndarray | None = None
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` over the last axis (length 3) with broadcasting; faster than ``np.cross``."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def point_velocity(
     points: np.ndarray, cg: np.ndarray, vel: np.ndarray, omega: np.ndarray
 ) -> np.ndarray:
     """``V_rel = -(vel + omega x (r - cg))`` at ``points`` (N,3) for each state: (B,N,3)."""
     rel = points - cg
-    return -(vel[:, None, :] + np.cross(omega[:, None, :], rel[None, :, :]))
+    return -(vel[:, None, :] + cross(omega[:, None, :], rel[None, :, :]))
 
 
 def in_plane(v: np.ndarray, span_vec: np.ndarray) -> np.ndarray:
@@ -133,7 +144,7 @@ def flap_deflection(controls: np.ndarray, sec: SectionArrays) -> np.ndarray:
 def pitch_rate_camber(strips: Strips, omega: np.ndarray, vperp_mag: np.ndarray) -> np.ndarray:
     """``eps = -c ((omega x chord_vec) . normal) / |V_perp|`` (B,N): the change of local angle of
     attack from leading to trailing edge caused by the rotation (see module docstring)."""
-    oc = np.cross(omega[:, None, :], strips.chord_vec[None, :, :])
+    oc = cross(omega[:, None, :], strips.chord_vec[None, :, :])
     return -strips.chord * np.einsum("bnk,nk->bn", oc, strips.normal) / vperp_mag
 
 

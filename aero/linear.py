@@ -95,20 +95,15 @@ def linear_from_loads(force, moment, vel, om, steps, trim_pt, airspeed, mass, in
     Daero = np.zeros((6, 6 + k))  # aero accelerations per state / input
     iinv = np.linalg.inv(inertia)
 
-    def aero_acc(row):
-        return np.concatenate([force[row] / mass, iinv @ moment[row]])
-
+    fall = _rhs(x, force, moment, mass, inertia, trim_pt.thrust)  # every row at once
+    acc = np.column_stack([force / mass, moment @ iinv.T])
     for i in range(n_aero):
-        fp = _rhs(x[[1 + 2 * i]], force[[1 + 2 * i]], moment[[1 + 2 * i]], mass, inertia,
-                  trim_pt.thrust)  # fmt: skip
-        fm = _rhs(x[[2 + 2 * i]], force[[2 + 2 * i]], moment[[2 + 2 * i]], mass, inertia,
-                  trim_pt.thrust)  # fmt: skip
-        d = (fp[0] - fm[0]) / (2 * steps[i])
+        d = (fall[1 + 2 * i] - fall[2 + 2 * i]) / (2 * steps[i])
         if i < 6:
             A[:, i] = d
         else:
             B[:, i - 6] = d
-        Daero[:, i] = (aero_acc(1 + 2 * i) - aero_acc(2 + 2 * i)) / (2 * steps[i])
+        Daero[:, i] = (acc[1 + 2 * i] - acc[2 + 2 * i]) / (2 * steps[i])
     # phi, theta: gravity and kinematics only (aero unchanged at the trim state)
     for j in (6, 7):
         h = 1e-6

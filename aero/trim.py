@@ -82,7 +82,7 @@ def trim(
             raise AeroError("trim failed: the pitch control has no pitching-moment effect") from exc
         dx = np.clip(dx, -0.2, 0.2)  # damp wild first steps (rad)
         x = x + dx
-        if np.max(np.abs(dx)) < 1e-10 or np.max(np.abs(r[0])) < tol:
+        if np.max(np.abs(dx)) < 1e-7 or np.max(np.abs(r[0])) < tol:  # next residual ~1e-11
             break
         if abs(x[0]) > 1.0 or abs(x[1]) > 1.5:
             break

@@ -1,0 +1,105 @@
+"""Aero speed benchmark (a script, not a test): ``python benchmarks/bench_aero.py``.
+
+Times trim + all stability/control derivatives + 6-DOF linear model + modes of
+``assets/aircraft/5seg_vtail.toml`` at the default strip density (median of repeats, geometry
+and mass properties prepared once, influence matrix cached as in the GUI), for both models; one
+OptVL (AVL) run of the same aircraft at 8 chordwise / ~1,000 vortices in the same process run
+(its solve time inside the worker and the wall time with export + subprocess) and the ratio;
+then the coupled model's cost against strip count up to ~2,000 strips (cold = influence matrix
+built, warm = cached).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+from pathlib import Path
+
+from aero import coupled
+from aero.analysis import analyze
+from geometry.assembly import load_assembly
+from geometry.layout import build_aircraft
+from geometry.mass import mass_properties
+from geometry.strips import DEFAULT_DENSITY, make_strips
+
+ROOT = Path(__file__).resolve().parents[1]
+# Small matrices (a few hundred strips) are faster on one BLAS thread, and a 2-core machine shared
+# with other work suffers from oversubscription; override with OPENBLAS_NUM_THREADS.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+def timed(fn, repeats: int, best: bool = False) -> float:
+    """Median (or best) wall time of ``fn()`` [s]."""
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return min(ts) if best else statistics.median(ts)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=30)
+    ap.add_argument("--no-avl", action="store_true")
+    args = ap.parse_args()
+    asm = load_assembly(ROOT / "assets/aircraft/5seg_vtail.toml")
+    ac = build_aircraft(asm)
+    mp = mass_properties(ac)
+    from aero.forces import refine_junctions
+
+    st = refine_junctions(make_strips(ac, DEFAULT_DENSITY), ac)
+    kw = dict(airspeed=asm.airspeed, air_density=asm.density, mass=mp, strips=st)
+    print(f"5seg_vtail, {DEFAULT_DENSITY:.0f} strips/m: {st.n} strips")
+    res = {}
+    for model in ("classic", "coupled"):
+        analyze(ac, model=model, **kw)  # warm caches
+
+        def run(m=model):
+            return analyze(ac, model=m, **kw)
+
+        res[model] = timed(run, args.repeats)
+        best = timed(run, args.repeats, best=True)
+        print(f"  {model:8s} trim + derivatives + linear model + modes: "
+              f"median {1e3 * res[model]:6.2f} ms, best {1e3 * best:6.2f} ms "
+              f"over {args.repeats}")  # fmt: skip
+    coupled._CACHE.clear()
+    t = time.perf_counter()
+    analyze(ac, **kw)
+    print(
+        f"  coupled, cold (influence matrix + flap factors built): {1e3 * (time.perf_counter() - t):.0f} ms"
+    )
+    if not args.no_avl:
+        from aero import avl_run
+
+        if avl_run.optvl_available():
+            r = avl_run.run_avl(ac, airspeed=asm.airspeed, density=asm.density, mass=mp,
+                                nchord=8, nspan_density=24.0)  # fmt: skip
+            print(
+                f"  OptVL: {r.mesh['vortices']} vortices ({r.nchord} chordwise): solve "
+                f"{1e3 * r.solve_seconds:.0f} ms, wall {1e3 * r.seconds:.0f} ms (subprocess)"
+            )
+            print(f"  ratio OptVL solve / coupled: {r.solve_seconds / res['coupled']:.0f}x, "
+                  f"wall / coupled: {r.seconds / res['coupled']:.0f}x")  # fmt: skip
+        else:
+            print("  OptVL not installed: skipped")
+    print("cost vs strip count (coupled; classic warm):")
+    for dens in (24, 48, 96, 192, 384, 600):
+        s = refine_junctions(make_strips(ac, dens), ac)
+        k = dict(kw, strips=s)
+        coupled._CACHE.clear()
+        t = time.perf_counter()
+        analyze(ac, **k)
+        cold = time.perf_counter() - t
+        warm = timed(lambda k=k: analyze(ac, **k), 5)
+        cl = timed(lambda k=k: analyze(ac, model="classic", **k), 5)
+        print(
+            f"  {dens:4d}/m  N={s.n:5d}  coupled cold {1e3 * cold:8.1f} ms  warm "
+            f"{1e3 * warm:7.1f} ms   classic {1e3 * cl:6.1f} ms"
+        )
+
+
+if __name__ == "__main__":
+    main()
