@@ -135,9 +135,12 @@ def cmd_export(args) -> int:
             write_ardupilot(pipe.synth, args.ardupilot, prov)
             print(f"wrote {args.ardupilot}")
     if args.avl:
-        from aero.avl_export import export_for_avl
+        from aero.avl_export import write_avl
+        from geometry.mass import mass_properties
 
-        for p in export_for_avl(asm, args.avl, nchord=args.avl_nchord):
+        mass = mass_properties(aircraft)
+        for p in write_avl(aircraft, args.avl, mass=mass, nchord=args.avl_nchord,
+                           density=asm.density):  # fmt: skip
             print(f"wrote {p}")
     return 0
 
@@ -151,11 +154,13 @@ def cmd_analyze(args) -> int:
     doc = pipe.to_json() if args.json else None
     comparison = None
     if args.compare == "avl" and pipe.aero is not None:
-        from app.compare import compare_with_avl
+        from app.compare import compare_assembly
 
-        comparison = compare_with_avl(pipe, progress=None if args.json else _progress)
+        _progress("running AVL (OptVL) at the same trim, like for like (inviscid 2D data) ...")
+        comparison = compare_assembly(asm, model=pipe.aero.model)[0]
         if doc is not None:
-            doc["avl"] = comparison.to_json()
+            doc["avl"] = comparison.avl_json
+            doc["comparison"] = comparison.to_json()
     if args.json:
         json.dump(doc, sys.stdout, indent=2, default=float)
         print()
@@ -163,7 +168,7 @@ def cmd_analyze(args) -> int:
         print(summary_text(pipe))
         if comparison is not None:
             print()
-            print(comparison.to_text())
+            print(comparison.to_markdown())
     if pipe.aero is None:  # geometry or trim failed: nothing useful was produced
         if not args.json:
             for e in pipe.errors:
