@@ -31,7 +31,7 @@ MODELS = ("coupled", "classic")
 def surface_sections(
     aircraft: Aircraft, strips: Strips, airspeed: float, density: float, inviscid: bool,
     altitude: float = 0.0,
-) -> tuple[list[SectionData], dict[str, SectionData], dict[str, SectionData], list[str]]:  # fmt: skip
+) -> tuple[list, dict[str, SectionData], dict[str, SectionData], list[str]]:  # fmt: skip
     """SectionData per strip: each (surface, airfoil) at the surface's area-weighted mean chord
     Reynolds number.  Returns (per strip, by airfoil name [largest surface using it],
     by "surface:airfoil", warnings)."""
@@ -134,7 +134,8 @@ def analyze(
         sname = strips.surface_names[strips.surface[worst]]
         msg = (f"at trim, surface '{sname}' reaches a local alpha of "
                f"{np.degrees(a_loc[worst]):.1f} deg, outside its airfoil's valid range "
-               f"{np.degrees(sec.alpha_min[worst]):.1f}..{np.degrees(sec.alpha_max[worst]):.1f} deg")  # fmt: skip
+               f"{np.degrees(sec.alpha_min[worst]):.1f}.."
+               f"{np.degrees(sec.alpha_max[worst]):.1f} deg")  # fmt: skip
         if np.any(over & (kinds == "wing")):
             raise AeroError(msg + f" (trim alpha {np.degrees(tp.alpha):.1f} deg at "
                             f"{airspeed:.1f} m/s: too slow or too heavy)")  # fmt: skip

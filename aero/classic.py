@@ -77,8 +77,8 @@ class ClassicModel:
         ar, area = surface_aspect_ratios(aircraft, strips)
         self.ar, self.surf_area = ar, area
         ns = len(strips.surface_names)
-        a0 = np.array([np.average(sec.cla[strips.surface == s], weights=strips.area[strips.surface == s])
-                       for s in range(ns)])  # fmt: skip
+        on = [strips.surface == s for s in range(ns)]
+        a0 = np.array([np.average(sec.cla[m], weights=strips.area[m]) for m in on])
         self.a_surf = a0 / (1.0 + a0 / (np.pi * e * ar))
         self.a = self.a_surf[strips.surface]
         kinds = np.array([aircraft.panels[int(p)].kind for p in strips.panel])

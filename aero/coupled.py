@@ -3,42 +3,47 @@ numerical lifting line), solved together with the 2D section data.
 
 Vortex system
     One horseshoe per strip: bound leg on the quarter-chord segment ``r_a -> r_b``, trailing legs
-    from ``r_a`` and ``r_b`` to infinity along ``conventions.AFT``.  Control-surface strips
-    (0 < cf < 1) carry ``n_main + n_flap`` chordwise horseshoes instead (hinge on an element
-    boundary, see *flap correction*).  Every segment has a Vatistas (n = 2) core,
-    ``v = Gamma/(4 pi) * h / sqrt(h^4 + rc^4) * (cos t1 - cos t2)``, ``rc = CORE_FRACTION *
-    strip width``: at a neighbouring strip's collocation point (h = w/2) it changes the velocity
-    by < 0.1 %, while wing trailing legs passing through tail collocation points stay finite.
+    from ``r_a`` and ``r_b`` to infinity along ``conventions.AFT``.  Every segment has a Vatistas
+    (n = 2) core, ``v = Gamma/(4 pi) * h / sqrt(h^4 + rc^4) * (cos t1 - cos t2)`` with
+    ``rc = CORE_FRACTION * strip width`` (0.1): at a neighbouring strip's collocation point
+    (h = w/2) it changes the velocity by < 0.1 %, while wing trailing legs passing through tail
+    collocation points on booms stay finite.
 
 Collocation and boundary condition
     The collocation point lies on the chord line ``d = c cl_alpha / (4 pi)`` behind the bound leg
     (the 3/4 chord for 2 pi: an isolated 2D section then reproduces ``cl_alpha`` exactly)::
 
-        sum_j (A_ij . n_i) Gamma_j = -[V_rel,i . n_i + |V_perp,i| (-alpha_L0,i + tau_i eta delta_f,i)]
+        sum_j (A_ij . n_i) Gamma_j =
+            -[V_rel,i . n_i + |V_perp,i| (-alpha_L0,i + kappa_i tau_i eta delta_f,i)]
 
     ``A`` includes the section's own bound leg, so ``Gamma_i = 1/2 |V| c cl`` emerges.  ``A`` is
-    LU-factored once per geometry (:func:`influence`, cached by the caller) and reused for every
-    right-hand side: trim iterations and all perturbations are one ``lu_solve`` with B columns.
+    LU-factored once per geometry and turned into the solution operator
+    ``[A^-1; B_x A^-1; B_y A^-1; B_z A^-1]`` (B: induced velocity at the bound midpoints), cached
+    per strip geometry: trim iterations and all perturbations are then one matrix product with
+    B right-hand-side columns.
 
 Forces
     Kutta-Joukowski on each bound leg with the *total* velocity at its midpoint (free stream and
     rotation plus the induced velocity of every horseshoe): ``F = rho Gamma V_tot x (r_b - r_a)``
     -- lift, induced drag, sidewash on fins and the tail's downwash.  Plus profile drag and the
-    section moment of :mod:`aero.forces` (``cm0``, flap ``cm_delta`` and the thin-airfoil
-    pitch-rate moment on single-element strips; on chordwise-resolved strips the flap and
-    pitch-rate moments come from the element forces themselves).
+    section moment of :mod:`aero.forces` (``cm0``, flap ``cm_delta`` and thin-airfoil theory's
+    pitch-rate moment).
 
-Flap correction (chordwise elements)
+3D flap effectiveness (``kappa``, :func:`flap_factors`)
     With one collocation point the flap acts as the angle ``tau delta`` at one point, so the 3D
     flap lift is exactly ``tau`` times the 3D angle-of-attack lift.  Lifting-surface theory says
-    the flap is relatively *more* effective on low aspect ratio surfaces (its loading sits aft;
-    e.g. DATCOM's 3D/2D flap-effectiveness ratio), which is why plain single-point strips were
-    14-21 % low on tail control derivatives.  Control strips therefore get ``n_main`` elements
-    ahead of the hinge and ``n_flap`` behind it, each with its bound leg at its own quarter chord
-    and its collocation point ``s * (element chord)/2`` behind it; the flap sets the normal
-    velocity of the elements behind the hinge.  ``s`` and a flap scale ``k`` are calibrated per
-    (cf, cl_alpha) on the isolated 2D section so that it reproduces ``cl_alpha`` and
-    ``cl_alpha tau`` exactly; all 3D effects then come from the vortex geometry.
+    a flap is relatively *more* effective on low-aspect-ratio surfaces (its loading sits aft;
+    cf. DATCOM's 3D/2D flap-effectiveness ratio), which is why one-point strips were 7-13 % low
+    on tail control derivatives against AVL.  So, once per geometry, the system is also solved
+    with every control strip split into ``n_main`` elements ahead of the hinge and ``n_flap``
+    behind it (each with its bound leg at its own quarter chord and its collocation point
+    ``s * (element chord)/2`` behind it; the flap sets the normal velocity of the elements behind
+    the hinge; ``s`` and a flap scale are calibrated on the isolated 2D section so that it gives
+    exactly ``cl_alpha`` and ``cl_alpha tau``).  ``kappa`` of a flapped panel is the ratio of the
+    circulation a unit deflection puts on it in that resolved solve to the one-point value, and
+    multiplies ``tau`` in the one-point model.  Only the flap term is corrected: resolving the
+    control strips in the main solve put element bound legs next to the plain neighbours'
+    collocation points at panel joints and disturbed the wing loading there.
 """
 
 from __future__ import annotations
@@ -268,8 +273,9 @@ def build_elements(
 def geometry_key(strips: Strips, sec: SectionArrays, *extra) -> str:
     """Hash of everything the influence matrix depends on (for the caller's cache)."""
     h = hashlib.sha1()
-    for arr in (strips.r_a, strips.r_b, strips.chord, strips.chord_vec, strips.normal,
-                strips.width, strips.control_chord_fraction, strips.panel, sec.cla, sec.tau):  # fmt: skip
+    arrays = (strips.r_a, strips.r_b, strips.chord, strips.chord_vec, strips.normal, strips.width,
+              strips.control_chord_fraction, strips.panel, sec.cla, sec.tau)  # fmt: skip
+    for arr in arrays:
         h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
     h.update(repr(extra).encode())
     return h.hexdigest()

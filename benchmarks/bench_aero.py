@@ -68,9 +68,8 @@ def main() -> None:
     coupled._CACHE.clear()
     t = time.perf_counter()
     analyze(ac, **kw)
-    print(
-        f"  coupled, cold (influence matrix + flap factors built): {1e3 * (time.perf_counter() - t):.0f} ms"
-    )
+    cold = time.perf_counter() - t
+    print(f"  coupled, cold (influence matrix + flap factors built): {1e3 * cold:.0f} ms")
     if not args.no_avl:
         from aero import avl_run
 

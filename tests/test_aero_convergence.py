@@ -1,9 +1,9 @@
 """Strip-count convergence of the coupled model (error ~ 1/N on a layout without junctions).
 
-5seg_vtail at 48, 96 and 192 strips/m: successive differences shrink by about half (0.3..0.8; Cm_alpha 0.73),
-and the default 96 strips/m is within 3.5 % of the 1/N extrapolation 2 f(192) - f(96) for every
-key derivative (measured: max 3.0 %, Cm_delta_e; 192/m: <= 1.9 %).  Twin-boom layouts with a fin
-standing on a tailplane converge more slowly (docs/aero.md).
+5seg_vtail at 48, 96 and 192 strips/m: successive differences shrink by about half (ratio
+0.3..0.8; Cm_alpha 0.73), and the default 96 strips/m is within 3.5 % of the 1/N extrapolation
+2 f(192) - f(96) for every key derivative (measured: max 2.2 %, Cm_delta_e; 192/m: <= 1.1 %).
+Twin-boom layouts with a fin standing on a tailplane converge more slowly (docs/aero.md).
 """
 
 from __future__ import annotations
