@@ -65,6 +65,8 @@ STALE_GREY = (150, 150, 150)
 STRIP_OFFSET = 0.09
 #: Fraction of the chord (from the leading edge) the chordwise strip ticks cover.
 CHORDWISE_FRACTION = 0.5
+#: Line thickness as a fraction of the (median) strip width.
+STRIP_FILL = 0.7
 
 
 def quat_about(axis: np.ndarray, angle: float) -> tuple[float, float, float, float]:
@@ -270,8 +272,12 @@ class SceneView:
             col = (0.35 * col + 0.65 * np.array(STALE_GREY)).astype(np.uint8)
         col = np.concatenate([col, col])
         cols = np.repeat(col[:, None, :], 2, axis=1)
-        self.strips = sc.add_line_segments("/aircraft/strips", pts, cols, thickness=2.0,
-                                           thickness_units="screen")  # fmt: skip
+        # world-unit thickness just under the strip width: the ticks read as one band per strip
+        # (a cl map over the front half) at any zoom, with hairline gaps between strips
+        width = float(np.median(s.width)) if len(s.width) else 0.01
+        self.strips = sc.add_line_segments("/aircraft/strips", pts, cols,
+                                           thickness=STRIP_FILL * width,
+                                           thickness_units="world")  # fmt: skip
         cg = np.asarray(aero.mass.cg, float)
         npt = np.array([aero.neutral_point_x, 0.0, cg[2]])
         self.cg.position, self.cg_label.position = cg, cg + [0, 0, -0.06]
