@@ -134,6 +134,10 @@ def summary_text(pipe: PipelineResult) -> str:
     if pipe.synth is not None:
         out += ["", "rate-loop gains (PX4 units, valid at the trim airspeed):",
                 gains_text(pipe.synth)]  # fmt: skip
+        for name, a in pipe.synth.axes.items():
+            if not getattr(a, "targets_met", True):
+                out.append(f"note: {name}: misses its targets on the full model: "
+                           + "; ".join(a.target_notes))  # fmt: skip
     if pipe.warnings:
         out += [""] + [f"warning: {w}" for w in pipe.warnings]
     if pipe.errors:

@@ -286,7 +286,11 @@ def _targets(a_red, a_full, margins, stable: bool, limit_deg: float) -> tuple[st
         notes.append(f"phase margin {margins.phase_margin_deg:.1f} deg < 45 deg")
     if a_full.overshoot > a_red.overshoot + TARGET_OVERSHOOT_PTS:
         notes.append(f"overshoot {a_full.overshoot:.0f} % (reduced model {a_red.overshoot:.0f} %)")
-    if not a_full.rise_time <= TARGET_RISE_FACTOR * a_red.rise_time:
+    if not math.isfinite(a_full.rise_time):
+        # e.g. a yaw-rate step with the roll loop open ends in a skidding turn that the rudder
+        # cannot hold: the loop damps, but does not track
+        notes.append("the rate never reaches 90 % of the command (full model)")
+    elif not a_full.rise_time <= TARGET_RISE_FACTOR * a_red.rise_time:
         notes.append(f"rise time {a_full.rise_time:.3g} s (reduced model {a_red.rise_time:.3g} s)")
     if a_full.peak_deflection_deg > TARGET_PEAK_FACTOR * limit_deg:
         notes.append(f"peak deflection {a_full.peak_deflection_deg:.1f} deg > {limit_deg:g} deg")
