@@ -116,11 +116,12 @@ def _segment(mid: str, p: dict, anchor: np.ndarray, mode: str, out: _Out, analys
 
 
 def _boom(mid: str, p: dict, P: np.ndarray, out: _Out) -> np.ndarray:
-    """Boom from ``P`` aft by boom_length; returns the tail root (LE, ``height`` above P)."""
-    L = p["boom_length"]
-    out.bodies.append(Body(mid, "boom", P, P + np.array([-L, 0.0, 0.0]), p["boom_diameter"]))
+    """Boom from ``P`` aft by boom_length to the tail root (LE, ``height`` above P), which it
+    returns.  The boom rises with the tail so that it carries it (no gap in meshes or mass)."""
+    root = P + np.array([-p["boom_length"], 0.0, -p["height"]])
+    out.bodies.append(Body(mid, "boom", P, root, p["boom_diameter"]))
     out.ports[(mid, "front")] = P
-    return P + np.array([-L, 0.0, -p["height"]])
+    return root
 
 
 def _tail(mid: str, p: dict, P: np.ndarray, out: _Out) -> None:

@@ -56,9 +56,9 @@ def test_3seg_ports_and_panels(asm3):
     assert hz.control.gains == {"elevator": 1.0} and vt.control.gains == {"rudder": 1.0}
     assert vt.control.max_deflection_deg == 25.0 and hz.control.chord_fraction == 0.30
     booms = [b for b in ac.bodies if b.kind == "boom"]
-    assert booms[0].start == pytest.approx([-0.25, -0.25, 0]) and booms[0].end == pytest.approx(
-        [-0.80, -0.25, 0]
-    )
+    # the boom runs from the wing's trailing edge up to the tail root, carrying the tail
+    assert booms[0].start == pytest.approx([-0.25, -0.25, 0])
+    assert booms[0].end == pytest.approx(vt.le_start)
     assert booms[0].diameter == 0.02
     pod = next(b for b in ac.bodies if b.kind == "pod")
     assert pod.start == pytest.approx([0.35, 0, 0]) and pod.end == pytest.approx([0, 0, 0])
