@@ -32,9 +32,7 @@ the Cm_alpha pitfall) or "cosine".
 from __future__ import annotations
 
 import math
-import os
 import re
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,6 +44,7 @@ from geometry.aircraft import Aircraft, Panel
 from geometry.airfoils import load_coordinates
 from geometry.conventions import CONTROL_INPUTS, G0
 from geometry.errors import StripsynthError
+from geometry.fileio import atomic_write
 from geometry.mass import MassProperties
 
 #: AVL's array limits (OptVL 2.5 build; stock AVL 3.40 has the same or larger).
@@ -478,15 +477,7 @@ def avl_text(
     )
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+_atomic_write = atomic_write
 
 
 def write_model(model: AvlModel, path: str | Path, *, mass: MassProperties | None = None,

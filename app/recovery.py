@@ -13,10 +13,11 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
+
+from geometry.fileio import atomic_write
 
 HEADER = "# stripsynth recovery"
 
@@ -66,16 +67,7 @@ class RecoveryStore:
         self.dir.mkdir(parents=True, exist_ok=True)
         orig = str(Path(original).resolve()) if original is not None else "<untitled>"
         head = f"{HEADER} of {orig} at {time.strftime('%Y-%m-%dT%H:%M:%S')}\n"
-        fd, tmp = tempfile.mkstemp(prefix=".recovery.", suffix=".tmp", dir=self.dir)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as f:
-                f.write(head + text)
-            os.replace(tmp, target)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return target
+        return atomic_write(target, head + text)
 
     def remove(self, original: str | os.PathLike | None) -> None:
         try:

@@ -183,6 +183,9 @@ class Session:
             assembly = ops.load_assembly(assembly)
         self._lock = threading.RLock()
         self._cond = threading.Condition(self._lock)
+        # serialises the worker's autosave with save(): a save must never be followed by a
+        # stale autosave that re-creates the recovery file of the edits it just saved
+        self._autosave_lock = threading.Lock()
         self._assembly: Assembly = assembly
         self._saved: Assembly | None = assembly  # what the file on disk holds (dirty = differs)
         self._path: Path | None = Path(path) if path is not None else None
@@ -326,17 +329,21 @@ class Session:
                 self._w.computed = version
                 state = self.state()
             self._emit("result", state)
+            self._autosave()  # before "published", so an idle session has its recovery on disk
             with self._cond:
                 self._w.published = version
                 self._w.busy = False
                 self._w.timings.append(time.perf_counter() - t0)
                 del self._w.timings[:-1000]
                 self._cond.notify_all()
-            self._autosave()
 
     def _autosave(self) -> None:
         if self.recovery is None:
             return
+        with self._autosave_lock:
+            self._autosave_locked()
+
+    def _autosave_locked(self) -> None:
         with self._lock:
             if self._w.autosaved == self._version:
                 return
@@ -725,9 +732,10 @@ class Session:
             self._saved = asm
             self._path = target
         if self.recovery is not None:
-            self.recovery.remove(target)
-            if old != target:
-                self.recovery.remove(old)
+            with self._autosave_lock:
+                self.recovery.remove(target)
+                if old != target:
+                    self.recovery.remove(old)
         self._emit("file")
         return target
 

@@ -10,9 +10,7 @@ from __future__ import annotations
 
 import copy
 import math
-import os
 import re
-import tempfile
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -23,6 +21,7 @@ import tomli_w
 from geometry.catalog import check_params, load_catalog, module_type
 from geometry.conventions import isa_density
 from geometry.errors import AssemblyError
+from geometry.fileio import atomic_write
 from geometry.strips import DEFAULT_DENSITY
 
 FORMAT = 1
@@ -318,19 +317,7 @@ def dumps_assembly(asm: Assembly) -> str:
 
 def save_assembly(asm: Assembly, path: str | Path) -> None:
     """Write ``asm`` to ``path`` atomically (temp file in the same directory, then os.replace)."""
-    p = Path(path)
-    text = dumps_assembly(asm)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent or ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, dumps_assembly(asm))
 
 
 # ------------------------------------------------------------------------------------------------

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -26,6 +25,7 @@ import trimesh
 from geometry.aircraft import Aircraft, Body, ControlSurface, Panel
 from geometry.airfoils import airfoil_path, upper_lower
 from geometry.errors import StripsynthError
+from geometry.fileio import atomic_write
 
 #: Airfoil files with at most this many distinct x stations are lofted at their own stations
 #: (the section is then exactly the file's polygon); denser ones are resampled.
@@ -457,16 +457,6 @@ def export_mesh(
     if path.suffix.lower() not in (".stl", ".glb"):
         raise MeshExportError(f"{path}: unknown mesh file type '{path.suffix}' (use .stl or .glb)")
     data = export_bytes(aircraft, path.suffix, deflections)
-    try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    except OSError as e:
-        raise MeshExportError(f"{path}: cannot write: {e.strerror}") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    if not path.parent.is_dir():
+        raise MeshExportError(f"{path}: cannot write: no directory {path.parent}")
+    return atomic_write(path, data)

@@ -13,9 +13,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -27,6 +25,7 @@ from aero.avl_run import VALIDATION_LATTICE, run_avl  # noqa: E402
 from aero.result import DERIVATIVE_KEYS  # noqa: E402
 from app.compare import GAIN_KEYS, KEY_DERIVATIVES, compare, row  # noqa: E402
 from geometry.assembly import load_assembly  # noqa: E402
+from geometry.fileio import atomic_write  # noqa: E402
 
 TARGET_PCT = 10.0
 FILES = [
@@ -193,10 +192,7 @@ def main(argv=None) -> int:
         L += section(res)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=".validation.", suffix=".tmp")
-    with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        fh.write("\n".join(L).rstrip() + "\n")
-    os.replace(tmp, out)
+    atomic_write(out, "\n".join(L).rstrip() + "\n")
     print(f"wrote {out}", file=sys.stderr)
     return 0
 

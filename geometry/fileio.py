@@ -1,0 +1,27 @@
+"""Atomic file writes: every file stripsynth writes goes through :func:`atomic_write`, so a crash
+or a full disk never leaves a half-written assembly, parameter file, mesh or report."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+
+def atomic_write(path: str | os.PathLike, data: str | bytes) -> Path:
+    """Write ``data`` to a temporary file beside ``path``, fsync it, then ``os.replace`` it over
+    ``path``.  Text is written as UTF-8 with ``\\n`` line ends.  On any failure the old file is
+    untouched and no temporary file is left behind.  Returns ``Path(path)``."""
+    path = Path(path)
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(raw)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
