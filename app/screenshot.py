@@ -15,7 +15,6 @@ import io
 import math
 import os
 import shutil
-import tempfile
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -360,29 +359,46 @@ class SceneView:
 
     def set_panel_visible(self, visible: bool) -> None:
         """Show or hide the control panel (hidden for clean scene shots)."""
-        self.page.wait_for_selector(".tabler-icon-cloud-check, .tabler-icon-cloud-off")
+        self.page.wait_for_selector(
+            ".tabler-icon-cloud-check, .tabler-icon-cloud-off", state="attached"
+        )
         self.page.evaluate(_PANEL_JS, not visible)
 
     # ---- camera
 
     def set_camera(self, pose: CameraPose, settle_timeout: float = 10.0) -> None:
-        """Move the client camera and wait until the browser reports the new pose."""
+        """Move the client camera to ``pose`` exactly and wait until the browser reports it.
+
+        viser skips assignments equal (``allclose``) to its record of the camera, and the
+        client's own pose can drift from that record by a little (orbit controls, float32);
+        so when the record already matches, the camera is nudged first, forcing a resend."""
         cam = self.client.camera
+        target = np.asarray(pose.position, float)
+        dist = max(1.0, float(np.linalg.norm(target - np.asarray(pose.look_at, float))))
+        tol = 1e-5 * dist
+        if (
+            self._echo
+            and np.linalg.norm(self._echo[-1] - target) < tol
+            and np.allclose(cam.look_at, pose.look_at, atol=tol)
+            and np.isclose(cam.fov, pose.fov)
+        ):
+            return  # the browser is already there
         self._echo.clear()
         with self.server.atomic():
+            if np.allclose(cam.position, target) or np.allclose(cam.look_at, pose.look_at):
+                cam.position = target + 0.01 * dist
+                cam.look_at = np.asarray(pose.look_at, float) + 0.01 * dist
             cam.fov = pose.fov
             cam.up_direction = pose.up
             cam.position = pose.position
             cam.look_at = pose.look_at
         self.server.flush()
         t0 = time.monotonic()
-        target = np.asarray(pose.position, float)
-        tol = 1e-3 * max(1.0, float(np.linalg.norm(target - pose.look_at)))
         while time.monotonic() - t0 < settle_timeout:
-            if self._echo and np.linalg.norm(self._echo[-1] - target) < tol:
+            if self._echo and np.linalg.norm(self._echo[-1] - target) < 1e-3 * dist:
                 return
             time.sleep(0.02)
-        # not fatal: the stability wait below still requires two identical frames
+        # not fatal: the stability wait that follows still requires two identical frames
 
     def camera_preset(self, view: str, points: np.ndarray, **kw) -> CameraPose:
         """Set the ``view`` preset framing world ``points`` (N, 3); returns the pose."""
@@ -449,17 +465,9 @@ def write_png(img: np.ndarray, out_png: str | os.PathLike) -> Path:
     """Write ``img`` as PNG atomically (temp file in the same directory, then rename)."""
     import imageio.v3 as iio
 
-    out = Path(out_png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".png", dir=out.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(iio.imwrite("<bytes>", img, extension=".png"))
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+    from app.report import write_atomic
+
+    return write_atomic(out_png, iio.imwrite("<bytes>", img, extension=".png"))
 
 
 # --------------------------------------------------------------------------- the command

@@ -290,17 +290,10 @@ def lift_distribution_figure(aero: AeroResult) -> Figure:
 
 def save_figure(fig: Figure, path, dpi: int = 110) -> None:
     """Write ``fig`` as PNG atomically (temp file beside ``path``, then rename)."""
-    import os
-    import tempfile
-    from pathlib import Path
+    import io
 
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".png", dir=out.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=dpi)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    from app.report import write_atomic
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    write_atomic(path, buf.getvalue())
