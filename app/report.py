@@ -14,7 +14,6 @@ import hashlib
 import html
 import os
 import re
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -34,20 +33,15 @@ Progress = Callable[[str], Any]
 
 
 def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
-    """Write ``data`` to ``path`` via a temp file in the same directory and a rename."""
+    """:func:`geometry.fileio.atomic_write` into a directory created if needed, leaving the
+    file with the usual 0644 mode (``mkstemp`` creates 0600) or the mode it had before."""
+    from geometry.fileio import atomic_write
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    raw = data.encode("utf-8") if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(raw)
-        # mkstemp makes 0600 files; give the usual 0644 (or keep an existing file's mode)
-        os.chmod(tmp, path.stat().st_mode & 0o777 if path.exists() else 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    mode = path.stat().st_mode & 0o777 if path.exists() else 0o644
+    atomic_write(path, data)
+    os.chmod(path, mode)
     return path
 
 
@@ -69,7 +63,7 @@ h1{border-bottom:2px solid #cfd8e3;padding-bottom:.2em}
 h2{margin-top:1.8em;border-bottom:1px solid #e3e8ee}
 table{border-collapse:collapse;margin:.6em 0;font-size:.92em}
 th,td{border:1px solid #cfd8e3;padding:.25em .6em}th{background:#f1f4f8}
-td:not(:first-child){text-align:right;font-variant-numeric:tabular-nums}
+td.n{text-align:right;font-variant-numeric:tabular-nums}
 img{max-width:100%;border:1px solid #e3e8ee}pre{background:#f6f8fa;padding:.8em;overflow-x:auto;
 font-size:.85em}code{background:#f6f8fa;padding:0 .2em}.warn{color:#9a5b00}.err{color:#b00020}
 """
@@ -81,6 +75,17 @@ def _inline(text: str) -> str:
     out = re.sub(r"`([^`]+)`", r"<code>\1</code>", out)
     out = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", out)
     return re.sub(r"\[([^\]]+)\]\(([^)\s]+)\)", r'<a href="\2">\1</a>', out)
+
+
+_NUMERIC = re.compile(
+    r"[+\-−]?[\d.]+(?:[eE][+\-]?\d+)?(?:\s*(?:/|±|,)\s*[+\-−]?[\d.]+[j]?)*[j]?\s*%?"
+)
+
+
+def _td(cell: str) -> str:
+    """A table cell; numbers (also "a / b / c" groups) right-aligned."""
+    cls = ' class="n"' if _NUMERIC.fullmatch(cell.strip()) else ""
+    return f"<td{cls}>{_inline(cell)}</td>"
 
 
 def _li_class(item: str) -> str:
@@ -133,7 +138,7 @@ def markdown_to_html(md: str, title: str, images: dict[str, bytes]) -> str:
                 + "".join(f"<th>{_inline(c)}</th>" for c in head)
                 + "</tr></thead><tbody>"
             ]
-            t += ["<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in r) + "</tr>" for r in body]
+            t += ["<tr>" + "".join(_td(c) for c in r) + "</tr>" for r in body]
             out.append("".join(t) + "</tbody></table>")
             continue
         if line.startswith("- "):
@@ -253,13 +258,13 @@ def _provenance(pipe: PipelineResult, content: bytes):
 
 
 def _synth_figures(synth) -> dict[str, Any]:
-    """The synthesis figures by file stem, from :mod:`synth.figures`."""
+    """The synthesis figures by report key, from :mod:`synth.figures`."""
     from synth import figures
 
     return {
-        "steps": figures.step_response_figure(synth),
-        "tradeoff": figures.deflection_vs_wn_figure(synth),
-        "poles": figures.pole_map_figure(synth),
+        "steps": figures.step_figure(synth),
+        "tradeoff": figures.trade_figure(synth),
+        "poles": figures.pole_figure(synth),
     }
 
 

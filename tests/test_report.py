@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -105,7 +106,9 @@ def test_markdown_to_html_subset():
     assert "<h1>Title &lt;x&gt;</h1>" in out
     assert "<code>code</code>" in out and "<strong>bold</strong>" in out
     assert '<a href="a.params">link</a>' in out
-    assert "<table><thead><tr><th>a</th><th>b</th></tr></thead><tbody><tr><td>1</td>" in out
+    assert (
+        '<table><thead><tr><th>a</th><th>b</th></tr></thead><tbody><tr><td class="n">1</td>' in out
+    )
     assert '<li class="err">error: bad</li>' in out and '<li class="warn">' in out
     assert 'src="data:image/png;base64,iVBOR' in out
     assert "<pre><code>P_GAIN 0.1 &lt;tag&gt;</code></pre>" in out
@@ -139,3 +142,58 @@ def test_bad_file_raises_one_line_error(tmp_path):
 def test_missing_file_raises(tmp_path):
     with pytest.raises(FileNotFoundError):
         write_report(tmp_path / "nope.toml", tmp_path / "out", progress=lambda s: None)
+
+
+# --------------------------------------------------------------------------- the full report
+
+
+@pytest.fixture(scope="module")
+def vtail_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    lines: list[str] = []
+    written = write_report(AIRCRAFT / "5seg_vtail.toml", out, progress=lines.append)
+    return out, written, lines
+
+
+def test_report_writes_every_part(vtail_report):
+    out, written, lines = vtail_report
+    assert set(written) == {"md", "html", "views", "lift", "steps", "tradeoff", "poles", "px4",
+                            "ardupilot"}  # fmt: skip
+    for p in written.values():
+        assert p.parent == out and p.stat().st_size > 100
+        assert p.stat().st_mode & 0o777 == 0o644
+    for key in ("views", "lift", "steps", "tradeoff", "poles"):
+        assert written[key].read_bytes()[:4] == b"\x89PNG"
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temp files left
+    # one progress line per stage, ending with the total
+    assert len(lines) >= 7 and all(s.startswith("report: ") for s in lines)
+    assert lines[-1].startswith("report: done in")
+
+
+def test_report_markdown_content(vtail_report):
+    out, written, _ = vtail_report
+    md = written["md"].read_text()
+    for heading in ("## Modules", "## Mass, references and trim", "## Views",
+                    "## Spanwise lift distribution at trim", "## Stability derivatives",
+                    "## Modes", "## Rate-loop gains", "## Autopilot parameter files"):  # fmt: skip
+        assert heading in md, heading
+    for mid in ("center", "left2", "right2", "pod", "vtail"):
+        assert f"| `{mid}` |" in md
+    assert "ruddervator" in md and "| S / b / c | 0.6250 / 2.500 / 0.2500 |" in md
+    assert re.search(r"\| Clp \| -0\.\d{4} \| per pb/2V \|", md)
+    for img in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md):
+        assert (out / img).is_file(), img
+    # the parameter files are linked and inlined verbatim
+    px4 = written["px4"].read_text()
+    assert f"]({written['px4'].name})" in md and px4.strip() in md
+    assert written["ardupilot"].read_text().strip() in md
+
+
+def test_report_html_is_self_contained(vtail_report):
+    _, written, _ = vtail_report
+    html_text = written["html"].read_text()
+    assert html_text.startswith("<!DOCTYPE html>")
+    assert html_text.count('src="data:image/png;base64,') == 5
+    assert not re.search(r'src="(?!data:)', html_text)  # no external image, script or style
+    assert "<link" not in html_text and "<script" not in html_text
+    assert '<td class="n">0.6250 / 2.500 / 0.2500</td>' in html_text
