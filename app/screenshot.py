@@ -15,6 +15,7 @@ import io
 import math
 import os
 import shutil
+import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -102,14 +103,15 @@ def find_browser() -> str:
 def _playwright_bundled_chromium() -> str | None:
     """Playwright's downloaded Chromium if ``playwright install chromium`` was run."""
     try:
-        from playwright.sync_api import sync_playwright
+        import playwright.sync_api  # noqa: F401
     except ImportError:
         return None
     try:
-        with sync_playwright() as p:
-            path = p.chromium.executable_path
+        path = _acquire_playwright().chromium.executable_path
     except Exception:  # no driver / no browser download: treat as absent
         return None
+    finally:
+        _release_playwright()
     return path if path and Path(path).is_file() else None
 
 
@@ -279,21 +281,51 @@ def project(points: np.ndarray, position, wxyz, fov: float, size: tuple[int, int
 # --------------------------------------------------------------------------- browser + page
 
 
+# Playwright's sync API runs one driver (and an asyncio loop) per thread, and a second
+# ``sync_playwright().start()`` in the same thread fails; so every Browser of a thread shares
+# one driver, started with the first and stopped with the last.
+_PW_LOCK = threading.Lock()
+_PW: dict[int, list] = {}  # thread id -> [Playwright, users]
+
+
+def _acquire_playwright():
+    sync_playwright = _require_playwright()
+    tid = threading.get_ident()
+    with _PW_LOCK:
+        entry = _PW.get(tid)
+        if entry is None:
+            entry = _PW[tid] = [sync_playwright().start(), 0]
+        entry[1] += 1
+        return entry[0]
+
+
+def _release_playwright() -> None:
+    tid = threading.get_ident()
+    with _PW_LOCK:
+        entry = _PW.get(tid)
+        if entry is None:
+            return
+        entry[1] -= 1
+        if entry[1] <= 0:
+            del _PW[tid]
+            entry[0].stop()
+
+
 class Browser:
     """One headless Chromium for many pages (the tests share one per session).
 
     Use as a context manager, or call :meth:`close`."""
 
     def __init__(self, executable: str | None = None, args: Iterable[str] = BROWSER_ARGS):
-        sync_playwright = _require_playwright()
         self.executable = executable or find_browser()
-        self._pw = sync_playwright().start()
+        self._pw = _acquire_playwright()
+        self._closed = False
         try:
             self._browser = self._pw.chromium.launch(
                 executable_path=self.executable, args=list(args)
             )
         except Exception as e:
-            self._pw.stop()
+            _release_playwright()
             raise BrowserNotFoundError(
                 f"could not start {self.executable}: {str(e).splitlines()[0]}; {_INSTALL_HINT}"
             ) from e
@@ -305,10 +337,13 @@ class Browser:
         return SceneView(self._browser, server, size, timeout)
 
     def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
         try:
             self._browser.close()
         finally:
-            self._pw.stop()
+            _release_playwright()
 
     def __enter__(self) -> Browser:
         return self
