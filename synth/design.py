@@ -13,6 +13,13 @@ on the reduced plant *with* the actuator lag and the sample delay,
    1e-3 in wn, about 0.1 % in peak),
 4. ``wn <= pi / (10 Ts)`` (``limited_by = "sample_rate"``: ten samples per half period).
 
+**Yaw** (when the roll loop is designed) is searched on the coordinated turn entry of
+:mod:`synth.lateral` instead (``trade_model = "coordinated"``): both lateral loops closed on the
+full lateral model, the yaw-rate set-point ``g/V phi``; rule 2 uses the yaw loop broken at the
+rudder with the roll loop closed, rule 3 the peak rudder of the turn entry to a coordinated turn
+at ``yaw.step_deg_s``, and a fifth rule keeps the closed-loop Dutch-roll damping >= the design
+zeta (``limited_by = "damping"``).  A yaw-rate *step* alone is not achievable (a flat turn).
+
 The search evaluates a log grid of wn (kept as the trade curve: peak deflection and phase margin
 vs wn), then bisects between the last good and the first bad grid point.  If the reference step
 needs more than :data:`STEADY_HEADROOM` of the limit in *steady state* (no bandwidth can fix
@@ -29,11 +36,13 @@ from typing import Any
 import control
 import numpy as np
 
+from geometry.conventions import G0
 from synth import gains as _gains
+from synth import lateral as _lat
 from synth import plants as _plants
 from synth import response as _resp
 from synth.plants import AXIS_INPUT, SynthError
-from synth.result import AXES, AxisDesign, SynthResult
+from synth.result import AXES, AxisDesign, StepResponse, SynthResult
 
 DEFAULT_STEP_DEG_S: dict[str, float] = {"roll": 60.0, "pitch": 30.0, "yaw": 20.0}
 DEFAULT_ZETA = 0.7
@@ -121,6 +130,8 @@ class _Point:
     gains: _gains.RateGains
     peak: float  # rad (inf if unstable / infeasible)
     margins: _resp.Margins | None
+    dr_zeta: float = math.nan  # closed-loop Dutch-roll damping (yaw, coordinated turn)
+    zeta_min: float = 0.0  # the damping floor (yaw: the design zeta)
 
     def failure(self, limit: float) -> str | None:
         """Why this wn is not acceptable (None if it is)."""
@@ -128,6 +139,8 @@ class _Point:
             return "feasibility"
         if self.margins is None or not math.isfinite(self.peak) or not _design_ok(self.margins):
             return "actuator"  # unstable, or margins lost to the actuator lag and the delay
+        if self.dr_zeta < self.zeta_min:
+            return "damping"
         if self.peak > limit:
             return "deflection"
         return None
@@ -170,6 +183,45 @@ class _Search:
         return _Point(wn, g, peak, m)
 
 
+class _TurnSearch:
+    """Evaluates a yaw wn in the coordinated turn entry (:mod:`synth.lateral`): both lateral
+    loops closed on the full lateral model, the roll loop's gains fixed.  The peak is the
+    rudder's, the margins those of the yaw loop broken at the rudder command, and the Dutch-roll
+    damping must stay at least the design zeta."""
+
+    def __init__(self, plant, drive, roll_gains, zeta, roll_rate, bank, tau, omega):
+        self.plant, self.drive, self.roll, self.zeta = plant, drive, roll_gains, zeta
+        self.roll_rate, self.bank, self.tau, self.omega = roll_rate, bank, tau, omega
+
+    def _closed(self, g):
+        return _lat.close_lateral(self.drive, self.roll, g)
+
+    def feasible(self, wn: float) -> bool:
+        g = _gains.place(self.plant, wn, self.zeta)
+        return g.feasible and _resp.rate_loop_stable(self._closed(g).poles, wn)
+
+    def __call__(self, wn: float) -> _Point:
+        g = _gains.place(self.plant, wn, self.zeta)
+        if not g.feasible:
+            return _Point(wn, g, math.inf, None)
+        cl = self._closed(g)
+        eig = np.linalg.eig(cl.A)
+        if not _resp.rate_loop_stable(eig[0], wn):
+            return _Point(wn, g, math.inf, None)
+        t = turn_time_grid(g, self.tau, self.bank / self.roll_rate)
+        rudder = _lat.turn_entry_rows(cl, self.roll_rate, self.bank, t, slice(1, 2), eig)[0]
+        loop = _lat.broken_loop(cl, self.drive, 1, self.omega)
+        m = _resp.margins_from_response(self.omega, loop, _resp.SLOW_FRACTION * wn)
+        dr = _lat.damping(_lat.dutch_roll(cl.A, eig))
+        return _Point(wn, g, float(np.max(np.abs(rudder))), m, dr, self.zeta)
+
+
+def turn_time_grid(gains: _gains.RateGains, tau: float, pulse: float) -> np.ndarray:
+    """The peak-deflection window of the turn entry: the roll pulse plus
+    :func:`synth.response.time_grid`'s transient window, 400 points."""
+    return np.linspace(0.0, pulse + _resp.time_grid(gains, tau)[-1], 400)
+
+
 def _bisect(search: _Search, p_lo: _Point, p_hi: _Point, ok) -> tuple[_Point, _Point]:
     """Shrink ``[p_lo, p_hi]`` (``ok(p_lo)``, not ``ok(p_hi)``) to relative width WN_RTOL."""
     while (p_hi.wn - p_lo.wn) > WN_RTOL * p_lo.wn:
@@ -202,10 +254,13 @@ def choose_bandwidth(
     limit: float,
     spec: DesignSpec,
     fixed_wn: float | None = None,
+    search=None,
 ) -> Bandwidth:
-    """The bandwidth rule of the module docstring; ``command`` [rad/s], ``limit`` [rad]."""
-    omega = _resp.frequency_grid(spec.sample_time)
-    search = _Search(plant, aug, zeta, spec.actuator_tau, command, omega)
+    """The bandwidth rule of the module docstring; ``command`` [rad/s], ``limit`` [rad];
+    ``search`` replaces the reduced-plant evaluation (yaw: :class:`_TurnSearch`)."""
+    if search is None:
+        omega = _resp.frequency_grid(spec.sample_time)
+        search = _Search(plant, aug, zeta, spec.actuator_tau, command, omega)
     cap = spec.wn_cap
     grid = np.geomspace(min(GRID_WN_MIN, 0.5 * cap), cap, GRID_POINTS)
     points = [search(w) for w in grid]
@@ -241,6 +296,7 @@ def choose_bandwidth(
                 f"{math.degrees(first.peak):.1f} deg > {math.degrees(limit):.1f} deg even at",
                 "actuator": "gain/phase margins below 6 dB / 45 deg (actuator lag and delay) "
                 "even at",
+                "damping": f"closed-loop Dutch-roll damping {first.dr_zeta:.2f} < {zeta:g} even at",
             }.get(reason, "infeasible at")
             warn.append(f"{why} the lowest feasible wn = {wn_min:.2f} rad/s; using it")
             return Bandwidth(wn_min, reason, wn_min, *trade, tuple(warn))
@@ -297,8 +353,129 @@ def _targets(a_red, a_full, margins, stable: bool, limit_deg: float) -> tuple[st
     return tuple(notes)
 
 
-def design_axis(linear, axis: str, max_deflection_deg: float, spec: DesignSpec) -> AxisDesign:
-    """Design one rate loop; raises :class:`SynthError` when the axis cannot be designed."""
+#: Coordinated turn: the steady yaw rate must equal the coordinated-turn rate k_r phi (g/V phi
+#: at small pitch) within this fraction, in the turn entry's display window.
+TURN_RATE_RTOL = 0.02
+
+
+class _Turn:
+    """The coordinated turn entry of the yaw design (:mod:`synth.lateral`): the roll rate is the
+    roll loop's reference step, held until the bank of a ``command`` [rad/s] coordinated turn."""
+
+    def __init__(self, linear, roll: AxisDesign, spec: DesignSpec, command: float):
+        tau, ts = spec.actuator_tau, spec.sample_time
+        self.drive = _lat.lateral_drive(linear, tau, ts)
+        self.drive_red = _lat.lateral_drive(linear, tau, ts, reduced=True)
+        self.roll = _gains.RateGains(roll.wn, roll.zeta, roll.kp_rad, roll.ki_rad, roll.ff_rad)
+        self.roll_rate = roll.command
+        self.k_r = self.drive.turn_gains[0]
+        self.bank = command / self.k_r
+        self.pulse = self.bank / self.roll_rate
+        self.sign = self.drive.signs[1]
+
+    def _response(self, cl, t, model: str) -> tuple[StepResponse, dict[str, np.ndarray]]:
+        y = _lat.turn_entry(cl, self.roll_rate, self.bank, t)
+        target = float(y["r_cmd"][-1])
+        rise, over, settle = _resp._metrics(t, y["r"], target)
+        step = StepResponse(
+            model=model, t=t, rate_cmd=y["r_cmd"], rate=y["r"], deflection=self.sign * y["rudder"],
+            rise_time=rise, overshoot=over, settling_time=settle,
+            peak_deflection_deg=math.degrees(float(np.max(np.abs(y["rudder"])))),
+        )  # fmt: skip
+        return step, y
+
+    def check(self, g: _gains.RateGains, t: np.ndarray, omega: np.ndarray):
+        """Responses (reduced, full), yaw-loop margins (reduced, full), poles and the scenario's
+        numbers (bank, turn rate, sideslip, Dutch-roll damping) of the yaw gains ``g``."""
+        cl = _lat.close_lateral(self.drive, self.roll, g)
+        cl_red = _lat.close_lateral(self.drive_red, self.roll, g)
+        ful, y = self._response(cl, t, "full")
+        red, _ = self._response(cl_red, t, "reduced")
+        m_full = _resp.margins_from_response(
+            omega, _lat.broken_loop(cl, self.drive, 1, omega), _resp.SLOW_FRACTION * g.wn
+        )
+        m_red = _resp.margins_from_response(
+            omega, _lat.broken_loop(cl_red, self.drive_red, 1, omega), _resp.SLOW_FRACTION * g.wn
+        )
+        no_yaw = _lat.close_lateral(self.drive, self.roll, None)
+        y0 = _lat.turn_entry(no_yaw, self.roll_rate, self.bank, t)
+        yaw_only = _lat.close_lateral(self.drive, None, g, coordinated=False)
+        dr = {
+            "open_loop": _lat.dutch_roll(self.drive.open_lat),
+            "yaw_loop": _lat.dutch_roll(yaw_only.A),
+            "both_loops": _lat.dutch_roll(cl.A),
+        }
+        phi, r = float(y["phi"][-1]), float(y["r"][-1])
+        extra = {
+            "r_final": float(y["r_cmd"][-1]),
+            "roll_rate_deg_s": math.degrees(self.roll_rate),
+            "pulse_s": self.pulse,
+            "bank_deg": math.degrees(phi),
+            "turn_rate_deg_s": math.degrees(r),
+            "coordinated_rate_deg_s": math.degrees(G0 / self.drive.airspeed * phi),
+            "turn_rate_ratio": r / (G0 / self.drive.airspeed * phi),
+            "rudder_steady_deg": math.degrees(abs(float(y["rudder"][-1]))),
+            "sideslip_peak_deg": math.degrees(float(np.max(np.abs(y["beta"])))),
+            "sideslip_peak_no_yaw_loop_deg": math.degrees(float(np.max(np.abs(y0["beta"])))),
+            "yaw_rate_peak_no_yaw_loop_deg_s": math.degrees(float(np.max(y0["r"]))),
+            "tracking_error_peak_deg_s": math.degrees(float(np.max(np.abs(y["r"] - y["r_cmd"])))),
+            "dutch_roll": {k: (v, _lat.damping(v)) for k, v in dr.items()},
+            "reduced_margins": m_red,
+        }
+        return (red, ful), (m_red, m_full), (cl_red.poles, cl.poles), extra
+
+
+def _turn_targets(a_red, a_full, margins, stable, limit_deg, extra) -> tuple[str, ...]:
+    """Why the coordinated turn entry misses the yaw targets (empty: met).
+
+    The targets of a turn coordinator and Dutch-roll damper: stable; margins of the yaw loop
+    (roll loop closed) >= 6 dB / 45 deg; the yaw rate reaches 90 % of the turn rate and settles
+    on ``g/V phi`` within TURN_RATE_RTOL; the rudder within TARGET_PEAK_FACTOR of its limit;
+    a closed-loop Dutch roll at least as damped as the airframe's; less peak sideslip and less
+    yaw-rate overshoot than the same turn entry with the yaw loop open.  The overshoot is *not*
+    compared with the decoupled (reduced) model's, which lacks the adverse yaw ``N_p p`` by
+    construction (docs/autopilot.md)."""
+    notes = []
+    if not stable:
+        notes.append("closed loops unstable (full lateral model)")
+    if margins.gain_margin_db < _resp.MIN_GAIN_MARGIN_DB:
+        notes.append(f"gain margin {margins.gain_margin_db:.1f} dB < 6 dB")
+    if margins.gain_reduction_db > -_resp.MIN_GAIN_MARGIN_DB:
+        notes.append(f"gain reduction margin {margins.gain_reduction_db:.1f} dB > -6 dB")
+    if margins.phase_margin_deg < _resp.MIN_PHASE_MARGIN_DEG:
+        notes.append(f"phase margin {margins.phase_margin_deg:.1f} deg < 45 deg")
+    if not math.isfinite(a_full.rise_time):
+        notes.append("the yaw rate never reaches 90 % of the turn rate")
+    ratio = extra["turn_rate_ratio"]
+    if not abs(ratio - 1.0) <= TURN_RATE_RTOL:
+        notes.append(f"steady yaw rate {ratio:.3f} x the coordinated g/V phi")
+    if a_full.peak_deflection_deg > TARGET_PEAK_FACTOR * limit_deg:
+        notes.append(f"peak rudder {a_full.peak_deflection_deg:.1f} deg > {limit_deg:g} deg")
+    z_open, z_cl = extra["dutch_roll"]["open_loop"][1], extra["dutch_roll"]["both_loops"][1]
+    if not z_cl >= z_open:
+        notes.append(f"closed-loop Dutch-roll damping {z_cl:.2f} < the airframe's {z_open:.2f}")
+    if not extra["sideslip_peak_deg"] < extra["sideslip_peak_no_yaw_loop_deg"]:
+        notes.append("more peak sideslip than with the yaw loop open")
+    over_open = 100.0 * (
+        extra["yaw_rate_peak_no_yaw_loop_deg_s"] / math.degrees(extra["r_final"]) - 1
+    )
+    if not a_full.overshoot <= max(over_open, 0.0):
+        notes.append(f"yaw-rate overshoot {a_full.overshoot:.0f} % > {over_open:.0f} % with the "
+                     "yaw loop open")  # fmt: skip
+    return tuple(notes)
+
+
+def design_axis(
+    linear,
+    axis: str,
+    max_deflection_deg: float,
+    spec: DesignSpec,
+    roll: AxisDesign | None = None,
+) -> AxisDesign:
+    """Design one rate loop; raises :class:`SynthError` when the axis cannot be designed.
+
+    ``roll``: the designed roll loop; with it, yaw is designed and checked in the coordinated
+    turn entry (:mod:`synth.lateral`), without it on its own (the Dutch-roll plant)."""
     aspec = spec.axes[axis]
     plant = _plants.reduced_plant(linear, axis)
     if not (max_deflection_deg and max_deflection_deg > 0):
@@ -321,7 +498,23 @@ def design_axis(linear, axis: str, max_deflection_deg: float, spec: DesignSpec) 
             f"bandwidth is chosen for a {math.degrees(command):.1f} deg/s step "
             f"({STEADY_HEADROOM:.0%} of the limit)"
         )
-    bw = choose_bandwidth(plant, aug_search, aspec.zeta, command, limit, spec, aspec.wn)
+    turn = None
+    search = None
+    if axis == "yaw" and roll is not None:
+        turn = _Turn(linear, roll, spec, command)
+        search = _TurnSearch(
+            plant, turn.drive, turn.roll, aspec.zeta, turn.roll_rate, turn.bank, tau,
+            _resp.frequency_grid(ts),
+        )  # fmt: skip
+        search_model = "coordinated"
+    elif axis == "yaw":
+        warn.append(
+            "no roll loop: yaw designed and checked alone (a yaw-rate step on its own ends in "
+            "a flat turn)"
+        )
+    bw = choose_bandwidth(
+        plant, aug_search, aspec.zeta, command, limit, spec, aspec.wn, search=search
+    )
     warn += list(bw.warnings)
     g = _gains.place(plant, bw.wn, aspec.zeta)
     if not g.feasible:
@@ -337,6 +530,20 @@ def design_axis(linear, axis: str, max_deflection_deg: float, spec: DesignSpec) 
     cl_red, cl_full = _resp.close_loop(aug_red, g), _resp.close_loop(aug_full, g)
     poles_full = cl_full.poles
     stable = _resp.rate_loop_stable(poles_full, g.wn)
+    omega = _resp.frequency_grid(ts)
+    m_single = _resp.loop_margins(aug_full, g, omega)  # this loop alone on the full model
+    extra: dict[str, Any] = {}
+    if turn is None:
+        red = _resp.step_response(cl_red, command, t, "reduced", sign)
+        ful = _resp.step_response(cl_full, command, t, "full", sign)
+        m_red = _resp.loop_margins(aug_red, g, omega)
+        m_full = m_single
+        poles_red = cl_red.poles
+    else:
+        t = np.linspace(0.0, min(t[-1] + turn.pulse, 30.0), t.size)
+        (red, ful), (m_red, m_full), (poles_red, poles_full), extra = turn.check(g, t, omega)
+        stable = _resp.rate_loop_stable(poles_full, g.wn)
+        extra["single_loop_margins"] = m_single
     for lam in _resp.slow_divergent(poles_full, g.wn):
         if lam.imag >= 0:
             warn.append(
@@ -344,17 +551,14 @@ def design_axis(linear, axis: str, max_deflection_deg: float, spec: DesignSpec) 
                 f"(time to double {math.log(2) / lam.real:.0f} s): an outer (attitude) loop "
                 "must hold it"
             )
-    red = _resp.step_response(cl_red, command, t, "reduced", sign)
-    ful = _resp.step_response(cl_full, command, t, "full", sign)
-    omega = _resp.frequency_grid(ts)
-    m_red = _resp.loop_margins(aug_red, g, omega)
-    m_full = _resp.loop_margins(aug_full, g, omega)
     if not stable:
         warn.append("UNSTABLE on the full model with these gains: do not fly them")
     if g.zeta_placed is not None:
         warn.append(
             f"the airframe's damping exceeds the target: P = 0, the pair placed at wn "
-            f"{g.wn:.2f} rad/s has zeta {g.zeta_placed:.2f} > {aspec.zeta:g}"
+            f"{g.wn:.2f} rad/s has zeta {g.zeta_placed:.2f} > {aspec.zeta:g}. P = 0 is where "
+            "the pole placement clamps, not an optimum: a small P at the same I raises the phase "
+            "margin and lowers the overshoot (docs/autopilot.md, 'Roll: P = 0')"
         )
     if m_full.gain_margin_db < _resp.MIN_GAIN_MARGIN_DB:
         warn.append(f"gain margin {m_full.gain_margin_db:.1f} dB < 6 dB (full model)")
@@ -362,7 +566,10 @@ def design_axis(linear, axis: str, max_deflection_deg: float, spec: DesignSpec) 
         warn.append(f"gain reduction margin {m_full.gain_reduction_db:.1f} dB > -6 dB (full model)")
     if m_full.phase_margin_deg < _resp.MIN_PHASE_MARGIN_DEG:
         warn.append(f"phase margin {m_full.phase_margin_deg:.1f} deg < 45 deg (full model)")
-    notes = _targets(red, ful, m_full, stable, max_deflection_deg)
+    if turn is None:
+        notes = _targets(red, ful, m_full, stable, max_deflection_deg)
+    else:
+        notes = _turn_targets(red, ful, m_full, stable, max_deflection_deg, extra)
     reduced_poles = np.linalg.eigvals(
         _resp.close_loop(_plants.with_actuator(plant.ss, 0.0, 0.0), g).A
     )
@@ -405,9 +612,10 @@ def design_axis(linear, axis: str, max_deflection_deg: float, spec: DesignSpec) 
         poles={
             "target": g.target_poles(),
             "placed": reduced_poles,  # reduced plant, no actuator: equals "target"
-            "reduced": cl_red.poles,  # with actuator and delay
+            "reduced": poles_red,  # with actuator and delay (yaw: coordinated, decoupled)
             "full": poles_full,
         },
+        coordinated=extra,
     )
 
 
@@ -430,7 +638,10 @@ def synthesize(
     for axis in AXES:
         try:
             limit = max_deflection_deg.get(AXIS_INPUT[axis], 0.0)
-            axes[axis] = design_axis(linear, axis, limit, spec)
+            roll = axes.get("roll") if axis == "yaw" else None
+            if roll is not None and "rudder" not in tuple(linear.lat_inputs):
+                roll = None  # design_axis raises the missing-rudder error
+            axes[axis] = design_axis(linear, axis, limit, spec, roll)
         except SynthError as e:
             msg = str(e)
             errors[axis] = msg[len(axis) + 2 :] if msg.startswith(f"{axis}: ") else msg

@@ -108,10 +108,11 @@ def rate_loop_stable(poles: np.ndarray, wn: float) -> bool:
     return n_bad == len(slow_divergent(poles, wn))
 
 
-def step_outputs(cl: ClosedLoop, t: np.ndarray, rows: slice | None = None) -> np.ndarray:
-    """Unit-step response of the outputs ``rows`` (default all), shape ``(n_rows, len(t))``."""
+def step_outputs(cl: ClosedLoop, t: np.ndarray, rows: slice | None = None, eig=None) -> np.ndarray:
+    """Unit-step response of the outputs ``rows`` (default all), shape ``(n_rows, len(t))``;
+    ``eig``: ``np.linalg.eig(cl.A)`` if already computed."""
     C, D = (cl.C, cl.D) if rows is None else (cl.C[rows], cl.D[rows])
-    lam, V = np.linalg.eig(cl.A)
+    lam, V = np.linalg.eig(cl.A) if eig is None else eig
     if np.linalg.cond(V) < 1e8:
         w = np.linalg.solve(V, cl.B[:, 0].astype(complex))
         small = np.abs(lam) < 1e-12

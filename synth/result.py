@@ -36,7 +36,8 @@ class AxisDesign:
     wn_mode: str  # "auto" | "fixed"
     # "deflection" (peak deflection = limit) | "actuator" (margins with the actuator lag and the
     # sample delay) | "sample_rate" (wn <= pi / (10 Ts)) | "feasibility" (lowest wn with
-    # positive gains) | "fixed" (wn from [design])
+    # positive gains) | "damping" (yaw: closed-loop Dutch-roll damping = zeta in the coordinated
+    # turn, synth.lateral) | "fixed" (wn from [design])
     limited_by: str
     P: float  # PX4 units: normalised output per rad/s
     I: float  # per rad
@@ -69,6 +70,9 @@ class AxisDesign:
     trade_phase_margin_deg: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trade_model: str = "reduced"  # the model the trade curve (and the wn choice) used
     poles: dict[str, np.ndarray] = field(default_factory=dict)  # "target" | "reduced" | "full"
+    # yaw with the roll loop designed: the coordinated turn entry (synth.lateral) that
+    # ``reduced`` / ``full`` then show, its numbers, and the Dutch-roll damping (empty otherwise)
+    coordinated: dict[str, Any] = field(default_factory=dict)
 
     @property
     def limit_rad(self) -> float:
@@ -133,4 +137,24 @@ class SynthResult:
                 "gain_reduction_margin_db": num(a.gain_reduction_margin_db),
                 "stable": a.stable_full,
             }
+            c = a.coordinated
+            if c:  # yaw in the coordinated turn entry (roll loop closed; synth.lateral)
+                gains[name]["design_model"] = a.trade_model
+                step[name]["scenario"] = "coordinated_turn_entry"
+                step[name]["coordinated_turn"] = {
+                    k: num(v) for k, v in c.items() if isinstance(v, float) and k != "r_final"
+                }
+                single = c["single_loop_margins"]
+                margins[name]["single_loop"] = {  # yaw loop alone, aileron fixed
+                    "gain_margin_db": num(single.gain_margin_db),
+                    "phase_margin_deg": num(single.phase_margin_deg),
+                }
+                margins[name]["dutch_roll"] = {
+                    f"{k}_{q}": num(f(lam))
+                    for k, (lam, _) in c["dutch_roll"].items()
+                    for q, f in (
+                        ("zeta", lambda x: -x.real / abs(x) if x is not None else None),
+                        ("wn", lambda x: abs(x) if x is not None else None),
+                    )
+                }
         return {"gains": gains, "step": step, "margins": margins, "synth_errors": self.errors}

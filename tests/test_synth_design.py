@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from test_synth_support import MAX_DEFL, synthetic_linear
 
+from synth import design as D
 from synth import gains as G
 from synth import plants as P
 from synth import response as R
@@ -140,16 +141,72 @@ def test_twice_the_power_half_the_throw_same_px4_gains():
             assert getattr(b, k) == pytest.approx(getattr(a, k), rel=3e-3), (axis, k)
 
 
-@pytest.mark.parametrize("axis,limit", [("roll", 10.5), ("pitch", 8.0), ("yaw", 9.3)])
+def _turn_entry_reference(lin, roll, yaw, tau, ts, roll_rate, bank, t):
+    """The coordinated turn entry built independently with python-control's interconnect and
+    simulated by ``forced_response``: PX4's turn coordination linearised at theta0 (yaw
+    set-point cos(phi) cos(theta) * g/V tan(phi) cos(theta), roll set-point - sin(theta) *
+    psi_dot), both PI + FF loops, each surface behind the delay and the servo.
+    Returns (r, r_cmd, phi, rudder, beta) over ``t``."""
+    V, th = lin.airspeed, lin.theta0
+    sa, sr = -1.0, 1.0  # AVL signs of the synthetic model (L_da < 0, N_dr > 0)
+    A, B = np.asarray(lin.lat.A), np.asarray(lin.lat.B) * np.array([sa, sr])
+    plant = control.ss(A, B, np.eye(4), np.zeros((4, 2)), inputs=["da", "dr"],
+                       outputs=["v", "p", "r", "phi"], name="plant")  # fmt: skip
+    drives = []
+    for c in ("da", "dr"):
+        d = control.series(P.sample_delay(ts), P.actuator(tau))
+        drives.append(control.ss(d, inputs=[c + "_c"], outputs=[c], name="drive_" + c))
+
+    def pi_ff(g, sp, y, u, name):  # u = ff sp + kp (sp - y) + ki int(sp - y)
+        return control.ss([[0.0]], [[1.0, -1.0]], [[g.ki]], [[g.ff + g.kp, -g.kp]],
+                          inputs=[sp, y], outputs=[u], name=name)  # fmt: skip
+
+    w = 9.80665 / V
+    coord = control.ss([], np.zeros((0, 2)), np.zeros((2, 0)),
+                       [[1.0, -w * math.sin(th) * math.cos(th)], [0.0, w * math.cos(th) ** 2]],
+                       inputs=["p_cmd", "phi"], outputs=["p_sp", "r_sp"], name="coord")  # fmt: skip
+    sys = control.interconnect(
+        [plant, *drives, pi_ff(roll, "p_sp", "p", "da_c", "roll"),
+         pi_ff(yaw, "r_sp", "r", "dr_c", "yaw"), coord],
+        inplist=["p_cmd"], outlist=["r", "r_sp", "phi", "dr", "v"],
+    )  # fmt: skip
+    u = np.where(t < bank / roll_rate, roll_rate, 0.0)
+    y = control.forced_response(sys, T=t, U=u).outputs
+    return y[0], y[1], y[2], y[3], y[4] / V
+
+
+def _fixed(a):
+    return G.RateGains(a.wn, a.zeta, a.kp_rad, a.ki_rad, a.ff_rad)
+
+
+@pytest.mark.parametrize("axis,limit", [("roll", 10.5), ("pitch", 8.0), ("yaw", 3.2)])
 def test_deflection_limited_wn_hits_the_limit(lin, axis, limit):
     """A fast servo (tau = 0.02 s) leaves room between the lowest feasible wn and the margin cap;
-    the limit is set inside that room."""
+    the limit is set inside that room.  Yaw: the peak rudder of the coordinated turn entry
+    (roll loop closed), recomputed with python-control."""
     limits = dict(MAX_DEFL, **{P.AXIS_INPUT[axis]: limit})
     res = synthesize(lin, limits, {"actuator_tau": 0.02})
     a = res.axes[axis]
     assert a.limited_by == "deflection"
-    # recompute the peak independently on the model the search used
     plant = P.reduced_plant(lin, axis)
+    if axis == "yaw":
+        assert a.trade_model == "coordinated"
+        roll = _fixed(res.axes["roll"])
+        bank = a.command / (9.80665 / lin.airspeed * math.cos(lin.theta0) ** 2)
+
+        def peak(wn):
+            g = G.place(plant, wn, a.zeta)
+            t_end = D.turn_time_grid(g, res.actuator_tau, bank / res.axes["roll"].command)[-1]
+            t = np.linspace(0.0, t_end, 8001)
+            y = _turn_entry_reference(lin, roll, g, res.actuator_tau, res.sample_time,
+                                      res.axes["roll"].command, bank, t)  # fmt: skip
+            return math.degrees(np.max(np.abs(y[3])))
+
+        assert peak(a.wn) == pytest.approx(limit, rel=0.01)
+        assert a.full.peak_deflection_deg <= limit * 1.01  # the reported response keeps it
+        assert peak(a.wn * 1.02) > limit
+        return
+    # recompute the peak independently on the model the search used
     sysm = plant.ss if a.trade_model == "reduced" else P.full_plant(lin, axis)[0]
     aug = P.with_actuator(sysm, res.actuator_tau, res.sample_time)
     g = G.place(plant, a.wn, a.zeta)
@@ -163,6 +220,43 @@ def test_deflection_limited_wn_hits_the_limit(lin, axis, limit):
     t2 = np.linspace(0.0, R.time_grid(g2, res.actuator_tau)[-1], 8001)
     y2 = R.step_outputs(R.close_loop(aug, g2), t2)[1] * a.command
     assert math.degrees(np.max(np.abs(y2))) > limit
+
+
+def test_coordinated_turn_matches_python_control_and_g_over_v(lin):
+    """The yaw check's turn entry equals an independent python-control interconnection, and its
+    steady yaw rate is the coordinated g/V phi (1 % stated tolerance; the law's cos^2(theta0)
+    factor is 0.25 % here)."""
+    res = synthesize(lin, MAX_DEFL)
+    a, roll = res.axes["yaw"], res.axes["roll"]
+    assert a.trade_model == "coordinated" and a.targets_met, a.target_notes
+    t = a.full.t
+    r, r_cmd, phi, rudder, beta = _turn_entry_reference(
+        lin, _fixed(roll), _fixed(a), res.actuator_tau, res.sample_time, roll.command,
+        a.command / (9.80665 / lin.airspeed * math.cos(lin.theta0) ** 2), t,
+    )  # fmt: skip
+    scale = a.command
+    # forced_response interpolates the pulse's edge linearly over one sample: compare loosely
+    assert np.max(np.abs(a.full.rate - r)) < 0.01 * scale
+    assert np.max(np.abs(a.full.rate_cmd - r_cmd)) < 0.01 * scale
+    assert np.max(np.abs(a.full.deflection - rudder)) < 0.01 * np.max(np.abs(rudder))
+    g_over_v = 9.80665 / lin.airspeed
+    assert r[-1] == pytest.approx(g_over_v * phi[-1], rel=0.01)
+    assert a.coordinated["turn_rate_ratio"] == pytest.approx(1.0, abs=0.01)
+    assert math.degrees(np.max(np.abs(beta))) == pytest.approx(
+        a.coordinated["sideslip_peak_deg"], rel=0.02
+    )
+
+
+def test_yaw_loop_damps_the_dutch_roll(lin):
+    """Closed-loop Dutch-roll damping (both loops, and the yaw loop alone) >= the airframe's,
+    and the damping-limited wn keeps the design zeta on the full coupled model."""
+    a = synthesize(lin, MAX_DEFL).axes["yaw"]
+    dr = a.coordinated["dutch_roll"]
+    z_open = dr["open_loop"][1]
+    assert dr["both_loops"][1] >= z_open and dr["yaw_loop"][1] >= z_open
+    if a.limited_by == "damping":
+        assert dr["both_loops"][1] == pytest.approx(a.zeta, abs=0.01)
+    assert a.coordinated["sideslip_peak_deg"] < a.coordinated["sideslip_peak_no_yaw_loop_deg"]
 
 
 def test_trade_curve_is_kept_and_increasing(lin):

@@ -69,3 +69,21 @@ def test_export_round_trip(case, tmp_path):
     got = X.read_px4(tmp_path / "a.params")
     assert got["FW_RR_P"] == X.printed(res.axes["roll"].P)
     assert got["FW_AIRSPD_TRIM"] == pytest.approx(aero.airspeed, rel=1e-5)
+
+
+def test_yaw_coordinated_turn_meets_its_targets(case):
+    """Yaw is checked as PX4 flies it: roll loop closed, yaw-rate set-point g/V phi.  The turn
+    entry settles on the coordinated rate (1 %), damps the Dutch roll at least as well as the
+    airframe, keeps the rudder within its limit and meets every target."""
+    _, aero, res = case
+    a = res.axes["yaw"]
+    c = a.coordinated
+    assert a.trade_model == "coordinated"
+    assert a.targets_met, a.target_notes
+    assert c["turn_rate_ratio"] == pytest.approx(1.0, abs=0.01)
+    assert math.degrees(a.command) == pytest.approx(c["turn_rate_deg_s"], rel=0.02)
+    dr = c["dutch_roll"]
+    assert dr["both_loops"][1] >= dr["open_loop"][1]
+    assert a.full.peak_deflection_deg <= a.max_deflection_deg
+    assert math.isfinite(a.full.rise_time)
+    assert c["sideslip_peak_deg"] < c["sideslip_peak_no_yaw_loop_deg"]
