@@ -25,11 +25,11 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 
+from geometry.fileio import atomic_write
 from synth.gains import px4_to_ardupilot
 from synth.result import AXES, SynthResult
 
@@ -139,18 +139,7 @@ def ardupilot_parm_text(synth: SynthResult, prov: Provenance) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write_atomic(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to a temporary file beside ``path``, then ``os.replace`` it."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+_write_atomic = atomic_write
 
 
 def write_px4(synth: SynthResult, path: str | os.PathLike, prov: Provenance) -> None:
