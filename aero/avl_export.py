@@ -477,9 +477,6 @@ def avl_text(
     )
 
 
-_atomic_write = atomic_write
-
-
 def write_model(model: AvlModel, path: str | Path, *, mass: MassProperties | None = None,
                 density: float = 1.225) -> list[Path]:  # fmt: skip
     """Write ``model`` to ``path`` (+ airfoil ``.dat`` beside it, + ``.mass``); atomic."""
@@ -489,13 +486,13 @@ def write_model(model: AvlModel, path: str | Path, *, mass: MassProperties | Non
     written = []
     for stem, coords in model.airfoils.items():
         p = path.parent / f"{stem}.dat"
-        _atomic_write(p, airfoil_text(stem, coords))
+        atomic_write(p, airfoil_text(stem, coords))
         written.append(p)
-    _atomic_write(path, render(model))
+    atomic_write(path, render(model))
     written.insert(0, path)
     if mass is not None:
         mp = path.with_suffix(".mass")
-        _atomic_write(mp, mass_text(mass, density=density))
+        atomic_write(mp, mass_text(mass, density=density))
         written.append(mp)
     return written
 

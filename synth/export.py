@@ -139,17 +139,14 @@ def ardupilot_parm_text(synth: SynthResult, prov: Provenance) -> str:
     return "\n".join(lines) + "\n"
 
 
-_write_atomic = atomic_write
-
-
 def write_px4(synth: SynthResult, path: str | os.PathLike, prov: Provenance) -> None:
     """Write :func:`px4_params_text` to ``path`` atomically."""
-    _write_atomic(path, px4_params_text(synth, prov))
+    atomic_write(path, px4_params_text(synth, prov))
 
 
 def write_ardupilot(synth: SynthResult, path: str | os.PathLike, prov: Provenance) -> None:
     """Write :func:`ardupilot_parm_text` to ``path`` atomically."""
-    _write_atomic(path, ardupilot_parm_text(synth, prov))
+    atomic_write(path, ardupilot_parm_text(synth, prov))
 
 
 def parse_px4(text: str) -> dict[str, float]:
