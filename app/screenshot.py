@@ -399,6 +399,14 @@ class SceneView:
         )
         self.page.evaluate(_PANEL_JS, not visible)
 
+    def panel_width(self) -> float:
+        """Width [px] of the control panel plus its margin to the right page edge (0 if none)."""
+        js = """() => {
+          const i = document.querySelector('.tabler-icon-cloud-check, .tabler-icon-cloud-off');
+          const p = i && i.closest('.mantine-Paper-root'); if (!p) return 0;
+          const r = p.getBoundingClientRect(); return window.innerWidth - r.left; }"""
+        return float(self.page.evaluate(js))
+
     # ---- camera
 
     def set_camera(self, pose: CameraPose, settle_timeout: float = 10.0) -> None:
@@ -553,8 +561,9 @@ def render_views(
         out = {}
         with browser.view(app.server, size, timeout) as v:
             v.set_panel_visible(panel)
+            covered = v.panel_width() if panel else 0.0
             for view in views:
-                v.camera_preset(view, points)
+                v.set_camera(_beside_panel(view, points, v.size, covered))
                 out[view] = v.wait_stable(has_content, timeout=timeout)
         return out
     finally:
@@ -564,6 +573,22 @@ def render_views(
         finally:
             if own:
                 browser.close()
+
+
+def _beside_panel(view: str, points: np.ndarray, size: tuple[int, int], covered: float):
+    """The ``view`` preset framed in the part of the page left of a panel ``covered`` px wide:
+    fitted to the narrower aspect, then shifted so the aircraft is centred in that part."""
+    w, h = size
+    free = max(w - covered, 0.3 * w)
+    pose = camera_preset(view, points, aspect=free / h, margin=1.15 if covered > 0 else 1.06)
+    if covered <= 0:
+        return pose
+    fwd = np.asarray(pose.look_at) - np.asarray(pose.position)
+    dist = float(np.linalg.norm(fwd))
+    right = np.cross(fwd / dist, pose.up)
+    f = (h / 2) / math.tan(pose.fov / 2)  # px per unit of tangent
+    shift = right * (w - free) / 2 / f * dist
+    return CameraPose(pose.position + shift, pose.look_at + shift, pose.up, pose.fov)
 
 
 def render(
