@@ -7,7 +7,10 @@ Vortex system
     (n = 2) core, ``v = Gamma/(4 pi) * h / sqrt(h^4 + rc^4) * (cos t1 - cos t2)`` with
     ``rc = CORE_FRACTION * strip width`` (0.1): at a neighbouring strip's collocation point
     (h = w/2) it changes the velocity by < 0.1 %, while wing trailing legs passing through tail
-    collocation points on booms stay finite.
+    collocation points on booms stay finite.  Junctions (a fin standing on its tailplane, a
+    V-tail's root) need two more rules for the model to converge as 1/N: trailing legs on one line
+    share one core (:func:`trailing_cores`), and the bound leg of another surface or of a panel at
+    an angle has a chord-scale core (:func:`cross_surface_bound_core`).
 
 Collocation and boundary condition
     The collocation point lies on the chord line ``d = c cl_alpha / (4 pi)`` behind the bound leg
@@ -73,13 +76,66 @@ from geometry.strips import Strips
 
 #: Vortex core radius as a fraction of the strip width.
 CORE_FRACTION = 0.1
-#: Smallest core radius as a fraction of the strip chord.
-CORE_CHORD_FRACTION = 0.0
+#: Core radius of another surface's bound leg, as a fraction of the geometric mean chord of the
+#: inducing and receiving strips (the lumped stand-in for bound vorticity spread over the chord,
+#: see :func:`cross_surface_bound_core`).
+BOUND_CORE_CHORD = 0.21
 
 
 def core_radius(strips: Strips) -> np.ndarray:
-    """Vortex core radius of each strip's horseshoe [m]."""
-    return np.maximum(CORE_FRACTION * strips.width, CORE_CHORD_FRACTION * strips.chord)
+    """Vortex core radius of each strip's horseshoe [m] (bound leg, own surface)."""
+    return CORE_FRACTION * strips.width
+
+
+def trailing_cores(rc: np.ndarray, r_a: np.ndarray, r_b: np.ndarray, tol: float = 1e-7):
+    """Core radii (E,), (E,) of the trailing legs leaving ``r_a`` and ``r_b`` of horseshoes with
+    own cores ``rc`` (E,): the smallest core of all legs that lie on the same line.
+
+    Coincident legs -- neighbours on a panel, the strips on either side of a junction and the fin
+    root leg lying on the tailplane edge below it -- then add up to one leg carrying the net
+    circulation with one core.  With each leg keeping its own strip's core they did not cancel
+    for equal circulation wherever the widths differ (a strip split at a junction, a fin root on a
+    tailplane edge): a spurious concentrated vortex that dented the loading around the junction
+    and did not shrink with refinement (isolated tailplane, one strip split: CL_alpha -0.5 % at
+    every strip count)."""
+    from scipy.spatial import cKDTree
+
+    u = np.asarray(AFT, float)
+    pts = np.concatenate([r_a, r_b])
+    pts = pts - (pts @ u)[:, None] * u[None, :]  # the line, not the starting point
+    rc = np.concatenate([rc, rc])
+    pairs = cKDTree(pts).query_pairs(tol, output_type="ndarray")
+    if len(pairs):
+        for _ in range(3):  # chains of near-coincident points
+            m = np.minimum(rc[pairs[:, 0]], rc[pairs[:, 1]])
+            np.minimum.at(rc, pairs[:, 0], m)
+            np.minimum.at(rc, pairs[:, 1], m)
+    return rc[: len(r_a)], rc[len(r_a) :]
+
+
+def cross_surface_bound_core(strips: Strips, recv: np.ndarray, ind: np.ndarray) -> np.ndarray:
+    """Bound-leg core radii (P,E) for receiving strips ``recv`` (P,) and inducing ``ind`` (E,):
+    ``CORE_FRACTION * width`` on the own panel and its in-line neighbours, at least
+    ``BOUND_CORE_CHORD * sqrt(c_r c_i)`` from another surface or from a panel at an angle
+    (more than 8 deg between the span vectors).
+
+    At a junction the tailplane's bound leg passes right under the fin's root strips (and the
+    fin's under the tailplane's): a line vortex induces ``Gamma/(2 pi h)`` along the stream at
+    height ``h``, and summed over the fin's strips in the Kutta-Joukowski force that grows as
+    ``log(span/width)``: CY_beta, Cn_beta, Cn_r and Cn_delta_r of twin-boom layouts drifted by
+    -3 % per doubling of the strip count, without limit (and the V-tail's Cm_q, Cm_delta_e
+    converged slower than 1/N through the same corner at its root).  The real bound vorticity is
+    spread over the chord and induces at most half its sheet strength there.  For two flat-plate
+    loadings ``p(x)`` on the same chord, ``int_0^H u dh`` equals that of a Vatistas (n = 2) core of
+    ``rc = exp(I + ln 2 / 2) c = 0.214 c`` with ``I = int int p(x) p(x') ln|x - x'| dx dx' / c``
+    (= -1.886): that is ``BOUND_CORE_CHORD``."""
+    rc = np.broadcast_to(core_radius(strips)[ind][None, :], (len(recv), len(ind))).copy()
+    other = strips.surface[recv][:, None] != strips.surface[ind][None, :]
+    # panels of one surface meeting at an angle (a V-tail's root) form the same kind of corner
+    parallel = np.abs(strips.span_vec[recv] @ strips.span_vec[ind].T) > 0.99
+    other |= (strips.panel[recv][:, None] != strips.panel[ind][None, :]) & ~parallel
+    cc = BOUND_CORE_CHORD * np.sqrt(strips.chord[recv][:, None] * strips.chord[ind][None, :])
+    return np.where(other, np.maximum(rc, cc), rc)
 
 
 #: Chordwise elements ahead of / behind the hinge on control-surface strips (0 < cf < 1).
@@ -99,18 +155,34 @@ def _components(p: np.ndarray, a: np.ndarray):
 
 
 def horseshoe_velocity(
-    p: np.ndarray, a: np.ndarray, b: np.ndarray, rc: np.ndarray, chunk: int = 128
+    p: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    rc: np.ndarray,
+    chunk: int = 128,
+    rc_trail: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Velocity (P,E,3) [m/s per unit Gamma] at points p (P,3) of horseshoes (E) that come from
     infinity along ``AFT`` to ``a``, run ``a -> b`` and leave from ``b`` to infinity; Vatistas
-    (n = 2) core of radius ``rc`` (E,).  Written out by components (no np.cross) for speed."""
+    (n = 2) core of radius ``rc`` (E,) or per point and horseshoe (P,E) on the bound leg and on
+    the trailing legs, or ``rc_trail = (rc_a, rc_b)`` (E,) on the legs from ``a`` and ``b``.  A
+    point on a leg's line (h = 0, zero core) gets nothing from it.  Written out by components (no
+    np.cross) for speed."""
     ux, uy, uz = (float(v) for v in AFT)
     r0 = b - a
     l02 = np.einsum("ek,ek->e", r0, r0)
+    rc = np.asarray(rc, float)
     rc4 = rc**4
+    if rc_trail is None:
+        if rc.ndim == 2:
+            raise ValueError("per-point cores need rc_trail")
+        rc_trail = (rc, rc)
+    rt4 = (np.asarray(rc_trail[1], float) ** 4, np.asarray(rc_trail[0], float) ** 4)
+    tiny = 1e-30
     out = np.empty((p.shape[0], a.shape[0], 3))
     for s in range(0, p.shape[0], chunk):
         q = p[s : s + chunk]
+        rb4 = rc4[s : s + chunk] if rc4.ndim == 2 else rc4
         x1, y1, z1 = _components(q, a)
         x2, y2, z2 = _components(q, b)
         n1 = np.sqrt(x1 * x1 + y1 * y1 + z1 * z1) + 1e-15
@@ -121,13 +193,17 @@ def horseshoe_velocity(
         dot = (r0[:, 0] * x1 + r0[:, 1] * y1 + r0[:, 2] * z1) / n1 - (
             r0[:, 0] * x2 + r0[:, 1] * y2 + r0[:, 2] * z2
         ) / n2
-        k = dot / (l02 * np.sqrt(h2 * h2 + rc4) * _FOUR_PI)
+        den = np.sqrt(h2 * h2 + rb4)
+        k = np.where(den > tiny, dot / (l02 * np.maximum(den, tiny) * _FOUR_PI), 0.0)
         vx, vy, vz = cx * k, cy * k, cz * k
         # trailing legs: + (b -> inf along u), - (a -> inf along u)
-        for (x, y, z, n), sign in (((x2, y2, z2, n2), 1.0), ((x1, y1, z1, n1), -1.0)):
+        for (x, y, z, n), sign, r4 in (((x2, y2, z2, n2), 1.0, rt4[0]),
+                                        ((x1, y1, z1, n1), -1.0, rt4[1])):  # fmt: skip
             cx, cy, cz = uy * z - uz * y, uz * x - ux * z, ux * y - uy * x
             h2 = cx * cx + cy * cy + cz * cz
-            k = sign * (1.0 + (ux * x + uy * y + uz * z) / n) / (np.sqrt(h2 * h2 + rc4) * _FOUR_PI)
+            den = np.sqrt(h2 * h2 + r4)
+            k = np.where(den > tiny, sign * (1.0 + (ux * x + uy * y + uz * z) / n)
+                         / (np.maximum(den, tiny) * _FOUR_PI), 0.0)  # fmt: skip
             vx += cx * k
             vy += cy * k
             vz += cz * k
@@ -205,9 +281,16 @@ def _layout(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int):
     return idx, r_a, r_b, r_col, arr[:, 3]
 
 
+def _velocity(strips: Strips, recv, idx, r_a, r_b, points) -> np.ndarray:
+    """Induced velocity (P,E,3) at ``points`` of receiving strips ``recv`` (P,) from the
+    elements (strip ``idx``, legs ``r_a -> r_b``), with this model's cores."""
+    rc = cross_surface_bound_core(strips, recv, idx)
+    trail = trailing_cores(core_radius(strips)[idx], r_a, r_b)
+    return horseshoe_velocity(points, r_a, r_b, rc, rc_trail=trail)
+
+
 def _normalwash(strips: Strips, idx, r_a, r_b, r_col) -> np.ndarray:
-    rc = core_radius(strips)[idx]
-    a = horseshoe_velocity(r_col, r_a, r_b, rc)
+    a = _velocity(strips, idx, idx, r_a, r_b, r_col)
     return np.einsum("pek,pk->pe", a, strips.normal[idx])
 
 
@@ -261,8 +344,7 @@ def build_elements(
     kappa = flap_factors(strips, sec, n_main, n_flap)
     idx, r_a, r_b, r_col, fw = _layout(strips, sec, 1, 0)
     an = _normalwash(strips, idx, r_a, r_b, r_col)
-    rc = core_radius(strips)
-    vm = horseshoe_velocity(strips.r_qc, r_a, r_b, rc)
+    vm = _velocity(strips, np.arange(strips.n), idx, r_a, r_b, strips.r_qc)
     # Solution operator from the LU factors: one (4N x N) @ (N x B) product then gives both the
     # circulations and the induced velocities at the bound midpoints for B right-hand sides.
     ainv = lu_solve(lu_factor(an), np.eye(strips.n))
@@ -288,7 +370,7 @@ _CACHE_SIZE = 8
 def cached_elements(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int) -> Elements:
     """:func:`build_elements`, memoised per strip geometry (LRU of 8): the GUI re-analyses on
     every edit and most edits (mass, airspeed, CG) do not change the geometry."""
-    key = geometry_key(strips, sec, n_main, n_flap, CORE_FRACTION)
+    key = geometry_key(strips, sec, n_main, n_flap, CORE_FRACTION, BOUND_CORE_CHORD)
     el = _CACHE.get(key)
     if el is None:
         el = build_elements(strips, sec, n_main, n_flap)

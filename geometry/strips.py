@@ -13,9 +13,14 @@ import numpy as np
 from geometry.aircraft import Aircraft
 from geometry.conventions import CONTROL_INPUTS
 
-#: Default strip density [strips per metre of panel length]; chosen in ``aero`` by the
-#: convergence study (every key derivative within 2 % of its converged value).
+#: Default strip density [strips per metre of panel length; tails ``KIND_SCALE`` times that];
+#: chosen in ``aero`` by the convergence study (every key derivative of the reference aircraft
+#: within 2 % of its converged value, ``tests/test_aero_convergence.py``).
 DEFAULT_DENSITY = 96.0
+#: Strip density of each panel kind relative to ``density`` (missing kinds: 1): tails 3x.  The
+#: tail strips set the error of Cm_alpha, Cm_q and the fin derivatives (chord-scale junction
+#: and wing-wake effects on small panels); wing density mostly sets Cl_delta_a and Cl_p.
+KIND_SCALE: dict[str, float] = {"horizontal": 3.0, "vertical": 3.0, "vtail": 3.0}
 #: Fewest strips on any panel.
 MIN_PER_PANEL = 4
 
@@ -58,8 +63,14 @@ class Strips:
         return self.chord * self.width
 
 
-def _edges(n: int, spacing: str) -> np.ndarray:
-    """Strip edges as fractions of a panel's length, 0..1 (n+1 values)."""
+def _edges(n: int, spacing: str, cuts=(), counts=None) -> np.ndarray:
+    """Strip edges as fractions of a panel's length, 0..1 (n+1 values); with junction ``cuts``,
+    ``counts[k]`` strips on each sub-interval, spaced within it."""
+    if cuts:
+        t = [0.0, *cuts, 1.0]
+        parts = [t0 + (t1 - t0) * _edges(int(m), spacing)[:-1]
+                 for t0, t1, m in zip(t[:-1], t[1:], counts, strict=True)]  # fmt: skip
+        return np.concatenate([*parts, [1.0]])
     k = np.arange(n + 1) / n
     if spacing == "uniform":
         return k
@@ -68,18 +79,68 @@ def _edges(n: int, spacing: str) -> np.ndarray:
     raise ValueError(f"spacing must be 'uniform' or 'cosine', not {spacing!r}")
 
 
+def junctions(aircraft: Aircraft, tol: float = 1e-3) -> list[list[float]]:
+    """Per panel (``aircraft.panels`` order), the sorted span fractions ``0 < t < 1`` at which
+    another surface's panel ends on it (a fin standing on its tailplane): a panel end point that
+    lies in the panel's plane (within 2 % of its chord), over its chord and ``tol`` inside its
+    span.  :func:`make_strips` puts a strip edge there, with uniform strips on either side."""
+    out: list[list[float]] = []
+    for p in aircraft.panels:
+        a, b = np.asarray(p.le_start, float), np.asarray(p.le_end, float)
+        d = b - a
+        length2 = float(d @ d)
+        cv = np.asarray(p.chord_vec, float)
+        nrm = np.cross(cv, d / math.sqrt(length2))
+        ts = set()
+        for q in aircraft.panels:
+            if q.surface_id == p.surface_id:
+                continue
+            for r in (q.le_start, q.le_end):
+                rel = np.asarray(r, float) - a
+                t = float(rel @ d) / length2
+                if not tol < t < 1.0 - tol:
+                    continue
+                c = p.chord_start + t * (p.chord_end - p.chord_start)
+                on = rel - t * d
+                dc = float(on @ cv)
+                if abs(float(on @ nrm)) < 0.02 * c and -0.01 * c < dc < 1.01 * c:
+                    ts.add(round(t, 9))
+        out.append(sorted(ts))
+    return out
+
+
+def _interval_counts(n_total: float, cuts: list[float]) -> list[int]:
+    """Strips per sub-interval between ``[0, *cuts, 1]`` at ``n_total`` strips per panel."""
+    t = [0.0, *cuts, 1.0]
+    pairs = zip(t[:-1], t[1:], strict=True)
+    return [max(1, math.ceil(n_total * (t1 - t0) - 1e-9)) for t0, t1 in pairs]
+
+
+def _panel_cuts(aircraft: Aircraft, density: float, per_module: dict[str, int], kind_scale=None):
+    """(sub-interval breakpoints, strips per sub-interval) of every panel."""
+    scale = KIND_SCALE if kind_scale is None else kind_scale
+    out = []
+    for p, cuts in zip(aircraft.panels, junctions(aircraft), strict=True):
+        if p.module_id in per_module:
+            out.append(([], [max(1, int(per_module[p.module_id]))]))
+            continue
+        # the small epsilon keeps 96 * 0.5 = 48 from becoming 49 through rounding
+        n = _interval_counts(density * scale.get(p.kind, 1.0) * p.length, cuts)
+        if sum(n) < MIN_PER_PANEL:
+            n = _interval_counts(MIN_PER_PANEL, cuts)
+        out.append((cuts, n))
+    return out
+
+
 def strip_counts(
-    aircraft: Aircraft, density: float = DEFAULT_DENSITY, per_module: dict[str, int] | None = None
+    aircraft: Aircraft,
+    density: float = DEFAULT_DENSITY,
+    per_module: dict[str, int] | None = None,
+    kind_scale: dict[str, float] | None = None,
 ) -> np.ndarray:
     """Strips per panel (in ``aircraft.panels`` order), as :func:`make_strips` cuts them."""
-    per_module = per_module or {}
-    counts = []
-    for p in aircraft.panels:
-        if p.module_id in per_module:
-            counts.append(max(1, int(per_module[p.module_id])))
-        else:  # the small epsilon keeps 96 * 0.5 = 48 from becoming 49 through rounding
-            counts.append(max(MIN_PER_PANEL, math.ceil(density * p.length - 1e-9)))
-    return np.array(counts, dtype=int)
+    cuts = _panel_cuts(aircraft, density, per_module or {}, kind_scale)
+    return np.array([sum(n) for _, n in cuts], dtype=int)
 
 
 def make_strips(
@@ -87,22 +148,27 @@ def make_strips(
     density: float = DEFAULT_DENSITY,
     per_module: dict[str, int] | None = None,
     spacing: str = "uniform",
+    kind_scale: dict[str, float] | None = None,
 ) -> Strips:
     """Cut every panel into strips: ``ceil(density * length)`` per panel (at least
     ``MIN_PER_PANEL``), or ``per_module[id]`` strips per panel of that module;
-    ``spacing`` "uniform" or "cosine" (bunched at both panel ends).
+    ``spacing`` "uniform" or "cosine" (bunched at both panel ends).  Junctions
+    (:func:`junctions`: a fin standing on a tailplane) get a strip edge, with
+    ``ceil(density * length)`` strips spread over each side (equal widths left and right of a
+    centred fin), so no panel end lies inside a strip and the strips meeting there are alike.
 
     Chord varies linearly along each panel; ``r_a``/``r_b`` lie on the quarter-chord line at the
     strip edges, ``chord`` and ``r_le`` are taken at mid-strip (so strip areas sum exactly to the
     panel area for a linear chord)."""
     panels = aircraft.panels
-    counts = strip_counts(aircraft, density, per_module)
+    cuts = _panel_cuts(aircraft, density, per_module or {}, kind_scale)
+    counts = np.array([sum(n) for _, n in cuts], dtype=int)
     airfoil_names = tuple(dict.fromkeys(p.airfoil for p in panels))
     surface_names = tuple(dict.fromkeys(p.surface_id for p in panels))
     module_ids = tuple(dict.fromkeys(p.module_id for p in panels))
     cols: dict[str, list[np.ndarray]] = {k: [] for k in ("ra", "rb", "le", "c", "cv", "t")}
-    for p, n in zip(panels, counts, strict=True):
-        t = _edges(int(n), spacing)
+    for p, n, (cut, per) in zip(panels, counts, cuts, strict=True):
+        t = _edges(int(n), spacing, cut, per)
         a, b = np.asarray(p.le_start, float), np.asarray(p.le_end, float)
         le = a + t[:, None] * (b - a)  # (n+1, 3) leading edge at the edges
         ce = p.chord_start + t * (p.chord_end - p.chord_start)
