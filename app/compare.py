@@ -34,6 +34,8 @@ KEY_DERIVATIVES: tuple[str, ...] = (
     "Cn_delta_r",
 )  # fmt: skip
 GAIN_KEYS = ("P", "I", "FF")
+#: An integral gain below this fraction of P * wn is compared absolutely (see _synth_rows).
+I_FLOOR_FRACTION = 0.2
 
 # coefficient -> {variable: derivative key}; variables: alpha, beta, p, q, r (hat rates), inputs
 _COEF: dict[str, dict[str, str]] = {
@@ -227,8 +229,11 @@ def _synth_rows(ours_s, avl_s) -> tuple[dict, dict, list[str]]:
             if why:
                 notes.append(f"{axis}: not designed ({why})")
             continue
-        # gains that are ~0 (e.g. roll P when the airframe damps itself) get an absolute diff
-        gains[axis] = tuple(row(k, getattr(a, k), getattr(b, k), 1e-3) for k in GAIN_KEYS) + (
+        # gains that are ~0 (e.g. roll P when the airframe damps itself) get an absolute diff;
+        # so does an I that acts less than P does at the loop's bandwidth (I/wn < 0.2 P): it is
+        # then ill-conditioned (e.g. yaw wn just above the bound where I -> 0) and irrelevant
+        floors = {"P": 1e-3, "I": max(1e-3, I_FLOOR_FRACTION * b.P * b.wn), "FF": 1e-3}
+        gains[axis] = tuple(row(k, getattr(a, k), getattr(b, k), floors[k]) for k in GAIN_KEYS) + (
             row("wn", a.wn, b.wn, 1e-9),
         )
         step[axis] = (

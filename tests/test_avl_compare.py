@@ -81,9 +81,15 @@ def test_gains_both_ways(name):
     cmp, _, _ = _run(name)
     assert {"roll", "pitch"} <= set(cmp.gains), cmp.notes
     for axis, rows in cmp.gains.items():
+        by = {r.key: r for r in rows}
         for r in rows:
-            if r.diff_pct is not None:  # gains ~0 (roll P) are compared absolutely
+            if r.diff_pct is not None:
                 assert abs(r.diff_pct) <= GAIN_TOL_PCT[axis], f"{axis} {r.key}: {r.text()}"
+            elif r.key == "I":  # small I: its difference acts at wn within 10 % of what P does
+                scale = by["P"].avl * by["wn"].avl
+                assert abs(r.diff_abs) <= 0.1 * scale, f"{axis} I: {r.text()} (P wn {scale:.3g})"
+            else:  # ~0 (roll P when the airframe damps itself)
+                assert abs(r.diff_abs) <= 2e-3, f"{axis} {r.key}: {r.text()}"
 
 
 def test_json_block_and_markdown():
