@@ -369,8 +369,11 @@ class SceneView:
             self.page.goto(f"http://127.0.0.1:{server.get_port()}/")
             self.page.add_style_tag(content=HIDE_TOAST_CSS)
             self.client = self._wait_client(known)
-            self._echo: list[np.ndarray] = []  # camera positions reported by the browser
-            self.client.camera.on_update(lambda c: self._echo.append(np.array(c.position)))
+            # camera (position, look-at) pairs as reported by the browser
+            self._echo: list[np.ndarray] = []
+            self.client.camera.on_update(
+                lambda c: self._echo.append(np.array([c.position, c.look_at], float))
+            )
             self.page.mouse.move(1, 1)  # a hovered gizmo is drawn highlighted
         except BaseException:
             self._context.close()
@@ -419,10 +422,10 @@ class SceneView:
         target = np.asarray(pose.position, float)
         dist = max(1.0, float(np.linalg.norm(target - np.asarray(pose.look_at, float))))
         tol = 1e-5 * dist
+        want = np.array([target, np.asarray(pose.look_at, float)])
         if (
             self._echo
-            and np.linalg.norm(self._echo[-1] - target) < tol
-            and np.allclose(cam.look_at, pose.look_at, atol=tol)
+            and np.abs(self._echo[-1] - want).max() < tol
             and np.isclose(cam.fov, pose.fov)
         ):
             return  # the browser is already there
@@ -438,7 +441,7 @@ class SceneView:
         self.server.flush()
         t0 = time.monotonic()
         while time.monotonic() - t0 < settle_timeout:
-            if self._echo and np.linalg.norm(self._echo[-1] - target) < 1e-3 * dist:
+            if self._echo and np.abs(self._echo[-1] - want).max() < 1e-4 * dist:
                 return
             time.sleep(0.02)
         # not fatal: the stability wait that follows still requires two identical frames

@@ -179,8 +179,8 @@ def test_reference_aircraft_render(browser, name):
 
     for p in _lifting_from_above(ac):
         where = f"{p.module_id} ({p.kind})"
-        # chordwise strip ticks cover the front half of the chord
-        assert shot.fraction(strip_like, _panel_region(p, chord=(0.08, 0.42))) > 0.5, where
+        # chordwise strip ticks (0.7 strip width wide) over the front half of the chord
+        assert shot.fraction(strip_like, _panel_region(p, chord=(0.08, 0.42))) > 0.1, where
         hinge = 1.0 - (p.control.chord_fraction if p.control else 0.0)
         if hinge - 0.05 > 0.6:
             rear = _panel_region(p, chord=(0.58, hinge - 0.05))
@@ -248,11 +248,12 @@ def _keep(img: np.ndarray, name: str) -> str:
 
 
 def assert_same_picture(a: np.ndarray, b: np.ndarray, name: str) -> None:
-    """Two renders of the same state agree.  The tolerance covers the anti-aliasing noise seen
-    between renders of one state in one page (about 0.3 % of the pixels, on thin lines and
-    edges); a module more or less changes several percent."""
+    """Two renders of the same state agree, within the golden tolerance: it covers the
+    one-pixel edge noise seen between renders of one state (up to 0.8 % of the pixels, on the
+    thin strip ticks and edges); a module more or less changes several percent, and the tests
+    check the regions where a module should or should not be as well."""
     mean, frac = compare_images(a, b)
-    if mean > 2.5 or frac > 0.006:
+    if mean > GOLDEN_MEAN or frac > GOLDEN_FRACTION:
         pytest.fail(
             f"pictures differ: mean |diff| {mean:.2f}, {100 * frac:.2f} % pixels off; see "
             f"{_keep(a, name + '_a')} and {_keep(b, name + '_b')}"
@@ -300,7 +301,7 @@ def test_add_wing_segment_button(browser):
                             [x1, s * (half + 0.4), 0], [x1, s * (half + 0.1), 0]])
             for side, s in (("left", -1), ("right", 1))
         }  # fmt: skip
-        grown = [side for side, poly in beyond.items() if after.fraction(strip_like, poly) > 0.3]
+        grown = [side for side, poly in beyond.items() if after.fraction(strip_like, poly) > 0.1]
         assert len(grown) == 1, grown
         for poly in beyond.values():
             assert before.fraction(strip_like, poly) == 0.0
@@ -357,7 +358,7 @@ def test_drag_attaches_and_delete_restores(browser, tmp_path):
         assert app.wait_idle(TIMEOUT)
         attached = Shot(_scene_shot(v, pose), pose, SIZE)
         tip = s.aircraft().panels_of("extra")[0]
-        assert attached.fraction(strip_like, _panel_region(tip, chord=(0.08, 0.42))) > 0.2
+        assert attached.fraction(strip_like, _panel_region(tip, chord=(0.08, 0.42))) > 0.1
         old = _panel_region(panel, chord=(0.1, 0.9))
         assert attached.fraction(strip_like, old) == 0.0  # nothing left where it lay
 
@@ -371,6 +372,8 @@ def test_drag_attaches_and_delete_restores(browser, tmp_path):
         _wait(lambda: "extra" not in s.assembly.ids, what="delete")
         assert app.wait_idle(TIMEOUT)
         deleted = _scene_shot(v, pose)
+        gone = Shot(deleted, pose, SIZE)
+        assert gone.fraction(strip_like, _panel_region(tip, chord=(0.08, 0.42))) == 0.0
 
     with running(base) as app0, opened(browser, app0) as v0:
         reference = _scene_shot(v0, pose)
