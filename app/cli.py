@@ -201,7 +201,7 @@ def cmd_screenshot(args) -> int:
     except ValueError:
         print(f"error: --size '{args.size}' is not WIDTHxHEIGHT, e.g. 1280x800", file=sys.stderr)
         return EXIT_BAD_INPUT
-    out = screenshot(args.file, args.out, view=args.view, size=(w, h))
+    out = screenshot(args.file, args.out, view=args.view, size=(w, h), panel=args.panel)
     print(f"wrote {out}")
     return 0
 
@@ -261,6 +261,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--out", required=True, metavar="OUT.png")
     s.add_argument("--view", choices=("iso", "top", "front", "side"), default="iso")
     s.add_argument("--size", default="1280x800", help="WIDTHxHEIGHT pixels (default 1280x800)")
+    s.add_argument("--panel", action="store_true", help="include the GUI panel (default: scene)")
     s.set_defaults(func=cmd_screenshot)
     return p
 

@@ -92,7 +92,8 @@ class Panels:
         gui.configure_theme(show_logo=False, show_share_button=False, control_width="large",
                             dark_mode=False)  # fmt: skip
         self.status = gui.add_markdown("**stripsynth** — starting…")
-        with gui.add_folder("File"):
+        # File starts collapsed so the results tabs sit high in the panel without scrolling
+        with gui.add_folder("File", expand_by_default=False):
             self._file_panel(gui)
         with gui.add_folder("Modules"):
             self._palette(gui)

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from geometry.errors import StripsynthError
+from geometry.fileio import atomic_write
 
 if TYPE_CHECKING:
     from app.pipeline import PipelineResult
@@ -33,16 +34,10 @@ Progress = Callable[[str], Any]
 
 
 def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
-    """:func:`geometry.fileio.atomic_write` into a directory created if needed, leaving the
-    file with the usual 0644 mode (``mkstemp`` creates 0600) or the mode it had before."""
-    from geometry.fileio import atomic_write
-
+    """:func:`geometry.fileio.atomic_write` into a directory created if needed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    mode = path.stat().st_mode & 0o777 if path.exists() else 0o644
-    atomic_write(path, data)
-    os.chmod(path, mode)
-    return path
+    return atomic_write(path, data)
 
 
 def _save_fig(fig, path: Path, dpi: int = 110) -> Path:

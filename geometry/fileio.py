@@ -14,14 +14,25 @@ def atomic_write(path: str | os.PathLike, data: str | bytes) -> Path:
     untouched and no temporary file is left behind.  Returns ``Path(path)``."""
     path = Path(path)
     raw = data.encode("utf-8") if isinstance(data, str) else data
+    try:  # keep an existing file's permissions; a new one gets the usual 0666 & ~umask
+        mode = path.stat().st_mode & 0o7777
+    except FileNotFoundError:
+        mode = 0o666 & ~_umask()
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(raw)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, mode)  # mkstemp creates 0600
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -354,3 +354,17 @@ def test_numpy_values_are_stored_as_python(asm3, tmp_path):
     assert type(a.module("right1").params["control"]["max_deflection"]) is int
     save_assembly(a, tmp_path / "a.toml")
     assert load_assembly(tmp_path / "a.toml") == a
+
+
+def test_atomic_write_permissions(tmp_path):
+    """New files get 0666 & ~umask (not mkstemp's 0600); existing files keep their mode."""
+    from geometry.fileio import atomic_write
+
+    new = atomic_write(tmp_path / "new.txt", "a")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert new.stat().st_mode & 0o777 == 0o666 & ~mask
+    os.chmod(new, 0o640)
+    atomic_write(new, b"b")
+    assert new.stat().st_mode & 0o777 == 0o640 and new.read_bytes() == b"b"
+    assert [p.name for p in tmp_path.iterdir()] == ["new.txt"]  # no temp files left
