@@ -63,7 +63,7 @@ class Trim:
     CL: float
     CD: float
     controls_deg: dict[str, float]  # input -> deflection at trim [deg]
-    elevator_deg: float  # the pitch control's trim deflection [deg] (elevator / elevon / ruddervator)
+    elevator_deg: float  # trim deflection of the pitch control (elevator/elevon/ruddervator)
     iterations: int = 0
 
 
