@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -73,6 +74,56 @@ from aero.forces import (
 )
 from geometry.conventions import AFT
 from geometry.strips import Strips
+
+#: BLAS threads for this model's matrices (a few hundred to ~1,600 unknowns): one thread was
+#: 2-5x faster than OpenBLAS's default on the 2-core development machine under load (threads
+#: contend with the app's other work); ``None`` leaves OpenBLAS alone.
+BLAS_THREADS: int | None = 1
+
+
+@contextmanager
+def blas_threads(n: int | None = None):
+    """Temporarily set the thread count of the OpenBLAS copies numpy and scipy loaded (found in
+    /proc/self/maps; a no-op where that or the symbols are unavailable)."""
+    n = BLAS_THREADS if n is None else n
+    libs = _openblas() if n else []
+    old = [get() for get, _ in libs]
+    for _, set_ in libs:
+        set_(n)
+    try:
+        yield
+    finally:
+        for (_, set_), o in zip(libs, old, strict=True):
+            set_(o)
+
+
+@lru_cache(maxsize=1)
+def _openblas() -> list:
+    import ctypes
+
+    found = []
+    try:
+        paths = sorted({ln.split()[-1] for ln in open("/proc/self/maps") if "openblas" in ln})
+    except OSError:
+        return found
+    for p in paths:
+        try:
+            lib = ctypes.CDLL(p)
+        except OSError:
+            continue
+        for suffix in ("64_", ""):
+            for pre in ("scipy_openblas", "openblas"):
+                g, s = f"{pre}_get_num_threads{suffix}", f"{pre}_set_num_threads{suffix}"
+                if hasattr(lib, g) and hasattr(lib, s):
+                    get, set_ = getattr(lib, g), getattr(lib, s)
+                    get.restype, set_.argtypes = ctypes.c_int, [ctypes.c_int]
+                    found.append((get, set_))
+                    break
+            else:
+                continue
+            break
+    return found
+
 
 #: Vortex core radius as a fraction of the strip width.
 CORE_FRACTION = 0.1
@@ -166,8 +217,8 @@ def horseshoe_velocity(
     infinity along ``AFT`` to ``a``, run ``a -> b`` and leave from ``b`` to infinity; Vatistas
     (n = 2) core of radius ``rc`` (E,) or per point and horseshoe (P,E) on the bound leg and on
     the trailing legs, or ``rc_trail = (rc_a, rc_b)`` (E,) on the legs from ``a`` and ``b``.  A
-    point on a leg's line (h = 0, zero core) gets nothing from it.  Written out by components (no
-    np.cross) for speed."""
+    point on a leg's line (h = 0, zero core) gets nothing from it.  (The general reference; the
+    model builds its matrices with :func:`_induced`, which projects on given directions.)"""
     ux, uy, uz = (float(v) for v in AFT)
     r0 = b - a
     l02 = np.einsum("ek,ek->e", r0, r0)
@@ -187,7 +238,6 @@ def horseshoe_velocity(
         x2, y2, z2 = _components(q, b)
         n1 = np.sqrt(x1 * x1 + y1 * y1 + z1 * z1) + 1e-15
         n2 = np.sqrt(x2 * x2 + y2 * y2 + z2 * z2) + 1e-15
-        # bound leg a -> b
         cx, cy, cz = y1 * z2 - z1 * y2, z1 * x2 - x1 * z2, x1 * y2 - y1 * x2
         h2 = (cx * cx + cy * cy + cz * cz) / l02
         dot = (r0[:, 0] * x1 + r0[:, 1] * y1 + r0[:, 2] * z1) / n1 - (
@@ -196,7 +246,6 @@ def horseshoe_velocity(
         den = np.sqrt(h2 * h2 + rb4)
         k = np.where(den > tiny, dot / (l02 * np.maximum(den, tiny) * _FOUR_PI), 0.0)
         vx, vy, vz = cx * k, cy * k, cz * k
-        # trailing legs: + (b -> inf along u), - (a -> inf along u)
         for (x, y, z, n), sign, r4 in (((x2, y2, z2, n2), 1.0, rt4[0]),
                                         ((x1, y1, z1, n1), -1.0, rt4[1])):  # fmt: skip
             cx, cy, cz = uy * z - uz * y, uz * x - ux * z, ux * y - uy * x
@@ -211,6 +260,96 @@ def horseshoe_velocity(
         out[s : s + chunk, :, 1] = vy
         out[s : s + chunk, :, 2] = vz
     return out
+
+
+#: Entries (points x elements) per block of :func:`_induced`: the temporaries stay in cache.
+_BLOCK = 24_000
+
+
+def _induced(p, dirs, a, b, rb4_of, rt4a, rt4b) -> list[np.ndarray]:
+    """Components (P,E) of the induced velocity along ``dirs`` (list of (P,3)) at points ``p``
+    (P,3) of the horseshoes ``a -> b`` (E): the same Vatistas-core Biot-Savart sum as
+    :func:`horseshoe_velocity`, with the trailing legs written out for ``AFT = -x`` (the zero
+    components of the cross products dropped), fused in place block by block and projected
+    on the directions without the (P,E,3) array.  ``rb4_of(s, e)`` the bound-leg core^4 of
+    points ``s`` (slice), ``rt4a``/``rt4b`` (E,) the trailing-leg cores^4."""
+    if tuple(float(v) for v in AFT) != (-1.0, 0.0, 0.0):  # pragma: no cover - convention
+        rc = np.sqrt(np.sqrt(rb4_of(slice(0, len(p)))))
+        v = horseshoe_velocity(p, a, b, rc, rc_trail=(rt4a**0.25, rt4b**0.25))
+        return [np.einsum("pek,pk->pe", v, d) for d in dirs]
+    r0 = b - a
+    l02 = np.einsum("ek,ek->e", r0, r0)
+    l02pi = l02 * _FOUR_PI
+    r0x, r0y, r0z = r0[:, 0], r0[:, 1], r0[:, 2]
+    ax, ay, az = a[:, 0], a[:, 1], a[:, 2]
+    bx, by, bz = b[:, 0], b[:, 1], b[:, 2]
+    outs = [np.empty((p.shape[0], a.shape[0])) for _ in dirs]
+    chunk = max(1, _BLOCK // max(1, a.shape[0]))
+    for s0 in range(0, p.shape[0], chunk):
+        s = slice(s0, s0 + chunk)
+        q = p[s]
+        x1 = q[:, 0, None] - ax
+        y1 = q[:, 1, None] - ay
+        z1 = q[:, 2, None] - az
+        x2 = q[:, 0, None] - bx
+        y2 = q[:, 1, None] - by
+        z2 = q[:, 2, None] - bz
+        n1 = np.sqrt(x1 * x1 + y1 * y1 + z1 * z1)
+        n1 += 1e-15
+        n2 = np.sqrt(x2 * x2 + y2 * y2 + z2 * z2)
+        n2 += 1e-15
+        # bound leg a -> b
+        cx = y1 * z2
+        cx -= z1 * y2
+        cy = z1 * x2
+        cy -= x1 * z2
+        cz = x1 * y2
+        cz -= y1 * x2
+        h2 = cx * cx
+        h2 += cy * cy
+        h2 += cz * cz
+        h2 /= l02
+        dot = r0x * x1
+        dot += r0y * y1
+        dot += r0z * z1
+        dot /= n1
+        t = r0x * x2
+        t += r0y * y2
+        t += r0z * z2
+        t /= n2
+        dot -= t
+        h2 *= h2
+        h2 += rb4_of(s)
+        den = np.sqrt(h2, out=h2)
+        den *= l02pi
+        k = np.divide(dot, den, out=dot)
+        cx *= k
+        cy *= k
+        cz *= k
+        vx, vy, vz = cx, cy, cz
+        # trailing legs along -x: u x r = (0, z, -y), |u x r|^2 = z^2 + y^2, u . r = -x
+        for x, y, z, n, r4, sign in ((x2, y2, z2, n2, rt4b, 1.0), (x1, y1, z1, n1, rt4a, -1.0)):
+            h2 = z * z
+            h2 += y * y
+            h2 *= h2
+            h2 += r4
+            den = np.sqrt(h2, out=h2)
+            den *= _FOUR_PI
+            k = np.divide(x, n, out=n)
+            np.subtract(1.0, k, out=k)
+            if sign < 0:
+                np.negative(k, out=k)
+            k /= den
+            vy += z * k
+            k *= y
+            vz -= k
+        for out, d in zip(outs, dirs, strict=True):
+            dq = d[s]
+            o = vx * dq[:, 0, None]
+            o += vy * dq[:, 1, None]
+            o += vz * dq[:, 2, None]
+            out[s] = o
+    return outs
 
 
 # --------------------------------------------------------------------------------------------
@@ -281,24 +420,44 @@ def _layout(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int):
     return idx, r_a, r_b, r_col, arr[:, 3]
 
 
-def _velocity(strips: Strips, recv, idx, r_a, r_b, points) -> np.ndarray:
-    """Induced velocity (P,E,3) at ``points`` of receiving strips ``recv`` (P,) from the
-    elements (strip ``idx``, legs ``r_a -> r_b``), with this model's cores."""
-    rc = cross_surface_bound_core(strips, recv, idx)
-    trail = trailing_cores(core_radius(strips)[idx], r_a, r_b)
-    return horseshoe_velocity(points, r_a, r_b, rc, rc_trail=trail)
+def _bound_core4(strips: Strips, recv: np.ndarray, ind: np.ndarray):
+    """``s -> core^4`` (len(recv[s]), E) of :func:`cross_surface_bound_core`, block by block."""
+    rc4 = core_radius(strips)[ind] ** 4
+    surf, pan, sv = strips.surface[ind], strips.panel[ind], strips.span_vec[ind]
+    cc2 = BOUND_CORE_CHORD**2 * strips.chord[ind]
+
+    def rb4_of(s):
+        r = recv[s]
+        other = strips.surface[r][:, None] != surf[None, :]
+        parallel = np.abs(strips.span_vec[r] @ sv.T) > 0.99
+        other |= (strips.panel[r][:, None] != pan[None, :]) & ~parallel
+        cc4 = strips.chord[r][:, None] * cc2[None, :]
+        cc4 *= cc4
+        return np.where(other, np.maximum(rc4[None, :], cc4), rc4[None, :])
+
+    return rb4_of
+
+
+def _velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs) -> list[np.ndarray]:
+    """Induced velocity components (P,E) along ``dirs`` at ``points`` of receiving strips
+    ``recv`` (P,) from the elements (strip ``idx``, legs ``r_a -> r_b``), with this model's
+    cores."""
+    ta, tb = trailing_cores(core_radius(strips)[idx], r_a, r_b)
+    return _induced(points, dirs, r_a, r_b, _bound_core4(strips, recv, idx), ta**4, tb**4)
 
 
 def _normalwash(strips: Strips, idx, r_a, r_b, r_col) -> np.ndarray:
-    a = _velocity(strips, idx, idx, r_a, r_b, r_col)
-    return np.einsum("pek,pk->pe", a, strips.normal[idx])
+    return _velocity_along(strips, idx, idx, r_a, r_b, r_col, [strips.normal[idx]])[0]
 
 
-def flap_factors(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int) -> np.ndarray:
+def flap_factors(
+    strips: Strips, sec: SectionArrays, n_main: int, n_flap: int, plain_lu=None
+) -> np.ndarray:
     """3D flap-effectiveness factor ``kappa`` per strip (1 where no flap): for each flapped
     panel, the ratio of the circulation a unit flap deflection produces on that panel with
     chordwise-resolved control strips (``n_main + n_flap`` elements, see module docstring) to
-    what the one-point strips give with the 2D ``tau``, all other strips present in both."""
+    what the one-point strips give with the 2D ``tau``, all other strips present in both.
+    ``plain_lu``: the LU factors of the one-point system when the caller has them."""
     kappa = np.ones(strips.n)
     cf = np.asarray(strips.control_chord_fraction, dtype=float)
     flapped = (cf > 0.0) & (cf < 1.0)
@@ -310,46 +469,63 @@ def flap_factors(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int) -
     w = strips.width
     v_perp = 1.0  # unit free stream along the chord: the RHS scale cancels in the ratio
     sums = []
-    for idx, _, _, _, fw in (plain, res):
-        an = _normalwash(strips, *plain[:4]) if idx is plain[0] else _normalwash(strips, *res[:4])
+    for lay in (plain, res):
+        idx, fw = lay[0], lay[4]
         rhs = np.zeros((len(idx), len(panels)))
         for j, p in enumerate(panels):
             on = strips.panel[idx] == p
             rhs[on, j] = -v_perp * fw[on]
-        gam = lu_solve(lu_factor(an), rhs)
+        if lay is plain and plain_lu is not None:
+            lu = plain_lu
+        else:
+            lu = lu_factor(_normalwash(strips, *lay[:4]), overwrite_a=True, check_finite=False)
+        gam = lu_solve(lu, rhs, check_finite=False)
         g_strip = np.zeros((strips.n, len(panels)))
         np.add.at(g_strip, idx, gam)
-        sums.append(np.array([(g_strip[strips.panel == p, j] * w[strips.panel == p]).sum()
-                              for j, p in enumerate(panels)]))  # fmt: skip
+        gw = g_strip * w[:, None]
+        sums.append(np.array([gw[strips.panel == p, j].sum() for j, p in enumerate(panels)]))
     for j, p in enumerate(panels):
         kappa[(strips.panel == p) & flapped] = sums[1][j] / sums[0][j]
     return kappa
 
 
+def plane_basis(strips: Strips) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal (t1, t2) (N,3) spanning each strip's plane normal to ``span_vec``: the
+    strip normal and ``span_vec x normal``.  Only these components of the flow enter the
+    forces (Kutta-Joukowski with a bound leg along ``span_vec``, the in-plane flow)."""
+    s = strips.span_vec
+    t1 = strips.normal - np.einsum("nk,nk->n", strips.normal, s)[:, None] * s
+    t1 = t1 / np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(s, t1)
+    return t1, t2 / np.linalg.norm(t2, axis=1, keepdims=True)
+
+
 @dataclass(frozen=True, eq=False)
 class Elements:
-    """One horseshoe per strip and the factored system's solution operator."""
+    """One horseshoe per strip and the factored system."""
 
     r_col: np.ndarray  # (N,3) collocation points
     flap_weight: np.ndarray  # (N,) tau * kappa: multiplies eta delta_f |V_perp| in the RHS
     kappa: np.ndarray  # (N,) 3D flap-effectiveness factor
-    op: np.ndarray  # (4N,N) [A^-1; Bx A^-1; By A^-1; Bz A^-1]: rhs -> (Gamma, induced velocity)
+    lu: tuple  # LU factors of the normalwash matrix A (N,N)
+    vt: np.ndarray  # (2N,N) induced velocity along (t1; t2) at the bound midpoints per Gamma
+    t1: np.ndarray  # (N,3) see plane_basis
+    t2: np.ndarray
 
 
 def build_elements(
     strips: Strips, sec: SectionArrays, n_main: int = N_MAIN, n_flap: int = N_FLAP
 ) -> Elements:
-    """Influence matrices, LU factors and the solution operator of the one-horseshoe-per-strip
-    system, with flap factors from a chordwise-resolved solve (``n_main + n_flap > 1``)."""
-    kappa = flap_factors(strips, sec, n_main, n_flap)
+    """Influence matrices and LU factors of the one-horseshoe-per-strip system, with flap
+    factors from a chordwise-resolved solve (``n_main + n_flap > 1``)."""
     idx, r_a, r_b, r_col, fw = _layout(strips, sec, 1, 0)
     an = _normalwash(strips, idx, r_a, r_b, r_col)
-    vm = _velocity(strips, np.arange(strips.n), idx, r_a, r_b, strips.r_qc)
-    # Solution operator from the LU factors: one (4N x N) @ (N x B) product then gives both the
-    # circulations and the induced velocities at the bound midpoints for B right-hand sides.
-    ainv = lu_solve(lu_factor(an), np.eye(strips.n))
-    op = np.concatenate([ainv] + [vm[:, :, k] @ ainv for k in range(3)])
-    return Elements(r_col=r_col, flap_weight=fw * kappa, kappa=kappa, op=op)
+    lu = lu_factor(an, overwrite_a=True, check_finite=False)
+    kappa = flap_factors(strips, sec, n_main, n_flap, plain_lu=lu)
+    t1, t2 = plane_basis(strips)
+    v1, v2 = _velocity_along(strips, np.arange(strips.n), idx, r_a, r_b, strips.r_qc, [t1, t2])
+    return Elements(r_col=r_col, flap_weight=fw * kappa, kappa=kappa, lu=lu,
+                    vt=np.concatenate([v1, v2]), t1=t1, t2=t2)  # fmt: skip
 
 
 def geometry_key(strips: Strips, sec: SectionArrays, *extra) -> str:
@@ -373,7 +549,8 @@ def cached_elements(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int
     key = geometry_key(strips, sec, n_main, n_flap, CORE_FRACTION, BOUND_CORE_CHORD)
     el = _CACHE.get(key)
     if el is None:
-        el = build_elements(strips, sec, n_main, n_flap)
+        with blas_threads():
+            el = build_elements(strips, sec, n_main, n_flap)
         _CACHE[key] = el
         while len(_CACHE) > _CACHE_SIZE:
             _CACHE.popitem(last=False)
@@ -382,8 +559,23 @@ def cached_elements(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int
     return el
 
 
+def velocity_maps(points: np.ndarray, cg: np.ndarray, dirs) -> np.ndarray:
+    """(6, len(dirs) N) maps from a state ``(vel, omega)`` (B,6) to the components of
+    ``V_rel = -(vel + omega x (r - cg))`` along ``dirs`` (list of (N,3)) at ``points`` (N,3):
+    ``V . d = -vel . d - omega . ((r - cg) x d)``, linear for a fixed geometry."""
+    rel = points - cg
+    return np.concatenate([-np.concatenate([d.T, cross(rel, d).T]) for d in dirs], axis=1)
+
+
 class CoupledModel:
-    """Batched evaluator of the coupled model (see module docstring)."""
+    """Batched evaluator of the coupled model (see module docstring).
+
+    Everything linear in the state for a fixed geometry and CG is precomputed once: the flow
+    components at collocation points and bound midpoints are ``(B,6) @ (6,N)`` products, and
+    the strip forces are combinations of fixed per-strip vectors (the plane basis ``t1, t2``
+    of :func:`plane_basis` and their cross products with the bound leg), so the totals are
+    ``(B,5N) @ (5N,6)`` products; only the strip-wise nonlinear terms (``|V_perp|``, ``cl``,
+    the polar) stay elementwise on (B,N) arrays."""
 
     name = "coupled"
 
@@ -398,8 +590,28 @@ class CoupledModel:
     ):
         self.strips, self.sec, self.cg, self.density = strips, sec, np.asarray(cg, float), density
         self.inputs = sec.inputs
-        self.el = cached_elements(strips, sec, n_main, n_flap)
-        self._dl = strips.r_b - strips.r_a
+        self.el = el = cached_elements(strips, sec, n_main, n_flap)
+        st = strips
+        dl = st.r_b - st.r_a
+        self._dl = dl
+        t1, t2 = el.t1, el.t2
+        # (6, 3N): V.normal, V.t1, V.t2 at the collocation points; (6, 2N): V.t1, V.t2 at r_qc
+        self._m_col = velocity_maps(el.r_col, self.cg, [st.normal, t1, t2])
+        self._m_mid = velocity_maps(st.r_qc, self.cg, [t1, t2])
+        c1, c2 = cross(t1, dl), cross(t2, dl)  # (v along t1 / t2) x dl; span_vec x dl = 0
+        rel = st.r_qc - self.cg
+        zero = np.zeros_like(t1)
+        # rows: rho G a1, rho G a2 (Kutta-Joukowski), D a1, D a2 (profile drag), section moment
+        self._fm = np.concatenate([
+            np.concatenate([c1, c2, t1, t2, zero]),
+            np.concatenate([cross(rel, c1), cross(rel, c2), cross(rel, t1), cross(rel, t2),
+                            st.span_vec]),
+        ], axis=1)  # fmt: skip
+        self._cn = cross(st.chord_vec, st.normal).T  # omega . (c x n) = (omega x c) . n
+        self._c1, self._c2 = c1, c2
+        self._alpha_l0 = sec.alpha_l0
+        self._qa = 0.5 * density * st.area
+        self._qac = self._qa * st.chord
 
     def evaluate(
         self, vel: np.ndarray, omega: np.ndarray, controls: np.ndarray, detail: bool = False
@@ -408,32 +620,42 @@ class CoupledModel:
         st, sec, el, rho = self.strips, self.sec, self.el, self.density
         vel = np.atleast_2d(vel)
         omega = np.atleast_2d(omega)
-        controls = np.atleast_2d(controls).reshape(vel.shape[0], len(self.inputs))
+        nb = vel.shape[0]
+        controls = np.atleast_2d(controls).reshape(nb, len(self.inputs))
         n = st.n
+        x = np.concatenate([vel, omega], axis=1)  # (B,6)
         d_eff = effective_flap(flap_deflection(controls, sec))  # (B,N)
         # boundary condition at the collocation points
-        vcol = point_velocity(el.r_col, self.cg, vel, omega)  # (B,N,3)
-        vn = np.einsum("bnk,nk->bn", vcol, st.normal)
-        vp = in_plane(vcol, st.span_vec)
-        vpm = np.sqrt(np.einsum("bnk,bnk->bn", vp, vp))
-        rhs = -(vn + vpm * (-sec.alpha_l0 + el.flap_weight * d_eff))
-        sol = el.op @ np.ascontiguousarray(rhs.T)  # (4N,B): Gamma, then induced u, v, w
-        g = sol[:n].T  # (B,N)
-        # Kutta-Joukowski with the total velocity at the bound midpoints
-        vind = sol[n:].reshape(3, n, -1).transpose(2, 1, 0)  # (B,N,3)
-        vmid = point_velocity(st.r_qc, self.cg, vel, omega) + vind
-        f_kj = rho * g[..., None] * cross(vmid, self._dl[None])
-        # profile drag and section moment from the in-plane local flow
-        vsp = in_plane(vmid, st.span_vec)
-        vsm = np.sqrt(np.einsum("bnk,bnk->bn", vsp, vsp))
+        vc = x @ self._m_col  # (B,3N)
+        vn, c1, c2 = vc[:, :n], vc[:, n : 2 * n], vc[:, 2 * n :]
+        vpm = np.sqrt(c1 * c1 + c2 * c2)
+        rhs = -(vn + vpm * (-self._alpha_l0 + el.flap_weight * d_eff))
+        with blas_threads():
+            g = lu_solve(el.lu, np.ascontiguousarray(rhs.T), check_finite=False)  # (N,B)
+            vind = el.vt @ g  # (2N,B): induced flow along t1, t2 at the bound midpoints
+        g = g.T
+        vm = x @ self._m_mid
+        a1 = vm[:, :n] + vind[:n].T
+        a2 = vm[:, n:] + vind[n:].T
+        vsm2 = a1 * a1 + a2 * a2
+        vsm = np.sqrt(vsm2)
         cl = 2.0 * g / (vsm * st.chord)
-        dcm_q = -sec.cla / 16.0 * pitch_rate_camber(st, omega, vsm)
-        drag, mom = profile_and_moment(st, sec, vsp, cl, d_eff, dcm_q, rho)
-        f = f_kj + drag
-        force = f.sum(axis=1)
-        moment = cross((st.r_qc - self.cg)[None], f).sum(axis=1) + mom.sum(axis=1)
+        dcm_q = -sec.cla / 16.0 * (-st.chord * (omega @ self._cn) / vsm)
+        # profile drag along the in-plane flow and the section moment about span_vec
+        cd = sec.cd0 + sec.cd1 * cl + sec.cd2 * cl * cl
+        q = self._qa * vsm2
+        dr = q * cd / vsm
+        cm = sec.cm0 + sec.cm_delta * d_eff + dcm_q
+        rg = rho * g
+        coef = np.concatenate([rg * a1, rg * a2, dr * a1, dr * a2, self._qac * vsm2 * cm], axis=1)
+        fm = coef @ self._fm  # (B,6)
+        force, moment = fm[:, :3], fm[:, 3:]
         if not detail:
             return Loads(force, moment)
+        t1, t2 = el.t1, el.t2
+        f_kj = (rg * a1)[..., None] * self._c1 + (rg * a2)[..., None] * self._c2
+        vsp = a1[..., None] * t1 + a2[..., None] * t2
+        f = f_kj + dr[..., None] * vsp
         lift_dir = cross(vsp, st.span_vec[None])
         lift_dir /= np.linalg.norm(lift_dir, axis=-1, keepdims=True)
         lps = np.einsum("bnk,bnk->bn", f_kj, lift_dir) / st.width

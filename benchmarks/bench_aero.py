@@ -65,11 +65,22 @@ def main() -> None:
         print(f"  {model:8s} trim + derivatives + linear model + modes: "
               f"median {1e3 * res[model]:6.2f} ms, best {1e3 * best:6.2f} ms "
               f"over {args.repeats}")  # fmt: skip
-    coupled._CACHE.clear()
-    t = time.perf_counter()
-    analyze(ac, **kw)
-    cold = time.perf_counter() - t
-    print(f"  coupled, cold (influence matrix + flap factors built): {1e3 * cold:.0f} ms")
+    # cold: a changed geometry (right2's span edited as in the app) -> new strips, influence
+    # matrices, LU, flap factors kappa, then trim + derivatives + linear model + modes
+    from geometry.assembly import set_field
+
+    colds = []
+    for i in range(max(3, args.repeats // 5)):
+        a2 = set_field(asm, "right2", "span", 0.5 + 0.004 * (i + 1))
+        ac2 = build_aircraft(a2)
+        st2 = refine_junctions(make_strips(ac2, DEFAULT_DENSITY), ac2)
+        coupled._CACHE.clear()
+        t = time.perf_counter()
+        analyze(ac2, **dict(kw, strips=st2))
+        colds.append(time.perf_counter() - t)
+    print(f"  coupled, cold (changed geometry: influence matrices, LU, flap factors, then the "
+          f"analysis): median {1e3 * statistics.median(colds):.0f} ms, best "
+          f"{1e3 * min(colds):.0f} ms over {len(colds)}")  # fmt: skip
     if not args.no_avl:
         from aero import avl_run
 
