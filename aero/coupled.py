@@ -67,10 +67,6 @@ from aero.forces import (
     cross,
     effective_flap,
     flap_deflection,
-    in_plane,
-    pitch_rate_camber,
-    point_velocity,
-    profile_and_moment,
 )
 from geometry.conventions import AFT
 from geometry.strips import Strips
