@@ -171,6 +171,7 @@ class _Search:
         return g.feasible and _resp.is_stable(_resp.close_loop(self.aug, g).poles)
 
     def __call__(self, wn: float) -> _Point:
+        """One wn, loop by loop (the reference for :meth:`evaluate`)."""
         g = _gains.place(self.plant, wn, self.zeta)
         if not g.feasible:
             return _Point(wn, g, math.inf, None)
@@ -182,6 +183,46 @@ class _Search:
         m = _resp.margins_from_response(self.omega, loop, _resp.SLOW_FRACTION * wn)
         return _Point(wn, g, peak, m)
 
+    def feasible_many(self, wns) -> list[bool]:
+        """:meth:`feasible` of each of ``wns``, the closed loops stacked."""
+        gs = _gains.place_many(self.plant, wns, self.zeta)
+        out = [False] * len(gs)
+        idx = [i for i, g in enumerate(gs) if g.feasible]
+        if idx:
+            poles = np.linalg.eigvals(_resp.close_loop_batch(self.aug, [gs[i] for i in idx]).A)
+            for i, p in zip(idx, poles, strict=True):
+                out[i] = _resp.is_stable(p)
+        return out
+
+    def evaluate(self, wns) -> list[_Point]:
+        """``[self(w) for w in wns]`` with the closed loops, their step responses and loop
+        frequency responses stacked (one numpy call per step for all of ``wns``)."""
+        gs = _gains.place_many(self.plant, wns, self.zeta)
+        pts = [_Point(w, g, math.inf, None) for w, g in zip(wns, gs, strict=True)]
+        idx = [i for i, g in enumerate(gs) if g.feasible]
+        if not idx:
+            return pts
+        cl = _resp.close_loop_batch(self.aug, [gs[i] for i in idx])
+        lam, V = np.linalg.eig(cl.A)
+        stable = [j for j in range(len(idx)) if _resp.is_stable(lam[j])]
+        if not stable:
+            return pts
+        sub = _resp.ClosedLoop(cl.A[stable], cl.B[stable], cl.C[stable], cl.D[stable])
+        gsub = [gs[idx[j]] for j in stable]
+        t_end = np.array([_resp.time_grid_end(g, self.tau) for g in gsub])
+        t = np.linspace(0.0, t_end, _resp.TIME_POINTS, axis=-1)
+        y = np.abs(_resp.step_outputs_uniform(sub, t, slice(1, 2), (lam[stable], V[stable]))[:, 0])
+        kp = np.array([g.kp for g in gsub])[:, None]
+        ki = np.array([g.ki for g in gsub])[:, None]
+        loops = (kp + ki / (1j * self.omega)[None, :]) * self.G[None, :]
+        wmin = np.array([_resp.SLOW_FRACTION * wns[idx[j]] for j in stable])
+        margins = _resp.margins_from_responses(self.omega, loops, wmin)
+        for r, j in enumerate(stable):
+            i = idx[j]
+            peak = _resp.refined_peak(t[r], y[r]) * abs(self.command)
+            pts[i] = _Point(wns[i], gs[i], peak, margins[r])
+        return pts
+
 
 class _TurnSearch:
     """Evaluates a yaw wn in the coordinated turn entry (:mod:`synth.lateral`): both lateral
@@ -192,6 +233,7 @@ class _TurnSearch:
     def __init__(self, plant, drive, roll_gains, zeta, roll_rate, bank, tau, omega):
         self.plant, self.drive, self.roll, self.zeta = plant, drive, roll_gains, zeta
         self.roll_rate, self.bank, self.tau, self.omega = roll_rate, bank, tau, omega
+        self.broken = _lat.BrokenYawLoop(drive, roll_gains, omega)
 
     def _closed(self, g):
         return _lat.close_lateral(self.drive, self.roll, g)
@@ -201,6 +243,7 @@ class _TurnSearch:
         return g.feasible and _resp.rate_loop_stable(self._closed(g).poles, wn)
 
     def __call__(self, wn: float) -> _Point:
+        """One wn, loop by loop (the reference for :meth:`evaluate`)."""
         g = _gains.place(self.plant, wn, self.zeta)
         if not g.feasible:
             return _Point(wn, g, math.inf, None)
@@ -215,6 +258,46 @@ class _TurnSearch:
         dr = _lat.damping(_lat.dutch_roll(cl.A, eig))
         return _Point(wn, g, float(np.max(np.abs(rudder))), m, dr, self.zeta)
 
+    def feasible_many(self, wns) -> list[bool]:
+        """:meth:`feasible` of each of ``wns``, the closed loops stacked."""
+        gs = _gains.place_many(self.plant, wns, self.zeta)
+        out = [False] * len(gs)
+        idx = [i for i, g in enumerate(gs) if g.feasible]
+        if idx:
+            cl = _lat.close_lateral_batch(self.drive, self.roll, [gs[i] for i in idx])
+            for i, p in zip(idx, np.linalg.eigvals(cl.A), strict=True):
+                out[i] = _resp.rate_loop_stable(p, wns[i])
+        return out
+
+    def evaluate(self, wns) -> list[_Point]:
+        """``[self(w) for w in wns]``, the closed loops stacked (:meth:`_Search.evaluate`)."""
+        gs = _gains.place_many(self.plant, wns, self.zeta)
+        pts = [_Point(w, g, math.inf, None) for w, g in zip(wns, gs, strict=True)]
+        idx = [i for i, g in enumerate(gs) if g.feasible]
+        if not idx:
+            return pts
+        cl = _lat.close_lateral_batch(self.drive, self.roll, [gs[i] for i in idx])
+        lam, V = np.linalg.eig(cl.A)
+        stable = [j for j, i in enumerate(idx) if _resp.rate_loop_stable(lam[j], wns[i])]
+        if not stable:
+            return pts
+        sub = _resp.ClosedLoop(cl.A[stable], cl.B[stable], cl.C[stable], cl.D[stable])
+        eig = (lam[stable], V[stable])
+        pulse = self.bank / self.roll_rate
+        t_end = np.array([pulse + _resp.time_grid_end(gs[idx[j]], self.tau) for j in stable])
+        t = np.linspace(0.0, t_end, _resp.TIME_POINTS, axis=-1)
+        rudder = _lat.turn_entry_rows_batch(sub, self.roll_rate, self.bank, t, slice(1, 2), eig)
+        peaks = np.max(np.abs(rudder[:, 0]), axis=1)
+        loops = self.broken([gs[idx[j]] for j in stable])
+        wmin = np.array([_resp.SLOW_FRACTION * wns[idx[j]] for j in stable])
+        margins = _resp.margins_from_responses(self.omega, loops, wmin)
+        drs = _lat.dutch_roll_batch(eig)
+        for r, j in enumerate(stable):
+            i = idx[j]
+            dr = _lat.damping(drs[r])
+            pts[i] = _Point(wns[i], gs[i], float(peaks[r]), margins[r], dr, self.zeta)
+        return pts
+
 
 def turn_time_grid(gains: _gains.RateGains, tau: float, pulse: float) -> np.ndarray:
     """The peak-deflection window of the turn entry: the roll pulse plus
@@ -222,10 +305,94 @@ def turn_time_grid(gains: _gains.RateGains, tau: float, pulse: float) -> np.ndar
     return np.linspace(0.0, pulse + _resp.time_grid(gains, tau)[-1], 400)
 
 
-def _bisect(search: _Search, p_lo: _Point, p_hi: _Point, ok) -> tuple[_Point, _Point]:
-    """Shrink ``[p_lo, p_hi]`` (``ok(p_lo)``, not ``ok(p_hi)``) to relative width WN_RTOL."""
+#: Levels of a bisection evaluated per batch when no flip point can be predicted (and in
+#: :func:`_refine_feasible`): all ``2**BISECT_LEVELS - 1`` midpoints the next levels could visit
+#: (:func:`_midpoints`), then the bisection walks them.  The visited midpoints, and so the
+#: result, are always those of the one-at-a-time bisection.
+BISECT_LEVELS = 3
+#: False: evaluate wn one at a time (the reference path; ``tests/test_synth_speed.py``).
+BATCHED = True
+
+
+def _midpoints(lo: float, hi: float, levels: int) -> list[float]:
+    """Every midpoint a bisection of ``[lo, hi]`` can visit in its next ``levels`` steps (the
+    same floating-point operations as :func:`_bisect`, so the values match exactly)."""
+    if levels == 0 or not (hi - lo) > WN_RTOL * lo:
+        return []
+    mid = math.sqrt(lo * hi)
+    return [mid, *_midpoints(lo, mid, levels - 1), *_midpoints(mid, hi, levels - 1)]
+
+
+def _evaluate(search, wns) -> list[_Point]:
+    return search.evaluate(wns) if BATCHED else [search(w) for w in wns]
+
+
+def _slack(p: _Point, limit: float) -> float:
+    """How far ``p`` is inside the acceptable region (< 0: outside), the tightest of the
+    bandwidth rules relative to its threshold; nan when unstable or infeasible."""
+    m = p.margins
+    if m is None or not p.gains.feasible or not math.isfinite(p.peak):
+        return math.nan
+    gm = _resp.MIN_GAIN_MARGIN_DB + DESIGN_HEADROOM_DB
+    pm = _resp.MIN_PHASE_MARGIN_DEG + DESIGN_HEADROOM_DEG
+    terms = [
+        (m.gain_margin_db - gm) / gm,
+        (-m.gain_reduction_db - gm) / gm,
+        (m.phase_margin_deg - pm) / pm,
+        (limit - p.peak) / limit,
+    ]
+    if p.zeta_min > 0.0:
+        terms.append((p.dr_zeta - p.zeta_min) / p.zeta_min)
+    return min((t for t in terms if not math.isnan(t)), default=math.nan)
+
+
+def _path(lo: float, hi: float, flip: float) -> list[float]:
+    """The midpoints a bisection of ``[lo, hi]`` visits if exactly the wn below ``flip`` are
+    acceptable (the operations of :func:`_bisect`)."""
+    out = []
+    while (hi - lo) > WN_RTOL * lo:
+        mid = math.sqrt(lo * hi)
+        out.append(mid)
+        lo, hi = (mid, hi) if mid < flip else (lo, mid)
+    return out
+
+
+def _speculate(p_lo: _Point, p_hi: _Point, limit: float | None) -> list[float]:
+    """Midpoints to evaluate in one batch: the bisection paths for a few flip points around
+    the log-linear interpolation of :func:`_slack` between ``p_lo`` and ``p_hi`` (their union);
+    the next :data:`BISECT_LEVELS` levels of every path when that is not defined."""
+    lo, hi = p_lo.wn, p_hi.wn
+    s_lo, s_hi = (_slack(p, limit) for p in (p_lo, p_hi)) if limit is not None else (0.0, 0.0)
+    if not (s_lo >= 0.0 > s_hi):
+        return _midpoints(lo, hi, BISECT_LEVELS)
+    x = math.log(lo) + s_lo / (s_lo - s_hi) * (math.log(hi) - math.log(lo))
+    width = math.log(hi / lo)
+    todo: dict[float, None] = {}
+    for f in SPECULATE_SPREAD:
+        todo.update(dict.fromkeys(_path(lo, hi, math.exp(x + f * width))))
+    return list(todo)
+
+
+#: Flip points of :func:`_speculate`, relative to the interpolated one in units of the bracket's
+#: log width.
+SPECULATE_SPREAD = (0.0,)
+
+
+def _bisect(
+    search: _Search, p_lo: _Point, p_hi: _Point, ok, limit: float | None = None
+) -> tuple[_Point, _Point]:
+    """Shrink ``[p_lo, p_hi]`` (``ok(p_lo)``, not ``ok(p_hi)``) to relative width WN_RTOL.
+
+    Batched: the midpoints are evaluated speculatively (:func:`_speculate`); the walk below is
+    the one-at-a-time bisection's, on exactly the same midpoints."""
+    done: dict[float, _Point] = {}
     while (p_hi.wn - p_lo.wn) > WN_RTOL * p_lo.wn:
-        mid = search(math.sqrt(p_lo.wn * p_hi.wn))
+        w = math.sqrt(p_lo.wn * p_hi.wn)
+        if w not in done:
+            todo = _speculate(p_lo, p_hi, limit) if BATCHED else [w]
+            todo = [v for v in todo if v not in done] or [w]
+            done.update(zip(todo, _evaluate(search, todo), strict=True))
+        mid = done[w]
         if ok(mid):
             p_lo = mid
         else:
@@ -263,7 +430,7 @@ def choose_bandwidth(
         search = _Search(plant, aug, zeta, spec.actuator_tau, command, omega)
     cap = spec.wn_cap
     grid = np.geomspace(min(GRID_WN_MIN, 0.5 * cap), cap, GRID_POINTS)
-    points = [search(w) for w in grid]
+    points = _evaluate(search, [float(w) for w in grid])
     peak_deg = np.array([math.degrees(p.peak) if p.margins else math.nan for p in points])
     pm = np.array([p.margins.phase_margin_deg if p.margins else math.nan for p in points])
     axis = plant.axis
@@ -288,7 +455,7 @@ def choose_bandwidth(
     warn: list[str] = []
     ok = lambda p: p.failure(limit) is None  # noqa: E731
     if not good:
-        first = search(wn_min)
+        first = _evaluate(search, [wn_min])[0]
         reason = first.failure(limit)
         if reason is not None:
             why = {
@@ -306,7 +473,7 @@ def choose_bandwidth(
         if top == len(points) - 1:
             return Bandwidth(cap, "sample_rate", wn_min, *trade)
         lo, hi = points[top], points[top + 1]
-    p_lo, p_hi = _bisect(search, lo, hi, ok)
+    p_lo, p_hi = _bisect(search, lo, hi, ok, limit)
     limited = p_hi.failure(limit) or "deflection"
     wn = p_lo.wn
     if limited == "deflection" and wn < SLUGGISH_WN:
@@ -320,9 +487,16 @@ def choose_bandwidth(
 def _refine_feasible(search: _Search, bad_wn: float, good_wn: float) -> float:
     """Lowest feasible wn between an infeasible and a feasible grid point (bisection)."""
     lo, hi = bad_wn, good_wn
+    done: dict[float, bool] = {}
     while hi - lo > WN_RTOL * lo:
         mid = math.sqrt(lo * hi)
-        if search.feasible(mid):
+        if mid not in done:
+            if BATCHED:
+                todo = _midpoints(lo, hi, BISECT_LEVELS)
+                done.update(zip(todo, search.feasible_many(todo), strict=True))
+            else:
+                done[mid] = search.feasible(mid)
+        if done[mid]:
             hi = mid
         else:
             lo = mid
@@ -373,8 +547,17 @@ class _Turn:
         self.pulse = self.bank / self.roll_rate
         self.sign = self.drive.signs[1]
 
-    def _response(self, cl, t, model: str) -> tuple[StepResponse, dict[str, np.ndarray]]:
-        y = _lat.turn_entry(cl, self.roll_rate, self.bank, t)
+    def _entries(self, loops, t) -> list[dict[str, np.ndarray]]:
+        """:func:`synth.lateral.turn_entry` of each of ``loops`` (same shapes), stacked."""
+        cl = _resp.ClosedLoop(*(np.stack([getattr(c, k) for c in loops]) for k in "ABCD"))
+        if not _resp.is_uniform_grid(t):
+            return [_lat.turn_entry(c, self.roll_rate, self.bank, t) for c in loops]
+        ys = _lat.turn_entry_rows_batch(cl, self.roll_rate, self.bank, np.stack([t] * len(loops)))
+        return [dict(zip(_lat.OUTPUTS, y, strict=True)) for y in ys]
+
+    def _response(self, cl, t, model: str, y=None) -> tuple[StepResponse, dict[str, np.ndarray]]:
+        if y is None:
+            y = _lat.turn_entry(cl, self.roll_rate, self.bank, t)
         target = float(y["r_cmd"][-1])
         rise, over, settle = _resp._metrics(t, y["r"], target)
         step = StepResponse(
@@ -389,16 +572,16 @@ class _Turn:
         numbers (bank, turn rate, sideslip, Dutch-roll damping) of the yaw gains ``g``."""
         cl = _lat.close_lateral(self.drive, self.roll, g)
         cl_red = _lat.close_lateral(self.drive_red, self.roll, g)
-        ful, y = self._response(cl, t, "full")
-        red, _ = self._response(cl_red, t, "reduced")
+        no_yaw = _lat.close_lateral(self.drive, self.roll, None)
+        y_full, y_red, y0 = self._entries([cl, cl_red, no_yaw], t)
+        ful, y = self._response(cl, t, "full", y_full)
+        red, _ = self._response(cl_red, t, "reduced", y_red)
         m_full = _resp.margins_from_response(
             omega, _lat.broken_loop(cl, self.drive, 1, omega), _resp.SLOW_FRACTION * g.wn
         )
         m_red = _resp.margins_from_response(
             omega, _lat.broken_loop(cl_red, self.drive_red, 1, omega), _resp.SLOW_FRACTION * g.wn
         )
-        no_yaw = _lat.close_lateral(self.drive, self.roll, None)
-        y0 = _lat.turn_entry(no_yaw, self.roll_rate, self.bank, t)
         yaw_only = _lat.close_lateral(self.drive, None, g, coordinated=False)
         dr = {
             "open_loop": _lat.dutch_roll(self.drive.open_lat),
@@ -480,10 +663,10 @@ def design_axis(
     plant = _plants.reduced_plant(linear, axis)
     if not (max_deflection_deg and max_deflection_deg > 0):
         raise SynthError(f"{axis}: max deflection of the {AXIS_INPUT[axis]} must be > 0 deg")
-    full, sign = _plants.full_plant(linear, axis)
+    full, sign = _plants.full_matrices(linear, axis)
     tau, ts = spec.actuator_tau, spec.sample_time
-    aug_red = _plants.with_actuator(plant.ss, tau, ts)
-    aug_full = _plants.with_actuator(full, tau, ts)
+    aug_red = _plants.with_actuator_matrices(plant.ss, tau, ts)
+    aug_full = _plants.with_actuator_matrices(full, tau, ts)
     limit = math.radians(max_deflection_deg)
     requested = math.radians(aspec.step_deg_s)
     command, warn = requested, []
@@ -571,7 +754,7 @@ def design_axis(
     else:
         notes = _turn_targets(red, ful, m_full, stable, max_deflection_deg, extra)
     reduced_poles = np.linalg.eigvals(
-        _resp.close_loop(_plants.with_actuator(plant.ss, 0.0, 0.0), g).A
+        _resp.close_loop(_plants.with_actuator_matrices(plant.ss, 0.0, 0.0), g).A
     )
     return AxisDesign(
         axis=axis,

@@ -124,6 +124,27 @@ def place(plant: RatePlant, wn: float, zeta: float) -> RateGains:
     return RateGains(wn, zeta, float(kp), float(ki), ff, float(p3))
 
 
+def place_many(plant: RatePlant, wns, zeta: float) -> list[RateGains]:
+    """``[place(plant, wn, zeta) for wn in wns]``, the second-order placements solved as one
+    stack (the same LAPACK solve per wn)."""
+    if plant.order == 1 or len(wns) < 2 or not (zeta > 0.0 and all(w > 0.0 for w in wns)):
+        return [place(plant, w, zeta) for w in wns]
+    ff = feedforward(plant)
+    n1, n0 = plant.num
+    _, d1, d0 = plant.den
+    w = np.asarray(wns, float)
+    M = np.zeros((w.size, 3, 3))
+    M[:, 0, 0], M[:, 0, 2] = n1, -1.0
+    M[:, 1, 0], M[:, 1, 1], M[:, 1, 2] = n0, n1, -2.0 * zeta * w
+    M[:, 2, 1], M[:, 2, 2] = n0, -w * w
+    rhs = np.stack([2.0 * zeta * w - d1, w * w - d0, np.zeros(w.size)], axis=1)[:, :, None]
+    try:
+        x = np.linalg.solve(M, rhs)[:, :, 0].tolist()
+    except np.linalg.LinAlgError:
+        return [place(plant, v, zeta) for v in wns]  # raises for the singular one
+    return [RateGains(v, zeta, kp, ki, ff, p3) for v, (kp, ki, p3) in zip(wns, x, strict=True)]
+
+
 def to_px4(gains: RateGains, max_deflection_rad: float) -> tuple[float, float, float]:
     """``(P, I, FF)`` in PX4 units (normalised output per rad/s, per rad, per rad/s)."""
     if not max_deflection_rad > 0.0:

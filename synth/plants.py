@@ -37,7 +37,9 @@ computation and output latency), approximated by a **2nd-order Pade** (phase err
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import control
 import numpy as np
@@ -200,6 +202,22 @@ def full_plant(linear, axis: str) -> tuple[control.StateSpace, float]:
     Returns ``(sys, sign)``: ``sys`` maps the torque-convention deflection [rad] to the axis'
     rate [rad/s] (the other lateral input held at trim); ``sign`` as :attr:`RatePlant.sign`.
     """
+    m, sign = full_matrices(linear, axis)
+    return control.ss(*m), sign
+
+
+class StateMatrices(NamedTuple):
+    """A state space as plain matrices (what the synthesis' inner loops need of one: ``A``,
+    ``B``, ``C``, ``D``, without building a ``control.StateSpace``)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+
+def full_matrices(linear, axis: str) -> tuple[StateMatrices, float]:
+    """:func:`full_plant` as :class:`StateMatrices` (the same numbers)."""
     sys, col = _model_and_input(linear, axis)
     _, k = AXIS_MODEL[axis]
     B = np.asarray(sys.B, float)[:, col]
@@ -207,7 +225,7 @@ def full_plant(linear, axis: str) -> tuple[control.StateSpace, float]:
     A = np.asarray(sys.A, float)
     C = np.zeros((1, A.shape[0]))
     C[0, k] = 1.0
-    return control.ss(A, (sign * B).reshape(-1, 1), C, [[0.0]]), sign
+    return StateMatrices(A, (sign * B).reshape(-1, 1), C, np.zeros((1, 1))), sign
 
 
 def actuator(tau: float) -> control.StateSpace:
@@ -233,12 +251,31 @@ def with_actuator(plant: control.StateSpace, tau: float, sample_time: float) -> 
     ``control.interconnect``) because the GUI reruns it on every edit; ``tests`` check it
     against python-control's ``series``.
     """
-    drive = control.series(sample_delay(sample_time), actuator(tau))  # command -> surface
+    return control.ss(*with_actuator_matrices(plant, tau, sample_time))
+
+
+def with_actuator_matrices(plant, tau: float, sample_time: float) -> StateMatrices:
+    """:func:`with_actuator` as :class:`StateMatrices` (``plant``: anything with ``A``, ``B``,
+    ``C``); what the synthesis uses internally."""
     Ap, Bp, Cp = (np.asarray(m, float) for m in (plant.A, plant.B, plant.C))
-    Ad, Bd, Cd, Dd = (np.asarray(m, float) for m in (drive.A, drive.B, drive.C, drive.D))
+    Ad, Bd, Cd, Dd = drive_matrices(tau, sample_time)  # command -> surface
     n, m = Ap.shape[0], Ad.shape[0]
-    A = np.block([[Ap, Bp @ Cd], [np.zeros((m, n)), Ad]])
+    A = np.zeros((n + m, n + m))
+    A[:n, :n], A[:n, n:], A[n:, n:] = Ap, Bp @ Cd, Ad
     B = np.vstack([Bp @ Dd, Bd])
-    C = np.block([[Cp, np.zeros((1, m))], [np.zeros((1, n)), Cd]])
+    C = np.zeros((2, n + m))
+    C[:1, :n], C[1:, n:] = Cp, Cd
     D = np.vstack([np.zeros((1, 1)), Dd])
-    return control.ss(A, B, C, D)
+    return StateMatrices(A, B, C, D)
+
+
+@functools.lru_cache(maxsize=64)
+def drive_matrices(tau: float, sample_time: float) -> StateMatrices:
+    """``(A, B, C, D)`` of the delay then the actuator (``control.series(sample_delay,
+    actuator)``), cached per ``(tau, Ts)``: python-control's Pade and series cost about 1 ms
+    and the GUI reruns the synthesis on every edit.  Read-only arrays."""
+    drive = control.series(sample_delay(sample_time), actuator(tau))
+    mats = [np.array(m, float) for m in (drive.A, drive.B, drive.C, drive.D)]
+    for m in mats:
+        m.flags.writeable = False
+    return StateMatrices(*mats)

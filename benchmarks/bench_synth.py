@@ -1,0 +1,134 @@
+"""Synthesis speed benchmark (a script, not a test): ``python benchmarks/bench_synth.py``.
+
+Times ``synth.design.synthesize_result`` (the three rate loops, what the GUI reruns on every
+edit) on each reference aircraft: the current package and the package as it was before the
+speed-up (``--old``, a git revision; its ``synth/*.py`` are loaded from git as ``synth_old``),
+interleaved in the same run (median of ``--repeats``), with the ratio, and checks that both give
+the same result (largest difference relative to each array's magnitude over every number of the
+``SynthResult``: gains, wn, margins, metrics, step responses, trade curves, poles).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from aero.analysis import analyze
+from geometry.assembly import load_assembly
+from synth.design import synthesize_result
+
+ROOT = Path(__file__).resolve().parents[1]
+AIRCRAFT = ("3seg_twin", "5seg_twin", "5seg_vtail")
+#: The last commit with the one-candidate-at-a-time synthesis.
+OLD_REV = "10d48b30f507f7a68c1b1b0865b298d4d23f6f2c"
+
+
+def load_old(rev: str):
+    """``synth.design`` of git revision ``rev``, imported as the package ``synth_old``."""
+    tmp = Path(tempfile.mkdtemp(prefix="synth_old_"))
+    pkg = tmp / "synth_old"
+    pkg.mkdir()
+    names = subprocess.run(
+        ["git", "ls-tree", "--name-only", rev, "synth/"],
+        cwd=ROOT, check=True, capture_output=True, text=True,
+    ).stdout.split()  # fmt: skip
+    for name in names:
+        src = subprocess.run(
+            ["git", "show", f"{rev}:{name}"], cwd=ROOT, check=True, capture_output=True, text=True
+        ).stdout
+        src = src.replace("from synth import", "from synth_old import")
+        src = src.replace("from synth.", "from synth_old.").replace(
+            "import synth.", "import synth_old."
+        )
+        (pkg / Path(name).name).write_text(src)
+    sys.path.insert(0, str(tmp))
+    return importlib.import_module("synth_old.design")
+
+
+def flat(x, prefix: str = "", out: dict | None = None) -> dict:
+    """Every leaf of a result: numbers as arrays, strings / flags / None as they are."""
+    out = {} if out is None else out
+    if dataclasses.is_dataclass(x):
+        for f in dataclasses.fields(x):
+            flat(getattr(x, f.name), f"{prefix}.{f.name}", out)
+    elif isinstance(x, dict):
+        for k, v in x.items():
+            flat(v, f"{prefix}[{k}]", out)
+    elif isinstance(x, (tuple, list)) and not all(isinstance(v, (int, float)) for v in x):
+        for i, v in enumerate(x):
+            flat(v, f"{prefix}[{i}]", out)
+    elif x is None or isinstance(x, (str, bool)):
+        out[prefix] = x
+    else:
+        out[prefix] = np.asarray(x)
+    return out
+
+
+def difference(a, b) -> tuple[float, str, int]:
+    """(largest relative difference, where, number of leaves); raises on a structural or
+    non-numeric difference."""
+    fa, fb = flat(a), flat(b)
+    if fa.keys() != fb.keys():
+        raise AssertionError(f"different fields: {sorted(set(fa) ^ set(fb))}")
+    worst, where = 0.0, ""
+    for k, x in fa.items():
+        y = fb[k]
+        if not isinstance(x, np.ndarray):
+            if x != y:
+                raise AssertionError(f"{k}: {x!r} != {y!r}")
+            continue
+        if x.shape != y.shape:
+            raise AssertionError(f"{k}: shape {x.shape} != {y.shape}")
+        if "poles" in k:
+            x, y = np.sort_complex(x.ravel()), np.sort_complex(y.ravel())
+        fin = np.isfinite(x)
+        same_nonfinite = np.array_equal(x[~fin], y[~fin], equal_nan=True)
+        if not (np.array_equal(fin, np.isfinite(y)) and same_nonfinite):
+            raise AssertionError(f"{k}: different inf / nan")
+        if fin.any():
+            d = float(np.max(np.abs(x[fin] - y[fin]))) / max(float(np.max(np.abs(x[fin]))), 1e-300)
+            if d > worst:
+                worst, where = d, k
+    return worst, where, len(fa)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--old", default=OLD_REV, help="git revision of the old synth package")
+    args = ap.parse_args()
+    old = load_old(args.old)
+    print(f"synthesize_result, median of {args.repeats} (old = synth/ at {args.old[:10]})")
+    print(f"{'aircraft':12s} {'new ms':>8s} {'old ms':>8s} {'ratio':>7s}  max rel diff")
+    for name in AIRCRAFT:
+        asm = load_assembly(str(ROOT / "assets" / "aircraft" / f"{name}.toml"))
+        aero = analyze(asm)
+        design = getattr(asm, "design", None)
+        new_res, old_res = synthesize_result(aero, design), old.synthesize_result(aero, design)
+        t_new, t_old = [], []
+        for _ in range(args.repeats):  # interleaved: the same machine load for both
+            t = time.perf_counter()
+            synthesize_result(aero, design)
+            t_new.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            old.synthesize_result(aero, design)
+            t_old.append(time.perf_counter() - t)
+        m_new, m_old = statistics.median(t_new) * 1e3, statistics.median(t_old) * 1e3
+        worst, where, n = difference(new_res, old_res)
+        print(
+            f"{name:12s} {m_new:8.1f} {m_old:8.1f} {m_old / m_new:6.2f}x  {worst:.1e} "
+            f"({n} fields; at {where or '-'})"
+        )
+
+
+if __name__ == "__main__":
+    main()
