@@ -25,22 +25,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from aero.forces import (
-    Loads,
-    SectionArrays,
-    cross,
-    effective_flap,
-    flap_deflection,
-    in_plane,
-    pitch_rate_camber,
-    point_velocity,
-    profile_and_moment,
-)
+from aero.forces import Loads, SectionArrays, cross, effective_flap, flap_deflection
 from geometry.aircraft import Aircraft
 from geometry.conventions import Y_AXIS
 from geometry.strips import Strips
 
 SPAN_EFFICIENCY = 0.95
+#: State-linear maps per geometry + CG (a few entries: warm re-analyses reuse them).
+_MAPS: dict[bytes, dict] = {}
 
 
 def surface_aspect_ratios(aircraft: Aircraft, strips: Strips) -> tuple[np.ndarray, np.ndarray]:
@@ -100,50 +92,121 @@ class ClassicModel:
         )
         self._onehot = np.stack([strips.surface == s for s in range(ns)], axis=1).astype(float)
 
+    def _prepare(self) -> None:
+        """State-linear maps (as in the coupled model): the flow components ``V.n``, ``V.c`` at
+        the collocation points and along the plane basis ``t1, t2`` at the quarter chord are
+        ``(B,6) @ (6,kN)`` products of the state ``(vel, omega)``; the totals are one
+        ``(B,3N) @ (3N,6)`` product of per-strip coefficients with fixed vectors."""
+        from aero.coupled import _digest
+
+        st = self.strips
+        key = _digest(st.r_qc, st.normal, st.chord_vec, st.span_vec, st.chord, self.r_col,
+                      self.cg, self.sec.cla, self.in_wash, self.wing_surface)  # fmt: skip
+        maps = _MAPS.get(key)
+        if maps is None:
+            maps = _MAPS[key] = self._maps()
+            while len(_MAPS) > 8:
+                _MAPS.pop(next(iter(_MAPS)))
+        for k, v in maps.items():
+            setattr(self, k, v)
+        self._wm = self.is_wing & (st.surface == self.wing_surface)
+        self._qa0 = 0.5 * self.density * st.area
+        self._cdi_scale = 1.0 / (np.pi * self.e * self.ar)
+
+    def _maps(self) -> dict:
+        from aero.coupled import plane_basis, velocity_maps
+
+        st = self.strips
+        t1, t2 = plane_basis(st)
+        rel = st.r_qc - self.cg
+        zero = np.zeros_like(t1)
+        iw = np.flatnonzero(self.in_wash) if self.wing_surface >= 0 else np.zeros(0, int)
+        fm = np.concatenate([np.concatenate([t1, t2, zero]),
+                             np.concatenate([cross(rel, t1), cross(rel, t2), st.span_vec])],
+                            axis=1)  # fmt: skip
+        return {
+            "_t1": t1, "_t2": t2,
+            "_m_col": velocity_maps(self.r_col, self.cg, [st.normal, st.chord_vec]),
+            "_m_qc": velocity_maps(st.r_qc, self.cg, [t1, t2]),
+            "_fm": fm,
+            "_cn": np.ascontiguousarray(cross(st.chord_vec, st.normal).T),  # (omega x c) . n
+            "_cmq": self.sec.cla * st.chord / 16.0,
+            # strips in the wing's downwash, the directions it is projected on there (3, 4 nw)
+            "_iw": iw,
+            "_wash_dirs": np.ascontiguousarray(
+                np.concatenate([st.normal[iw], st.chord_vec[iw], t1[iw], t2[iw]]).T),
+        }  # fmt: skip
+
     def evaluate(
         self, vel: np.ndarray, omega: np.ndarray, controls: np.ndarray, detail: bool = False
     ) -> Loads:
-        st, sec, rho = self.strips, self.sec, self.density
+        """Forces and moments about the CG for B states (see :mod:`aero.forces`)."""
+        from aero.coupled import blas_threads
+
+        if not hasattr(self, "_fm"):
+            self._prepare()
+        with blas_threads():  # small products: one BLAS thread (see aero.coupled)
+            return self._evaluate(vel, omega, controls, detail)
+
+    def _evaluate(self, vel, omega, controls, detail):
+        st, sec, n = self.strips, self.sec, self.strips.n
         vel = np.atleast_2d(vel)
         omega = np.atleast_2d(omega)
         controls = np.atleast_2d(controls).reshape(vel.shape[0], len(self.inputs))
         d_eff = effective_flap(flap_deflection(controls, sec))
-        vinf = np.linalg.norm(vel, axis=1)
-        qinf = 0.5 * rho * vinf**2
-        vcol = point_velocity(self.r_col, self.cg, vel, omega)
-        vqc = point_velocity(st.r_qc, self.cg, vel, omega)
-
-        def section_cl(v):
-            a = np.arctan2(np.einsum("bnk,nk->bn", v, st.normal),
-                           np.einsum("bnk,nk->bn", v, st.chord_vec))  # fmt: skip
-            return a, self.a * (a - sec.alpha_l0 + sec.tau * d_eff)
-
-        alpha, cl = section_cl(vcol)
-        if self.wing_surface >= 0 and np.any(self.in_wash):
-            vp = in_plane(vqc, st.span_vec)
-            qa = 0.5 * rho * np.einsum("bnk,bnk->bn", vp, vp) * st.area
-            wm = self.is_wing & (st.surface == self.wing_surface)
-            cl_w = (qa[:, wm] * cl[:, wm]).sum(axis=1) / (qinf * self.s_w)
+        vinf = np.sqrt(np.einsum("bk,bk->b", vel, vel))
+        qinf = 0.5 * self.density * vinf * vinf
+        x = np.concatenate([vel, omega], axis=1)  # (B,6)
+        vc = x @ self._m_col
+        vn, vch = vc[:, :n], vc[:, n:]
+        vq = x @ self._m_qc
+        a1, a2 = vq[:, :n], vq[:, n:]
+        flap = -sec.alpha_l0 + sec.tau * d_eff
+        alpha = np.arctan2(vn, vch)
+        cl = self.a * (alpha + flap)
+        iw = self._iw
+        if len(iw):  # wing downwash at the tails: only their columns change
+            wm = self._wm
+            qa_w = self._qa0[wm] * (a1[:, wm] ** 2 + a2[:, wm] ** 2)
+            cl_w = np.einsum("bn,bn->b", qa_w, cl[:, wm]) / (qinf * self.s_w)
             eps = 2.0 * cl_w / (np.pi * self.ar_w)
             d = cross(Y_AXIS[None], -vel / vinf[:, None])  # down, normal to the free stream
             d /= np.linalg.norm(d, axis=1, keepdims=True)
-            wash = (eps * vinf)[:, None, None] * d[:, None, :] * self.in_wash[None, :, None]
-            vcol = vcol + wash
-            vqc = vqc + wash
-            alpha, cl = section_cl(vcol)
-        vp = in_plane(vqc, st.span_vec)
-        vpm2 = np.einsum("bnk,bnk->bn", vp, vp)
-        qa = 0.5 * rho * vpm2 * st.area
-        cl_s = (qa * cl) @ self._onehot / (qinf[:, None] * self.surf_area[None])  # (B,S)
-        cdi = cl * (cl_s / (np.pi * self.e * self.ar[None]))[:, st.surface]
-        lift_dir = cross(vp, st.span_vec[None])
-        lift_dir /= np.linalg.norm(lift_dir, axis=-1, keepdims=True)
-        lift = (qa * cl)[..., None] * lift_dir
-        dcm_q = -sec.cla / 16.0 * pitch_rate_camber(st, omega, np.sqrt(vpm2))
-        drag, mom = profile_and_moment(st, sec, vp, cl, d_eff, dcm_q, rho, extra_cd=cdi)
-        f = lift + drag
-        force = f.sum(axis=1)
-        moment = cross((st.r_qc - self.cg)[None], f).sum(axis=1) + mom.sum(axis=1)
+            wash = (eps * vinf)[:, None] * (d @ self._wash_dirs)  # (B, 4 nw)
+            nw = len(iw)
+            a_w = np.arctan2(vn[:, iw] + wash[:, :nw], vch[:, iw] + wash[:, nw : 2 * nw])
+            alpha[:, iw] = a_w
+            cl[:, iw] = self.a[iw] * (a_w + flap[:, iw])
+            a1 = a1.copy()
+            a2 = a2.copy()
+            a1[:, iw] += wash[:, 2 * nw : 3 * nw]
+            a2[:, iw] += wash[:, 3 * nw :]
+        vpm2 = a1 * a1 + a2 * a2
+        vpm = np.sqrt(vpm2)
+        qa = self._qa0 * vpm2
+        qacl = qa * cl
+        cl_s = (qacl @ self._onehot) / qinf[:, None]  # (B,S) CL_s * S_s
+        cl_s = cl_s / self.surf_area[None]
+        # cd = cd0 + cd1 cl + cd2 cl^2 + cd_i,  cd_i = cl CL_s / (pi e AR)
+        cd = sec.cd2 * cl
+        cd += sec.cd1
+        cd += (cl_s * self._cdi_scale[None])[:, st.surface]
+        cd *= cl
+        cd += sec.cd0
+        # cm = cm0 + cm_delta eta delta_f + dcm_q,  dcm_q = cla c/16 (omega . (c x n))/|V_perp|
+        dcm_q = omega @ self._cn
+        dcm_q *= self._cmq
+        dcm_q /= vpm
+        cm = sec.cm_delta * d_eff
+        cm += sec.cm0
+        cm += dcm_q
+        lw = qacl / vpm  # lift along (a2 t1 - a1 t2)/|v|: (v x span_vec) = a2 t1 - a1 t2
+        dw = qa * cd / vpm  # profile + induced drag along (a1 t1 + a2 t2)/|v|
+        f1 = lw * a2 + dw * a1
+        f2 = dw * a2 - lw * a1
+        fm = np.concatenate([f1, f2, qa * st.chord * cm], axis=1) @ self._fm
+        force, moment = fm[:, :3], fm[:, 3:]
         if not detail:
             return Loads(force, moment)
-        return Loads(force, moment, cl, alpha, f, (qa * cl) / st.width)
+        f = f1[..., None] * self._t1 + f2[..., None] * self._t2
+        return Loads(force, moment, cl, alpha, f, qacl / st.width)

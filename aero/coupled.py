@@ -20,10 +20,12 @@ Collocation and boundary condition
             -[V_rel,i . n_i + |V_perp,i| (-alpha_L0,i + kappa_i tau_i eta delta_f,i)]
 
     ``A`` includes the section's own bound leg, so ``Gamma_i = 1/2 |V| c cl`` emerges.  ``A`` is
-    LU-factored once per geometry and turned into the solution operator
-    ``[A^-1; B_x A^-1; B_y A^-1; B_z A^-1]`` (B: induced velocity at the bound midpoints), cached
-    per strip geometry: trim iterations and all perturbations are then one matrix product with
-    B right-hand-side columns.
+    LU-factored once per geometry and kept with ``B_t`` (2N x N: the induced velocity at the bound
+    midpoints along each strip's plane basis ``t1 = n``, ``t2 = s x n``), cached per strip
+    geometry (:func:`cached_elements`): trim iterations and all perturbations are one LU solve and
+    one ``B_t`` product with B right-hand sides.  ``A`` and ``B_t`` are assembled from (receiving
+    module x inducing module) blocks, each cached under a hash of its own content
+    (:func:`_velocity_along`): an edit of one module recomputes only its rows and columns.
 
 Forces
     Kutta-Joukowski on each bound leg with the *total* velocity at its midpoint (free stream and
@@ -37,21 +39,28 @@ Forces
     flap lift is exactly ``tau`` times the 3D angle-of-attack lift.  Lifting-surface theory says
     a flap is relatively *more* effective on low-aspect-ratio surfaces (its loading sits aft;
     cf. DATCOM's 3D/2D flap-effectiveness ratio), which is why one-point strips were 7-13 % low
-    on tail control derivatives against AVL.  So, once per geometry, the system is also solved
-    with every control strip split into ``n_main`` elements ahead of the hinge and ``n_flap``
-    behind it (each with its bound leg at its own quarter chord and its collocation point
+    on tail control derivatives against AVL.  So, per group of touching lifting surfaces that
+    carries a flapped control (:func:`surface_groups`: the wing; a twin tail's horizontal with its
+    fin; a V-tail with both panels), **on that group alone**, the system is also solved with
+    every control strip split into ``n_main`` elements ahead of the hinge and ``n_flap`` behind it
+    (each with its bound leg at its own quarter chord and its collocation point
     ``s * (element chord)/2`` behind it; the flap sets the normal velocity of the elements behind
     the hinge; ``s`` and a flap scale are calibrated on the isolated 2D section so that it gives
     exactly ``cl_alpha`` and ``cl_alpha tau``).  ``kappa`` of a flapped panel is the ratio of the
-    circulation a unit deflection puts on it in that resolved solve to the one-point value, and
-    multiplies ``tau`` in the one-point model.  Only the flap term is corrected: resolving the
-    control strips in the main solve put element bound legs next to the plain neighbours'
+    circulation a unit deflection puts on it in that resolved solve to the group's one-point
+    value, and multiplies ``tau`` in the full one-point model.  Being a function of the group's
+    strips alone, it is cached under a hash of them (:func:`surface_key`): an edit elsewhere reuses
+    it, and the numbers never depend on what was analysed before.  (Against the earlier
+    whole-aircraft definition: control derivatives move by <= 0.03 %; a fin solved without its
+    tailplane would not be right: Cn_delta_r +13 %.)  Only the flap term is corrected: resolving
+    the control strips in the main solve put element bound legs next to the plain neighbours'
     collocation points at panel joints and disturbed the wing loading there.
 """
 
 from __future__ import annotations
 
 import hashlib
+import threading
 from collections import OrderedDict
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -434,54 +443,279 @@ def _bound_core4(strips: Strips, recv: np.ndarray, ind: np.ndarray):
     return rb4_of
 
 
-def _velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs) -> list[np.ndarray]:
+# --------------------------------------------------------------------------------------------
+# Influence matrices assembled from (receiving module x inducing module) blocks, cached by content
+# --------------------------------------------------------------------------------------------
+
+#: Byte budget of the block cache (LRU): 5seg_vtail's main system and both surface kappa systems
+#: take ~25 MB.
+BLOCK_CACHE_BYTES = 96 * 2**20
+_BLOCKS: OrderedDict[bytes, tuple[np.ndarray, ...]] = OrderedDict()
+_block_bytes = 0
+_LOCK = threading.Lock()  # the GUI analyses from a worker thread too
+
+
+def _digest(*arrays) -> bytes:
+    """Content hash of arrays (dtype, shape and bytes)."""
+    h = hashlib.blake2b(digest_size=20)
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.digest()
+
+
+def _model_constants() -> bytes:
+    return repr((CORE_FRACTION, BOUND_CORE_CHORD, tuple(float(v) for v in AFT))).encode()
+
+
+def _relabel(*ids: np.ndarray) -> np.ndarray:
+    """Ids renumbered by first appearance over the concatenation: only which ids are equal
+    matters (same surface / same panel), not their global numbers."""
+    allids = np.concatenate(ids)
+    _, first, inv = np.unique(allids, return_index=True, return_inverse=True)
+    return np.argsort(np.argsort(first))[inv]
+
+
+def _block_get(key: bytes):
+    with _LOCK:
+        blk = _BLOCKS.get(key)
+        if blk is not None:
+            _BLOCKS.move_to_end(key)
+        return blk
+
+
+def _block_put(key: bytes, blk: tuple[np.ndarray, ...]) -> None:
+    global _block_bytes
+    size = sum(b.nbytes for b in blk)
+    if size > BLOCK_CACHE_BYTES // 4:
+        return
+    with _LOCK:
+        if key in _BLOCKS:
+            return
+        _BLOCKS[key] = blk
+        _block_bytes += size
+        while _block_bytes > BLOCK_CACHE_BYTES and _BLOCKS:
+            _, old = _BLOCKS.popitem(last=False)
+            _block_bytes -= sum(b.nbytes for b in old)
+
+
+def clear_caches() -> None:
+    """Forget every cached block, surface ``kappa`` and factored system (benchmarks, tests)."""
+    global _block_bytes
+    with _LOCK:
+        _BLOCKS.clear()
+        _block_bytes = 0
+        _KAPPA.clear()
+        _CACHE.clear()
+
+
+def _groups(ids: np.ndarray) -> list[np.ndarray | slice]:
+    """Index sets of the distinct ``ids`` (slices where contiguous), in order of first
+    appearance."""
+    _, first = np.unique(ids, return_index=True)
+    out = []
+    for f in np.sort(first):
+        where = np.flatnonzero(ids == ids[f])
+        if where[-1] - where[0] + 1 == len(where):
+            out.append(slice(int(where[0]), int(where[-1]) + 1))
+        else:
+            out.append(where)
+    return out
+
+
+def _velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs,
+                    groups_r=None, groups_e=None) -> list[np.ndarray]:  # fmt: skip
     """Induced velocity components (P,E) along ``dirs`` at ``points`` of receiving strips
     ``recv`` (P,) from the elements (strip ``idx``, legs ``r_a -> r_b``), with this model's
-    cores."""
+    cores.
+
+    The matrices are assembled from blocks (receiving group x inducing group; default groups:
+    the strips' modules), each a pure function of its own content -- points, directions, legs,
+    trailing cores (from the whole element set), the strips' widths, chords and span vectors
+    and which of them share a surface / panel -- and cached under a hash of it
+    (:data:`BLOCK_CACHE_BYTES`).  An edit of one module recomputes only its rows and columns;
+    the values never depend on what was cached (the uncached path computes the same blocks)."""
     ta, tb = trailing_cores(core_radius(strips)[idx], r_a, r_b)
-    return _induced(points, dirs, r_a, r_b, _bound_core4(strips, recv, idx), ta**4, tb**4)
+    ta4, tb4 = ta**4, tb**4
+    gr = _groups(strips.module[recv] if groups_r is None else groups_r)
+    ge = _groups(strips.module[idx] if groups_e is None else groups_e)
+    const = _model_constants()
+
+    def labels(ids):  # local labels (hashed) and the distinct ids (compared between groups)
+        u, inv = np.unique(ids, return_inverse=True)
+        return inv, u
+
+    rs = [(labels(strips.surface[recv[r]]), labels(strips.panel[recv[r]])) for r in gr]
+    es = [(labels(strips.surface[idx[c]]), labels(strips.panel[idx[c]])) for c in ge]
+    hr = [_digest(points[r], *(d[r] for d in dirs), strips.span_vec[recv[r]],
+                  strips.chord[recv[r]], sl[0], pl[0])
+          for r, (sl, pl) in zip(gr, rs, strict=True)]  # fmt: skip
+    he = [_digest(r_a[c], r_b[c], ta4[c], tb4[c], strips.width[idx[c]], strips.chord[idx[c]],
+                  strips.span_vec[idx[c]], sl[0], pl[0])
+          for c, (sl, pl) in zip(ge, es, strict=True)]  # fmt: skip
+    outs = [np.empty((len(points), len(r_a))) for _ in dirs]
+    rows_all, cols_all = np.arange(len(points)), np.arange(len(r_a))
+    for r, kr, (sr, pr) in zip(gr, hr, rs, strict=True):
+        for c, ke, (se, pe) in zip(ge, he, es, strict=True):
+            # which receiving/inducing strips share a surface / a panel, as small matrices
+            same = _digest(sr[1][:, None] == se[1][None, :], pr[1][:, None] == pe[1][None, :])
+            key = kr + ke + same + const
+            blk = _block_get(key)
+            if blk is None:
+                blk = tuple(_induced(points[r], [d[r] for d in dirs], r_a[c], r_b[c],
+                                     _bound_core4(strips, recv[r], idx[c]), ta4[c],
+                                     tb4[c]))  # fmt: skip
+                _block_put(key, blk)
+            sel = (
+                (r, c)
+                if isinstance(r, slice) and isinstance(c, slice)
+                else np.ix_(rows_all[r], cols_all[c])
+            )
+            for o, b in zip(outs, blk, strict=True):
+                o[sel] = b
+    return outs
 
 
 def _normalwash(strips: Strips, idx, r_a, r_b, r_col) -> np.ndarray:
     return _velocity_along(strips, idx, idx, r_a, r_b, r_col, [strips.normal[idx]])[0]
 
 
-def flap_factors(
-    strips: Strips, sec: SectionArrays, n_main: int, n_flap: int, plain_lu=None
-) -> np.ndarray:
-    """3D flap-effectiveness factor ``kappa`` per strip (1 where no flap): for each flapped
-    panel, the ratio of the circulation a unit flap deflection produces on that panel with
+# --------------------------------------------------------------------------------------------
+# 3D flap factors per lifting surface
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class _Sections:
+    """The two section arrays :func:`_layout` needs."""
+
+    cla: np.ndarray
+    tau: np.ndarray
+
+
+def _subset(strips: Strips, m: np.ndarray) -> Strips:
+    """The strips selected by ``m`` (one surface) as a :class:`Strips` of their own."""
+    from dataclasses import fields, replace
+
+    per = {f.name: getattr(strips, f.name)[m] for f in fields(strips)
+           if isinstance(getattr(strips, f.name), np.ndarray)}  # fmt: skip
+    per["control_gain"] = {k: v[m] for k, v in strips.control_gain.items()}
+    return replace(strips, **per)
+
+
+_KAPPA: OrderedDict[bytes, np.ndarray] = OrderedDict()
+_KAPPA_SIZE = 64
+
+
+def surface_key(strips: Strips, sec, n_main: int, n_flap: int) -> bytes:
+    """Hash of everything one surface's ``kappa`` depends on: its strips' geometry arrays,
+    control chord fractions, which strips share a panel / module, section lift slopes and
+    ``tau``, the element counts and the model constants."""
+    return _digest(strips.r_a, strips.r_b, strips.chord, strips.chord_vec, strips.normal,
+                   strips.span_vec, strips.width, strips.control_chord_fraction,
+                   _relabel(strips.panel), _relabel(strips.module), sec.cla, sec.tau,
+                   np.array([n_main, n_flap])) + _model_constants()  # fmt: skip
+
+
+def _surface_kappa(sub: Strips, sec, n_main: int, n_flap: int) -> np.ndarray:
+    """``kappa`` (n,) of one surface's strips ``sub``, solved on that surface alone."""
+    kappa = np.ones(sub.n)
+    cf = np.asarray(sub.control_chord_fraction, dtype=float)
+    flapped = (cf > 0.0) & (cf < 1.0)
+    panels = np.unique(sub.panel[flapped])
+    sums = []
+    for lay in (_layout(sub, sec, 1, 0), _layout(sub, sec, n_main, n_flap)):
+        idx, fw = lay[0], lay[4]
+        rhs = np.zeros((len(idx), len(panels)))
+        for j, p in enumerate(panels):
+            on = sub.panel[idx] == p
+            rhs[on, j] = -fw[on]  # unit free stream: the RHS scale cancels in the ratio
+        lu = lu_factor(_normalwash(sub, *lay[:4]), overwrite_a=True, check_finite=False)
+        gam = lu_solve(lu, rhs, check_finite=False)
+        g_strip = np.zeros((sub.n, len(panels)))
+        np.add.at(g_strip, idx, gam)
+        gw = g_strip * sub.width[:, None]
+        sums.append(np.array([gw[sub.panel == p, j].sum() for j, p in enumerate(panels)]))
+    for j, p in enumerate(panels):
+        kappa[(sub.panel == p) & flapped] = sums[1][j] / sums[0][j]
+    return kappa
+
+
+def surface_groups(strips: Strips) -> list[np.ndarray]:
+    """Surfaces that touch, as groups of surface indices: two surfaces share a group when a
+    module carries both (a twin tail's horizontal and fin) or a panel of one ends on a strip of
+    the other (in its plane within 2 % of the chord, over its chord and span: a fin standing on
+    a tailplane, a winglet)."""
+    ns = len(strips.surface_names)
+    parent = list(range(ns))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    def union(i, j):
+        parent[find(int(i))] = find(int(j))
+
+    for mod in np.unique(strips.module):
+        ss = np.unique(strips.surface[strips.module == mod])
+        for t in ss[1:]:
+            union(ss[0], t)
+    _, first = np.unique(strips.panel, return_index=True)
+    _, last = np.unique(strips.panel[::-1], return_index=True)
+    last = strips.n - 1 - last
+    half = 0.5 * strips.width[:, None] * strips.span_vec
+    ends = np.concatenate([strips.r_le[first] - half[first], strips.r_le[last] + half[last]])
+    end_surf = np.concatenate([strips.surface[first], strips.surface[last]])
+    rel = ends[:, None, :] - strips.r_le[None, :, :]  # (ends, N, 3)
+    t = np.einsum("enk,nk->en", rel, strips.span_vec) / strips.width + 0.5
+    dn = np.abs(np.einsum("enk,nk->en", rel, strips.normal))
+    dc = np.einsum("enk,nk->en", rel, strips.chord_vec)
+    c = strips.chord[None, :]
+    hit = (end_surf[:, None] != strips.surface[None, :]) & (t > -1e-6) & (t < 1 + 1e-6)
+    hit &= (dn < 0.02 * c) & (dc > -0.01 * c) & (dc < 1.01 * c)
+    for e, i in zip(*np.nonzero(hit), strict=True):
+        union(end_surf[e], strips.surface[i])
+    roots = np.array([find(i) for i in range(ns)])
+    return [np.flatnonzero(roots == r) for r in np.unique(roots)]
+
+
+def flap_factors(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int) -> np.ndarray:
+    """3D flap-effectiveness factor ``kappa`` per strip (1 where no flap).
+
+    Per lifting surface that carries a flapped control (``0 < cf < 1``; a tail's horizontal, a
+    fin, a V-tail with both panels, the wing), on that surface **alone**: for each flapped
+    panel, the ratio of the circulation a unit flap deflection produces on it with
     chordwise-resolved control strips (``n_main + n_flap`` elements, see module docstring) to
-    what the one-point strips give with the 2D ``tau``, all other strips present in both.
-    ``plain_lu``: the LU factors of the one-point system when the caller has them."""
+    what the surface's one-point strips give with the 2D ``tau``.  Each surface's result is
+    cached under :func:`surface_key`, so an edit elsewhere reuses it, and cached or not the
+    numbers are the same (a pure function of the surface)."""
     kappa = np.ones(strips.n)
     cf = np.asarray(strips.control_chord_fraction, dtype=float)
     flapped = (cf > 0.0) & (cf < 1.0)
     if n_main + n_flap <= 1 or not np.any(flapped):
         return kappa
-    panels = np.unique(strips.panel[flapped])
-    plain = _layout(strips, sec, 1, 0)
-    res = _layout(strips, sec, n_main, n_flap)
-    w = strips.width
-    v_perp = 1.0  # unit free stream along the chord: the RHS scale cancels in the ratio
-    sums = []
-    for lay in (plain, res):
-        idx, fw = lay[0], lay[4]
-        rhs = np.zeros((len(idx), len(panels)))
-        for j, p in enumerate(panels):
-            on = strips.panel[idx] == p
-            rhs[on, j] = -v_perp * fw[on]
-        if lay is plain and plain_lu is not None:
-            lu = plain_lu
-        else:
-            lu = lu_factor(_normalwash(strips, *lay[:4]), overwrite_a=True, check_finite=False)
-        gam = lu_solve(lu, rhs, check_finite=False)
-        g_strip = np.zeros((strips.n, len(panels)))
-        np.add.at(g_strip, idx, gam)
-        gw = g_strip * w[:, None]
-        sums.append(np.array([gw[strips.panel == p, j].sum() for j, p in enumerate(panels)]))
-    for j, p in enumerate(panels):
-        kappa[(strips.panel == p) & flapped] = sums[1][j] / sums[0][j]
+    for group in surface_groups(strips):
+        m = np.isin(strips.surface, group)
+        if not np.any(flapped[m]):
+            continue
+        sub = _subset(strips, m)
+        ssec = _Sections(cla=sec.cla[m], tau=sec.tau[m])
+        key = surface_key(sub, ssec, n_main, n_flap)
+        with _LOCK:
+            k = _KAPPA.get(key)
+            if k is not None:
+                _KAPPA.move_to_end(key)
+        if k is None:
+            k = _surface_kappa(sub, ssec, n_main, n_flap)
+            k.setflags(write=False)
+            with _LOCK:
+                _KAPPA[key] = k
+                while len(_KAPPA) > _KAPPA_SIZE:
+                    _KAPPA.popitem(last=False)
+        kappa[m] = k
     return kappa
 
 
@@ -517,7 +751,7 @@ def build_elements(
     idx, r_a, r_b, r_col, fw = _layout(strips, sec, 1, 0)
     an = _normalwash(strips, idx, r_a, r_b, r_col)
     lu = lu_factor(an, overwrite_a=True, check_finite=False)
-    kappa = flap_factors(strips, sec, n_main, n_flap, plain_lu=lu)
+    kappa = flap_factors(strips, sec, n_main, n_flap)
     t1, t2 = plane_basis(strips)
     v1, v2 = _velocity_along(strips, np.arange(strips.n), idx, r_a, r_b, strips.r_qc, [t1, t2])
     return Elements(r_col=r_col, flap_weight=fw * kappa, kappa=kappa, lu=lu,

@@ -175,7 +175,12 @@ def profile_and_moment(
 
 
 def effective_flap(delta_f: np.ndarray) -> np.ndarray:
-    """``eta(delta_f) * delta_f``: the deflection after the large-deflection correction."""
+    """``eta(delta_f) * delta_f``: the deflection after the large-deflection correction (``eta``
+    is exactly 1 up to ``ETA_LINEAR_LIMIT_DEG``: no work for small deflections)."""
+    from aero.airfoil import ETA_LINEAR_LIMIT_DEG
+
+    if delta_f.size == 0 or np.abs(delta_f).max() <= np.radians(ETA_LINEAR_LIMIT_DEG):
+        return delta_f
     return large_deflection_factor(delta_f) * delta_f
 
 

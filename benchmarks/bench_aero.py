@@ -5,8 +5,8 @@ Times trim + all stability/control derivatives + 6-DOF linear model + modes of
 and mass properties prepared once, influence matrix cached as in the GUI), for both models; one
 OptVL (AVL) run of the same aircraft at 8 chordwise / ~1,000 vortices in the same process run
 (its solve time inside the worker and the wall time with export + subprocess) and the ratio;
-then the coupled model's cost against strip count up to ~2,000 strips (cold = influence matrix
-built, warm = cached).
+then the coupled model's cost against strip count up to ~3,000 strips (cold = no cache, warm =
+cached); cold after a one-module edit and fully cold at the default density.
 """
 
 from __future__ import annotations
@@ -66,21 +66,29 @@ def main() -> None:
               f"median {1e3 * res[model]:6.2f} ms, best {1e3 * best:6.2f} ms "
               f"over {args.repeats}")  # fmt: skip
     # cold: a changed geometry (right2's span edited as in the app) -> new strips, influence
-    # matrices, LU, flap factors kappa, then trim + derivatives + linear model + modes
+    # matrices (only the blocks of changed modules: the rest is in the block cache from the
+    # previous analysis), LU, flap factors kappa (only of changed surface groups), then trim +
+    # derivatives + linear model + modes; "fully cold": every cache cleared first
     from geometry.assembly import set_field
 
-    colds = []
+    colds, fulls = [], []
     for i in range(max(3, args.repeats // 5)):
-        a2 = set_field(asm, "right2", "span", 0.5 + 0.004 * (i + 1))
-        ac2 = build_aircraft(a2)
-        st2 = refine_junctions(make_strips(ac2, DEFAULT_DENSITY), ac2)
-        coupled._CACHE.clear()
-        t = time.perf_counter()
-        analyze(ac2, **dict(kw, strips=st2))
-        colds.append(time.perf_counter() - t)
-    print(f"  coupled, cold (changed geometry: influence matrices, LU, flap factors, then the "
-          f"analysis): median {1e3 * statistics.median(colds):.0f} ms, best "
+        for full, out in ((False, colds), (True, fulls)):
+            coupled.clear_caches()
+            analyze(ac, **kw)  # the aircraft before the edit (what the app analysed last)
+            if full:
+                coupled.clear_caches()
+            a2 = set_field(asm, "right2", "span", 0.5 + 0.004 * (i + 1))
+            ac2 = build_aircraft(a2)
+            st2 = refine_junctions(make_strips(ac2, DEFAULT_DENSITY), ac2)
+            t = time.perf_counter()
+            analyze(ac2, **dict(kw, strips=st2))
+            out.append(time.perf_counter() - t)
+    print(f"  coupled, cold after an edit (right2's span: its influence blocks, LU, wing kappa, "
+          f"then the analysis): median {1e3 * statistics.median(colds):.0f} ms, best "
           f"{1e3 * min(colds):.0f} ms over {len(colds)}")  # fmt: skip
+    print(f"  coupled, fully cold (no cache): median {1e3 * statistics.median(fulls):.0f} ms, "
+          f"best {1e3 * min(fulls):.0f} ms over {len(fulls)}")  # fmt: skip
     if not args.no_avl:
         from aero import avl_run
 
@@ -99,7 +107,7 @@ def main() -> None:
     for dens in (24, 48, 96, 192, 384, 600):
         s = refine_junctions(make_strips(ac, dens), ac)
         k = dict(kw, strips=s)
-        coupled._CACHE.clear()
+        coupled.clear_caches()
         t = time.perf_counter()
         analyze(ac, **k)
         cold = time.perf_counter() - t

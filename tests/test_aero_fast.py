@@ -92,3 +92,67 @@ def test_evaluate_matches_reference(name):
     assert np.abs(fast.moment - moment).max() <= 1e-11 * scale
     assert np.abs(fast.strip_force - f).max() <= 1e-11 * np.abs(f).max()
     assert np.abs(fast.cl - cl).max() <= 1e-11 * np.abs(cl).max()
+
+
+def _reference_kappa(st, sec, n_main=2, n_flap=2):
+    """kappa per surface group with the plain (P,E,3) Biot-Savart and a dense solve."""
+    kappa = np.ones(st.n)
+    cf = st.control_chord_fraction
+    flapped = (cf > 0) & (cf < 1)
+    for group in coupled.surface_groups(st):
+        m = np.isin(st.surface, group)
+        if not np.any(flapped[m]):
+            continue
+        sub = coupled._subset(st, m)
+        ssec = coupled._Sections(cla=sec.cla[m], tau=sec.tau[m])
+        panels = np.unique(sub.panel[flapped[m]])
+        sums = []
+        for nm, nf in ((1, 0), (n_main, n_flap)):
+            idx, r_a, r_b, r_col, fw = coupled._layout(sub, ssec, nm, nf)
+            a = np.einsum("pek,pk->pe", _reference_velocity(sub, idx, idx, r_a, r_b, r_col),
+                          sub.normal[idx])  # fmt: skip
+            rhs = np.stack([np.where(sub.panel[idx] == p, -fw, 0.0) for p in panels], axis=1)
+            gam = np.linalg.solve(a, rhs)
+            sums.append([(gam[:, j] * sub.width[idx])[sub.panel[idx] == p].sum()
+                         for j, p in enumerate(panels)])  # fmt: skip
+        sk = np.ones(sub.n)
+        for j, p in enumerate(panels):
+            sk[(sub.panel == p) & flapped[m]] = sums[1][j] / sums[0][j]
+        kappa[m] = sk
+    return kappa
+
+
+@pytest.mark.parametrize("name", ["3seg_twin", "5seg_twin", "5seg_vtail"])
+def test_kappa_matches_reference(name):
+    _, st, sec, _ = _case(name)
+    coupled.clear_caches()
+    fast = coupled.flap_factors(st, sec, 2, 2)
+    assert np.abs(fast - _reference_kappa(st, sec)).max() <= 1e-10
+    assert np.all(fast[(st.control_chord_fraction <= 0) | (st.control_chord_fraction >= 1)] == 1)
+
+
+def test_surface_groups():
+    _, st, _, _ = _case("3seg_twin")
+    names = [sorted(st.surface_names[i] for i in g) for g in coupled.surface_groups(st)]
+    assert sorted(names) == [["tail_l.horizontal", "tail_l.vertical"],
+                             ["tail_r.horizontal", "tail_r.vertical"], ["wing"]]  # fmt: skip
+
+
+def test_result_independent_of_edit_history():
+    """Same aircraft -> bitwise the same derivatives, whatever was analysed (and cached) before."""
+    from aero.analysis import analyze
+    from geometry.assembly import set_field
+
+    asm = load_assembly("assets/aircraft/5seg_vtail.toml")
+    kw = dict(density=48.0)
+    coupled.clear_caches()
+    fresh = analyze(asm, **kw).derivatives
+    coupled.clear_caches()
+    for span in (0.52, 0.47):  # edits of one module, then back
+        analyze(set_field(asm, "right2", "span", span), **kw)
+    analyze(set_field(asm, "left1", "span", 0.45), **kw)
+    coupled._CACHE.clear()  # the blocks and kappas stay: only they are reused
+    again = analyze(asm, **kw).derivatives
+    cached = analyze(asm, **kw).derivatives
+    assert again == fresh
+    assert cached == fresh
