@@ -41,9 +41,10 @@ def main(argv=None) -> int:
             print(f"{Path(args.file).name}: first analysis + render {first:.0f} ms")
             s = app.session
             edits = {
-                "wing span (pair)": lambda i: s.set_field("right2", "span", 0.5 + 0.01 * (i % 2)),
+                # a new value every time, as a user typing or dragging: no cache can help
+                "wing span (pair)": lambda i: s.set_field("right2", "span", 0.5 + 0.003 * (i + 1)),
                 "tail chord": lambda i: s.set_field(
-                    s.assembly.ids[-1], "chord", 0.15 + 0.005 * (i % 2)
+                    s.assembly.ids[-1], "chord", 0.15 + 0.002 * (i + 1)
                 ),
                 "roll zeta": lambda i: s.set_design("roll.zeta", 0.7 + 0.05 * (i % 2)),
                 "undo/redo": lambda i: s.undo() if i % 2 == 0 else s.redo(),
