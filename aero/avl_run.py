@@ -119,13 +119,7 @@ class AvlResult:
         """The ``avl`` block of ``analyze --compare avl --json`` (aero part)."""
         return {
             "model": "avl",
-            "trim": {
-                "alpha_deg": self.trim.alpha_deg,
-                "CL": self.trim.CL,
-                "CD": self.trim.CD,
-                "elevator_deg": self.trim.elevator_deg,
-                "controls_deg": dict(self.trim.controls_deg),
-            },
+            "trim": self.trim.to_json(),
             "derivatives": dict(self.derivatives),
             "richardson": self.richardson,
             "neutral_point_x": self.neutral_point_x,

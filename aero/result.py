@@ -66,6 +66,15 @@ class Trim:
     elevator_deg: float  # trim deflection of the pitch control (elevator/elevon/ruddervator)
     iterations: int = 0
 
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "alpha_deg": self.alpha_deg,
+            "CL": self.CL,
+            "CD": self.CD,
+            "elevator_deg": self.elevator_deg,
+            "controls_deg": dict(self.controls_deg),
+        }
+
 
 @dataclass(frozen=True)
 class Mode:
@@ -156,13 +165,7 @@ class AeroResult:
                 k: {"cl0": a.cl0, "cl_alpha": a.cl_alpha, "cm0": a.cm0, "source": a.source}
                 for k, a in self.airfoils.items()
             },
-            "trim": {
-                "alpha_deg": self.trim.alpha_deg,
-                "CL": self.trim.CL,
-                "CD": self.trim.CD,
-                "elevator_deg": self.trim.elevator_deg,
-                "controls_deg": dict(self.trim.controls_deg),
-            },
+            "trim": self.trim.to_json(),
             "derivatives": {k: float(v) for k, v in self.derivatives.items()},
             "neutral_point_x": self.neutral_point_x,
             "static_margin": self.static_margin,

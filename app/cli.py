@@ -7,7 +7,6 @@ Bare ``stripsynth`` opens the configurator with the default aircraft.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 from collections.abc import Sequence
@@ -87,20 +86,6 @@ def cmd_modules(args) -> int:
     return 0
 
 
-def _provenance(args, pipe):
-    from synth.export import Provenance
-
-    text = Path(args.file).read_bytes()
-    aero = pipe.aero
-    return Provenance(
-        assembly_name=pipe.assembly.name,
-        content_hash=hashlib.sha256(text).hexdigest(),
-        airspeed=aero.airspeed,
-        max_deflection_deg=dict(aero.max_deflection_deg),
-        aero_model=aero.model,
-    )
-
-
 def cmd_export(args) -> int:
     from app.pipeline import run_pipeline
     from geometry.layout import build_aircraft
@@ -125,9 +110,9 @@ def cmd_export(args) -> int:
             raise StripsynthError("; ".join(pipe.errors) or "no gains could be designed")
         for e in pipe.errors:
             print(f"warning: {e}", file=sys.stderr)
-        from synth.export import write_ardupilot, write_px4
+        from synth.export import Provenance, write_ardupilot, write_px4
 
-        prov = _provenance(args, pipe)
+        prov = Provenance.from_aero(pipe.aero, asm.name, Path(args.file).read_bytes())
         if args.px4:
             write_px4(pipe.synth, args.px4, prov)
             print(f"wrote {args.px4}")

@@ -239,19 +239,6 @@ def _load(path: str | os.PathLike) -> Assembly:
     return load_assembly(path)
 
 
-def _provenance(pipe: PipelineResult, content: bytes):
-    from synth.export import Provenance
-
-    aero = pipe.aero
-    return Provenance(
-        assembly_name=pipe.assembly.name,
-        content_hash=hashlib.sha256(content).hexdigest(),
-        airspeed=aero.airspeed,
-        max_deflection_deg=dict(aero.max_deflection_deg),
-        aero_model=aero.model,
-    )
-
-
 def _synth_figures(synth) -> dict[str, Any]:
     """The synthesis figures by report key, from :mod:`synth.figures`."""
     from synth import figures
@@ -324,9 +311,9 @@ def write_report(
         extra_t["synth figures"] = time.perf_counter() - t0
 
         progress("report: PX4 .params and ArduPilot .parm")
-        from synth.export import ardupilot_parm_text, px4_params_text
+        from synth.export import Provenance, ardupilot_parm_text, px4_params_text
 
-        prov = _provenance(pipe, content)
+        prov = Provenance.from_aero(pipe.aero, pipe.assembly.name, content)
         stem = src.stem
         for key, suffix, text in (
             ("px4", ".params", px4_params_text(synth, prov)),

@@ -769,19 +769,10 @@ class Session:
             return r
 
     def provenance(self, result: PipelineResult):
-        import hashlib
-
         from synth.export import Provenance
 
         text = self._ops.dumps_assembly(result.assembly).encode()
-        aero = result.aero
-        return Provenance(
-            assembly_name=result.assembly.name,
-            content_hash=hashlib.sha256(text).hexdigest(),
-            airspeed=aero.airspeed,
-            max_deflection_deg=dict(aero.max_deflection_deg),
-            aero_model=aero.model,
-        )
+        return Provenance.from_aero(result.aero, result.assembly.name, text)
 
     def export(self, kind: str) -> bytes:
         """The current assembly as ``kind`` (see :data:`EXPORT_KINDS`) -> file bytes.

@@ -23,6 +23,7 @@ digits (REAL32 holds about 7); :func:`read_px4` / :func:`read_ardupilot` parse t
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 from dataclasses import dataclass, field
@@ -60,6 +61,18 @@ class Provenance:
     max_deflection_deg: dict[str, float] = field(default_factory=dict)  # input -> deg at |u| = 1
     aero_model: str = ""  # "coupled" | "classic" | "avl"
     tool_version: str = field(default_factory=tool_version)
+
+    @classmethod
+    def from_aero(cls, aero, assembly_name: str, content: bytes) -> Provenance:
+        """Provenance of gains designed from ``aero`` (an ``AeroResult``) for the assembly whose
+        file text is ``content``."""
+        return cls(
+            assembly_name=assembly_name,
+            content_hash=hashlib.sha256(content).hexdigest(),
+            airspeed=aero.airspeed,
+            max_deflection_deg=dict(aero.max_deflection_deg),
+            aero_model=aero.model,
+        )
 
     def lines(self, synth: SynthResult) -> list[str]:
         """Header lines without the comment character."""
