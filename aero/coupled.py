@@ -607,6 +607,99 @@ def _subset(strips: Strips, m: np.ndarray) -> Strips:
 _KAPPA: OrderedDict[bytes, np.ndarray] = OrderedDict()
 _KAPPA_SIZE = 64
 
+#: Spanwise resolution of the kappa solve (:func:`coarsen`): each run of like strips is merged to
+#: ``max(KAPPA_STRIPS_PER_PANEL, KAPPA_DENSITY_FRACTION * its density)`` strips per metre (at
+#: least ``KAPPA_MIN_RUN``, never more than it has); ``None`` solves on the full strips.  At the
+#: default resolution the wing (96/m) is untouched and the tails (288/m) are solved at 96/m:
+#: control derivatives within 0.21 % of the full-resolution kappa (docs/aero.md).
+KAPPA_STRIPS_PER_PANEL: float | None = 96.0
+KAPPA_MIN_RUN = 4
+KAPPA_DENSITY_FRACTION = 1.0 / 3.0
+
+
+def _junction_edges(strips: Strips) -> np.ndarray:
+    """(N-1,) bool: the edge between strips i and i+1 (same panel) is a junction -- another
+    surface's panel ends there (in the strip's plane within 2 % of the chord, over its chord)."""
+    _, first = np.unique(strips.panel, return_index=True)
+    _, last = np.unique(strips.panel[::-1], return_index=True)
+    last = strips.n - 1 - last
+    half = 0.5 * strips.width[:, None] * strips.span_vec
+    ends = np.concatenate([strips.r_le[first] - half[first], strips.r_le[last] + half[last]])
+    end_surf = np.concatenate([strips.surface[first], strips.surface[last]])
+    e = strips.r_le[:-1] + half[:-1]  # leading edge at the edge between i and i+1
+    out = np.zeros(max(strips.n - 1, 0), dtype=bool)
+    for p, sp in zip(ends, end_surf, strict=True):
+        rel = p - e
+        cv, nv, c = strips.chord_vec[:-1], strips.normal[:-1], strips.chord[:-1]
+        dc = np.einsum("nk,nk->n", rel, cv)
+        dn = np.abs(np.einsum("nk,nk->n", rel, nv))
+        ds = np.abs(np.einsum("nk,nk->n", rel, strips.span_vec[:-1]))
+        hit = (strips.surface[:-1] != sp) & (dn < 0.02 * c) & (dc > -0.01 * c)
+        hit &= (dc < 1.01 * c) & (ds < 0.01 * c)
+        out |= hit
+    return out
+
+
+def coarsen(strips: Strips, sec, per_panel: float) -> tuple[Strips, _Sections]:
+    """A coarser spanwise lattice of the same surfaces: consecutive strips of each panel merged
+    to the density of :data:`KAPPA_STRIPS_PER_PANEL` (``per_panel`` strips per metre; never
+    across a change of panel, module, control chord fraction, control gains, section data or a
+    junction edge), each merged strip spanning exactly its fine strips (``r_a`` of the first,
+    ``r_b`` of the last; chord and chord vector width-weighted means).  A pure function of
+    the strips (deterministic); mirrored panels get mirrored lattices."""
+    n = strips.n
+    if n < 2:
+        return strips, _Sections(cla=sec.cla, tau=sec.tau)
+    brk = strips.panel[1:] != strips.panel[:-1]
+    for a in (strips.module, strips.control_chord_fraction, sec.cla, sec.tau,
+              *strips.control_gain.values()):  # fmt: skip
+        brk |= a[1:] != a[:-1]
+    brk |= _junction_edges(strips)
+    starts = np.concatenate([[0], np.flatnonzero(brk) + 1])
+    stops = np.concatenate([starts[1:], [n]])
+    groups = []
+    for a, b in zip(starts, stops, strict=True):
+        length = strips.width[a:b].sum()
+        dens = max(per_panel, KAPPA_DENSITY_FRACTION * (b - a) / length)
+        m = int(min(b - a, max(KAPPA_MIN_RUN, np.ceil(dens * length - 1e-9))))
+        # palindromic group sizes: a mirrored panel (strips in the other order) gets the mirror
+        # image of the lattice, so symmetric aircraft keep symmetric kappa
+        k = np.arange(m // 2 + 1)
+        lo = np.floor(k * (b - a) / m + 0.5).astype(int)
+        edges = np.unique(np.concatenate([lo, (b - a) - lo]))
+        pairs = zip(edges[:-1], edges[1:], strict=True)
+        groups.extend(np.arange(a + e0, a + e1) for e0, e1 in pairs)
+    if len(groups) == n:
+        return strips, _Sections(cla=sec.cla, tau=sec.tau)
+    first = np.array([g[0] for g in groups])
+    lastg = np.array([g[-1] for g in groups])
+    w = strips.width
+    wsum = np.add.reduceat(w, first)
+
+    def wmean(x):
+        return np.add.reduceat(x * (w if x.ndim == 1 else w[:, None]), first) / (
+            wsum if x.ndim == 1 else wsum[:, None]
+        )
+
+    r_a, r_b = strips.r_a[first], strips.r_b[lastg]
+    width = np.linalg.norm(r_b - r_a, axis=1)
+    span_vec = (r_b - r_a) / width[:, None]
+    chord = wmean(strips.chord)
+    cv = wmean(strips.chord_vec)
+    cv -= np.einsum("nk,nk->n", cv, span_vec)[:, None] * span_vec
+    cv /= np.linalg.norm(cv, axis=1, keepdims=True)
+    normal = np.cross(cv, span_vec)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    r_qc = 0.5 * (r_a + r_b)
+    from dataclasses import fields, replace
+
+    per = {f.name: getattr(strips, f.name)[first] for f in fields(strips)
+           if isinstance(getattr(strips, f.name), np.ndarray)}  # fmt: skip
+    per.update(r_a=r_a, r_b=r_b, r_qc=r_qc, r_le=r_qc - 0.25 * chord[:, None] * cv, chord=chord,
+               width=width, chord_vec=cv, span_vec=span_vec, normal=normal)  # fmt: skip
+    per["control_gain"] = {k: v[first] for k, v in strips.control_gain.items()}
+    return replace(strips, **per), _Sections(cla=sec.cla[first], tau=sec.tau[first])
+
 
 def surface_key(strips: Strips, sec, n_main: int, n_flap: int) -> bytes:
     """Hash of everything one surface's ``kappa`` depends on: its strips' geometry arrays,
@@ -618,9 +711,15 @@ def surface_key(strips: Strips, sec, n_main: int, n_flap: int) -> bytes:
                    np.array([n_main, n_flap])) + _model_constants()  # fmt: skip
 
 
-def _surface_kappa(sub: Strips, sec, n_main: int, n_flap: int) -> np.ndarray:
-    """``kappa`` (n,) of one surface's strips ``sub``, solved on that surface alone."""
-    kappa = np.ones(sub.n)
+def _surface_kappa(
+    fine: Strips, fsec, n_main: int, n_flap: int, per_panel: int | None = None
+) -> np.ndarray:
+    """``kappa`` (n,) of one surface group's strips ``fine``, solved on that group alone, on
+    the coarse lattice :func:`coarsen` (``per_panel`` strips per metre; ``None``: as given)."""
+    kappa = np.ones(fine.n)
+    fcf = np.asarray(fine.control_chord_fraction, dtype=float)
+    fflapped = (fcf > 0.0) & (fcf < 1.0)
+    sub, sec = (fine, fsec) if per_panel is None else coarsen(fine, fsec, per_panel)
     cf = np.asarray(sub.control_chord_fraction, dtype=float)
     flapped = (cf > 0.0) & (cf < 1.0)
     panels = np.unique(sub.panel[flapped])
@@ -638,7 +737,7 @@ def _surface_kappa(sub: Strips, sec, n_main: int, n_flap: int) -> np.ndarray:
         gw = g_strip * sub.width[:, None]
         sums.append(np.array([gw[sub.panel == p, j].sum() for j, p in enumerate(panels)]))
     for j, p in enumerate(panels):
-        kappa[(sub.panel == p) & flapped] = sums[1][j] / sums[0][j]
+        kappa[(fine.panel == p) & fflapped] = sums[1][j] / sums[0][j]
     return kappa
 
 
@@ -703,13 +802,14 @@ def flap_factors(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int) -
             continue
         sub = _subset(strips, m)
         ssec = _Sections(cla=sec.cla[m], tau=sec.tau[m])
-        key = surface_key(sub, ssec, n_main, n_flap)
+        per_panel = KAPPA_STRIPS_PER_PANEL
+        key = surface_key(sub, ssec, n_main, n_flap) + repr(per_panel).encode()
         with _LOCK:
             k = _KAPPA.get(key)
             if k is not None:
                 _KAPPA.move_to_end(key)
         if k is None:
-            k = _surface_kappa(sub, ssec, n_main, n_flap)
+            k = _surface_kappa(sub, ssec, n_main, n_flap, per_panel)
             k.setflags(write=False)
             with _LOCK:
                 _KAPPA[key] = k
@@ -776,7 +876,9 @@ _CACHE_SIZE = 8
 def cached_elements(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int) -> Elements:
     """:func:`build_elements`, memoised per strip geometry (LRU of 8): the GUI re-analyses on
     every edit and most edits (mass, airspeed, CG) do not change the geometry."""
-    key = geometry_key(strips, sec, n_main, n_flap, CORE_FRACTION, BOUND_CORE_CHORD)
+    key = geometry_key(
+        strips, sec, n_main, n_flap, CORE_FRACTION, BOUND_CORE_CHORD, KAPPA_STRIPS_PER_PANEL
+    )
     el = _CACHE.get(key)
     if el is None:
         with blas_threads():

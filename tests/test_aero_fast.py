@@ -103,9 +103,11 @@ def _reference_kappa(st, sec, n_main=2, n_flap=2):
         m = np.isin(st.surface, group)
         if not np.any(flapped[m]):
             continue
-        sub = coupled._subset(st, m)
-        ssec = coupled._Sections(cla=sec.cla[m], tau=sec.tau[m])
-        panels = np.unique(sub.panel[flapped[m]])
+        fine = coupled._subset(st, m)
+        sub, ssec = coupled.coarsen(fine, coupled._Sections(cla=sec.cla[m], tau=sec.tau[m]),
+                                    coupled.KAPPA_STRIPS_PER_PANEL)  # fmt: skip
+        cflapped = (sub.control_chord_fraction > 0) & (sub.control_chord_fraction < 1)
+        panels = np.unique(sub.panel[cflapped])
         sums = []
         for nm, nf in ((1, 0), (n_main, n_flap)):
             idx, r_a, r_b, r_col, fw = coupled._layout(sub, ssec, nm, nf)
@@ -115,20 +117,40 @@ def _reference_kappa(st, sec, n_main=2, n_flap=2):
             gam = np.linalg.solve(a, rhs)
             sums.append([(gam[:, j] * sub.width[idx])[sub.panel[idx] == p].sum()
                          for j, p in enumerate(panels)])  # fmt: skip
-        sk = np.ones(sub.n)
+        sk = np.ones(fine.n)
         for j, p in enumerate(panels):
-            sk[(sub.panel == p) & flapped[m]] = sums[1][j] / sums[0][j]
+            sk[(fine.panel == p) & flapped[m]] = sums[1][j] / sums[0][j]
         kappa[m] = sk
     return kappa
 
 
 @pytest.mark.parametrize("name", ["3seg_twin", "5seg_twin", "5seg_vtail"])
-def test_kappa_matches_reference(name):
-    _, st, sec, _ = _case(name)
+@pytest.mark.parametrize("density", [12.0, 96.0])  # 96/m: the kappa lattice is coarser
+def test_kappa_matches_reference(name, density):
+    _, st, sec, _ = _case(name, density)
     coupled.clear_caches()
     fast = coupled.flap_factors(st, sec, 2, 2)
     assert np.abs(fast - _reference_kappa(st, sec)).max() <= 1e-10
     assert np.all(fast[(st.control_chord_fraction <= 0) | (st.control_chord_fraction >= 1)] == 1)
+
+
+def test_coarse_kappa_lattice():
+    """The kappa lattice spans exactly the fine strips of each panel, keeps junction edges and
+    control ends, and is a pure function of the strips."""
+    for name in ("3seg_twin", "5seg_vtail"):
+        _, st, sec, _ = _case(name, 96.0)
+        ssec = coupled._Sections(cla=sec.cla, tau=sec.tau)
+        c, csec = coupled.coarsen(st, ssec, coupled.KAPPA_STRIPS_PER_PANEL)
+        assert c.n < st.n
+        for p in np.unique(st.panel):
+            f, k = st.panel == p, c.panel == p
+            assert np.allclose(c.width[k].sum(), st.width[f].sum(), rtol=1e-9)
+            assert np.allclose((c.chord * c.width)[k].sum(), (st.chord * st.width)[f].sum())
+            for cf in np.unique(st.control_chord_fraction[f]):
+                fw = st.width[f & (st.control_chord_fraction == cf)].sum()
+                assert np.isclose(c.width[k & (c.control_chord_fraction == cf)].sum(), fw)
+        c2, _ = coupled.coarsen(st, ssec, coupled.KAPPA_STRIPS_PER_PANEL)
+        assert all(np.array_equal(getattr(c, f), getattr(c2, f)) for f in ("r_a", "r_b", "chord"))
 
 
 def test_surface_groups():
