@@ -610,9 +610,10 @@ _KAPPA_SIZE = 64
 #: Spanwise resolution of the kappa solve (:func:`coarsen`): each run of like strips is merged to
 #: ``max(KAPPA_STRIPS_PER_PANEL, KAPPA_DENSITY_FRACTION * its density)`` strips per metre (at
 #: least ``KAPPA_MIN_RUN``, never more than it has); ``None`` solves on the full strips.  At the
-#: default resolution the wing (96/m) is untouched and the tails (288/m) are solved at 96/m:
-#: control derivatives within 0.21 % of the full-resolution kappa (docs/aero.md).
-KAPPA_STRIPS_PER_PANEL: float | None = 96.0
+#: default resolution the wing (96/m) is solved at 48/m and the tails (288/m) at 96/m: control
+#: derivatives within 0.35 % of the full-resolution kappa, well inside the 2 % resolution budget,
+#: for ~20 ms less per wing edit in the app (docs/aero.md).
+KAPPA_STRIPS_PER_PANEL: float | None = 48.0
 KAPPA_MIN_RUN = 4
 KAPPA_DENSITY_FRACTION = 1.0 / 3.0
 
