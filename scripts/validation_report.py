@@ -116,6 +116,8 @@ def summary(results: list[dict]) -> list[str]:
              if r.diff_pct is not None and r.key in GAIN_KEYS]  # fmt: skip
         gw = max(g, key=lambda x: abs(x[1].diff_pct)) if g else None
         gtxt = f"{gw[0]} {gw[1].diff_pct:+.1f} %" if gw else "—"
+        if gw and abs(gw[1].diff_pct) > GAIN_TARGET_PCT:
+            gtxt += " ❌"
         L.append(f"| {res['asm'].name} | " + " | ".join(cells) + f" | {gtxt} |")
     L += ["", "Same for `classic` (the source study's per-surface corrections):", "",
           "| aircraft | " + " | ".join(KEY_DERIVATIVES) + " |",
@@ -127,14 +129,40 @@ def summary(results: list[dict]) -> list[str]:
     return L + [""]
 
 
+GAIN_TARGET_PCT = 10.0
+
+
+def verdict(results: list[dict]) -> list[str]:
+    """The targets of the accuracy report, counted from the results (never asserted by hand)."""
+    deriv_ok, gain_misses = [], []
+    for res in results:
+        c = res["cmp"]["coupled"]
+        deriv_ok.append(not any(_miss(c.get(k)) for k in KEY_DERIVATIVES))
+        for axis, rows in c.gains.items():
+            for r in rows:
+                if r.key in GAIN_KEYS and r.diff_pct is not None and \
+                        abs(r.diff_pct) > GAIN_TARGET_PCT:  # fmt: skip
+                    gain_misses.append(f"{res['asm'].name}: {axis} {r.key} {r.diff_pct:+.1f} %")
+    n = len(results)
+    L = ["## Verdict", "",
+         f"- Key derivatives within 10 % of AVL with the right sign (`coupled`): "
+         f"**{sum(deriv_ok)} of {n}** aircraft.",
+         f"- Gains (P, I, FF) designed from both models within {GAIN_TARGET_PCT:g} %: "
+         f"**{n - len({m.split(':')[0] for m in gain_misses})} of {n}** aircraft"
+         + (" — misses: " + "; ".join(gain_misses) if gain_misses else "") + "."]  # fmt: skip
+    return L + [""]
+
+
 DISCUSSION = """## Discussion
 
-- **`coupled` meets the target on every aircraft here**: all nine key derivatives within 10 % of
-  AVL, every sign right, and the gains designed from both within 10 %.  The wing terms (CL_alpha,
+- **`coupled` derivatives meet the target on every aircraft here** (see the verdict above for
+  the gains).  The wing terms (CL_alpha,
   Cl_p, Cl_delta_a) agree to 1-4 %: the coupled horseshoe system captures the spanwise induction
   that `classic` lacks.
-- **Largest remaining differences** are Cm_alpha on the twin-tail layouts (4-6 %) and Cm_delta_e
-  (4-7 %).  Both are tail effectiveness terms: the tail sits in the wing's wake, and its loading
+- **Largest remaining differences** (see the summary table) are the tail terms: Cm_alpha and
+  Cm_delta_e (3-4 %, the tailless elevon layout's Cm_delta_e ~7 %) and, on twin-boom layouts,
+  the fin terms Cn_beta / Cn_r / Cn_delta_r (~3-4 %, a fin standing on a tailplane; see
+  docs/aero.md on junctions).  The tail sits in the wing's wake, and its loading
   is resolved chordwise by AVL (4-8 panels) but by one collocation point per strip (plus the
   flap elements) by us; a flap's lift on a low-aspect-ratio tail is where one-point theory is
   least accurate.  More chordwise elements on tail strips, or a 3D flap-effectiveness factor
@@ -143,10 +171,12 @@ DISCUSSION = """## Discussion
   -Cm0/Cm_delta_e, and the camber moment Cm0 of the PSU 94-097 wing comes from thin-airfoil
   theory on our side and from AVL's chordwise camber-slope sampling on the other; AVL's own value
   still moves by 0.06 deg from 8 to 16 chordwise panels.  Trim alpha agrees to ~0.2 deg.
-- **Yaw gains** are the most sensitive (worst 8-10 %), because the yaw bandwidth is chosen from
-  the Dutch-roll terms (Cn_beta, Cn_r, CY_beta, Cl_beta) together; they track the small
-  differences of those.  Roll `P` is ~0 on every aircraft (the airframe's own roll damping
-  already gives the target), so it is compared absolutely.
+- **Yaw gains** are the most sensitive, because the yaw bandwidth is chosen from the Dutch-roll
+  terms (Cn_beta, Cn_r, CY_beta, Cl_beta) together in the coupled turn-entry check
+  (docs/autopilot.md); the verdict above counts where that amplifies the few-% derivative
+  differences beyond 10 %.  Roll `P` is ~0 on every aircraft (the airframe's own roll damping
+  already exceeds the target), and a small yaw `I` (< 0.2 P wn) acts little at the bandwidth:
+  both are compared absolutely.
 - **`classic`** (the source study's per-surface corrections) is 30-100 % off on Cl_p and
   Cl_delta_a (no spanwise induction), 35-78 % on Cn_beta / Cn_r / Cn_delta_r (no sidewash, no
   fin-tailplane interaction, V-tail panels treated independently) and up to 47 % on Cm_alpha
@@ -187,6 +217,7 @@ def main(argv=None) -> int:
         "",
     ]
     L += summary(results)
+    L += verdict(results)
     L += [DISCUSSION.rstrip(), ""]
     for res in results:
         L += section(res)
