@@ -295,13 +295,14 @@ class StripsynthApp:
         return self._guard(go, client, self.panels.file_msg)
 
     # ------------------------------------------------------------------ AVL comparison
-    def avl_reference(self, result: Any) -> dict[str, float] | None:
-        """AVL derivatives of ``result``'s assembly if "Verify with AVL" has run on it."""
+    def avl_reference(self, result: Any) -> dict[str, tuple[float, float]] | None:
+        """(our inviscid, AVL) derivatives of ``result``'s assembly if "Verify with AVL" has run
+        on it (the like-for-like pair: AVL has no profile drag or viscous lift slope)."""
         hit = self._avl.get(id(result.assembly)) if result is not None else None
         if hit is None or hit[0] is not result.assembly:
             return None
         rows = getattr(hit[1], "derivatives", ())
-        return {r.key: r.avl for r in rows} or None
+        return {r.key: (r.ours, r.avl) for r in rows} or None
 
     def verify_avl(self, client: Any = None, wait: bool = False) -> None:
         """Run the AVL comparison (OptVL, seconds) on a background thread; the Derivatives
@@ -326,8 +327,8 @@ class StripsynthApp:
                 comp = compare_assembly(r.assembly, model=r.aero.model)[0]
                 self._avl[id(r.assembly)] = (r.assembly, comp)
                 md.content = (
-                    "AVL comparison done (AVL run like for like: inviscid sections; the diff "
-                    "column compares with the values shown)"
+                    "AVL comparison done: AVL run like for like with our inviscid model (thin-"
+                    "airfoil sections, no profile drag); the diff column compares those two"
                 )
                 self._rerender()
             except Exception as e:

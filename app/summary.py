@@ -68,12 +68,15 @@ def aircraft_text(aero: AeroResult, markdown: bool = False) -> str:
 
 
 def derivatives_text(
-    aero: AeroResult, markdown: bool = False, reference: dict[str, float] | None = None
+    aero: AeroResult,
+    markdown: bool = False,
+    reference: dict[str, tuple[float, float]] | None = None,
 ) -> str:
-    """Derivative table; with ``reference`` (e.g. AVL) adds that column and the difference."""
+    """Derivative table.  ``reference`` maps keys to (ours like for like, AVL): the AVL run is
+    inviscid, so it is compared with our inviscid values, shown beside the ones in use."""
     header = ["derivative", "value", "unit"]
     if reference is not None:
-        header += ["AVL", "diff"]
+        header += ["inviscid", "AVL", "diff"]
     rows = []
     for key, label, unit in DERIVATIVE_ROWS:
         if key not in aero.derivatives:
@@ -81,8 +84,9 @@ def derivatives_text(
         v = aero.derivatives[key]
         row = [label if markdown else key, f"{v:+.4f}", unit]
         if reference is not None:
-            r = reference.get(key)
-            row += ["—", ""] if r is None else [f"{r:+.4f}", difference_text(v, r)]
+            pair = reference.get(key)
+            row += ["—", "—", ""] if pair is None else [
+                f"{pair[0]:+.4f}", f"{pair[1]:+.4f}", difference_text(*pair)]  # fmt: skip
         rows.append(row)
     return _table(header, rows, markdown)
 

@@ -130,3 +130,20 @@ def test_stop_joins_threads(tmp_path):
     a.stop()
     left = [t for t in threading.enumerate() if t not in before and t.is_alive()]
     assert not [t for t in left if "stripsynth" in t.name or "viser" in t.name.lower()], left
+
+
+def test_verify_with_avl_adds_like_for_like_column(app):
+    """The "Verify with AVL" button runs OptVL off the event loop; the Derivatives table then
+    shows our inviscid value beside AVL's, and the diff compares those two."""
+    assert app.wait_idle(120)
+    app.panels.avl_button.value = True  # the click callback, synchronously
+    t = next(t for t in threading.enumerate() if t.name == "stripsynth-avl")
+    t.join(180)
+    assert app.wait_idle(60)
+    md = app.panels.deriv.content
+    assert "| inviscid | AVL | diff |" in md
+    row = next(ln for ln in md.splitlines() if ln.startswith("| Clp |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    ours, avl, diff = float(cells[3]), float(cells[4]), cells[5]
+    assert ours < 0 and avl < 0  # roll damping, both models
+    assert diff.endswith("%") and abs(float(diff.split()[0])) < 5.0  # docs/validation.md: < 1 %
