@@ -9,6 +9,8 @@ re-analysing after an edit that leaves the geometry alone (mass, CG, airspeed) s
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from aero.airfoil import section_data
@@ -61,6 +63,29 @@ def surface_sections(
     return per, by_name, by_surf, warns
 
 
+# The last few aircraft's strips: ``build_aircraft`` returns the same Aircraft object for the
+# same assembly, so repeated analyses (GUI re-renders, benchmarks, design-only edits) skip the
+# strip cutting.  Keyed by identity (Aircraft holds arrays: no hash); the entry keeps the object
+# alive so an id is never reused while cached.
+_STRIPS: dict[tuple[int, float, str], tuple[object, Strips]] = {}
+_STRIPS_SIZE = 8
+_STRIPS_LOCK = threading.Lock()  # the app's worker and its AVL thread may analyse at once
+
+
+def _strips_of(aircraft: Aircraft, density: float, spacing: str) -> Strips:
+    key = (id(aircraft), float(density), spacing)
+    with _STRIPS_LOCK:
+        hit = _STRIPS.get(key)
+    if hit is not None and hit[0] is aircraft:
+        return hit[1]
+    strips = refine_junctions(make_strips(aircraft, density, spacing=spacing), aircraft)
+    with _STRIPS_LOCK:
+        _STRIPS[key] = (aircraft, strips)
+        while len(_STRIPS) > _STRIPS_SIZE:
+            _STRIPS.pop(next(iter(_STRIPS)))
+    return strips
+
+
 def analyze(
     source,
     *,
@@ -108,7 +133,7 @@ def analyze(
     if not aircraft.panels:
         raise AeroError("no lifting surface attached")
     if strips is None:
-        strips = refine_junctions(make_strips(aircraft, density, spacing=spacing), aircraft)
+        strips = _strips_of(aircraft, density, spacing)
     mp = mass if mass is not None else mass_properties(aircraft)
     ref = aircraft.reference
     per, by_name, by_surf, warns = surface_sections(
