@@ -17,8 +17,13 @@ on the reduced plant *with* the actuator lag and the sample delay,
 :mod:`synth.lateral` instead (``trade_model = "coordinated"``): both lateral loops closed on the
 full lateral model, the yaw-rate set-point ``g/V phi``; rule 2 uses the yaw loop broken at the
 rudder with the roll loop closed, rule 3 the peak rudder of the turn entry to a coordinated turn
-at ``yaw.step_deg_s``, and a fifth rule keeps the closed-loop Dutch-roll damping >= the design
-zeta (``limited_by = "damping"``).  A yaw-rate *step* alone is not achievable (a flat turn).
+at ``yaw.step_deg_s``, and a fifth rule keeps the closed-loop Dutch-roll damping >=
+:data:`DUTCH_ROLL_ZETA_FLOOR` x zeta and >= the airframe's (``limited_by = "damping"``).  A
+yaw-rate *step* alone is not achievable (a flat turn).  Yaw's wn is not the highest acceptable
+one but ``YAW_WN_RATIO * wn_P`` (``limited_by = "dutch_roll"``), ``wn_P`` the frequency at which
+a P-only damper places the Dutch-roll pair at zeta (:func:`synth.gains.proportional_wn`), a
+smooth function of the derivatives; only if a check fails there is it the highest acceptable wn
+below that (docs/autopilot.md: the damping-threshold rule it replaced was ill-conditioned).
 
 The search evaluates a log grid of wn (kept as the trade curve: peak deflection and phase margin
 vs wn), then bisects between the last good and the first bad grid point.  If the reference step
@@ -65,6 +70,13 @@ WN_RTOL = 1e-3
 TARGET_OVERSHOOT_PTS = 10.0
 TARGET_RISE_FACTOR = 1.5
 TARGET_PEAK_FACTOR = 1.1
+#: Yaw in the coordinated turn: ``wn = YAW_WN_RATIO * wn_P``, ``wn_P`` the frequency at which a
+#: P-only yaw damper places the Dutch-roll pair at zeta (:func:`synth.gains.proportional_wn`),
+#: unless a check fails there (docs/autopilot.md, "Bandwidth rule for yaw").
+YAW_WN_RATIO = 1.2
+#: Yaw: the closed-loop Dutch-roll damping must be at least this fraction of the design zeta
+#: (and at least the airframe's); a guard, not the rule (``limited_by = "damping"``).
+DUTCH_ROLL_ZETA_FLOOR = 0.6
 
 
 @dataclass(frozen=True)
@@ -131,7 +143,7 @@ class _Point:
     peak: float  # rad (inf if unstable / infeasible)
     margins: _resp.Margins | None
     dr_zeta: float = math.nan  # closed-loop Dutch-roll damping (yaw, coordinated turn)
-    zeta_min: float = 0.0  # the damping floor (yaw: the design zeta)
+    zeta_min: float = 0.0  # the damping floor (yaw: DUTCH_ROLL_ZETA_FLOOR, or the airframe's)
 
     def failure(self, limit: float) -> str | None:
         """Why this wn is not acceptable (None if it is)."""
@@ -228,12 +240,14 @@ class _TurnSearch:
     """Evaluates a yaw wn in the coordinated turn entry (:mod:`synth.lateral`): both lateral
     loops closed on the full lateral model, the roll loop's gains fixed.  The peak is the
     rudder's, the margins those of the yaw loop broken at the rudder command, and the Dutch-roll
-    damping must stay at least the design zeta."""
+    damping must stay at least ``zeta_min`` (DUTCH_ROLL_ZETA_FLOOR x zeta, or the airframe's)."""
 
     def __init__(self, plant, drive, roll_gains, zeta, roll_rate, bank, tau, omega):
         self.plant, self.drive, self.roll, self.zeta = plant, drive, roll_gains, zeta
         self.roll_rate, self.bank, self.tau, self.omega = roll_rate, bank, tau, omega
         self.broken = _lat.BrokenYawLoop(drive, roll_gains, omega)
+        z_open = _lat.damping(_lat.dutch_roll(drive.open_lat))
+        self.zeta_min = max(DUTCH_ROLL_ZETA_FLOOR * zeta, z_open if math.isfinite(z_open) else 0.0)
 
     def _closed(self, g):
         return _lat.close_lateral(self.drive, self.roll, g)
@@ -256,7 +270,7 @@ class _TurnSearch:
         loop = _lat.broken_loop(cl, self.drive, 1, self.omega)
         m = _resp.margins_from_response(self.omega, loop, _resp.SLOW_FRACTION * wn)
         dr = _lat.damping(_lat.dutch_roll(cl.A, eig))
-        return _Point(wn, g, float(np.max(np.abs(rudder))), m, dr, self.zeta)
+        return _Point(wn, g, float(np.max(np.abs(rudder))), m, dr, self.zeta_min)
 
     def feasible_many(self, wns) -> list[bool]:
         """:meth:`feasible` of each of ``wns``, the closed loops stacked."""
@@ -295,7 +309,7 @@ class _TurnSearch:
         for r, j in enumerate(stable):
             i = idx[j]
             dr = _lat.damping(drs[r])
-            pts[i] = _Point(wns[i], gs[i], float(peaks[r]), margins[r], dr, self.zeta)
+            pts[i] = _Point(wns[i], gs[i], float(peaks[r]), margins[r], dr, self.zeta_min)
         return pts
 
 
@@ -422,9 +436,13 @@ def choose_bandwidth(
     spec: DesignSpec,
     fixed_wn: float | None = None,
     search=None,
+    target_wn: float | None = None,
 ) -> Bandwidth:
     """The bandwidth rule of the module docstring; ``command`` [rad/s], ``limit`` [rad];
-    ``search`` replaces the reduced-plant evaluation (yaw: :class:`_TurnSearch`)."""
+    ``search`` replaces the reduced-plant evaluation (yaw: :class:`_TurnSearch`).
+
+    ``target_wn`` (yaw, coordinated): use it when it passes every check
+    (``limited_by = "dutch_roll"``), else the highest acceptable wn below it."""
     if search is None:
         omega = _resp.frequency_grid(spec.sample_time)
         search = _Search(plant, aug, zeta, spec.actuator_tau, command, omega)
@@ -447,6 +465,15 @@ def choose_bandwidth(
     if fixed_wn is not None:
         return Bandwidth(fixed_wn, "fixed", wn_min, *trade)
 
+    if target_wn is not None and min(target_wn, cap) > wn_min:
+        p_t = _evaluate(search, [min(float(target_wn), cap)])[0]
+        if p_t.failure(limit) is None:
+            return Bandwidth(p_t.wn, "dutch_roll" if target_wn < cap else "sample_rate",
+                             wn_min, *trade)  # fmt: skip
+        # a check fails at the target: the highest acceptable wn below it (p_t closes the
+        # candidates, and p_t.wn > wn_min keeps the bracket ordered)
+        points = [p for p in points if p.wn < p_t.wn] + [p_t]
+        i0 = min(i0, len(points) - 1)
     # candidates: acceptable grid points below the first one over the deflection limit (the
     # margins need not be monotonic in wn on the full lateral model, the peak deflection is)
     over = [i for i in range(i0, len(points)) if points[i].peak > limit]
@@ -463,7 +490,8 @@ def choose_bandwidth(
                 f"{math.degrees(first.peak):.1f} deg > {math.degrees(limit):.1f} deg even at",
                 "actuator": "gain/phase margins below 6 dB / 45 deg (actuator lag and delay) "
                 "even at",
-                "damping": f"closed-loop Dutch-roll damping {first.dr_zeta:.2f} < {zeta:g} even at",
+                "damping": f"closed-loop Dutch-roll damping {first.dr_zeta:.2f} < "
+                f"{first.zeta_min:.2f} even at",
             }.get(reason, "infeasible at")
             warn.append(f"{why} the lowest feasible wn = {wn_min:.2f} rad/s; using it")
             return Bandwidth(wn_min, reason, wn_min, *trade, tuple(warn))
@@ -695,9 +723,13 @@ def design_axis(
             "no roll loop: yaw designed and checked alone (a yaw-rate step on its own ends in "
             "a flat turn)"
         )
+    target = None
+    if search_model == "coordinated":
+        target = YAW_WN_RATIO * _gains.proportional_wn(plant, aspec.zeta)
     bw = choose_bandwidth(
-        plant, aug_search, aspec.zeta, command, limit, spec, aspec.wn, search=search
-    )
+        plant, aug_search, aspec.zeta, command, limit, spec, aspec.wn, search=search,
+        target_wn=target,
+    )  # fmt: skip
     warn += list(bw.warnings)
     g = _gains.place(plant, bw.wn, aspec.zeta)
     if not g.feasible:

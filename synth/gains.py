@@ -124,6 +124,25 @@ def place(plant: RatePlant, wn: float, zeta: float) -> RateGains:
     return RateGains(wn, zeta, float(kp), float(ki), ff, float(p3))
 
 
+def proportional_wn(plant: RatePlant, zeta: float) -> float:
+    """Second-order plant: the wn at which P alone (``ki = 0``, ``p3 = 0``) places the pair at
+    ``zeta`` [rad/s], the positive root of ``wn^2 - 2 zeta (n0/n1) wn + n0 d1/n1 - d0 = 0``.
+
+    It is the lower end of the feasible placements (``ki`` grows from 0 above it) and, for the
+    Dutch-roll plant, within 0.5-4 % of the airframe's ``sqrt(d0)`` on the reference and
+    validation aircraft.  A smooth function of the plant coefficients (the yaw bandwidth rule
+    of :mod:`synth.design` scales it)."""
+    if plant.order != 2:
+        raise SynthError(f"{plant.axis}: proportional_wn needs a second-order plant")
+    n1, n0 = plant.num
+    _, d1, d0 = plant.den
+    a = zeta * n0 / n1
+    disc = a * a + d0 - n0 * d1 / n1
+    if not (n1 != 0.0 and disc > 0.0):
+        raise SynthError(f"{plant.axis}: no P-only placement at zeta = {zeta:g}")
+    return float(a + math.sqrt(disc))
+
+
 def place_many(plant: RatePlant, wns, zeta: float) -> list[RateGains]:
     """``[place(plant, wn, zeta) for wn in wns]``, the second-order placements solved as one
     stack (the same LAPACK solve per wn)."""

@@ -36,8 +36,9 @@ class AxisDesign:
     wn_mode: str  # "auto" | "fixed"
     # "deflection" (peak deflection = limit) | "actuator" (margins with the actuator lag and the
     # sample delay) | "sample_rate" (wn <= pi / (10 Ts)) | "feasibility" (lowest wn with
-    # positive gains) | "damping" (yaw: closed-loop Dutch-roll damping = zeta in the coordinated
-    # turn, synth.lateral) | "fixed" (wn from [design])
+    # positive gains) | "dutch_roll" (yaw, coordinated turn: wn = YAW_WN_RATIO x the P-only
+    # damper frequency, synth.design) | "damping" (yaw: the closed-loop Dutch-roll damping floor
+    # caps that ratio) | "fixed" (wn from [design])
     limited_by: str
     P: float  # PX4 units: normalised output per rad/s
     I: float  # per rad

@@ -179,7 +179,7 @@ def _fixed(a):
     return G.RateGains(a.wn, a.zeta, a.kp_rad, a.ki_rad, a.ff_rad)
 
 
-@pytest.mark.parametrize("axis,limit", [("roll", 10.5), ("pitch", 8.0), ("yaw", 3.2)])
+@pytest.mark.parametrize("axis,limit", [("roll", 10.5), ("pitch", 8.0), ("yaw", 2.6)])
 def test_deflection_limited_wn_hits_the_limit(lin, axis, limit):
     """A fast servo (tau = 0.02 s) leaves room between the lowest feasible wn and the margin cap;
     the limit is set inside that room.  Yaw: the peak rudder of the coordinated turn entry
@@ -248,14 +248,13 @@ def test_coordinated_turn_matches_python_control_and_g_over_v(lin):
 
 
 def test_yaw_loop_damps_the_dutch_roll(lin):
-    """Closed-loop Dutch-roll damping (both loops, and the yaw loop alone) >= the airframe's,
-    and the damping-limited wn keeps the design zeta on the full coupled model."""
+    """Closed-loop Dutch-roll damping (both loops, and the yaw loop alone) >= the airframe's
+    and >= the floor DUTCH_ROLL_ZETA_FLOOR * zeta on the full coupled model."""
     a = synthesize(lin, MAX_DEFL).axes["yaw"]
     dr = a.coordinated["dutch_roll"]
     z_open = dr["open_loop"][1]
     assert dr["both_loops"][1] >= z_open and dr["yaw_loop"][1] >= z_open
-    if a.limited_by == "damping":
-        assert dr["both_loops"][1] == pytest.approx(a.zeta, abs=0.01)
+    assert dr["both_loops"][1] >= D.DUTCH_ROLL_ZETA_FLOOR * a.zeta - 1e-9
     assert a.coordinated["sideslip_peak_deg"] < a.coordinated["sideslip_peak_no_yaw_loop_deg"]
 
 
@@ -380,3 +379,27 @@ def test_synthesis_is_fast(lin):
 def test_replace_keeps_contract_fields(lin):
     a = synthesize(lin, MAX_DEFL).axes["roll"]
     assert dataclasses.replace(a, wn=1.0).wn == 1.0
+
+
+def test_yaw_wn_is_the_ratio_of_the_p_only_damper_frequency(lin):
+    """Yaw (coordinated): wn = YAW_WN_RATIO * wn_P when every check passes there; wn_P is where
+    the P-only damper places the pair (ki = 0, third pole 0)."""
+    a = synthesize(lin, MAX_DEFL).axes["yaw"]
+    plant = P.reduced_plant(lin, "yaw")
+    wn_p = G.proportional_wn(plant, a.zeta)
+    g0 = G.place(plant, wn_p, a.zeta)
+    assert abs(g0.ki) < 1e-9 * max(1.0, abs(g0.kp)) and abs(g0.third_pole) < 1e-9
+    assert a.limited_by == "dutch_roll"
+    assert a.wn == pytest.approx(D.YAW_WN_RATIO * wn_p, rel=1e-12)
+    assert a.wn_min == pytest.approx(wn_p, rel=0.02)
+
+
+def test_yaw_damping_floor_caps_the_ratio_rule(lin, monkeypatch):
+    """A damping floor above what the ratio wn gives: the rule falls back to the highest wn
+    below it that keeps the floor (limited_by = "damping")."""
+    base = synthesize(lin, MAX_DEFL).axes["yaw"]
+    z = base.coordinated["dutch_roll"]["both_loops"][1]
+    monkeypatch.setattr(D, "DUTCH_ROLL_ZETA_FLOOR", (z + 0.02) / base.zeta)
+    a = synthesize(lin, MAX_DEFL).axes["yaw"]
+    assert a.limited_by == "damping" and a.wn < base.wn
+    assert a.coordinated["dutch_roll"]["both_loops"][1] >= z + 0.02 - 1e-6

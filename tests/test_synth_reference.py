@@ -87,3 +87,28 @@ def test_yaw_coordinated_turn_meets_its_targets(case):
     assert a.full.peak_deflection_deg <= a.max_deflection_deg
     assert math.isfinite(a.full.rise_time)
     assert c["sideslip_peak_deg"] < c["sideslip_peak_no_yaw_loop_deg"]
+
+
+#: A 3 % change in a yaw derivative may move each yaw gain by at most this fraction (measured:
+#: <= 3.3 %, docs/autopilot.md "Bandwidth rule for yaw"; the damping-threshold rule it replaced
+#: moved the 3seg_twin I by 37 %).
+YAW_GAIN_RTOL = 0.10
+
+
+@pytest.mark.parametrize("key", ["Cn_beta", "Cn_r"])
+@pytest.mark.parametrize("scale", [0.97, 1.03])
+def test_yaw_gains_are_well_conditioned(case, key, scale):
+    """The yaw bandwidth rule is a smooth function of the derivatives: a 3 % change in Cn_beta
+    (or Cn_r) moves wn, P, I and FF by <= 10 %, and the design stays on the ratio rule."""
+    from app.compare import avl_linear_model
+    from synth.design import synthesize
+
+    _, aero, res = case
+    d = dict(aero.derivatives)
+    d[key] *= scale
+    lin = avl_linear_model(aero, d)
+    got = synthesize(lin, dict(aero.max_deflection_deg), None, aero.airspeed).axes["yaw"]
+    base = res.axes["yaw"]
+    assert base.limited_by == got.limited_by == "dutch_roll"
+    for k in ("wn", "P", "I", "FF"):
+        assert getattr(got, k) == pytest.approx(getattr(base, k), rel=YAW_GAIN_RTOL), k
