@@ -1,57 +1,30 @@
 """Synthesis speed benchmark (a script, not a test): ``python benchmarks/bench_synth.py``.
 
 Times ``synth.design.synthesize_result`` (the three rate loops, what the GUI reruns on every
-edit) on each reference aircraft: the current package and the package as it was before the
-speed-up (``--old``, a git revision; its ``synth/*.py`` are loaded from git as ``synth_old``),
-interleaved in the same run (median of ``--repeats``), with the ratio, and checks that both give
-the same result (largest difference relative to each array's magnitude over every number of the
-``SynthResult``: gains, wn, margins, metrics, step responses, trade curves, poles).
+edit) on each reference aircraft: the batched search (the default) and the one-candidate-at-a-
+time path it replaced (``synth.design.BATCHED = False``), interleaved in the same run (median of
+``--repeats``), with the ratio, and checks that both give the same result (largest difference
+relative to each array's magnitude over every number of the ``SynthResult``: gains, wn, margins,
+metrics, step responses, trade curves, poles).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import importlib
 import statistics
-import subprocess
-import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+import synth.design as design_mod
 from aero.analysis import analyze
 from geometry.assembly import load_assembly
 from synth.design import synthesize_result
 
 ROOT = Path(__file__).resolve().parents[1]
 AIRCRAFT = ("3seg_twin", "5seg_twin", "5seg_vtail")
-#: The last commit with the one-candidate-at-a-time synthesis.
-OLD_REV = "10d48b30f507f7a68c1b1b0865b298d4d23f6f2c"
-
-
-def load_old(rev: str):
-    """``synth.design`` of git revision ``rev``, imported as the package ``synth_old``."""
-    tmp = Path(tempfile.mkdtemp(prefix="synth_old_"))
-    pkg = tmp / "synth_old"
-    pkg.mkdir()
-    names = subprocess.run(
-        ["git", "ls-tree", "--name-only", rev, "synth/"],
-        cwd=ROOT, check=True, capture_output=True, text=True,
-    ).stdout.split()  # fmt: skip
-    for name in names:
-        src = subprocess.run(
-            ["git", "show", f"{rev}:{name}"], cwd=ROOT, check=True, capture_output=True, text=True
-        ).stdout
-        src = src.replace("from synth import", "from synth_old import")
-        src = src.replace("from synth.", "from synth_old.").replace(
-            "import synth.", "import synth_old."
-        )
-        (pkg / Path(name).name).write_text(src)
-    sys.path.insert(0, str(tmp))
-    return importlib.import_module("synth_old.design")
 
 
 def flat(x, prefix: str = "", out: dict | None = None) -> dict:
@@ -104,23 +77,29 @@ def difference(a, b) -> tuple[float, str, int]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=20)
-    ap.add_argument("--old", default=OLD_REV, help="git revision of the old synth package")
     args = ap.parse_args()
-    old = load_old(args.old)
-    print(f"synthesize_result, median of {args.repeats} (old = synth/ at {args.old[:10]})")
+
+    def sequential(aero, design):
+        design_mod.BATCHED = False
+        try:
+            return synthesize_result(aero, design)
+        finally:
+            design_mod.BATCHED = True
+
+    print(f"synthesize_result, median of {args.repeats} (old = BATCHED False)")
     print(f"{'aircraft':12s} {'new ms':>8s} {'old ms':>8s} {'ratio':>7s}  max rel diff")
     for name in AIRCRAFT:
         asm = load_assembly(str(ROOT / "assets" / "aircraft" / f"{name}.toml"))
         aero = analyze(asm)
         design = getattr(asm, "design", None)
-        new_res, old_res = synthesize_result(aero, design), old.synthesize_result(aero, design)
+        new_res, old_res = synthesize_result(aero, design), sequential(aero, design)
         t_new, t_old = [], []
         for _ in range(args.repeats):  # interleaved: the same machine load for both
             t = time.perf_counter()
             synthesize_result(aero, design)
             t_new.append(time.perf_counter() - t)
             t = time.perf_counter()
-            old.synthesize_result(aero, design)
+            sequential(aero, design)
             t_old.append(time.perf_counter() - t)
         m_new, m_old = statistics.median(t_new) * 1e3, statistics.median(t_old) * 1e3
         worst, where, n = difference(new_res, old_res)

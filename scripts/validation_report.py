@@ -171,12 +171,12 @@ DISCUSSION = """## Discussion
   -Cm0/Cm_delta_e, and the camber moment Cm0 of the PSU 94-097 wing comes from thin-airfoil
   theory on our side and from AVL's chordwise camber-slope sampling on the other; AVL's own value
   still moves by 0.06 deg from 8 to 16 chordwise panels.  Trim alpha agrees to ~0.2 deg.
-- **Yaw gains** are the most sensitive, because the yaw bandwidth is chosen from the Dutch-roll
-  terms (Cn_beta, Cn_r, CY_beta, Cl_beta) together in the coupled turn-entry check
-  (docs/autopilot.md); the verdict above counts where that amplifies the few-% derivative
-  differences beyond 10 %.  Roll `P` is ~0 on every aircraft (the airframe's own roll damping
-  already exceeds the target), and a small yaw `I` (< 0.2 P wn) acts little at the bandwidth:
-  both are compared absolutely.
+- **Yaw gains** follow the Dutch-roll terms (Cn_beta, Cn_r, CY_beta, Cl_beta): the yaw
+  bandwidth is a fixed ratio (1.2) of the frequency at which a P-only damper reaches the design
+  damping (docs/autopilot.md), so a few % of derivative difference gives a few % of gain
+  difference (an earlier rule, "highest wn keeping the closed-loop Dutch-roll damping", moved
+  yaw I by up to 65 % here).  Roll `P` is ~0 on every aircraft (the airframe's own roll damping
+  already exceeds the target) and is compared absolutely, as is any `I` below 0.2 P wn.
 - **`classic`** (the source study's per-surface corrections) is 30-100 % off on Cl_p and
   Cl_delta_a (no spanwise induction), 35-78 % on Cn_beta / Cn_r / Cn_delta_r (no sidewash, no
   fin-tailplane interaction, V-tail panels treated independently) and up to 47 % on Cm_alpha
