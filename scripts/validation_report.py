@@ -177,6 +177,13 @@ DISCUSSION = """## Discussion
   difference (an earlier rule, "highest wn keeping the closed-loop Dutch-roll damping", moved
   yaw I by up to 65 % here).  Roll `P` is ~0 on every aircraft (the airframe's own roll damping
   already exceeds the target) and is compared absolutely, as is any `I` below 0.2 P wn.
+- **Where the gain target is missed** (see the verdict): a deflection-limited axis whose
+  feed-forward alone already uses most of the throw.  On the 7-segment wing the 60 deg/s roll
+  step needs 15 of the 20 deg of aileron in steady state (FF), so only the last 5 deg are left
+  for the transient: a 3.5 % difference in Cl_delta_a moves the allowed wn by 12 % and I (~wn^2)
+  by ~22 %.  That is the physics of the rule, not a model error; it says the aircraft is
+  aileron-limited at that roll rate.  What closes it: a smaller `[design] roll.step_deg_s`, more
+  aileron (chord or throw), or a bandwidth rule with headroom (e.g. peak <= 90 % of the limit).
 - **`classic`** (the source study's per-surface corrections) is 30-100 % off on Cl_p and
   Cl_delta_a (no spanwise induction), 35-78 % on Cn_beta / Cn_r / Cn_delta_r (no sidewash, no
   fin-tailplane interaction, V-tail panels treated independently) and up to 47 % on Cm_alpha
