@@ -11,7 +11,6 @@ metrics, step responses, trade curves, poles).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import statistics
 import time
 from pathlib import Path
@@ -22,34 +21,16 @@ import synth.design as design_mod
 from aero.analysis import analyze
 from geometry.assembly import load_assembly
 from synth.design import synthesize_result
+from synth.result import flatten
 
 ROOT = Path(__file__).resolve().parents[1]
 AIRCRAFT = ("3seg_twin", "5seg_twin", "5seg_vtail")
 
 
-def flat(x, prefix: str = "", out: dict | None = None) -> dict:
-    """Every leaf of a result: numbers as arrays, strings / flags / None as they are."""
-    out = {} if out is None else out
-    if dataclasses.is_dataclass(x):
-        for f in dataclasses.fields(x):
-            flat(getattr(x, f.name), f"{prefix}.{f.name}", out)
-    elif isinstance(x, dict):
-        for k, v in x.items():
-            flat(v, f"{prefix}[{k}]", out)
-    elif isinstance(x, (tuple, list)) and not all(isinstance(v, (int, float)) for v in x):
-        for i, v in enumerate(x):
-            flat(v, f"{prefix}[{i}]", out)
-    elif x is None or isinstance(x, (str, bool)):
-        out[prefix] = x
-    else:
-        out[prefix] = np.asarray(x)
-    return out
-
-
 def difference(a, b) -> tuple[float, str, int]:
     """(largest relative difference, where, number of leaves); raises on a structural or
     non-numeric difference."""
-    fa, fb = flat(a), flat(b)
+    fa, fb = flatten(a), flatten(b)
     if fa.keys() != fb.keys():
         raise AssertionError(f"different fields: {sorted(set(fa) ^ set(fb))}")
     worst, where = 0.0, ""

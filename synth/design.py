@@ -531,17 +531,24 @@ def _refine_feasible(search: _Search, bad_wn: float, good_wn: float) -> float:
     return hi
 
 
-def _targets(a_red, a_full, margins, stable: bool, limit_deg: float) -> tuple[str, ...]:
-    """Why the full model misses the targets (empty: met)."""
+def _margin_notes(margins) -> list[str]:
+    """The margin targets (>= 6 dB both ways, >= 45 deg) that ``margins`` misses."""
     notes = []
-    if not stable:
-        notes.append("full-model closed loop unstable")
     if margins.gain_margin_db < _resp.MIN_GAIN_MARGIN_DB:
         notes.append(f"gain margin {margins.gain_margin_db:.1f} dB < 6 dB")
     if margins.gain_reduction_db > -_resp.MIN_GAIN_MARGIN_DB:
         notes.append(f"gain reduction margin {margins.gain_reduction_db:.1f} dB > -6 dB")
     if margins.phase_margin_deg < _resp.MIN_PHASE_MARGIN_DEG:
         notes.append(f"phase margin {margins.phase_margin_deg:.1f} deg < 45 deg")
+    return notes
+
+
+def _targets(a_red, a_full, margins, stable: bool, limit_deg: float) -> tuple[str, ...]:
+    """Why the full model misses the targets (empty: met)."""
+    notes = []
+    if not stable:
+        notes.append("full-model closed loop unstable")
+    notes += _margin_notes(margins)
     if a_full.overshoot > a_red.overshoot + TARGET_OVERSHOOT_PTS:
         notes.append(f"overshoot {a_full.overshoot:.0f} % (reduced model {a_red.overshoot:.0f} %)")
     if not math.isfinite(a_full.rise_time):
@@ -649,12 +656,7 @@ def _turn_targets(a_red, a_full, margins, stable, limit_deg, extra) -> tuple[str
     notes = []
     if not stable:
         notes.append("closed loops unstable (full lateral model)")
-    if margins.gain_margin_db < _resp.MIN_GAIN_MARGIN_DB:
-        notes.append(f"gain margin {margins.gain_margin_db:.1f} dB < 6 dB")
-    if margins.gain_reduction_db > -_resp.MIN_GAIN_MARGIN_DB:
-        notes.append(f"gain reduction margin {margins.gain_reduction_db:.1f} dB > -6 dB")
-    if margins.phase_margin_deg < _resp.MIN_PHASE_MARGIN_DEG:
-        notes.append(f"phase margin {margins.phase_margin_deg:.1f} deg < 45 deg")
+    notes += _margin_notes(margins)
     if not math.isfinite(a_full.rise_time):
         notes.append("the yaw rate never reaches 90 % of the turn rate")
     ratio = extra["turn_rate_ratio"]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -159,3 +160,23 @@ class SynthResult:
                     )
                 }
         return {"gains": gains, "step": step, "margins": margins, "synth_errors": self.errors}
+
+
+def flatten(x: Any, prefix: str = "", out: dict | None = None) -> dict[str, Any]:
+    """Every leaf of a (nested) result, keyed by its path: numbers as arrays, strings / flags /
+    None as they are.  For comparing two results number by number (tests, benchmarks)."""
+    out = {} if out is None else out
+    if dataclasses.is_dataclass(x):
+        for f in dataclasses.fields(x):
+            flatten(getattr(x, f.name), f"{prefix}.{f.name}", out)
+    elif isinstance(x, dict):
+        for k, v in x.items():
+            flatten(v, f"{prefix}[{k}]", out)
+    elif isinstance(x, (tuple, list)) and not all(isinstance(v, (int, float)) for v in x):
+        for i, v in enumerate(x):
+            flatten(v, f"{prefix}[{i}]", out)
+    elif x is None or isinstance(x, (str, bool)):
+        out[prefix] = x
+    else:
+        out[prefix] = np.asarray(x)
+    return out

@@ -9,7 +9,6 @@ checked here against the plain version it replaces, and the whole synthesis agai
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -21,32 +20,15 @@ from synth import gains as G
 from synth import lateral as L
 from synth import plants as P
 from synth import response as R
+from synth.result import flatten
 
 RTOL = 1e-9
-
-
-def _flat(x, prefix="", out=None) -> dict:
-    out = {} if out is None else out
-    if dataclasses.is_dataclass(x):
-        for f in dataclasses.fields(x):
-            _flat(getattr(x, f.name), f"{prefix}.{f.name}", out)
-    elif isinstance(x, dict):
-        for k, v in x.items():
-            _flat(v, f"{prefix}[{k}]", out)
-    elif isinstance(x, (tuple, list)) and not all(isinstance(v, (int, float)) for v in x):
-        for i, v in enumerate(x):
-            _flat(v, f"{prefix}[{i}]", out)
-    elif x is None or isinstance(x, (str, bool)):
-        out[prefix] = x
-    else:
-        out[prefix] = np.asarray(x)
-    return out
 
 
 def assert_same(a, b, rtol: float = RTOL) -> None:
     """Same structure, same strings and flags, numbers equal to ``rtol`` of each array's
     largest magnitude (pole sets compared sorted)."""
-    fa, fb = _flat(a), _flat(b)
+    fa, fb = flatten(a), flatten(b)
     assert fa.keys() == fb.keys()
     for k, x in fa.items():
         y = fb[k]
