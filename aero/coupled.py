@@ -618,15 +618,22 @@ KAPPA_MIN_RUN = 4
 KAPPA_DENSITY_FRACTION = 1.0 / 3.0
 
 
-def _junction_edges(strips: Strips) -> np.ndarray:
-    """(N-1,) bool: the edge between strips i and i+1 (same panel) is a junction -- another
-    surface's panel ends there (in the strip's plane within 2 % of the chord, over its chord)."""
+def _panel_ends(strips: Strips) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Leading-edge points of both ends of every panel (2P, 3), their surfaces (2P,), and each
+    strip's half-width vector along its span (N, 3)."""
     _, first = np.unique(strips.panel, return_index=True)
     _, last = np.unique(strips.panel[::-1], return_index=True)
     last = strips.n - 1 - last
     half = 0.5 * strips.width[:, None] * strips.span_vec
     ends = np.concatenate([strips.r_le[first] - half[first], strips.r_le[last] + half[last]])
     end_surf = np.concatenate([strips.surface[first], strips.surface[last]])
+    return ends, end_surf, half
+
+
+def _junction_edges(strips: Strips) -> np.ndarray:
+    """(N-1,) bool: the edge between strips i and i+1 (same panel) is a junction -- another
+    surface's panel ends there (in the strip's plane within 2 % of the chord, over its chord)."""
+    ends, end_surf, half = _panel_ends(strips)
     e = strips.r_le[:-1] + half[:-1]  # leading edge at the edge between i and i+1
     out = np.zeros(max(strips.n - 1, 0), dtype=bool)
     for p, sp in zip(ends, end_surf, strict=True):
@@ -763,12 +770,7 @@ def surface_groups(strips: Strips) -> list[np.ndarray]:
         ss = np.unique(strips.surface[strips.module == mod])
         for t in ss[1:]:
             union(ss[0], t)
-    _, first = np.unique(strips.panel, return_index=True)
-    _, last = np.unique(strips.panel[::-1], return_index=True)
-    last = strips.n - 1 - last
-    half = 0.5 * strips.width[:, None] * strips.span_vec
-    ends = np.concatenate([strips.r_le[first] - half[first], strips.r_le[last] + half[last]])
-    end_surf = np.concatenate([strips.surface[first], strips.surface[last]])
+    ends, end_surf, half = _panel_ends(strips)
     rel = ends[:, None, :] - strips.r_le[None, :, :]  # (ends, N, 3)
     t = np.einsum("enk,nk->en", rel, strips.span_vec) / strips.width + 0.5
     dn = np.abs(np.einsum("enk,nk->en", rel, strips.normal))
