@@ -44,9 +44,7 @@ class PipelineResult:
         if self.synth is not None:
             doc.update(self.synth.to_json())
         doc["errors"] = list(self.errors)
-        doc["warnings"] = list(self.warnings) + [
-            w for w in doc.get("warnings", []) if w not in self.warnings
-        ]
+        doc["warnings"] = list(self.warnings)  # aero's and synth's, collected by run_pipeline
         return doc
 
 

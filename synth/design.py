@@ -777,12 +777,7 @@ def design_axis(
             "the pole placement clamps, not an optimum: a small P at the same I raises the phase "
             "margin and lowers the overshoot (docs/autopilot.md, 'Roll: P = 0')"
         )
-    if m_full.gain_margin_db < _resp.MIN_GAIN_MARGIN_DB:
-        warn.append(f"gain margin {m_full.gain_margin_db:.1f} dB < 6 dB (full model)")
-    if m_full.gain_reduction_db > -_resp.MIN_GAIN_MARGIN_DB:
-        warn.append(f"gain reduction margin {m_full.gain_reduction_db:.1f} dB > -6 dB (full model)")
-    if m_full.phase_margin_deg < _resp.MIN_PHASE_MARGIN_DEG:
-        warn.append(f"phase margin {m_full.phase_margin_deg:.1f} deg < 45 deg (full model)")
+    warn += [f"{n} (full model)" for n in _margin_notes(m_full)]
     if turn is None:
         notes = _targets(red, ful, m_full, stable, max_deflection_deg)
     else:
