@@ -191,6 +191,29 @@ def cmd_screenshot(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from app.sweep import dry_run_text, run_sweep
+    from geometry.kit import load_kit
+
+    for flag in ("workers", "limit"):
+        v = getattr(args, flag)
+        if v is not None and v < 1:
+            print(f"error: --{flag} must be at least 1, got {v}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    kit = load_kit(args.kit)
+    if args.dry_run:
+        print(dry_run_text(kit, args.limit))
+        return 0
+    if not args.out:
+        print("error: sweep: give the output directory, -o DIR", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    s = run_sweep(kit, args.out, workers=args.workers, dask=args.dask, limit=args.limit)
+    print(f"{s.total} configurations: {s.computed} computed, {s.skipped} done already; "
+          f"{s.ok} ok, {s.safe} safe; {s.rate:.2f} configs/s on the {s.engine}")
+    print(f"wrote {s.out / 'results.csv'}, {s.out / 'results.parquet'}, {s.out / 'report.html'}")
+    return 0
+
+
 # --- parser ------------------------------------------------------------------------------------
 
 
@@ -248,6 +271,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--size", default="1280x800", help="WIDTHxHEIGHT pixels (default 1280x800)")
     s.add_argument("--panel", action="store_true", help="include the GUI panel (default: scene)")
     s.set_defaults(func=cmd_screenshot)
+
+    s = sub.add_parser("sweep", help="gains for every configuration of a kit (docs/sweep.md)")
+    s.add_argument("kit", metavar="KIT.toml")
+    s.add_argument("-o", "--out", metavar="DIR", help="output directory (required unless "
+                   "--dry-run); rerunning resumes")  # fmt: skip
+    s.add_argument("--workers", type=int, help="processes (default: every core)")
+    s.add_argument("--dask", metavar="ADDRESS|local",
+                   help="run on a Dask cluster: 'local' (a LocalCluster) or tcp://host:8786")
+    s.add_argument("--limit", type=int, metavar="N", help="only the first N configurations")
+    s.add_argument("--dry-run", action="store_true", help="print the count per base and stop")
+    s.set_defaults(func=cmd_sweep)
     return p
 
 

@@ -1,0 +1,602 @@
+"""``stripsynth sweep KIT.toml -o DIR``: the pipeline on every configuration of a kit.
+
+Writes into ``DIR`` (``docs/sweep.md``):
+
+- ``configs/<id>.toml``: each configuration as an ordinary assembly file (``stripsynth analyze``
+  on it gives its row's numbers exactly);
+- ``rows/<id>.json``: one row per configuration, written (atomically) as it finishes: the
+  resume and crash-safety record;
+- ``results.csv`` and ``results.parquet``: the table (:func:`columns`), rebuilt from the row
+  files during the run and at its end;
+- ``params/<id>.params`` and ``<id>.parm`` for the configurations the safety gate passes;
+- ``report.html``: plots against each axis, the unsafe configurations and why, the table.
+
+Engines: a local process pool (default), a Dask ``LocalCluster`` (``dask="local"``) or an
+existing Dask cluster (``dask="tcp://host:8786"``).  Each configuration runs the same
+:func:`app.pipeline.run_pipeline` on the same file text with one BLAS thread, so the table is the
+same to the last digit whatever the engine.  A rerun skips configurations whose row was written
+by the same code version (:func:`code_version`).
+"""
+
+from __future__ import annotations
+
+import csv
+import fcntl
+import hashlib
+import io
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+from geometry.errors import StripsynthError
+from geometry.fileio import atomic_write
+from geometry.kit import Configuration, Kit
+
+#: The dynamic modes with a column pair ``<mode>_wn`` [rad/s], ``<mode>_zeta``.
+MODES = ("short period", "phugoid", "roll", "spiral", "dutch roll")
+#: Dask's scheduler spends about this long on each task [s] (measured by
+#: ``benchmarks/bench_sweep.py``; ``docs/sweep.md``): batches keep it below MAX_OVERHEAD.
+TASK_OVERHEAD_S = 1e-3
+CONFIG_COST_S = 0.12  # s, one cold pipeline of a 5-segment aircraft (bench_sweep.py)
+MAX_OVERHEAD = 0.05
+TABLE_REFRESH_S = 30.0  # rebuild results.csv / .parquet at most this often during a run
+#: Row keys that are bookkeeping, not results (kept in rows/<id>.json, not in the table).
+PRIVATE_KEYS = ("timings",)
+
+
+class SweepError(StripsynthError):
+    """A sweep that cannot start (output directory in use, columns clash)."""
+
+
+# ------------------------------------------------------------------------------------------------
+# columns
+
+
+def _axes_names() -> tuple[str, ...]:
+    from synth.result import AXES
+
+    return AXES
+
+
+def result_columns() -> list[str]:
+    """The columns every row has (after ``config``, ``base`` and the axis columns)."""
+    from app.compare import KEY_DERIVATIVES
+    from synth.export import AP_PREFIX, PX4_PREFIX
+
+    cols = ["ok", "error", "safe", "unsafe_reasons", "mass", "cg_x", "cg_y", "cg_z",
+            "static_margin", "trim_alpha_deg", "trim_elevator_deg", *KEY_DERIVATIVES]  # fmt: skip
+    for m in MODES:
+        cols += [f"{_mode_key(m)}_wn", f"{_mode_key(m)}_zeta"]
+    for axis in _axes_names():
+        cols += [f"{PX4_PREFIX[axis]}_{k}" for k in ("P", "I", "FF", "IMAX")]
+    cols.append("FW_AIRSPD_TRIM")
+    for axis in _axes_names():
+        cols += [f"{AP_PREFIX[axis]}_{k}" for k in ("P", "I", "FF")]
+    cols.append("SCALING_SPEED")
+    for axis in _axes_names():
+        cols += [f"{axis}_{k}" for k in MARGIN_KEYS]
+    cols += ["warnings", "code_version"]
+    return cols
+
+
+#: Per-axis margin columns: nominal (full model) and the worst corner of the robust check.
+MARGIN_KEYS = ("gm_db", "pm_deg", "overshoot", "worst_gm_db", "worst_pm_deg", "worst_overshoot",
+               "worst_corner")  # fmt: skip
+_STRING_COLUMNS = {"config", "base", "error", "unsafe_reasons", "warnings", "code_version"}
+_BOOL_COLUMNS = {"ok", "safe"}
+
+
+def columns(kit: Kit) -> list[str]:
+    """Every column of the results table, in order."""
+    cols = ["config", "base", *kit.columns]
+    res = result_columns()
+    for a in kit.axes:
+        if a.column in res or a.column in ("config", "base"):
+            raise SweepError(f"{kit.source}: {a.label}: column '{a.column}' is also a result "
+                             "column; give the axis name = \"...\"")  # fmt: skip
+    return cols + res
+
+
+def _mode_key(name: str) -> str:
+    return name.replace(" ", "_")
+
+
+# ------------------------------------------------------------------------------------------------
+# the worker side: one configuration -> one row
+
+
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """``<version>+<hash>``: the tool version and a hash of every file that shapes a row (the
+    geometry, aero and synth packages, the pipeline, this module, the module catalog and the
+    airfoil data).  Rows written by another code version are recomputed on resume."""
+    from synth.export import tool_version
+
+    root = Path(__file__).resolve().parent.parent
+    files: list[Path] = []
+    for pkg in ("geometry", "aero", "synth"):
+        files += sorted((root / pkg).glob("*.py"))
+    files += [root / "app" / "pipeline.py", root / "app" / "sweep.py"]
+    for d in ("modules", "airfoils"):
+        files += sorted((root / "assets" / d).glob("*"))
+    h = hashlib.sha256()
+    for f in files:
+        if f.is_file():
+            h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
+    return f"{tool_version()}+{h.hexdigest()[:10]}"
+
+
+_WORKER_READY = False
+
+
+def _init_worker() -> None:
+    """One BLAS thread per worker process: the engines then compute identically (and two
+    processes on two cores do not oversubscribe)."""
+    global _WORKER_READY
+    if not _WORKER_READY:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(limits=1)
+        _WORKER_READY = True
+
+
+def _num(x: Any) -> float | None:
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def row_of(pipe) -> dict[str, Any]:
+    """The result columns of one pipeline run, read from its ``analyze --json`` document (so
+    ``stripsynth analyze configs/<id>.toml --json`` holds the same numbers), plus the safety
+    verdict and the gain names of the export files."""
+    from app.compare import KEY_DERIVATIVES
+    from synth.export import AP_PREFIX, PX4_IMAX, PX4_PREFIX
+    from synth.gains import px4_to_ardupilot
+
+    doc = pipe.to_json()
+    row: dict[str, Any] = dict.fromkeys(result_columns())
+    row["ok"] = bool(pipe.ok)
+    row["error"] = "; ".join(pipe.errors)
+    safety = getattr(pipe, "safety", None)
+    if safety is not None:
+        row["safe"] = bool(safety.safe)
+        row["unsafe_reasons"] = "; ".join(safety.reasons)
+    else:
+        row["unsafe_reasons"] = ""
+    if "mass" in doc:
+        row["mass"] = doc["mass"]["mass"]
+        row["cg_x"], row["cg_y"], row["cg_z"] = doc["mass"]["cg"]
+        row["static_margin"] = doc["static_margin"]
+        row["trim_alpha_deg"] = doc["trim"]["alpha_deg"]
+        row["trim_elevator_deg"] = doc["trim"]["elevator_deg"]
+        for k in KEY_DERIVATIVES:
+            row[k] = doc["derivatives"].get(k)
+        for md in doc["modes"]:
+            key = _mode_key(md["name"])
+            if md["name"] in MODES and row[f"{key}_wn"] is None:
+                row[f"{key}_wn"], row[f"{key}_zeta"] = md["wn"], md["zeta"]
+    gains, margins, step = doc.get("gains", {}), doc.get("margins", {}), doc.get("step", {})
+    for axis, g in gains.items():
+        pre, ap = PX4_PREFIX[axis], AP_PREFIX[axis]
+        for k in ("P", "I", "FF"):
+            row[f"{pre}_{k}"] = g[k]
+            row[f"{ap}_{k}"] = px4_to_ardupilot(g[k])
+        row[f"{pre}_IMAX"] = PX4_IMAX[axis]
+        m = margins[axis]
+        row[f"{axis}_gm_db"], row[f"{axis}_pm_deg"] = m["gain_margin_db"], m["phase_margin_deg"]
+        row[f"{axis}_overshoot"] = step[axis]["overshoot"]
+        robust = m.get("robust") or {}
+        for k in ("worst_gm_db", "worst_pm_deg", "worst_overshoot"):
+            row[f"{axis}_{k}"] = _num(robust.get(k))
+        corner = robust.get("worst_corner")
+        row[f"{axis}_worst_corner"] = None if corner is None else _corner_text(corner)
+    if pipe.synth is not None:
+        row["FW_AIRSPD_TRIM"] = row["SCALING_SPEED"] = pipe.synth.airspeed
+    row["warnings"] = " | ".join(doc["warnings"])
+    row["code_version"] = code_version()
+    return row
+
+
+def _corner_text(corner: Any) -> str:
+    """The robust check's worst corner as one cell (a dict as ``k=v`` pairs)."""
+    if isinstance(corner, dict):
+        return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                         for k, v in corner.items())  # fmt: skip
+    return str(corner)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One configuration as the worker gets it: the file text and the path it is written at
+    (the assembly's ``source``: airfoil files are looked up beside it, as ``analyze`` does)."""
+
+    id: str
+    text: str
+    source: str
+
+
+def run_one(task: Task) -> dict[str, Any]:
+    """Run the pipeline on one configuration: ``{"row", "px4", "parm", "timings"}`` (the export
+    texts for a safe configuration, else None).  Never raises: a failure is a row."""
+    from app.pipeline import run_pipeline
+    from geometry.assembly import parse_assembly
+
+    _init_worker()
+    t0 = time.perf_counter()
+    px4 = parm = None
+    timings: dict[str, float] = {}
+    try:
+        pipe = run_pipeline(parse_assembly(task.text, task.source))
+        timings = dict(pipe.timings)
+        row = row_of(pipe)
+        if row["safe"] and pipe.synth is not None:
+            from synth.export import Provenance, ardupilot_parm_text, px4_params_text
+
+            prov = Provenance.from_aero(pipe.aero, pipe.assembly.name, task.text.encode())
+            px4, parm = px4_params_text(pipe.synth, prov), ardupilot_parm_text(pipe.synth, prov)
+    except Exception as e:  # noqa: BLE001 - a failing configuration is a row, not the end
+        row = dict.fromkeys(result_columns())
+        row.update(ok=False, error=_one_line(e), unsafe_reasons="", warnings="",
+                   code_version=code_version())  # fmt: skip
+    timings["total"] = time.perf_counter() - t0
+    row["config"] = task.id
+    return {"row": row, "px4": px4, "parm": parm, "timings": timings}
+
+
+def _one_line(e: BaseException) -> str:
+    msg = " ".join(str(e).split())
+    return msg if isinstance(e, StripsynthError) else f"internal error: {type(e).__name__}: {msg}"
+
+
+def run_batch(tasks: list[Task]) -> list[dict[str, Any]]:
+    """:func:`run_one` over a batch (the unit an engine schedules)."""
+    return [run_one(t) for t in tasks]
+
+
+# ------------------------------------------------------------------------------------------------
+# engines
+
+
+def batch_size(n: int, workers: int, *, distributed: bool) -> int:
+    """Configurations per task.  A Dask scheduler handles tasks one at a time, so its share of
+    the wall time is ``workers * TASK_OVERHEAD_S / (batch * CONFIG_COST_S)``: the batch keeps that
+    below MAX_OVERHEAD, but small enough to leave 4 tasks per worker for load balance.  The
+    local pool's overhead per task is far below a configuration's cost: batches of one, so every
+    row is written the moment it is computed."""
+    if not distributed:
+        return 1
+    need = math.ceil(workers * TASK_OVERHEAD_S / (MAX_OVERHEAD * CONFIG_COST_S))
+    return max(1, min(need, n // (4 * workers) or 1))
+
+
+def _batches(tasks: list[Task], size: int) -> Iterator[list[Task]]:
+    for i in range(0, len(tasks), size):
+        yield tasks[i : i + size]
+
+
+def _run_local(tasks: list[Task], workers: int) -> Iterator[dict[str, Any]]:
+    import multiprocessing
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
+
+    # spawn: the workers start clean (no copied threads or locks of the parent)
+    ctx = multiprocessing.get_context("spawn")
+    window = 4 * workers  # batches in flight: memory stays bounded for any kit size
+    batches = _batches(tasks, batch_size(len(tasks), workers, distributed=False))
+    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
+        pending = set()
+        for b in batches:
+            pending.add(pool.submit(run_batch, b))
+            if len(pending) >= window:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    yield from f.result()
+        for f in as_completed(pending):
+            yield from f.result()
+
+
+def _run_dask(tasks: list[Task], address: str, workers: int) -> Iterator[dict[str, Any]]:
+    import logging
+
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if address == "local":
+        # one single-threaded worker process per core, like the local pool
+        logging.getLogger("distributed").setLevel(logging.WARNING)
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)  # fmt: skip
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(address, timeout=10)
+        except (OSError, TimeoutError, ValueError) as e:
+            raise SweepError(f"--dask {address}: cannot connect: {e}") from None
+    try:
+        nthreads = sum(client.nthreads().values()) or workers
+        size = batch_size(len(tasks), nthreads, distributed=True)
+        batches = _batches(tasks, size)
+        window = 4 * nthreads
+        ac = as_completed()
+        for b in batches:
+            ac.add(client.submit(run_batch, b, pure=False))
+            if ac.count() >= window:
+                break
+        for fut in ac:
+            results = fut.result()
+            fut.release()
+            nxt = next(batches, None)
+            if nxt is not None:
+                ac.add(client.submit(run_batch, nxt, pure=False))
+            yield from results
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# ------------------------------------------------------------------------------------------------
+# files
+
+
+@dataclass
+class SweepSummary:
+    """What a sweep did: counts, the engine, wall time, where the table is."""
+
+    out: Path
+    total: int
+    skipped: int  # done already (same code version)
+    computed: int
+    ok: int
+    safe: int
+    engine: str
+    seconds: float
+    timings: list[dict[str, float]] = field(default_factory=list)  # per computed configuration
+
+    @property
+    def rate(self) -> float:
+        """Configurations computed per second of wall time."""
+        return self.computed / self.seconds if self.seconds > 0 else float("nan")
+
+
+def _write_if_changed(path: Path, text: str) -> None:
+    try:
+        if path.read_text(encoding="utf-8") == text:
+            return
+    except (FileNotFoundError, UnicodeDecodeError):
+        pass
+    atomic_write(path, text)
+
+
+def _read_row(path: Path) -> dict[str, Any] | None:
+    """A row file, or None when it is missing or unreadable (then the configuration reruns)."""
+    try:
+        row = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return row if isinstance(row, dict) and "row" in row else None
+
+
+def _table_rows(configs: list[Configuration], rows: dict[str, dict[str, Any]],
+                cols: list[str]) -> list[dict[str, Any]]:  # fmt: skip
+    out = []
+    for c in configs:
+        r = rows.get(c.id)
+        if r is None:
+            continue
+        full = dict.fromkeys(cols)
+        full.update({k: v for k, v in r.items() if k in full})
+        full.update(config=c.id, base=c.base, **c.values)
+        out.append(full)
+    return out
+
+
+def _csv_cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return repr(v) if isinstance(v, float) else str(v)  # repr: floats round-trip exactly
+
+
+def write_table(out: Path, table: list[dict[str, Any]], cols: list[str]) -> None:
+    """``results.csv`` and ``results.parquet`` (both atomic)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for r in table:
+        w.writerow([_csv_cell(r[c]) for c in cols])
+    atomic_write(out / "results.csv", buf.getvalue())
+
+    def arrow_type(c: str):
+        if c in _STRING_COLUMNS or c.endswith("_worst_corner"):
+            return pa.string()
+        if c in _BOOL_COLUMNS:
+            return pa.bool_()
+        vals = [r[c] for r in table if r[c] is not None]
+        if any(isinstance(v, str) for v in vals):  # an axis of strings (design wn "auto", ...)
+            return pa.string()
+        return pa.float64()
+
+    schema = pa.schema([(c, arrow_type(c)) for c in cols])
+    data = {c: [_arrow_value(r[c], schema.field(c).type) for r in table] for c in cols}
+    sink = pa.BufferOutputStream()
+    pq.write_table(pa.table(data, schema=schema), sink)
+    atomic_write(out / "results.parquet", sink.getvalue().to_pybytes())
+
+
+def _arrow_value(v: Any, t) -> Any:
+    import pyarrow as pa
+
+    if v is None:
+        return None
+    if t == pa.string():
+        return str(v)
+    return v
+
+
+def read_csv(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """The rows of a ``results.csv`` with their types back (floats exact, booleans, None for an
+    empty cell).  For tests and scripts that read a sweep."""
+    out = []
+    with open(path, newline="", encoding="utf-8") as f:
+        for r in csv.DictReader(f):
+            row: dict[str, Any] = {}
+            for k, v in r.items():
+                if v == "":
+                    row[k] = None
+                elif k in _BOOL_COLUMNS:
+                    row[k] = v == "true"
+                elif k in _STRING_COLUMNS or k.endswith("_worst_corner"):
+                    row[k] = v
+                else:
+                    try:
+                        row[k] = float(v)
+                    except ValueError:
+                        row[k] = v
+            out.append(row)
+    return out
+
+
+class _DirLock:
+    """An exclusive lock on ``DIR/.sweep.lock``: two sweeps never write one directory (the OS
+    drops the lock when the process dies, also by SIGKILL)."""
+
+    def __init__(self, out: Path):
+        self.path = out / ".sweep.lock"
+        self.fd: int | None = None
+
+    def __enter__(self):
+        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(self.fd)
+            raise SweepError(f"{self.path.parent}: another sweep is writing here") from None
+        return self
+
+    def __exit__(self, *exc):
+        assert self.fd is not None
+        fcntl.flock(self.fd, fcntl.LOCK_UN)
+        os.close(self.fd)
+
+
+def _stale_temp_files(d: Path) -> Iterable[Path]:
+    """Temporary files of :func:`atomic_write` left by a killed run (``.<name>.<rand>.tmp``)."""
+    return d.glob(".*.tmp")
+
+
+# ------------------------------------------------------------------------------------------------
+# the sweep
+
+
+def run_sweep(
+    kit: Kit,
+    out: str | os.PathLike,
+    *,
+    workers: int | None = None,
+    dask: str | None = None,
+    limit: int | None = None,
+    progress: bool = True,
+    log: Callable[[str], Any] | None = None,
+) -> SweepSummary:
+    """Run (or resume) the sweep of ``kit`` into ``out``; see the module docstring.
+
+    ``workers``: processes of the local pool or of ``dask="local"`` (default: every core).
+    ``limit``: only the first ``limit`` configurations (in the kit's order)."""
+    from tqdm import tqdm
+
+    t_start = time.perf_counter()
+    log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
+    workers = workers or os.cpu_count() or 1
+    configs = kit.configurations(limit)  # validates every configuration before anything runs
+    cols = columns(kit)
+    out = Path(out)
+    for d in (out, out / "configs", out / "rows", out / "params"):
+        d.mkdir(parents=True, exist_ok=True)
+    engine = "local pool" if dask is None else ("dask LocalCluster" if dask == "local" else
+                                                f"dask {dask}")  # fmt: skip
+    with _DirLock(out):
+        for d in ("configs", "rows", "params"):
+            for p in _stale_temp_files(out / d):
+                p.unlink(missing_ok=True)
+        version = code_version()
+        rows: dict[str, dict[str, Any]] = {}
+        todo: list[Task] = []
+        queued: set[str] = set()
+        for c in configs:
+            path = out / "configs" / f"{c.id}.toml"
+            text = c.toml()
+            _write_if_changed(path, text)
+            if c.id in rows or c.id in queued:
+                continue  # two bases that give the same aircraft: computed once
+            old = _read_row(out / "rows" / f"{c.id}.json")
+            if old is not None and old["row"].get("code_version") == version:
+                rows[c.id] = old["row"]
+                continue
+            todo.append(Task(c.id, text, str(path)))
+            queued.add(c.id)
+        skipped = len(rows)
+        log(f"{kit.name}: {len(configs)} configurations, {skipped} done already, "
+            f"{len(todo)} to run on the {engine} ({workers if dask in (None, 'local') else '?'}"
+            " workers)")  # fmt: skip
+        timings: list[dict[str, float]] = []
+        last_table = time.perf_counter()
+        t_run = time.perf_counter()
+        if todo:
+            results = (_run_local(todo, workers) if dask is None else
+                       _run_dask(todo, dask, workers))  # fmt: skip
+            with tqdm(total=len(todo), unit="config", file=sys.stderr, disable=not progress,
+                      dynamic_ncols=True) as bar:  # fmt: skip
+                for res in results:
+                    cid = res["row"]["config"]
+                    if res["px4"] is not None:
+                        atomic_write(out / "params" / f"{cid}.params", res["px4"])
+                        atomic_write(out / "params" / f"{cid}.parm", res["parm"])
+                    # the row last: a row on disk means its files are complete
+                    atomic_write(
+                        out / "rows" / f"{cid}.json",
+                        json.dumps({"row": res["row"], "timings": res["timings"]}),
+                    )
+                    rows[cid] = res["row"]
+                    timings.append(res["timings"])
+                    bar.update(1)
+                    if time.perf_counter() - last_table > TABLE_REFRESH_S:
+                        write_table(out, _table_rows(configs, rows, cols), cols)
+                        last_table = time.perf_counter()
+        run_seconds = time.perf_counter() - t_run
+        table = _table_rows(configs, rows, cols)
+        write_table(out, table, cols)
+        from app.sweep_report import write_sweep_report
+
+        write_sweep_report(out / "report.html", kit, table, cols)
+    summary = SweepSummary(
+        out=out, total=len(configs), skipped=skipped, computed=len(todo),
+        ok=sum(bool(r["ok"]) for r in table), safe=sum(bool(r["safe"]) for r in table),
+        engine=engine, seconds=run_seconds if todo else time.perf_counter() - t_start,
+        timings=timings,
+    )  # fmt: skip
+    return summary
+
+
+def dry_run_text(kit: Kit, limit: int | None = None) -> str:
+    """The configuration count per base (after validating every configuration)."""
+    configs = kit.configurations(limit)
+    lines = [f"{kit.name}: {len(configs)} configurations"]
+    for stem in kit.bases:
+        axes = kit.applicable(stem)
+        n = sum(c.base == stem for c in configs)
+        dims = " x ".join(f"{len(a.values)} {a.column}" for a in axes) or "no axes"
+        lines.append(f"  {stem}: {n}  ({dims})")
+    return "\n".join(lines)

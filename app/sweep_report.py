@@ -1,0 +1,130 @@
+"""``DIR/report.html`` of a sweep: gains and margins against each axis, the unsafe
+configurations and why, and the table.  Self-contained (images embedded), written atomically."""
+
+from __future__ import annotations
+
+import io
+import os
+from typing import Any
+
+from app.report import markdown_to_html
+from geometry.fileio import atomic_write
+from geometry.kit import Kit
+
+#: Rows of the table shown in the page (the CSV / Parquet files hold all of them).
+MAX_TABLE_ROWS = 500
+#: Columns of the page's table (the files hold every column).
+PAGE_COLUMNS = ("ok", "safe", "static_margin", "trim_alpha_deg", "FW_RR_P", "FW_RR_I",
+                "FW_RR_FF", "FW_PR_P", "FW_PR_I", "FW_PR_FF", "FW_YR_P", "FW_YR_I", "FW_YR_FF",
+                "roll_pm_deg", "pitch_pm_deg", "yaw_pm_deg")  # fmt: skip
+GAINS = (("FW_RR_P", "roll P"), ("FW_PR_P", "pitch P"), ("FW_YR_P", "yaw P"),
+         ("FW_RR_FF", "roll FF"), ("FW_PR_FF", "pitch FF"), ("FW_YR_FF", "yaw FF"))  # fmt: skip
+AXES = ("roll", "pitch", "yaw")
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    fig.clear()
+    return buf.getvalue()
+
+
+def axis_figure(kit: Kit, table: list[dict[str, Any]], column: str):
+    """Gains (top) and phase margins (bottom: nominal filled, worst corner hollow) of every
+    configuration against the axis ``column``, one colour per base; unsafe ones marked x."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 6.5), layout="constrained")
+    ax_p, ax_ff, ax_pm, ax_wpm = fig.subplots(2, 2).ravel()
+    rows = [r for r in table if r.get(column) is not None]
+    values = sorted({r[column] for r in rows}, key=lambda v: (isinstance(v, str), v))
+    numeric = all(isinstance(v, int | float) for v in values)
+    pos = (lambda v: v) if numeric else (lambda v: values.index(v))
+    colours = {b: f"C{i}" for i, b in enumerate(kit.bases)}
+    for ax, gains in ((ax_p, GAINS[:3]), (ax_ff, GAINS[3:])):
+        for (col, label), marker in zip(gains, ("o", "s", "^"), strict=True):
+            for base, c in colours.items():
+                pts = [(pos(r[column]), r[col]) for r in rows
+                       if r["base"] == base and r[col] is not None]  # fmt: skip
+                if pts:
+                    ax.scatter(*zip(*pts, strict=True), color=c, marker=marker, s=22,
+                               label=f"{label}, {base}")  # fmt: skip
+        ax.set_ylabel("PX4 gain")
+        ax.grid(alpha=0.3)
+    ax_p.set_title("P gains")
+    ax_ff.set_title("feed-forward gains")
+    for ax, key, title in ((ax_pm, "pm_deg", "phase margin, nominal"),
+                           (ax_wpm, "worst_pm_deg", "phase margin, worst corner")):  # fmt: skip
+        for axis, marker in zip(AXES, ("o", "s", "^"), strict=True):
+            for base, c in colours.items():
+                pts = [(pos(r[column]), r[f"{axis}_{key}"]) for r in rows
+                       if r["base"] == base and r[f"{axis}_{key}"] is not None]  # fmt: skip
+                if pts:
+                    ax.scatter(*zip(*pts, strict=True), color=c, marker=marker, s=22,
+                               label=f"{axis}, {base}")  # fmt: skip
+        bad = [pos(r[column]) for r in rows if r["safe"] is False or not r["ok"]]
+        if bad:
+            ax.scatter(bad, [0.0] * len(bad), color="#b00020", marker="x", s=40,
+                       label="unsafe / failed")  # fmt: skip
+        ax.set_title(title)
+        ax.set_ylabel("deg")
+        ax.grid(alpha=0.3)
+    for ax in (ax_p, ax_ff, ax_pm, ax_wpm):
+        ax.set_xlabel(column)
+        if not numeric:
+            ax.set_xticks(range(len(values)), [str(v) for v in values])
+    ax_p.legend(fontsize=6, ncol=2)
+    ax_pm.legend(fontsize=6, ncol=2)
+    return fig
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v).replace("|", "/")
+
+
+def write_sweep_report(
+    path: str | os.PathLike, kit: Kit, table: list[dict[str, Any]], cols: list[str]
+) -> None:
+    """Write the sweep's ``report.html`` (see the module docstring)."""
+    n_ok = sum(bool(r["ok"]) for r in table)
+    n_safe = sum(r["safe"] is True for r in table)
+    n_unsafe = sum(r["safe"] is False for r in table)
+    md = [f"# Sweep: {kit.name}", ""]
+    md.append(f"{len(table)} configurations of {len(kit.bases)} bases ({', '.join(kit.bases)}): "
+              f"{n_ok} analysed, {len(table) - n_ok} failed; {n_safe} pass the safety gate, "
+              f"{n_unsafe} do not.  Full table: `results.csv`, `results.parquet`; each "
+              "configuration's file: `configs/<config>.toml`; parameters of the safe ones: "
+              "`params/`.")  # fmt: skip
+    images: dict[str, bytes] = {}
+    md += ["", "## Gains and margins against each axis", ""]
+    for a in kit.axes:
+        name = f"axis_{a.index}.png"
+        images[name] = _png(axis_figure(kit, table, a.column))
+        md += [f"### {a.column}", "", f"![{a.column}]({name})", ""]
+    bad = [r for r in table if not r["ok"] or r["safe"] is False]
+    md += ["## Unsafe or failed configurations", ""]
+    if bad:
+        md += ["| config | base | " + " | ".join(kit.columns) + " | why |",
+               "|---|---|" + "---|" * len(kit.columns) + "---|"]  # fmt: skip
+        for r in bad[:MAX_TABLE_ROWS]:
+            why = r["error"] if not r["ok"] else r["unsafe_reasons"]
+            md.append(
+                f"| {r['config']} | {r['base']} | "
+                + " | ".join(_cell(r[c]) for c in kit.columns)
+                + f" | {_cell(why)} |"
+            )
+    else:
+        md.append("None.")
+    shown = table[:MAX_TABLE_ROWS]
+    md += ["", f"## Table ({len(shown)} of {len(table)} rows, {len(PAGE_COLUMNS)} of "
+           f"{len(cols)} columns)", ""]  # fmt: skip
+    head = ["config", "base", *kit.columns, *PAGE_COLUMNS]
+    md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    md += ["| " + " | ".join(_cell(r.get(c)) for c in head) + " |" for r in shown]
+    atomic_write(path, markdown_to_html("\n".join(md) + "\n", f"Sweep: {kit.name}", images))

@@ -1,0 +1,341 @@
+"""Reconfigurable kits: base assemblies and axes of variation, expanded into configurations.
+
+A kit file (TOML, ``format = 1``; ``docs/sweep.md``)::
+
+    format = 1
+    name = "trainer kit"
+    bases = ["3seg_twin.toml", "5seg_vtail.toml"]   # relative to the kit file
+
+    [[vary]]
+    modules = ["tail_l", "tail_r", "vtail"]   # every listed module present in a base
+    field = "boom_length"
+    values = [0.5, 0.6, 0.7]
+
+    [[vary]]
+    flight = "airspeed"                        # or design = "roll.zeta", analysis = "..."
+    values = [14.0, 17.0]
+
+The configurations of a base are the Cartesian product of the axes that apply to it (a module
+axis applies when at least one of its modules is in the base; flight, design and analysis axes
+always apply).  Every configuration is an ordinary :class:`~geometry.assembly.Assembly`,
+validated when the kit is expanded, and carries a content-hash id: the same aircraft always
+gets the same id, whichever kit (or axis names) produced it.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import math
+import tomllib
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from geometry.assembly import (
+    MODULE_KEYS,
+    Assembly,
+    _set_path,
+    dumps_assembly,
+    load_assembly,
+    validate,
+)
+from geometry.errors import AssemblyError, StripsynthError
+
+FORMAT = 1
+TOP_KEYS = ("format", "name", "bases", "vary")
+#: What an axis varies: the key naming it in a ``[[vary]]`` table.
+AXIS_KINDS = ("modules", "flight", "design", "analysis")
+VARY_KEYS = (*AXIS_KINDS, "field", "values", "name")
+ID_LENGTH = 12  # hex digits of sha256: 48 bits, collision-free far beyond any kit's size
+
+
+class KitError(StripsynthError, ValueError):
+    """Invalid kit file: ``kit.toml: vary #2 'boom_length': field 'values': message``."""
+
+    def __init__(
+        self, message: str, *, file: str | None = None, axis: str | None = None,
+        field: str | None = None,
+    ):  # fmt: skip
+        self.message, self.file, self.axis, self.field = message, file, axis, field
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        parts = [self.file or "<kit>"]
+        if self.axis is not None:
+            parts.append(self.axis)
+        if self.field is not None:
+            parts.append(f"field '{self.field}'")
+        return ": ".join(parts) + f": {self.message}"
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One ``[[vary]]`` table: ``kind`` "modules" (``target`` the module ids, ``field`` the
+    dotted parameter), "flight" / "design" / "analysis" (``field`` the dotted key)."""
+
+    index: int  # 1-based position in the file
+    kind: str
+    field: str
+    values: tuple[Any, ...]
+    modules: tuple[str, ...] = ()
+    column: str = ""  # the result-table column (``name`` or derived, see Kit docs)
+
+    @property
+    def label(self) -> str:
+        """How errors name the axis: ``vary #2 'boom_length'``."""
+        return f"vary #{self.index} '{self.column}'"
+
+    def applies(self, asm: Assembly) -> bool:
+        """Whether the axis varies anything in ``asm``."""
+        return self.kind != "modules" or any(m in asm.ids for m in self.modules)
+
+    def apply(self, asm: Assembly, value: Any) -> Assembly:
+        """``asm`` with this axis at ``value`` (not validated)."""
+        parts = self.field.split(".")
+        if self.kind == "modules":
+            mods = []
+            for m in asm.modules:
+                if m.id in self.modules:
+                    params = copy.deepcopy(m.params)
+                    _set_path(params, parts, value)
+                    m = replace(m, params=params)
+                mods.append(m)
+            return replace(asm, modules=tuple(mods))
+        table = copy.deepcopy(getattr(asm, self.kind))
+        if self.kind == "flight":  # as set_flight: altitude and density exclude each other
+            table.pop({"altitude": "density", "density": "altitude"}.get(self.field, ""), None)
+        _set_path(table, parts, value)
+        return replace(asm, **{self.kind: table})
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One aircraft of a kit: ``base`` (the base's file stem) with ``values`` (axis column ->
+    value; axes that do not apply to the base are absent)."""
+
+    id: str
+    base: str
+    values: dict[str, Any]
+    assembly: Assembly
+
+    def toml(self) -> str:
+        """The configuration as an ordinary assembly file."""
+        return dumps_assembly(self.assembly)
+
+
+@dataclass(frozen=True)
+class Kit:
+    """A parsed kit: ``bases`` (stem -> validated assembly, file order) and ``axes``."""
+
+    name: str
+    source: str
+    bases: dict[str, Assembly]
+    axes: tuple[Axis, ...]
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The axis columns, in file order."""
+        return tuple(a.column for a in self.axes)
+
+    def applicable(self, base: str) -> tuple[Axis, ...]:
+        """The axes that vary something in ``base``."""
+        return tuple(a for a in self.axes if a.applies(self.bases[base]))
+
+    def count(self, base: str | None = None) -> int:
+        """Number of configurations of ``base`` (all bases when None), without building them."""
+        if base is None:
+            return sum(self.count(b) for b in self.bases)
+        return math.prod(len(a.values) for a in self.applicable(base))
+
+    def configurations(self, limit: int | None = None) -> list[Configuration]:
+        """Every configuration, validated (``limit``: the first ``limit`` only), in a fixed order:
+        bases in file order, then the product of the applicable axes in file order (the last
+        axis varying fastest).  :class:`KitError` names the base and the values of the first
+        configuration that is not a valid assembly."""
+        out: list[Configuration] = []
+        for stem, base in self.bases.items():
+            axes = self.applicable(stem)
+            for combo in itertools.product(*(a.values for a in axes)):
+                if limit is not None and len(out) >= limit:
+                    return out
+                out.append(self._configuration(stem, base, axes, combo))
+        return out
+
+    def _configuration(
+        self, stem: str, base: Assembly, axes: tuple[Axis, ...], combo: tuple[Any, ...]
+    ) -> Configuration:
+        asm = base
+        for a, v in zip(axes, combo, strict=True):
+            asm = a.apply(asm, v)
+        values = {a.column: v for a, v in zip(axes, combo, strict=True)}
+        tag = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                        for k, v in values.items())  # fmt: skip
+        asm = replace(asm, name=f"{base.name} [{tag}]" if tag else base.name)
+        try:
+            validate(asm)
+        except AssemblyError as e:
+            where = f"base '{stem}' [{tag}]"
+            raise KitError(f"{where}: {_strip_file(e)}", file=self.source) from None
+        return Configuration(config_id(asm), stem, values, asm)
+
+
+def config_id(asm: Assembly) -> str:
+    """Content hash of an assembly: sha256 of its file text without the name, shortened.  Two
+    assemblies that analyse the same (same modules, values, flight, design, analysis) share it."""
+    text = dumps_assembly(replace(asm, name="", source=None))
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:ID_LENGTH]
+
+
+def _strip_file(e: AssemblyError) -> str:
+    """An assembly error without its file part (the kit names the base instead)."""
+    parts = [] if e.module is None else [f"module '{e.module}'"]
+    parts += [] if e.field is None else [f"field '{e.field}'"]
+    return ": ".join([*parts, e.message])
+
+
+def _plain_value(v: Any, where: dict[str, Any]) -> Any:
+    """A kit value as an assembly holds it: TOML scalars only; integers as floats, so
+    ``values = [14]`` and ``[14.0]`` give the same configuration (every numeric field is a
+    float)."""
+    if isinstance(v, bool) or isinstance(v, str):
+        return v
+    if isinstance(v, int | float):
+        if not math.isfinite(v):
+            raise KitError(f"{v!r} is not a finite number", **where)
+        return float(v)
+    raise KitError(f"values must be numbers or strings, got {v!r}", **where)
+
+
+def _axis(i: int, t: Any, source: str) -> Axis:
+    label = f"vary #{i}"
+    if not isinstance(t, dict):
+        raise KitError("must be a [[vary]] table", file=source, axis=label)
+    for k in t:
+        if k not in VARY_KEYS:
+            raise KitError(f"unknown key; allowed: {', '.join(VARY_KEYS)}", file=source,
+                           axis=label, field=k)  # fmt: skip
+    kinds = [k for k in AXIS_KINDS if k in t]
+    if len(kinds) != 1:
+        raise KitError("give exactly one of modules = [...] (with field), flight = \"key\", "
+                       "design = \"key\", analysis = \"key\"", file=source, axis=label)  # fmt: skip
+    kind = kinds[0]
+    modules: tuple[str, ...] = ()
+    if kind == "modules":
+        mods = t["modules"]
+        if not isinstance(mods, list) or not mods or not all(isinstance(m, str) for m in mods):
+            raise KitError("must be a non-empty list of module ids", file=source, axis=label,
+                           field="modules")  # fmt: skip
+        modules = tuple(mods)
+        fld = t.get("field")
+        if not isinstance(fld, str) or not fld:
+            raise KitError('missing or non-string (the module parameter, e.g. "boom_length")',
+                           file=source, axis=label, field="field")  # fmt: skip
+        if fld.split(".")[0] in MODULE_KEYS:
+            raise KitError(f"'{fld}' is not a module parameter", file=source, axis=label,
+                           field="field")  # fmt: skip
+        column = f"{modules[0]}.{fld}" if len(modules) == 1 else fld
+    else:
+        if "field" in t:
+            raise KitError(f"a {kind} axis names its key in '{kind}', not in 'field'",
+                           file=source, axis=label, field="field")  # fmt: skip
+        fld = t[kind]
+        if not isinstance(fld, str) or not fld:
+            raise KitError(f'must be a string (e.g. {kind} = "airspeed")', file=source,
+                           axis=label, field=kind)  # fmt: skip
+        column = f"{kind}.{fld}"
+    name = t.get("name", column)
+    if not isinstance(name, str) or not name:
+        raise KitError("must be a non-empty string (the result column)", file=source,
+                       axis=label, field="name")  # fmt: skip
+    label = f"vary #{i} '{name}'"
+    vals = t.get("values")
+    if not isinstance(vals, list) or not vals:
+        raise KitError("must be a non-empty list", file=source, axis=label, field="values")
+    where = {"file": source, "axis": label, "field": "values"}
+    values = tuple(_plain_value(v, where) for v in vals)
+    if len(set(values)) != len(values):
+        raise KitError(f"duplicate values in {vals!r}", **where)
+    return Axis(i, kind, fld, values, modules, name)
+
+
+def parse_kit(text: str, source: str = "<kit>") -> Kit:
+    """Parse and validate kit TOML ``text`` (base paths relative to ``source``'s directory):
+    the file, every base assembly, every axis value on every base it applies to."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise KitError(f"TOML syntax error: {e}", file=source) from None
+    for k in doc:
+        if k not in TOP_KEYS:
+            raise KitError(f"unknown top-level key; allowed: {', '.join(TOP_KEYS)}", file=source,
+                           field=k)  # fmt: skip
+    fmt = doc.get("format")
+    if isinstance(fmt, bool) or fmt != FORMAT:
+        raise KitError(f"missing or unsupported format {fmt!r}; this version reads "
+                       f"format = {FORMAT}", file=source, field="format")  # fmt: skip
+    name = doc.get("name", Path(source).stem)
+    if not isinstance(name, str):
+        raise KitError(f"must be a string, got {name!r}", file=source, field="name")
+    raw_bases = doc.get("bases")
+    if (
+        not isinstance(raw_bases, list)
+        or not raw_bases
+        or not all(isinstance(b, str) for b in raw_bases)
+    ):
+        raise KitError("must be a non-empty list of assembly file paths", file=source,
+                       field="bases")  # fmt: skip
+    here = Path(source).parent if not source.startswith("<") else Path.cwd()
+    bases: dict[str, Assembly] = {}
+    for b in raw_bases:
+        path = Path(b) if Path(b).is_absolute() else here / b
+        stem = path.stem
+        if stem in bases:
+            raise KitError(f"two bases named '{stem}': give the files distinct names",
+                           file=source, field="bases")  # fmt: skip
+        try:
+            bases[stem] = load_assembly(path)
+        except AssemblyError as e:
+            raise KitError(f"base '{b}': {e}", file=source, field="bases") from None
+    raw_vary = doc.get("vary", [])
+    if not isinstance(raw_vary, list):
+        raise KitError("must be [[vary]] tables", file=source, field="vary")
+    axes = tuple(_axis(i + 1, t, source) for i, t in enumerate(raw_vary))
+    seen: dict[str, Axis] = {}
+    for a in axes:
+        if a.column in seen:
+            raise KitError(f"same column as {seen[a.column].label}; give one of them "
+                           "name = \"...\"", file=source, axis=a.label)  # fmt: skip
+        seen[a.column] = a
+        if a.kind == "modules" and not any(a.applies(base) for base in bases.values()):
+            raise KitError(f"none of the modules {', '.join(a.modules)} is in any base",
+                           file=source, axis=a.label, field="modules")  # fmt: skip
+    kit = Kit(name, source, bases, axes)
+    _check_axis_values(kit)
+    return kit
+
+
+def _check_axis_values(kit: Kit) -> None:
+    """Each axis value alone on each base it applies to, so a bad value is named by its axis
+    (combinations are checked when the configurations are built)."""
+    for stem, base in kit.bases.items():
+        for a in kit.applicable(stem):
+            for v in a.values:
+                try:
+                    validate(a.apply(base, v))
+                except AssemblyError as e:
+                    raise KitError(f"{v!r} on base '{stem}': {_strip_file(e)}",
+                                   file=kit.source, axis=a.label) from None  # fmt: skip
+
+
+def load_kit(path: str | Path) -> Kit:
+    """Read and validate the kit file ``path`` (never modifies it or its bases)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise KitError(f"cannot read: {e.strerror}", file=str(path)) from None
+    except UnicodeDecodeError:
+        raise KitError("not a UTF-8 text file", file=str(path)) from None
+    return parse_kit(text, str(path))
