@@ -208,8 +208,10 @@ def cmd_sweep(args) -> int:
         print("error: sweep: give the output directory, -o DIR", file=sys.stderr)
         return EXIT_BAD_INPUT
     s = run_sweep(kit, args.out, workers=args.workers, dask=args.dask, limit=args.limit)
-    print(f"{s.total} configurations: {s.computed} computed, {s.skipped} done already; "
-          f"{s.ok} ok, {s.safe} safe; {s.rate:.2f} configs/s on the {s.engine}")
+    print(
+        f"{s.total} configurations: {s.computed} computed, {s.skipped} done already; "
+        f"{s.ok} ok, {s.safe} safe; {s.rate:.2f} configs/s on the {s.engine}"
+    )
     print(f"wrote {s.out / 'results.csv'}, {s.out / 'results.parquet'}, {s.out / 'report.html'}")
     return 0
 
@@ -277,8 +279,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--out", metavar="DIR", help="output directory (required unless "
                    "--dry-run); rerunning resumes")  # fmt: skip
     s.add_argument("--workers", type=int, help="processes (default: every core)")
-    s.add_argument("--dask", metavar="ADDRESS|local",
-                   help="run on a Dask cluster: 'local' (a LocalCluster) or tcp://host:8786")
+    s.add_argument(
+        "--dask",
+        metavar="ADDRESS|local",
+        help="run on a Dask cluster: 'local' (a LocalCluster) or tcp://host:8786",
+    )
     s.add_argument("--limit", type=int, metavar="N", help="only the first N configurations")
     s.add_argument("--dry-run", action="store_true", help="print the count per base and stop")
     s.set_defaults(func=cmd_sweep)
