@@ -1,0 +1,352 @@
+"""Kit files and ``stripsynth sweep``: counts, one-line errors, engines equal to single
+``analyze`` runs, resume, crash safety (SIGKILL), the table files."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from app.cli import main
+from app.sweep import Task, read_csv, run_one, run_sweep
+from geometry.kit import load_kit, parse_kit
+
+ROOT = Path(__file__).resolve().parent.parent
+AIRCRAFT = ROOT / "assets" / "aircraft"
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def _kit(tmp_path: Path, body: str, bases=("3seg_twin",), name: str = "kit.toml") -> Path:
+    lines = ["format = 1", 'name = "test kit"']
+    lines.append("bases = [" + ", ".join(f'"{AIRCRAFT / b}.toml"' for b in bases) + "]")
+    p = tmp_path / name
+    p.write_text("\n".join(lines) + "\n" + body, encoding="utf-8")
+    return p
+
+
+#: 3 airspeeds (5 m/s is untrimmable: a failing row) x 2 pod masses on the 3-segment twin.
+SMALL = """
+[[vary]]
+flight = "airspeed"
+values = [5.0, 14.0, 17.0]
+
+[[vary]]
+modules = ["pod"]
+field = "mass"
+values = [0.8, 0.9]
+"""
+
+
+# --------------------------------------------------------------------------- kit files
+
+
+def test_count_is_the_product_of_the_axes_that_apply(tmp_path, capsys):
+    # boom_length applies to the twin (tail_l, tail_r) only, span to the V-tail only; flight
+    # and design axes to both: 3 x 2 x 2 + 2 x 2 x 2 = 20
+    body = """
+[[vary]]
+modules = ["tail_l", "tail_r"]
+field = "boom_length"
+values = [0.5, 0.6, 0.7]
+
+[[vary]]
+modules = ["vtail"]
+field = "span"
+values = [0.4, 0.5]
+
+[[vary]]
+flight = "airspeed"
+values = [14, 17]
+
+[[vary]]
+design = "roll.zeta"
+values = [0.6, 0.8]
+"""
+    kit = load_kit(_kit(tmp_path, body, bases=("3seg_twin", "5seg_vtail")))
+    assert kit.count("3seg_twin") == 3 * 2 * 2
+    assert kit.count("5seg_vtail") == 2 * 2 * 2
+    configs = kit.configurations()
+    assert len(configs) == kit.count() == 20
+    assert len({c.id for c in configs}) == 20
+    twin = [c for c in configs if c.base == "3seg_twin"]
+    assert {tuple(c.values) for c in twin} == {
+        ("boom_length", "flight.airspeed", "design.roll.zeta")
+    }
+    c = twin[-1]  # the last axis varies fastest: the last configuration has every last value
+    assert c.values == {"boom_length": 0.7, "flight.airspeed": 17.0, "design.roll.zeta": 0.8}
+    assert c.assembly.module("tail_l").params["boom_length"] == 0.7
+    assert c.assembly.module("tail_r").params["boom_length"] == 0.7
+    assert c.assembly.airspeed == 17.0
+    assert c.assembly.design_params["roll"]["zeta"] == 0.8
+    assert main(["sweep", str(kit.source), "--dry-run"]) == 0
+    out = capsys.readouterr().out
+    assert "test kit: 20 configurations" in out
+    assert "3seg_twin: 12" in out and "5seg_vtail: 8" in out
+
+
+def test_config_id_is_the_content(tmp_path):
+    a = load_kit(_kit(tmp_path, SMALL, name="a.toml")).configurations()
+    # the same aircraft from a kit with the axes reversed, integer values and a column name
+    body = """
+[[vary]]
+modules = ["pod"]
+field = "mass"
+values = [0.9, 0.8]
+name = "battery"
+
+[[vary]]
+flight = "airspeed"
+values = [17, 14, 5]
+"""
+    b = load_kit(_kit(tmp_path, body, name="b.toml")).configurations()
+    key = lambda c: (c.assembly.airspeed, c.assembly.module("pod").params["mass"])  # noqa: E731
+    ids_a = {key(c): c.id for c in a}
+    ids_b = {key(c): c.id for c in b}
+    assert ids_a == ids_b and len(set(ids_a.values())) == 6
+    again = load_kit(_kit(tmp_path, SMALL, name="a.toml")).configurations()
+    assert [c.id for c in again] == [c.id for c in a]
+
+
+@pytest.mark.parametrize(
+    ("body", "expected"),
+    [
+        ("[[vary]]\nflight = 'airspeed'\n", "vary #1 'flight.airspeed': field 'values'"),
+        ("[[vary]]\nflight = 'airspeed'\nvalues = [14.0, 14.0]\n", "duplicate values"),
+        ("[[vary]]\nflight = 'speed'\nvalues = [14.0]\n", "field 'flight.speed'"),
+        (
+            "[[vary]]\nflight = 'airspeed'\nvalues = [14.0, 120.0]\n",
+            "vary #1 'flight.airspeed': 120.0 on base '3seg_twin': field 'flight.airspeed'",
+        ),
+        (
+            "[[vary]]\nmodules = ['tail_l']\nfield = 'boom_length'\nvalues = [0.5, 6.0]\n",
+            "vary #1 'tail_l.boom_length': 6.0 on base '3seg_twin': module 'tail_l': "
+            "field 'boom_length': 6 is out of range",
+        ),
+        (
+            "[[vary]]\nmodules = ['tail_l']\nfield = 'boom_lenght'\nvalues = [0.5]\n",
+            "module 'tail_l': field 'boom_lenght'",
+        ),
+        (
+            "[[vary]]\nmodules = ['vee']\nfield = 'boom_length'\nvalues = [0.5]\n",
+            "vary #1 'vee.boom_length': field 'modules': none of the modules vee is in any base",
+        ),
+        (
+            "[[vary]]\nmodules = ['pod']\nfield = 'attach'\nvalues = ['x']\n",
+            "field 'field': 'attach' is not a module parameter",
+        ),
+        (
+            "[[vary]]\nflight = 'airspeed'\ndesign = 'roll.zeta'\nvalues = [1.0]\n",
+            "vary #1: give exactly one of",
+        ),
+        (
+            "[[vary]]\nmodules = ['pod']\nfield = 'mass'\nvalues = [0.8]\n"
+            "[[vary]]\nmodules = ['pod']\nfield = 'mass'\nvalues = [0.9]\nname = 'pod.mass'\n",
+            "vary #2 'pod.mass': same column as vary #1 'pod.mass'",
+        ),
+        (
+            "[[vary]]\nmodules = ['pod', 'tail_l']\nfield = 'mass'\nvalues = [0.8]\n",
+            "vary #1 'mass': column 'mass' is also a result column",
+        ),
+        ("colour = 'red'\n", "field 'colour': unknown top-level key"),
+        ("[[vary\n", "TOML syntax error"),
+    ],
+)
+def test_bad_kit_is_one_line_exit_2(tmp_path, capsys, body, expected):
+    path = _kit(tmp_path, body)
+    rc = main(["sweep", str(path), "-o", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert err.startswith(f"error: {path}: ") and expected in err, err
+    assert not (tmp_path / "out" / "rows").exists() or not any(
+        (tmp_path / "out" / "rows").iterdir()
+    )
+
+
+def test_bad_base_and_bad_combination(tmp_path, capsys):
+    path = tmp_path / "kit.toml"
+    path.write_text('format = 1\nbases = ["missing.toml"]\n', encoding="utf-8")
+    assert main(["sweep", str(path), "--dry-run"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "field 'bases': base 'missing.toml'" in err
+    assert main(["sweep", str(tmp_path / "nope.toml"), "--dry-run"]) == 2
+    assert "nope.toml: cannot read" in capsys.readouterr().err
+    # each value is valid alone, the combination is not: both tailplanes at 0.6 m overlap
+    body = """
+[[vary]]
+modules = ["tail_l"]
+field = "horizontal.span"
+values = [0.3, 0.6]
+[[vary]]
+modules = ["tail_r"]
+field = "horizontal.span"
+values = [0.3, 0.6]
+"""
+    kit = _kit(tmp_path, body)
+    assert main(["sweep", str(kit), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert err.startswith(
+        f"error: {kit}: base '3seg_twin' [tail_l.horizontal.span=0.6, "
+        "tail_r.horizontal.span=0.6]: module 'tail_r': field 'attach': intersects"
+    ), err
+    assert not (tmp_path / "out").exists()  # nothing written before every configuration is valid
+
+
+def test_failing_configuration_is_a_row():
+    row = run_one(Task("x", "format = 1\n[flight]\nairspeed = 15.0\n", "<test>"))["row"]
+    assert row["ok"] is False and "no modules" in row["error"] and row["config"] == "x"
+    assert row["FW_RR_P"] is None and row["code_version"]
+
+
+# --------------------------------------------------------------------------- running
+
+
+def _analyze_json(path: Path) -> dict:
+    out = subprocess.run([sys.executable, "-m", "app.cli", "analyze", str(path), "--json"],
+                         env=ENV, capture_output=True, text=True, check=False)  # fmt: skip
+    return json.loads(out.stdout)
+
+
+def _expected_row(doc: dict) -> dict:
+    """The row's numbers as the ``analyze --json`` document holds them."""
+    from synth.gains import px4_to_ardupilot
+
+    exp = {"mass": doc["mass"]["mass"], "static_margin": doc["static_margin"],
+           "trim_alpha_deg": doc["trim"]["alpha_deg"],
+           "trim_elevator_deg": doc["trim"]["elevator_deg"],
+           "warnings": " | ".join(doc["warnings"])}  # fmt: skip
+    exp["cg_x"], exp["cg_y"], exp["cg_z"] = doc["mass"]["cg"]
+    for k in ("CL_alpha", "Cm_alpha", "Cl_p", "Cm_q", "Cn_r", "Cn_beta", "Cl_delta_a",
+              "Cm_delta_e", "Cn_delta_r"):  # fmt: skip
+        exp[k] = doc["derivatives"][k]
+    for m in doc["modes"]:
+        exp[m["name"].replace(" ", "_") + "_wn"] = m["wn"]
+        exp[m["name"].replace(" ", "_") + "_zeta"] = m["zeta"]
+    for axis, px4, ap in (("roll", "FW_RR", "RLL_RATE"), ("pitch", "FW_PR", "PTCH_RATE"),
+                          ("yaw", "FW_YR", "YAW_RATE")):  # fmt: skip
+        for k in ("P", "I", "FF"):
+            exp[f"{px4}_{k}"] = doc["gains"][axis][k]
+            exp[f"{ap}_{k}"] = px4_to_ardupilot(doc["gains"][axis][k])
+        exp[f"{axis}_pm_deg"] = doc["margins"][axis]["phase_margin_deg"]
+        exp[f"{axis}_gm_db"] = doc["margins"][axis]["gain_margin_db"]
+        exp[f"{axis}_overshoot"] = doc["step"][axis]["overshoot"]
+    exp["FW_AIRSPD_TRIM"] = doc["flight"]["airspeed"]
+    return exp
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """The SMALL kit swept by the local pool and by a Dask LocalCluster."""
+    tmp = tmp_path_factory.mktemp("sweep")
+    kit = load_kit(_kit(tmp, SMALL))
+    local = run_sweep(kit, tmp / "local", workers=2, progress=False, log=lambda m: None)
+    dask = run_sweep(kit, tmp / "dask", workers=2, dask="local", progress=False,
+                     log=lambda m: None)  # fmt: skip
+    return kit, tmp, local, dask
+
+
+def test_engines_give_the_same_table_as_single_analyze_runs(swept):
+    kit, tmp, local, dask = swept
+    assert local.computed == dask.computed == 6
+    a, b = read_csv(tmp / "local" / "results.csv"), read_csv(tmp / "dask" / "results.csv")
+    assert a == b  # to the last digit (floats are written so they read back exactly)
+    assert [r["config"] for r in a] == [c.id for c in kit.configurations()]
+    assert [r["ok"] for r in a] == [False, False, True, True, True, True]  # 5 m/s: untrimmable
+    assert "untrimmable at 5.0 m/s" in a[0]["error"]
+    for r in (a[0], a[3]):  # a failing and a flying configuration, through the real CLI
+        doc = _analyze_json(tmp / "local" / "configs" / f"{r['config']}.toml")
+        assert doc["errors"] == ([r["error"]] if r["error"] else [])
+        if not r["ok"]:
+            continue
+        for k, v in _expected_row(doc).items():
+            assert r[k] == v, k
+    flying = a[3]
+    assert flying["flight.airspeed"] == 14.0 and flying["pod.mass"] == 0.9
+
+
+def test_parquet_matches_csv(swept):
+    import pyarrow.parquet as pq
+
+    _, tmp, _, _ = swept
+    rows = read_csv(tmp / "local" / "results.csv")
+    table = pq.read_table(tmp / "local" / "results.parquet")
+    assert table.num_rows == len(rows)
+    assert table.column_names == list(rows[0])
+    for r, p in zip(rows, table.to_pylist(), strict=True):
+        assert {k: (None if v == "" else v) for k, v in p.items()} == r
+
+
+def test_report_has_a_plot_per_axis_and_the_table(swept):
+    kit, tmp, _, _ = swept
+    page = (tmp / "local" / "report.html").read_text(encoding="utf-8")
+    assert page.count("data:image/png;base64,") == len(kit.axes)
+    for c in kit.configurations():
+        assert c.id in page
+    assert "untrimmable at 5.0 m/s" in page  # the failing ones are listed with the reason
+
+
+def test_resume_recomputes_nothing(swept):
+    kit, tmp, _, _ = swept
+    out = tmp / "local"
+    before = {p.name: p.stat().st_mtime_ns for p in (out / "rows").iterdir()}
+    csv_before = (out / "results.csv").read_bytes()
+    again = run_sweep(kit, out, workers=2, progress=False, log=lambda m: None)
+    assert again.computed == 0 and again.skipped == 6
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "rows").iterdir()} == before
+    assert (out / "results.csv").read_bytes() == csv_before
+    # a row of another code version is recomputed, and only that one
+    first = kit.configurations()[2].id
+    f = out / "rows" / f"{first}.json"
+    doc = json.loads(f.read_text())
+    doc["row"]["code_version"] = "0.0.0+old"
+    f.write_text(json.dumps(doc))
+    third = run_sweep(kit, out, workers=1, progress=False, log=lambda m: None)
+    assert third.computed == 1 and third.skipped == 5
+    assert (out / "results.csv").read_bytes() == csv_before
+
+
+def test_sigkill_then_rerun_leaves_one_row_per_configuration(tmp_path):
+    body = """
+[[vary]]
+flight = "airspeed"
+values = [13.0, 14.0, 15.0, 16.0, 17.0]
+
+[[vary]]
+modules = ["pod"]
+field = "mass"
+values = [0.8, 0.9]
+"""
+    kit_path = _kit(tmp_path, body)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "app.cli", "sweep", str(kit_path), "-o", str(out),
+           "--workers", "1"]  # fmt: skip
+    # its own session: the kill takes the pool's worker process with it, as a crash would
+    proc = subprocess.Popen(cmd, env=ENV, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+    rows = out / "rows"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if rows.is_dir() and len(list(rows.glob("*.json"))) >= 3:
+            break
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = list(rows.glob("*.json"))
+    assert 3 <= len(done) < 10, "the kill should land mid-run"
+    for p in done:  # every row on disk is whole
+        assert json.loads(p.read_text())["row"]["config"] == p.stem
+    rerun = subprocess.run(cmd, env=ENV, capture_output=True, text=True, check=False)
+    assert rerun.returncode == 0, rerun.stderr
+    assert f"{len(done)} done already" in rerun.stderr
+    table = read_csv(out / "results.csv")
+    ids = [c.id for c in parse_kit(kit_path.read_text(), str(kit_path)).configurations()]
+    assert [r["config"] for r in table] == ids  # exactly one row per configuration
+    assert all(r["ok"] for r in table)
+    assert not list(out.rglob("*.tmp"))
