@@ -41,9 +41,10 @@ from geometry.kit import Configuration, Kit
 
 #: The dynamic modes with a column pair ``<mode>_wn`` [rad/s], ``<mode>_zeta``.
 MODES = ("short period", "phugoid", "roll", "spiral", "dutch roll")
-#: Dask's scheduler spends about this long on each task [s] (measured by
-#: ``benchmarks/bench_sweep.py``; ``docs/sweep.md``): batches keep it below MAX_OVERHEAD.
-TASK_OVERHEAD_S = 1e-3
+#: Dask's scheduler spends about this long on each task [s]: "about 1 ms" (Dask best practices),
+#: 1.6 ms measured on a loaded 2-core machine (``benchmarks/bench_sweep.py``, ``docs/sweep.md``).
+#: Batches keep its share of the wall time below MAX_OVERHEAD.
+TASK_OVERHEAD_S = 2e-3
 CONFIG_COST_S = 0.12  # s, one cold pipeline of a 5-segment aircraft (bench_sweep.py)
 MAX_OVERHEAD = 0.05
 TABLE_REFRESH_S = 30.0  # rebuild results.csv / .parquet at most this often during a run
@@ -235,8 +236,10 @@ def run_one(task: Task) -> dict[str, Any]:
     px4 = parm = None
     timings: dict[str, float] = {}
     try:
-        pipe = run_pipeline(parse_assembly(task.text, task.source))
-        timings = dict(pipe.timings)
+        asm = parse_assembly(task.text, task.source)
+        t_parse = time.perf_counter() - t0
+        pipe = run_pipeline(asm)
+        timings = {"parse": t_parse, **pipe.timings}
         row = row_of(pipe)
         if row["safe"] and pipe.synth is not None:
             from synth.export import Provenance, ardupilot_parm_text, px4_params_text
@@ -310,10 +313,10 @@ def _run_dask(tasks: list[Task], address: str, workers: int) -> Iterator[dict[st
 
     cluster = None
     if address == "local":
-        # one single-threaded worker process per core, like the local pool
-        logging.getLogger("distributed").setLevel(logging.WARNING)
+        # one single-threaded worker process per core, like the local pool; the workers'
+        # shutdown chatter (heartbeats to a closed scheduler) is not the user's concern
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)  # fmt: skip
+                               dashboard_address=None, silence_logs=logging.CRITICAL)  # fmt: skip
         client = Client(cluster)
     else:
         try:
@@ -360,10 +363,15 @@ class SweepSummary:
     engine: str
     seconds: float
     timings: list[dict[str, float]] = field(default_factory=list)  # per computed configuration
+    #: client-side stages [s]: "expand" (build and validate every configuration), "prepare"
+    #: (write configs/, read rows/ for the resume), "run" (engine start, compute, write rows),
+    #: "table" (results.csv / .parquet and report.html)
+    stages: dict[str, float] = field(default_factory=dict)
 
     @property
     def rate(self) -> float:
-        """Configurations computed per second of wall time."""
+        """Configurations computed per second of the whole sweep's wall time (validation, engine
+        start, compute, files)."""
         return self.computed / self.seconds if self.seconds > 0 else float("nan")
 
 
@@ -521,6 +529,7 @@ def run_sweep(
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     workers = workers or os.cpu_count() or 1
     configs = kit.configurations(limit)  # validates every configuration before anything runs
+    stages = {"expand": time.perf_counter() - t_start}
     cols = columns(kit)
     out = Path(out)
     for d in (out, out / "configs", out / "rows", out / "params"):
@@ -548,6 +557,7 @@ def run_sweep(
             todo.append(Task(c.id, text, str(path)))
             queued.add(c.id)
         skipped = len(rows)
+        stages["prepare"] = time.perf_counter() - t_start - stages["expand"]
         log(f"{kit.name}: {len(configs)} configurations, {skipped} done already, "
             f"{len(todo)} to run on the {engine} ({workers if dask in (None, 'local') else '?'}"
             " workers)")  # fmt: skip
@@ -575,17 +585,18 @@ def run_sweep(
                     if time.perf_counter() - last_table > TABLE_REFRESH_S:
                         write_table(out, _table_rows(configs, rows, cols), cols)
                         last_table = time.perf_counter()
-        run_seconds = time.perf_counter() - t_run
+        stages["run"] = time.perf_counter() - t_run
+        t_table = time.perf_counter()
         table = _table_rows(configs, rows, cols)
         write_table(out, table, cols)
         from app.sweep_report import write_sweep_report
 
         write_sweep_report(out / "report.html", kit, table, cols)
+        stages["table"] = time.perf_counter() - t_table
     summary = SweepSummary(
         out=out, total=len(configs), skipped=skipped, computed=len(todo),
         ok=sum(bool(r["ok"]) for r in table), safe=sum(bool(r["safe"]) for r in table),
-        engine=engine, seconds=run_seconds if todo else time.perf_counter() - t_start,
-        timings=timings,
+        engine=engine, seconds=time.perf_counter() - t_start, timings=timings, stages=stages,
     )  # fmt: skip
     return summary
 
