@@ -11,6 +11,8 @@ and prints the medians of:
   scan, run, table = CSV / Parquet / report) and, per configuration inside a worker, parse (read
   + validate the file), geometry, aero, synth and the whole task;
 - the parallel efficiency: run-stage rate / (workers / per-configuration task time);
+- the per-configuration split of 20 configurations run one after the other in this process
+  (warm), and the ideal rate it implies on ``--workers`` cores;
 - Dask's scheduling cost per task (no-op tasks on the same cluster size), the number the batch
   size rule of ``app.sweep.batch_size`` uses.
 
@@ -73,6 +75,17 @@ def dask_task_overhead(workers: int, n: int = 2000) -> float:
         return (time.perf_counter() - t0) / n
 
 
+def serial_timings(kit, n: int) -> list[dict[str, float]]:
+    """``run_one`` on the first ``n`` configurations in this process, one after the other, after
+    one warm-up run (imports, airfoil tables): the per-configuration cost on one core."""
+    from app.sweep import Task, run_one
+
+    configs = kit.configurations(n + 1)
+    tasks = [Task(c.id, c.toml(), f"<{c.id}>") for c in configs]
+    run_one(tasks[0])
+    return [run_one(t)["timings"] for t in tasks[1:]]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
@@ -100,6 +113,7 @@ def main() -> None:
                 runs[name].append(s)
                 shutil.rmtree(out)
         overhead = dask_task_overhead(args.workers)
+        serial = serial_timings(kit, min(n, 20))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -125,7 +139,13 @@ def main() -> None:
                   for k in ("parse", "geometry", "aero", "synth", "total")]  # fmt: skip
         print(f"| {name} | " + " | ".join(f"{v:.2f}" for v in client) + " | "
               + " | ".join(f"{v:.1f}" for v in worker) + " |")  # fmt: skip
+    stage = ("parse", "geometry", "aero", "synth", "total")
+    ser = [1e3 * med(t.get(k, 0.0) for t in serial) for k in stage]
+    print("| serial, one process, warm | " + " | ".join("" for _ in stage_names) + " | "
+          + " | ".join(f"{v:.1f}" for v in ser) + " |")  # fmt: skip
     print()
+    print(f"ideal rate on {args.workers} workers from the serial task time: "
+          f"{args.workers / (ser[-1] / 1e3):.1f} configs/s")  # fmt: skip
     print(f"dask scheduling cost per task (no-op tasks, {args.workers} workers): "
           f"{overhead * 1e3:.2f} ms")  # fmt: skip
     local = runs["local pool"]
