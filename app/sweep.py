@@ -375,13 +375,11 @@ class SweepSummary:
         return self.computed / self.seconds if self.seconds > 0 else float("nan")
 
 
-def _write_if_changed(path: Path, text: str) -> None:
-    try:
-        if path.read_text(encoding="utf-8") == text:
-            return
-    except (FileNotFoundError, UnicodeDecodeError):
-        pass
-    atomic_write(path, text)
+def _write_if_changed(path: Path, data: str | bytes) -> None:
+    """:func:`atomic_write` unless ``path`` already holds ``data`` (a rerun rewrites nothing)."""
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    if not path.is_file() or path.read_bytes() != raw:
+        atomic_write(path, raw)
 
 
 def _read_row(path: Path) -> dict[str, Any] | None:
@@ -544,7 +542,13 @@ def run_sweep(
         rows: dict[str, dict[str, Any]] = {}
         todo: list[Task] = []
         queued: set[str] = set()
+        airfoils: dict[str, Path] = {}  # file name in configs/ -> where it came from
         for c in configs:
+            for f in c.airfoil_files:  # beside the configuration's file, as beside its base
+                prev = airfoils.setdefault(f.name, f)
+                if prev.read_bytes() != f.read_bytes():
+                    raise SweepError(f"{kit.source}: two bases use different airfoil files "
+                                     f"named {f.name} ({prev}, {f}); rename one")  # fmt: skip
             path = out / "configs" / f"{c.id}.toml"
             text = c.toml()
             _write_if_changed(path, text)
@@ -556,6 +560,8 @@ def run_sweep(
                 continue
             todo.append(Task(c.id, text, str(path)))
             queued.add(c.id)
+        for name, f in airfoils.items():
+            _write_if_changed(out / "configs" / name, f.read_bytes())
         skipped = len(rows)
         stages["prepare"] = time.perf_counter() - t_start - stages["expand"]
         log(f"{kit.name}: {len(configs)} configurations, {skipped} done already, "

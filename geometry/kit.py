@@ -113,12 +113,15 @@ class Axis:
 @dataclass(frozen=True)
 class Configuration:
     """One aircraft of a kit: ``base`` (the base's file stem) with ``values`` (axis column ->
-    value; axes that do not apply to the base are absent)."""
+    value; axes that do not apply to the base are absent).  ``airfoil_files``: the airfoil
+    files it uses that are not shipped ones (coordinates and stored polar, found beside the base
+    file): a copy of the configuration's file needs them beside it."""
 
     id: str
     base: str
     values: dict[str, Any]
     assembly: Assembly
+    airfoil_files: tuple[Path, ...] = ()
 
     def toml(self) -> str:
         """The configuration as an ordinary assembly file."""
@@ -178,14 +181,36 @@ class Kit:
         except AssemblyError as e:
             where = f"base '{stem}' [{tag}]"
             raise KitError(f"{where}: {_strip_file(e)}", file=self.source) from None
-        return Configuration(config_id(asm), stem, values, asm)
+        files = user_airfoil_files(asm)
+        return Configuration(config_id(asm, files), stem, values, asm, files)
 
 
-def config_id(asm: Assembly) -> str:
-    """Content hash of an assembly: sha256 of its file text without the name, shortened.  Two
-    assemblies that analyse the same (same modules, values, flight, design, analysis) share it."""
-    text = dumps_assembly(replace(asm, name="", source=None))
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:ID_LENGTH]
+def user_airfoil_files(asm: Assembly) -> tuple[Path, ...]:
+    """The airfoil files (``<name>.dat`` and its ``<name>.polar.json`` if any) a validated
+    assembly takes from beside its file rather than from the shipped ``assets/airfoils``."""
+    from geometry.airfoils import AIRFOIL_DIR, airfoil_path
+    from geometry.layout import build_aircraft
+
+    names = sorted({str(p.airfoil) for p in build_aircraft(asm).panels})
+    out: list[Path] = []
+    for name in names:
+        dat = airfoil_path(name, asm.base_dir)
+        if dat.parent.resolve() != AIRFOIL_DIR.resolve():
+            out.append(dat)
+            polar = dat.with_name(dat.stem + ".polar.json")
+            if polar.is_file():
+                out.append(polar)
+    return tuple(out)
+
+
+def config_id(asm: Assembly, airfoil_files: tuple[Path, ...] = ()) -> str:
+    """Content hash of an assembly: sha256 of its file text without the name (and of the bytes
+    of the user airfoil files it uses), shortened.  Two assemblies that analyse the same (same
+    modules, values, flight, design, analysis, airfoils) share it."""
+    h = hashlib.sha256(dumps_assembly(replace(asm, name="", source=None)).encode("utf-8"))
+    for f in airfoil_files:
+        h.update(b"\0" + f.name.encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:ID_LENGTH]
 
 
 def _strip_file(e: AssemblyError) -> str:

@@ -350,3 +350,29 @@ values = [0.8, 0.9]
     assert [r["config"] for r in table] == ids  # exactly one row per configuration
     assert all(r["ok"] for r in table)
     assert not list(out.rglob("*.tmp"))
+
+
+def test_user_airfoil_beside_the_base_goes_beside_the_configs(tmp_path):
+    import shutil
+
+    from geometry.airfoils import AIRFOIL_DIR
+
+    base = (AIRCRAFT / "3seg_twin.toml").read_text(encoding="utf-8")
+    base = base.replace('type = "wing_segment"', 'type = "wing_segment"\nairfoil = "myfoil"')
+    (tmp_path / "mine.toml").write_text(base, encoding="utf-8")
+    shutil.copy(AIRFOIL_DIR / "psu94097.dat", tmp_path / "myfoil.dat")  # no polar: thin airfoil
+    kit_path = tmp_path / "kit.toml"
+    kit_path.write_text('format = 1\nbases = ["mine.toml"]\n[[vary]]\nflight = "airspeed"\n'
+                        "values = [14.0, 16.0]\n", encoding="utf-8")  # fmt: skip
+    kit = load_kit(kit_path)
+    c = kit.configurations()[0]
+    assert c.airfoil_files == (tmp_path / "myfoil.dat",)
+    out = tmp_path / "out"
+    run_sweep(kit, out, workers=1, progress=False, log=lambda m: None)
+    assert (out / "configs" / "myfoil.dat").read_bytes() == (tmp_path / "myfoil.dat").read_bytes()
+    rows = read_csv(out / "results.csv")
+    assert all(r["ok"] for r in rows)
+    assert all("airfoil 'myfoil'" in r["warnings"] for r in rows)  # it used the user file
+    # the id follows the airfoil's content: other coordinates, another configuration
+    (tmp_path / "myfoil.dat").write_bytes((AIRFOIL_DIR / "n63010a.dat").read_bytes())
+    assert load_kit(kit_path).configurations()[0].id != c.id
