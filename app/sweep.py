@@ -24,28 +24,31 @@ import csv
 import fcntl
 import hashlib
 import io
+import itertools
 import json
 import math
 import os
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from geometry.assembly import Assembly
 from geometry.errors import StripsynthError
 from geometry.fileio import atomic_write
-from geometry.kit import Configuration, Kit
+from geometry.kit import Configuration, Kit, geometry_key
 
 #: The dynamic modes with a column pair ``<mode>_wn`` [rad/s], ``<mode>_zeta``.
 MODES = ("short period", "phugoid", "roll", "spiral", "dutch roll")
 #: Dask's scheduler spends about this long on each task [s]: "about 1 ms" (Dask best practices),
-#: 1.6 ms measured on a loaded 2-core machine (``benchmarks/bench_sweep.py``, ``docs/sweep.md``).
-#: Batches keep its share of the wall time below MAX_OVERHEAD.
-TASK_OVERHEAD_S = 2e-3
-CONFIG_COST_S = 0.12  # s, one cold pipeline of a 5-segment aircraft (bench_sweep.py)
+#: 1.6-3.8 ms measured on a loaded 2-core machine (``benchmarks/bench_sweep.py``,
+#: ``docs/sweep.md``).  Batches keep its share of the wall time below MAX_OVERHEAD.
+TASK_OVERHEAD_S = {"dask": 2e-3, "local": 5e-4}  # the local pool's: bench_sweep.py
+CONFIG_COST_S = 0.12  # s, one pipeline run of a 5-segment aircraft (bench_sweep.py)
+CHECK_COST_S = 5e-3  # s, validating one configuration (bench_sweep.py, "expand")
 MAX_OVERHEAD = 0.05
 TABLE_REFRESH_S = 30.0  # rebuild results.csv / .parquet at most this often during a run
 #: Row keys that are bookkeeping, not results (kept in rows/<id>.json, not in the table).
@@ -217,12 +220,14 @@ def _corner_text(corner: Any) -> str:
 
 @dataclass(frozen=True)
 class Task:
-    """One configuration as the worker gets it: the file text and the path it is written at
-    (the assembly's ``source``: airfoil files are looked up beside it, as ``analyze`` does)."""
+    """One configuration as the worker gets it: its file text, the path it is written at (the
+    assembly's ``source``: airfoil files are looked up beside it, as ``analyze`` does) and,
+    when the sweep has validated it already, the assembly itself (else the text is parsed)."""
 
     id: str
     text: str
     source: str
+    assembly: Assembly | None = None
 
 
 def run_one(task: Task) -> dict[str, Any]:
@@ -236,7 +241,10 @@ def run_one(task: Task) -> dict[str, Any]:
     px4 = parm = None
     timings: dict[str, float] = {}
     try:
-        asm = parse_assembly(task.text, task.source)
+        if task.assembly is not None:  # validated by the sweep's check pass
+            asm = replace(task.assembly, source=task.source)
+        else:
+            asm = parse_assembly(task.text, task.source)
         t_parse = time.perf_counter() - t0
         pipe = run_pipeline(asm)
         timings = {"parse": t_parse, **pipe.timings}
@@ -260,90 +268,147 @@ def _one_line(e: BaseException) -> str:
     return msg if isinstance(e, StripsynthError) else f"internal error: {type(e).__name__}: {msg}"
 
 
-def run_batch(tasks: list[Task]) -> list[dict[str, Any]]:
-    """:func:`run_one` over a batch (the unit an engine schedules)."""
-    return [run_one(t) for t in tasks]
+def run_batch(tasks: list[Task], out: str | None = None) -> list[dict[str, Any]]:
+    """:func:`run_one` over a batch (the unit an engine schedules).  ``out``: the sweep
+    directory, when the worker shares the client's filesystem; each result's files are then
+    written the moment it is computed (:func:`write_result`) and the result says so."""
+    results = []
+    for t in tasks:
+        res = run_one(t)
+        if out is not None:
+            write_result(Path(out), res)
+            res["written"] = True
+        results.append(res)
+    return results
+
+
+def write_result(out: Path, res: dict[str, Any]) -> None:
+    """The parameter files (if any), then the row file, each atomically: a row on disk means
+    its configuration's files are complete."""
+    cid = res["row"]["config"]
+    if res["px4"] is not None:
+        atomic_write(out / "params" / f"{cid}.params", res["px4"])
+        atomic_write(out / "params" / f"{cid}.parm", res["parm"])
+    atomic_write(out / "rows" / f"{cid}.json",
+                 json.dumps({"row": res["row"], "timings": res["timings"]}))  # fmt: skip
 
 
 # ------------------------------------------------------------------------------------------------
 # engines
 
 
-def batch_size(n: int, workers: int, *, distributed: bool) -> int:
-    """Configurations per task.  A Dask scheduler handles tasks one at a time, so its share of
-    the wall time is ``workers * TASK_OVERHEAD_S / (batch * CONFIG_COST_S)``: the batch keeps that
-    below MAX_OVERHEAD, but small enough to leave 4 tasks per worker for load balance.  The
-    local pool's overhead per task is far below a configuration's cost: batches of one, so every
-    row is written the moment it is computed."""
-    if not distributed:
-        return 1
-    need = math.ceil(workers * TASK_OVERHEAD_S / (MAX_OVERHEAD * CONFIG_COST_S))
+def batch_size(n: int, workers: int, *, distributed: bool, cost_s: float = CONFIG_COST_S) -> int:
+    """Items per task, for ``n`` items of ``cost_s`` each on ``workers`` workers.  The client
+    (local pool) or the scheduler (Dask) handles tasks one at a time, so its share of the wall
+    time is ``workers * TASK_OVERHEAD_S / (batch * cost_s)``: the batch keeps that below
+    MAX_OVERHEAD, but small enough to leave 4 tasks per worker for load balance.  Configurations
+    on the local pool come out in batches of one: each row is written when it is computed."""
+    overhead = TASK_OVERHEAD_S["dask" if distributed else "local"]
+    need = math.ceil(workers * overhead / (MAX_OVERHEAD * cost_s))
     return max(1, min(need, n // (4 * workers) or 1))
 
 
-def _batches(tasks: list[Task], size: int) -> Iterator[list[Task]]:
-    for i in range(0, len(tasks), size):
-        yield tasks[i : i + size]
+def _batches(items: list, size: int) -> Iterator[list]:
+    for i in range(0, len(items), size):
+        yield items[i : i + size]
 
 
-def _run_local(tasks: list[Task], workers: int) -> Iterator[dict[str, Any]]:
-    import multiprocessing
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
+class Engine:
+    """Worker processes to map batches over: a local process pool (``dask`` None), a Dask
+    ``LocalCluster`` (``"local"``) or an existing Dask cluster (``"tcp://host:8786"``).  Use as a
+    context manager; :meth:`map` keeps at most 4 tasks per worker in flight, so memory stays
+    bounded for any kit size."""
 
-    # spawn: the workers start clean (no copied threads or locks of the parent)
-    ctx = multiprocessing.get_context("spawn")
-    window = 4 * workers  # batches in flight: memory stays bounded for any kit size
-    batches = _batches(tasks, batch_size(len(tasks), workers, distributed=False))
-    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker) as pool:
-        pending = set()
-        for b in batches:
-            pending.add(pool.submit(run_batch, b))
-            if len(pending) >= window:
+    def __init__(self, dask: str | None, workers: int):
+        self.dask, self.workers = dask, workers
+        self._pool = self._client = self._cluster = None
+
+    @property
+    def name(self) -> str:
+        if self.dask is None:
+            return "local pool"
+        return "dask LocalCluster" if self.dask == "local" else f"dask {self.dask}"
+
+    @property
+    def distributed(self) -> bool:
+        return self.dask is not None
+
+    def __enter__(self) -> Engine:
+        if self.dask is None:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            # spawn: the workers start clean (no copied threads or locks of the parent)
+            ctx = multiprocessing.get_context("spawn")
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx,
+                                             initializer=_init_worker)  # fmt: skip
+            return self
+        import logging
+
+        from dask.distributed import Client, LocalCluster
+
+        if self.dask == "local":
+            # one single-threaded worker process per core, like the local pool; the workers'
+            # shutdown chatter (heartbeats to a closed scheduler) is not the user's concern
+            self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                         processes=True, dashboard_address=None,
+                                         silence_logs=logging.CRITICAL)  # fmt: skip
+            self._client = Client(self._cluster)
+        else:
+            try:
+                self._client = Client(self.dask, timeout=10)
+            except (OSError, TimeoutError, ValueError) as e:
+                raise SweepError(f"--dask {self.dask}: cannot connect: {e}") from None
+            self.workers = sum(self._client.nthreads().values()) or self.workers
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+        if self._client is not None:
+            self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+    def map(self, fn: Callable[[list], Any], batches: Iterable[list]) -> Iterator[Any]:
+        """``fn(batch)`` of every batch, in the order they finish."""
+        batches = iter(batches)
+        window = 4 * self.workers
+        if self._pool is not None:
+            from concurrent.futures import FIRST_COMPLETED, wait
+
+            pending = {self._pool.submit(fn, b) for b in itertools.islice(batches, window)}
+            while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for f in done:
-                    yield from f.result()
-        for f in as_completed(pending):
-            yield from f.result()
+                    nxt = next(batches, None)
+                    if nxt is not None:
+                        pending.add(self._pool.submit(fn, nxt))
+                    yield f.result()
+            return
+        from dask.distributed import as_completed
 
-
-def _run_dask(tasks: list[Task], address: str, workers: int) -> Iterator[dict[str, Any]]:
-    import logging
-
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    cluster = None
-    if address == "local":
-        # one single-threaded worker process per core, like the local pool; the workers'
-        # shutdown chatter (heartbeats to a closed scheduler) is not the user's concern
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.CRITICAL)  # fmt: skip
-        client = Client(cluster)
-    else:
-        try:
-            client = Client(address, timeout=10)
-        except (OSError, TimeoutError, ValueError) as e:
-            raise SweepError(f"--dask {address}: cannot connect: {e}") from None
-    try:
-        nthreads = sum(client.nthreads().values()) or workers
-        size = batch_size(len(tasks), nthreads, distributed=True)
-        batches = _batches(tasks, size)
-        window = 4 * nthreads
-        ac = as_completed()
-        for b in batches:
-            ac.add(client.submit(run_batch, b, pure=False))
-            if ac.count() >= window:
-                break
+        ac = as_completed([self._client.submit(fn, b, pure=False)
+                           for b in itertools.islice(batches, window)])  # fmt: skip
         for fut in ac:
-            results = fut.result()
+            result = fut.result()
             fut.release()
             nxt = next(batches, None)
             if nxt is not None:
-                ac.add(client.submit(run_batch, nxt, pure=False))
-            yield from results
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+                ac.add(self._client.submit(fn, nxt, pure=False))
+            yield result
+
+
+def check_batch(items: list[tuple[int, Assembly]]) -> list[tuple[int, str]]:
+    """(index, why) of every invalid assembly of a batch (``geometry.kit.check_configuration``)."""
+    from geometry.kit import check_configuration
+
+    out = []
+    for i, asm in items:
+        err = check_configuration(asm)
+        if err is not None:
+            out.append((i, err))
+    return out
 
 
 # ------------------------------------------------------------------------------------------------
@@ -363,9 +428,10 @@ class SweepSummary:
     engine: str
     seconds: float
     timings: list[dict[str, float]] = field(default_factory=list)  # per computed configuration
-    #: client-side stages [s]: "expand" (build and validate every configuration), "prepare"
-    #: (write configs/, read rows/ for the resume), "run" (engine start, compute, write rows),
-    #: "table" (results.csv / .parquet and report.html)
+    #: client-side stages [s]: "expand" (build every configuration, hash its id), "check"
+    #: (engine start, validate the ones to run on it), "prepare" (read rows/ for the resume,
+    #: write configs/), "run" (compute, write rows), "table" (results.csv / .parquet and
+    #: report.html)
     stages: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -520,91 +586,154 @@ def run_sweep(
     """Run (or resume) the sweep of ``kit`` into ``out``; see the module docstring.
 
     ``workers``: processes of the local pool or of ``dask="local"`` (default: every core).
-    ``limit``: only the first ``limit`` configurations (in the kit's order)."""
-    from tqdm import tqdm
+    ``limit``: only the first ``limit`` configurations (in the kit's order).  Every
+    configuration still to run is validated (on the engine, in parallel) before any is
+    analysed and before anything is written: the first invalid one raises
+    :class:`~geometry.kit.KitError`."""
+    import contextlib
 
     t_start = time.perf_counter()
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     workers = workers or os.cpu_count() or 1
-    configs = kit.configurations(limit)  # validates every configuration before anything runs
-    stages = {"expand": time.perf_counter() - t_start}
+    configs = kit.configurations(limit, validate=False)
     cols = columns(kit)
     out = Path(out)
-    for d in (out, out / "configs", out / "rows", out / "params"):
-        d.mkdir(parents=True, exist_ok=True)
-    engine = "local pool" if dask is None else ("dask LocalCluster" if dask == "local" else
-                                                f"dask {dask}")  # fmt: skip
-    with _DirLock(out):
+    version = code_version()
+    engine = Engine(dask, workers)
+    stages = {"expand": time.perf_counter() - t_start}
+    with contextlib.ExitStack() as stack:
+        todo = _todo(configs, out, version)[1]
+        if todo:
+            stack.enter_context(engine)
+            t0 = time.perf_counter()
+            _check(kit, configs, todo, engine)
+            stages["check"] = time.perf_counter() - t0
+        for d in (out, out / "configs", out / "rows", out / "params"):
+            d.mkdir(parents=True, exist_ok=True)
+        stack.enter_context(_DirLock(out))
+        t0 = time.perf_counter()
         for d in ("configs", "rows", "params"):
             for p in _stale_temp_files(out / d):
                 p.unlink(missing_ok=True)
-        version = code_version()
-        rows: dict[str, dict[str, Any]] = {}
-        todo: list[Task] = []
-        queued: set[str] = set()
-        airfoils: dict[str, Path] = {}  # file name in configs/ -> where it came from
-        for c in configs:
-            for f in c.airfoil_files:  # beside the configuration's file, as beside its base
-                prev = airfoils.setdefault(f.name, f)
-                if prev.read_bytes() != f.read_bytes():
-                    raise SweepError(f"{kit.source}: two bases use different airfoil files "
-                                     f"named {f.name} ({prev}, {f}); rename one")  # fmt: skip
-            path = out / "configs" / f"{c.id}.toml"
-            text = c.toml()
-            _write_if_changed(path, text)
-            if c.id in rows or c.id in queued:
-                continue  # two bases that give the same aircraft: computed once
-            old = _read_row(out / "rows" / f"{c.id}.json")
-            if old is not None and old["row"].get("code_version") == version:
-                rows[c.id] = old["row"]
-                continue
-            todo.append(Task(c.id, text, str(path)))
-            queued.add(c.id)
-        for name, f in airfoils.items():
-            _write_if_changed(out / "configs" / name, f.read_bytes())
+        rows, todo = _todo(configs, out, version)  # again, under the lock
+        _write_configs(kit, configs, out)
         skipped = len(rows)
-        stages["prepare"] = time.perf_counter() - t_start - stages["expand"]
+        stages["prepare"] = time.perf_counter() - t0
+        n_workers = engine.workers if todo else workers
         log(f"{kit.name}: {len(configs)} configurations, {skipped} done already, "
-            f"{len(todo)} to run on the {engine} ({workers if dask in (None, 'local') else '?'}"
-            " workers)")  # fmt: skip
-        timings: list[dict[str, float]] = []
-        last_table = time.perf_counter()
-        t_run = time.perf_counter()
-        if todo:
-            results = (_run_local(todo, workers) if dask is None else
-                       _run_dask(todo, dask, workers))  # fmt: skip
-            with tqdm(total=len(todo), unit="config", file=sys.stderr, disable=not progress,
-                      dynamic_ncols=True) as bar:  # fmt: skip
-                for res in results:
-                    cid = res["row"]["config"]
-                    if res["px4"] is not None:
-                        atomic_write(out / "params" / f"{cid}.params", res["px4"])
-                        atomic_write(out / "params" / f"{cid}.parm", res["parm"])
-                    # the row last: a row on disk means its files are complete
-                    atomic_write(
-                        out / "rows" / f"{cid}.json",
-                        json.dumps({"row": res["row"], "timings": res["timings"]}),
-                    )
-                    rows[cid] = res["row"]
-                    timings.append(res["timings"])
-                    bar.update(1)
-                    if time.perf_counter() - last_table > TABLE_REFRESH_S:
-                        write_table(out, _table_rows(configs, rows, cols), cols)
-                        last_table = time.perf_counter()
-        stages["run"] = time.perf_counter() - t_run
-        t_table = time.perf_counter()
+            f"{len(todo)} to run on the {engine.name} ({n_workers} workers)")  # fmt: skip
+        t0 = time.perf_counter()
+        timings = _run(configs, todo, engine, out, rows, cols, progress) if todo else []
+        stages["run"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
         table = _table_rows(configs, rows, cols)
         write_table(out, table, cols)
         from app.sweep_report import write_sweep_report
 
         write_sweep_report(out / "report.html", kit, table, cols)
-        stages["table"] = time.perf_counter() - t_table
-    summary = SweepSummary(
+        stages["table"] = time.perf_counter() - t0
+    return SweepSummary(
         out=out, total=len(configs), skipped=skipped, computed=len(todo),
-        ok=sum(bool(r["ok"]) for r in table), safe=sum(bool(r["safe"]) for r in table),
-        engine=engine, seconds=time.perf_counter() - t_start, timings=timings, stages=stages,
+        ok=sum(bool(r["ok"]) for r in table), safe=sum(r["safe"] is True for r in table),
+        engine=engine.name, seconds=time.perf_counter() - t_start, timings=timings,
+        stages=stages,
     )  # fmt: skip
-    return summary
+
+
+def _todo(
+    configs: list[Configuration], out: Path, version: str
+) -> tuple[dict[str, dict[str, Any]], list[Configuration]]:
+    """(rows done already with ``version``, by id; the configurations still to run, each id
+    once: two bases that give the same aircraft are computed once)."""
+    rows: dict[str, dict[str, Any]] = {}
+    todo: list[Configuration] = []
+    queued: set[str] = set()
+    for c in configs:
+        if c.id in rows or c.id in queued:
+            continue
+        old = _read_row(out / "rows" / f"{c.id}.json")
+        if old is not None and old["row"].get("code_version") == version:
+            rows[c.id] = old["row"]
+        else:
+            todo.append(c)
+            queued.add(c.id)
+    return rows, todo
+
+
+def _check(kit: Kit, configs: list[Configuration], todo: list[Configuration],
+           engine: Engine) -> None:  # fmt: skip
+    """Validate ``todo`` on the engine; raise the kit error of the first invalid one (in kit
+    order)."""
+    items = list(enumerate(c.assembly for c in todo))
+    size = batch_size(len(items), engine.workers, distributed=engine.distributed,
+                      cost_s=CHECK_COST_S)  # fmt: skip
+    bad = [e for errs in engine.map(check_batch, _batches(items, size)) for e in errs]
+    if bad:
+        i, why = min(bad)
+        raise kit.error(todo[i].base, todo[i].values, why)
+
+
+def _write_configs(kit: Kit, configs: list[Configuration], out: Path) -> None:
+    """``configs/<id>.toml`` of every configuration, and the user airfoil files beside them."""
+    airfoils: dict[str, Path] = {}  # file name in configs/ -> where it came from
+    for c in configs:
+        for f in c.airfoil_files:
+            prev = airfoils.setdefault(f.name, f)
+            if prev != f and prev.read_bytes() != f.read_bytes():
+                raise SweepError(f"{kit.source}: two bases use different airfoil files named "
+                                 f"{f.name} ({prev}, {f}); rename one")  # fmt: skip
+        _write_if_changed(out / "configs" / f"{c.id}.toml", c.toml())
+    for name, f in airfoils.items():
+        _write_if_changed(out / "configs" / name, f.read_bytes())
+
+
+def _run(configs, todo, engine, out, rows, cols, progress) -> list[dict[str, float]]:
+    """Compute ``todo`` on the engine; each result's files are written as it is computed (by
+    the worker on this machine's engines, else as its batch returns); ``rows`` gets them."""
+    import functools
+
+    from tqdm import tqdm
+
+    tasks = [Task(c.id, c.toml(), str(out / "configs" / f"{c.id}.toml"), c.assembly)
+             for c in todo]  # fmt: skip
+    size = batch_size(len(tasks), engine.workers, distributed=engine.distributed)
+    cap = max(size, len(tasks) // (4 * engine.workers))  # still 4 batches per worker
+    batches = geometry_batches(tasks, [geometry_key(c.assembly) for c in todo], size, cap)
+    shared_fs = engine.dask in (None, "local")
+    fn = functools.partial(run_batch, out=str(out) if shared_fs else None)
+    timings: list[dict[str, float]] = []
+    last_table = time.perf_counter()
+    with tqdm(total=len(tasks), unit="config", file=sys.stderr, disable=not progress,
+              dynamic_ncols=True) as bar:  # fmt: skip
+        for batch in engine.map(fn, batches):
+            for res in batch:
+                if not res.get("written"):
+                    write_result(out, res)
+                rows[res["row"]["config"]] = res["row"]
+                timings.append(res["timings"])
+            bar.update(len(batch))
+            if time.perf_counter() - last_table > TABLE_REFRESH_S:
+                write_table(out, _table_rows(configs, rows, cols), cols)
+                last_table = time.perf_counter()
+    return timings
+
+
+def geometry_batches(items: list, keys: list[str], size: int, cap: int) -> list[list]:
+    """Batches of at least ``size`` items (the overhead rule) that keep configurations of one
+    lifting geometry (:func:`geometry.kit.geometry_key`) together, up to ``cap`` per batch: one
+    worker then computes the geometry's influence matrices once and reuses them."""
+    groups: dict[str, list] = {}
+    for item, k in zip(items, keys, strict=True):
+        groups.setdefault(k, []).append(item)
+    out: list[list] = []
+    for g in groups.values():
+        for i in range(0, len(g), cap):
+            chunk = g[i : i + cap]
+            if out and len(out[-1]) < size:
+                out[-1] += chunk  # a batch below the overhead rule takes the next group too
+            else:
+                out.append(chunk)
+    return out
 
 
 def dry_run_text(kit: Kit, limit: int | None = None) -> str:

@@ -6,15 +6,16 @@ airspeed x pod mass) with each engine (the local process pool and a Dask ``Local
 and prints the medians of:
 
 - configurations/s end to end (validation, engine start, compute, every file) and of the run
-  stage alone (engine start, compute, row files);
-- the per-stage split: client stages (expand = build + validate, prepare = configs/ + resume
-  scan, run, table = CSV / Parquet / report) and, per configuration inside a worker, parse (read
-  + validate the file), geometry, aero, synth and the whole task;
+  stage alone (compute, row files);
+- the per-stage split: client stages (expand = build + hash, check = engine start + validate
+  on it, prepare = resume scan + configs/, run, table = CSV / Parquet / report) and, per
+  configuration inside a worker, parse (the assembly to its file path; reading and validating
+  the file only where the sweep has not validated it), geometry, aero, synth, the whole task;
 - the parallel efficiency: run-stage rate / (workers / per-configuration task time);
 - the per-configuration split of 20 configurations run one after the other in this process
   (warm), and the ideal rate it implies on ``--workers`` cores;
-- Dask's scheduling cost per task (no-op tasks on the same cluster size), the number the batch
-  size rule of ``app.sweep.batch_size`` uses.
+- each engine's scheduling cost per task (no-op tasks, same worker count), the numbers the
+  batch size rule of ``app.sweep.batch_size`` uses.
 
 Run it alone (the machine's cores are the resource being measured).
 """
@@ -29,7 +30,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from app.sweep import run_sweep
+from app.sweep import Engine, run_sweep
 from geometry.kit import parse_kit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -56,22 +57,17 @@ values = [0.7, 0.9]
 """
 
 
-def _noop(x):
-    return x
+def _noop(batch):
+    return batch
 
 
-def dask_task_overhead(workers: int, n: int = 2000) -> float:
-    """Wall time per no-op task [s] through a LocalCluster's scheduler (submit to result)."""
-    import logging
-
-    from dask.distributed import Client, LocalCluster, wait
-
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.CRITICAL) as cluster, \
-            Client(cluster) as client:  # fmt: skip
-        wait(client.map(_noop, range(50), pure=False))  # warm up
+def task_overhead(dask: str | None, workers: int, n: int = 2000) -> float:
+    """Wall time per no-op task [s] through an engine (submit to result, ``app.sweep.Engine``
+    with its in-flight window), after a warm-up."""
+    with Engine(dask, workers) as engine:
+        list(engine.map(_noop, ([i] for i in range(4 * workers))))  # start the workers
         t0 = time.perf_counter()
-        wait(client.map(_noop, range(n), pure=False))
+        list(engine.map(_noop, ([i] for i in range(n))))
         return (time.perf_counter() - t0) / n
 
 
@@ -81,7 +77,7 @@ def serial_timings(kit, n: int) -> list[dict[str, float]]:
     from app.sweep import Task, run_one
 
     configs = kit.configurations(n + 1)
-    tasks = [Task(c.id, c.toml(), f"<{c.id}>") for c in configs]
+    tasks = [Task(c.id, c.toml(), f"<{c.id}>", c.assembly) for c in configs]  # as the sweep
     run_one(tasks[0])
     return [run_one(t)["timings"] for t in tasks[1:]]
 
@@ -112,7 +108,7 @@ def main() -> None:
                 assert s.computed == n, (s.computed, n)
                 runs[name].append(s)
                 shutil.rmtree(out)
-        overhead = dask_task_overhead(args.workers)
+        overhead = {e: task_overhead(d, args.workers) for e, d in engines.items()}
         serial = serial_timings(kit, min(n, 20))
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -129,7 +125,7 @@ def main() -> None:
     print()
     print("per-stage split (medians over repeats; client stages for the whole kit, worker "
           "stages per configuration):")  # fmt: skip
-    stage_names = ("expand", "prepare", "run", "table")
+    stage_names = ("expand", "check", "prepare", "run", "table")
     print("| engine | " + " | ".join(f"{k} [s]" for k in stage_names)
           + " | parse [ms] | geometry [ms] | aero [ms] | synth [ms] | task [ms] |")  # fmt: skip
     print("|---|" + "---:|" * (len(stage_names) + 5))
@@ -146,10 +142,11 @@ def main() -> None:
     print()
     print(f"ideal rate on {args.workers} workers from the serial task time: "
           f"{args.workers / (ser[-1] / 1e3):.1f} configs/s")  # fmt: skip
-    print(f"dask scheduling cost per task (no-op tasks, {args.workers} workers): "
-          f"{overhead * 1e3:.2f} ms")  # fmt: skip
+    for name, o in overhead.items():
+        print(f"scheduling cost per task, {name} ({args.workers} workers, no-op tasks): "
+              f"{o * 1e3:.2f} ms")  # fmt: skip
     local = runs["local pool"]
-    print(f"expand (build + validate) per configuration: "
+    print(f"expand (build + hash) per configuration: "
           f"{1e3 * med(s.stages['expand'] for s in local) / n:.2f} ms")  # fmt: skip
 
 

@@ -152,37 +152,54 @@ class Kit:
             return sum(self.count(b) for b in self.bases)
         return math.prod(len(a.values) for a in self.applicable(base))
 
-    def configurations(self, limit: int | None = None) -> list[Configuration]:
-        """Every configuration, validated (``limit``: the first ``limit`` only), in a fixed order:
-        bases in file order, then the product of the applicable axes in file order (the last
-        axis varying fastest).  :class:`KitError` names the base and the values of the first
-        configuration that is not a valid assembly."""
+    def configurations(
+        self, limit: int | None = None, *, validate: bool = True
+    ) -> list[Configuration]:
+        """Every configuration (``limit``: the first ``limit`` only) in a fixed order: bases in
+        file order, then the product of the applicable axes in file order (the last axis varying
+        fastest).  ``validate``: check each one (:func:`check_configuration`, the first invalid
+        one raises :class:`KitError`); ``False`` leaves that to the caller (a sweep checks them
+        in parallel), except when an axis varies an airfoil (the id needs the resolved files)."""
+        validate = validate or any(a.field.split(".")[-1] == "airfoil" for a in self.axes)
+        base_files = {stem: user_airfoil_files(b) for stem, b in self.bases.items()}
         out: list[Configuration] = []
         for stem, base in self.bases.items():
             axes = self.applicable(stem)
             for combo in itertools.product(*(a.values for a in axes)):
                 if limit is not None and len(out) >= limit:
                     return out
-                out.append(self._configuration(stem, base, axes, combo))
+                asm = base
+                for a, v in zip(axes, combo, strict=True):
+                    asm = a.apply(asm, v)
+                values = {a.column: v for a, v in zip(axes, combo, strict=True)}
+                asm = replace(asm, name=f"{base.name} [{_tag(values)}]" if values else base.name)
+                files = base_files[stem]
+                if validate:
+                    err = check_configuration(asm)
+                    if err is not None:
+                        raise self.error(stem, values, err)
+                    files = user_airfoil_files(asm)
+                out.append(Configuration(config_id(asm, files), stem, values, asm, files))
         return out
 
-    def _configuration(
-        self, stem: str, base: Assembly, axes: tuple[Axis, ...], combo: tuple[Any, ...]
-    ) -> Configuration:
-        asm = base
-        for a, v in zip(axes, combo, strict=True):
-            asm = a.apply(asm, v)
-        values = {a.column: v for a, v in zip(axes, combo, strict=True)}
-        tag = ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                        for k, v in values.items())  # fmt: skip
-        asm = replace(asm, name=f"{base.name} [{tag}]" if tag else base.name)
-        try:
-            validate(asm)
-        except AssemblyError as e:
-            where = f"base '{stem}' [{tag}]"
-            raise KitError(f"{where}: {_strip_file(e)}", file=self.source) from None
-        files = user_airfoil_files(asm)
-        return Configuration(config_id(asm, files), stem, values, asm, files)
+    def error(self, base: str, values: dict[str, Any], message: str) -> KitError:
+        """The one-line error of an invalid configuration (``message`` from
+        :func:`check_configuration`)."""
+        return KitError(f"base '{base}' [{_tag(values)}]: {message}", file=self.source)
+
+
+def _tag(values: dict[str, Any]) -> str:
+    return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                     for k, v in values.items())  # fmt: skip
+
+
+def check_configuration(asm: Assembly) -> str | None:
+    """None if ``asm`` is a valid assembly, else why (module and field named, no file)."""
+    try:
+        validate(asm)
+    except AssemblyError as e:
+        return _strip_file(e)
+    return None
 
 
 def user_airfoil_files(asm: Assembly) -> tuple[Path, ...]:
@@ -201,6 +218,17 @@ def user_airfoil_files(asm: Assembly) -> tuple[Path, ...]:
             if polar.is_file():
                 out.append(polar)
     return tuple(out)
+
+
+def geometry_key(asm: Assembly) -> str:
+    """A hash shared by configurations with the same lifting geometry: the assembly without its
+    flight point, design settings, point masses and module ``mass`` values, none of which moves
+    a strip.  Such configurations reuse each other's cached aerodynamic influence matrices, so
+    a sweep runs them one after the other in one process."""
+    mods = tuple(replace(m, params={k: v for k, v in m.params.items() if k != "mass"})
+                 for m in asm.modules)  # fmt: skip
+    bare = replace(asm, name="", flight={}, design={}, masses=(), modules=mods, source=None)
+    return hashlib.sha256(dumps_assembly(bare).encode("utf-8")).hexdigest()[:ID_LENGTH]
 
 
 def config_id(asm: Assembly, airfoil_files: tuple[Path, ...] = ()) -> str:

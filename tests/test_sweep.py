@@ -376,3 +376,22 @@ def test_user_airfoil_beside_the_base_goes_beside_the_configs(tmp_path):
     # the id follows the airfoil's content: other coordinates, another configuration
     (tmp_path / "myfoil.dat").write_bytes((AIRFOIL_DIR / "n63010a.dat").read_bytes())
     assert load_kit(kit_path).configurations()[0].id != c.id
+
+
+def test_geometry_key_groups_configurations_that_share_strips(tmp_path):
+    from app.sweep import geometry_batches
+    from geometry.kit import geometry_key
+
+    body = SMALL + '[[vary]]\nmodules = ["tail_l", "tail_r"]\nfield = "boom_length"\n'
+    body += "values = [0.5, 0.6]\n"
+    configs = load_kit(_kit(tmp_path, body)).configurations()
+    keys = [geometry_key(c.assembly) for c in configs]
+    by_boom = {}
+    for c, k in zip(configs, keys, strict=True):
+        by_boom.setdefault(c.values["boom_length"], set()).add(k)
+    # airspeed and pod mass move no strip: one key per boom length, and the two differ
+    assert all(len(v) == 1 for v in by_boom.values()) and len(set(keys)) == 2
+    batches = geometry_batches(configs, keys, size=1, cap=4)
+    assert sorted(len(b) for b in batches) == [2, 2, 4, 4]  # 6 per geometry, at most 4 a batch
+    assert all(len({geometry_key(c.assembly) for c in b}) == 1 for b in batches)
+    assert sorted(c.id for b in batches for c in b) == sorted(c.id for c in configs)
