@@ -596,11 +596,11 @@ def run_sweep(
     log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
     workers = workers or os.cpu_count() or 1
     configs = kit.configurations(limit, validate=False)
+    stages = {"expand": time.perf_counter() - t_start}
     cols = columns(kit)
     out = Path(out)
     version = code_version()
     engine = Engine(dask, workers)
-    stages = {"expand": time.perf_counter() - t_start}
     with contextlib.ExitStack() as stack:
         todo = _todo(configs, out, version)[1]
         if todo:
