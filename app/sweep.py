@@ -4,18 +4,20 @@ Writes into ``DIR`` (``docs/sweep.md``):
 
 - ``configs/<id>.toml``: each configuration as an ordinary assembly file (``stripsynth analyze``
   on it gives its row's numbers exactly);
-- ``rows/<id>.json``: one row per configuration, written (atomically) as it finishes: the
-  resume and crash-safety record;
+- ``rows/<id>.json``: one row per configuration, written (atomically) as it finishes (by the
+  worker on this machine's engines, as its batch returns from a remote cluster): the resume and
+  crash-safety record;
 - ``results.csv`` and ``results.parquet``: the table (:func:`columns`), rebuilt from the row
   files during the run and at its end;
 - ``params/<id>.params`` and ``<id>.parm`` for the configurations the safety gate passes;
 - ``report.html``: plots against each axis, the unsafe configurations and why, the table.
 
 Engines: a local process pool (default), a Dask ``LocalCluster`` (``dask="local"``) or an
-existing Dask cluster (``dask="tcp://host:8786"``).  Each configuration runs the same
-:func:`app.pipeline.run_pipeline` on the same file text with one BLAS thread, so the table is the
-same to the last digit whatever the engine.  A rerun skips configurations whose row was written
-by the same code version (:func:`code_version`).
+existing Dask cluster (``dask="tcp://host:8786"``).  The configurations to run are first
+validated on the engine (batched), then each runs the same :func:`app.pipeline.run_pipeline` on
+the same assembly with one BLAS thread, so the table is the same to the last digit whatever the
+engine.  A rerun skips configurations whose row was written by the same code version
+(:func:`code_version`).
 """
 
 from __future__ import annotations
@@ -51,8 +53,6 @@ CONFIG_COST_S = 0.12  # s, one pipeline run of a 5-segment aircraft (bench_sweep
 CHECK_COST_S = 5e-3  # s, validating one configuration (bench_sweep.py, "expand")
 MAX_OVERHEAD = 0.05
 TABLE_REFRESH_S = 30.0  # rebuild results.csv / .parquet at most this often during a run
-#: Row keys that are bookkeeping, not results (kept in rows/<id>.json, not in the table).
-PRIVATE_KEYS = ("timings",)
 
 
 class SweepError(StripsynthError):

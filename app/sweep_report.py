@@ -39,12 +39,17 @@ def axis_figure(kit: Kit, table: list[dict[str, Any]], column: str):
     rows = [r for r in table if r.get(column) is not None]
     values = sorted({r[column] for r in rows}, key=lambda v: (isinstance(v, str), v))
     numeric = all(isinstance(v, int | float) for v in values)
-    pos = (lambda v: v) if numeric else (lambda v: values.index(v))
+    # bases side by side around each value (a fraction of the closest spacing), not on top
+    step = min((b - a for a, b in zip(values, values[1:], strict=False)), default=1.0)
+    step = step if numeric else 1.0
+    nb = len(kit.bases)
+    shift = {b: (i - (nb - 1) / 2) * 0.25 * step / max(nb - 1, 1) for i, b in enumerate(kit.bases)}
+    at = (lambda v: v) if numeric else (lambda v: values.index(v))
     colours = {b: f"C{i}" for i, b in enumerate(kit.bases)}
     for ax, gains in ((ax_p, GAINS[:3]), (ax_ff, GAINS[3:])):
         for (col, label), marker in zip(gains, ("o", "s", "^"), strict=True):
             for base, c in colours.items():
-                pts = [(pos(r[column]), r[col]) for r in rows
+                pts = [(at(r[column]) + shift[base], r[col]) for r in rows
                        if r["base"] == base and r[col] is not None]  # fmt: skip
                 if pts:
                     ax.scatter(*zip(*pts, strict=True), color=c, marker=marker, s=22,
@@ -57,12 +62,15 @@ def axis_figure(kit: Kit, table: list[dict[str, Any]], column: str):
                            (ax_wpm, "worst_pm_deg", "phase margin, worst corner")):  # fmt: skip
         for axis, marker in zip(AXES, ("o", "s", "^"), strict=True):
             for base, c in colours.items():
-                pts = [(pos(r[column]), r[f"{axis}_{key}"]) for r in rows
+                pts = [(at(r[column]) + shift[base], r[f"{axis}_{key}"]) for r in rows
                        if r["base"] == base and r[f"{axis}_{key}"] is not None]  # fmt: skip
                 if pts:
                     ax.scatter(*zip(*pts, strict=True), color=c, marker=marker, s=22,
                                label=f"{axis}, {base}")  # fmt: skip
-        bad = [pos(r[column]) for r in rows if r["safe"] is False or not r["ok"]]
+        bad = [at(r[column]) + shift[r["base"]] for r in rows
+               if r["safe"] is False or not r["ok"]]  # fmt: skip
+        if not any(r[f"{a}_{key}"] is not None for r in rows for a in AXES):
+            ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", color="0.5")
         if bad:
             ax.scatter(bad, [0.0] * len(bad), color="#b00020", marker="x", s=40,
                        label="unsafe / failed")  # fmt: skip
@@ -71,8 +79,7 @@ def axis_figure(kit: Kit, table: list[dict[str, Any]], column: str):
         ax.grid(alpha=0.3)
     for ax in (ax_p, ax_ff, ax_pm, ax_wpm):
         ax.set_xlabel(column)
-        if not numeric:
-            ax.set_xticks(range(len(values)), [str(v) for v in values])
+        ax.set_xticks([at(v) for v in values], [f"{v:g}" if numeric else str(v) for v in values])
     ax_p.legend(fontsize=6, ncol=2)
     ax_pm.legend(fontsize=6, ncol=2)
     return fig
