@@ -271,9 +271,12 @@ def _one_line(e: BaseException) -> str:
 def run_batch(tasks: list[Task], out: str | None = None) -> list[dict[str, Any]]:
     """:func:`run_one` over a batch (the unit an engine schedules).  ``out``: the sweep
     directory, when the worker shares the client's filesystem; each result's files are then
-    written the moment it is computed (:func:`write_result`) and the result says so."""
+    written the moment it is computed (its ``configs/`` file, then :func:`write_result`) and
+    the result says so."""
     results = []
     for t in tasks:
+        if out is not None:  # the configuration's file first: a row implies its files exist
+            _write_if_changed(Path(t.source), t.text)
         res = run_one(t)
         if out is not None:
             write_result(Path(out), res)
@@ -616,7 +619,9 @@ def run_sweep(
             for p in _stale_temp_files(out / d):
                 p.unlink(missing_ok=True)
         rows, todo = _todo(configs, out, version)  # again, under the lock
-        _write_configs(kit, configs, out)
+        # workers on this machine write the files of what they compute, in parallel
+        shared_fs = engine.dask in (None, "local")
+        _write_configs(kit, configs, out, skip={c.id for c in todo} if shared_fs else set())
         skipped = len(rows)
         stages["prepare"] = time.perf_counter() - t0
         n_workers = engine.workers if todo else workers
@@ -673,8 +678,11 @@ def _check(kit: Kit, configs: list[Configuration], todo: list[Configuration],
         raise kit.error(todo[i].base, todo[i].values, why)
 
 
-def _write_configs(kit: Kit, configs: list[Configuration], out: Path) -> None:
-    """``configs/<id>.toml`` of every configuration, and the user airfoil files beside them."""
+def _write_configs(
+    kit: Kit, configs: list[Configuration], out: Path, skip: set[str] = frozenset()
+) -> None:
+    """``configs/<id>.toml`` of every configuration but those in ``skip`` (their workers write
+    them), and the user airfoil files beside them."""
     airfoils: dict[str, Path] = {}  # file name in configs/ -> where it came from
     for c in configs:
         for f in c.airfoil_files:
@@ -682,7 +690,8 @@ def _write_configs(kit: Kit, configs: list[Configuration], out: Path) -> None:
             if prev != f and prev.read_bytes() != f.read_bytes():
                 raise SweepError(f"{kit.source}: two bases use different airfoil files named "
                                  f"{f.name} ({prev}, {f}); rename one")  # fmt: skip
-        _write_if_changed(out / "configs" / f"{c.id}.toml", c.toml())
+        if c.id not in skip:
+            _write_if_changed(out / "configs" / f"{c.id}.toml", c.toml())
     for name, f in airfoils.items():
         _write_if_changed(out / "configs" / name, f.read_bytes())
 

@@ -25,6 +25,7 @@ gets the same id, whichever kit (or axis names) produced it.
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import itertools
 import math
@@ -123,9 +124,14 @@ class Configuration:
     assembly: Assembly
     airfoil_files: tuple[Path, ...] = ()
 
+    @functools.cached_property
+    def text(self) -> str:
+        """The configuration as an ordinary assembly file (made once)."""
+        return dumps_assembly(self.assembly)
+
     def toml(self) -> str:
         """The configuration as an ordinary assembly file."""
-        return dumps_assembly(self.assembly)
+        return self.text
 
 
 @dataclass(frozen=True)

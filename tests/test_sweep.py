@@ -249,6 +249,16 @@ def swept(tmp_path_factory):
     local = run_sweep(kit, tmp / "local", workers=2, progress=False, log=lambda m: None)
     dask = run_sweep(kit, tmp / "dask", workers=2, dask="local", progress=False,
                      log=lambda m: None)  # fmt: skip
+    # an existing cluster by address: the path where the client writes every file
+    import logging
+
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None,
+                      silence_logs=logging.CRITICAL) as cluster:  # fmt: skip
+        tcp = run_sweep(kit, tmp / "tcp", dask=cluster.scheduler_address, progress=False,
+                        log=lambda m: None)  # fmt: skip
+    assert tcp.computed == 6 and tcp.engine.startswith("dask tcp://")
     return kit, tmp, local, dask
 
 
@@ -257,6 +267,11 @@ def test_engines_give_the_same_table_as_single_analyze_runs(swept):
     assert local.computed == dask.computed == 6
     a, b = read_csv(tmp / "local" / "results.csv"), read_csv(tmp / "dask" / "results.csv")
     assert a == b  # to the last digit (floats are written so they read back exactly)
+    assert read_csv(tmp / "tcp" / "results.csv") == a
+    for d in ("dask", "tcp"):
+        assert sorted(p.name for p in (tmp / d / "configs").iterdir()) == sorted(
+            p.name for p in (tmp / "local" / "configs").iterdir()
+        )
     assert [r["config"] for r in a] == [c.id for c in kit.configurations()]
     assert [r["ok"] for r in a] == [False, False, True, True, True, True]  # 5 m/s: untrimmable
     assert "untrimmable at 5.0 m/s" in a[0]["error"]
