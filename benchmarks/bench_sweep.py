@@ -15,7 +15,7 @@ and prints the medians of:
 - the per-configuration split of 20 configurations run one after the other in this process
   (warm), and the ideal rate it implies on ``--workers`` cores;
 - each engine's scheduling cost per task (no-op tasks, same worker count), the numbers the
-  batch size rule of ``app.sweep.batch_size`` uses.
+  batch size rule of ``app.sweep.batch_size`` uses, and the cost of one atomic file write.
 
 Run it alone (the machine's cores are the resource being measured).
 """
@@ -71,6 +71,19 @@ def task_overhead(dask: str | None, workers: int, n: int = 2000) -> float:
         return (time.perf_counter() - t0) / n
 
 
+def atomic_write_cost(directory: Path, n: int = 200) -> float:
+    """Median time of one ``atomic_write`` of a configuration-sized file (2 kB) [s]: the unit
+    of a sweep's file cost (fsync included)."""
+    from geometry.fileio import atomic_write
+
+    times = []
+    for i in range(n):
+        t0 = time.perf_counter()
+        atomic_write(directory / f"w{i % 10}.toml", "x" * 2000)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
 def serial_timings(kit, n: int) -> list[dict[str, float]]:
     """``run_one`` on the first ``n`` configurations in this process, one after the other, after
     one warm-up run (imports, airfoil tables): the per-configuration cost on one core."""
@@ -110,6 +123,7 @@ def main() -> None:
                 shutil.rmtree(out)
         overhead = {e: task_overhead(d, args.workers) for e, d in engines.items()}
         serial = serial_timings(kit, min(n, 20))
+        write_cost = atomic_write_cost(tmp)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -145,6 +159,7 @@ def main() -> None:
     for name, o in overhead.items():
         print(f"scheduling cost per task, {name} ({args.workers} workers, no-op tasks): "
               f"{o * 1e3:.2f} ms")  # fmt: skip
+    print(f"one atomic_write of a 2 kB file (fsync included): {write_cost * 1e3:.2f} ms")
     local = runs["local pool"]
     print(f"expand (build + hash) per configuration: "
           f"{1e3 * med(s.stages['expand'] for s in local) / n:.2f} ms")  # fmt: skip
