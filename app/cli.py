@@ -207,7 +207,13 @@ def cmd_sweep(args) -> int:
     if not args.out:
         print("error: sweep: give the output directory, -o DIR", file=sys.stderr)
         return EXIT_BAD_INPUT
-    s = run_sweep(kit, args.out, workers=args.workers, dask=args.dask, limit=args.limit)
+    from app.sweep import WorkerLost
+
+    try:
+        s = run_sweep(kit, args.out, workers=args.workers, dask=args.dask, limit=args.limit)
+    except WorkerLost as e:  # not bad input: exit 1, one line
+        print(f"error: {e}", file=sys.stderr)
+        return 1
     print(
         f"{s.total} configurations: {s.computed} computed, {s.skipped} done already; "
         f"{s.ok} ok, {s.safe} safe; {s.rate:.2f} configs/s on the {s.engine}"

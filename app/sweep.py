@@ -59,6 +59,14 @@ class SweepError(StripsynthError):
     """A sweep that cannot start (output directory in use, columns clash)."""
 
 
+class WorkerLost(RuntimeError):
+    """A worker process died mid-sweep (killed, out of memory); the rows written are kept."""
+
+    def __init__(self, cause: BaseException):
+        super().__init__(f"a worker process died ({type(cause).__name__}: {cause}); the rows "
+                         "written so far are kept: rerun the same command to resume")  # fmt: skip
+
+
 # ------------------------------------------------------------------------------------------------
 # columns
 
@@ -379,15 +387,19 @@ class Engine:
         window = 4 * self.workers
         if self._pool is not None:
             from concurrent.futures import FIRST_COMPLETED, wait
+            from concurrent.futures.process import BrokenProcessPool
 
-            pending = {self._pool.submit(fn, b) for b in itertools.islice(batches, window)}
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in done:
-                    nxt = next(batches, None)
-                    if nxt is not None:
-                        pending.add(self._pool.submit(fn, nxt))
-                    yield f.result()
+            try:
+                pending = {self._pool.submit(fn, b) for b in itertools.islice(batches, window)}
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in done:
+                        nxt = next(batches, None)
+                        if nxt is not None:
+                            pending.add(self._pool.submit(fn, nxt))
+                        yield f.result()
+            except BrokenProcessPool as e:
+                raise WorkerLost(e) from None
             return
         from dask.distributed import as_completed
 

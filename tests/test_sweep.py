@@ -410,3 +410,32 @@ def test_geometry_key_groups_configurations_that_share_strips(tmp_path):
     assert sorted(len(b) for b in batches) == [2, 2, 4, 4]  # 6 per geometry, at most 4 a batch
     assert all(len({geometry_key(c.assembly) for c in b}) == 1 for b in batches)
     assert sorted(c.id for b in batches for c in b) == sorted(c.id for c in configs)
+
+
+def test_a_dead_worker_is_one_line_exit_1_and_the_rows_stay(tmp_path):
+    body = '[[vary]]\nflight = "airspeed"\nvalues = [13.0, 14.0, 15.0, 16.0, 17.0]\n'
+    body += '[[vary]]\nmodules = ["pod"]\nfield = "mass"\nvalues = [0.8, 0.9]\n'
+    kit_path = _kit(tmp_path, body)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "app.cli", "sweep", str(kit_path), "-o", str(out),
+           "--workers", "1"]  # fmt: skip
+    proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list((out / "rows").glob("*.json"))) < 2:
+        time.sleep(0.02)
+    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+    workers = [int(p) for p in children
+               if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text()]  # fmt: skip
+    assert workers, children
+    os.kill(workers[0], signal.SIGKILL)  # the worker dies as an out-of-memory kill would
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("error: a worker process died") and "rerun" in last, err
+    assert "Traceback" not in err
+    kept = len(list((out / "rows").glob("*.json")))
+    assert kept >= 2
+    rerun = subprocess.run(cmd, env=ENV, capture_output=True, text=True, check=False)
+    assert rerun.returncode == 0 and f"{kept} done already" in rerun.stderr
+    assert len(read_csv(out / "results.csv")) == 10
