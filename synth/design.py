@@ -1,40 +1,23 @@
-"""``synthesize()``: the three rate loops from a linear model, bandwidth chosen per axis.
+"""``synthesize()``: the three rate loops from a linear model, by the law of ``[design] law``.
 
-Bandwidth rule (per axis, unless ``wn`` is fixed in ``[design]``): the highest ``wn`` for which,
-on the reduced plant *with* the actuator lag and the sample delay,
+* ``law = "robust"`` (default, :mod:`synth.law`): P, I and the feed-forward fraction chosen for
+  the fastest nominal rise that meets the nominal targets (PM >= 60 deg, GM >= 10 dB, overshoot
+  <= 10 %, P > 0, peak deflection within the limit) and keeps the robust targets (stable, PM >=
+  35 deg, GM >= 5 dB, overshoot <= 30 %) on every corner of ``[design.uncertainty]``;
+* ``law = "px4-autotune"`` (:mod:`synth.gmvc`): what PX4's fixed-wing autotune would set after
+  identifying our model in flight.
 
-1. the placement is feasible (``kp >= 0``, ``ki > 0``, third pole stable; this sets a lower
-   bound ``wn_min``, about the airframe's own mode: ``|L_p| / (2 zeta)`` in roll),
-2. the closed loop is stable with gain margin >= 7 dB and phase margin >= 46 deg (the 6 dB /
-   45 deg warning thresholds plus 1 dB / 1 deg of headroom for the full model;
-   ``limited_by = "actuator"``: the actuator lag and the delay eat the phase),
-3. the reference rate step keeps the peak surface deflection <= ``max_deflection``
-   (``limited_by = "deflection"``; the peak is the limit there, to the bisection tolerance of
-   1e-3 in wn, about 0.1 % in peak),
-4. ``wn <= pi / (10 Ts)`` (``limited_by = "sample_rate"``: ten samples per half period).
-
-**Yaw** (when the roll loop is designed) is searched on the coordinated turn entry of
-:mod:`synth.lateral` instead (``trade_model = "coordinated"``): both lateral loops closed on the
-full lateral model, the yaw-rate set-point ``g/V phi``; rule 2 uses the yaw loop broken at the
-rudder with the roll loop closed, rule 3 the peak rudder of the turn entry to a coordinated turn
-at ``yaw.step_deg_s``, and a fifth rule keeps the closed-loop Dutch-roll damping >=
-:data:`DUTCH_ROLL_ZETA_FLOOR` x zeta and >= the airframe's (``limited_by = "damping"``).  A
-yaw-rate *step* alone is not achievable (a flat turn).  Yaw's wn is not the highest acceptable
-one but ``YAW_WN_RATIO * wn_P`` (``limited_by = "dutch_roll"``), ``wn_P`` the frequency at which
-a P-only damper places the Dutch-roll pair at zeta (:func:`synth.gains.proportional_wn`), a
-smooth function of the derivatives; only if a check fails there is it the highest acceptable wn
-below that (docs/autopilot.md: the damping-threshold rule it replaced was ill-conditioned).
-
-The search evaluates a log grid of wn (kept as the trade curve: peak deflection and phase margin
-vs wn), then bisects between the last good and the first bad grid point.  If the reference step
-needs more than :data:`STEADY_HEADROOM` of the limit in *steady state* (no bandwidth can fix
-that), the step is reduced to that level, with a warning.  A warning is also given when the
-deflection limits wn to below :data:`SLUGGISH_WN`, or to the feasibility bound.
+Each axis is flown as in :mod:`synth.scenario` (roll and pitch on their full models, yaw in the
+coordinated turn entry with the roll loop closed), at the ``[design]`` sample time with the
+servo and delay of each model variant.  Whatever the law, the gains are then checked the same
+way: nominal margins and responses, every corner (the ``robust`` block), the step disturbance
+(the ``disturbance`` block), IMAX from what the integrator must hold.
 """
 
 from __future__ import annotations
 
 import math
+import warnings as _warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,46 +25,40 @@ import control
 import numpy as np
 
 from geometry.conventions import G0
-from synth import gains as _gains
-from synth import lateral as _lat
-from synth import plants as _plants
-from synth import response as _resp
-from synth.plants import AXIS_INPUT, SynthError
+from synth import gmvc as _gmvc
+from synth import law as _law
+from synth import scenario as _scn
+from synth.plants import AXIS_INPUT, SynthError, reduced_plant
 from synth.result import AXES, AxisDesign, StepResponse, SynthResult
+from synth.uncertainty import Uncertainty, Variant
 
 DEFAULT_STEP_DEG_S: dict[str, float] = {"roll": 60.0, "pitch": 30.0, "yaw": 20.0}
 DEFAULT_ZETA = 0.7
 DEFAULT_TAU = 0.05  # s
 DEFAULT_TS = 0.004  # s
-#: Below this closed-loop wn [rad/s] a deflection-limited axis is reported as sluggish.
-SLUGGISH_WN = 3.0
+LAWS = ("robust", "px4-autotune")
 #: The reference step may use at most this fraction of the limit in steady state.
 STEADY_HEADROOM = 0.8
-#: Trade-curve grid: from this wn [rad/s] up to the sample-rate cap, this many points.
-GRID_WN_MIN = 0.5
-GRID_POINTS = 28
-#: The bandwidth search asks this much more than the 6 dB / 45 deg warning thresholds.
-DESIGN_HEADROOM_DB = 1.0
-DESIGN_HEADROOM_DEG = 1.0
-#: Relative bisection tolerance on wn (the peak deflection then matches the limit to ~0.1 %).
-WN_RTOL = 1e-3
-#: Full-model targets: overshoot within this many % points and rise time within this factor of
-#: the reduced model's, peak deflection within this factor of the limit.
-TARGET_OVERSHOOT_PTS = 10.0
-TARGET_RISE_FACTOR = 1.5
-TARGET_PEAK_FACTOR = 1.1
-#: Yaw in the coordinated turn: ``wn = YAW_WN_RATIO * wn_P``, ``wn_P`` the frequency at which a
-#: P-only yaw damper places the Dutch-roll pair at zeta (:func:`synth.gains.proportional_wn`),
-#: unless a check fails there (docs/autopilot.md, "Bandwidth rule for yaw").
-YAW_WN_RATIO = 1.2
-#: Yaw: the closed-loop Dutch-roll damping must be at least this fraction of the design zeta
-#: (and at least the airframe's); a guard, not the rule (``limited_by = "damping"``).
-DUTCH_ROLL_ZETA_FLOOR = 0.6
+#: What the integrator must hold beyond the commanded rate's share: trim asymmetries up to this
+#: fraction of full throw (rigging, CG, thrust line; the same size as the disturbance moment).
+TRIM_BUDGET = 0.1
+#: Settling band of the reported steps (fraction of the final value).
+SETTLING_BAND = 0.05
+#: Documented parameter ranges: PX4 (fw_rate_control_params.yaml) and ArduPilot
+#: (AP_RollController / AP_PitchController / AP_YawController).
+PX4_RANGES = {"P": (0.0, 10.0), "I": (0.0, 10.0), "FF": (0.0, 10.0), "IMAX": (0.0, 1.0)}
+ARDUPILOT_RANGES = {
+    "roll": {"P": (0.08, 0.35), "I": (0.01, 0.6), "FF": (0.0, 3.0)},
+    "pitch": {"P": (0.08, 0.35), "I": (0.01, 0.6), "FF": (0.0, 3.0)},
+    "yaw": {"P": (0.0, 1.0), "I": (0.0, 1.0), "FF": (0.0, 3.0)},
+}
 
 
 @dataclass(frozen=True)
 class AxisSpec:
-    """``[design.<axis>]``: ``wn`` [rad/s] or None for "auto", ``zeta``, step [deg/s]."""
+    """``[design.<axis>]``: ``wn`` [rad/s] (robust law: a cap on the loop's crossover
+    frequency; None for "auto"), ``zeta`` (kept for the file format; the laws do not use it),
+    reference step [deg/s]."""
 
     wn: float | None = None
     zeta: float = DEFAULT_ZETA
@@ -97,6 +74,8 @@ class DesignSpec:
     axes: dict[str, AxisSpec] = field(
         default_factory=lambda: {a: AxisSpec(step_deg_s=DEFAULT_STEP_DEG_S[a]) for a in AXES}
     )
+    law: str = "robust"
+    uncertainty: Uncertainty = field(default_factory=Uncertainty)
 
     @classmethod
     def from_dict(cls, design: dict[str, Any] | None) -> DesignSpec:
@@ -122,560 +101,81 @@ class DesignSpec:
                 zeta=number(sub.get("zeta", DEFAULT_ZETA), f"{a}.zeta"),
                 step_deg_s=number(sub.get("step_deg_s", DEFAULT_STEP_DEG_S[a]), f"{a}.step_deg_s"),
             )
+        law = str(d.get("law", "robust"))
+        if law not in LAWS:
+            raise SynthError(f"[design] law: {law!r} is not one of {', '.join(LAWS)}")
+        try:
+            unc = Uncertainty.from_dict(d.get("uncertainty"))
+        except Exception as e:  # StripsynthError with the field named
+            raise SynthError(str(e)) from None
         return cls(
             actuator_tau=number(d.get("actuator_tau", DEFAULT_TAU), "actuator_tau", strict=False),
-            sample_time=number(d.get("sample_time", DEFAULT_TS), "sample_time", strict=False),
+            sample_time=number(d.get("sample_time", DEFAULT_TS), "sample_time"),
             axes=axes,
+            law=law,
+            uncertainty=unc,
         )
 
     @property
-    def wn_cap(self) -> float:
-        """Sample-rate cap ``pi / (10 Ts)`` [rad/s] (100 rad/s for a continuous loop)."""
-        return math.pi / (10.0 * self.sample_time) if self.sample_time > 0 else 100.0
+    def nominal(self) -> Variant:
+        """The nominal model: the ``[design]`` servo, no extra delay."""
+        return Variant(servo_tau=self.actuator_tau)
 
 
-@dataclass(frozen=True)
-class _Point:
-    """One wn evaluated for the bandwidth search."""
-
-    wn: float
-    gains: _gains.RateGains
-    peak: float  # rad (inf if unstable / infeasible)
-    margins: _resp.Margins | None
-    dr_zeta: float = math.nan  # closed-loop Dutch-roll damping (yaw, coordinated turn)
-    zeta_min: float = 0.0  # the damping floor (yaw: DUTCH_ROLL_ZETA_FLOOR, or the airframe's)
-
-    def failure(self, limit: float) -> str | None:
-        """Why this wn is not acceptable (None if it is)."""
-        if not self.gains.feasible:
-            return "feasibility"
-        if self.margins is None or not math.isfinite(self.peak) or not _design_ok(self.margins):
-            return "actuator"  # unstable, or margins lost to the actuator lag and the delay
-        if self.dr_zeta < self.zeta_min:
-            return "damping"
-        if self.peak > limit:
-            return "deflection"
-        return None
-
-
-def _design_ok(m: _resp.Margins) -> bool:
-    """The search's margin rule: the warning thresholds plus DESIGN_HEADROOM_* (so that the
-    full model, slightly different from the searched one, still clears the thresholds)."""
-    return (
-        m.gain_margin_db >= _resp.MIN_GAIN_MARGIN_DB + DESIGN_HEADROOM_DB
-        and m.gain_reduction_db <= -(_resp.MIN_GAIN_MARGIN_DB + DESIGN_HEADROOM_DB)
-        and m.phase_margin_deg >= _resp.MIN_PHASE_MARGIN_DEG + DESIGN_HEADROOM_DEG
-    )
-
-
-class _Search:
-    """Evaluates wn on one axis' reduced plant with actuator and delay (cached frequency
-    response: only the PI factor changes with wn)."""
-
-    def __init__(self, plant, aug, zeta: float, tau: float, command: float, omega):
-        self.plant, self.aug, self.zeta, self.tau, self.command = plant, aug, zeta, tau, command
-        self.omega = omega
-        self.G = _resp.rate_frequency_response(aug, omega)
-
-    def feasible(self, wn: float) -> bool:
-        """Positive gains and a stable closed loop (no response computed)."""
-        g = _gains.place(self.plant, wn, self.zeta)
-        return g.feasible and _resp.is_stable(_resp.close_loop(self.aug, g).poles)
-
-    def __call__(self, wn: float) -> _Point:
-        """One wn, loop by loop (the reference for :meth:`evaluate`)."""
-        g = _gains.place(self.plant, wn, self.zeta)
-        if not g.feasible:
-            return _Point(wn, g, math.inf, None)
-        cl = _resp.close_loop(self.aug, g)
-        peak = _resp.peak_surface(cl, g, self.tau, self.command)
-        if not math.isfinite(peak):
-            return _Point(wn, g, peak, None)
-        loop = _resp.pi_frequency_response(g, self.omega) * self.G
-        m = _resp.margins_from_response(self.omega, loop, _resp.SLOW_FRACTION * wn)
-        return _Point(wn, g, peak, m)
-
-    def feasible_many(self, wns) -> list[bool]:
-        """:meth:`feasible` of each of ``wns``, the closed loops stacked."""
-        gs = _gains.place_many(self.plant, wns, self.zeta)
-        out = [False] * len(gs)
-        idx = [i for i, g in enumerate(gs) if g.feasible]
-        if idx:
-            poles = np.linalg.eigvals(_resp.close_loop_batch(self.aug, [gs[i] for i in idx]).A)
-            for i, p in zip(idx, poles, strict=True):
-                out[i] = _resp.is_stable(p)
-        return out
-
-    def evaluate(self, wns) -> list[_Point]:
-        """``[self(w) for w in wns]`` with the closed loops, their step responses and loop
-        frequency responses stacked (one numpy call per step for all of ``wns``)."""
-        gs = _gains.place_many(self.plant, wns, self.zeta)
-        pts = [_Point(w, g, math.inf, None) for w, g in zip(wns, gs, strict=True)]
-        idx = [i for i, g in enumerate(gs) if g.feasible]
-        if not idx:
-            return pts
-        cl = _resp.close_loop_batch(self.aug, [gs[i] for i in idx])
-        lam, V = np.linalg.eig(cl.A)
-        stable = [j for j in range(len(idx)) if _resp.is_stable(lam[j])]
-        if not stable:
-            return pts
-        sub = _resp.ClosedLoop(cl.A[stable], cl.B[stable], cl.C[stable], cl.D[stable])
-        gsub = [gs[idx[j]] for j in stable]
-        t_end = np.array([_resp.time_grid_end(g, self.tau) for g in gsub])
-        t = np.linspace(0.0, t_end, _resp.TIME_POINTS, axis=-1)
-        y = np.abs(_resp.step_outputs_uniform(sub, t, slice(1, 2), (lam[stable], V[stable]))[:, 0])
-        kp = np.array([g.kp for g in gsub])[:, None]
-        ki = np.array([g.ki for g in gsub])[:, None]
-        loops = (kp + ki / (1j * self.omega)[None, :]) * self.G[None, :]
-        wmin = np.array([_resp.SLOW_FRACTION * wns[idx[j]] for j in stable])
-        margins = _resp.margins_from_responses(self.omega, loops, wmin)
-        for r, j in enumerate(stable):
-            i = idx[j]
-            peak = _resp.refined_peak(t[r], y[r]) * abs(self.command)
-            pts[i] = _Point(wns[i], gs[i], peak, margins[r])
-        return pts
-
-
-class _TurnSearch:
-    """Evaluates a yaw wn in the coordinated turn entry (:mod:`synth.lateral`): both lateral
-    loops closed on the full lateral model, the roll loop's gains fixed.  The peak is the
-    rudder's, the margins those of the yaw loop broken at the rudder command, and the Dutch-roll
-    damping must stay at least ``zeta_min`` (DUTCH_ROLL_ZETA_FLOOR x zeta, or the airframe's)."""
-
-    def __init__(self, plant, drive, roll_gains, zeta, roll_rate, bank, tau, omega):
-        self.plant, self.drive, self.roll, self.zeta = plant, drive, roll_gains, zeta
-        self.roll_rate, self.bank, self.tau, self.omega = roll_rate, bank, tau, omega
-        self.broken = _lat.BrokenYawLoop(drive, roll_gains, omega)
-        z_open = _lat.damping(_lat.dutch_roll(drive.open_lat))
-        self.zeta_min = max(DUTCH_ROLL_ZETA_FLOOR * zeta, z_open if math.isfinite(z_open) else 0.0)
-
-    def _closed(self, g):
-        return _lat.close_lateral(self.drive, self.roll, g)
-
-    def feasible(self, wn: float) -> bool:
-        g = _gains.place(self.plant, wn, self.zeta)
-        return g.feasible and _resp.rate_loop_stable(self._closed(g).poles, wn)
-
-    def __call__(self, wn: float) -> _Point:
-        """One wn, loop by loop (the reference for :meth:`evaluate`)."""
-        g = _gains.place(self.plant, wn, self.zeta)
-        if not g.feasible:
-            return _Point(wn, g, math.inf, None)
-        cl = self._closed(g)
-        eig = np.linalg.eig(cl.A)
-        if not _resp.rate_loop_stable(eig[0], wn):
-            return _Point(wn, g, math.inf, None)
-        t = turn_time_grid(g, self.tau, self.bank / self.roll_rate)
-        rudder = _lat.turn_entry_rows(cl, self.roll_rate, self.bank, t, slice(1, 2), eig)[0]
-        loop = _lat.broken_loop(cl, self.drive, 1, self.omega)
-        m = _resp.margins_from_response(self.omega, loop, _resp.SLOW_FRACTION * wn)
-        dr = _lat.damping(_lat.dutch_roll(cl.A, eig))
-        return _Point(wn, g, float(np.max(np.abs(rudder))), m, dr, self.zeta_min)
-
-    def feasible_many(self, wns) -> list[bool]:
-        """:meth:`feasible` of each of ``wns``, the closed loops stacked."""
-        gs = _gains.place_many(self.plant, wns, self.zeta)
-        out = [False] * len(gs)
-        idx = [i for i, g in enumerate(gs) if g.feasible]
-        if idx:
-            cl = _lat.close_lateral_batch(self.drive, self.roll, [gs[i] for i in idx])
-            for i, p in zip(idx, np.linalg.eigvals(cl.A), strict=True):
-                out[i] = _resp.rate_loop_stable(p, wns[i])
-        return out
-
-    def evaluate(self, wns) -> list[_Point]:
-        """``[self(w) for w in wns]``, the closed loops stacked (:meth:`_Search.evaluate`)."""
-        gs = _gains.place_many(self.plant, wns, self.zeta)
-        pts = [_Point(w, g, math.inf, None) for w, g in zip(wns, gs, strict=True)]
-        idx = [i for i, g in enumerate(gs) if g.feasible]
-        if not idx:
-            return pts
-        cl = _lat.close_lateral_batch(self.drive, self.roll, [gs[i] for i in idx])
-        lam, V = np.linalg.eig(cl.A)
-        stable = [j for j, i in enumerate(idx) if _resp.rate_loop_stable(lam[j], wns[i])]
-        if not stable:
-            return pts
-        sub = _resp.ClosedLoop(cl.A[stable], cl.B[stable], cl.C[stable], cl.D[stable])
-        eig = (lam[stable], V[stable])
-        pulse = self.bank / self.roll_rate
-        t_end = np.array([pulse + _resp.time_grid_end(gs[idx[j]], self.tau) for j in stable])
-        t = np.linspace(0.0, t_end, _resp.TIME_POINTS, axis=-1)
-        rudder = _lat.turn_entry_rows_batch(sub, self.roll_rate, self.bank, t, slice(1, 2), eig)
-        peaks = np.max(np.abs(rudder[:, 0]), axis=1)
-        loops = self.broken([gs[idx[j]] for j in stable])
-        wmin = np.array([_resp.SLOW_FRACTION * wns[idx[j]] for j in stable])
-        margins = _resp.margins_from_responses(self.omega, loops, wmin)
-        drs = _lat.dutch_roll_batch(eig)
-        for r, j in enumerate(stable):
-            i = idx[j]
-            dr = _lat.damping(drs[r])
-            pts[i] = _Point(wns[i], gs[i], float(peaks[r]), margins[r], dr, self.zeta_min)
-        return pts
-
-
-def turn_time_grid(gains: _gains.RateGains, tau: float, pulse: float) -> np.ndarray:
-    """The peak-deflection window of the turn entry: the roll pulse plus
-    :func:`synth.response.time_grid`'s transient window, 400 points."""
-    return np.linspace(0.0, pulse + _resp.time_grid(gains, tau)[-1], 400)
-
-
-#: Levels of a bisection evaluated per batch when no flip point can be predicted (and in
-#: :func:`_refine_feasible`): all ``2**BISECT_LEVELS - 1`` midpoints the next levels could visit
-#: (:func:`_midpoints`), then the bisection walks them.  The visited midpoints, and so the
-#: result, are always those of the one-at-a-time bisection.
-BISECT_LEVELS = 3
-#: False: evaluate wn one at a time (the reference path; ``tests/test_synth_speed.py``).
-BATCHED = True
-
-
-def _midpoints(lo: float, hi: float, levels: int) -> list[float]:
-    """Every midpoint a bisection of ``[lo, hi]`` can visit in its next ``levels`` steps (the
-    same floating-point operations as :func:`_bisect`, so the values match exactly)."""
-    if levels == 0 or not (hi - lo) > WN_RTOL * lo:
-        return []
-    mid = math.sqrt(lo * hi)
-    return [mid, *_midpoints(lo, mid, levels - 1), *_midpoints(mid, hi, levels - 1)]
-
-
-def _evaluate(search, wns) -> list[_Point]:
-    return search.evaluate(wns) if BATCHED else [search(w) for w in wns]
-
-
-def _slack(p: _Point, limit: float) -> float:
-    """How far ``p`` is inside the acceptable region (< 0: outside), the tightest of the
-    bandwidth rules relative to its threshold; nan when unstable or infeasible."""
-    m = p.margins
-    if m is None or not p.gains.feasible or not math.isfinite(p.peak):
-        return math.nan
-    gm = _resp.MIN_GAIN_MARGIN_DB + DESIGN_HEADROOM_DB
-    pm = _resp.MIN_PHASE_MARGIN_DEG + DESIGN_HEADROOM_DEG
-    terms = [
-        (m.gain_margin_db - gm) / gm,
-        (-m.gain_reduction_db - gm) / gm,
-        (m.phase_margin_deg - pm) / pm,
-        (limit - p.peak) / limit,
-    ]
-    if p.zeta_min > 0.0:
-        terms.append((p.dr_zeta - p.zeta_min) / p.zeta_min)
-    return min((t for t in terms if not math.isnan(t)), default=math.nan)
-
-
-def _path(lo: float, hi: float, flip: float) -> list[float]:
-    """The midpoints a bisection of ``[lo, hi]`` visits if exactly the wn below ``flip`` are
-    acceptable (the operations of :func:`_bisect`)."""
-    out = []
-    while (hi - lo) > WN_RTOL * lo:
-        mid = math.sqrt(lo * hi)
-        out.append(mid)
-        lo, hi = (mid, hi) if mid < flip else (lo, mid)
-    return out
-
-
-def _speculate(p_lo: _Point, p_hi: _Point, limit: float | None) -> list[float]:
-    """Midpoints to evaluate in one batch: the bisection paths for a few flip points around
-    the log-linear interpolation of :func:`_slack` between ``p_lo`` and ``p_hi`` (their union);
-    the next :data:`BISECT_LEVELS` levels of every path when that is not defined."""
-    lo, hi = p_lo.wn, p_hi.wn
-    s_lo, s_hi = (_slack(p, limit) for p in (p_lo, p_hi)) if limit is not None else (0.0, 0.0)
-    if not (s_lo >= 0.0 > s_hi):
-        return _midpoints(lo, hi, BISECT_LEVELS)
-    x = math.log(lo) + s_lo / (s_lo - s_hi) * (math.log(hi) - math.log(lo))
-    width = math.log(hi / lo)
-    todo: dict[float, None] = {}
-    for f in SPECULATE_SPREAD:
-        todo.update(dict.fromkeys(_path(lo, hi, math.exp(x + f * width))))
-    return list(todo)
-
-
-#: Flip points of :func:`_speculate`, relative to the interpolated one in units of the bracket's
-#: log width.
-SPECULATE_SPREAD = (0.0,)
-
-
-def _bisect(
-    search: _Search, p_lo: _Point, p_hi: _Point, ok, limit: float | None = None
-) -> tuple[_Point, _Point]:
-    """Shrink ``[p_lo, p_hi]`` (``ok(p_lo)``, not ``ok(p_hi)``) to relative width WN_RTOL.
-
-    Batched: the midpoints are evaluated speculatively (:func:`_speculate`); the walk below is
-    the one-at-a-time bisection's, on exactly the same midpoints."""
-    done: dict[float, _Point] = {}
-    while (p_hi.wn - p_lo.wn) > WN_RTOL * p_lo.wn:
-        w = math.sqrt(p_lo.wn * p_hi.wn)
-        if w not in done:
-            todo = _speculate(p_lo, p_hi, limit) if BATCHED else [w]
-            todo = [v for v in todo if v not in done] or [w]
-            done.update(zip(todo, _evaluate(search, todo), strict=True))
-        mid = done[w]
-        if ok(mid):
-            p_lo = mid
-        else:
-            p_hi = mid
-    return p_lo, p_hi
-
-
-@dataclass(frozen=True)
-class Bandwidth:
-    """The chosen wn of one axis and the trade curve behind it."""
-
-    wn: float
-    limited_by: str
-    wn_min: float
-    grid: np.ndarray  # rad/s
-    peak_deg: np.ndarray  # deg, nan where infeasible / unstable
-    phase_margin_deg: np.ndarray  # deg, nan where infeasible / unstable
-    warnings: tuple[str, ...] = ()
-
-
-def choose_bandwidth(
-    plant: _plants.RatePlant,
-    aug: control.StateSpace,
-    zeta: float,
-    command: float,
-    limit: float,
-    spec: DesignSpec,
-    fixed_wn: float | None = None,
-    search=None,
-    target_wn: float | None = None,
-) -> Bandwidth:
-    """The bandwidth rule of the module docstring; ``command`` [rad/s], ``limit`` [rad];
-    ``search`` replaces the reduced-plant evaluation (yaw: :class:`_TurnSearch`).
-
-    ``target_wn`` (yaw, coordinated): use it when it passes every check
-    (``limited_by = "dutch_roll"``), else the highest acceptable wn below it."""
-    if search is None:
-        omega = _resp.frequency_grid(spec.sample_time)
-        search = _Search(plant, aug, zeta, spec.actuator_tau, command, omega)
-    cap = spec.wn_cap
-    grid = np.geomspace(min(GRID_WN_MIN, 0.5 * cap), cap, GRID_POINTS)
-    points = _evaluate(search, [float(w) for w in grid])
-    peak_deg = np.array([math.degrees(p.peak) if p.margins else math.nan for p in points])
-    pm = np.array([p.margins.phase_margin_deg if p.margins else math.nan for p in points])
-    axis = plant.axis
-
-    feas = [p.gains.feasible and p.margins is not None for p in points]
-    if not any(feas):
-        raise SynthError(
-            f"{axis}: no wn in [{grid[0]:.2g}, {cap:.3g}] rad/s gives positive, stable PI gains "
-            f"at zeta = {zeta:g}"
-        )
-    i0 = feas.index(True)
-    wn_min = grid[i0] if i0 == 0 else _refine_feasible(search, grid[i0 - 1], grid[i0])
-    trade = (grid, peak_deg, pm)
-    if fixed_wn is not None:
-        return Bandwidth(fixed_wn, "fixed", wn_min, *trade)
-
-    if target_wn is not None and min(target_wn, cap) > wn_min:
-        p_t = _evaluate(search, [min(float(target_wn), cap)])[0]
-        if p_t.failure(limit) is None:
-            return Bandwidth(p_t.wn, "dutch_roll" if target_wn < cap else "sample_rate",
-                             wn_min, *trade)  # fmt: skip
-        # a check fails at the target: the highest acceptable wn below it (p_t closes the
-        # candidates, and p_t.wn > wn_min keeps the bracket ordered)
-        points = [p for p in points if p.wn < p_t.wn] + [p_t]
-        i0 = min(i0, len(points) - 1)
-    # candidates: acceptable grid points below the first one over the deflection limit (the
-    # margins need not be monotonic in wn on the full lateral model, the peak deflection is)
-    over = [i for i in range(i0, len(points)) if points[i].peak > limit]
-    i_def = over[0] if over else len(points)
-    good = [i for i in range(i0, i_def) if points[i].failure(limit) is None]
-    warn: list[str] = []
-    ok = lambda p: p.failure(limit) is None  # noqa: E731
-    if not good:
-        first = _evaluate(search, [wn_min])[0]
-        reason = first.failure(limit)
-        if reason is not None:
-            why = {
-                "deflection": f"the {math.degrees(command):.0f} deg/s step needs "
-                f"{math.degrees(first.peak):.1f} deg > {math.degrees(limit):.1f} deg even at",
-                "actuator": "gain/phase margins below 6 dB / 45 deg (actuator lag and delay) "
-                "even at",
-                "damping": f"closed-loop Dutch-roll damping {first.dr_zeta:.2f} < "
-                f"{first.zeta_min:.2f} even at",
-            }.get(reason, "infeasible at")
-            warn.append(f"{why} the lowest feasible wn = {wn_min:.2f} rad/s; using it")
-            return Bandwidth(wn_min, reason, wn_min, *trade, tuple(warn))
-        lo, hi = first, points[i0]
+def _step(t, rate, cmd, surf, model: str, target: float, limit_sign: float) -> StepResponse:
+    """A reported response with python-control's step metrics (5 % settling band)."""
+    reached = bool(np.any(rate * np.sign(target) >= 0.9 * abs(target))) and target != 0
+    info = {"RiseTime": math.inf, "Overshoot": 0.0, "SettlingTime": math.inf}
+    if reached:  # python-control's metrics need the 10-90 % levels crossed
+        with _warnings.catch_warnings():
+            _warnings.simplefilter("ignore")
+            info = control.step_info(rate, T=t, yfinal=target, SettlingTimeThreshold=SETTLING_BAND)
     else:
-        top = good[-1]
-        if top == len(points) - 1:
-            return Bandwidth(cap, "sample_rate", wn_min, *trade)
-        lo, hi = points[top], points[top + 1]
-    p_lo, p_hi = _bisect(search, lo, hi, ok, limit)
-    limited = p_hi.failure(limit) or "deflection"
-    wn = p_lo.wn
-    if limited == "deflection" and wn < SLUGGISH_WN:
-        warn.append(
-            f"deflection limits wn to {wn:.2f} rad/s (< {SLUGGISH_WN:g}): sluggish; more control "
-            "power or a larger max_deflection would help"
-        )
-    return Bandwidth(wn, limited, wn_min, *trade, tuple(warn))
-
-
-def _refine_feasible(search: _Search, bad_wn: float, good_wn: float) -> float:
-    """Lowest feasible wn between an infeasible and a feasible grid point (bisection)."""
-    lo, hi = bad_wn, good_wn
-    done: dict[float, bool] = {}
-    while hi - lo > WN_RTOL * lo:
-        mid = math.sqrt(lo * hi)
-        if mid not in done:
-            if BATCHED:
-                todo = _midpoints(lo, hi, BISECT_LEVELS)
-                done.update(zip(todo, search.feasible_many(todo), strict=True))
-            else:
-                done[mid] = search.feasible(mid)
-        if done[mid]:
-            hi = mid
-        else:
-            lo = mid
-    return hi
-
-
-def _margin_notes(margins) -> list[str]:
-    """The margin targets (>= 6 dB both ways, >= 45 deg) that ``margins`` misses."""
-    notes = []
-    if margins.gain_margin_db < _resp.MIN_GAIN_MARGIN_DB:
-        notes.append(f"gain margin {margins.gain_margin_db:.1f} dB < 6 dB")
-    if margins.gain_reduction_db > -_resp.MIN_GAIN_MARGIN_DB:
-        notes.append(f"gain reduction margin {margins.gain_reduction_db:.1f} dB > -6 dB")
-    if margins.phase_margin_deg < _resp.MIN_PHASE_MARGIN_DEG:
-        notes.append(f"phase margin {margins.phase_margin_deg:.1f} deg < 45 deg")
-    return notes
-
-
-def _targets(a_red, a_full, margins, stable: bool, limit_deg: float) -> tuple[str, ...]:
-    """Why the full model misses the targets (empty: met)."""
-    notes = []
-    if not stable:
-        notes.append("full-model closed loop unstable")
-    notes += _margin_notes(margins)
-    if a_full.overshoot > a_red.overshoot + TARGET_OVERSHOOT_PTS:
-        notes.append(f"overshoot {a_full.overshoot:.0f} % (reduced model {a_red.overshoot:.0f} %)")
-    if not math.isfinite(a_full.rise_time):
-        # e.g. a yaw-rate step with the roll loop open ends in a skidding turn that the rudder
-        # cannot hold: the loop damps, but does not track
-        notes.append("the rate never reaches 90 % of the command (full model)")
-    elif not a_full.rise_time <= TARGET_RISE_FACTOR * a_red.rise_time:
-        notes.append(f"rise time {a_full.rise_time:.3g} s (reduced model {a_red.rise_time:.3g} s)")
-    if a_full.peak_deflection_deg > TARGET_PEAK_FACTOR * limit_deg:
-        notes.append(f"peak deflection {a_full.peak_deflection_deg:.1f} deg > {limit_deg:g} deg")
-    return tuple(notes)
-
-
-#: Coordinated turn: the steady yaw rate must equal the coordinated-turn rate k_r phi (g/V phi
-#: at small pitch) within this fraction, in the turn entry's display window.
-TURN_RATE_RTOL = 0.02
-
-
-class _Turn:
-    """The coordinated turn entry of the yaw design (:mod:`synth.lateral`): the roll rate is the
-    roll loop's reference step, held until the bank of a ``command`` [rad/s] coordinated turn."""
-
-    def __init__(self, linear, roll: AxisDesign, spec: DesignSpec, command: float):
-        tau, ts = spec.actuator_tau, spec.sample_time
-        self.drive = _lat.lateral_drive(linear, tau, ts)
-        self.drive_red = _lat.lateral_drive(linear, tau, ts, reduced=True)
-        self.roll = _gains.RateGains(roll.wn, roll.zeta, roll.kp_rad, roll.ki_rad, roll.ff_rad)
-        self.roll_rate = roll.command
-        self.k_r = self.drive.turn_gains[0]
-        self.bank = command / self.k_r
-        self.pulse = self.bank / self.roll_rate
-        self.sign = self.drive.signs[1]
-
-    def _entries(self, loops, t) -> list[dict[str, np.ndarray]]:
-        """:func:`synth.lateral.turn_entry` of each of ``loops`` (same shapes), stacked."""
-        cl = _resp.ClosedLoop(*(np.stack([getattr(c, k) for c in loops]) for k in "ABCD"))
-        if not _resp.is_uniform_grid(t):
-            return [_lat.turn_entry(c, self.roll_rate, self.bank, t) for c in loops]
-        ys = _lat.turn_entry_rows_batch(cl, self.roll_rate, self.bank, np.stack([t] * len(loops)))
-        return [dict(zip(_lat.OUTPUTS, y, strict=True)) for y in ys]
-
-    def _response(self, cl, t, model: str, y=None) -> tuple[StepResponse, dict[str, np.ndarray]]:
-        if y is None:
-            y = _lat.turn_entry(cl, self.roll_rate, self.bank, t)
-        target = float(y["r_cmd"][-1])
-        rise, over, settle = _resp._metrics(t, y["r"], target)
-        step = StepResponse(
-            model=model, t=t, rate_cmd=y["r_cmd"], rate=y["r"], deflection=self.sign * y["rudder"],
-            rise_time=rise, overshoot=over, settling_time=settle,
-            peak_deflection_deg=math.degrees(float(np.max(np.abs(y["rudder"])))),
-        )  # fmt: skip
-        return step, y
-
-    def check(self, g: _gains.RateGains, t: np.ndarray, omega: np.ndarray):
-        """Responses (reduced, full), yaw-loop margins (reduced, full), poles and the scenario's
-        numbers (bank, turn rate, sideslip, Dutch-roll damping) of the yaw gains ``g``."""
-        cl = _lat.close_lateral(self.drive, self.roll, g)
-        cl_red = _lat.close_lateral(self.drive_red, self.roll, g)
-        no_yaw = _lat.close_lateral(self.drive, self.roll, None)
-        y_full, y_red, y0 = self._entries([cl, cl_red, no_yaw], t)
-        ful, y = self._response(cl, t, "full", y_full)
-        red, _ = self._response(cl_red, t, "reduced", y_red)
-        m_full = _resp.margins_from_response(
-            omega, _lat.broken_loop(cl, self.drive, 1, omega), _resp.SLOW_FRACTION * g.wn
-        )
-        m_red = _resp.margins_from_response(
-            omega, _lat.broken_loop(cl_red, self.drive_red, 1, omega), _resp.SLOW_FRACTION * g.wn
-        )
-        yaw_only = _lat.close_lateral(self.drive, None, g, coordinated=False)
-        dr = {
-            "open_loop": _lat.dutch_roll(self.drive.open_lat),
-            "yaw_loop": _lat.dutch_roll(yaw_only.A),
-            "both_loops": _lat.dutch_roll(cl.A),
-        }
-        phi, r = float(y["phi"][-1]), float(y["r"][-1])
-        extra = {
-            "r_final": float(y["r_cmd"][-1]),
-            "roll_rate_deg_s": math.degrees(self.roll_rate),
-            "pulse_s": self.pulse,
-            "bank_deg": math.degrees(phi),
-            "turn_rate_deg_s": math.degrees(r),
-            "coordinated_rate_deg_s": math.degrees(G0 / self.drive.airspeed * phi),
-            "turn_rate_ratio": r / (G0 / self.drive.airspeed * phi),
-            "rudder_steady_deg": math.degrees(abs(float(y["rudder"][-1]))),
-            "sideslip_peak_deg": math.degrees(float(np.max(np.abs(y["beta"])))),
-            "sideslip_peak_no_yaw_loop_deg": math.degrees(float(np.max(np.abs(y0["beta"])))),
-            "yaw_rate_peak_no_yaw_loop_deg_s": math.degrees(float(np.max(y0["r"]))),
-            "tracking_error_peak_deg_s": math.degrees(float(np.max(np.abs(y["r"] - y["r_cmd"])))),
-            "dutch_roll": {k: (v, _lat.damping(v)) for k, v in dr.items()},
-            "reduced_margins": m_red,
-        }
-        return (red, ful), (m_red, m_full), (cl_red.poles, cl.poles), extra
-
-
-def _turn_targets(a_red, a_full, margins, stable, limit_deg, extra) -> tuple[str, ...]:
-    """Why the coordinated turn entry misses the yaw targets (empty: met).
-
-    The targets of a turn coordinator and Dutch-roll damper: stable; margins of the yaw loop
-    (roll loop closed) >= 6 dB / 45 deg; the yaw rate reaches 90 % of the turn rate and settles
-    on ``g/V phi`` within TURN_RATE_RTOL; the rudder within TARGET_PEAK_FACTOR of its limit;
-    a closed-loop Dutch roll at least as damped as the airframe's; less peak sideslip and less
-    yaw-rate overshoot than the same turn entry with the yaw loop open.  The overshoot is *not*
-    compared with the decoupled (reduced) model's, which lacks the adverse yaw ``N_p p`` by
-    construction (docs/autopilot.md)."""
-    notes = []
-    if not stable:
-        notes.append("closed loops unstable (full lateral model)")
-    notes += _margin_notes(margins)
-    if not math.isfinite(a_full.rise_time):
-        notes.append("the yaw rate never reaches 90 % of the turn rate")
-    ratio = extra["turn_rate_ratio"]
-    if not abs(ratio - 1.0) <= TURN_RATE_RTOL:
-        notes.append(f"steady yaw rate {ratio:.3f} x the coordinated g/V phi")
-    if a_full.peak_deflection_deg > TARGET_PEAK_FACTOR * limit_deg:
-        notes.append(f"peak rudder {a_full.peak_deflection_deg:.1f} deg > {limit_deg:g} deg")
-    z_open, z_cl = extra["dutch_roll"]["open_loop"][1], extra["dutch_roll"]["both_loops"][1]
-    if not z_cl >= z_open:
-        notes.append(f"closed-loop Dutch-roll damping {z_cl:.2f} < the airframe's {z_open:.2f}")
-    if not extra["sideslip_peak_deg"] < extra["sideslip_peak_no_yaw_loop_deg"]:
-        notes.append("more peak sideslip than with the yaw loop open")
-    over_open = 100.0 * (
-        extra["yaw_rate_peak_no_yaw_loop_deg_s"] / math.degrees(extra["r_final"]) - 1
+        info["Overshoot"] = 0.0
+    settled = np.abs(rate[-max(2, len(t) // 20) :] - target) <= SETTLING_BAND * abs(target)
+    return StepResponse(
+        model=model,
+        t=t,
+        rate_cmd=cmd,
+        rate=rate,
+        deflection=limit_sign * surf,  # the AVL sign of the control input
+        rise_time=float(info["RiseTime"]),
+        overshoot=float(info["Overshoot"]),
+        settling_time=float(info["SettlingTime"]) if settled.all() else math.inf,
+        peak_deflection_deg=float(np.degrees(np.abs(surf).max())),
     )
-    if not a_full.overshoot <= max(over_open, 0.0):
-        notes.append(f"yaw-rate overshoot {a_full.overshoot:.0f} % > {over_open:.0f} % with the "
-                     "yaw loop open")  # fmt: skip
-    return tuple(notes)
+
+
+def _continuous(poles_z: np.ndarray, Ts: float) -> np.ndarray:
+    """z-plane poles as s = ln(z)/Ts (poles at the origin, the delay line, dropped)."""
+    z = poles_z[np.abs(poles_z) > 1e-9]
+    return np.log(z.astype(complex)) / Ts
+
+
+def _loop_mode(poles_s: np.ndarray, w_gc: float) -> tuple[float, float]:
+    """(wn, zeta) reported for the loop: the least damped closed-loop pole within a factor 3 of
+    the crossover frequency (the loop's own mode), else the crossover and 1."""
+    if not math.isfinite(w_gc):
+        return math.nan, math.nan
+    wn = np.abs(poles_s)
+    near = (wn > w_gc / 3.0) & (wn < 3.0 * w_gc)
+    if not near.any():
+        return float(w_gc), 1.0
+    zeta = -poles_s.real / np.maximum(wn, 1e-12)
+    i = np.flatnonzero(near)[np.argmin(zeta[near])]
+    return float(wn[i]), float(zeta[i])
+
+
+def _reduced_response(linear, axis, kp, ki, ff, command, spec: DesignSpec, limit: float):
+    """The same gains on the reduced plant (roll mode / short period / Dutch roll), nominal
+    servo and sample time: a rate step."""
+    rp = reduced_plant(linear, axis)
+    A, B = np.asarray(rp.ss.A, float), np.asarray(rp.ss.B, float)
+    scn = _scn.Scenario(axis, "reduced", A, B, (A.shape[0] - 1,), 0, np.array([ff]),
+                        np.zeros(1), np.zeros(1), np.zeros((1, A.shape[0])), command, limit,
+                        spec.sample_time)  # fmt: skip
+    t, rate, sp, surf, *_ = scn.responses(spec.nominal, kp, ki)
+    return t, rate, sp, surf
 
 
 def design_axis(
@@ -688,147 +188,269 @@ def design_axis(
     """Design one rate loop; raises :class:`SynthError` when the axis cannot be designed.
 
     ``roll``: the designed roll loop; with it, yaw is designed and checked in the coordinated
-    turn entry (:mod:`synth.lateral`), without it on its own (the Dutch-roll plant)."""
+    turn entry (:func:`synth.scenario.turn_entry`), without it on its own."""
     aspec = spec.axes[axis]
-    plant = _plants.reduced_plant(linear, axis)
+    plant = reduced_plant(linear, axis)
     if not (max_deflection_deg and max_deflection_deg > 0):
         raise SynthError(f"{axis}: max deflection of the {AXIS_INPUT[axis]} must be > 0 deg")
-    full, sign = _plants.full_matrices(linear, axis)
-    tau, ts = spec.actuator_tau, spec.sample_time
-    aug_red = _plants.with_actuator_matrices(plant.ss, tau, ts)
-    aug_full = _plants.with_actuator_matrices(full, tau, ts)
     limit = math.radians(max_deflection_deg)
+    F = 1.0 / plant.ff_gain  # rad of deflection per rad/s, the inverse steady-state gain
     requested = math.radians(aspec.step_deg_s)
     command, warn = requested, []
-    search_model, aug_search = "reduced", aug_red
-    per_rate = abs(_gains.feedforward(plant))  # steady-state deflection per rad/s (yaw: in a
-    steady = per_rate * requested  # coordinated turn; plants docstring)
+    steady = F * requested
     if steady > STEADY_HEADROOM * limit:
-        command = STEADY_HEADROOM * limit / per_rate
+        command = STEADY_HEADROOM * limit / F
         warn.append(
             f"the {aspec.step_deg_s:g} deg/s reference step needs {math.degrees(steady):.1f} deg "
-            f"of {plant.control_input} in steady state (limit {max_deflection_deg:g} deg): the "
-            f"bandwidth is chosen for a {math.degrees(command):.1f} deg/s step "
-            f"({STEADY_HEADROOM:.0%} of the limit)"
+            f"of {plant.control_input} in steady state (limit {max_deflection_deg:g} deg): "
+            f"designed for {math.degrees(command):.1f} deg/s ({STEADY_HEADROOM:.0%} of the limit)"
         )
-    turn = None
-    search = None
+    Ts = spec.sample_time
     if axis == "yaw" and roll is not None:
-        turn = _Turn(linear, roll, spec, command)
-        search = _TurnSearch(
-            plant, turn.drive, turn.roll, aspec.zeta, turn.roll_rate, turn.bank, tau,
-            _resp.frequency_grid(ts),
-        )  # fmt: skip
-        search_model = "coordinated"
-    elif axis == "yaw":
-        warn.append(
-            "no roll loop: yaw designed and checked alone (a yaw-rate step on its own ends in "
-            "a flat turn)"
-        )
-    target = None
-    if search_model == "coordinated":
-        target = YAW_WN_RATIO * _gains.proportional_wn(plant, aspec.zeta)
-    bw = choose_bandwidth(
-        plant, aug_search, aspec.zeta, command, limit, spec, aspec.wn, search=search,
-        target_wn=target,
-    )  # fmt: skip
-    warn += list(bw.warnings)
-    g = _gains.place(plant, bw.wn, aspec.zeta)
-    if not g.feasible:
-        raise SynthError(
-            f"{axis}: wn = {bw.wn:g} rad/s (fixed in [design]) needs kp = {g.kp:.3g}, ki = "
-            f"{g.ki:.3g}"
-            + (f", third pole {-g.third_pole:.3g}" if g.third_pole else "")
-            + f": use wn >= {bw.wn_min:.2f} rad/s at zeta = {aspec.zeta:g}"
-        )
-    P, I, FF = _gains.to_px4(g, limit)
+        scn = _scn.turn_entry(linear, (roll.ff_rad, roll.kp_rad, roll.ki_rad), F, command,
+                              roll.command, limit, Ts)  # fmt: skip
+        model = "coordinated"
+    else:
+        if axis == "yaw":
+            warn.append("no roll loop: yaw designed and checked alone (a yaw-rate step on its "
+                        "own ends in a flat turn)")  # fmt: skip
+        scn = _scn.single_loop(linear, axis, F, command, limit, Ts)
+        model = "full"
+    nominal, corners = spec.nominal, spec.uncertainty.corners()
+    targets = _law.Targets(max_crossover=aspec.wn if aspec.wn is not None else math.inf)
+    if spec.law == "robust":
+        grids = ({"betas": _law.YAW_BETA_GRID, "kp_grid": _law.YAW_KP_GRID,
+                  "ki_grid": _law.YAW_KI_GRID} if model == "coordinated" else {})  # fmt: skip
+        d = _law.design(scn, nominal, corners, targets, **grids)
+        kp, ki, beta, limited_by = d.kp, d.ki, d.beta, d.limited_by
+    else:
+        at = _gmvc.autotune(scn.plant(nominal), scn.loop, limit, axis)
+        kp, ki, beta = at.P * limit, at.I * limit, at.FF * limit / F
+        limited_by = "px4-autotune"
+        if not at.sane:
+            warn.append(f"PX4 autotune would reject these gains (P {at.P:.3g}, I {at.I:.3g}, "
+                        f"FF {at.FF:.3g}: its gate is 0 < P < 4, I < 10, FF < 2)")  # fmt: skip
+    ff = beta * F
+    return _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit,
+                  max_deflection_deg, command, requested, limited_by, model, warn, aspec)  # fmt: skip
 
-    t = _resp.display_time(g, tau)
-    cl_red, cl_full = _resp.close_loop(aug_red, g), _resp.close_loop(aug_full, g)
-    poles_full = cl_full.poles
-    stable = _resp.rate_loop_stable(poles_full, g.wn)
-    omega = _resp.frequency_grid(ts)
-    m_single = _resp.loop_margins(aug_full, g, omega)  # this loop alone on the full model
-    extra: dict[str, Any] = {}
-    if turn is None:
-        red = _resp.step_response(cl_red, command, t, "reduced", sign)
-        ful = _resp.step_response(cl_full, command, t, "full", sign)
-        m_red = _resp.loop_margins(aug_red, g, omega)
-        m_full = m_single
-        poles_red = cl_red.poles
-    else:
-        t = np.linspace(0.0, min(t[-1] + turn.pulse, 30.0), t.size)
-        (red, ful), (m_red, m_full), (poles_red, poles_full), extra = turn.check(g, t, omega)
-        stable = _resp.rate_loop_stable(poles_full, g.wn)
-        extra["single_loop_margins"] = m_single
-    for lam in _resp.slow_divergent(poles_full, g.wn):
-        if lam.imag >= 0:
-            warn.append(
-                f"slow divergent mode {lam.real:+.3f}{lam.imag:+.3f}j 1/s on the full model "
-                f"(time to double {math.log(2) / lam.real:.0f} s): an outer (attitude) loop "
-                "must hold it"
-            )
+
+def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, limit_deg,
+           command, requested, limited_by, model, warn, aspec) -> AxisDesign:  # fmt: skip
+    """Nominal, robust and disturbance checks of the chosen gains; the :class:`AxisDesign`."""
+    nominal, corners = spec.nominal, spec.uncertainty.corners()
+    Ts = spec.sample_time
+    ev_nom = scn.evaluate(nominal, [kp], [ki], [beta])
+    evs = scn.evaluate_many(corners, [kp], [ki], [beta]) if corners else []
+    t, rate, sp, surf, drate, dsurf, poles_z, states = scn.responses(nominal, kp, ki, beta)
+    sign = plant.sign
+    target = float(sp[-1]) if axis == "yaw" and model == "coordinated" else command
+    full = _step(t, rate, sp, surf, "full", target, sign)
+    tr, rr, spr, sr = _reduced_response(linear, axis, kp, ki, ff, command, spec, limit)
+    reduced = _step(tr, rr, spr, sr, "reduced", command, sign)
+    poles_s = _continuous(poles_z, Ts)
+    stable = bool(_scn.rate_loop_stable(poles_z[None], Ts)[0])
+    w_gc = float(ev_nom.w_gc[0])
+    wn, zeta = _loop_mode(poles_s, w_gc)
+    # robust block: every corner
+    pm = np.array([e.pm_deg[0] for e in evs]) if evs else np.array([math.inf])
+    gm = np.array([min(e.gm_db[0], -e.gr_db[0]) for e in evs]) if evs else np.array([math.inf])
+    os_ = np.array([e.overshoot[0, 0] for e in evs]) if evs else np.array([0.0])
+    st = np.array([bool(e.stable[0]) for e in evs]) if evs else np.array([True])
+    bad = (~st) | (pm < targets.robust_pm_deg) | (gm < targets.robust_gm_db) | (
+        os_ > targets.robust_overshoot)  # fmt: skip
+    score = np.where(~st, 1e9, 0.0) + np.maximum(0, targets.robust_pm_deg - pm) / 35.0
+    score = score + np.maximum(0, targets.robust_gm_db - gm) / 5.0
+    score = score + np.maximum(0, os_ - targets.robust_overshoot) / 30.0
+    iw = int(np.argmax(score)) if bad.any() else int(np.argmin(pm))
+    envelope = []
+    if corners:
+        # the responses drawn behind the nominal: the corners of worst overshoot and worst PM
+        for i in sorted({int(np.argmax(os_)), int(np.argmin(pm))}):
+            tc, rc, spc, sc_, *_ = scn.responses(corners[i], kp, ki, beta)
+            envelope.append({"corner": corners[i].label(), "t": tc, "rate": rc,
+                             "deflection": sign * sc_})  # fmt: skip
+    robust = {
+        "corners": len(corners),
+        "worst_pm_deg": float(pm.min()),
+        "worst_gm_db": float(gm.min()),
+        "worst_overshoot": float(os_.max()),
+        "worst_corner": corners[iw].label() if corners else "",
+        "worst_corner_factors": corners[iw].to_json() if corners else {},
+        "all_stable": bool(st.all()),
+        "met": not bad.any(),
+        "failing_corners": int(bad.sum()),
+        "envelope": envelope,
+    }
+    dpeak = float(np.abs(drate).max())
+    disturbance = {
+        "moment_fraction": _scn.DISTURBANCE_FRACTION,
+        "peak_rate_deg_s": math.degrees(dpeak),
+        "recovery_s": float(ev_nom.dist_recovery[0]),
+        "peak_deflection_deg": math.degrees(float(np.abs(dsurf).max())),
+        "t": t,
+        "rate": drate,
+        "deflection": sign * dsurf,
+    }
+    # nominal targets
+    m_gm = float(min(ev_nom.gm_db[0], -ev_nom.gr_db[0]))
+    m_pm = float(ev_nom.pm_deg[0])
+    notes = []
     if not stable:
-        warn.append("UNSTABLE on the full model with these gains: do not fly them")
-    if g.zeta_placed is not None:
-        warn.append(
-            f"the airframe's damping exceeds the target: P = 0, the pair placed at wn "
-            f"{g.wn:.2f} rad/s has zeta {g.zeta_placed:.2f} > {aspec.zeta:g}. P = 0 is where "
-            "the pole placement clamps, not an optimum: a small P at the same I raises the phase "
-            "margin and lowers the overshoot (docs/autopilot.md, 'Roll: P = 0')"
+        notes.append("closed loop unstable (nominal)")
+    if m_pm < targets.pm_deg:
+        notes.append(f"phase margin {m_pm:.0f} deg < {targets.pm_deg:g} deg")
+    if m_gm < targets.gm_db:
+        notes.append(f"gain margin {m_gm:.1f} dB < {targets.gm_db:g} dB")
+    if full.overshoot > targets.overshoot + 0.5:  # 0.5 points: reported at full resolution
+        notes.append(f"overshoot {full.overshoot:.0f} % > {targets.overshoot:g} %")
+    if full.peak_deflection_deg > limit_deg * 1.01:
+        notes.append(f"peak {plant.control_input} {full.peak_deflection_deg:.1f} deg > limit "
+                     f"{limit_deg:g} deg")  # fmt: skip
+    if not kp > 0:
+        notes.append("P is not positive")
+    if not robust["met"]:
+        notes.append(
+            f"robust targets missed on {robust['failing_corners']} of {len(corners)} corners "
+            f"(worst: PM {robust['worst_pm_deg']:.0f} deg, GM {robust['worst_gm_db']:.1f} dB, "
+            f"overshoot {robust['worst_overshoot']:.0f} % at {robust['worst_corner']})"
         )
-    warn += [f"{n} (full model)" for n in _margin_notes(m_full)]
-    if turn is None:
-        notes = _targets(red, ful, m_full, stable, max_deflection_deg)
-    else:
-        notes = _turn_targets(red, ful, m_full, stable, max_deflection_deg, extra)
-    reduced_poles = np.linalg.eigvals(
-        _resp.close_loop(_plants.with_actuator_matrices(plant.ss, 0.0, 0.0), g).A
-    )
+    if notes:
+        warn.append("targets missed: " + "; ".join(notes) + ": do not fly these gains untested; "
+                    "narrow [design.uncertainty] if the servo and model are better known")  # fmt: skip
+    P, I, FFn = kp / limit, ki / limit, ff / limit
+    imax = float(min(1.0, max(0.05, (1.0 - beta) * F * requested / limit + TRIM_BUDGET)))
+    warn += _range_warnings(axis, P, I, FFn, imax)
+    yaw_extra = _turn_extra(scn, nominal, kp, ki, beta, states, sp, rate, surf, poles_z, spec,
+                            linear) if model == "coordinated" else {}  # fmt: skip
+    trade = _trade(scn, nominal, kp, ki, beta)
     return AxisDesign(
         axis=axis,
         control_input=plant.control_input,
-        wn=float(bw.wn),
-        zeta=float(aspec.zeta),
+        wn=wn,
+        zeta=zeta,
         wn_mode="auto" if aspec.wn is None else "fixed",
-        limited_by=bw.limited_by,
+        limited_by=limited_by,
         P=float(P),
         I=float(I),
-        FF=float(FF),
-        kp_rad=float(g.kp),
-        ki_rad=float(g.ki),
-        ff_rad=float(g.ff),
-        max_deflection_deg=float(max_deflection_deg),
+        FF=float(FFn),
+        kp_rad=float(kp),
+        ki_rad=float(ki),
+        ff_rad=float(ff),
+        max_deflection_deg=float(limit_deg),
         command=float(command),
-        reduced=red,
-        full=ful,
-        gain_margin_db=float(m_full.gain_margin_db),
-        phase_margin_deg=float(m_full.phase_margin_deg),
-        trade_wn=bw.grid,
-        trade_peak_deg=bw.peak_deg,
+        reduced=reduced,
+        full=full,
+        gain_margin_db=m_gm,
+        phase_margin_deg=m_pm,
+        trade_wn=trade[0],
+        trade_peak_deg=trade[1],
         warnings=tuple(warn),
-        sign=sign,
+        sign=plant.sign,
         command_requested=float(requested),
-        wn_min=float(bw.wn_min),
-        wn_max=float(spec.wn_cap),
-        third_pole=g.third_pole,
-        gain_margin_reduced_db=float(m_red.gain_margin_db),
-        phase_margin_reduced_deg=float(m_red.phase_margin_deg),
-        gain_crossover=float(m_full.gain_crossover),
-        gain_reduction_margin_db=float(m_full.gain_reduction_db),
+        wn_min=math.nan,
+        wn_max=math.pi / (10.0 * Ts),
+        gain_crossover=w_gc,
+        gain_reduction_margin_db=float(ev_nom.gr_db[0]),
         stable_full=stable,
         targets_met=not notes,
-        target_notes=notes,
-        trade_phase_margin_deg=bw.phase_margin_deg,
-        trade_model=search_model,
-        poles={
-            "target": g.target_poles(),
-            "placed": reduced_poles,  # reduced plant, no actuator: equals "target"
-            "reduced": poles_red,  # with actuator and delay (yaw: coordinated, decoupled)
-            "full": poles_full,
-        },
-        coordinated=extra,
+        target_notes=tuple(notes),
+        trade_phase_margin_deg=trade[2],
+        trade_model=model,
+        poles={"full": poles_s},
+        coordinated=yaw_extra,
+        law=spec.law,
+        beta=float(beta),
+        imax=imax,
+        robust=robust,
+        disturbance=disturbance,
     )
+
+
+def _range_warnings(axis: str, P: float, I: float, FF: float, imax: float) -> list[str]:
+    """Gains outside PX4's or ArduPilot's documented ranges, with what to check."""
+    from synth.units import px4_to_ardupilot
+
+    out = []
+    for name, v in (("P", P), ("I", I), ("FF", FF), ("IMAX", imax)):
+        lo, hi = PX4_RANGES[name]
+        if not lo <= v <= hi:
+            out.append(f"PX4 {name} = {v:.3g} is outside its range {lo:g}..{hi:g}")
+    ap = {"P": px4_to_ardupilot(P), "I": px4_to_ardupilot(I), "FF": px4_to_ardupilot(FF)}
+    for name, v in ap.items():
+        lo, hi = ARDUPILOT_RANGES[axis][name]
+        if not lo <= v <= hi:
+            out.append(
+                f"ArduPilot {name} = {v:.3g} is outside its documented range {lo:g}..{hi:g}: "
+                "the range is a tuning guide, not a limit; check SCALING_SPEED and the servo "
+                "throw (45 deg notional = full throw) before flying it"
+            )
+    return out
+
+
+def _trade(scn, nominal, kp, ki, beta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The trade curve the GUI and report draw: the integral gain scaled x0.25..4 at the chosen
+    P and feed-forward, as crossover [rad/s] vs peak deflection [deg] and phase margin [deg]."""
+    scale = np.geomspace(0.25, 4.0, 9)
+    e = scn.evaluate(nominal, np.full(scale.size, kp), ki * scale, [beta])
+    order = np.argsort(e.w_gc)
+    return (np.asarray(e.w_gc)[order], np.degrees(e.peak_deflection[0])[order],
+            np.asarray(e.pm_deg)[order])  # fmt: skip
+
+
+def _turn_extra(scn, nominal, kp, ki, beta, states, sp, rate, surf, poles_z, spec, linear):
+    """What the coordinated turn entry shows beyond the step metrics (yaw)."""
+    V = float(linear.airspeed)
+    phi_end = float(states[-1, 3])
+    beta_ss = states[:, 0] / V
+    _, _, _, _, _, _, _, states_off = scn.responses(nominal, 1e-12, 0.0, 0.0)
+    single = _scn.single_loop(linear, "yaw", float(scn.ff[1]), scn.command, scn.limit,
+                              spec.sample_time)  # fmt: skip
+    m1 = single.loop_margins(nominal, np.array([kp]), np.array([ki]))
+    lat = np.linalg.eigvals(np.asarray(linear.lat.A, float))
+    osc = lat[np.abs(lat.imag) > 1e-6]
+    dr_open = osc[np.argmax(np.abs(osc))] if osc.size else None
+    poles_s = _continuous(poles_z, spec.sample_time)
+    dr_closed = None
+    if dr_open is not None:
+        cand = poles_s[(poles_s.imag > 1e-6) & (np.abs(poles_s) < 3 * abs(dr_open))]
+        if cand.size:
+            dr_closed = cand[np.argmin(np.abs(np.abs(cand) - abs(dr_open)))]
+    kr = scn.turn_gain
+    return {
+        "bank_deg": math.degrees(phi_end),
+        "turn_rate_deg_s": math.degrees(kr * phi_end),
+        "turn_rate_ratio": float(rate[-1] / (kr * phi_end)) if phi_end else math.nan,
+        "peak_rudder_deg": math.degrees(float(np.abs(surf).max())),
+        "peak_sideslip_deg": math.degrees(float(np.abs(beta_ss).max())),
+        "peak_sideslip_yaw_off_deg": math.degrees(float(np.abs(states_off[:, 0] / V).max())),
+        "single_loop_gain_margin_db": float(min(m1["gm_db"][0], -m1["gr_db"][0])),
+        "single_loop_phase_margin_deg": float(m1["pm_deg"][0]),
+        "dutch_roll_zeta_open": _zeta(dr_open),
+        "dutch_roll_zeta_closed": _zeta(dr_closed),
+        "dutch_roll_wn_open": abs(dr_open) if dr_open is not None else math.nan,
+        "dutch_roll_wn_closed": abs(dr_closed) if dr_closed is not None else math.nan,
+        "g_over_v": G0 / V,
+    }
+
+
+def _zeta(lam) -> float:
+    return float(-lam.real / abs(lam)) if lam is not None else math.nan
+
+
+_CONTROLLER = None
+
+
+def _blas_one_thread():
+    """One BLAS thread while synthesising: the matrices are small, so threads only contend
+    (threadpoolctl, per call and thread-safe; the controller is built once: it inspects the
+    loaded libraries)."""
+    global _CONTROLLER
+    from threadpoolctl import ThreadpoolController
+
+    if _CONTROLLER is None:
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1, user_api="blas")
 
 
 def synthesize(
@@ -847,16 +469,18 @@ def synthesize(
     spec = DesignSpec.from_dict(design)
     axes: dict[str, AxisDesign] = {}
     errors: dict[str, str] = {}
-    for axis in AXES:
-        try:
-            limit = max_deflection_deg.get(AXIS_INPUT[axis], 0.0)
-            roll = axes.get("roll") if axis == "yaw" else None
-            if roll is not None and "rudder" not in tuple(linear.lat_inputs):
-                roll = None  # design_axis raises the missing-rudder error
-            axes[axis] = design_axis(linear, axis, limit, spec, roll)
-        except SynthError as e:
-            msg = str(e)
-            errors[axis] = msg[len(axis) + 2 :] if msg.startswith(f"{axis}: ") else msg
+    # small matrices: BLAS threads only add contention (and the GUI worker runs beside others)
+    with _blas_one_thread():
+        for axis in AXES:
+            try:
+                limit = max_deflection_deg.get(AXIS_INPUT[axis], 0.0)
+                roll = axes.get("roll") if axis == "yaw" else None
+                if roll is not None and "rudder" not in tuple(linear.lat_inputs):
+                    roll = None  # design_axis raises the missing-rudder error
+                axes[axis] = design_axis(linear, axis, limit, spec, roll)
+            except SynthError as e:
+                msg = str(e)
+                errors[axis] = msg[len(axis) + 2 :] if msg.startswith(f"{axis}: ") else msg
     warnings = tuple(f"{n}: {w}" for n, a in axes.items() for w in a.warnings)
     return SynthResult(
         axes=axes,
@@ -865,6 +489,8 @@ def synthesize(
         airspeed=float(linear.airspeed if airspeed is None else airspeed),
         errors=errors,
         warnings=warnings,
+        law=spec.law,
+        uncertainty=spec.uncertainty,
     )
 
 

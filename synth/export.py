@@ -9,7 +9,7 @@ with ``9`` = MAV_PARAM_TYPE_REAL32.  Written: ``FW_{RR,PR,YR}_{P,I,FF,IMAX}`` an
 
 ArduPilot (``NAME VALUE`` lines): ``{RLL,PTCH,YAW}_RATE_{P,I,FF}``, ``YAW_RATE_ENABLE 1`` (when
 the yaw loop was designed) and ``SCALING_SPEED``; gains converted with
-``K_AP = K_PX4 * 45 / 57.2958`` (:func:`synth.gains.px4_to_ardupilot`, ``docs/autopilot.md``).
+``K_AP = K_PX4 * 45 / 57.2958`` (:func:`synth.units.px4_to_ardupilot`, ``docs/autopilot.md``).
 
 IMAX: PX4's defaults (roll 0.2, pitch 0.4, yaw 0.2 of full throw).  The integrator only has to
 absorb trim and asymmetry errors the linear model cannot know; the feed-forward carries the
@@ -31,8 +31,8 @@ from importlib import metadata
 from pathlib import Path
 
 from geometry.fileio import atomic_write
-from synth.gains import px4_to_ardupilot
 from synth.result import AXES, SynthResult
+from synth.units import px4_to_ardupilot
 
 #: PX4 parameter prefix of each axis, ArduPilot's.
 PX4_PREFIX: dict[str, str] = {"roll": "FW_RR", "pitch": "FW_PR", "yaw": "FW_YR"}

@@ -29,15 +29,11 @@ coordinated value, so yaw uses the yaw-moment equation at zero sideslip, ``r = -
 Full plants: the whole longitudinal (u, w, q, theta) or lateral (v, p, r, phi) model with one
 input (the axis' control; the other lateral input held at trim) and the axis' rate as output.
 
-Actuator and sample time: a servo first-order lag ``1/(tau s + 1)`` and the rate loop's sample
-time as a pure delay of one sample ``Ts`` (zero-order hold ``Ts/2`` plus about half a sample of
-computation and output latency), approximated by a **2nd-order Pade** (phase error < 0.1 deg for
-``w Ts < 1``, i.e. far beyond any rate-loop crossover).
+The servo, the delay and the sample time are added by :mod:`synth.loops` (discrete time).
 """
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -60,9 +56,6 @@ AXIS_MOMENT: dict[str, str] = {"roll": "L", "pitch": "M", "yaw": "N"}
 
 #: A control derivative below this [1/s^2 per rad] counts as "no effective control".
 MIN_CONTROL_POWER = 1e-3
-
-#: Order of the Pade approximation of the sample delay.
-PADE_ORDER = 2
 
 
 class SynthError(StripsynthError):
@@ -226,56 +219,3 @@ def full_matrices(linear, axis: str) -> tuple[StateMatrices, float]:
     C = np.zeros((1, A.shape[0]))
     C[0, k] = 1.0
     return StateMatrices(A, (sign * B).reshape(-1, 1), C, np.zeros((1, 1))), sign
-
-
-def actuator(tau: float) -> control.StateSpace:
-    """Servo first-order lag ``1 / (tau s + 1)``; ``tau`` [s] (0 gives a unit gain)."""
-    if tau <= 0.0:
-        return control.ss([], [], [], [[1.0]])
-    return control.ss([[-1.0 / tau]], [[1.0 / tau]], [[1.0]], [[0.0]])
-
-
-def sample_delay(sample_time: float, order: int = PADE_ORDER) -> control.StateSpace:
-    """The sample time ``Ts`` [s] as a delay of ``Ts``, Pade approximation of ``order``."""
-    if sample_time <= 0.0:
-        return control.ss([], [], [], [[1.0]])
-    num, den = control.pade(sample_time, order)
-    return control.ss(control.tf(num, den))
-
-
-def with_actuator(plant: control.StateSpace, tau: float, sample_time: float) -> control.StateSpace:
-    """``plant`` behind the delay and the actuator: input the commanded deflection [rad],
-    outputs ``[rate, surface deflection]`` (both torque convention).
-
-    States: the plant's, then the actuator's, then the delay's.  Block-assembled (rather than
-    ``control.interconnect``) because the GUI reruns it on every edit; ``tests`` check it
-    against python-control's ``series``.
-    """
-    return control.ss(*with_actuator_matrices(plant, tau, sample_time))
-
-
-def with_actuator_matrices(plant, tau: float, sample_time: float) -> StateMatrices:
-    """:func:`with_actuator` as :class:`StateMatrices` (``plant``: anything with ``A``, ``B``,
-    ``C``); what the synthesis uses internally."""
-    Ap, Bp, Cp = (np.asarray(m, float) for m in (plant.A, plant.B, plant.C))
-    Ad, Bd, Cd, Dd = drive_matrices(tau, sample_time)  # command -> surface
-    n, m = Ap.shape[0], Ad.shape[0]
-    A = np.zeros((n + m, n + m))
-    A[:n, :n], A[:n, n:], A[n:, n:] = Ap, Bp @ Cd, Ad
-    B = np.vstack([Bp @ Dd, Bd])
-    C = np.zeros((2, n + m))
-    C[:1, :n], C[1:, n:] = Cp, Cd
-    D = np.vstack([np.zeros((1, 1)), Dd])
-    return StateMatrices(A, B, C, D)
-
-
-@functools.lru_cache(maxsize=64)
-def drive_matrices(tau: float, sample_time: float) -> StateMatrices:
-    """``(A, B, C, D)`` of the delay then the actuator (``control.series(sample_delay,
-    actuator)``), cached per ``(tau, Ts)``: python-control's Pade and series cost about 1 ms
-    and the GUI reruns the synthesis on every edit.  Read-only arrays."""
-    drive = control.series(sample_delay(sample_time), actuator(tau))
-    mats = [np.array(m, float) for m in (drive.A, drive.B, drive.C, drive.D)]
-    for m in mats:
-        m.flags.writeable = False
-    return StateMatrices(*mats)

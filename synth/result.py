@@ -72,9 +72,17 @@ class AxisDesign:
     trade_phase_margin_deg: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trade_model: str = "reduced"  # the model the trade curve (and the wn choice) used
     poles: dict[str, np.ndarray] = field(default_factory=dict)  # "target" | "reduced" | "full"
-    # yaw with the roll loop designed: the coordinated turn entry (synth.lateral) that
-    # ``reduced`` / ``full`` then show, its numbers, and the Dutch-roll damping (empty otherwise)
+    # yaw with the roll loop designed: the coordinated turn entry (synth.scenario) that
+    # ``full`` then shows, its numbers and the Dutch-roll damping (empty otherwise)
     coordinated: dict[str, Any] = field(default_factory=dict)
+    law: str = "robust"  # "robust" | "px4-autotune" (synth.design)
+    beta: float = 1.0  # FF as a fraction of the inverse steady-state gain
+    imax: float = float("nan")  # PX4 FW_xR_IMAX (normalised output)
+    # every corner of the uncertainty box: corners, worst_pm_deg, worst_gm_db,
+    # worst_overshoot, worst_corner, met, envelope (worst corners' responses for plots)
+    robust: dict[str, Any] = field(default_factory=dict)
+    # step disturbance moment: moment_fraction, peak_rate_deg_s, recovery_s, t, rate, deflection
+    disturbance: dict[str, Any] = field(default_factory=dict)
 
     @property
     def limit_rad(self) -> float:
@@ -92,6 +100,8 @@ class SynthResult:
     airspeed: float  # m/s, the trim airspeed the gains are valid at
     errors: dict[str, str] = field(default_factory=dict)  # axis -> why it could not be designed
     warnings: tuple[str, ...] = ()
+    law: str = "robust"
+    uncertainty: Any = None  # synth.uncertainty.Uncertainty
 
     def to_json(self) -> dict[str, Any]:
         """The ``gains``, ``step`` and ``margins`` blocks of ``analyze --json``."""
@@ -139,27 +149,47 @@ class SynthResult:
                 "gain_reduction_margin_db": num(a.gain_reduction_margin_db),
                 "stable": a.stable_full,
             }
+            gains[name].update({"law": a.law, "beta": a.beta, "IMAX": a.imax})
+            rb = a.robust
+            margins[name]["robust"] = {
+                k: (num(rb[k]) if isinstance(rb[k], float) else rb[k])
+                for k in ("corners", "worst_pm_deg", "worst_gm_db", "worst_overshoot",
+                          "worst_corner", "worst_corner_factors", "all_stable", "met",
+                          "failing_corners")
+                if k in rb
+            }  # fmt: skip
+            margins[name]["targets_met"] = a.targets_met
+            margins[name]["target_notes"] = list(a.target_notes)
+            dist = a.disturbance
+            step[name]["disturbance"] = {
+                k: num(dist[k])
+                for k in ("moment_fraction", "peak_rate_deg_s", "recovery_s", "peak_deflection_deg")
+                if k in dist
+            }
             c = a.coordinated
-            if c:  # yaw in the coordinated turn entry (roll loop closed; synth.lateral)
+            if c:  # yaw in the coordinated turn entry (roll loop closed; synth.scenario)
                 gains[name]["design_model"] = a.trade_model
                 step[name]["scenario"] = "coordinated_turn_entry"
                 step[name]["coordinated_turn"] = {
-                    k: num(v) for k, v in c.items() if isinstance(v, float) and k != "r_final"
-                }
-                single = c["single_loop_margins"]
+                    k: num(v) for k, v in c.items()
+                    if isinstance(v, float) and not k.startswith(("single_loop", "dutch_roll"))
+                }  # fmt: skip
                 margins[name]["single_loop"] = {  # yaw loop alone, aileron fixed
-                    "gain_margin_db": num(single.gain_margin_db),
-                    "phase_margin_deg": num(single.phase_margin_deg),
+                    "gain_margin_db": num(c["single_loop_gain_margin_db"]),
+                    "phase_margin_deg": num(c["single_loop_phase_margin_deg"]),
                 }
                 margins[name]["dutch_roll"] = {
-                    f"{k}_{q}": num(f(lam))
-                    for k, (lam, _) in c["dutch_roll"].items()
-                    for q, f in (
-                        ("zeta", lambda x: -x.real / abs(x) if x is not None else None),
-                        ("wn", lambda x: abs(x) if x is not None else None),
-                    )
+                    "zeta_open": num(c["dutch_roll_zeta_open"]),
+                    "zeta_closed": num(c["dutch_roll_zeta_closed"]),
+                    "wn_open": num(c["dutch_roll_wn_open"]),
+                    "wn_closed": num(c["dutch_roll_wn_closed"]),
                 }
-        return {"gains": gains, "step": step, "margins": margins, "synth_errors": self.errors}
+        design = {"law": self.law, "actuator_tau": self.actuator_tau,
+                  "sample_time": self.sample_time}  # fmt: skip
+        if self.uncertainty is not None:
+            design["uncertainty"] = self.uncertainty.to_json()
+        return {"gains": gains, "step": step, "margins": margins, "synth_errors": self.errors,
+                "design": design}  # fmt: skip
 
 
 def flatten(x: Any, prefix: str = "", out: dict | None = None) -> dict[str, Any]:

@@ -1,0 +1,304 @@
+"""The robust design law: PI + feed-forward gains that meet flying-quality targets on the nominal
+model and keep robust targets over every corner of the uncertainty box.
+
+Decision variables per loop: ``kp`` [rad per rad/s], ``ki`` [rad per rad] and the feed-forward
+fraction ``beta`` (``FF = beta / G0``, ``G0`` the plant's steady-state rate per rad).  PX4's law
+``u = FF r + P e + I int e`` has no set-point weight, so the proportional term kicks on every
+step: ``FF + P`` is the effective feed-forward at the step.  ``beta < 1`` is how the law keeps
+that kick, and the static-gain uncertainty (the strong-control / weak-damping corner has
+``1.25 / 0.75 = 1.67`` times the nominal static gain) from overshooting; the integrator takes
+the rest of the command.  ``beta = 1`` (FF = inverse static gain, PX4-autotune semantics) is
+chosen whenever the targets allow it.
+
+Targets (:class:`Targets`; the issue's numbers):
+
+* nominal: stable, PM >= 60 deg, GM >= 10 dB, overshoot <= 10 %, ``kp > 0``, peak deflection
+  of the reference manoeuvre <= ``max_deflection``;
+* every corner: stable, PM >= 35 deg, GM >= 5 dB, overshoot <= 30 %.
+
+Among the designs that meet every target the law takes the **fastest nominal rise** (10-90 %),
+and among those within :data:`RISE_TIE` of it the **largest integral gain** (the low-frequency
+disturbance rejection; Astrom and Hagglund's MIGO criterion).
+
+Search: a log grid over ``(kp, ki)`` (scaled by ``1/G0``) times a grid of ``beta``, evaluated on
+the nominal model and an *active set* of corners (batched, :mod:`synth.scenario`); the best
+design is then checked on every corner, and a corner it fails joins the active set (a few
+rounds at most).  A local refinement around the winner follows.  When nothing meets every
+target, the design that misses them least is returned with ``met = False`` (the export gate
+refuses it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from synth.scenario import Evaluation, Scenario
+from synth.uncertainty import Variant
+
+#: Relative tolerance on the rise time within which the larger integral gain wins.
+RISE_TIE = 0.05
+KP_GRID = np.geomspace(0.1, 10.0, 9)  # x 1/G0 [rad per rad/s]
+KI_GRID = np.geomspace(0.3, 100.0, 11)  # x 1/G0 [rad per rad], i.e. 1/s
+BETA_GRID = np.array([1.0, 0.85, 0.7, 0.55, 0.4, 0.3, 0.2])
+#: Yaw (the turn entry): a damper, P-dominant; each beta is its own closed loop (the
+#: coordination feeds the set-point back), so fewer of them.
+YAW_KP_GRID = np.geomspace(0.5, 20.0, 12)
+YAW_KI_GRID = np.geomspace(0.1, 30.0, 9)
+YAW_BETA_GRID = np.array([1.0, 0.7, 0.5, 0.35])
+MAX_ROUNDS = 8
+
+
+@dataclass(frozen=True)
+class Targets:
+    """Nominal and robust targets of one axis (overshoot in % of the command)."""
+
+    pm_deg: float = 60.0
+    gm_db: float = 10.0
+    overshoot: float = 10.0
+    robust_pm_deg: float = 35.0
+    robust_gm_db: float = 5.0
+    robust_overshoot: float = 30.0
+    max_crossover: float = math.inf  # rad/s, nominal gain crossover ([design] <axis>.wn)
+
+
+@dataclass(frozen=True)
+class Design:
+    """The law's choice for one loop."""
+
+    kp: float
+    ki: float
+    beta: float
+    ff: float  # = beta * ff_full [rad per rad/s]
+    met: bool  # every nominal and robust target met
+    limited_by: str  # the target that stopped a faster design
+    misses: tuple[str, ...] = ()  # targets missed (met = False)
+    evaluated: int = 0  # candidate x variant evaluations (for the benchmark)
+    active: tuple[Variant, ...] = field(default_factory=tuple)
+
+
+def _nominal_ok(e: Evaluation, limit: float, t: Targets) -> tuple[np.ndarray, dict]:
+    """(nb, nc) mask of the nominal targets, and per target its own mask (for reasons)."""
+    masks = {
+        "phase_margin": (e.pm_deg >= t.pm_deg)[None] & np.ones_like(e.overshoot, bool),
+        "gain_margin": ((e.gm_db >= t.gm_db) & (e.gr_db <= -t.gm_db))[None]
+        & np.ones_like(e.overshoot, bool),
+        "stability": e.stable[None] & np.ones_like(e.overshoot, bool),
+        "overshoot": e.overshoot <= t.overshoot,
+        "deflection": e.peak_deflection <= limit * (1.0 + 1e-9),
+        "crossover": ~(e.w_gc > t.max_crossover)[None] & np.ones_like(e.overshoot, bool),
+    }
+    ok = np.logical_and.reduce(list(masks.values()))
+    return ok, masks
+
+
+def _robust_ok(e: Evaluation, t: Targets) -> tuple[np.ndarray, dict]:
+    masks = {
+        "robust_phase_margin": (e.pm_deg >= t.robust_pm_deg)[None]
+        & np.ones_like(e.overshoot, bool),
+        "robust_gain_margin": ((e.gm_db >= t.robust_gm_db) & (e.gr_db <= -t.robust_gm_db))[None]
+        & np.ones_like(e.overshoot, bool),
+        "robust_stability": e.stable[None] & np.ones_like(e.overshoot, bool),
+        "robust_overshoot": e.overshoot <= t.robust_overshoot,
+    }
+    return np.logical_and.reduce(list(masks.values())), masks
+
+
+def _pick(ok: np.ndarray, rise: np.ndarray, ki: np.ndarray) -> tuple[int, int] | None:
+    """(beta index, candidate index) of the fastest feasible rise, ties to the largest ki."""
+    if not ok.any():
+        return None
+    r = np.where(ok, rise, np.inf)
+    best = r.min()
+    if not math.isfinite(best):
+        return None
+    near = ok & (r <= best * (1.0 + RISE_TIE))
+    score = np.where(near, ki[None, :], -np.inf)
+    ib, ic = np.unravel_index(np.argmax(score), score.shape)
+    return int(ib), int(ic)
+
+
+def _shortfall(e_nom: Evaluation, robust: list[Evaluation], limit: float, t: Targets):
+    """A scalar per (beta, candidate): how far the worst target is missed (0 = all met)."""
+
+    def over(x, lim):  # relative excess, >= 0
+        return np.maximum(0.0, (x - lim) / max(abs(lim), 1e-9))
+
+    def under(x, lim):
+        return np.maximum(0.0, (lim - x) / max(abs(lim), 1e-9))
+
+    s = over(e_nom.overshoot, t.overshoot) + over(e_nom.peak_deflection, limit)
+    s = s + (under(e_nom.pm_deg, t.pm_deg) + under(e_nom.gm_db, t.gm_db))[None]
+    s = s + np.where(e_nom.stable, 0.0, 10.0)[None]
+    for e in robust:
+        s = s + over(e.overshoot, t.robust_overshoot)
+        s = s + (under(e.pm_deg, t.robust_pm_deg) + under(e.gm_db, t.robust_gm_db))[None]
+        s = s + np.where(e.stable, 0.0, 10.0)[None]
+    return np.where(np.isfinite(s), s, 1e9)
+
+
+def design(
+    scn: Scenario,
+    nominal: Variant,
+    corners: list[Variant],
+    targets: Targets = Targets(),
+    betas: np.ndarray = BETA_GRID,
+    kp_grid: np.ndarray = KP_GRID,
+    ki_grid: np.ndarray = KI_GRID,
+) -> Design:
+    """The robust law on one scenario (module docstring); grids scaled by the inverse
+    steady-state gain ``ff``."""
+    F = float(scn.ff[scn.loop])
+    KP, KI = np.meshgrid(kp_grid * F, ki_grid * F, indexing="ij")
+    kp, ki = KP.ravel(), KI.ravel()
+    active: list[Variant] = [v for v in seed_corners(corners) if v in corners]
+    count = 0
+    for _ in range(MAX_ROUNDS):
+        choice, ok, count = _search(scn, nominal, active, kp, ki, betas, targets, count)
+        if choice is None:
+            break
+        ib, ic = choice
+        # refine around the winner: half a grid step in kp and ki, the neighbouring betas
+        rk = np.array([0.75, 1.0, 1.33])
+        kp2 = np.repeat(kp[ic] * rk, 3)
+        ki2 = np.tile(ki[ic] * rk, 3)
+        lo, hi = betas[min(ib + 1, len(betas) - 1)], betas[max(ib - 1, 0)]
+        b2 = np.unique(np.clip(np.r_[betas[ib], betas[ib] + np.array([-1, 1]) * (hi - lo) / 4],
+                               lo, 1.0))[::-1]  # fmt: skip
+        choice2, _, count = _search(scn, nominal, active, kp2, ki2, b2, targets, count)
+        if choice2 is not None:
+            jb, jc = choice2
+            cand = (float(kp2[jc]), float(ki2[jc]), float(b2[jb]))
+        else:
+            cand = (float(kp[ic]), float(ki[ic]), float(betas[ib]))
+        worst = _failing_corner(scn, corners, cand, targets)
+        if worst is None:
+            why = _limited_by(scn, nominal, active, cand, targets)
+            return Design(cand[0], cand[1], cand[2], cand[2] * F, True, why, evaluated=count,
+                          active=tuple(active))  # fmt: skip
+        if worst in active:
+            break
+        active.append(worst)
+    # nothing meets every target: the design that misses them least, on every corner
+    return _least_bad(scn, nominal, corners, kp, ki, betas, targets, count, tuple(active))
+
+
+def seed_corners(corners: list[Variant]) -> list[Variant]:
+    """The corners that bind most often (measured on the validation aircraft): the largest
+    static gain (strong control, weak damping, weak stability) with the slowest and with the
+    fastest servo, both with the longest delay, and the weakest control with strong
+    stability.  The search starts from them and adds any other corner a design fails."""
+    if not corners:
+        return []
+    lo = {k: min(getattr(c, k) for c in corners) for k in _FIELDS}
+    hi = {k: max(getattr(c, k) for c in corners) for k in _FIELDS}
+    strong = dict(control_power=hi["control_power"], damping=lo["damping"],
+                  static_stability=lo["static_stability"], delay=hi["delay"])  # fmt: skip
+    weak = dict(control_power=lo["control_power"], damping=lo["damping"],
+                static_stability=hi["static_stability"], delay=lo["delay"])  # fmt: skip
+    return [
+        Variant(**strong, servo_tau=hi["servo_tau"]),
+        Variant(**strong, servo_tau=lo["servo_tau"]),
+        Variant(**weak, servo_tau=lo["servo_tau"]),
+    ]
+
+
+_FIELDS = ("control_power", "damping", "static_stability", "servo_tau", "delay")
+
+
+def _margin_prefilter(scn, nominal, active, kp, ki, betas, targets) -> np.ndarray:
+    """(nb, nc) mask of the margin targets (nominal and active corners), from the cheap loop
+    frequency responses: the closed-loop simulations then run only where it holds."""
+    F = float(scn.ff[scn.loop])
+    pre = np.ones((len(betas), len(kp)), bool)
+    for v in [nominal, *active]:
+        nom = v is nominal
+        pm_t = targets.pm_deg if nom else targets.robust_pm_deg
+        gm_t = targets.gm_db if nom else targets.robust_gm_db
+        for ib, b in enumerate(betas if scn.ff_in_loop else betas[:1]):
+            mg = scn.loop_margins(v, kp, ki, b * F if scn.ff_in_loop else None)
+            m = (mg["pm_deg"] >= pm_t) & (mg["gm_db"] >= gm_t) & (mg["gr_db"] <= -gm_t)
+            if nom:
+                m &= ~(mg["w_gc"] > targets.max_crossover)
+            if scn.ff_in_loop:
+                pre[ib] &= m
+            else:
+                pre &= m[None]
+    return pre & (kp > 0)[None]
+
+
+def _search(scn, nominal, active, kp, ki, betas, targets, count):
+    """Candidates on the nominal model and the active corners (margins first, then one batch
+    of simulations of the survivors); the pick ``(beta index, candidate index)`` or None."""
+    pre = _margin_prefilter(scn, nominal, active, kp, ki, betas, targets)
+    keep = np.flatnonzero(pre.any(axis=0))
+    ok = np.zeros_like(pre)
+    rise = np.full(pre.shape, np.inf)
+    if keep.size:
+        evals = scn.evaluate_many([nominal, *active], kp[keep], ki[keep], betas)
+        sub, _ = _nominal_ok(evals[0], scn.limit, targets)
+        for ev in evals[1:]:
+            sub &= _robust_ok(ev, targets)[0]
+        ok[:, keep] = sub & pre[:, keep]
+        rise[:, keep] = evals[0].rise_time
+        count += sub.size * len(evals)
+    return _pick(ok, rise, ki), ok, count
+
+
+def _failing_corner(scn: Scenario, corners, cand, targets: Targets) -> Variant | None:
+    """The corner where ``cand`` misses a robust target by most (None: it meets them all)."""
+    kp, ki, beta = cand
+    worst, worst_s = None, 0.0
+    for v, e in zip(corners, scn.evaluate_many(corners, [kp], [ki], [beta]), strict=True):
+        ok, _ = _robust_ok(e, targets)
+        if not ok[0, 0]:
+            s = float(_shortfall_robust(e, targets)[0, 0])
+            if worst is None or s > worst_s:
+                worst, worst_s = v, s
+    return worst
+
+
+def _shortfall_robust(e: Evaluation, t: Targets) -> np.ndarray:
+    over = np.maximum(0.0, (e.overshoot - t.robust_overshoot) / t.robust_overshoot)
+    under = np.maximum(0.0, (t.robust_pm_deg - e.pm_deg) / t.robust_pm_deg) + np.maximum(
+        0.0, (t.robust_gm_db - e.gm_db) / t.robust_gm_db
+    )
+    s = over + under[None] + np.where(e.stable, 0.0, 10.0)[None]
+    return np.where(np.isfinite(s), s, 1e9)
+
+
+def _limited_by(scn, nominal, active, cand, targets: Targets) -> str:
+    """Which target a faster design would miss: the first target that the chosen design with
+    a third more integral gain misses (nominal model, then the active corners)."""
+    kp, ki, beta = cand
+    evals = scn.evaluate_many([nominal, *active], [kp], [ki * 1.33], [beta])
+    _, masks = _nominal_ok(evals[0], scn.limit, targets)
+    masks = dict(masks)
+    for ev in evals[1:]:
+        for k, m in _robust_ok(ev, targets)[1].items():
+            masks[k] = masks.get(k, True) & m
+    for name, m in masks.items():
+        if not m[0, 0]:
+            return name
+    return "integral_grid"
+
+
+def _least_bad(scn, nominal, corners, kp, ki, betas, targets, count, active) -> Design:
+    """No design meets every target: the grid point with the smallest shortfall over the
+    nominal model and every corner."""
+    e, *robust = scn.evaluate_many([nominal, *corners], kp, ki, betas)
+    count += e.overshoot.size * (1 + len(corners))
+    s = _shortfall(e, robust, scn.limit, targets)
+    s = np.where((kp > 0)[None], s, np.inf)
+    ib, ic = np.unravel_index(np.argmin(s), s.shape)
+    misses = []
+    _, masks = _nominal_ok(e, scn.limit, targets)
+    misses += [k for k, m in masks.items() if not m[ib, ic]]
+    for r in robust:
+        _, rm = _robust_ok(r, targets)
+        misses += [k for k, m in rm.items() if not m[ib, ic] and k not in misses]
+    F = float(scn.ff[scn.loop])
+    return Design(float(kp[ic]), float(ki[ic]), float(betas[ib]), float(betas[ib]) * F, False,
+                  misses[0] if misses else "grid", tuple(misses), count, active)  # fmt: skip

@@ -1,0 +1,314 @@
+"""The rate loops as the autopilot flies them: discrete PI + feed-forward at the sample time.
+
+A PX4/ArduPilot rate loop is a sampled controller, so the loops are modelled in discrete time
+(exact, no Pade approximation):
+
+* **airframe**: the full lon or lat model, inputs in the torque convention
+  (:mod:`synth.plants`), behind one first-order servo ``1/(tau s + 1)`` per input, discretised
+  with a zero-order hold at ``Ts`` (:func:`discretize`, exact for piecewise-constant commands);
+* **delay**: the command computed at sample ``k`` reaches the servo at ``k + 1 + d`` (one sample
+  of computation and output latency, as in PX4's autotune model, plus ``d`` samples of transport
+  delay: gyro filter, PWM frame; ``d = round(delay / Ts)``);
+* **controller** (per loop, PX4 ``fw_rate_control`` at the trim airspeed, scalers 1)::
+
+      e[k] = r[k] - y[k],   c[k] = FF r[k] + kp e[k] + ki I[k],   I[k+1] = I[k] + Ts e[k]
+
+  ``r`` is the rate set-point: an external command, or (yaw in a coordinated turn) a function
+  of the state: ``r = Rx x + Rw w``.
+
+Units: SI; deflections [rad] in the torque convention, rates [rad/s], ``kp`` [rad per rad/s],
+``ki`` [rad per rad], ``FF`` [rad per rad/s].  Everything is batched over candidate gains: the
+design law evaluates a grid of (kp, ki) in one go.  ``tests/test_synth_loops.py`` checks the
+matrices, responses and margins against python-control's discrete-time systems.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+__all__ = [
+    "Airframe",
+    "DiscretePlant",
+    "Margins",
+    "discretize",
+    "closed_loop",
+    "simulate",
+    "broken_loop_response",
+    "margins",
+    "frequency_grid",
+    "delay_samples",
+]
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """A continuous airframe model ``x' = A x + B u`` (torque-convention inputs).
+
+    ``rate_index[j]``: the state index of the body rate loop ``j`` feeds back (loop ``j``
+    drives input ``j``).
+    """
+
+    A: np.ndarray  # (n, n)
+    B: np.ndarray  # (n, m)
+    rate_index: tuple[int, ...]  # (m,)
+
+
+@dataclass(frozen=True)
+class DiscretePlant:
+    """Airframe + servos sampled at ``Ts``: ``x[k+1] = Phi x[k] + Gamma c_applied[k]``.
+
+    States: the airframe's ``n``, then one servo state per input (the surface deflection [rad],
+    torque convention).  ``delay``: extra samples of transport delay.
+    """
+
+    Phi: np.ndarray  # (n + m, n + m)
+    Gamma: np.ndarray  # (n + m, m)
+    n_airframe: int
+    rate_index: tuple[int, ...]
+    sample_time: float  # s
+    delay: int  # samples beyond the one of computation
+
+    @property
+    def n_inputs(self) -> int:
+        return self.Gamma.shape[1]
+
+    @property
+    def n_states(self) -> int:
+        return self.Phi.shape[0]
+
+    def surface_index(self, j: int) -> int:
+        """Index of input ``j``'s servo state (the surface deflection)."""
+        return self.n_airframe + j
+
+
+def delay_samples(delay: float, sample_time: float) -> int:
+    """Transport delay [s] as whole samples (the controller only acts on sample instants)."""
+    return max(0, int(round(delay / sample_time))) if sample_time > 0 else 0
+
+
+def discretize(airframe: Airframe, tau: float, sample_time: float, delay: float) -> DiscretePlant:
+    """Zero-order-hold discretisation of ``airframe`` behind first-order servos of ``tau`` [s].
+
+    ``tau = 0`` is an ideal servo (the surface follows the command within the sample).
+    """
+    A, B = np.asarray(airframe.A, float), np.asarray(airframe.B, float)
+    n, m = B.shape
+    if tau > 0:
+        Aa = np.zeros((n + m, n + m))
+        Aa[:n, :n], Aa[:n, n:], Aa[n:, n:] = A, B, -np.eye(m) / tau
+        Ba = np.vstack([np.zeros((n, m)), np.eye(m) / tau])
+    else:  # surface = command: keep a servo "state" that equals the held command
+        Aa = np.zeros((n + m, n + m))
+        Aa[:n, :n], Aa[:n, n:] = A, B
+        Ba = np.zeros((n + m, m))
+    M = np.zeros((n + 2 * m, n + 2 * m))
+    M[: n + m, : n + m], M[: n + m, n + m :] = Aa * sample_time, Ba * sample_time
+    E = scipy.linalg.expm(M)
+    Phi, Gamma = E[: n + m, : n + m], E[: n + m, n + m :]
+    if tau <= 0:  # servo state = last applied command
+        Phi[n:, n:] = 0.0
+        Gamma[n:, :] = np.eye(m)
+    return DiscretePlant(
+        Phi, Gamma, n, tuple(airframe.rate_index), sample_time, delay_samples(delay, sample_time)
+    )
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """Batched closed loops ``z[k+1] = A z[k] + B w[k]``, states: plant, delay lines, integrators.
+
+    Inputs ``w``: the loops' external commands (one per loop), then one input disturbance per
+    plant input (an added surface deflection [rad], torque convention).
+    """
+
+    A: np.ndarray  # (nc, N, N)
+    B: np.ndarray  # (nc, N, 2 m)
+    plant: DiscretePlant
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Closed-loop eigenvalues in the z-plane, (nc, N)."""
+        return np.linalg.eigvals(self.A)
+
+    def stable(self, rtol: float = 0.0) -> np.ndarray:
+        """Per candidate: every pole strictly inside the unit circle."""
+        return np.abs(self.poles).max(axis=-1) < 1.0 - rtol
+
+
+def _layout(plant: DiscretePlant) -> tuple[int, int, int]:
+    """Sizes: plant states, delay-line length per input, total states with ``m`` integrators."""
+    ns, m, L = plant.n_states, plant.n_inputs, 1 + plant.delay
+    return ns, L, ns + m * L + m
+
+
+def closed_loop(
+    plant: DiscretePlant,
+    ff: np.ndarray,
+    kp: np.ndarray,
+    ki: np.ndarray,
+    Rx: np.ndarray | None = None,
+) -> ClosedLoop:
+    """Close every loop of ``plant`` with per-candidate gains ``ff, kp, ki`` of shape (nc, m).
+
+    ``Rx`` (m, n_states): the set-point's dependence on the plant state (None: set-points are the
+    external commands only).  Loop ``j`` drives input ``j`` from the rate ``rate_index[j]``.
+    """
+    ff, kp, ki = (np.atleast_2d(np.asarray(a, float)) for a in (ff, kp, ki))
+    nc, m = kp.shape
+    ns, L, N = _layout(plant)
+    Rx = np.zeros((m, ns)) if Rx is None else np.asarray(Rx, float)
+    Cy = np.zeros((m, ns))
+    Cy[np.arange(m), list(plant.rate_index)] = 1.0
+    A = np.zeros((nc, N, N))
+    B = np.zeros((nc, N, 2 * m))
+    A[:, :ns, :ns] = plant.Phi
+    for j in range(m):
+        d0 = ns + j * L  # first slot of input j's delay line: the command just computed
+        A[:, :ns, d0 + L - 1] = plant.Gamma[:, j]  # the oldest slot drives the servo
+        for i in range(1, L):
+            A[:, d0 + i, d0 + i - 1] = 1.0
+        integ = ns + m * L + j
+        # c_j = FF r + kp (r - y) + ki I,  r = Rx x + w
+        A[:, d0, :ns] = (ff[:, j] + kp[:, j])[:, None] * Rx[j] - kp[:, j][:, None] * Cy[j]
+        A[:, d0, integ] = ki[:, j]
+        B[:, d0, j] = ff[:, j] + kp[:, j]
+        A[:, integ, :ns] = plant.sample_time * (Rx[j] - Cy[j])
+        A[:, integ, integ] = 1.0
+        B[:, integ, j] = plant.sample_time
+        B[:, :ns, m + j] = plant.Gamma[:, j]  # input disturbance through the servo/hold
+    return ClosedLoop(A, B, plant)
+
+
+def simulate(cl: ClosedLoop, w: np.ndarray, n_steps: int, rows: np.ndarray) -> np.ndarray:
+    """Response to constant inputs ``w`` (nc, 2m) or (2m,) from rest, outputs ``rows`` of the
+    state: array (nc, n_steps, len(rows)); sample ``k`` is ``t = k Ts``."""
+    nc, N, _ = cl.A.shape
+    b = np.einsum("cij,cj->ci", cl.B, np.broadcast_to(np.asarray(w, float), (nc, cl.B.shape[2])))
+    z = np.zeros((nc, N))
+    out = np.empty((nc, n_steps, len(rows)))
+    At = np.ascontiguousarray(np.swapaxes(cl.A, 1, 2))
+    for k in range(n_steps):
+        out[:, k] = z[:, rows]
+        z = np.einsum("cj,cji->ci", z, At) + b
+    return out
+
+
+def frequency_grid(sample_time: float, n: int = 240) -> np.ndarray:
+    """Frequencies [rad/s] for the margins: 0.05 rad/s to just below Nyquist, log-spaced."""
+    return np.geomspace(0.05, 0.999 * math.pi / sample_time, n)
+
+
+def broken_loop_response(
+    plant: DiscretePlant,
+    j: int,
+    omega: np.ndarray,
+    others: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    Rx: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Loop ``j`` broken at its controller output: the responses ``(R, Y)`` (len(omega),) of its
+    set-point ``r_j`` and its rate ``y_j`` to a unit command injected at the break, the other
+    loops closed with ``others = (ff, kp, ki)`` (each (m,); loop ``j``'s entries unused).
+
+    Loop ``j``'s own controller is ``c_j = FF r_j + (kp + ki Ts / (z - 1)) (r_j - y_j)``, so its
+    loop transfer is ``L = -(FF R + (kp + ki Ts/(z-1)) (R - Y))`` (:func:`loop_transfer`); ``R``
+    and ``Y`` do not depend on loop ``j``'s gains, so the design evaluates them once per plant.
+    """
+    m = plant.n_inputs
+    ff, kp, ki = (np.zeros(m) if others is None else np.asarray(o, float) for o in others)
+    ff, kp, ki = ff.copy(), kp.copy(), ki.copy()
+    ff[j] = kp[j] = ki[j] = 0.0
+    cl = closed_loop(plant, ff[None], kp[None], ki[None], Rx)
+    A = cl.A[0].copy()
+    ns, L, N = _layout(plant)
+    d0 = ns + j * L
+    A[d0, :] = 0.0  # loop j's command slot is the injected signal, not its controller
+    A[ns + m * L + j, :] = 0.0  # and its integrator is part of the controller transfer
+    b = np.zeros(N)
+    b[d0] = 1.0
+    Rx_ = np.zeros((m, ns)) if Rx is None else np.asarray(Rx, float)
+    c_r = np.zeros(N)
+    c_r[:ns] = Rx_[j]
+    c_y = np.zeros(N)
+    c_y[plant.rate_index[j]] = 1.0
+    z = np.exp(1j * omega * plant.sample_time)
+    # x(z) = (zI - A)^-1 b z^0: the injected command enters the slot at the next sample
+    M = z[:, None, None] * np.eye(N)[None] - A[None]
+    x = np.linalg.solve(M, np.broadcast_to(b.astype(complex), (omega.size, N))[..., None])[..., 0]
+    return x @ c_r, x @ c_y
+
+
+def loop_transfer(
+    R: np.ndarray, Y: np.ndarray, ff, kp, ki, omega: np.ndarray, sample_time: float
+) -> np.ndarray:
+    """``L(e^{j w Ts})`` (nc, len(omega)) of candidate gains (nc,), from the responses of
+    :func:`broken_loop_response`."""
+    z = np.exp(1j * omega * sample_time)
+    ff, kp, ki = (np.asarray(a, float)[:, None] for a in (ff, kp, ki))
+    return -(ff * R[None] + (kp + ki * sample_time / (z[None] - 1.0)) * (R - Y)[None])
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Loop margins broken at the controller output (inf when never crossed).
+
+    ``gain_margin_db``: the smallest gain *increase* that destabilises the loop (a -180 deg
+    crossing with ``|L| < 1``).  A loop around an open-loop unstable plant (a divergent spiral)
+    also has a gain *reduction* margin (a crossing with ``|L| > 1``): ``gain_reduction_db``
+    (negative; -inf when there is none).
+    """
+
+    gain_margin_db: float
+    phase_margin_deg: float
+    phase_crossover: float  # rad/s, of gain_margin_db
+    gain_crossover: float  # rad/s, of phase_margin_deg
+    gain_reduction_db: float = -math.inf
+
+
+def margins(omega: np.ndarray, loops: np.ndarray, w_min: float = 0.0) -> dict[str, np.ndarray]:
+    """Gain and phase margins of each row of ``loops`` (K, len(omega)), log-linear interpolation
+    between grid points, crossings below ``w_min`` [rad/s] ignored (they belong to the outer
+    loops: the phugoid, the spiral).  Phase margin: at the gain crossover of smallest |margin| (as
+    ``control.stability_margins``); gain margin: the smallest increase (>= 0 dB) and the largest
+    reduction (< 0 dB) over the -180 deg crossings.  Arrays of shape (K,): ``gm_db``, ``pm_deg``,
+    ``w_pc``, ``w_gc``, ``gr_db``."""
+    loops = np.atleast_2d(loops)
+    K = loops.shape[0]
+    mag = np.abs(loops)
+    phase = np.degrees(np.unwrap(np.angle(loops), axis=-1))
+    lw, lm = np.log(omega), np.log(np.maximum(mag, 1e-300))
+    above = omega[None, :-1] >= w_min
+    r, i = np.nonzero((np.signbit(lm[:, :-1]) != np.signbit(lm[:, 1:])) & above)
+    f = lm[r, i] / (lm[r, i] - lm[r, i + 1])
+    ph = phase[r, i] + f * (phase[r, i + 1] - phase[r, i])
+    pmv = (ph + 360.0) % 360.0 - 180.0
+    pm, wgc = np.full(K, math.inf), np.full(K, math.nan)
+    first = _first_min(r, np.abs(pmv))
+    pm[r[first]] = pmv[first]
+    wgc[r[first]] = np.exp(lw[i[first]] + f[first] * (lw[i[first] + 1] - lw[i[first]]))
+    k = np.floor((phase + 180.0) / 360.0)
+    r, i = np.nonzero((k[:, :-1] != k[:, 1:]) & above)
+    target = 360.0 * np.maximum(k[r, i], k[r, i + 1]) - 180.0
+    f = (target - phase[r, i]) / (phase[r, i + 1] - phase[r, i])
+    g = -20.0 * (lm[r, i] + f * (lm[r, i + 1] - lm[r, i])) / math.log(10.0)
+    gm, wpc, red = np.full(K, math.inf), np.full(K, math.nan), np.full(K, -math.inf)
+    pos = np.flatnonzero(g >= 0.0)
+    first = pos[_first_min(r[pos], g[pos])]
+    gm[r[first]] = g[first]
+    wpc[r[first]] = np.exp(lw[i[first]] + f[first] * (lw[i[first] + 1] - lw[i[first]]))
+    neg = g < 0.0
+    np.maximum.at(red, r[neg], g[neg])
+    return {"gm_db": gm, "pm_deg": pm, "w_pc": wpc, "w_gc": wgc, "gr_db": red}
+
+
+def _first_min(rows: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Per distinct ``rows`` (sorted, as from ``np.nonzero``), the position of the first
+    smallest of ``values``."""
+    if rows.size == 0:
+        return rows
+    order = np.lexsort((np.arange(rows.size), values, rows))
+    ro = rows[order]
+    return order[np.r_[True, ro[1:] != ro[:-1]]]

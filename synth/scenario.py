@@ -1,0 +1,459 @@
+"""How each rate loop is flown for its design and its checks (the models and the manoeuvres).
+
+* **roll**: the full lateral model ``(v, p, r, phi)``, aileron loop closed, rudder at trim; a
+  roll-rate step of ``[design] roll.step_deg_s``;
+* **pitch**: the full longitudinal model ``(u, w, q, theta)``, elevator loop; a pitch-rate step;
+* **yaw**: the coordinated turn entry PX4 flies (``fw_att_control``): both lateral loops closed,
+  the roll-rate command a pulse to the bank whose coordinated turn rate is ``yaw.step_deg_s``,
+  the yaw-rate set-point ``r_sp = g/V cos^2(theta0) phi`` and the roll set-point corrected by
+  ``-g/V sin(theta0) cos(theta0) phi`` (the linearised turn coordination).  A yaw-rate step
+  with the roll loop open is a flat turn (docs/autopilot.md), not a target.
+
+Disturbance (every axis): a step moment of :data:`DISTURBANCE_FRACTION` of the surface's moment
+at full throw, i.e. an added deflection of that fraction of ``max_deflection``.
+
+A :class:`Scenario` evaluates candidate gains of its loop on any :class:`synth.uncertainty.Variant`
+of the airframe: margins (loop broken at the controller output), closed-loop stability, the
+reference manoeuvre and the disturbance response, batched over candidates.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from geometry.conventions import G0
+from synth import loops as _loops
+from synth.plants import _control_sign
+from synth.uncertainty import Variant
+
+#: The step disturbance moment, as a fraction of the surface's moment at full throw.
+DISTURBANCE_FRACTION = 0.1
+#: A closed-loop mode that takes longer than this to double [s] is not the rate loop's (the
+#: spiral, the phugoid: attitude and TECS loops hold them), so it does not fail stability.
+SLOW_DOUBLING_S = 5.0
+#: Loop crossings below this multiple of the phugoid frequency estimate ``sqrt(2) g / V`` are not
+#: rate-loop margins: the pitch-attitude / TECS loops hold the phugoid and the spiral.
+SLOW_CROSSING_FACTOR = 1.5
+#: Step and disturbance windows [s] for the design search and for the reported responses.
+DESIGN_WINDOW_S = 2.5
+REPORT_WINDOW_S = 5.0
+#: The design search samples its responses every this many controller samples.
+DESIGN_STRIDE = 3
+#: ... and the reported responses (plots, metrics) every this many.
+REPORT_STRIDE = 2
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Candidate gains evaluated on one variant (arrays over candidates)."""
+
+    gm_db: np.ndarray
+    pm_deg: np.ndarray
+    gr_db: np.ndarray  # gain-reduction margin (< 0), -inf when none
+    w_gc: np.ndarray  # rad/s
+    stable: np.ndarray  # bool (slow divergences allowed, see SLOW_DOUBLING_S)
+    overshoot: np.ndarray  # % of the command (yaw: of the final turn rate)
+    peak_deflection: np.ndarray  # rad, designed input
+    rise_time: np.ndarray  # s, 10-90 %
+    dist_peak: np.ndarray  # rad/s, peak rate after the disturbance step
+    dist_recovery: np.ndarray  # s, until |rate| stays within 10 % of that peak
+
+
+@dataclass
+class Scenario:
+    """One axis' loops on one airframe (continuous, torque convention)."""
+
+    axis: str
+    model: str  # "lon" | "lat"
+    A: np.ndarray
+    B: np.ndarray  # (n, m): the inputs the loops drive
+    rate_index: tuple[int, ...]
+    loop: int  # index of the loop under design
+    ff: np.ndarray  # (m,) feed-forward [rad per rad/s], fixed
+    kp: np.ndarray  # (m,) the other loops' gains (entry ``loop`` is the candidate's)
+    ki: np.ndarray
+    Rx: np.ndarray  # (m, n) set-point dependence on the airframe state
+    command: float  # rad/s, the reference manoeuvre's amplitude (yaw: the turn rate)
+    limit: float  # rad, max deflection of the designed input
+    sample_time: float  # s
+    pulse: float = math.inf  # s, roll pulse of the turn entry (yaw)
+    roll_command: float = 0.0  # rad/s (yaw: the roll-rate pulse)
+    turn_gain: float = 0.0  # r_sp per phi (yaw) [1/s]
+    slow_crossing: float = 0.0  # rad/s, loop crossings below it are the outer loops' (margins)
+    _plants: dict = field(default_factory=dict, repr=False)
+    _broken: dict = field(default_factory=dict, repr=False)
+
+    def plant(self, v: Variant) -> _loops.DiscretePlant:
+        """The variant's sampled airframe (cached per variant)."""
+        p = self._plants.get(v)
+        if p is None:
+            A, B = v.apply(self.A, self.B, self.model)
+            af = _loops.Airframe(A, B, self.rate_index)
+            p = _loops.discretize(af, v.servo_tau, self.sample_time, v.delay)
+            self._plants[v] = p
+        return p
+
+    def _Rx(self, p: _loops.DiscretePlant) -> np.ndarray:
+        R = np.zeros((p.n_inputs, p.n_states))
+        R[:, : self.A.shape[0]] = self.Rx
+        return R
+
+    def gains(self, kp, ki, ff_loop: float | None = None) -> tuple[np.ndarray, ...]:
+        """(nc, m) arrays of every loop's ff, kp, ki with the candidates in loop ``loop`` (and
+        its feed-forward ``ff_loop``, default :attr:`ff`)."""
+        nc = len(kp)
+        ff = np.broadcast_to(self.ff, (nc, len(self.ff))).copy()
+        if ff_loop is not None:
+            ff[:, self.loop] = ff_loop
+        KP = np.broadcast_to(self.kp, (nc, len(self.ff))).copy()
+        KI = np.broadcast_to(self.ki, (nc, len(self.ff))).copy()
+        KP[:, self.loop], KI[:, self.loop] = kp, ki
+        return ff, KP, KI
+
+    def loop_margins(self, v: Variant, kp, ki, ff_loop: float | None = None, omega=None):
+        """Margins of the designed loop broken at its controller output, per candidate
+        (:func:`synth.loops.margins`)."""
+        omega = _loops.frequency_grid(self.sample_time) if omega is None else omega
+        key = (v, omega.size, float(omega[0]), float(omega[-1]))
+        RY = self._broken.get(key)
+        if RY is None:  # independent of the designed loop's gains: once per variant
+            p = self.plant(v)
+            RY = _loops.broken_loop_response(
+                p, self.loop, omega, (self.ff, self.kp, self.ki), self._Rx(p)
+            )
+            self._broken[key] = RY
+        R, Y = RY
+        ff = float(self.ff[self.loop]) if ff_loop is None else ff_loop
+        L = _loops.loop_transfer(R, Y, np.full(len(kp), ff), kp, ki, omega, self.sample_time)
+        return _loops.margins(omega, L, self.slow_crossing)
+
+    def closed(self, v: Variant, kp, ki, ff_loop: float | None = None) -> _loops.ClosedLoop:
+        p = self.plant(v)
+        return _loops.closed_loop(p, *self.gains(kp, ki, ff_loop), self._Rx(p))
+
+    def commands(self, n_steps: int, stride: int = 1) -> np.ndarray:
+        """The reference manoeuvre as loop commands per (strided) sample, (n_steps, m)."""
+        w = np.zeros((n_steps, len(self.ff)))
+        if self.axis == "yaw":
+            t = np.arange(n_steps) * self.sample_time * stride
+            w[:, 0] = np.where(t < self.pulse - 1e-12, self.roll_command, 0.0)
+        else:
+            w[:, self.loop] = self.command
+        return w
+
+    @property
+    def ff_in_loop(self) -> bool:
+        """True when the set-point depends on the state (yaw: the coordination), so the
+        feed-forward changes the closed loop and responses are not linear in it."""
+        return bool(np.any(self.Rx[self.loop]))
+
+    def evaluate(
+        self,
+        v: Variant,
+        kp,
+        ki,
+        betas=(1.0,),
+        window: float = DESIGN_WINDOW_S,
+        stride: int = DESIGN_STRIDE,
+    ) -> Evaluation:
+        """:meth:`evaluate_many` on one variant."""
+        return self.evaluate_many([v], kp, ki, betas, window, stride)[0]
+
+    def evaluate_many(
+        self,
+        variants,
+        kp,
+        ki,
+        betas=(1.0,),
+        window: float = DESIGN_WINDOW_S,
+        stride: int = DESIGN_STRIDE,
+    ) -> list[Evaluation]:
+        """Every design quantity of candidates ``(kp, ki)`` on each of ``variants``, for the
+        designed loop's feed-forward ``beta * ff`` of each of ``betas``: step quantities are
+        (nb, nc) arrays, margins and the disturbance (independent of the feed-forward) (nc,) --
+        except for yaw, whose feed-forward enters the loop (:attr:`ff_in_loop`): there the
+        margins and the disturbance are those of ``betas[0]``.  The variants' closed loops are
+        simulated as one stack."""
+        kp, ki = np.atleast_1d(np.asarray(kp, float)), np.atleast_1d(np.asarray(ki, float))
+        betas = np.atleast_1d(np.asarray(betas, float))
+        j = self.loop
+        F = float(self.ff[j])
+        n = int(round(window / (self.sample_time * stride))) + 1
+        t = np.arange(n) * self.sample_time * stride
+        if self.ff_in_loop:
+            return self._evaluate_turn(variants, kp, ki, betas, n, stride)
+        nc = len(kp)
+        built = []
+        for v in variants:
+            cl = self.closed(v, kp, ki)
+            p = cl.plant
+            m = p.n_inputs
+            # the command enters the loop as (FF + kp) at the command slot and Ts at the
+            # integrator: split into the FF part (a unit at the slot) and the feedback part,
+            # so the response to any FF is one linear combination
+            ns, L, N = _loops._layout(p)
+            d0, integ = ns + j * L, ns + m * L + j
+            Bu = np.zeros((nc, N, 3))
+            Bu[:, d0, 0] = 1.0
+            Bu[:, d0, 1], Bu[:, integ, 1] = kp, self.sample_time
+            Bu[:, :ns, 2] = DISTURBANCE_FRACTION * self.limit * p.Gamma[:, j]
+            built.append((cl, Bu, np.array([p.rate_index[j], p.surface_index(j)])))
+        ys = _stacked_columns(built, n, stride)
+        out = []
+        cmd = self.command
+        for v, (cl, _, _), y in zip(variants, built, ys, strict=True):
+            mg = self.loop_margins(v, kp, ki)
+            stable = rate_loop_stable(cl.poles, self.sample_time)
+            bF = betas[:, None, None] * F
+            step_rate = (bF * y[None, :, :, 0, 0] + y[None, :, :, 1, 0]) * cmd
+            step_surf = (bF * y[None, :, :, 0, 1] + y[None, :, :, 1, 1]) * cmd
+            os_, rise = step_metrics(t, step_rate, np.full(step_rate.shape[:2], cmd))
+            peak = np.abs(step_surf).max(axis=-1)
+            dpk, drec = disturbance_metrics(t, y[:, :, 2, 0])
+            bad = ~stable[None] | ~np.isfinite(peak)
+            os_, peak = np.where(bad, np.inf, os_), np.where(bad, np.inf, peak)
+            out.append(Evaluation(mg["gm_db"], mg["pm_deg"], mg["gr_db"], mg["w_gc"], stable,
+                                  os_, peak, rise, dpk, drec))  # fmt: skip
+        return out
+
+    def _evaluate_turn(self, variants, kp, ki, betas, n: int, stride: int) -> list[Evaluation]:
+        """:meth:`evaluate_many` of the coordinated turn entry (yaw): the feed-forward enters
+        the closed loop through the coordination, so each beta is its own closed loop; the
+        roll pulse is a step minus the same step delayed by the pulse (linear, time
+        invariant), the pulse rounded to the stride."""
+        j, F, nc = self.loop, float(self.ff[self.loop]), len(kp)
+        shift = max(1, int(round(self.pulse / (self.sample_time * stride))))
+        t = np.arange(n) * self.sample_time * stride
+        built, keys = [], []
+        for v in variants:
+            for b in betas:
+                cl = self.closed(v, kp, ki, b * F)
+                p = cl.plant
+                m = p.n_inputs
+                Bu = np.stack([cl.B[:, :, 0], DISTURBANCE_FRACTION * self.limit * cl.B[:, :, m + j]],
+                              axis=-1)  # fmt: skip
+                rows = np.array([p.rate_index[j], p.surface_index(j), 3])  # r, rudder, phi
+                built.append((cl, Bu, rows))
+                keys.append((v, b))
+        ys = _stacked_columns(built, n, stride)
+        out = []
+        for iv, v in enumerate(variants):
+            os_b, peak_b, rise_b = [], [], []
+            for ib, b in enumerate(betas):
+                k = iv * len(betas) + ib
+                cl, _, _ = built[k]
+                y = ys[k][:, :, 0, :] * self.roll_command  # roll-rate step response
+                y = y - np.concatenate([np.zeros((nc, shift, 3)), y[:, :-shift]], axis=1)
+                target = self.turn_gain * y[:, -1, 2]
+                o, r = step_metrics(t, y[:, :, 0], target)
+                pk = np.abs(y[:, :, 1]).max(axis=1)
+                stable = rate_loop_stable(cl.poles, self.sample_time)
+                if ib == 0:
+                    mg = self.loop_margins(v, kp, ki, b * F)
+                    st0 = stable
+                    dpk, drec = disturbance_metrics(t, ys[k][:, :, 1, 0])
+                bad = ~stable | ~np.isfinite(pk)
+                os_b.append(np.where(bad, np.inf, o))
+                peak_b.append(np.where(bad, np.inf, pk))
+                rise_b.append(r)
+            out.append(Evaluation(mg["gm_db"], mg["pm_deg"], mg["gr_db"], mg["w_gc"], st0,
+                                  np.stack(os_b), np.stack(peak_b), np.stack(rise_b), dpk, drec))  # fmt: skip
+        return out
+
+    def responses(self, v: Variant, kp: float, ki: float, beta: float = 1.0,
+                  window: float = REPORT_WINDOW_S) -> tuple[np.ndarray, ...]:  # fmt: skip
+        """One design's reference manoeuvre and disturbance response at full time resolution:
+        ``(t, rate, set_point, surface, dist_rate, dist_surface, poles, states)`` (SI, torque
+        convention), ``poles`` in the z-plane, ``states`` the sampled plant states of the
+        manoeuvre (n, n_states)."""
+        ff_loop = beta * float(self.ff[self.loop])
+        cl = self.closed(v, [kp], [ki], ff_loop)
+        p = cl.plant
+        j, m = self.loop, p.n_inputs
+        n = int(round(window / (self.sample_time * REPORT_STRIDE))) + 1
+        rows = np.array([p.rate_index[j], p.surface_index(j)] + list(range(p.n_states)))
+        w = np.zeros((n, 2 * m))
+        w[:, :m] = self.commands(n, REPORT_STRIDE)
+        step = _simulate(cl, w, rows, REPORT_STRIDE)[0]
+        wd = np.zeros((n, 2 * m))
+        wd[:, m + j] = DISTURBANCE_FRACTION * self.limit
+        dist = _simulate(cl, wd, rows, REPORT_STRIDE)[0]
+        Rx = self._Rx(p)[j]
+        set_point = step[:, 2:] @ Rx + w[:, j]
+        t = np.arange(n) * self.sample_time * REPORT_STRIDE
+        return (t, step[:, 0], set_point, step[:, 1], dist[:, 0], dist[:, 1], cl.poles[0],
+                step[:, 2:])  # fmt: skip
+
+
+def _strided(A: np.ndarray, stride: int) -> tuple[np.ndarray, np.ndarray]:
+    """``A^s`` and ``I + A + ... + A^(s-1)`` (batched): ``stride`` samples in one step for a
+    constant input."""
+    N = A.shape[-1]
+    As = np.broadcast_to(np.eye(N), A.shape).copy()
+    S = np.zeros_like(A)
+    for _ in range(stride):
+        S = S + As
+        As = As @ A
+    return As, S
+
+
+def _simulate(cl: _loops.ClosedLoop, w: np.ndarray, rows: np.ndarray, stride: int = 1):
+    """``cl`` driven by the input history ``w`` (n_steps, n_inputs), one row per ``stride``
+    samples (the input held over each stride), from rest: (nc, n_steps, len(rows))."""
+    nc, N, _ = cl.A.shape
+    n = w.shape[0]
+    As, S = _strided(cl.A, stride)
+    At = np.ascontiguousarray(np.swapaxes(As, 1, 2))
+    SB = np.ascontiguousarray(np.swapaxes(S @ cl.B, 1, 2))
+    out = np.empty((nc, n, len(rows)))
+    z = np.zeros((nc, N))
+    changes = np.r_[True, np.any(w[1:] != w[:-1], axis=1)]
+    b = None
+    for k in range(n):
+        out[:, k] = z[:, rows]
+        if changes[k]:
+            b = np.einsum("j,cji->ci", w[k], SB)
+        z = np.einsum("cj,cji->ci", z, At) + b
+    return out
+
+
+def _stacked_columns(built, n: int, stride: int) -> list[np.ndarray]:
+    """:func:`simulate_columns` of several closed loops ``(cl, B, rows)``: loops with the same
+    state size are stacked into one batch (one time loop for many variants)."""
+    out: list[np.ndarray | None] = [None] * len(built)
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i, (cl, _, rows) in enumerate(built):
+        groups.setdefault((cl.A.shape[1], len(rows)), []).append(i)
+    for idx in groups.values():
+        A = np.concatenate([built[i][0].A for i in idx])
+        B = np.concatenate([built[i][1] for i in idx])
+        rows = built[idx[0]][2]
+        same = all(np.array_equal(built[i][2], rows) for i in idx)
+        if not same:  # different output rows: simulate separately
+            for i in idx:
+                out[i] = simulate_columns(built[i][0].A, built[i][1], n, built[i][2], stride)
+            continue
+        y = simulate_columns(A, B, n, rows, stride)
+        k = 0
+        for i in idx:
+            c = built[i][0].A.shape[0]
+            out[i] = y[k : k + c]
+            k += c
+    return out  # type: ignore[return-value]
+
+
+def simulate_columns(A: np.ndarray, B: np.ndarray, n: int, rows: np.ndarray, stride: int = 1):
+    """Step responses of every column of ``B`` (nc, N, q) from rest through ``A`` (nc, N, N):
+    array (nc, n, q, len(rows)), one sample per ``stride``."""
+    As, S = _strided(A, stride)
+    SB = S @ B  # (nc, N, q)
+    Z = np.zeros_like(B)
+    out = np.empty((A.shape[0], n, B.shape[2], len(rows)))
+    for k in range(n):
+        out[:, k] = np.swapaxes(Z[:, rows, :], 1, 2)
+        Z = As @ Z + SB
+    return out
+
+
+def rate_loop_stable(poles: np.ndarray, sample_time: float) -> np.ndarray:
+    """Per candidate: every z-plane pole inside the unit circle, or slower to double than
+    :data:`SLOW_DOUBLING_S` (``|z| < 2^(Ts / T)``)."""
+    bound = 2.0 ** (sample_time / SLOW_DOUBLING_S)
+    mag = np.abs(poles)
+    return np.all((mag < 1.0) | ((mag < bound) & (np.abs(np.angle(poles)) < 0.1)), axis=-1)
+
+
+def step_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Overshoot [% of target] and 10-90 % rise time [s] of responses ``y`` (..., n) sampled at
+    ``t``, ``target`` of shape ``y.shape[:-1]``."""
+    tgt = np.asarray(target, float)[..., None]
+    rel = y / np.where(tgt == 0, np.nan, tgt)
+    os_ = np.maximum(np.nanmax(rel, axis=-1) - 1.0, 0.0) * 100.0
+    i10 = np.argmax(rel >= 0.1, axis=-1)
+    i90 = np.argmax(rel >= 0.9, axis=-1)
+    reached = (rel >= 0.9).any(axis=-1)
+    rise = np.where(reached, t[i90] - t[i10], np.inf)
+    return os_, rise
+
+
+def disturbance_metrics(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Peak |rate| after a step disturbance and the time [s] after which |rate| stays within
+    10 % of that peak (inf if it does not within the window)."""
+    a = np.abs(y)
+    peak = a.max(axis=1)
+    outside = a > 0.1 * peak[:, None]
+    last = outside.shape[1] - 1 - np.argmax(outside[:, ::-1], axis=1)
+    rec = np.where(last >= outside.shape[1] - 1, np.inf, t[np.minimum(last + 1, len(t) - 1)])
+    return peak, rec
+
+
+def single_loop(linear, axis: str, ff: float, command: float, limit: float, Ts: float) -> Scenario:
+    """Roll (lateral model, aileron) or pitch (longitudinal model, elevator) alone."""
+    from synth.plants import full_matrices
+
+    m, _ = full_matrices(linear, axis)
+    k = int(np.flatnonzero(m.C[0])[0])
+    return Scenario(
+        axis=axis,
+        model="lat" if axis == "roll" else "lon",
+        A=np.asarray(m.A, float),
+        B=np.asarray(m.B, float),
+        rate_index=(k,),
+        loop=0,
+        ff=np.array([ff]),
+        kp=np.zeros(1),
+        ki=np.zeros(1),
+        Rx=np.zeros((1, m.A.shape[0])),
+        command=command,
+        limit=limit,
+        sample_time=Ts,
+        slow_crossing=slow_crossing(linear),
+    )
+
+
+def slow_crossing(linear) -> float:
+    """The margin floor [rad/s] of :data:`SLOW_CROSSING_FACTOR`."""
+    return SLOW_CROSSING_FACTOR * math.sqrt(2.0) * G0 / float(linear.airspeed)
+
+
+def turn_entry(
+    linear, roll_gains: tuple[float, float, float], ff_yaw: float, turn_rate: float,
+    roll_rate: float, limit: float, Ts: float,
+) -> Scenario:  # fmt: skip
+    """Yaw in the coordinated turn entry, the roll loop closed with ``roll_gains`` (ff, kp, ki)."""
+    lat = linear.lat
+    inputs = tuple(linear.lat_inputs)
+    A = np.asarray(lat.A, float)
+    Bl = np.asarray(lat.B, float)
+    ia, ir = inputs.index("aileron"), inputs.index("rudder")
+    sa = _control_sign("roll", float(Bl[1, ia]))
+    sr = _control_sign("yaw", float(Bl[2, ir]))
+    B = np.column_stack([sa * Bl[:, ia], sr * Bl[:, ir]])
+    V, th = float(linear.airspeed), float(linear.theta0)
+    kr = G0 / V * math.cos(th) ** 2  # r_sp per phi
+    Rx = np.zeros((2, 4))
+    Rx[0, 3] = -G0 / V * math.sin(th) * math.cos(th)
+    Rx[1, 3] = kr
+    phi_turn = turn_rate / kr
+    return Scenario(
+        axis="yaw",
+        model="lat",
+        A=A,
+        B=B,
+        rate_index=(1, 2),
+        loop=1,
+        ff=np.array([roll_gains[0], ff_yaw]),
+        kp=np.array([roll_gains[1], 0.0]),
+        ki=np.array([roll_gains[2], 0.0]),
+        Rx=Rx,
+        command=turn_rate,
+        limit=limit,
+        sample_time=Ts,
+        pulse=phi_turn / roll_rate,
+        roll_command=roll_rate,
+        turn_gain=kr,
+        slow_crossing=slow_crossing(linear),
+    )
