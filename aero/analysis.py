@@ -226,5 +226,12 @@ def analyze(
             "spacing": spacing,
             "chordwise": tuple(chordwise) if model == "coupled" else None,
             "trim_residual": tp.residual.tolist(),
+            # what a symmetric trim leaves on the lateral axes (an asymmetric aircraft): side
+            # force, rolling and yawing moment coefficients about the CG, body axes
+            "trim_lateral": {
+                "CY": float(det.force[0][1] / (q * ref.S)),
+                "Cl": float(det.moment[0][0] / (q * ref.S * ref.b)),
+                "Cn": float(det.moment[0][2] / (q * ref.S * ref.b)),
+            },
         },
     )

@@ -104,21 +104,31 @@ def cmd_export(args) -> int:
             if out:
                 export_mesh(aircraft, out)
                 print(f"wrote {out}")
+    refused = False
     if args.px4 or args.ardupilot:
         pipe = run_pipeline(asm, model=args.model)
-        if pipe.synth is None:
+        verdict = pipe.safety
+        for w in verdict.warnings:
+            print(f"warning: {w}", file=sys.stderr)
+        if not verdict.safe and not args.force:
+            for r in verdict.reasons:
+                print(f"error: refused: {r}", file=sys.stderr)
+            print("error: no autopilot parameters written (--force writes them marked UNSAFE)",
+                  file=sys.stderr)  # fmt: skip
+            refused = True
+        elif pipe.synth is None or pipe.aero is None:
             raise StripsynthError("; ".join(pipe.errors) or "no gains could be designed")
-        for e in pipe.errors:
-            print(f"warning: {e}", file=sys.stderr)
-        from synth.export import Provenance, write_ardupilot, write_px4
+        else:
+            from synth.export import Provenance, write_ardupilot, write_px4
 
-        prov = Provenance.from_aero(pipe.aero, asm.name, Path(args.file).read_bytes())
-        if args.px4:
-            write_px4(pipe.synth, args.px4, prov)
-            print(f"wrote {args.px4}")
-        if args.ardupilot:
-            write_ardupilot(pipe.synth, args.ardupilot, prov)
-            print(f"wrote {args.ardupilot}")
+            unsafe = () if verdict.safe else verdict.reasons
+            prov = Provenance.from_aero(pipe.aero, asm.name, Path(args.file).read_bytes())
+            if args.px4:
+                write_px4(pipe.synth, args.px4, prov, unsafe)
+                print(f"wrote {args.px4}" + (" (UNSAFE)" if unsafe else ""))
+            if args.ardupilot:
+                write_ardupilot(pipe.synth, args.ardupilot, prov, unsafe)
+                print(f"wrote {args.ardupilot}" + (" (UNSAFE)" if unsafe else ""))
     if args.avl:
         from aero.avl_export import write_avl
         from geometry.mass import mass_properties
@@ -127,7 +137,7 @@ def cmd_export(args) -> int:
         for p in write_avl(aircraft, args.avl, mass=mass, nchord=args.avl_nchord,
                            density=asm.density):  # fmt: skip
             print(f"wrote {p}")
-    return 0
+    return EXIT_BAD_INPUT if refused else 0
 
 
 def cmd_analyze(args) -> int:
@@ -172,9 +182,19 @@ def cmd_serve(args) -> int:
 def cmd_report(args) -> int:
     from app.report import write_report
 
-    written = write_report(args.file, args.out, progress=_progress)
+    written = write_report(args.file, args.out, progress=_progress, force=args.force)
     for p in written.values():
         print(f"wrote {p}")
+    if "px4" not in written:
+        from app.pipeline import run_pipeline
+
+        verdict = run_pipeline(_load(args.file)).safety
+        if not verdict.safe:
+            for r in verdict.reasons:
+                print(f"error: refused: {r}", file=sys.stderr)
+            print("error: no autopilot parameters written (--force writes them marked UNSAFE)",
+                  file=sys.stderr)  # fmt: skip
+            return EXIT_BAD_INPUT
     return 0
 
 
@@ -234,11 +254,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--avl", metavar="OUT.avl", help="AVL geometry (+ .mass, airfoil files)")
     s.add_argument("--avl-nchord", type=int, default=8, help="AVL chordwise panels (default 8)")
     s.add_argument("--model", choices=models, default=None)
+    s.add_argument("--force", action="store_true",
+                   help="write parameters the safety gate refuses, marked '# UNSAFE: <reason>'")  # fmt: skip
     s.set_defaults(func=cmd_export)
 
     s = sub.add_parser("report", help="write report.md / report.html with figures and params")
     s.add_argument("file")
     s.add_argument("-o", "--out", required=True, metavar="DIR")
+    s.add_argument("--force", action="store_true",
+                   help="write parameters the safety gate refuses, marked '# UNSAFE: <reason>'")  # fmt: skip
     s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("screenshot", help="render the configurator scene to a PNG (headless)")

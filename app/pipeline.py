@@ -18,6 +18,7 @@ if TYPE_CHECKING:
     from geometry.aircraft import Aircraft
     from geometry.assembly import Assembly
     from synth.result import SynthResult
+    from synth.safety import SafetyVerdict
 
 
 @dataclass(frozen=True)
@@ -36,6 +37,13 @@ class PipelineResult:
     def ok(self) -> bool:
         return not self.errors
 
+    @property
+    def safety(self) -> SafetyVerdict:
+        """The export safety gate's verdict (:mod:`synth.safety`)."""
+        from synth.safety import assess
+
+        return assess(self.aero, self.synth, self.errors)
+
     def to_json(self) -> dict:
         """The ``stripsynth analyze --json`` document."""
         doc: dict = {"name": self.assembly.name}
@@ -43,6 +51,7 @@ class PipelineResult:
             doc.update(self.aero.to_json())
         if self.synth is not None:
             doc.update(self.synth.to_json())
+        doc["safety"] = self.safety.to_json()
         doc["errors"] = list(self.errors)
         doc["warnings"] = list(self.warnings)  # aero's and synth's, collected by run_pipeline
         return doc

@@ -254,12 +254,14 @@ def write_report(
     assembly_path: str | os.PathLike,
     out_dir: str | os.PathLike,
     progress: Progress = print,
+    force: bool = False,
 ) -> dict[str, Path]:
     """Analyse ``assembly_path`` and write the report into ``out_dir`` (created if needed).
 
     Returns the written files by role: ``md``, ``html``, ``views``, ``lift``, ``steps``,
     ``tradeoff``, ``poles``, ``px4``, ``ardupilot`` (the last five only when gains could be
-    designed).  ``progress`` gets one line per stage.  Raises :class:`StripsynthError` when the
+    designed; the parameter files only when the safety gate passes, or with ``force``, then
+    marked ``# UNSAFE``: :mod:`synth.safety`).  ``progress`` gets one line per stage.  Raises :class:`StripsynthError` when the
     file is invalid or the aircraft cannot be analysed (no trim)."""
     import matplotlib
 
@@ -315,12 +317,15 @@ def write_report(
 
         prov = Provenance.from_aero(pipe.aero, pipe.assembly.name, content)
         stem = src.stem
-        for key, suffix, text in (
-            ("px4", ".params", px4_params_text(synth, prov)),
-            ("ardupilot", ".parm", ardupilot_parm_text(synth, prov)),
-        ):
-            written[key] = write_atomic(out / f"{stem}{suffix}", text)
-            params_texts[key] = (written[key].name, text)
+        verdict = pipe.safety
+        if verdict.safe or force:
+            unsafe = () if verdict.safe else verdict.reasons
+            for key, suffix, text in (
+                ("px4", ".params", px4_params_text(synth, prov, unsafe)),
+                ("ardupilot", ".parm", ardupilot_parm_text(synth, prov, unsafe)),
+            ):
+                written[key] = write_atomic(out / f"{stem}{suffix}", text)
+                params_texts[key] = (written[key].name, text)
 
     progress("report: report.md, report.html")
     md = _markdown(pipe, src, content, views_png, lift_png, synth_pngs, params_texts)
@@ -419,6 +424,14 @@ def _markdown(
         }
         for key, name in synth_pngs.items():
             md += [f"### {captions[key]}", "", f"![{captions[key]}]({name})", ""]
+    verdict = pipe.safety
+    if not verdict.safe:
+        md += ["## Export refused by the safety gate", ""]
+        md += [f"- {r}" for r in verdict.reasons]
+        md += ["", "No autopilot parameters are written unless forced (`--force`; the files "
+               "then start with one `# UNSAFE: <reason>` line per reason).", ""]  # fmt: skip
+    if verdict.warnings:
+        md += ["## Safety warnings", ""] + [f"- {w}" for w in verdict.warnings] + [""]
     if params_texts:
         md += ["## Autopilot parameter files", ""]
         for key, (name, text) in params_texts.items():

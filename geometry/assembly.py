@@ -47,6 +47,23 @@ DESIGN_DEFAULTS: dict[str, Any] = {
     "roll": {"wn": "auto", "zeta": 0.7, "step_deg_s": 60.0},
     "pitch": {"wn": "auto", "zeta": 0.7, "step_deg_s": 30.0},
     "yaw": {"wn": "auto", "zeta": 0.7, "step_deg_s": 20.0},
+    "law": "robust",  # "robust" | "px4-autotune" (synth.design)
+    # the box the gains must hold over (synth.uncertainty): factors, servo tau [s], delay [s]
+    "uncertainty": {
+        "control_power": [0.75, 1.25],
+        "damping": [0.75, 1.25],
+        "static_stability": [0.75, 1.25],
+        "servo_tau": [0.03, 0.10],
+        "delay": [0.0, 0.020],
+    },
+}
+DESIGN_LAWS = ("robust", "px4-autotune")
+UNCERTAINTY_LIMITS = {  # (low, high, unit) of each range's ends
+    "control_power": (0.0, 10.0, ""),
+    "damping": (0.0, 10.0, ""),
+    "static_stability": (0.0, 10.0, ""),
+    "servo_tau": (0.0, 1.0, "s"),
+    "delay": (0.0, 0.1, "s"),
 }
 DESIGN_LIMITS = {
     "actuator_tau": (0.0, 1.0, "s"),
@@ -366,9 +383,31 @@ def _validate_design(design: dict[str, Any]) -> None:
                                field=ff)  # fmt: skip
                 lo, hi, unit = DESIGN_LIMITS[kk]
                 _check_number(vv, lo, hi, unit, True, ff)
+        elif k == "law":
+            if v not in DESIGN_LAWS:
+                raise _err(f"must be one of {', '.join(DESIGN_LAWS)}, got {v!r}", field=f)
+        elif k == "uncertainty":
+            _validate_uncertainty(v, f)
         else:
             allowed = ", ".join(DESIGN_DEFAULTS)
             raise _err(f"unknown [design] key; allowed: {allowed}", field=f)
+
+
+def _validate_uncertainty(table: Any, f: str) -> None:
+    """``[design.uncertainty]``: each key a ``[low, high]`` pair within its limits."""
+    if not isinstance(table, dict):
+        raise _err("must be a table [design.uncertainty]", field=f)
+    for kk, vv in table.items():
+        ff = f"{f}.{kk}"
+        if kk not in UNCERTAINTY_LIMITS:
+            raise _err(f"unknown key; allowed: {', '.join(UNCERTAINTY_LIMITS)}", field=ff)
+        if not (isinstance(vv, list) and len(vv) == 2):
+            raise _err(f"must be [low, high], got {vv!r}", field=ff)
+        lo, hi, unit = UNCERTAINTY_LIMITS[kk]
+        for x in vv:
+            _check_number(x, lo, hi, unit, False, ff)
+        if vv[0] > vv[1]:
+            raise _err(f"low {vv[0]} is above high {vv[1]}", field=ff)
 
 
 def _validate_analysis(analysis: dict[str, Any]) -> None:

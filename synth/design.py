@@ -24,6 +24,7 @@ from typing import Any
 import control
 import numpy as np
 
+from geometry.assembly import DESIGN_DEFAULTS, DESIGN_LAWS
 from geometry.conventions import G0
 from synth import gmvc as _gmvc
 from synth import law as _law
@@ -32,11 +33,12 @@ from synth.plants import AXIS_INPUT, SynthError, reduced_plant
 from synth.result import AXES, AxisDesign, StepResponse, SynthResult
 from synth.uncertainty import Uncertainty, Variant
 
-DEFAULT_STEP_DEG_S: dict[str, float] = {"roll": 60.0, "pitch": 30.0, "yaw": 20.0}
-DEFAULT_ZETA = 0.7
-DEFAULT_TAU = 0.05  # s
-DEFAULT_TS = 0.004  # s
-LAWS = ("robust", "px4-autotune")
+#: Defaults of ``[design]``, defined once in the file format (geometry.assembly).
+DEFAULT_STEP_DEG_S: dict[str, float] = {a: float(DESIGN_DEFAULTS[a]["step_deg_s"]) for a in AXES}
+DEFAULT_ZETA = float(DESIGN_DEFAULTS["roll"]["zeta"])
+DEFAULT_TAU = float(DESIGN_DEFAULTS["actuator_tau"])  # s
+DEFAULT_TS = float(DESIGN_DEFAULTS["sample_time"])  # s
+LAWS = DESIGN_LAWS
 #: The reference step may use at most this fraction of the limit in steady state.
 STEADY_HEADROOM = 0.8
 #: What the integrator must hold beyond the commanded rate's share: trim asymmetries up to this
@@ -410,12 +412,7 @@ def _turn_extra(scn, nominal, kp, ki, beta, states, sp, rate, surf, poles_z, spe
     lat = np.linalg.eigvals(np.asarray(linear.lat.A, float))
     osc = lat[np.abs(lat.imag) > 1e-6]
     dr_open = osc[np.argmax(np.abs(osc))] if osc.size else None
-    poles_s = _continuous(poles_z, spec.sample_time)
-    dr_closed = None
-    if dr_open is not None:
-        cand = poles_s[(poles_s.imag > 1e-6) & (np.abs(poles_s) < 3 * abs(dr_open))]
-        if cand.size:
-            dr_closed = cand[np.argmin(np.abs(np.abs(cand) - abs(dr_open)))]
+    dr_closed = _dutch_roll_closed(scn, nominal, kp, ki, beta, spec.sample_time)
     kr = scn.turn_gain
     return {
         "bank_deg": math.degrees(phi_end),
@@ -432,6 +429,20 @@ def _turn_extra(scn, nominal, kp, ki, beta, states, sp, rate, surf, poles_z, spe
         "dutch_roll_wn_closed": abs(dr_closed) if dr_closed is not None else math.nan,
         "g_over_v": G0 / V,
     }
+
+
+def _dutch_roll_closed(scn, nominal, kp, ki, beta, Ts: float):
+    """The closed-loop Dutch roll: the mode in which the sideslip ``v`` and the yaw rate ``r``
+    have the largest participation factors (unit-free; a real pole when the damper over-damps
+    it), as a continuous-time eigenvalue [1/s]."""
+    cl = scn.closed(nominal, [kp], [ki], beta * float(scn.ff[scn.loop]))
+    lam, V = np.linalg.eig(cl.A[0])
+    W = np.linalg.inv(V)
+    part = np.abs(V * W.T)  # part[state, mode]
+    part = part / np.maximum(part.sum(axis=0, keepdims=True), 1e-300)
+    keep = np.abs(lam) > 1e-6  # the delay line's poles at the origin are not modes
+    score = np.where(keep, part[0] + part[2], -1.0)
+    return complex(np.log(complex(lam[int(np.argmax(score))])) / Ts)
 
 
 def _zeta(lam) -> float:

@@ -11,9 +11,13 @@ ArduPilot (``NAME VALUE`` lines): ``{RLL,PTCH,YAW}_RATE_{P,I,FF}``, ``YAW_RATE_E
 the yaw loop was designed) and ``SCALING_SPEED``; gains converted with
 ``K_AP = K_PX4 * 45 / 57.2958`` (:func:`synth.units.px4_to_ardupilot`, ``docs/autopilot.md``).
 
-IMAX: PX4's defaults (roll 0.2, pitch 0.4, yaw 0.2 of full throw).  The integrator only has to
-absorb trim and asymmetry errors the linear model cannot know; the feed-forward carries the
-steady-state deflection of a commanded rate, so a larger IMAX would only add wind-up.
+IMAX (PX4 ``FW_xR_IMAX``, fraction of full throw): sized by the synthesis from what the
+integrator must hold (the commanded rate's share the feed-forward leaves to it, plus a trim
+budget; :mod:`synth.design`).  ArduPilot's ``*_RATE_IMAX`` is not written (its units follow
+AC_PID's internal scaling; the PX4 value is in the header).
+
+Unsafe designs (:mod:`synth.safety`) are only written with ``unsafe`` reasons, one
+``# UNSAFE: <reason>`` line each at the very top of both files.
 
 Both files start with a provenance header (tool version, assembly name and sha256 of its TOML
 text, airspeed, deflection limits, aero model, actuator and sample time); axes that could not be
@@ -37,8 +41,6 @@ from synth.units import px4_to_ardupilot
 #: PX4 parameter prefix of each axis, ArduPilot's.
 PX4_PREFIX: dict[str, str] = {"roll": "FW_RR", "pitch": "FW_PR", "yaw": "FW_YR"}
 AP_PREFIX: dict[str, str] = {"roll": "RLL_RATE", "pitch": "PTCH_RATE", "yaw": "YAW_RATE"}
-#: Integrator limits [fraction of full throw]: PX4's defaults (module docstring).
-PX4_IMAX: dict[str, float] = {"roll": 0.2, "pitch": 0.4, "yaw": 0.2}
 MAV_PARAM_TYPE_REAL32 = 9
 MAV_PARAM_TYPE_INT32 = 6
 
@@ -99,18 +101,28 @@ def _axis_comment(synth: SynthResult, axis: str) -> list[str]:
     if axis not in synth.axes:
         return [f"{axis}: not designed"]
     a = synth.axes[axis]
+    rb = a.robust
     out = [
-        f"{axis}: wn {a.wn:.3g} rad/s ({a.wn_mode}, limited by {a.limited_by}), zeta {a.zeta:g}, "
-        f"GM {a.gain_margin_db:.1f} dB, PM {a.phase_margin_deg:.1f} deg (full model)"
-    ]
+        f"{axis}: law {a.law} (limited by {a.limited_by}), FF = {a.beta:.2f} x inverse static "
+        f"gain, IMAX {a.imax:.3g}; nominal GM {a.gain_margin_db:.1f} dB, PM "
+        f"{a.phase_margin_deg:.0f} deg, overshoot {a.full.overshoot:.0f} %"
+        + (f"; worst of {rb['corners']} corners: GM {rb['worst_gm_db']:.1f} dB, PM "
+           f"{rb['worst_pm_deg']:.0f} deg, overshoot {rb['worst_overshoot']:.0f} %" if rb else "")
+    ]  # fmt: skip
     out += [f"{axis}: WARNING: {w}" for w in a.warnings]
     return out
 
 
-def px4_params_text(synth: SynthResult, prov: Provenance) -> str:
-    """The QGroundControl ``.params`` text."""
-    lines = ["# Onboard parameters for Vehicle 1", "#", "# Stack: PX4 Pro",
-             "# Vehicle: Fixed Wing"]  # fmt: skip
+def _unsafe_lines(unsafe) -> list[str]:
+    return [f"# UNSAFE: {r}" for r in unsafe]
+
+
+def px4_params_text(synth: SynthResult, prov: Provenance, unsafe: tuple[str, ...] = ()) -> str:
+    """The QGroundControl ``.params`` text (``unsafe``: the safety gate's reasons, if the user
+    forced the export)."""
+    lines = _unsafe_lines(unsafe)
+    lines += ["# Onboard parameters for Vehicle 1", "#", "# Stack: PX4 Pro",
+              "# Vehicle: Fixed Wing"]  # fmt: skip
     lines += [f"# {s}" for s in prov.lines(synth)]
     lines += [
         "# gains in PX4 units (normalised output per rad/s, per rad); keep FW_ARSP_SCALE_EN = 1"
@@ -125,15 +137,18 @@ def px4_params_text(synth: SynthResult, prov: Provenance) -> str:
             continue
         pre = PX4_PREFIX[axis]
         rows += [(f"{pre}_P", a.P), (f"{pre}_I", a.I), (f"{pre}_FF", a.FF),
-                 (f"{pre}_IMAX", PX4_IMAX[axis])]  # fmt: skip
+                 (f"{pre}_IMAX", a.imax)]  # fmt: skip
     rows.append(("FW_AIRSPD_TRIM", synth.airspeed))
     lines += [f"1\t1\t{n}\t{_fmt(v)}\t{MAV_PARAM_TYPE_REAL32}" for n, v in rows]
     return "\n".join(lines) + "\n"
 
 
-def ardupilot_parm_text(synth: SynthResult, prov: Provenance) -> str:
-    """The ArduPilot ``.parm`` text."""
-    lines = [f"# {s}" for s in prov.lines(synth)]
+def ardupilot_parm_text(
+    synth: SynthResult, prov: Provenance, unsafe: tuple[str, ...] = ()
+) -> str:
+    """The ArduPilot ``.parm`` text (``unsafe`` as :func:`px4_params_text`)."""
+    lines = _unsafe_lines(unsafe)
+    lines += [f"# {s}" for s in prov.lines(synth)]
     lines += ["# gains converted from PX4 units: K_AP = K_PX4 * 45 / 57.2958"]
     for axis in AXES:
         lines += [f"# {s}" for s in _axis_comment(synth, axis)]
@@ -152,14 +167,16 @@ def ardupilot_parm_text(synth: SynthResult, prov: Provenance) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_px4(synth: SynthResult, path: str | os.PathLike, prov: Provenance) -> None:
+def write_px4(synth: SynthResult, path: str | os.PathLike, prov: Provenance,
+              unsafe: tuple[str, ...] = ()) -> None:  # fmt: skip
     """Write :func:`px4_params_text` to ``path`` atomically."""
-    atomic_write(path, px4_params_text(synth, prov))
+    atomic_write(path, px4_params_text(synth, prov, unsafe))
 
 
-def write_ardupilot(synth: SynthResult, path: str | os.PathLike, prov: Provenance) -> None:
+def write_ardupilot(synth: SynthResult, path: str | os.PathLike, prov: Provenance,
+                    unsafe: tuple[str, ...] = ()) -> None:  # fmt: skip
     """Write :func:`ardupilot_parm_text` to ``path`` atomically."""
-    atomic_write(path, ardupilot_parm_text(synth, prov))
+    atomic_write(path, ardupilot_parm_text(synth, prov, unsafe))
 
 
 def parse_px4(text: str) -> dict[str, float]:

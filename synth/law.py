@@ -23,7 +23,8 @@ disturbance rejection; Astrom and Hagglund's MIGO criterion).
 Search: a log grid over ``(kp, ki)`` (scaled by ``1/G0``) times a grid of ``beta``, evaluated on
 the nominal model and an *active set* of corners (batched, :mod:`synth.scenario`); the best
 design is then checked on every corner, and a corner it fails joins the active set (a few
-rounds at most).  A local refinement around the winner follows.  When nothing meets every
+rounds at most).  A local refinement around the winner follows: three shrinking lattices
+(x1.33, x1.15, x1.07 in P and I, a quarter, an eighth, a sixteenth of the beta step).  When nothing meets every
 target, the design that misses them least is returned with ``met = False`` (the export gate
 refuses it).
 """
@@ -160,19 +161,19 @@ def design(
         if choice is None:
             break
         ib, ic = choice
-        # refine around the winner: half a grid step in kp and ki, the neighbouring betas
-        rk = np.array([0.75, 1.0, 1.33])
-        kp2 = np.repeat(kp[ic] * rk, 3)
-        ki2 = np.tile(ki[ic] * rk, 3)
-        lo, hi = betas[min(ib + 1, len(betas) - 1)], betas[max(ib - 1, 0)]
-        b2 = np.unique(np.clip(np.r_[betas[ib], betas[ib] + np.array([-1, 1]) * (hi - lo) / 4],
-                               lo, 1.0))[::-1]  # fmt: skip
-        choice2, _, count = _search(scn, nominal, active, kp2, ki2, b2, targets, count)
-        if choice2 is not None:
-            jb, jc = choice2
-            cand = (float(kp2[jc]), float(ki2[jc]), float(b2[jb]))
-        else:
-            cand = (float(kp[ic]), float(ki[ic]), float(betas[ib]))
+        cand = (float(kp[ic]), float(ki[ic]), float(betas[ib]))
+        step_b = (betas[max(ib - 1, 0)] - betas[min(ib + 1, len(betas) - 1)]) / 4
+        for rk, db in ((1.33, step_b), (1.15, step_b / 2), (1.07, step_b / 4)):
+            # refine around the winner: a shrinking 3 x 3 x 3 lattice in (kp, ki, beta), so
+            # that nearby airframes land on nearby gains rather than on grid points
+            f = np.array([1 / rk, 1.0, rk])
+            kp2 = np.repeat(cand[0] * f, 3)
+            ki2 = np.tile(cand[1] * f, 3)
+            b2 = np.unique(np.clip(cand[2] + np.array([-db, 0.0, db]), 0.05, 1.0))[::-1]
+            choice2, _, count = _search(scn, nominal, active, kp2, ki2, b2, targets, count)
+            if choice2 is not None:
+                jb, jc = choice2
+                cand = (float(kp2[jc]), float(ki2[jc]), float(b2[jb]))
         worst = _failing_corner(scn, corners, cand, targets)
         if worst is None:
             why = _limited_by(scn, nominal, active, cand, targets)
@@ -287,18 +288,18 @@ def _limited_by(scn, nominal, active, cand, targets: Targets) -> str:
 
 def _least_bad(scn, nominal, corners, kp, ki, betas, targets, count, active) -> Design:
     """No design meets every target: the grid point with the smallest shortfall over the
-    nominal model and every corner."""
-    e, *robust = scn.evaluate_many([nominal, *corners], kp, ki, betas)
-    count += e.overshoot.size * (1 + len(corners))
+    nominal model and the active corners, then its misses over every corner."""
+    e, *robust = scn.evaluate_many([nominal, *active], kp, ki, betas)
+    count += e.overshoot.size * (1 + len(active))
     s = _shortfall(e, robust, scn.limit, targets)
     s = np.where((kp > 0)[None], s, np.inf)
     ib, ic = np.unravel_index(np.argmin(s), s.shape)
     misses = []
     _, masks = _nominal_ok(e, scn.limit, targets)
     misses += [k for k, m in masks.items() if not m[ib, ic]]
-    for r in robust:
+    for r in scn.evaluate_many(corners, kp[ic : ic + 1], ki[ic : ic + 1], betas[ib : ib + 1]):
         _, rm = _robust_ok(r, targets)
-        misses += [k for k, m in rm.items() if not m[ib, ic] and k not in misses]
+        misses += [k for k, m in rm.items() if not m[0, 0] and k not in misses]
     F = float(scn.ff[scn.loop])
     return Design(float(kp[ic]), float(ki[ic]), float(betas[ib]), float(betas[ib]) * F, False,
                   misses[0] if misses else "grid", tuple(misses), count, active)  # fmt: skip

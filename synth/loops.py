@@ -24,6 +24,7 @@ matrices, responses and margins against python-control's discrete-time systems.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -197,9 +198,13 @@ def simulate(cl: ClosedLoop, w: np.ndarray, n_steps: int, rows: np.ndarray) -> n
     return out
 
 
+@functools.lru_cache(maxsize=16)
 def frequency_grid(sample_time: float, n: int = 240) -> np.ndarray:
-    """Frequencies [rad/s] for the margins: 0.05 rad/s to just below Nyquist, log-spaced."""
-    return np.geomspace(0.05, 0.999 * math.pi / sample_time, n)
+    """Frequencies [rad/s] for the margins: 0.05 rad/s to just below Nyquist, log-spaced
+    (cached, read-only)."""
+    w = np.geomspace(0.05, 0.999 * math.pi / sample_time, n)
+    w.flags.writeable = False
+    return w
 
 
 def broken_loop_response(

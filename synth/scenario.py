@@ -38,7 +38,7 @@ SLOW_DOUBLING_S = 5.0
 #: rate-loop margins: the pitch-attitude / TECS loops hold the phugoid and the spiral.
 SLOW_CROSSING_FACTOR = 1.5
 #: Step and disturbance windows [s] for the design search and for the reported responses.
-DESIGN_WINDOW_S = 2.5
+DESIGN_WINDOW_S = 2.0
 REPORT_WINDOW_S = 5.0
 #: The design search samples its responses every this many controller samples.
 DESIGN_STRIDE = 3

@@ -21,15 +21,13 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from geometry.assembly import DESIGN_DEFAULTS
 from geometry.errors import StripsynthError
 
-#: Default ranges (the file format's ``[design.uncertainty]``; geometry.assembly validates it).
+#: Default ranges: the file format's ``[design.uncertainty]`` defaults, defined once in
+#: :data:`geometry.assembly.DESIGN_DEFAULTS` (which also validates the table).
 DEFAULT_RANGES: dict[str, tuple[float, float]] = {
-    "control_power": (0.75, 1.25),
-    "damping": (0.75, 1.25),
-    "static_stability": (0.75, 1.25),
-    "servo_tau": (0.03, 0.10),  # s
-    "delay": (0.0, 0.020),  # s
+    k: (float(v[0]), float(v[1])) for k, v in DESIGN_DEFAULTS["uncertainty"].items()
 }
 
 #: State indices in the linear models (aero.result.LinearModel): lon (u, w, q, theta),

@@ -10,7 +10,7 @@ from test_synth_support import MAX_DEFL, synthetic_linear
 
 from synth import export as X
 from synth.design import synthesize
-from synth.gains import ardupilot_to_px4, px4_to_ardupilot
+from synth.units import ardupilot_to_px4, px4_to_ardupilot
 
 
 @pytest.fixture(scope="module")
