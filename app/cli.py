@@ -254,15 +254,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--avl", metavar="OUT.avl", help="AVL geometry (+ .mass, airfoil files)")
     s.add_argument("--avl-nchord", type=int, default=8, help="AVL chordwise panels (default 8)")
     s.add_argument("--model", choices=models, default=None)
-    s.add_argument("--force", action="store_true",
-                   help="write parameters the safety gate refuses, marked '# UNSAFE: <reason>'")  # fmt: skip
+    s.add_argument("--force", action="store_true", help=FORCE_HELP)
     s.set_defaults(func=cmd_export)
 
     s = sub.add_parser("report", help="write report.md / report.html with figures and params")
     s.add_argument("file")
     s.add_argument("-o", "--out", required=True, metavar="DIR")
-    s.add_argument("--force", action="store_true",
-                   help="write parameters the safety gate refuses, marked '# UNSAFE: <reason>'")  # fmt: skip
+    s.add_argument("--force", action="store_true", help=FORCE_HELP)
     s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("screenshot", help="render the configurator scene to a PNG (headless)")
@@ -273,6 +271,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--panel", action="store_true", help="include the GUI panel (default: scene)")
     s.set_defaults(func=cmd_screenshot)
     return p
+
+
+FORCE_HELP = "write parameters the safety gate refuses, marked '# UNSAFE: <reason>'"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

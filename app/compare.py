@@ -25,6 +25,9 @@ import numpy as np
 
 from aero.result import DERIVATIVE_KEYS, AeroResult, LinearModel
 from geometry.conventions import body_to_stability
+from geometry.errors import StripsynthError
+
+AXES_ = ("roll", "pitch", "yaw")
 
 #: Below these |AVL| values a derivative is "near zero": the absolute difference is reported.
 NEAR_ZERO = 0.02
@@ -92,6 +95,9 @@ class Comparison:
     step: dict[str, tuple[Row, ...]] = field(default_factory=dict)  # axis -> step metric rows
     avl_json: dict[str, Any] = field(default_factory=dict)  # the ``avl`` block
     notes: tuple[str, ...] = ()
+    # axis -> {"targets_met", "notes"}: AVL's gains flown on our model (every axis; a missing
+    # or failed one is a miss)
+    cross: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def get(self, key: str) -> Row:
         for r in self.derivatives:
@@ -263,7 +269,7 @@ def compare(aero: AeroResult, avl, *, design: dict | None = None, synth: bool = 
         row("neutral_point_x", aero.neutral_point_x, avl.neutral_point_x, 0.05),
     )
     sm = row("static_margin", aero.static_margin, avl.static_margin, 0.02)
-    gains, step, notes = {}, {}, []
+    gains, step, notes, cross = {}, {}, [], {}
     avl_json = avl.to_json()
     if synth:
         try:
@@ -275,10 +281,24 @@ def compare(aero: AeroResult, avl, *, design: dict | None = None, synth: bool = 
             gains, step, notes = _synth_rows(ours_s, avl_s)
             sj = avl_s.to_json()
             avl_json.update(gains=sj["gains"], step=sj["step"], margins=sj["margins"])
-        except Exception as e:  # synthesis is optional here; the derivative table still stands
-            notes.append(f"gains not compared: {type(e).__name__}: {e}")
+            # AVL's gains flown on our model (nominal and every corner): the robust law's
+            # optimum is flat, so two near-equal models may pick gains some % apart that fly
+            # the same; what must hold is that either model's gains meet the other's targets
+            given = {k: (a.kp_rad, a.ki_rad, a.ff_rad) for k, a in avl_s.axes.items()}
+            flown = synthesize(aero.linear, dict(aero.max_deflection_deg), design,
+                               aero.airspeed, given=given)  # fmt: skip
+            for axis in ("roll", "pitch", "yaw"):
+                a = flown.axes.get(axis)
+                cross[axis] = {"targets_met": a is not None and a.targets_met,
+                               "notes": list(a.target_notes) if a is not None else
+                               [flown.errors.get(axis, "not designed")]}  # fmt: skip
+            avl_json["cross"] = cross
+        except StripsynthError as e:  # the project's own errors; the derivatives still stand
+            notes.append(f"gains not compared: {e}")
+            cross = {axis: {"targets_met": False, "notes": [str(e)]} for axis in AXES_}
     name = getattr(aero.aircraft, "name", "") or "aircraft"
-    return Comparison(name, aero.model, drows, trows, sm, gains, step, avl_json, tuple(notes))
+    return Comparison(name, aero.model, drows, trows, sm, gains, step, avl_json, tuple(notes),
+                      cross)  # fmt: skip
 
 
 def compare_assembly(assembly, *, model: str = "coupled", design: dict | None = None,

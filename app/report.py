@@ -261,7 +261,8 @@ def write_report(
     Returns the written files by role: ``md``, ``html``, ``views``, ``lift``, ``steps``,
     ``tradeoff``, ``poles``, ``px4``, ``ardupilot`` (the last five only when gains could be
     designed; the parameter files only when the safety gate passes, or with ``force``, then
-    marked ``# UNSAFE``: :mod:`synth.safety`).  ``progress`` gets one line per stage.  Raises :class:`StripsynthError` when the
+    marked ``# UNSAFE``: :mod:`synth.safety`).  ``progress`` gets one line per stage.  Raises
+    :class:`StripsynthError` when the
     file is invalid or the aircraft cannot be analysed (no trim)."""
     import matplotlib
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import warnings as _warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import control
@@ -186,11 +186,14 @@ def design_axis(
     max_deflection_deg: float,
     spec: DesignSpec,
     roll: AxisDesign | None = None,
+    given: tuple[float, float, float] | None = None,
 ) -> AxisDesign:
     """Design one rate loop; raises :class:`SynthError` when the axis cannot be designed.
 
     ``roll``: the designed roll loop; with it, yaw is designed and checked in the coordinated
-    turn entry (:func:`synth.scenario.turn_entry`), without it on its own."""
+    turn entry (:func:`synth.scenario.turn_entry`), without it on its own.  ``given``: gains
+    ``(kp_rad, ki_rad, ff_rad)`` to check instead of designing (e.g. gains designed from
+    another model: ``limited_by = "given"``)."""
     aspec = spec.axes[axis]
     plant = reduced_plant(linear, axis)
     if not (max_deflection_deg and max_deflection_deg > 0):
@@ -220,7 +223,10 @@ def design_axis(
         model = "full"
     nominal, corners = spec.nominal, spec.uncertainty.corners()
     targets = _law.Targets(max_crossover=aspec.wn if aspec.wn is not None else math.inf)
-    if spec.law == "robust":
+    if given is not None:
+        kp, ki, beta = given[0], given[1], given[2] / F
+        limited_by = "given"
+    elif spec.law == "robust":
         grids = ({"betas": _law.YAW_BETA_GRID, "kp_grid": _law.YAW_KP_GRID,
                   "ki_grid": _law.YAW_KI_GRID} if model == "coordinated" else {})  # fmt: skip
         d = _law.design(scn, nominal, corners, targets, **grids)
@@ -234,7 +240,8 @@ def design_axis(
                         f"FF {at.FF:.3g}: its gate is 0 < P < 4, I < 10, FF < 2)")  # fmt: skip
     ff = beta * F
     return _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit,
-                  max_deflection_deg, command, requested, limited_by, model, warn, aspec)  # fmt: skip
+                  max_deflection_deg, command, requested, limited_by, model, warn,
+                  aspec)  # fmt: skip
 
 
 def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, limit_deg,
@@ -248,6 +255,9 @@ def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, 
     sign = plant.sign
     target = float(sp[-1]) if axis == "yaw" and model == "coordinated" else command
     full = _step(t, rate, sp, surf, "full", target, sign)
+    if model == "coordinated":  # the yaw loop's own overshoot (synth.scenario.turn_overshoot)
+        os_turn = float(_scn.turn_overshoot(rate[None], sp[None], np.array([target]))[0])
+        full = replace(full, overshoot=os_turn)
     tr, rr, spr, sr = _reduced_response(linear, axis, kp, ki, ff, command, spec, limit)
     reduced = _step(tr, rr, spr, sr, "reduced", command, sign)
     poles_s = _continuous(poles_z, Ts)
@@ -319,7 +329,7 @@ def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, 
         )
     if notes:
         warn.append("targets missed: " + "; ".join(notes) + ": do not fly these gains untested; "
-                    "narrow [design.uncertainty] if the servo and model are better known")  # fmt: skip
+                    "narrow [design.uncertainty] if servo and model are known better")  # fmt: skip
     P, I, FFn = kp / limit, ki / limit, ff / limit
     imax = float(min(1.0, max(0.05, (1.0 - beta) * F * requested / limit + TRIM_BUDGET)))
     warn += _range_warnings(axis, P, I, FFn, imax)
@@ -469,6 +479,7 @@ def synthesize(
     max_deflection_deg: dict[str, float],
     design: dict | None = None,
     airspeed: float | None = None,
+    given: dict[str, tuple[float, float, float]] | None = None,
 ) -> SynthResult:
     """Rate-loop gains for every axis that can be designed.
 
@@ -476,6 +487,7 @@ def synthesize(
     deflection at ``|u| = 1`` [deg]; ``design``: the assembly's ``[design]`` table (None:
     defaults); ``airspeed`` [m/s]: the trim airspeed (default ``linear.airspeed``).  An axis that
     cannot be designed is recorded in ``errors[axis]``; the others are still designed.
+    ``given``: per axis ``(kp_rad, ki_rad, ff_rad)`` to check on this model instead of designing.
     """
     spec = DesignSpec.from_dict(design)
     axes: dict[str, AxisDesign] = {}
@@ -488,7 +500,8 @@ def synthesize(
                 roll = axes.get("roll") if axis == "yaw" else None
                 if roll is not None and "rudder" not in tuple(linear.lat_inputs):
                     roll = None  # design_axis raises the missing-rudder error
-                axes[axis] = design_axis(linear, axis, limit, spec, roll)
+                axes[axis] = design_axis(linear, axis, limit, spec, roll,
+                                         (given or {}).get(axis))  # fmt: skip
             except SynthError as e:
                 msg = str(e)
                 errors[axis] = msg[len(axis) + 2 :] if msg.startswith(f"{axis}: ") else msg

@@ -143,9 +143,7 @@ def px4_params_text(synth: SynthResult, prov: Provenance, unsafe: tuple[str, ...
     return "\n".join(lines) + "\n"
 
 
-def ardupilot_parm_text(
-    synth: SynthResult, prov: Provenance, unsafe: tuple[str, ...] = ()
-) -> str:
+def ardupilot_parm_text(synth: SynthResult, prov: Provenance, unsafe: tuple[str, ...] = ()) -> str:
     """The ArduPilot ``.parm`` text (``unsafe`` as :func:`px4_params_text`)."""
     lines = _unsafe_lines(unsafe)
     lines += [f"# {s}" for s in prov.lines(synth)]

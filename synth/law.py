@@ -24,15 +24,15 @@ Search: a log grid over ``(kp, ki)`` (scaled by ``1/G0``) times a grid of ``beta
 the nominal model and an *active set* of corners (batched, :mod:`synth.scenario`); the best
 design is then checked on every corner, and a corner it fails joins the active set (a few
 rounds at most).  A local refinement around the winner follows: three shrinking lattices
-(x1.33, x1.15, x1.07 in P and I, a quarter, an eighth, a sixteenth of the beta step).  When nothing meets every
-target, the design that misses them least is returned with ``met = False`` (the export gate
-refuses it).
+(x1.33, x1.15, x1.07 in P and I, a quarter, an eighth, a sixteenth of the beta step).
+When nothing meets every target, the design that misses them least is returned with
+``met = False`` (the export gate refuses it).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -46,9 +46,9 @@ KI_GRID = np.geomspace(0.3, 100.0, 11)  # x 1/G0 [rad per rad], i.e. 1/s
 BETA_GRID = np.array([1.0, 0.85, 0.7, 0.55, 0.4, 0.3, 0.2])
 #: Yaw (the turn entry): a damper, P-dominant; each beta is its own closed loop (the
 #: coordination feeds the set-point back), so fewer of them.
-YAW_KP_GRID = np.geomspace(0.5, 20.0, 12)
+YAW_KP_GRID = np.geomspace(0.5, 20.0, 14)
 YAW_KI_GRID = np.geomspace(0.1, 30.0, 9)
-YAW_BETA_GRID = np.array([1.0, 0.7, 0.5, 0.35])
+YAW_BETA_GRID = np.array([1.0, 0.7, 0.5, 0.35, 0.2])
 MAX_ROUNDS = 8
 
 
@@ -63,6 +63,20 @@ class Targets:
     robust_gm_db: float = 5.0
     robust_overshoot: float = 30.0
     max_crossover: float = math.inf  # rad/s, nominal gain crossover ([design] <axis>.wn)
+
+    def tightened(self) -> Targets:
+        """What the search asks (:data:`HEADROOM`): the check then passes on a model a few %
+        different (gains designed from AVL's derivatives, the design's coarser time grid)."""
+        h = HEADROOM
+        return replace(self, pm_deg=self.pm_deg + h["pm_deg"], gm_db=self.gm_db + h["gm_db"],
+                       overshoot=self.overshoot - h["overshoot"],
+                       robust_pm_deg=self.robust_pm_deg + h["pm_deg"],
+                       robust_gm_db=self.robust_gm_db + h["gm_db"],
+                       robust_overshoot=self.robust_overshoot - h["robust_overshoot"])  # fmt: skip
+
+
+#: Headroom of the search over the checked targets (deg, dB, % points).
+HEADROOM = {"pm_deg": 2.0, "gm_db": 0.5, "overshoot": 1.0, "robust_overshoot": 3.0}
 
 
 @dataclass(frozen=True)
@@ -150,7 +164,8 @@ def design(
     ki_grid: np.ndarray = KI_GRID,
 ) -> Design:
     """The robust law on one scenario (module docstring); grids scaled by the inverse
-    steady-state gain ``ff``."""
+    steady-state gain ``ff``; the search asks ``targets.tightened()``."""
+    targets = targets.tightened()
     F = float(scn.ff[scn.loop])
     KP, KI = np.meshgrid(kp_grid * F, ki_grid * F, indexing="ij")
     kp, ki = KP.ravel(), KI.ravel()
@@ -283,7 +298,7 @@ def _limited_by(scn, nominal, active, cand, targets: Targets) -> str:
     for name, m in masks.items():
         if not m[0, 0]:
             return name
-    return "integral_grid"
+    return "rise_time"  # more integral gain meets every target but does not rise faster
 
 
 def _least_bad(scn, nominal, corners, kp, ki, betas, targets, count, active) -> Design:

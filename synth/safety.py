@@ -65,7 +65,8 @@ def assess(aero, synth, errors: tuple[str, ...] = ()) -> SafetyVerdict:
     cg_y = float(aero.mass.cg[1])
     if abs(cg_y) > MAX_CG_OFFSET * span:
         reasons.append(
-            f"asymmetric: CG {1000 * cg_y:+.0f} mm off the centreline ({100 * abs(cg_y) / span:.1f} "
+            f"asymmetric: CG {1000 * cg_y:+.0f} mm off the centreline "
+            f"({100 * abs(cg_y) / span:.1f} "
             f"% of the span > {100 * MAX_CG_OFFSET:.1f} %): balance the wing"
         )
     lat = aero.extra.get("trim_lateral", {})

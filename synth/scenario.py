@@ -233,7 +233,8 @@ class Scenario:
                 cl = self.closed(v, kp, ki, b * F)
                 p = cl.plant
                 m = p.n_inputs
-                Bu = np.stack([cl.B[:, :, 0], DISTURBANCE_FRACTION * self.limit * cl.B[:, :, m + j]],
+                dist = DISTURBANCE_FRACTION * self.limit * cl.B[:, :, m + j]
+                Bu = np.stack([cl.B[:, :, 0], dist],
                               axis=-1)  # fmt: skip
                 rows = np.array([p.rate_index[j], p.surface_index(j), 3])  # r, rudder, phi
                 built.append((cl, Bu, rows))
@@ -248,7 +249,8 @@ class Scenario:
                 y = ys[k][:, :, 0, :] * self.roll_command  # roll-rate step response
                 y = y - np.concatenate([np.zeros((nc, shift, 3)), y[:, :-shift]], axis=1)
                 target = self.turn_gain * y[:, -1, 2]
-                o, r = step_metrics(t, y[:, :, 0], target)
+                _, r = step_metrics(t, y[:, :, 0], target)
+                o = turn_overshoot(y[:, :, 0], self.turn_gain * y[:, :, 2], target)
                 pk = np.abs(y[:, :, 1]).max(axis=1)
                 stable = rate_loop_stable(cl.poles, self.sample_time)
                 if ib == 0:
@@ -260,7 +262,8 @@ class Scenario:
                 peak_b.append(np.where(bad, np.inf, pk))
                 rise_b.append(r)
             out.append(Evaluation(mg["gm_db"], mg["pm_deg"], mg["gr_db"], mg["w_gc"], st0,
-                                  np.stack(os_b), np.stack(peak_b), np.stack(rise_b), dpk, drec))  # fmt: skip
+                                  np.stack(os_b), np.stack(peak_b), np.stack(rise_b), dpk,
+                                  drec))  # fmt: skip
         return out
 
     def responses(self, v: Variant, kp: float, ki: float, beta: float = 1.0,
@@ -377,6 +380,15 @@ def step_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray) -> tuple[np.n
     reached = (rel >= 0.9).any(axis=-1)
     rise = np.where(reached, t[i90] - t[i10], np.inf)
     return os_, rise
+
+
+def turn_overshoot(r: np.ndarray, r_sp: np.ndarray, r_final: np.ndarray) -> np.ndarray:
+    """Yaw-rate overshoot in the turn entry [% of the final turn rate]: how far the yaw rate
+    rises above the highest set-point it was given, ``(max r - max r_sp) / r_final``.  The
+    set-point follows the bank, so an overshoot of the *bank* (the roll loop's) is not counted
+    against the yaw loop."""
+    rf = np.where(np.asarray(r_final) == 0, np.nan, r_final)
+    return np.maximum(0.0, (r.max(axis=-1) - r_sp.max(axis=-1)) / np.abs(rf)) * 100.0
 
 
 def disturbance_metrics(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

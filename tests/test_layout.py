@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -165,13 +164,11 @@ def test_reference_aircraft_do_not_intersect(reference_path):
     check_intersections(build_aircraft(load_assembly(reference_path)))
 
 
-def test_build_is_cached_and_fast():
+def test_build_is_cached():
+    """The same assembly object builds once (the GUI asks on every push); an edited one (a new
+    object) is built afresh.  Its speed is measured by benchmarks/bench_session.py, not here."""
     a = load_assembly(AIRCRAFT_DIR / "5seg_twin.toml")
     assert build_aircraft(a) is build_aircraft(a)
-    b = add_module(a, "wing_segment", "right2.right")  # a new object: built afresh
-    t0 = time.perf_counter()
-    from geometry.layout import _build
-
-    for _ in range(20):
-        _build(b)
-    assert (time.perf_counter() - t0) / 20 < 0.005  # the GUI rebuilds on every edit
+    b = add_module(a, "wing_segment", "right2.right")
+    assert build_aircraft(b) is not build_aircraft(a)
+    assert len(build_aircraft(b).panels) == len(build_aircraft(a).panels) + 1

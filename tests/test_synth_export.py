@@ -43,7 +43,7 @@ def test_px4_round_trip(synth, prov, tmp_path):
     got = X.read_px4(path)
     for axis, pre in X.PX4_PREFIX.items():
         a = synth.axes[axis]
-        for k, v in (("P", a.P), ("I", a.I), ("FF", a.FF), ("IMAX", X.PX4_IMAX[axis])):
+        for k, v in (("P", a.P), ("I", a.I), ("FF", a.FF), ("IMAX", a.imax)):
             assert got[f"{pre}_{k}"] == pytest.approx(v, rel=1e-5)
             assert got[f"{pre}_{k}"] == X.printed(v)
     assert got["FW_AIRSPD_TRIM"] == 18.0

@@ -122,8 +122,8 @@ def test_impossible_box_is_reported_not_hidden():
     """A box no PI can hold (control power x0.2..5, servo up to 0.3 s): the axis is still
     designed (the least-bad gains, so the user sees numbers) but marked as missing its robust
     targets."""
-    res = synthesize(synthetic_linear(), MAX_DEFL,
-                     {"uncertainty": {"control_power": [0.2, 5.0], "servo_tau": [0.03, 0.3]}})  # fmt: skip
+    box = {"uncertainty": {"control_power": [0.2, 5.0], "servo_tau": [0.03, 0.3]}}
+    res = synthesize(synthetic_linear(), MAX_DEFL, box)
     a = res.axes["roll"]
     assert not a.targets_met and not a.robust["met"]
     assert any("robust targets missed" in n for n in a.target_notes)

@@ -61,7 +61,8 @@ def test_zoh_discretisation_equals_python_control(lin, axis):
     ref = _pc_plant(lin, axis, 0.05)
     w = np.geomspace(0.1, 700, 50)
     z = np.exp(1j * w * TS)
-    ours = np.array([np.linalg.solve(zz * np.eye(p.n_states) - p.Phi, p.Gamma[:, 0])[k] for zz in z])
+    eye = np.eye(p.n_states)
+    ours = np.array([np.linalg.solve(zz * eye - p.Phi, p.Gamma[:, 0])[k] for zz in z])
     theirs = ref(z)
     assert np.allclose(ours, np.squeeze(theirs), rtol=1e-10, atol=1e-12)
 
