@@ -113,17 +113,30 @@ def modes_text(aero: AeroResult, markdown: bool = False) -> str:
 
 
 def gains_text(synth: SynthResult, markdown: bool = False) -> str:
+    """The gains in PX4 and ArduPilot names, with the nominal and worst-corner checks."""
+    from synth.export import AP_PREFIX, PX4_PREFIX
+    from synth.units import px4_to_ardupilot
+
     rows = []
     for name, a in synth.axes.items():
+        rb, d = a.robust, a.disturbance
         rows.append([
-            name, f"{a.wn:.2f} ({a.wn_mode})", f"{a.zeta:.2f}", f"{a.P:.4f}", f"{a.I:.4f}",
-            f"{a.FF:.4f}", f"{a.gain_margin_db:.1f}", f"{a.phase_margin_deg:.1f}",
+            name, PX4_PREFIX[name], f"{a.P:.3f}", f"{a.I:.3f}", f"{a.FF:.3f}", f"{a.imax:.2f}",
+            AP_PREFIX[name], f"{px4_to_ardupilot(a.P):.3f}", f"{px4_to_ardupilot(a.I):.3f}",
+            f"{px4_to_ardupilot(a.FF):.3f}",
+            f"{a.gain_margin_db:.0f} / {a.phase_margin_deg:.0f}",
+            f"{rb.get('worst_gm_db', float('nan')):.0f} / {rb.get('worst_pm_deg', float('nan')):.0f}",
+            f"{a.full.rise_time:.2f}", f"{a.full.overshoot:.0f} / "
+            f"{rb.get('worst_overshoot', float('nan')):.0f}",
+            f"{d.get('peak_rate_deg_s', float('nan')):.1f} / {d.get('recovery_s', float('nan')):.2f}",
             f"{a.full.peak_deflection_deg:.1f} / {a.max_deflection_deg:.0f}",
+            "yes" if a.targets_met else "NO",
         ])  # fmt: skip
     for name, msg in synth.errors.items():
-        rows.append([name, "—", "—", "—", "—", "—", "—", "—", msg])
-    header = ["axis", "wn [rad/s]", "zeta", "P", "I", "FF", "GM [dB]", "PM [deg]",
-              "peak/max defl [deg]"]  # fmt: skip
+        rows.append([name] + ["—"] * 15 + [msg])
+    header = ["axis", "PX4", "P", "I", "FF", "IMAX", "ArduPilot", "P", "I", "FF",
+              "GM/PM [dB/deg]", "worst GM/PM", "rise [s]", "overshoot/worst [%]",
+              "dist. peak [deg/s] / back [s]", "peak/max defl [deg]", "targets"]  # fmt: skip
     return _table(header, rows, markdown)
 
 
@@ -136,12 +149,13 @@ def summary_text(pipe: PipelineResult) -> str:
                 f"{a.strips.n} strips", "", aircraft_text(a), "", derivatives_text(a), "",
                 modes_text(a)]  # fmt: skip
     if pipe.synth is not None:
-        out += ["", "rate-loop gains (PX4 units, valid at the trim airspeed):",
-                gains_text(pipe.synth)]  # fmt: skip
-        for name, a in pipe.synth.axes.items():
-            if not getattr(a, "targets_met", True):
-                out.append(f"note: {name}: misses its targets on the full model: "
-                           + "; ".join(a.target_notes))  # fmt: skip
+        law = pipe.synth.law
+        out += ["", f"rate-loop gains (law {law}; valid at the trim airspeed; worst = over "
+                "the uncertainty box; dist. = 10 % moment step):", gains_text(pipe.synth)]  # fmt: skip
+        v = pipe.safety
+        out += ["", "export: " + ("safe" if v.safe else "REFUSED (stripsynth export --force "
+                                  "writes the files marked UNSAFE)")]  # fmt: skip
+        out += [f"  refused: {r}" for r in v.reasons]
     if pipe.warnings:
         out += [""] + [f"warning: {w}" for w in pipe.warnings]
     if pipe.errors:

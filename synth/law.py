@@ -16,9 +16,12 @@ Targets (:class:`Targets`; the issue's numbers):
   of the reference manoeuvre <= ``max_deflection``;
 * every corner: stable, PM >= 35 deg, GM >= 5 dB, overshoot <= 30 %.
 
-Among the designs that meet every target the law takes the **fastest nominal rise** (10-90 %),
-and among those within :data:`RISE_TIE` of it the **largest integral gain** (the low-frequency
-disturbance rejection; Astrom and Hagglund's MIGO criterion).
+Among the designs that meet every target the law takes the **fastest nominal response**: the
+smallest integrated absolute tracking error of the reference manoeuvre (IAE, normalised by the
+command: seconds; smooth in the gains, unlike the 10-90 % rise time, which jumps where a
+response plateaus near 90 %), and among those within :data:`RISE_TIE` of it the **largest
+integral gain** (the low-frequency disturbance rejection; Astrom and Hagglund's MIGO
+criterion).
 
 Search: a log grid over ``(kp, ki)`` (scaled by ``1/G0``) times a grid of ``beta``, evaluated on
 the nominal model and an *active set* of corners (batched, :mod:`synth.scenario`); the best
@@ -39,7 +42,7 @@ import numpy as np
 from synth.scenario import Evaluation, Scenario
 from synth.uncertainty import Variant
 
-#: Relative tolerance on the rise time within which the larger integral gain wins.
+#: Relative tolerance on the tracking IAE within which the larger integral gain wins.
 RISE_TIE = 0.05
 KP_GRID = np.geomspace(0.1, 10.0, 9)  # x 1/G0 [rad per rad/s]
 KI_GRID = np.geomspace(0.3, 100.0, 11)  # x 1/G0 [rad per rad], i.e. 1/s
@@ -122,7 +125,8 @@ def _robust_ok(e: Evaluation, t: Targets) -> tuple[np.ndarray, dict]:
 
 
 def _pick(ok: np.ndarray, rise: np.ndarray, ki: np.ndarray) -> tuple[int, int] | None:
-    """(beta index, candidate index) of the fastest feasible rise, ties to the largest ki."""
+    """(beta index, candidate index) of the smallest feasible tracking IAE, ties to the largest
+    ki."""
     if not ok.any():
         return None
     r = np.where(ok, rise, np.inf)
@@ -258,7 +262,7 @@ def _search(scn, nominal, active, kp, ki, betas, targets, count):
         for ev in evals[1:]:
             sub &= _robust_ok(ev, targets)[0]
         ok[:, keep] = sub & pre[:, keep]
-        rise[:, keep] = evals[0].rise_time
+        rise[:, keep] = np.where(np.isfinite(evals[0].iae), evals[0].iae, np.inf)
         count += sub.size * len(evals)
     return _pick(ok, rise, ki), ok, count
 
@@ -298,7 +302,7 @@ def _limited_by(scn, nominal, active, cand, targets: Targets) -> str:
     for name, m in masks.items():
         if not m[0, 0]:
             return name
-    return "rise_time"  # more integral gain meets every target but does not rise faster
+    return "tracking"  # more integral gain meets every target but does not track better
 
 
 def _least_bad(scn, nominal, corners, kp, ki, betas, targets, count, active) -> Design:

@@ -58,6 +58,7 @@ class Evaluation:
     overshoot: np.ndarray  # % of the command (yaw: of the final turn rate)
     peak_deflection: np.ndarray  # rad, designed input
     rise_time: np.ndarray  # s, 10-90 %
+    iae: np.ndarray  # s, integrated |tracking error| of the manoeuvre / its final value
     dist_peak: np.ndarray  # rad/s, peak rate after the disturbance step
     dist_recovery: np.ndarray  # s, until |rate| stays within 10 % of that peak
 
@@ -137,7 +138,7 @@ class Scenario:
     def commands(self, n_steps: int, stride: int = 1) -> np.ndarray:
         """The reference manoeuvre as loop commands per (strided) sample, (n_steps, m)."""
         w = np.zeros((n_steps, len(self.ff)))
-        if self.axis == "yaw":
+        if self.ff_in_loop:  # the turn entry: a roll-rate pulse
             t = np.arange(n_steps) * self.sample_time * stride
             w[:, 0] = np.where(t < self.pulse - 1e-12, self.roll_command, 0.0)
         else:
@@ -211,12 +212,13 @@ class Scenario:
             step_rate = (bF * y[None, :, :, 0, 0] + y[None, :, :, 1, 0]) * cmd
             step_surf = (bF * y[None, :, :, 0, 1] + y[None, :, :, 1, 1]) * cmd
             os_, rise = step_metrics(t, step_rate, np.full(step_rate.shape[:2], cmd))
+            iae = np.abs(cmd - step_rate).sum(axis=-1) * (t[1] - t[0]) / abs(cmd)
             peak = np.abs(step_surf).max(axis=-1)
             dpk, drec = disturbance_metrics(t, y[:, :, 2, 0])
             bad = ~stable[None] | ~np.isfinite(peak)
             os_, peak = np.where(bad, np.inf, os_), np.where(bad, np.inf, peak)
             out.append(Evaluation(mg["gm_db"], mg["pm_deg"], mg["gr_db"], mg["w_gc"], stable,
-                                  os_, peak, rise, dpk, drec))  # fmt: skip
+                                  os_, peak, rise, iae, dpk, drec))  # fmt: skip
         return out
 
     def _evaluate_turn(self, variants, kp, ki, betas, n: int, stride: int) -> list[Evaluation]:
@@ -242,7 +244,7 @@ class Scenario:
         ys = _stacked_columns(built, n, stride)
         out = []
         for iv, v in enumerate(variants):
-            os_b, peak_b, rise_b = [], [], []
+            os_b, peak_b, rise_b, iae_b = [], [], [], []
             for ib, b in enumerate(betas):
                 k = iv * len(betas) + ib
                 cl, _, _ = built[k]
@@ -261,9 +263,11 @@ class Scenario:
                 os_b.append(np.where(bad, np.inf, o))
                 peak_b.append(np.where(bad, np.inf, pk))
                 rise_b.append(r)
+                err = np.abs(self.turn_gain * y[:, :, 2] - y[:, :, 0]).sum(axis=-1)
+                iae_b.append(err * (t[1] - t[0]) / np.abs(np.where(target == 0, np.nan, target)))
             out.append(Evaluation(mg["gm_db"], mg["pm_deg"], mg["gr_db"], mg["w_gc"], st0,
-                                  np.stack(os_b), np.stack(peak_b), np.stack(rise_b), dpk,
-                                  drec))  # fmt: skip
+                                  np.stack(os_b), np.stack(peak_b), np.stack(rise_b),
+                                  np.stack(iae_b), dpk, drec))  # fmt: skip
         return out
 
     def responses(self, v: Variant, kp: float, ki: float, beta: float = 1.0,
@@ -403,22 +407,32 @@ def disturbance_metrics(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.nd
 
 
 def single_loop(linear, axis: str, ff: float, command: float, limit: float, Ts: float) -> Scenario:
-    """Roll (lateral model, aileron) or pitch (longitudinal model, elevator) alone."""
+    """Roll (lateral model, aileron, rudder at trim), pitch (longitudinal model at constant
+    airspeed, elevator) or yaw (lateral model, rudder) alone.
+
+    Pitch holds the airspeed (TECS does, with the throttle): in the full longitudinal model a
+    held pitch-rate step is a loop in which the speed bleeds away and the phugoid takes over
+    after about a second, which is the outer loops' business, not the rate loop's.  The states
+    are then (w, q, theta)."""
     from synth.plants import full_matrices
 
     m, _ = full_matrices(linear, axis)
+    A, B = np.asarray(m.A, float), np.asarray(m.B, float)
     k = int(np.flatnonzero(m.C[0])[0])
+    model = "lat" if axis != "pitch" else "lon"
+    if axis == "pitch":  # drop u (speed held)
+        A, B, k, model = A[1:, 1:], B[1:], k - 1, "lon_speed_held"
     return Scenario(
         axis=axis,
-        model="lat" if axis == "roll" else "lon",
-        A=np.asarray(m.A, float),
-        B=np.asarray(m.B, float),
+        model=model,
+        A=A,
+        B=B,
         rate_index=(k,),
         loop=0,
         ff=np.array([ff]),
         kp=np.zeros(1),
         ki=np.zeros(1),
-        Rx=np.zeros((1, m.A.shape[0])),
+        Rx=np.zeros((1, A.shape[0])),
         command=command,
         limit=limit,
         sample_time=Ts,

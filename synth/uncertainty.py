@@ -31,9 +31,9 @@ DEFAULT_RANGES: dict[str, tuple[float, float]] = {
 }
 
 #: State indices in the linear models (aero.result.LinearModel): lon (u, w, q, theta),
-#: lat (v, p, r, phi).
-_DAMPING = {"lon": (2,), "lat": (1, 2)}
-_STABILITY = {"lon": (2, 1), "lat": (2, 0)}  # (row, column): M_w, N_v
+#: lat (v, p, r, phi); the pitch loop's model at constant airspeed (w, q, theta).
+_DAMPING = {"lon": (2,), "lat": (1, 2), "lon_speed_held": (1,)}
+_STABILITY = {"lon": (2, 1), "lat": (2, 0), "lon_speed_held": (1, 0)}  # (row, col): M_w, N_v
 
 
 @dataclass(frozen=True)

@@ -46,18 +46,22 @@ def lin():
 
 
 def _pc_plant(lin, axis, tau):
-    """python-control: the axis' full model behind the servo, ZOH at TS, rate output."""
+    """python-control: the axis' model behind the servo, ZOH at TS, rate output (pitch at
+    constant airspeed, as synth.scenario flies it)."""
     m, _ = full_matrices(lin, axis)
+    A, B, C = np.asarray(m.A), np.asarray(m.B), np.asarray(m.C)
+    if axis == "pitch":
+        A, B, C = A[1:, 1:], B[1:], C[:, 1:]
     servo = control.ss([[-1 / tau]], [[1 / tau]], [[1.0]], [[0.0]])
-    plant = control.ss(m.A, m.B, m.C, m.D)
+    plant = control.ss(A, B, C, 0)
     return control.sample_system(control.series(servo, plant), TS, method="zoh")
 
 
 @pytest.mark.parametrize("axis", ["roll", "pitch"])
 def test_zoh_discretisation_equals_python_control(lin, axis):
-    m, _ = full_matrices(lin, axis)
-    k = int(np.flatnonzero(m.C[0])[0])
-    p = L.discretize(L.Airframe(m.A, m.B, (k,)), 0.05, TS, 0.0)
+    scn = S.single_loop(lin, axis, 0.05, 0.5, math.radians(20), TS)
+    k = scn.rate_index[0]
+    p = L.discretize(L.Airframe(scn.A, scn.B, (k,)), 0.05, TS, 0.0)
     ref = _pc_plant(lin, axis, 0.05)
     w = np.geomspace(0.1, 700, 50)
     z = np.exp(1j * w * TS)
@@ -70,8 +74,6 @@ def test_zoh_discretisation_equals_python_control(lin, axis):
 @pytest.mark.parametrize("axis,delay", [("roll", 0.0), ("pitch", 0.012)])
 def test_closed_loop_step_equals_python_control(lin, axis, delay):
     ff, kp, ki = 0.05, 0.03, 0.4
-    m, _ = full_matrices(lin, axis)
-    k = int(np.flatnonzero(m.C[0])[0])
     scn = S.single_loop(lin, axis, ff, 0.5, math.radians(20), TS)
     v = Variant(servo_tau=0.05, delay=delay)
     t, rate, *_ = scn.responses(v, kp, ki, window=1.0)
@@ -85,7 +87,6 @@ def test_closed_loop_step_equals_python_control(lin, axis, delay):
     y = control.forced_response(T, tt, np.full(n, 0.5)).outputs
     stride = S.REPORT_STRIDE
     assert np.allclose(rate, np.squeeze(y)[::stride][: rate.size], atol=1e-9)
-    assert k == scn.rate_index[0]
 
 
 @pytest.mark.parametrize("axis", ["roll", "pitch"])

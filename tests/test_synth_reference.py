@@ -39,10 +39,13 @@ def case(request):
 def _pc_loop(lin, axis, a, v: Variant):
     """python-control: plant (variant) behind servo, ZOH, 1 + d samples of delay; controller."""
     m, _ = full_matrices(lin, axis)
-    model = "lat" if axis == "roll" else "lon"
-    A, B = v.apply(m.A, m.B, model)
+    A, B, C = np.asarray(m.A), np.asarray(m.B), np.asarray(m.C)
+    model = "lat"
+    if axis == "pitch":  # the pitch loop at constant airspeed (TECS holds it): drop u
+        A, B, C, model = A[1:, 1:], B[1:], C[:, 1:], "lon_speed_held"
+    A, B = v.apply(A, B, model)
     servo = control.ss([[-1 / v.servo_tau]], [[1 / v.servo_tau]], [[1.0]], [[0.0]])
-    G = control.sample_system(control.series(servo, control.ss(A, B, m.C, m.D)), TS, "zoh")
+    G = control.sample_system(control.series(servo, control.ss(A, B, C, 0)), TS, "zoh")
     G = G * control.tf([1], [1] + [0] * (1 + L.delay_samples(v.delay, TS)), dt=TS)
     C = control.tf([a.kp_rad, a.ki_rad * TS - a.kp_rad], [1, -1], dt=TS)
     return G, C
