@@ -134,10 +134,14 @@ class Panels:
         self.redo_button = gui.add_button("Redo", icon=viser.Icon.ARROW_FORWARD_UP,
                                           disabled=True)  # fmt: skip
         self.redo_button.on_click(lambda e: app.redo())
+        self.download_buttons = {}
         with gui.add_folder("Downloads", expand_by_default=False):
             for label, kind in DOWNLOADS.items():
                 b = gui.add_button(label, icon=viser.Icon.DOWNLOAD)
                 b.on_click(lambda e, k=kind: app.download(k, e.client))
+                self.download_buttons[kind] = b
+            # why the autopilot-parameter downloads are disabled (synth.safety)
+            self.download_gate = gui.add_markdown("", visible=False)
         self.file_msg = gui.add_markdown("")
 
     def _palette(self, gui) -> None:
@@ -188,26 +192,32 @@ class Panels:
         self._show_error(self.flight[key][1], err)
 
     def _gains_panel(self, gui) -> None:
+        from geometry.assembly import DESIGN_LAWS
+
+        self.law = gui.add_dropdown("design law", options=DESIGN_LAWS)
+        self.law_error = gui.add_markdown("", visible=False)
+        self.law.on_update(lambda e: self._law_edit())
         self.design = {}
         for axis in AXES:
-            with gui.add_folder(f"{axis} loop"):
-                mode = gui.add_dropdown(f"{axis} wn mode", options=("auto", "fixed"))
-                wn = gui.add_number(f"{axis} wn [rad/s]", initial_value=10.0, step=0.5)
-                zeta = gui.add_number(f"{axis} zeta", initial_value=0.7, step=0.05)
+            with gui.add_folder(f"{axis} loop", expand_by_default=False):
+                mode = gui.add_dropdown(f"{axis} crossover cap", options=("auto", "fixed"))
+                wn = gui.add_number(f"{axis} max crossover [rad/s]", initial_value=10.0, step=0.5)
                 err = gui.add_markdown("", visible=False)
                 mode.on_update(lambda e, a=axis: self._design_edit(a, "mode"))
                 wn.on_update(lambda e, a=axis: self._design_edit(a, "wn"))
-                zeta.on_update(lambda e, a=axis: self._design_edit(a, "zeta"))
-                self.design[axis] = {"mode": mode, "wn": wn, "zeta": zeta, "error": err}
+                self.design[axis] = {"mode": mode, "wn": wn, "error": err}
         self.gains = gui.add_markdown("_no gains yet_")
+
+    def _law_edit(self) -> None:
+        if getattr(self._updating, "on", False):
+            return
+        self._show_error(self.law_error, self.app.set_design("law", self.law.value))
 
     def _design_edit(self, axis: str, what: str) -> None:
         if getattr(self._updating, "on", False):
             return
         d = self.design[axis]
-        if what == "zeta":
-            err = self.app.set_design(f"{axis}.zeta", d["zeta"].value)
-        elif d["mode"].value == "auto":
+        if d["mode"].value == "auto":
             err = self.app.set_design(f"{axis}.wn", "auto")
         else:
             err = self.app.set_design(f"{axis}.wn", d["wn"].value)
@@ -220,11 +230,13 @@ class Panels:
         for axis in AXES:
             with gui.add_folder(f"{axis} step"):
                 rate = gui.add_uplot(
-                    empty,
+                    empty + (np.zeros(2), np.zeros(2)),
                     (vu.Series(label="t [s]"),
                      vu.Series(label="command [deg/s]", stroke="#888", dash=(6, 4), width=1.5),
                      vu.Series(label="rate [deg/s]", stroke="#1f77b4", width=2),
-                     vu.Series(label="rate, reduced [deg/s]", stroke="#2ca02c", width=1.2)),
+                     vu.Series(label="rate, reduced [deg/s]", stroke="#2ca02c", width=1.2),
+                     vu.Series(label="worst corner A", stroke="rgba(31,119,180,0.3)", width=1),
+                     vu.Series(label="worst corner B", stroke="rgba(31,119,180,0.3)", width=1)),
                     scales=x, title=f"{axis} rate", aspect=1.8,
                 )  # fmt: skip
                 defl = gui.add_uplot(
@@ -394,6 +406,8 @@ class Panels:
                     h.value = float(vals[k])
             design = asm.design_params
             synth = state.valid.synth if state.valid is not None else None
+            if not self.law_error.visible:
+                self.law.value = design.get("law", "robust")
             for axis, d in self.design.items():
                 if d["error"].visible:
                     continue
@@ -402,8 +416,7 @@ class Panels:
                 if wn != "auto":
                     d["wn"].value = float(wn)
                 elif synth is not None and axis in synth.axes:
-                    d["wn"].value = round(float(synth.axes[axis].wn), 3)
-                d["zeta"].value = float(design[axis]["zeta"])
+                    d["wn"].value = round(float(synth.axes[axis].gain_crossover), 3)
         finally:
             self._updating.on = False
 
@@ -424,19 +437,38 @@ class Panels:
             )  # fmt: skip
         else:
             self.deriv.content = "_no analysis_" + _errors_md(state)
+        verdict = shown.safety if shown is not None else None
         if synth is not None:
-            warn = [f"- {w}" for w in synth.warnings]
-            for a in synth.axes.values():
-                warn += [f"- {a.axis}: {w}" for w in a.warnings]
+            warn = [f"- {w}" for w in synth.warnings]  # every axis' warnings, once each
+            gate = ""
+            if verdict is not None and not verdict.safe:
+                gate = "\n\n**Export refused**\n" + "\n".join(f"- {r}" for r in verdict.reasons)
             self.gains.content = (
-                "#### Rate-loop gains (PX4 units)\n" + summary.gains_text(synth, markdown=True)
+                f"#### Rate-loop gains (law {synth.law})\n"
+                + summary.gains_text(synth, markdown=True) + gate
                 + ("\n\n**Warnings**\n" + "\n".join(warn) if warn else "") + stale
             )  # fmt: skip
         else:
             self.gains.content = "_no gains_" + _errors_md(state)
+        self._render_gate(verdict, stale=bool(state.stale))
         self._render_steps(synth)
         lo, hi = self.app.scene.cl_range
         self.legend.content = legend_html(lo, hi, state.stale)
+
+    def _render_gate(self, verdict, stale: bool) -> None:
+        """Autopilot-parameter downloads only for a design the safety gate passes."""
+        refused = verdict is None or not verdict.safe or stale
+        for kind in ("params", "parm"):
+            if kind in self.download_buttons:
+                self.download_buttons[kind].disabled = refused
+        if verdict is not None and not verdict.safe:
+            lines = "\n".join(f"- {r}" for r in verdict.reasons)
+            self.download_gate.content = f"**.params / .parm refused**\n{lines}"
+        elif stale:
+            self.download_gate.content = "_.params / .parm: the current assembly failed_"
+        else:
+            self.download_gate.content = ""
+        self.download_gate.visible = bool(self.download_gate.content)
 
     def _render_steps(self, synth) -> None:
         for axis, (rate, defl, note) in self.steps.items():
@@ -445,18 +477,26 @@ class Panels:
                 why = synth.errors.get(axis, "not designed") if synth is not None else "no gains"
                 note.content = f"_{axis}: {why}_"
                 z = np.zeros(2)
-                rate.data, defl.data = (z, z, z, z), (z, z, z, z)
+                rate.data, defl.data = (z, z, z, z, z, z), (z, z, z, z)
                 continue
             f, r = a.full, a.reduced
             t = np.asarray(f.t, float)
             red = np.interp(t, np.asarray(r.t, float), np.degrees(np.asarray(r.rate, float)))
-            rate.data = (t, np.degrees(f.rate_cmd), np.degrees(f.rate), red)
+            env = [np.interp(t, e["t"], np.degrees(e["rate"]))
+                   for e in a.robust.get("envelope", [])]  # fmt: skip
+            env = (env + [np.full_like(t, np.nan)] * 2)[:2]
+            rate.data = (t, np.degrees(f.rate_cmd), np.degrees(f.rate), red, *env)
             lim = np.full_like(t, a.max_deflection_deg)
             defl.data = (t, np.degrees(f.deflection), lim, -lim)
+            rb, d = a.robust, a.disturbance
             note.content = (
-                f"rise {f.rise_time:.3f} s · overshoot {f.overshoot:.1f} % · settling "
+                f"rise {f.rise_time:.3f} s · overshoot {f.overshoot:.1f} % · settling (5 %) "
                 f"{f.settling_time:.2f} s · peak {f.peak_deflection_deg:.1f}° of "
-                f"±{a.max_deflection_deg:.0f}°"
+                f"±{a.max_deflection_deg:.0f}°  \nworst of {rb.get('corners', 0)} corners "
+                f"(faint): overshoot {rb.get('worst_overshoot', float('nan')):.0f} %, PM "
+                f"{rb.get('worst_pm_deg', float('nan')):.0f}° · 10 % moment step: peak "
+                f"{d.get('peak_rate_deg_s', float('nan')):.1f}°/s, back in "
+                f"{d.get('recovery_s', float('nan')):.2f} s"
             )
 
 

@@ -792,6 +792,9 @@ class Session:
         if kind in ("params", "parm"):
             if r.synth is None or r.aero is None:
                 raise SessionError("no gains: " + ("; ".join(r.errors) or "synthesis failed"))
+            verdict = r.safety
+            if not verdict.safe:  # the same gate as `stripsynth export` (synth.safety)
+                raise SessionError("refused: " + "; ".join(verdict.reasons))
             from synth import export as sx
 
             fn = sx.px4_params_text if kind == "params" else sx.ardupilot_parm_text

@@ -120,15 +120,18 @@ def gains_text(synth: SynthResult, markdown: bool = False) -> str:
     rows = []
     for name, a in synth.axes.items():
         rb, d = a.robust, a.disturbance
+        nan = float("nan")
+        worst = f"{rb.get('worst_gm_db', nan):.0f} / {rb.get('worst_pm_deg', nan):.0f}"
+        dist = f"{d.get('peak_rate_deg_s', nan):.1f} / {d.get('recovery_s', nan):.2f}"
         rows.append([
             name, PX4_PREFIX[name], f"{a.P:.3f}", f"{a.I:.3f}", f"{a.FF:.3f}", f"{a.imax:.2f}",
             AP_PREFIX[name], f"{px4_to_ardupilot(a.P):.3f}", f"{px4_to_ardupilot(a.I):.3f}",
             f"{px4_to_ardupilot(a.FF):.3f}",
             f"{a.gain_margin_db:.0f} / {a.phase_margin_deg:.0f}",
-            f"{rb.get('worst_gm_db', float('nan')):.0f} / {rb.get('worst_pm_deg', float('nan')):.0f}",
+            worst,
             f"{a.full.rise_time:.2f}", f"{a.full.overshoot:.0f} / "
-            f"{rb.get('worst_overshoot', float('nan')):.0f}",
-            f"{d.get('peak_rate_deg_s', float('nan')):.1f} / {d.get('recovery_s', float('nan')):.2f}",
+            f"{rb.get('worst_overshoot', nan):.0f}",
+            dist,
             f"{a.full.peak_deflection_deg:.1f} / {a.max_deflection_deg:.0f}",
             "yes" if a.targets_met else "NO",
         ])  # fmt: skip
@@ -151,7 +154,8 @@ def summary_text(pipe: PipelineResult) -> str:
     if pipe.synth is not None:
         law = pipe.synth.law
         out += ["", f"rate-loop gains (law {law}; valid at the trim airspeed; worst = over "
-                "the uncertainty box; dist. = 10 % moment step):", gains_text(pipe.synth)]  # fmt: skip
+                "the uncertainty box; dist. = 10 % moment step):",
+                gains_text(pipe.synth)]  # fmt: skip
         v = pipe.safety
         out += ["", "export: " + ("safe" if v.safe else "REFUSED (stripsynth export --force "
                                   "writes the files marked UNSAFE)")]  # fmt: skip

@@ -278,7 +278,12 @@ def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, 
     envelope = []
     if corners:
         # the responses drawn behind the nominal: the corners of worst overshoot and worst PM
-        for i in sorted({int(np.argmax(os_)), int(np.argmin(pm))}):
+        # (two distinct corners: if one corner is worst on both, the runner-up in overshoot)
+        order = [int(i) for i in np.argsort(-os_)]
+        pick = [order[0], int(np.argmin(pm))]
+        if pick[1] == pick[0]:
+            pick[1] = order[1] if len(order) > 1 else order[0]
+        for i in pick:
             tc, rc, spc, sc_, *_ = scn.responses(corners[i], kp, ki, beta)
             envelope.append({"corner": corners[i].label(), "t": tc, "rate": rc,
                              "deflection": sign * sc_})  # fmt: skip

@@ -45,9 +45,14 @@ def test_panels_show_derivatives_gains_and_steps(app):
     p = app.panels
     assert "CLα" in p.deriv.content and "static margin" in p.deriv.content
     assert "verdict" in p.deriv.content
-    assert "| roll |" in p.gains.content
+    assert "| roll |" in p.gains.content and "FW_RR" in p.gains.content
+    assert "RLL_RATE" in p.gains.content
     rate, defl, _ = p.steps["pitch"]
-    assert len(rate.data) == 4 and len(rate.data[0]) > 10
+    # command, rate, reduced model, and the two worst corners drawn faintly behind
+    assert len(rate.data) == 6 and len(rate.data[0]) > 10
+    assert np.isfinite(rate.data[4]).all() and np.isfinite(rate.data[5]).all()
+    # the default aircraft passes the safety gate: its parameter downloads are enabled
+    assert not p.download_buttons["params"].disabled and not p.download_gate.visible
     assert "up to date" in p.status.content or "incomplete" in p.status.content
 
 
