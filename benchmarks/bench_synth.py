@@ -34,9 +34,9 @@ def main(argv=None) -> int:
         counts: list[int] = []
         orig = law_mod.design
 
-        def counting(*a, **k):
-            d = orig(*a, **k)
-            counts.append(d.evaluated)
+        def counting(*a, _orig=orig, _counts=counts, **k):
+            d = _orig(*a, **k)
+            _counts.append(d.evaluated)
             return d
 
         law_mod.design = counting
