@@ -171,8 +171,8 @@ def row_of(pipe) -> dict[str, Any]:
     ``stripsynth analyze configs/<id>.toml --json`` holds the same numbers), plus the safety
     verdict and the gain names of the export files."""
     from app.compare import KEY_DERIVATIVES
-    from synth.export import AP_PREFIX, PX4_IMAX, PX4_PREFIX
-    from synth.gains import px4_to_ardupilot
+    from synth.export import AP_PREFIX, PX4_PREFIX
+    from synth.units import px4_to_ardupilot
 
     doc = pipe.to_json()
     row: dict[str, Any] = dict.fromkeys(result_columns())
@@ -202,7 +202,7 @@ def row_of(pipe) -> dict[str, Any]:
         for k in ("P", "I", "FF"):
             row[f"{pre}_{k}"] = g[k]
             row[f"{ap}_{k}"] = px4_to_ardupilot(g[k])
-        row[f"{pre}_IMAX"] = PX4_IMAX[axis]
+        row[f"{pre}_IMAX"] = g["IMAX"]  # sized by the synthesis
         m = margins[axis]
         row[f"{axis}_gm_db"], row[f"{axis}_pm_deg"] = m["gain_margin_db"], m["phase_margin_deg"]
         row[f"{axis}_overshoot"] = step[axis]["overshoot"]

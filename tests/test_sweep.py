@@ -43,6 +43,19 @@ values = [0.8, 0.9]
 """
 
 
+#: 3 airspeeds x 2 pod masses, all flying: the kit the kill tests interrupt.
+SIX = """
+[[vary]]
+flight = "airspeed"
+values = [13.0, 15.0, 17.0]
+
+[[vary]]
+modules = ["pod"]
+field = "mass"
+values = [0.8, 0.9]
+"""
+
+
 # --------------------------------------------------------------------------- kit files
 
 
@@ -216,7 +229,7 @@ def _analyze_json(path: Path) -> dict:
 
 def _expected_row(doc: dict) -> dict:
     """The row's numbers as the ``analyze --json`` document holds them."""
-    from synth.gains import px4_to_ardupilot
+    from synth.units import px4_to_ardupilot
 
     exp = {"mass": doc["mass"]["mass"], "static_margin": doc["static_margin"],
            "trim_alpha_deg": doc["trim"]["alpha_deg"],
@@ -237,7 +250,13 @@ def _expected_row(doc: dict) -> dict:
         exp[f"{axis}_pm_deg"] = doc["margins"][axis]["phase_margin_deg"]
         exp[f"{axis}_gm_db"] = doc["margins"][axis]["gain_margin_db"]
         exp[f"{axis}_overshoot"] = doc["step"][axis]["overshoot"]
+        exp[f"{px4}_IMAX"] = doc["gains"][axis]["IMAX"]
+        robust = doc["margins"][axis]["robust"]
+        for k in ("worst_pm_deg", "worst_gm_db", "worst_overshoot", "worst_corner"):
+            exp[f"{axis}_{k}"] = robust[k]
     exp["FW_AIRSPD_TRIM"] = doc["flight"]["airspeed"]
+    exp["safe"] = doc["safety"]["safe"]
+    exp["unsafe_reasons"] = "; ".join(doc["safety"]["reasons"]) or None  # empty cell
     return exp
 
 
@@ -279,11 +298,37 @@ def test_engines_give_the_same_table_as_single_analyze_runs(swept):
         doc = _analyze_json(tmp / "local" / "configs" / f"{r['config']}.toml")
         assert doc["errors"] == ([r["error"]] if r["error"] else [])
         if not r["ok"]:
+            assert r["safe"] is False and r["unsafe_reasons"].startswith("analysis failed")
             continue
         for k, v in _expected_row(doc).items():
             assert r[k] == v, k
     flying = a[3]
     assert flying["flight.airspeed"] == 14.0 and flying["pod.mass"] == 0.9
+
+
+def test_parameter_files_for_the_safe_configurations_only(swept):
+    from synth.export import printed, read_ardupilot, read_px4
+
+    _, tmp, _, _ = swept
+    rows = read_csv(tmp / "local" / "results.csv")
+    assert any(r["safe"] for r in rows) and not all(r["safe"] for r in rows)
+    params = tmp / "local" / "params"
+    for r in rows:
+        px4, parm = params / f"{r['config']}.params", params / f"{r['config']}.parm"
+        assert px4.is_file() == parm.is_file() == r["safe"], r["config"]
+        if not r["safe"]:
+            assert r["unsafe_reasons"]
+            continue
+        p, a = read_px4(px4), read_ardupilot(parm)
+        for k in ("FW_RR_P", "FW_RR_I", "FW_RR_FF", "FW_RR_IMAX", "FW_PR_P", "FW_PR_I",
+                  "FW_PR_FF", "FW_PR_IMAX", "FW_YR_P", "FW_YR_I", "FW_YR_FF", "FW_YR_IMAX",
+                  "FW_AIRSPD_TRIM"):  # fmt: skip
+            assert p[k] == printed(r[k]), k
+        for k in ("RLL_RATE_P", "PTCH_RATE_FF", "YAW_RATE_I", "SCALING_SPEED"):
+            assert a[k] == printed(r[k]), k
+    assert sorted(params.iterdir()) == sorted(
+        params / f"{r['config']}.{ext}" for r in rows if r["safe"] for ext in ("params", "parm")
+    )
 
 
 def test_parquet_matches_csv(swept):
@@ -328,17 +373,7 @@ def test_resume_recomputes_nothing(swept):
 
 
 def test_sigkill_then_rerun_leaves_one_row_per_configuration(tmp_path):
-    body = """
-[[vary]]
-flight = "airspeed"
-values = [13.0, 14.0, 15.0, 16.0, 17.0]
-
-[[vary]]
-modules = ["pod"]
-field = "mass"
-values = [0.8, 0.9]
-"""
-    kit_path = _kit(tmp_path, body)
+    kit_path = _kit(tmp_path, SIX)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "app.cli", "sweep", str(kit_path), "-o", str(out),
            "--workers", "1"]  # fmt: skip
@@ -354,7 +389,7 @@ values = [0.8, 0.9]
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     done = list(rows.glob("*.json"))
-    assert 3 <= len(done) < 10, "the kill should land mid-run"
+    assert 3 <= len(done) < 6, "the kill should land mid-run"
     for p in done:  # every row on disk is whole
         assert json.loads(p.read_text())["row"]["config"] == p.stem
     rerun = subprocess.run(cmd, env=ENV, capture_output=True, text=True, check=False)
@@ -413,9 +448,7 @@ def test_geometry_key_groups_configurations_that_share_strips(tmp_path):
 
 
 def test_a_dead_worker_is_one_line_exit_1_and_the_rows_stay(tmp_path):
-    body = '[[vary]]\nflight = "airspeed"\nvalues = [13.0, 14.0, 15.0, 16.0, 17.0]\n'
-    body += '[[vary]]\nmodules = ["pod"]\nfield = "mass"\nvalues = [0.8, 0.9]\n'
-    kit_path = _kit(tmp_path, body)
+    kit_path = _kit(tmp_path, SIX)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "app.cli", "sweep", str(kit_path), "-o", str(out),
            "--workers", "1"]  # fmt: skip
@@ -438,4 +471,4 @@ def test_a_dead_worker_is_one_line_exit_1_and_the_rows_stay(tmp_path):
     assert kept >= 2
     rerun = subprocess.run(cmd, env=ENV, capture_output=True, text=True, check=False)
     assert rerun.returncode == 0 and f"{kept} done already" in rerun.stderr
-    assert len(read_csv(out / "results.csv")) == 10
+    assert len(read_csv(out / "results.csv")) == 6
