@@ -264,8 +264,9 @@ def run_one(task: Task) -> dict[str, Any]:
             px4, parm = px4_params_text(pipe.synth, prov), ardupilot_parm_text(pipe.synth, prov)
     except Exception as e:  # noqa: BLE001 - a failing configuration is a row, not the end
         row = dict.fromkeys(result_columns())
-        row.update(ok=False, error=_one_line(e), unsafe_reasons="", warnings="",
-                   code_version=code_version())  # fmt: skip
+        err = _one_line(e)
+        row.update(ok=False, error=err, safe=False, unsafe_reasons=f"analysis failed: {err}",
+                   warnings="", code_version=code_version())  # fmt: skip
     timings["total"] = time.perf_counter() - t0
     row["config"] = task.id
     return {"row": row, "px4": px4, "parm": parm, "timings": timings}

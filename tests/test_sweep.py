@@ -216,6 +216,7 @@ def test_failing_configuration_is_a_row():
     row = run_one(Task("x", "format = 1\n[flight]\nairspeed = 15.0\n", "<test>"))["row"]
     assert row["ok"] is False and "no modules" in row["error"] and row["config"] == "x"
     assert row["FW_RR_P"] is None and row["code_version"]
+    assert row["safe"] is False and row["unsafe_reasons"].startswith("analysis failed: ")
 
 
 # --------------------------------------------------------------------------- running
