@@ -1,0 +1,607 @@
+"""Fly the designed gains in JSBSim: the exported 6-DOF model, PX4's controllers, turbulence.
+
+``fly(pipe, ...)`` exports the pipeline's aircraft (:func:`aero.jsbsim_model.write_jsbsim`),
+loads it in JSBSim, trims it with JSBSim's own trim (``simulation/do_simple_trim``), and flies
+the maneuvers at 250 Hz with :class:`synth.px4_controller.PX4RateController` on the gains of the
+PX4 parameter file the synthesis exports (:func:`synth.export.px4_params_text`, parsed back, so
+the printed values are the ones flown):
+
+* ``roll_step`` / ``pitch_step``: PX4's acro mode -- a rate step of the synthesis' reference
+  size (times ``amplitude``) on one axis, the other rate loop holding zero, yaw torque 0
+  (``FW_ACRO_YAW_EN = 0``): the scenario of the linear full-model steps (``AxisDesign.full``).
+* ``yaw_turn``: the synthesis' coordinated turn entry (:mod:`synth.lateral`): the roll
+  reference rate held until the bank of the yaw reference turn, the yaw-rate set-point from
+  PX4's turn coordination, the pitch attitude loop holding the trim pitch.
+* ``doublets``: roll, then pitch, then yaw rate doublets (1 s each way) of the reference sizes.
+* turbulence: JSBSim's MIL-F-8785C Dryden model (``atmosphere/turb-type`` 3) at the issue's
+  light / moderate / severe settings, wings level under the attitude loop.
+
+The trim deflections stay in JSBSim's ``fcs/*-trim-cmd-norm`` (PX4's ``TRIM_ROLL/PITCH``); the
+controller adds its output to them, as PX4 adds ``trim`` before the clip.  Metrics compare the
+rate perturbation from trim with the linear prediction over the same time window.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from geometry.errors import StripsynthError
+
+DT = 1.0 / 250.0
+FT = 0.3048
+MANEUVERS = ("roll_step", "pitch_step", "yaw_turn", "doublets")
+#: atmosphere/turbulence/milspec: (windspeed_at_20ft_AGL [ft/s], severity) -- JSBSim's table of
+#: MIL-F-8785C figures 7 and 9 (FGWinds.h).
+TURBULENCE = {"light": (25.0, 3), "moderate": (50.0, 4), "severe": (75.0, 6)}
+TURB_MILSPEC = 3  # FGWinds::ttMilspec
+AT_LIMIT_DEG = 0.05  # a surface within this of its travel limit counts as at the limit
+AXIS_INDEX = {"roll": 0, "pitch": 1, "yaw": 2}
+
+
+class FlightError(StripsynthError):
+    """JSBSim rejected the model, or its trim failed (one line)."""
+
+
+@contextlib.contextmanager
+def _captured_output():
+    """Send the C++ engine's stdout/stderr (banner, XML messages) to a temporary file; yields
+    a callable returning what was written."""
+    buf = tempfile.TemporaryFile(mode="w+b")
+    saved = [os.dup(1), os.dup(2)]
+    try:
+        for fd in (1, 2):
+            os.dup2(buf.fileno(), fd)
+        yield lambda: (buf.seek(0), buf.read().decode("utf-8", "replace"))[1]
+    finally:
+        for fd, s in zip((1, 2), saved, strict=True):
+            os.dup2(s, fd)
+            os.close(s)
+        buf.close()
+
+
+def _first_line(text: str) -> str:
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    keep = [ln for ln in lines if not ln.startswith(("JSBSim", "[JSBSim", "Engine ", "Thruster"))]
+    return " ".join(keep[:2]) if keep else (lines[-1] if lines else "")
+
+
+@dataclass(frozen=True)
+class Trim:
+    """JSBSim's own trim next to ours."""
+
+    alpha_deg: float
+    elevator_deg: float  # effective pitch input [deg] (our sign: trailing edges down +)
+    throttle: float
+    theta_deg: float
+    airspeed: float  # m/s
+    altitude: float  # m
+    ours_alpha_deg: float
+    ours_elevator_deg: float
+    mass: float  # kg, as JSBSim holds it
+    inertia: np.ndarray  # (3,3) kg m^2, body axes, as JSBSim holds it
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "alpha_deg": self.alpha_deg,
+            "elevator_deg": self.elevator_deg,
+            "throttle": self.throttle,
+            "theta_deg": self.theta_deg,
+            "airspeed": self.airspeed,
+            "altitude": self.altitude,
+            "ours_alpha_deg": self.ours_alpha_deg,
+            "ours_elevator_deg": self.ours_elevator_deg,
+        }
+
+
+@dataclass(frozen=True)
+class History:
+    """Time histories of one run, SI and radians (``surfaces`` [rad] by actuator name)."""
+
+    name: str
+    t: np.ndarray
+    rate: np.ndarray  # (n,3) body p q r [rad/s]
+    rate_sp: np.ndarray  # (n,3)
+    attitude: np.ndarray  # (n,3) phi theta psi [rad]
+    airspeed: np.ndarray  # m/s
+    altitude: np.ndarray  # m
+    alpha: np.ndarray  # rad
+    beta: np.ndarray  # rad
+    torque: np.ndarray  # (n,3) PX4 torque set-point [-1, 1]
+    surfaces: dict[str, np.ndarray]
+    limits_deg: dict[str, float]
+
+    def saturated_time(self) -> float:
+        """Seconds with at least one surface at its travel limit."""
+        at = np.zeros(self.t.size, bool)
+        for k, v in self.surfaces.items():
+            at |= np.abs(np.degrees(v)) >= self.limits_deg[k] - AT_LIMIT_DEG
+        return float(at.sum() * DT)
+
+    def max_deflection_deg(self) -> float:
+        return max((float(np.degrees(np.abs(v)).max()) for v in self.surfaces.values()),
+                   default=0.0)  # fmt: skip
+
+    def csv_text(self) -> str:
+        cols = ["t_s", "p_deg_s", "q_deg_s", "r_deg_s", "p_sp_deg_s", "q_sp_deg_s", "r_sp_deg_s",
+                "phi_deg", "theta_deg", "psi_deg", "airspeed_m_s", "altitude_m", "alpha_deg",
+                "beta_deg", "u_roll", "u_pitch", "u_yaw"]  # fmt: skip
+        cols += [f"{k}_deg" for k in self.surfaces]
+        data = np.column_stack(
+            [self.t, np.degrees(self.rate), np.degrees(self.rate_sp), np.degrees(self.attitude),
+             self.airspeed, self.altitude, np.degrees(self.alpha), np.degrees(self.beta),
+             self.torque] + [np.degrees(v) for v in self.surfaces.values()]
+        )  # fmt: skip
+        lines = [",".join(cols)] + [",".join(f"{x:.6g}" for x in row) for row in data]
+        return "\n".join(lines) + "\n"
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Nonlinear (JSBSim) vs linear full-model step of one axis."""
+
+    axis: str
+    command: float  # rad/s, the step flown
+    peak_nonlinear: float  # rad/s (perturbation from trim)
+    peak_linear: float
+    rise_nonlinear: float  # s, 10-90 %
+    rise_linear: float
+    overshoot_nonlinear: float  # %
+    overshoot_linear: float
+    max_deflection_deg: float  # largest surface deflection from zero during the run
+
+    def to_json(self) -> dict[str, Any]:
+        def num(x):
+            return float(x) if np.isfinite(x) else None
+
+        return {
+            "axis": self.axis,
+            "command_deg_s": math.degrees(self.command),
+            "peak_nonlinear": num(math.degrees(self.peak_nonlinear)),
+            "peak_linear": num(math.degrees(self.peak_linear)),
+            "rise_nonlinear": num(self.rise_nonlinear),
+            "rise_linear": num(self.rise_linear),
+            "overshoot_nonlinear": num(self.overshoot_nonlinear),
+            "overshoot_linear": num(self.overshoot_linear),
+            "max_deflection_deg": self.max_deflection_deg,
+            "units": "peaks deg/s, rise s, overshoot %",
+        }
+
+
+@dataclass(frozen=True)
+class FlightReport:
+    """Everything ``stripsynth fly`` produces."""
+
+    trim: Trim
+    steps: dict[str, StepMetrics]  # roll_step | pitch_step | yaw_turn
+    doublets: dict[str, float] = field(default_factory=dict)
+    turbulence: dict[str, Any] = field(default_factory=dict)
+    histories: dict[str, History] = field(default_factory=dict)
+    wall_s: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        man: dict[str, Any] = {k: m.to_json() for k, m in self.steps.items()}
+        if self.doublets:
+            man["doublets"] = dict(self.doublets)
+        doc = {"maneuvers": man, "trim": self.trim.to_json()}
+        if self.turbulence:
+            doc["turbulence"] = dict(self.turbulence)
+        return doc
+
+
+def px4_params(pipe) -> dict[str, float]:
+    """The PX4 parameters exactly as ``stripsynth export --px4`` prints them, parsed back."""
+    from synth.export import Provenance, parse_px4, px4_params_text
+
+    prov = Provenance.from_aero(pipe.aero, pipe.assembly.name, b"")
+    return parse_px4(px4_params_text(pipe.synth, prov))
+
+
+class Simulator:
+    """One JSBSim instance of an exported model, trimmed, with PX4's controllers."""
+
+    def __init__(self, root: str | Path, stem: str, params: dict[str, float], aero,
+                 gyro_noise: float = 0.0, gyro_cutoff_hz: float = 0.0, seed: int = 0):  # fmt: skip
+        import jsbsim
+
+        from aero.jsbsim_model import surfaces
+        from synth.px4_controller import Gyro, PX4AttitudeController, PX4RateController
+
+        self.root, self.stem, self.aero = Path(root), stem, aero
+        with _captured_output() as out:
+            fdm = jsbsim.FGFDMExec(str(self.root))
+            fdm.set_debug_level(0)
+            fdm.set_dt(DT)  # before loading: the actuators' lag filters take dt when built
+            try:
+                ok = fdm.load_model(stem)
+            except Exception as e:  # JSBSim's own exception types (LogExceptionError, ...)
+                raise FlightError(f"{self.root}: JSBSim rejected model '{stem}': "
+                                  f"{_first_line(str(e))}") from e  # fmt: skip
+            if not ok:
+                raise FlightError(f"{self.root}: JSBSim could not load model '{stem}': "
+                                  f"{_first_line(out())}")  # fmt: skip
+            try:
+                if not fdm.load_ic("reset00", True):
+                    raise FlightError(f"{self.root}: JSBSim could not read reset00.xml of "
+                                      f"'{stem}': {_first_line(out())}")  # fmt: skip
+            except FlightError:
+                raise
+            except Exception as e:
+                raise FlightError(f"{self.root}: JSBSim rejected reset00.xml of '{stem}': "
+                                  f"{_first_line(str(e))}") from e  # fmt: skip
+        self.fdm = fdm
+        self.params = params
+        self.rate = PX4RateController(params, DT)
+        self.att = PX4AttitudeController(params)
+        self.gyro = Gyro(DT, gyro_noise, gyro_cutoff_hz, seed)
+        self.seed = seed
+        self.surfs = surfaces(aero)
+        self.trim = self._trim()
+
+    def _trim(self) -> Trim:
+        fdm = self.fdm
+        with _captured_output() as out:
+            fdm.run_ic()
+            fdm["propulsion/set-running"] = -1
+            try:
+                fdm["simulation/do_simple_trim"] = 1
+            except Exception as e:
+                raise FlightError(f"{self.root}: JSBSim's trim of '{self.stem}' failed at "
+                                  f"{self.aero.airspeed:g} m/s: {_first_line(str(e) or out())}"
+                                  ) from e  # fmt: skip
+        k = 1.35594  # JSBSim's slug ft^2 -> kg m^2
+        i = np.array([[fdm["inertia/ixx-slugs_ft2"], fdm["inertia/ixy-slugs_ft2"],
+                       fdm["inertia/ixz-slugs_ft2"]],
+                      [fdm["inertia/ixy-slugs_ft2"], fdm["inertia/iyy-slugs_ft2"],
+                       fdm["inertia/iyz-slugs_ft2"]],
+                      [fdm["inertia/ixz-slugs_ft2"], fdm["inertia/iyz-slugs_ft2"],
+                       fdm["inertia/izz-slugs_ft2"]]]) * k  # fmt: skip
+        # GetIxy/Ixz/Iyz return the tensor entries (FGMassBalance.h)
+        self._trim_state = self._snapshot()
+        return Trim(
+            alpha_deg=fdm["aero/alpha-deg"],
+            elevator_deg=math.degrees(fdm["fcs/stripsynth/elevator-rad"]),
+            throttle=fdm["fcs/throttle-pos-norm"],
+            theta_deg=fdm["attitude/theta-deg"],
+            airspeed=fdm["velocities/vt-fps"] * FT,
+            altitude=fdm["position/h-sl-ft"] * FT,
+            ours_alpha_deg=self.aero.trim.alpha_deg,
+            ours_elevator_deg=self.aero.trim.elevator_deg,
+            mass=fdm["inertia/mass-slugs"] * 14.5939,
+            inertia=i,
+        )
+
+    def _snapshot(self) -> dict[str, float]:
+        keys = ["fcs/pitch-trim-cmd-norm", "fcs/roll-trim-cmd-norm", "fcs/yaw-trim-cmd-norm",
+                "fcs/throttle-cmd-norm"]  # fmt: skip
+        return {k: self.fdm[k] for k in keys}
+
+    def reset(self) -> None:
+        """Back to the trimmed initial state (re-trimmed: JSBSim's trim is deterministic)."""
+        fdm = self.fdm
+        fdm["atmosphere/turb-type"] = 0
+        fdm["fcs/aileron-cmd-norm"] = fdm["fcs/elevator-cmd-norm"] = 0.0
+        fdm["fcs/rudder-cmd-norm"] = 0.0
+        with _captured_output():
+            fdm.reset_to_initial_conditions(0)
+            fdm["propulsion/set-running"] = -1
+            fdm["simulation/do_simple_trim"] = 1
+        self.rate.reset()
+
+    def state(self) -> dict[str, Any]:
+        f = self.fdm
+        return {
+            "rate": np.array([f["velocities/p-rad_sec"], f["velocities/q-rad_sec"],
+                              f["velocities/r-rad_sec"]]),  # fmt: skip
+            "att": np.array([f["attitude/phi-rad"], f["attitude/theta-rad"],
+                             f["attitude/psi-rad"]]),  # fmt: skip
+            "V": f["velocities/vt-fps"] * FT,
+        }
+
+    def fly(self, name: str, seconds: float, setpoint) -> History:
+        """Run ``seconds`` from the current state; ``setpoint(t, state) -> (rate_sp (3,), mask
+        (3,) bool)``: axes with mask False get torque 0 (their trim only)."""
+        f = self.fdm
+        n = int(round(seconds / DT))
+        rec = {k: np.zeros((n, 3)) for k in ("rate", "sp", "att", "u")}
+        sc = {k: np.zeros(n) for k in ("V", "h", "alpha", "beta")}
+        surf = {s.name: np.zeros(n) for s in self.surfs}
+        props = [f"fcs/{s.name}-pos-rad" for s in self.surfs]
+        for i in range(n):
+            st = self.state()
+            sp, mask = setpoint(i * DT, st)
+            meas = self.gyro.measure(st["rate"])
+            u = self.rate.update(meas, sp, st["V"])
+            u = np.where(mask, u, 0.0)
+            f["fcs/aileron-cmd-norm"] = u[0]
+            f["fcs/elevator-cmd-norm"] = -u[1]  # torque convention -> nose-down positive
+            f["fcs/rudder-cmd-norm"] = u[2]
+            rec["rate"][i], rec["sp"][i], rec["att"][i], rec["u"][i] = st["rate"], sp, st["att"], u
+            sc["V"][i] = st["V"]
+            sc["h"][i] = f["position/h-sl-ft"] * FT
+            sc["alpha"][i] = f["aero/alpha-rad"]
+            sc["beta"][i] = f["aero/beta-rad"]
+            for s, p in zip(self.surfs, props, strict=True):
+                surf[s.name][i] = f[p]
+            f.run()
+        return History(name, np.arange(n) * DT, rec["rate"], rec["sp"], rec["att"], sc["V"],
+                       sc["h"], sc["alpha"], sc["beta"], rec["u"], surf,
+                       {s.name: s.max_deflection_deg for s in self.surfs})  # fmt: skip
+
+    def turbulence(self, level: str, seed: int | None = None) -> None:
+        w20, sev = TURBULENCE[level]
+        f = self.fdm
+        f["simulation/randomseed"] = self.seed if seed is None else seed
+        f["atmosphere/turb-type"] = TURB_MILSPEC
+        f["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = w20
+        f["atmosphere/turbulence/milspec/severity"] = sev
+
+
+def _crossing(t: np.ndarray, y: np.ndarray, level: float) -> float:
+    """First time ``y`` reaches ``level`` (linear interpolation between samples), inf if never."""
+    i = np.flatnonzero(y >= level)
+    if i.size == 0:
+        return math.inf
+    k = int(i[0])
+    if k == 0:
+        return float(t[0])
+    return float(t[k - 1] + (level - y[k - 1]) / (y[k] - y[k - 1]) * (t[k] - t[k - 1]))
+
+
+def step_metrics(t: np.ndarray, y: np.ndarray, target: float) -> tuple[float, float, float]:
+    """(peak, rise 10-90 % [s], overshoot [%]) of ``y`` tracking ``target`` > 0.
+
+    The same definitions as ``control.step_info`` with ``yfinal = target``, but the crossings are
+    interpolated between samples: the 250 Hz histories and the synthesis' 1000-point grids then
+    measure the same rise time (sample-quantised rise times differ by up to 4 ms)."""
+    peak = float(np.max(y)) if y.size else math.nan
+    rise = _crossing(t, y, 0.9 * target) - _crossing(t, y, 0.1 * target)
+    over = max(0.0, 100.0 * (peak / target - 1.0))
+    return peak, (rise if math.isfinite(rise) else math.inf), over
+
+
+def _compare(axis: str, hist: History, full, amplitude: float, target: float) -> StepMetrics:
+    i = AXIS_INDEX[axis]
+    t_end = float(full.t[-1])
+    m = hist.t <= t_end + 1e-9
+    y = hist.rate[m, i] - hist.rate[0, i]
+    peak, rise, over = step_metrics(hist.t[m], y, target)
+    lpeak, lrise, lover = step_metrics(full.t, full.rate * amplitude, target)
+    return StepMetrics(
+        axis=axis,
+        command=float(target),
+        peak_nonlinear=peak,
+        peak_linear=lpeak,
+        rise_nonlinear=rise,
+        rise_linear=lrise,
+        overshoot_nonlinear=over,
+        overshoot_linear=lover,
+        max_deflection_deg=hist.max_deflection_deg(),
+    )
+
+
+def rate_step(sim: Simulator, axis: str, command: float, seconds: float) -> History:
+    """PX4 acro: a ``command`` [rad/s] step on ``axis``, the other of roll/pitch held at 0."""
+    i = AXIS_INDEX[axis]
+    sp = np.zeros(3)
+    sp[i] = command
+    mask = np.array([True, True, axis == "yaw"])
+    return sim.fly(f"{axis}_step", seconds, lambda t, st: (sp, mask))
+
+
+def yaw_turn(sim: Simulator, roll_rate: float, bank: float, seconds: float) -> History:
+    """The coordinated turn entry: ``roll_rate`` [rad/s] until ``bank`` [rad], then hold p = 0;
+    pitch and yaw set-points from PX4's attitude loop (turn coordination, trim pitch)."""
+    pulse = bank / roll_rate
+    theta0 = math.radians(sim.trim.theta_deg)
+    mask = np.ones(3, bool)
+
+    def sp(t, st):
+        phi, theta, _ = st["att"]
+        rates = sim.att.update(phi, theta, bank, theta0, st["V"])
+        rates[0] = roll_rate if t < pulse else 0.0
+        return rates, mask
+
+    return sim.fly("yaw_turn", seconds, sp)
+
+
+def doublets(sim: Simulator, commands: dict[str, float], seconds_each: float = 1.0) -> History:
+    """Rate doublets (+c for ``seconds_each``, -c as long, then 0 as long) on each axis in turn,
+    all three rate loops closed."""
+    order = [a for a in ("roll", "pitch", "yaw") if a in commands]
+    span = 3 * seconds_each
+    mask = np.ones(3, bool)
+
+    def sp(t, st):
+        out = np.zeros(3)
+        k = int(t // span)
+        if k < len(order):
+            tau = t - k * span
+            c = commands[order[k]]
+            out[AXIS_INDEX[order[k]]] = c if tau < seconds_each else (
+                -c if tau < 2 * seconds_each else 0.0)  # fmt: skip
+        return out, mask
+
+    return sim.fly("doublets", span * len(order), sp)
+
+
+def wings_level(sim: Simulator, seconds: float) -> History:
+    """The attitude loop holding wings level at the trim pitch (all three rate loops)."""
+    theta0 = math.radians(sim.trim.theta_deg)
+    mask = np.ones(3, bool)
+
+    def sp(t, st):
+        phi, theta, _ = st["att"]
+        return sim.att.update(phi, theta, 0.0, theta0, st["V"]), mask
+
+    return sim.fly("turbulence", seconds, sp)
+
+
+def turbulence_metrics(sim: Simulator, hist: History) -> dict[str, Any]:
+    theta0 = math.radians(sim.trim.theta_deg)
+    return {
+        "max_bank_deg": float(np.degrees(np.abs(hist.attitude[:, 0]).max())),
+        "max_pitch_deg": float(np.degrees(np.abs(hist.attitude[:, 1] - theta0).max())),
+        "rms_rate_deg_s": float(np.degrees(np.sqrt(np.mean(np.sum(hist.rate**2, axis=1))))),
+        "saturated_s": hist.saturated_time(),
+        "seconds": float(hist.t[-1] + DT),
+        "units": "max_pitch_deg from the trim pitch; rms of |(p, q, r)|",
+    }
+
+
+def export_model(pipe, root: str | Path, stem: str, **kw) -> Path:
+    """Write the JSBSim root for a pipeline result (its aero must exist)."""
+    from aero.jsbsim_model import write_jsbsim
+
+    if pipe.aero is None:
+        raise StripsynthError("; ".join(pipe.errors) or "no aerodynamic model")
+    return write_jsbsim(pipe.aero, root, stem, altitude=pipe.assembly.altitude
+                        if "density" not in pipe.assembly.flight else None, **kw)  # fmt: skip
+
+
+def fly(pipe, maneuvers=MANEUVERS, turbulence: str = "none", seconds: float | None = None,
+        amplitude: float = 1.0, root: str | Path | None = None, stem: str = "aircraft",
+        gyro_noise: float = 0.0, gyro_cutoff_hz: float = 0.0, seed: int = 1,
+        progress=None) -> FlightReport:  # fmt: skip
+    """Export (into ``root`` or a temporary directory), trim and fly (module docstring).
+
+    ``seconds`` overrides each step maneuver's length (default: the linear response's window,
+    at least 2 s) and the turbulence run's (default 20 s); ``amplitude`` scales the reference
+    steps; ``progress(msg)`` is called before each run."""
+    import time
+
+    if pipe.synth is None or pipe.aero is None:
+        raise StripsynthError("; ".join(pipe.errors) or "no gains to fly")
+    bad = [m for m in maneuvers if m not in MANEUVERS]
+    if bad:
+        raise StripsynthError(f"unknown maneuver {bad[0]!r} (choose {', '.join(MANEUVERS)})")
+    if turbulence not in ("none", *TURBULENCE):
+        raise StripsynthError(f"unknown turbulence {turbulence!r} (none|light|moderate|severe)")
+    if not (amplitude > 0 and math.isfinite(amplitude)):
+        raise StripsynthError(f"amplitude must be > 0, got {amplitude!r}")
+    if seconds is not None and not (seconds > 0 and math.isfinite(seconds)):
+        raise StripsynthError(f"seconds must be > 0, got {seconds!r}")
+    axes = pipe.synth.axes
+    say = progress or (lambda msg: None)
+    with contextlib.ExitStack() as stack:
+        if root is None:
+            root = stack.enter_context(tempfile.TemporaryDirectory(prefix="stripsynth-jsbsim-"))
+        say("exporting the JSBSim model")
+        export_model(pipe, root, stem, servo_tau=pipe.synth.actuator_tau)
+        sim = Simulator(root, stem, px4_params(pipe), pipe.aero, gyro_noise, gyro_cutoff_hz,
+                        seed)  # fmt: skip
+        steps, hists, walls, dbl, turb = {}, {}, {}, {}, {}
+
+        def window(ax):
+            return seconds if seconds is not None else max(2.0, float(ax.full.t[-1]))
+
+        for m in maneuvers:
+            say(f"flying {m}")
+            t0 = time.perf_counter()
+            if m in ("roll_step", "pitch_step"):
+                axis = m.split("_")[0]
+                if axis not in axes:
+                    continue
+                ax = axes[axis]
+                sim.reset()
+                h = rate_step(sim, axis, amplitude * ax.command, window(ax))
+                steps[m] = _compare(axis, h, ax.full, amplitude, amplitude * ax.command)
+            elif m == "yaw_turn":
+                if "yaw" not in axes or "roll" not in axes or not axes["yaw"].coordinated:
+                    continue
+                ax, roll = axes["yaw"], axes["roll"]
+                target = float(ax.full.rate_cmd[-1]) * amplitude
+                bank = float(ax.coordinated.get("bank_deg", 0.0))
+                bank = math.radians(bank) if bank else target * pipe.aero.airspeed / 9.80665
+                sim.reset()
+                h = yaw_turn(sim, amplitude * roll.command, amplitude * bank, window(ax))
+                steps[m] = _compare("yaw", h, ax.full, amplitude, target)
+            else:
+                sim.reset()
+                h = doublets(sim, {a: amplitude * d.command for a, d in axes.items()})
+                dbl = {
+                    "max_deflection_deg": h.max_deflection_deg(),
+                    "saturated_s": h.saturated_time(),
+                    **{f"peak_{a}_deg_s": float(np.degrees(np.abs(h.rate[:, AXIS_INDEX[a]]).max()))
+                       for a in axes},
+                    "max_bank_deg": float(np.degrees(np.abs(h.attitude[:, 0]).max())),
+                }  # fmt: skip
+            hists[m] = h
+            walls[m] = time.perf_counter() - t0
+        if turbulence != "none":
+            say(f"flying {turbulence} turbulence")
+            t0 = time.perf_counter()
+            sim.reset()
+            sim.turbulence(turbulence)
+            h = wings_level(sim, seconds if seconds is not None else 20.0)
+            turb = {"level": turbulence, **turbulence_metrics(sim, h)}
+            hists["turbulence"] = h
+            walls["turbulence"] = time.perf_counter() - t0
+    return FlightReport(sim.trim, steps, dbl, turb, hists, walls)
+
+
+def write_outputs(report: FlightReport, out_dir: str | Path) -> list[Path]:
+    """CSV per run, one figure per run (rates, attitude, deflections, airspeed / altitude) and
+    ``flight.json``; every file through ``atomic_write``."""
+    import json
+
+    from geometry.fileio import atomic_write
+
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise StripsynthError(f"{out}: cannot create the output directory: {e.strerror}") from e
+    written = []
+    for name, h in report.histories.items():
+        written.append(atomic_write(out / f"{name}.csv", h.csv_text()))
+        fig = history_figure(h)
+        import io
+
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110)
+        written.append(atomic_write(out / f"{name}.png", buf.getvalue()))
+    written.append(atomic_write(out / "flight.json", json.dumps(report.to_json(), indent=2) + "\n"))
+    return written
+
+
+def history_figure(h: History):
+    """Four panels: rates with set-points, attitude, deflections with limits, airspeed and
+    altitude."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(9.0, 9.0), layout="constrained")
+    ax = fig.subplots(4, 1, sharex=True)
+    for i, (n, c) in enumerate(zip("pqr", ("tab:blue", "tab:green", "tab:purple"), strict=True)):
+        ax[0].plot(h.t, np.degrees(h.rate[:, i]), color=c, label=n)
+        ax[0].plot(h.t, np.degrees(h.rate_sp[:, i]), color=c, ls="--", lw=0.8)
+    ax[0].set_ylabel("rate [deg/s]")
+    ax[0].legend(loc="upper right", fontsize=8)
+    for i, n in enumerate(("phi", "theta", "psi")):
+        ax[1].plot(h.t, np.degrees(h.attitude[:, i]), label=n)
+    ax[1].set_ylabel("attitude [deg]")
+    ax[1].legend(loc="upper right", fontsize=8)
+    for k, v in h.surfaces.items():
+        (ln,) = ax[2].plot(h.t, np.degrees(v), label=k)
+        for s in (1, -1):
+            ax[2].axhline(s * h.limits_deg[k], color=ln.get_color(), ls=":", lw=0.8)
+    ax[2].set_ylabel("deflection [deg]")
+    ax[2].legend(loc="upper right", fontsize=7)
+    ax[3].plot(h.t, h.airspeed, color="tab:red", label="airspeed [m/s]")
+    a2 = ax[3].twinx()
+    a2.plot(h.t, h.altitude, color="tab:gray", label="altitude [m]")
+    ax[3].set_ylabel("airspeed [m/s]")
+    a2.set_ylabel("altitude [m]")
+    ax[3].set_xlabel("t [s]")
+    fig.suptitle(f"JSBSim: {h.name}")
+    return fig
