@@ -82,17 +82,17 @@ def surfaces(aero: AeroResult) -> list[Surface]:
         ymid = 0.5 * (float(p.le_start[1]) + float(p.le_end[1]))
         side = "left" if ymid < -1e-9 else "right" if ymid > 1e-9 else "center"
         groups.setdefault((p.module_id, c.type, side, g), []).append(c.max_deflection_deg)
-    out, seen = [], {}
+    count: dict[str, int] = {}
+    for mid, typ, _side, _g in groups:
+        count[f"{mid}-{typ}"] = count.get(f"{mid}-{typ}", 0) + 1
+    out, used = [], set()
     for (mid, typ, side, g), lims in groups.items():
         base = f"{mid}-{typ}"
-        n = seen.setdefault(base, 0)
-        seen[base] = n + 1
-        name = _safe(base if n == 0 else f"{base}-{side}")
+        name = _safe(base if count[base] == 1 else f"{base}-{side}")
+        while name in used:  # two surfaces of one module on the same side
+            name += "-2"
+        used.add(name)
         out.append(Surface(name, dict(g), float(min(lims))))
-    names = [s.name for s in out]
-    for i, s in enumerate(out):  # a second surface of a module keeps its side in the name
-        if names.count(s.name) > 1:
-            out[i] = Surface(f"{s.name}-{i}", s.gains, s.max_deflection_deg)
     return out
 
 
@@ -305,8 +305,14 @@ def model_xml(aero: AeroResult, tables: AeroTables, name: str,
     # JSBSim's default (negated_crossproduct_inertia="true") tensor is [[ixx, -ixy, ixz],
     # [-ixy, iyy, -iyz], [ixz, -iyz, izz]]: ixz is the tensor entry itself (= -Ixz of Etkin's
     # sign; ``inertia/ixz-slugs_ft2`` reports that entry), ixy and iyz their negatives
-    for tag, v in (("ixx", inertia[0, 0]), ("iyy", inertia[1, 1]), ("izz", inertia[2, 2]),
-                   ("ixy", -inertia[0, 1]), ("ixz", inertia[0, 2]), ("iyz", -inertia[1, 2])):
+    for tag, v in (
+        ("ixx", inertia[0, 0]),
+        ("iyy", inertia[1, 1]),
+        ("izz", inertia[2, 2]),
+        ("ixy", -inertia[0, 1]),
+        ("ixz", inertia[0, 2]),
+        ("iyz", -inertia[1, 2]),
+    ):
         _sub(mb, tag, _num(v), unit="KG*M2")  # fmt: skip
     _sub(mb, "emptywt", _num(mp.mass), unit="KG")
     _loc(mb, mp.cg, "CG")
@@ -356,8 +362,8 @@ def engine_xml(aero: AeroResult) -> str:
 THRUSTER_XML = '<?xml version="1.0"?>\n<direct name="stripsynth_direct">\n</direct>\n'
 
 
-def write_jsbsim(aero: AeroResult, root_dir: str | Path, stem: str, *, altitude: float | None = None,
-                 servo_tau: float = DEFAULT_SERVO_TAU,
+def write_jsbsim(aero: AeroResult, root_dir: str | Path, stem: str, *,
+                 altitude: float | None = None, servo_tau: float = DEFAULT_SERVO_TAU,
                  rate_limit_deg_s: float = DEFAULT_RATE_LIMIT_DEG_S,
                  tables: AeroTables | None = None) -> Path:  # fmt: skip
     """Write the JSBSim root ``root_dir`` (``aircraft/<stem>/<stem>.xml``, ``reset00.xml``,

@@ -58,8 +58,9 @@ class AeroTables:
     rates: dict[str, dict[str, np.ndarray]]  # "p" | "q" | "r" -> coef -> (na,) per normalised rate
     airspeed: float  # m/s, where the tables were evaluated (only the Reynolds number depends on it)
 
-    def coefficients(self, alpha_deg: float, beta_deg: float = 0.0,
-                     controls_deg: dict[str, float] | None = None) -> dict[str, float]:
+    def coefficients(
+        self, alpha_deg: float, beta_deg: float = 0.0, controls_deg: dict[str, float] | None = None
+    ) -> dict[str, float]:
         """The coefficients the tables give at one state without rates (bilinear, like JSBSim's
         table lookup), for checks against the strip model."""  # fmt: skip
         from scipy.interpolate import RegularGridInterpolator

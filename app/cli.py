@@ -90,9 +90,9 @@ def cmd_export(args) -> int:
     from app.pipeline import run_pipeline
     from geometry.layout import build_aircraft
 
-    wanted = [k for k in ("stl", "glb", "px4", "ardupilot", "avl") if getattr(args, k)]
+    wanted = [k for k in ("stl", "glb", "px4", "ardupilot", "avl", "jsbsim") if getattr(args, k)]
     if not wanted:
-        print("error: nothing to export: give --stl, --glb, --px4, --ardupilot or --avl",
+        print("error: nothing to export: give --stl, --glb, --px4, --ardupilot, --avl or --jsbsim",
               file=sys.stderr)  # fmt: skip
         return EXIT_BAD_INPUT
     asm = _load(args.file)
@@ -127,6 +127,47 @@ def cmd_export(args) -> int:
         for p in write_avl(aircraft, args.avl, mass=mass, nchord=args.avl_nchord,
                            density=asm.density):  # fmt: skip
             print(f"wrote {p}")
+    if args.jsbsim:
+        print(f"wrote {_export_jsbsim(asm, args)}")
+    return 0
+
+
+def _export_jsbsim(asm, args) -> Path:
+    from aero.jsbsim_model import DEFAULT_SERVO_TAU
+    from app.fly import export_model
+    from app.pipeline import run_pipeline
+
+    pipe = run_pipeline(asm, model=args.model)
+    if pipe.aero is None:
+        raise StripsynthError("; ".join(pipe.errors) or "no aerodynamic model")
+    tau = pipe.synth.actuator_tau if pipe.synth is not None else DEFAULT_SERVO_TAU
+    return export_model(pipe, args.jsbsim, Path(args.file).stem, servo_tau=tau,
+                        rate_limit_deg_s=args.servo_rate)  # fmt: skip
+
+
+def cmd_fly(args) -> int:
+    from app.fly import MANEUVERS, fly, write_outputs
+    from app.pipeline import run_pipeline
+
+    asm = _load(args.file)
+    pipe = run_pipeline(asm, model=args.model)
+    if pipe.synth is None:
+        raise StripsynthError("; ".join(pipe.errors) or "no gains could be designed")
+    maneuvers = MANEUVERS if args.maneuver == "all" else (args.maneuver,)
+    root = Path(args.out) / "jsbsim" if args.out else None
+    report = fly(pipe, maneuvers, args.turbulence, args.seconds, args.amplitude, root=root,
+                 stem=Path(args.file).stem, gyro_noise=args.gyro_noise,
+                 gyro_cutoff_hz=args.gyro_cutoff, progress=_progress)  # fmt: skip
+    if args.out:
+        for p in write_outputs(report, args.out):
+            print(f"wrote {p}", file=sys.stderr if args.json else sys.stdout)
+    if args.json:
+        json.dump(report.to_json(), sys.stdout, indent=2)
+        print()
+    else:
+        from app.fly import summary_text
+
+        print(summary_text(report))
     return 0
 
 
@@ -233,8 +274,29 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--ardupilot", metavar="OUT.parm", help="ArduPilot parameter file")
     s.add_argument("--avl", metavar="OUT.avl", help="AVL geometry (+ .mass, airfoil files)")
     s.add_argument("--avl-nchord", type=int, default=8, help="AVL chordwise panels (default 8)")
+    s.add_argument("--jsbsim", metavar="DIR", help="JSBSim root: DIR/aircraft/<stem>/<stem>.xml")
+    s.add_argument("--servo-rate", type=float, default=450.0, metavar="DEG_S",
+                   help="JSBSim servo rate limit (default 450 deg/s)")  # fmt: skip
     s.add_argument("--model", choices=models, default=None)
     s.set_defaults(func=cmd_export)
+
+    s = sub.add_parser("fly", help="fly the gains in JSBSim (PX4 rate loops, 250 Hz)")
+    s.add_argument("file")
+    s.add_argument("--maneuver", default="all",
+                   choices=("roll_step", "pitch_step", "yaw_turn", "doublets", "all"))  # fmt: skip
+    s.add_argument("--turbulence", default="none", choices=("none", "light", "moderate", "severe"))
+    s.add_argument("--seconds", type=float, default=None, metavar="S",
+                   help="length of each run (default: the linear step's window; turbulence 20 s)")
+    s.add_argument("--amplitude", type=float, default=1.0,
+                   help="fraction of the synthesis' reference steps (default 1)")
+    s.add_argument("--gyro-noise", type=float, default=0.0, metavar="RAD_S",
+                   help="gyro white noise, standard deviation [rad/s] (default 0)")
+    s.add_argument("--gyro-cutoff", type=float, default=0.0, metavar="HZ",
+                   help="gyro low pass as PX4's IMU_GYRO_CUTOFF (default 0: none)")
+    s.add_argument("-o", "--out", metavar="DIR", help="write CSV, figures, flight.json, model")
+    s.add_argument("--json", action="store_true", help="print the JSON document")
+    s.add_argument("--model", choices=models, default=None)
+    s.set_defaults(func=cmd_fly)
 
     s = sub.add_parser("report", help="write report.md / report.html with figures and params")
     s.add_argument("file")

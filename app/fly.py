@@ -298,10 +298,12 @@ class Simulator:
     def state(self) -> dict[str, Any]:
         f = self.fdm
         return {
-            "rate": np.array([f["velocities/p-rad_sec"], f["velocities/q-rad_sec"],
-                              f["velocities/r-rad_sec"]]),  # fmt: skip
-            "att": np.array([f["attitude/phi-rad"], f["attitude/theta-rad"],
-                             f["attitude/psi-rad"]]),  # fmt: skip
+            "rate": np.array(
+                [f["velocities/p-rad_sec"], f["velocities/q-rad_sec"], f["velocities/r-rad_sec"]]
+            ),  # fmt: skip
+            "att": np.array(
+                [f["attitude/phi-rad"], f["attitude/theta-rad"], f["attitude/psi-rad"]]
+            ),  # fmt: skip
             "V": f["velocities/vt-fps"] * FT,
         }
 
@@ -331,6 +333,7 @@ class Simulator:
             for s, p in zip(self.surfs, props, strict=True):
                 surf[s.name][i] = f[p]
             f.run()
+        rec["att"][:, 2] = np.unwrap(rec["att"][:, 2])  # heading without the 360-deg jumps
         return History(name, np.arange(n) * DT, rec["rate"], rec["sp"], rec["att"], sc["V"],
                        sc["h"], sc["alpha"], sc["beta"], rec["u"], surf,
                        {s.name: s.max_deflection_deg for s in self.surfs})  # fmt: skip
@@ -605,3 +608,39 @@ def history_figure(h: History):
     ax[3].set_xlabel("t [s]")
     fig.suptitle(f"JSBSim: {h.name}")
     return fig
+
+
+def summary_text(report: FlightReport) -> str:
+    """Plain-text table of a :class:`FlightReport` (CLI and report)."""
+    tr = report.trim
+    lines = [
+        f"JSBSim trim: alpha {tr.alpha_deg:.2f} deg (ours {tr.ours_alpha_deg:.2f}), elevator "
+        f"{tr.elevator_deg:.2f} deg (ours {tr.ours_elevator_deg:.2f}), throttle {tr.throttle:.2f}",
+        "",
+        f"{'maneuver':<11}{'step':>9}{'peak NL':>9}{'peak lin':>9}{'rise NL':>9}{'rise lin':>9}"
+        f"{'over NL':>9}{'over lin':>9}{'max defl':>9}",
+        f"{'':<11}{'deg/s':>9}{'deg/s':>9}{'deg/s':>9}{'s':>9}{'s':>9}{'%':>9}{'%':>9}{'deg':>9}",
+    ]
+
+    def f(x, fmt):
+        return format(x, fmt) if np.isfinite(x) else "-"
+
+    for name, m in report.steps.items():
+        lines.append(
+            f"{name:<11}{math.degrees(m.command):>9.1f}{f(math.degrees(m.peak_nonlinear), '9.1f')}"
+            f"{f(math.degrees(m.peak_linear), '9.1f')}{f(m.rise_nonlinear, '9.3f')}"
+            f"{f(m.rise_linear, '9.3f')}{f(m.overshoot_nonlinear, '9.0f')}"
+            f"{f(m.overshoot_linear, '9.0f')}{m.max_deflection_deg:>9.1f}"
+        )
+    if report.doublets:
+        d = report.doublets
+        lines.append(f"doublets: max deflection {d['max_deflection_deg']:.1f} deg, at a limit "
+                     f"{d['saturated_s']:.2f} s, max bank {d['max_bank_deg']:.1f} deg")  # fmt: skip
+    if report.turbulence:
+        t = report.turbulence
+        lines.append(
+            f"turbulence ({t['level']}, {t['seconds']:.0f} s, wings level): max bank "
+            f"{t['max_bank_deg']:.1f} deg, max pitch {t['max_pitch_deg']:.1f} deg from trim, rms "
+            f"rate {t['rms_rate_deg_s']:.1f} deg/s, a surface at its limit {t['saturated_s']:.2f} s"
+        )
+    return "\n".join(lines)

@@ -172,8 +172,8 @@ class Gyro:
             ohm = math.tan(math.pi / fr)
             c = 1.0 + 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm
             self.b = np.array([ohm * ohm / c, 2.0 * ohm * ohm / c, ohm * ohm / c])
-            self.a = np.array([2.0 * (ohm * ohm - 1.0) / c,
-                               (1.0 - 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm) / c])  # fmt: skip
+            a2 = (1.0 - 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm) / c
+            self.a = np.array([2.0 * (ohm * ohm - 1.0) / c, a2])
         self.d1 = self.d2 = None
 
     def measure(self, rate) -> np.ndarray:
