@@ -6,9 +6,10 @@ The same 3D model and section data as :func:`aero.analysis.analyze` (rebuilt fro
 * static: body-axis ``CX, CY, CZ, Cl, Cm, Cn`` over angle of attack ``ALPHA_DEG`` x sideslip
   ``BETA_DEG`` (controls at zero, no rates);
 * controls: for each input, the increment ``C(alpha, delta) - C(alpha, 0)`` over the input's
-  deflection range (beta 0);
+  deflection range (beta 0; the elevator's from zero controls, the other inputs' about the trim
+  elevator);
 * rates: body-axis derivatives per ``p b/2V``, ``q c/2V``, ``r b/2V`` at each alpha (central
-  differences, beta 0, controls 0).
+  differences, beta 0, the trim elevator).
 
 Coefficients: forces over ``q S``, moments about the CG over ``q S b`` (roll, yaw) and ``q S c``
 (pitch), body axes of :mod:`geometry.conventions` (x forward, y right, z down).
@@ -32,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aero.result import AeroResult, SectionData
-from aero.trim import body_velocity
+from aero.trim import PITCH_INPUT, body_velocity
 
 #: Angle-of-attack grid [deg]: -10..20 in 1-deg steps (the issue's range).
 ALPHA_DEG = np.arange(-10.0, 20.0 + 0.5, 1.0)
@@ -196,6 +197,12 @@ def build_tables(aero: AeroResult, altitude: float = 0.0, stall: bool = True) ->
     nk = len(inputs)
     al = np.radians(ALPHA_DEG)
     be = np.radians(BETA_DEG)
+    # the other inputs' and the rate tables are taken about the trim pitch control: the strip
+    # forces are quadratic in the circulation, so the rudder's effect, say, depends a little
+    # (~2 %) on the elevator's deflection; the design point is where the tables must agree
+    trim_ctl = np.zeros(nk)
+    if PITCH_INPUT in inputs:
+        trim_ctl[inputs.index(PITCH_INPUT)] = math.radians(aero.trim.controls_deg[PITCH_INPUT])
     na, nb = al.size, be.size
     vel, om, ctl = [], [], []
     # static grid
@@ -212,7 +219,7 @@ def build_tables(aero: AeroResult, altitude: float = 0.0, stall: bool = True) ->
         Ad, Dd = np.meshgrid(al, d, indexing="ij")
         vel.append(body_velocity(V, Ad.ravel()))
         om.append(np.zeros((Ad.size, 3)))
-        c = np.zeros((Ad.size, nk))
+        c = np.zeros((Ad.size, nk)) if k == PITCH_INPUT else np.tile(trim_ctl, (Ad.size, 1))
         c[:, inputs.index(k)] = Dd.ravel()
         ctl.append(c)
     # rate perturbations: +/- for p, q, r at each alpha
@@ -224,7 +231,7 @@ def build_tables(aero: AeroResult, altitude: float = 0.0, stall: bool = True) ->
             o[:, j] = sgn * RATE_STEP * rscale[name]
             vel.append(body_velocity(V, al))
             om.append(o)
-            ctl.append(np.zeros((na, nk)))
+            ctl.append(np.tile(trim_ctl, (na, 1)))
     force, moment = evaluate_states(aero, model, per, np.vstack(vel), np.vstack(om),
                                     np.vstack(ctl), stall)  # fmt: skip
     coef = _coefs(force, moment, aero)
