@@ -26,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,14 +53,22 @@ class FlightError(StripsynthError):
 
 @contextlib.contextmanager
 def _captured_output():
-    """Send the C++ engine's stdout/stderr (banner, XML messages) to a temporary file; yields
-    a callable returning what was written."""
+    """Keep the engine's banner and XML messages off stdout / stderr: the C++ streams at the
+    file-descriptor level, and Python's ``sys.stdout`` / ``sys.stderr`` too (JSBSim's Python
+    module may write through them).  Yields a callable returning what was written."""
+    import io
+
     buf = tempfile.TemporaryFile(mode="w+b")
+    text = io.StringIO()
     saved = [os.dup(1), os.dup(2)]
     try:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(AttributeError, ValueError, OSError):
+                stream.flush()
         for fd in (1, 2):
             os.dup2(buf.fileno(), fd)
-        yield lambda: (buf.seek(0), buf.read().decode("utf-8", "replace"))[1]
+        with contextlib.redirect_stdout(text), contextlib.redirect_stderr(text):
+            yield lambda: (buf.seek(0), buf.read().decode("utf-8", "replace"))[1] + text.getvalue()
     finally:
         for fd, s in zip((1, 2), saved, strict=True):
             os.dup2(s, fd)

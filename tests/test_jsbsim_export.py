@@ -13,8 +13,7 @@ from functools import cache
 
 import numpy as np
 import pytest
-
-from tests.conftest import AIRCRAFT_DIR, REFERENCE
+from conftest import AIRCRAFT_DIR, REFERENCE
 
 FT = 0.3048
 
