@@ -653,3 +653,62 @@ def summary_text(report: FlightReport) -> str:
             f"rate {t['rms_rate_deg_s']:.1f} deg/s, a surface at its limit {t['saturated_s']:.2f} s"
         )
     return "\n".join(lines)
+
+
+def flight_figure(report: FlightReport, synth):
+    """The report's figure: each step maneuver's rate in JSBSim against the linear full model
+    (same gains, same step), and the turbulence run's bank and pitch."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    panels = [k for k in ("roll_step", "pitch_step", "yaw_turn") if k in report.steps]
+    panels += ["turbulence"] if "turbulence" in report.histories else []
+    fig = Figure(figsize=(4.2 * max(1, len(panels)), 3.6), layout="constrained")
+    if not panels:
+        fig.text(0.5, 0.5, "nothing flown", ha="center")
+        return fig
+    axs = fig.subplots(1, len(panels), squeeze=False)[0]
+    for ax, key in zip(axs, panels, strict=True):
+        h = report.histories[key]
+        if key == "turbulence":
+            ax.plot(h.t, np.degrees(h.attitude[:, 0]), label="bank")
+            ax.plot(h.t, np.degrees(h.attitude[:, 1]), label="pitch")
+            ax.set_title(f"{report.turbulence.get('level', '')} turbulence, wings level")
+            ax.set_ylabel("deg")
+        else:
+            m = report.steps[key]
+            i = AXIS_INDEX[m.axis]
+            full = synth.axes[m.axis].full
+            amp = m.command / float(synth.axes[m.axis].command if key != "yaw_turn"
+                                    else full.rate_cmd[-1])  # fmt: skip
+            ax.plot(h.t, np.degrees(h.rate[:, i] - h.rate[0, i]), label="JSBSim")
+            ax.plot(full.t, np.degrees(full.rate * amp), ls="--", label="linear (full model)")
+            ax.plot(full.t, np.degrees(full.rate_cmd * amp), color="gray", lw=0.8,
+                    label="command")  # fmt: skip
+            ax.set_xlim(0, float(full.t[-1]))
+            ax.set_title(key.replace("_", " "))
+            ax.set_ylabel(f"{'pqr'[i]} [deg/s]")
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=7)
+    return fig
+
+
+def markdown_table(report: FlightReport) -> str:
+    """The report's "Flight (JSBSim)" table."""
+    rows = ["| maneuver | step [deg/s] | peak JSBSim / linear [deg/s] | rise JSBSim / linear [s] "
+            "| overshoot JSBSim / linear [%] | max deflection [deg] |",
+            "|---|---|---|---|---|---|"]  # fmt: skip
+
+    def f(x, fmt):
+        return format(x, fmt) if np.isfinite(x) else "-"
+
+    for name, m in report.steps.items():
+        rows.append(
+            f"| {name} | {math.degrees(m.command):.1f} | {f(math.degrees(m.peak_nonlinear), '.1f')}"
+            f" / {f(math.degrees(m.peak_linear), '.1f')} | {f(m.rise_nonlinear, '.3f')} / "
+            f"{f(m.rise_linear, '.3f')} | {f(m.overshoot_nonlinear, '.0f')} / "
+            f"{f(m.overshoot_linear, '.0f')} | {m.max_deflection_deg:.1f} |"
+        )
+    return "\n".join(rows)

@@ -254,12 +254,14 @@ def write_report(
     assembly_path: str | os.PathLike,
     out_dir: str | os.PathLike,
     progress: Progress = print,
+    flight: bool = True,
 ) -> dict[str, Path]:
     """Analyse ``assembly_path`` and write the report into ``out_dir`` (created if needed).
 
     Returns the written files by role: ``md``, ``html``, ``views``, ``lift``, ``steps``,
-    ``tradeoff``, ``poles``, ``px4``, ``ardupilot`` (the last five only when gains could be
-    designed).  ``progress`` gets one line per stage.  Raises :class:`StripsynthError` when the
+    ``tradeoff``, ``poles``, ``px4``, ``ardupilot``, ``flight`` (the last six only when gains
+    could be designed; ``flight``, the JSBSim section of :mod:`app.fly`, unless ``flight`` is
+    False).  ``progress`` gets one line per stage.  Raises :class:`StripsynthError` when the
     file is invalid or the aircraft cannot be analysed (no trim)."""
     import matplotlib
 
@@ -322,8 +324,16 @@ def write_report(
             written[key] = write_atomic(out / f"{stem}{suffix}", text)
             params_texts[key] = (written[key].name, text)
 
+    flight_md = ""
+    if flight and synth is not None and synth.axes:
+        t0 = time.perf_counter()
+        progress("report: JSBSim flight (PX4 rate loops, reference steps, moderate turbulence)")
+        flight_md = _flight_section(pipe, figure)
+        extra_t["flight"] = time.perf_counter() - t0
+
     progress("report: report.md, report.html")
     md = _markdown(pipe, src, content, views_png, lift_png, synth_pngs, params_texts)
+    md = md.replace("@@FLIGHT@@\n", flight_md)
     md = md.replace("@@TIMINGS@@", _timings_text(pipe, {**extra_t}))
     written["md"] = write_atomic(out / "report.md", md)
     written["html"] = write_atomic(
@@ -424,5 +434,37 @@ def _markdown(
         for key, (name, text) in params_texts.items():
             label = "PX4 / QGroundControl" if key == "px4" else "ArduPilot"
             md += [f"{label}: [{name}]({name})", "", "```", text.rstrip("\n"), "```", ""]
-    md += ["## Run", "", "Stage times: @@TIMINGS@@.", ""]
+    md += ["@@FLIGHT@@", "## Run", "", "Stage times: @@TIMINGS@@.", ""]
     return "\n".join(md)
+
+
+def _flight_section(pipe: PipelineResult, figure) -> str:
+    """Markdown of the "Flight (JSBSim)" section (its figure saved through ``figure``)."""
+    from app.fly import flight_figure, fly, markdown_table
+
+    try:
+        rep = fly(pipe, ("roll_step", "pitch_step", "yaw_turn"), "moderate")
+    except StripsynthError as e:  # a model JSBSim rejects: the report says so, the rest stands
+        return f"## Flight (JSBSim)\n\nnot flown: {e}\n\n"
+    png = figure("flight", flight_figure(rep, pipe.synth), "flight")
+    t, tr = rep.turbulence, rep.trim
+    return "\n".join([
+        "## Flight (JSBSim)",
+        "",
+        "The exported model (`stripsynth export --jsbsim`) flown in JSBSim at 250 Hz with PX4's "
+        "rate controller on the parameters above (acro steps of the reference sizes; the "
+        "coordinated turn entry; `stripsynth fly`, docs/jsbsim.md).  JSBSim's own trim: alpha "
+        f"{tr.alpha_deg:.2f} deg (ours {tr.ours_alpha_deg:.2f}), elevator "
+        f"{tr.elevator_deg:.2f} deg (ours {tr.ours_elevator_deg:.2f}), throttle "
+        f"{tr.throttle:.2f}.",
+        "",
+        markdown_table(rep),
+        "",
+        f"Moderate MIL-F-8785C turbulence, {t['seconds']:.0f} s wings level: max bank "
+        f"{t['max_bank_deg']:.1f} deg, max pitch {t['max_pitch_deg']:.1f} deg from trim, rms "
+        f"body rate {t['rms_rate_deg_s']:.0f} deg/s, a surface at its limit for "
+        f"{t['saturated_s']:.2f} s.",
+        "",
+        f"![JSBSim flight]({png})",
+        "",
+    ]) + "\n"  # fmt: skip

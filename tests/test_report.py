@@ -158,11 +158,11 @@ def vtail_report(tmp_path_factory):
 def test_report_writes_every_part(vtail_report):
     out, written, lines = vtail_report
     assert set(written) == {"md", "html", "views", "lift", "steps", "tradeoff", "poles", "px4",
-                            "ardupilot"}  # fmt: skip
+                            "ardupilot", "flight"}  # fmt: skip
     for p in written.values():
         assert p.parent == out and p.stat().st_size > 100
         assert p.stat().st_mode & 0o777 == 0o644
-    for key in ("views", "lift", "steps", "tradeoff", "poles"):
+    for key in ("views", "lift", "steps", "tradeoff", "poles", "flight"):
         assert written[key].read_bytes()[:4] == b"\x89PNG"
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temp files left
     # one progress line per stage, ending with the total
@@ -175,11 +175,14 @@ def test_report_markdown_content(vtail_report):
     md = written["md"].read_text()
     for heading in ("## Modules", "## Mass, references and trim", "## Views",
                     "## Spanwise lift distribution at trim", "## Stability derivatives",
-                    "## Modes", "## Rate-loop gains", "## Autopilot parameter files"):  # fmt: skip
+                    "## Modes", "## Rate-loop gains", "## Autopilot parameter files",
+                    "## Flight (JSBSim)"):  # fmt: skip
         assert heading in md, heading
     for mid in ("center", "left2", "right2", "pod", "vtail"):
         assert f"| `{mid}` |" in md
     assert "ruddervator" in md and "| S / b / c | 0.6250 / 2.500 / 0.2500 |" in md
+    for row in ("| roll_step |", "| pitch_step |", "| yaw_turn |"):  # the JSBSim flight table
+        assert row in md, row
     assert re.search(r"\| Clp \| -0\.\d{4} \| per pb/2V \|", md)
     for img in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md):
         assert (out / img).is_file(), img
@@ -193,7 +196,7 @@ def test_report_html_is_self_contained(vtail_report):
     _, written, _ = vtail_report
     html_text = written["html"].read_text()
     assert html_text.startswith("<!DOCTYPE html>")
-    assert html_text.count('src="data:image/png;base64,') == 5
+    assert html_text.count('src="data:image/png;base64,') == 6
     assert not re.search(r'src="(?!data:)', html_text)  # no external image, script or style
     assert "<link" not in html_text and "<script" not in html_text
     assert '<td class="n">0.6250 / 2.500 / 0.2500</td>' in html_text
