@@ -45,6 +45,7 @@ TURBULENCE = {"light": (25.0, 3), "moderate": (50.0, 4), "severe": (75.0, 6)}
 TURB_MILSPEC = 3  # FGWinds::ttMilspec
 AT_LIMIT_DEG = 0.05  # a surface within this of its travel limit counts as at the limit
 AXIS_INDEX = {"roll": 0, "pitch": 1, "yaw": 2}
+AGL_FT = 100.0 / FT  # height above the terrain of the exported reset00.xml (AGL_M)
 
 
 class FlightError(StripsynthError):
@@ -481,12 +482,13 @@ def export_model(pipe, root: str | Path, stem: str, **kw) -> Path:
 def fly(pipe, maneuvers=MANEUVERS, turbulence: str = "none", seconds: float | None = None,
         amplitude: float = 1.0, root: str | Path | None = None, stem: str = "aircraft",
         gyro_noise: float = 0.0, gyro_cutoff_hz: float = 0.0, seed: int = 1,
-        progress=None) -> FlightReport:  # fmt: skip
+        progress=None, param_overrides: dict | None = None) -> FlightReport:  # fmt: skip
     """Export (into ``root`` or a temporary directory), trim and fly (module docstring).
 
     ``seconds`` overrides each step maneuver's length (default: the linear response's window,
     at least 2 s) and the turbulence run's (default 20 s); ``amplitude`` scales the reference
-    steps; ``progress(msg)`` is called before each run."""
+    steps; ``progress(msg)`` is called before each run; ``param_overrides`` replace PX4
+    parameters of the exported file (what-if runs)."""
     import time
 
     if pipe.synth is None or pipe.aero is None:
@@ -507,8 +509,8 @@ def fly(pipe, maneuvers=MANEUVERS, turbulence: str = "none", seconds: float | No
             root = stack.enter_context(tempfile.TemporaryDirectory(prefix="stripsynth-jsbsim-"))
         say("exporting the JSBSim model")
         export_model(pipe, root, stem, servo_tau=pipe.synth.actuator_tau)
-        sim = Simulator(root, stem, px4_params(pipe), pipe.aero, gyro_noise, gyro_cutoff_hz,
-                        seed)  # fmt: skip
+        params = {**px4_params(pipe), **(param_overrides or {})}
+        sim = Simulator(root, stem, params, pipe.aero, gyro_noise, gyro_cutoff_hz, seed)
         steps, hists, walls, dbl, turb = {}, {}, {}, {}, {}
 
         def window(ax):
