@@ -115,6 +115,10 @@ class Panels:
             self._gains_panel(gui)
         with tabs.add_tab("Steps", viser.Icon.CHART_LINE):
             self._steps_panel(gui)
+        with tabs.add_tab("Flight", viser.Icon.PLANE):
+            from app.flight_tab import FlightTab
+
+            self.flight_tab = FlightTab(gui, self.app)
 
     # ---------------------------------------------------------------- building
     def _file_panel(self, gui) -> None:
