@@ -13,7 +13,7 @@ from functools import cache
 
 import numpy as np
 import pytest
-from conftest import AIRCRAFT_DIR, REFERENCE
+from conftest import AIRCRAFT_DIR, REFERENCE, ROOT
 
 FT = 0.3048
 
@@ -243,3 +243,39 @@ def test_cli_bad_file_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error:") and "bad.toml" in err[0]
     assert main(["export", str(bad), "--jsbsim", str(tmp_path / "out")]) == 2
+
+
+def test_elevon_mixing_and_trim(tmp_path):
+    """A tailless elevon wing (the inviscid validation aircraft): JSBSim trims it like we do, and
+    aileron-cmd-norm > 0 raises the right elevon, lowers the left about the trim elevator and
+    rolls right."""
+    from app.fly import Simulator, export_model, px4_params
+    from app.pipeline import run_pipeline
+    from geometry.assembly import load_assembly
+
+    src = ROOT / "tests" / "data" / "validation" / "3seg_elevon.toml"
+    pipe = run_pipeline(load_assembly(src), inviscid=True)
+    export_model(pipe, tmp_path, "elevon")
+    sim = Simulator(tmp_path, "elevon", px4_params(pipe), pipe.aero)
+    assert abs(sim.trim.alpha_deg - pipe.aero.trim.alpha_deg) < 0.5
+    assert abs(sim.trim.elevator_deg - pipe.aero.trim.elevator_deg) < 1.0
+    f = sim.fdm
+    el = {s.name: s for s in sim.surfs}
+    assert set(el) == {"left1-elevon", "right1-elevon"}
+    f["fcs/aileron-cmd-norm"] = 0.2
+    for _ in range(250):
+        f.run()
+    left, right = (math.degrees(f[f"fcs/{n}-pos-rad"]) for n in ("left1-elevon", "right1-elevon"))
+    trim = sim.trim.elevator_deg
+    assert left - trim == pytest.approx(0.2 * 25.0, rel=0.02)
+    assert right - trim == pytest.approx(-0.2 * 25.0, rel=0.02)
+    assert math.degrees(f["fcs/stripsynth/aileron-rad"]) == pytest.approx(-5.0, rel=0.02)
+    assert f["velocities/p-rad_sec"] > 0.0
+
+
+def test_density_altitude_inverts_isa():
+    from aero.jsbsim_model import density_altitude
+    from geometry.conventions import isa_density
+
+    for h in (-300.0, 0.0, 1500.0, 4000.0):
+        assert density_altitude(isa_density(h)) == pytest.approx(h, abs=1e-6)
