@@ -84,7 +84,7 @@ def _first_line(text: str) -> str:
 
 
 @dataclass(frozen=True)
-class Trim:
+class JSBSimTrim:
     """JSBSim's own trim next to ours."""
 
     alpha_deg: float
@@ -189,7 +189,7 @@ class StepMetrics:
 class FlightReport:
     """Everything ``stripsynth fly`` produces."""
 
-    trim: Trim
+    trim: JSBSimTrim
     steps: dict[str, StepMetrics]  # roll_step | pitch_step | yaw_turn
     doublets: dict[str, float] = field(default_factory=dict)
     turbulence: dict[str, Any] = field(default_factory=dict)
@@ -255,7 +255,7 @@ class Simulator:
         self.surfs = surfaces(aero)
         self.trim = self._trim()
 
-    def _trim(self) -> Trim:
+    def _trim(self) -> JSBSimTrim:
         fdm = self.fdm
         with _captured_output() as out:
             fdm.run_ic()
@@ -274,8 +274,7 @@ class Simulator:
                       [fdm["inertia/ixz-slugs_ft2"], fdm["inertia/iyz-slugs_ft2"],
                        fdm["inertia/izz-slugs_ft2"]]]) * k  # fmt: skip
         # GetIxy/Ixz/Iyz return the tensor entries (FGMassBalance.h)
-        self._trim_state = self._snapshot()
-        return Trim(
+        return JSBSimTrim(
             alpha_deg=fdm["aero/alpha-deg"],
             elevator_deg=math.degrees(fdm["fcs/stripsynth/elevator-rad"]),
             throttle=fdm["fcs/throttle-pos-norm"],
@@ -287,11 +286,6 @@ class Simulator:
             mass=fdm["inertia/mass-slugs"] * 14.5939,
             inertia=i,
         )
-
-    def _snapshot(self) -> dict[str, float]:
-        keys = ["fcs/pitch-trim-cmd-norm", "fcs/roll-trim-cmd-norm", "fcs/yaw-trim-cmd-norm",
-                "fcs/throttle-cmd-norm"]  # fmt: skip
-        return {k: self.fdm[k] for k in keys}
 
     def reset(self) -> None:
         """Back to the trimmed initial state (re-trimmed: JSBSim's trim is deterministic)."""
