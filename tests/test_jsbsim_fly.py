@@ -118,3 +118,22 @@ def test_cli_fly_bad_options(capsys):
     assert main(["fly", str(src), "--amplitude", "-1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("error:") and "amplitude" in err[-1]
+
+
+def test_doublets_track_each_axis_in_turn():
+    """Roll, pitch, yaw doublets of 0.2 x the reference steps: roll and pitch reach +-command in
+    their two halves (the loops overshoot); no surface saturates."""
+    from app.fly import doublets
+
+    pipe, _, _, sim = _case("5seg_vtail")
+    cmds = {a: AMPLITUDE * d.command for a, d in pipe.synth.axes.items()}
+    sim.reset()
+    h = doublets(sim, cmds)
+    assert h.t[-1] == pytest.approx(9.0 - 1 / 250)
+    for k, axis in enumerate(("roll", "pitch")):
+        i = ("roll", "pitch", "yaw").index(axis)
+        first = (h.t >= 3.0 * k) & (h.t < 3.0 * k + 1.0)
+        second = (h.t >= 3.0 * k + 1.0) & (h.t < 3.0 * k + 2.0)
+        assert h.rate[first, i].max() >= cmds[axis]
+        assert h.rate[second, i].min() <= -cmds[axis]
+    assert h.saturated_time() == 0.0
