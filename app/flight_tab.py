@@ -12,7 +12,9 @@ import threading
 import traceback
 from typing import Any
 
+import numpy as np
 import viser
+import viser.uplot as vu
 
 log = logging.getLogger(__name__)
 MANEUVERS = ("roll_step", "pitch_step", "yaw_turn")
@@ -34,6 +36,17 @@ class FlightTab:
         self.button.on_click(lambda e: self.fly(e.client))
         self.status = gui.add_markdown("")
         self.result = gui.add_markdown("_not flown yet_")
+        empty = (np.zeros(2),) * 4
+        self.plots = {}
+        for key in MANEUVERS:  # the flown rate against the linear full model, same step
+            self.plots[key] = gui.add_uplot(
+                empty,
+                (vu.Series(label="t [s]"),
+                 vu.Series(label="command [deg/s]", stroke="#888", dash=(6, 4), width=1.5),
+                 vu.Series(label="JSBSim [deg/s]", stroke="#1f77b4", width=2),
+                 vu.Series(label="linear [deg/s]", stroke="#ff7f0e", dash=(4, 3), width=1.5)),
+                scales={"x": vu.Scale(time=False)}, title=key.replace("_", " "), aspect=1.8,
+            )  # fmt: skip
         self.busy = False
         self.thread: threading.Thread | None = None
 
@@ -68,6 +81,7 @@ class FlightTab:
                               f"{t['max_pitch_deg']:.1f} deg, a surface at its limit "
                               f"{t['saturated_s']:.2f} s"]  # fmt: skip
                 self.result.content = "\n".join(lines)
+                self._plot(rep, r.synth)
                 self.status.content = f"flown in {sum(rep.wall_s.values()):.1f} s of simulation"
             except Exception as e:  # one line for the user, the traceback in the log
                 log.error("%s", traceback.format_exc())
@@ -84,3 +98,21 @@ class FlightTab:
         self.thread.start()
         if wait:
             self.thread.join()
+
+    def _plot(self, rep, synth) -> None:
+        """Each step's rate perturbation in JSBSim with the linear prediction on its grid."""
+        for key, plot in self.plots.items():
+            m = rep.steps.get(key)
+            if m is None:
+                continue
+            ax = synth.axes[m.axis]
+            h = rep.histories[key]
+            i = ("roll", "pitch", "yaw").index(m.axis)
+            full = ax.full
+            ref = float(full.rate_cmd[-1]) if key == "yaw_turn" else float(ax.command)
+            t = h.t[h.t <= float(full.t[-1]) + 1e-9]
+            amp = m.command / ref
+            lin = np.interp(t, full.t, np.degrees(full.rate) * amp)
+            cmd = np.interp(t, full.t, np.degrees(full.rate_cmd) * amp)
+            flown = np.degrees(h.rate[: t.size, i] - h.rate[0, i])
+            plot.data = (t, cmd, flown, lin)

@@ -30,3 +30,5 @@ def test_flight_tab_flies_on_demand(app):
     for row in ("| roll_step |", "| pitch_step |", "| yaw_turn |"):
         assert row in md, md
     assert "light turbulence" in md and tab.status.content.startswith("flown in")
+    t, cmd, flown, lin = tab.plots["roll_step"].data  # JSBSim against the linear prediction
+    assert len(t) > 100 and max(flown) > 0.9 * max(cmd) and max(lin) > max(cmd)
