@@ -16,8 +16,10 @@ the printed values are the ones flown):
 * turbulence: JSBSim's MIL-F-8785C Dryden model (``atmosphere/turb-type`` 3) at the issue's
   light / moderate / severe settings, wings level under the attitude loop.
 
-The trim deflections stay in JSBSim's ``fcs/*-trim-cmd-norm`` (PX4's ``TRIM_ROLL/PITCH``); the
-controller adds its output to them, as PX4 adds ``trim`` before the clip.  Metrics compare the
+JSBSim's trim result (``fcs/*-trim-cmd-norm``) becomes the controller's trim (PX4's
+``TRIM_ROLL/PITCH/YAW``), added before the output clip as PX4 does; the integrator's
+saturation flags are PX4's allocator's: the output clip, or any surface at its travel
+(:meth:`Simulator.unallocated`).  Metrics compare the
 rate perturbation from trim with the linear prediction over the same time window.
 """
 
@@ -253,6 +255,8 @@ class Simulator:
         self.gyro = Gyro(DT, gyro_noise, gyro_cutoff_hz, seed)
         self.seed = seed
         self.surfs = surfaces(aero)
+        self._allocation()
+        self._trim_moved = False
         self.trim = self._trim()
 
     def _trim(self) -> JSBSimTrim:
@@ -298,6 +302,7 @@ class Simulator:
             fdm["propulsion/set-running"] = -1
             fdm["simulation/do_simple_trim"] = 1
         self.rate.reset()
+        self._trim_moved = False
 
     def state(self) -> dict[str, Any]:
         f = self.fdm
@@ -311,10 +316,52 @@ class Simulator:
             "V": f["velocities/vt-fps"] * FT,
         }
 
+    def _allocation(self) -> None:
+        """The mixer as the FCS has it: surfaces x inputs gains, limits, least-squares inverse."""
+        from aero.jsbsim_model import COMMANDS
+
+        self.alloc_inputs = [k for k in COMMANDS if k in self.aero.max_deflection_deg]
+        self.alloc_G = np.array([[s.gains.get(k, 0.0) for k in self.alloc_inputs]
+                                 for s in self.surfs]).reshape(len(self.surfs), -1)  # fmt: skip
+        self.alloc_pinv = np.linalg.pinv(self.alloc_G) if self.alloc_G.size else self.alloc_G.T
+        self.alloc_lim = np.radians([s.max_deflection_deg for s in self.surfs])
+        self.alloc_max = np.radians([self.aero.max_deflection_deg[k] for k in self.alloc_inputs])
+        axis = {"aileron": 0, "elevator": 1, "rudder": 2}
+        self.alloc_axis = np.array([axis[k] for k in self.alloc_inputs], int)
+        # our input [rad] = sign x torque-convention command x max_deflection (aero.jsbsim_model)
+        self.alloc_sign = np.array([{"aileron": -1.0, "elevator": -1.0, "rudder": 1.0}[k]
+                                    for k in self.alloc_inputs])  # fmt: skip
+
+    def unallocated(self, u: np.ndarray) -> np.ndarray:
+        """PX4's ``unallocated_torque`` (3,): the torque set-point ``u`` (trim included) minus
+        what the surfaces deliver once each is clipped to its travel (elevons, ruddervators:
+        one saturated surface limits two axes)."""
+        out = np.zeros(3)
+        if not self.alloc_inputs:
+            return out
+        d_in = self.alloc_sign * np.clip(u[self.alloc_axis], -1.0, 1.0) * self.alloc_max
+        d_s = self.alloc_G @ d_in
+        excess = self.alloc_pinv @ (d_s - np.clip(d_s, -self.alloc_lim, self.alloc_lim))
+        out[self.alloc_axis] = self.alloc_sign * excess / self.alloc_max
+        return out
+
+    def _move_trim(self) -> None:
+        """JSBSim's trim result becomes the controller's trim (PX4's TRIM_ROLL/PITCH/YAW, added
+        before the output clip); the FCS trim inputs go to 0 so it is not counted twice."""
+        if self._trim_moved:
+            return
+        f = self.fdm
+        r, p, y = (f[f"fcs/{k}-trim-cmd-norm"] for k in ("roll", "pitch", "yaw"))
+        self.rate.trim = np.array([r, -p, y])  # pitch: nose-down command -> torque convention
+        for k in ("roll", "pitch", "yaw"):
+            f[f"fcs/{k}-trim-cmd-norm"] = 0.0
+        self._trim_moved = True
+
     def fly(self, name: str, seconds: float, setpoint) -> History:
         """Run ``seconds`` from the current state; ``setpoint(t, state) -> (rate_sp (3,), mask
-        (3,) bool)``: axes with mask False get torque 0 (their trim only)."""
+        (3,) bool)``: axes with mask False get their trim only."""
         f = self.fdm
+        self._move_trim()
         n = int(round(seconds / DT))
         rec = {k: np.zeros((n, 3)) for k in ("rate", "sp", "att", "u")}
         sc = {k: np.zeros(n) for k in ("V", "h", "alpha", "beta")}
@@ -325,7 +372,10 @@ class Simulator:
             sp, mask = setpoint(i * DT, st)
             meas = self.gyro.measure(st["rate"])
             u = self.rate.update(meas, sp, st["V"])
-            u = np.where(mask, u, 0.0)
+            u = np.where(mask, u, self.rate.trim)
+            un = self.unallocated(u)  # the allocator's saturation flags, next sample
+            self.rate.set_saturation(self.rate.sat_pos | (un > 1e-9),
+                                     self.rate.sat_neg | (un < -1e-9))  # fmt: skip
             f["fcs/aileron-cmd-norm"] = u[0]
             f["fcs/elevator-cmd-norm"] = -u[1]  # torque convention -> nose-down positive
             f["fcs/rudder-cmd-norm"] = u[2]

@@ -271,6 +271,22 @@ def test_elevon_mixing_and_trim(tmp_path):
     assert right - trim == pytest.approx(-0.2 * 25.0, rel=0.02)
     assert math.degrees(f["fcs/stripsynth/aileron-rad"]) == pytest.approx(-5.0, rel=0.02)
     assert f["velocities/p-rad_sec"] > 0.0
+    f["fcs/aileron-cmd-norm"] = 0.0
+    # PX4's allocator flags: roll and pitch torque together drive the right elevon past its
+    # travel, so both axes have unallocated torque of the commanded sign (closed form: the
+    # right elevon asks e + a = -(0.8 + 0.8) x 25 deg, gets -25 deg; least squares splits the
+    # 15 deg excess evenly between the elevator and aileron inputs: 7.5 / 25 = 0.3 each)
+    np.testing.assert_allclose(sim.unallocated(np.array([0.8, 0.8, 0.0])), [0.3, 0.3, 0.0],
+                               atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(sim.unallocated(np.array([0.4, 0.4, 0.0])), 0.0, atol=1e-12)
+
+
+def test_unallocated_is_zero_for_separate_surfaces():
+    """Conventional ailerons / elevators / rudders: each surface serves one input with travel =
+    its input's full command, so only the output clip limits (no unallocated torque)."""
+    _, _, _, sim = _case("3seg_twin")
+    for u in ([1.0, -1.0, 1.0], [0.3, 0.7, -0.2], [5.0, 5.0, 5.0]):
+        np.testing.assert_allclose(sim.unallocated(np.array(u)), 0.0, atol=1e-12)
 
 
 def test_density_altitude_inverts_isa():
