@@ -47,7 +47,7 @@ TURBULENCE = {"light": (25.0, 3), "moderate": (50.0, 4), "severe": (75.0, 6)}
 TURB_MILSPEC = 3  # FGWinds::ttMilspec
 AT_LIMIT_DEG = 0.05  # a surface within this of its travel limit counts as at the limit
 AXIS_INDEX = {"roll": 0, "pitch": 1, "yaw": 2}
-AGL_FT = 100.0 / FT  # height above the terrain of the exported reset00.xml (AGL_M)
+AGL_FT = 100.0 / FT  # height above the terrain of reset00.xml (aero.jsbsim_model.AGL_M)
 
 
 class FlightError(StripsynthError):
@@ -257,6 +257,7 @@ class Simulator:
         self.surfs = surfaces(aero)
         self._allocation()
         self._trim_moved = False
+        self._ic = (fdm["ic/h-sl-ft"], fdm["ic/terrain-elevation-ft"])
         self.trim = self._trim()
 
     def _trim(self) -> JSBSimTrim:
@@ -291,14 +292,24 @@ class Simulator:
             inertia=i,
         )
 
-    def reset(self) -> None:
-        """Back to the trimmed initial state (re-trimmed: JSBSim's trim is deterministic)."""
+    def reset(self, raised: bool = False) -> None:
+        """Back to the trimmed initial state of ``reset00.xml`` (re-trimmed: JSBSim's trim is
+        deterministic).  ``raised``: the same, ``AGL_M`` higher, above terrain at the design
+        altitude (for the turbulence runs: JSBSim's MIL-spec model takes its height from the
+        altitude above sea level, ``FGWinds::Turbulence(in.AltitudeASL)``, so at the design
+        altitude it would see a height of 0 over terrain below sea level)."""
         fdm = self.fdm
         fdm["atmosphere/turb-type"] = 0
         fdm["fcs/aileron-cmd-norm"] = fdm["fcs/elevator-cmd-norm"] = 0.0
         fdm["fcs/rudder-cmd-norm"] = 0.0
         with _captured_output():
             fdm.reset_to_initial_conditions(0)
+            h, ground = self._ic
+            if raised:
+                h, ground = h + AGL_FT, h
+            fdm["ic/terrain-elevation-ft"] = ground
+            fdm["ic/h-sl-ft"] = h
+            fdm.run_ic()
             fdm["propulsion/set-running"] = -1
             fdm["simulation/do_simple_trim"] = 1
         self.rate.reset()
@@ -393,7 +404,10 @@ class Simulator:
                        {s.name: s.max_deflection_deg for s in self.surfs})  # fmt: skip
 
     def turbulence(self, level: str, seed: int | None = None) -> None:
+        """Reset to the raised trim (:meth:`reset`) and switch JSBSim's MIL-F-8785C turbulence
+        on at ``level``."""
         w20, sev = TURBULENCE[level]
+        self.reset(raised=True)
         f = self.fdm
         f["simulation/randomseed"] = self.seed if seed is None else seed
         f["atmosphere/turb-type"] = TURB_MILSPEC

@@ -82,12 +82,13 @@ def main() -> None:
 
 def turbulence_intensity(pipe, name: str) -> tuple[float, float, float, float]:
     """(sigma_w [m/s], std of turb-down [m/s], sigma_p formula [rad/s], std of p-turb [rad/s])
-    over 20 s of moderate turbulence, seed 1, wings level, 100 m above ground."""
+    over 20 s of moderate turbulence, seed 1, wings level (the raised start of
+    ``Simulator.turbulence``)."""
     import tempfile
 
     import numpy as np
 
-    from app.fly import AGL_FT, Simulator, export_model, px4_params
+    from app.fly import Simulator, export_model, px4_params
 
     with tempfile.TemporaryDirectory() as root:
         export_model(pipe, root, name)
@@ -98,7 +99,8 @@ def turbulence_intensity(pipe, name: str) -> tuple[float, float, float, float]:
         theta0 = math.radians(sim.trim.theta_deg)
 
         def sp(t, st):
-            rec.append((f["atmosphere/turb-down-fps"], f["atmosphere/p-turb-rad_sec"]))
+            rec.append((f["atmosphere/turb-down-fps"], f["atmosphere/p-turb-rad_sec"],
+                        f["position/h-sl-ft"]))  # fmt: skip
             return sim.att.update(st["att"][0], st["att"][1], 0.0, theta0, st["V"]), np.ones(
                 3, bool
             )
@@ -107,7 +109,8 @@ def turbulence_intensity(pipe, name: str) -> tuple[float, float, float, float]:
     r = np.array(rec)
     sig_w = 0.1 * 50.0  # ft/s: 0.1 W20 below 1000 ft
     b_ft = pipe.aero.reference.b / 0.3048
-    sig_p = 1.9 / math.sqrt(AGL_FT * b_ft) * sig_w
+    h_ft = float(r[:, 2].mean())  # JSBSim's scale length L_w = h above sea level (< 1000 ft)
+    sig_p = 1.9 / math.sqrt(h_ft * b_ft) * sig_w
     return sig_w * 0.3048, float(r[:, 0].std() * 0.3048), sig_p, float(r[:, 1].std())
 
 

@@ -5,8 +5,9 @@ JSBSim's peak and 10-90 % rise time within 10 % of the linear full-model step of
 (``AxisDesign.full``), which ties the tables, the mass, the controller and the linear model
 together.  The yaw turn entry gets 15 %: the nonlinear run flies PX4's turn coordination with
 ``tan(phi)`` and the pitch attitude loop, the linear scenario neither.  Turbulence: 20 s of
-moderate MIL-F-8785C turbulence wings level (seed 1, as ``stripsynth fly``): bank within 30 deg,
-pitch within 20 deg of trim, no surface at its limit for more than 1 s in total.
+moderate MIL-F-8785C turbulence wings level (seed 1, as ``stripsynth fly``; 100 m above terrain
+and sea level): bank within 30 deg, pitch within 20 deg of trim, no surface at its limit for
+more than 1 s in total.
 """
 
 from __future__ import annotations
@@ -63,9 +64,13 @@ def test_small_turn_entry_matches_the_linear_coordinated_turn(case):
 def test_moderate_turbulence_wings_level(case):
     from app.fly import turbulence_metrics, wings_level
 
-    _, _, _, sim = case
+    pipe, _, _, sim = case
     sim.reset()
     sim.turbulence("moderate", seed=1)
+    # JSBSim's MIL-spec scales use the height above sea level: the run starts 100 m up
+    assert sim.fdm["position/h-sl-ft"] * 0.3048 == pytest.approx(pipe.assembly.altitude + 100.0,
+                                                                 abs=0.5)  # fmt: skip
+    assert sim.fdm["position/h-agl-ft"] * 0.3048 == pytest.approx(100.0, abs=0.5)
     h = wings_level(sim, 20.0)
     m = turbulence_metrics(sim, h)
     assert m["max_bank_deg"] < 30.0
