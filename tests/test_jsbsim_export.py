@@ -295,3 +295,22 @@ def test_density_altitude_inverts_isa():
 
     for h in (-300.0, 0.0, 1500.0, 4000.0):
         assert density_altitude(isa_density(h)) == pytest.approx(h, abs=1e-6)
+
+
+def test_failed_trim_is_one_line_error(tmp_path):
+    """A model JSBSim cannot trim (the motor edited to no power): FlightError, one line."""
+    import re
+    import shutil
+
+    from app.fly import FlightError, Simulator, px4_params
+
+    pipe, _, root, _ = _case("3seg_twin")
+    bad = tmp_path / "root"
+    shutil.copytree(root, bad)
+    motor = bad / "aircraft" / "3seg_twin" / "Engines" / "stripsynth_motor.xml"
+    motor.write_text(re.sub(r"<power unit=\"WATTS\">[^<]*<", '<power unit="WATTS"> 0 <',
+                            motor.read_text()))  # fmt: skip
+    with pytest.raises(FlightError) as e:
+        Simulator(bad, "3seg_twin", px4_params(pipe), pipe.aero)
+    msg = str(e.value)
+    assert "trim" in msg and "failed" in msg and "\n" not in msg
