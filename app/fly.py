@@ -268,9 +268,10 @@ class Simulator:
             try:
                 fdm["simulation/do_simple_trim"] = 1
             except Exception as e:
+                why = [ln.strip() for ln in out().splitlines() if "trimmable" in ln]
                 raise FlightError(f"{self.root}: JSBSim's trim of '{self.stem}' failed at "
-                                  f"{self.aero.airspeed:g} m/s: {_first_line(str(e) or out())}"
-                                  ) from e  # fmt: skip
+                                  f"{self.aero.airspeed:g} m/s: {_first_line(str(e))}"
+                                  + (f" ({why[0]})" if why else "")) from e  # fmt: skip
         k = 1.35594  # JSBSim's slug ft^2 -> kg m^2
         i = np.array([[fdm["inertia/ixx-slugs_ft2"], fdm["inertia/ixy-slugs_ft2"],
                        fdm["inertia/ixz-slugs_ft2"]],
