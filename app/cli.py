@@ -286,13 +286,13 @@ def build_parser() -> argparse.ArgumentParser:
                    choices=("roll_step", "pitch_step", "yaw_turn", "doublets", "all"))  # fmt: skip
     s.add_argument("--turbulence", default="none", choices=("none", "light", "moderate", "severe"))
     s.add_argument("--seconds", type=float, default=None, metavar="S",
-                   help="length of each run (default: the linear step's window; turbulence 20 s)")
+                   help="run length (default: the linear window; turbulence 20 s)")  # fmt: skip
     s.add_argument("--amplitude", type=float, default=1.0,
-                   help="fraction of the synthesis' reference steps (default 1)")
+                   help="fraction of the synthesis' reference steps (default 1)")  # fmt: skip
     s.add_argument("--gyro-noise", type=float, default=0.0, metavar="RAD_S",
-                   help="gyro white noise, standard deviation [rad/s] (default 0)")
+                   help="gyro white noise, standard deviation [rad/s] (default 0)")  # fmt: skip
     s.add_argument("--gyro-cutoff", type=float, default=0.0, metavar="HZ",
-                   help="gyro low pass as PX4's IMU_GYRO_CUTOFF (default 0: none)")
+                   help="gyro low pass as PX4's IMU_GYRO_CUTOFF (default 0: none)")  # fmt: skip
     s.add_argument("-o", "--out", metavar="DIR", help="write CSV, figures, flight.json, model")
     s.add_argument("--json", action="store_true", help="print the JSON document")
     s.add_argument("--model", choices=models, default=None)
