@@ -9,11 +9,10 @@ re-analysing after an edit that leaves the geometry alone (mass, CG, airspeed) s
 
 from __future__ import annotations
 
-import threading
-
 import numpy as np
 
 from aero.airfoil import section_data
+from aero.blas import use_blas_threads
 from aero.classic import ClassicModel
 from aero.coupled import N_FLAP, N_MAIN, CoupledModel
 from aero.derivatives import coefficients, derivative_states, derivatives_from
@@ -23,6 +22,7 @@ from aero.linear import linear_from_loads, linear_states, name_modes
 from aero.result import AeroResult, SectionData, StripLoads, Trim
 from aero.trim import PITCH_INPUT, body_velocity, trim
 from geometry.aircraft import Aircraft
+from geometry.cache import LockedCache
 from geometry.conventions import reynolds
 from geometry.mass import MassProperties, mass_properties
 from geometry.strips import DEFAULT_DENSITY, Strips, make_strips
@@ -67,23 +67,17 @@ def surface_sections(
 # same assembly, so repeated analyses (GUI re-renders, benchmarks, design-only edits) skip the
 # strip cutting.  Keyed by identity (Aircraft holds arrays: no hash); the entry keeps the object
 # alive so an id is never reused while cached.
-_STRIPS: dict[tuple[int, float, str], tuple[object, Strips]] = {}
-_STRIPS_SIZE = 8
-_STRIPS_LOCK = threading.Lock()  # the app's worker and its AVL thread may analyse at once
+_STRIPS = LockedCache(8, name="strips")
 
 
 def _strips_of(aircraft: Aircraft, density: float, spacing: str) -> Strips:
     key = (id(aircraft), float(density), spacing)
-    with _STRIPS_LOCK:
-        hit = _STRIPS.get(key)
+    hit = _STRIPS.get(key)
     if hit is not None and hit[0] is aircraft:
         return hit[1]
     strips = refine_junctions(make_strips(aircraft, density, spacing=spacing), aircraft)
-    with _STRIPS_LOCK:
-        _STRIPS[key] = (aircraft, strips)
-        while len(_STRIPS) > _STRIPS_SIZE:
-            _STRIPS.pop(next(iter(_STRIPS)))
-    return strips
+    got = _STRIPS.put(key, (aircraft, strips))
+    return got[1] if got[0] is aircraft else strips
 
 
 def analyze(
@@ -110,6 +104,14 @@ def analyze(
     (ahead, behind hinge) element counts of control strips in the coupled model ((1, 0): plain).
     Raises :class:`AeroError` when the aircraft cannot be trimmed.
     """
+    use_blas_threads()  # one BLAS thread count for every analysis: reproducible numbers
+    return _analyze(source, model=model, inviscid=inviscid, density=density,
+                    spacing=spacing, airspeed=airspeed, air_density=air_density, mass=mass,
+                    strips=strips, chordwise=chordwise)  # fmt: skip
+
+
+def _analyze(source, *, model, inviscid, density, spacing, airspeed, air_density, mass, strips,
+             chordwise) -> AeroResult:  # fmt: skip
     altitude = 0.0
     if isinstance(source, Aircraft):
         aircraft = source

@@ -25,14 +25,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from aero.blas import use_blas_threads
 from aero.forces import Loads, SectionArrays, cross, effective_flap, flap_deflection
 from geometry.aircraft import Aircraft
+from geometry.cache import LockedCache, digest
 from geometry.conventions import Y_AXIS
 from geometry.strips import Strips
 
 SPAN_EFFICIENCY = 0.95
 #: State-linear maps per geometry + CG (a few entries: warm re-analyses reuse them).
-_MAPS: dict[bytes, dict] = {}
+_MAPS = LockedCache(8, name="classic maps")
 
 
 def surface_aspect_ratios(aircraft: Aircraft, strips: Strips) -> tuple[np.ndarray, np.ndarray]:
@@ -97,16 +99,10 @@ class ClassicModel:
         the collocation points and along the plane basis ``t1, t2`` at the quarter chord are
         ``(B,6) @ (6,kN)`` products of the state ``(vel, omega)``; the totals are one
         ``(B,3N) @ (3N,6)`` product of per-strip coefficients with fixed vectors."""
-        from aero.coupled import _digest
-
         st = self.strips
-        key = _digest(st.r_qc, st.normal, st.chord_vec, st.span_vec, st.chord, self.r_col,
+        key = digest(st.r_qc, st.normal, st.chord_vec, st.span_vec, st.chord, self.r_col,
                       self.cg, self.sec.cla, self.in_wash, self.wing_surface)  # fmt: skip
-        maps = _MAPS.get(key)
-        if maps is None:
-            maps = _MAPS[key] = self._maps()
-            while len(_MAPS) > 8:
-                _MAPS.pop(next(iter(_MAPS)))
+        maps = _MAPS.get_or_compute(key, self._maps)
         for k, v in maps.items():
             setattr(self, k, v)
         self._wm = self.is_wing & (st.surface == self.wing_surface)
@@ -141,12 +137,10 @@ class ClassicModel:
         self, vel: np.ndarray, omega: np.ndarray, controls: np.ndarray, detail: bool = False
     ) -> Loads:
         """Forces and moments about the CG for B states (see :mod:`aero.forces`)."""
-        from aero.coupled import blas_threads
-
         if not hasattr(self, "_fm"):
+            use_blas_threads()  # small products: one BLAS thread (aero.blas)
             self._prepare()
-        with blas_threads():  # small products: one BLAS thread (see aero.coupled)
-            return self._evaluate(vel, omega, controls, detail)
+        return self._evaluate(vel, omega, controls, detail)
 
     def _evaluate(self, vel, omega, controls, detail):
         st, sec, n = self.strips, self.sec, self.strips.n

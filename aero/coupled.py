@@ -59,10 +59,6 @@ Forces
 
 from __future__ import annotations
 
-import hashlib
-import threading
-from collections import OrderedDict
-from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -70,6 +66,7 @@ import numpy as np
 from scipy.linalg import lu_factor, lu_solve
 from scipy.optimize import brentq
 
+from aero.blas import use_blas_threads
 from aero.forces import (
     Loads,
     SectionArrays,
@@ -77,58 +74,9 @@ from aero.forces import (
     effective_flap,
     flap_deflection,
 )
+from geometry.cache import LockedCache, digest, nbytes
 from geometry.conventions import AFT
 from geometry.strips import Strips
-
-#: BLAS threads for this model's matrices (a few hundred to ~1,600 unknowns): one thread was
-#: 2-5x faster than OpenBLAS's default on the 2-core development machine under load (threads
-#: contend with the app's other work); ``None`` leaves OpenBLAS alone.
-BLAS_THREADS: int | None = 1
-
-
-@contextmanager
-def blas_threads(n: int | None = None):
-    """Temporarily set the thread count of the OpenBLAS copies numpy and scipy loaded (found in
-    /proc/self/maps; a no-op where that or the symbols are unavailable)."""
-    n = BLAS_THREADS if n is None else n
-    libs = _openblas() if n else []
-    old = [get() for get, _ in libs]
-    for _, set_ in libs:
-        set_(n)
-    try:
-        yield
-    finally:
-        for (_, set_), o in zip(libs, old, strict=True):
-            set_(o)
-
-
-@lru_cache(maxsize=1)
-def _openblas() -> list:
-    import ctypes
-
-    found = []
-    try:
-        paths = sorted({ln.split()[-1] for ln in open("/proc/self/maps") if "openblas" in ln})
-    except OSError:
-        return found
-    for p in paths:
-        try:
-            lib = ctypes.CDLL(p)
-        except OSError:
-            continue
-        for suffix in ("64_", ""):
-            for pre in ("scipy_openblas", "openblas"):
-                g, s = f"{pre}_get_num_threads{suffix}", f"{pre}_set_num_threads{suffix}"
-                if hasattr(lib, g) and hasattr(lib, s):
-                    get, set_ = getattr(lib, g), getattr(lib, s)
-                    get.restype, set_.argtypes = ctypes.c_int, [ctypes.c_int]
-                    found.append((get, set_))
-                    break
-            else:
-                continue
-            break
-    return found
-
 
 #: Vortex core radius as a fraction of the strip width.
 CORE_FRACTION = 0.1
@@ -450,19 +398,8 @@ def _bound_core4(strips: Strips, recv: np.ndarray, ind: np.ndarray):
 #: Byte budget of the block cache (LRU): 5seg_vtail's main system and both surface kappa systems
 #: take ~25 MB.
 BLOCK_CACHE_BYTES = 96 * 2**20
-_BLOCKS: OrderedDict[bytes, tuple[np.ndarray, ...]] = OrderedDict()
-_block_bytes = 0
-_LOCK = threading.Lock()  # the GUI analyses from a worker thread too
-
-
-def _digest(*arrays) -> bytes:
-    """Content hash of arrays (dtype, shape and bytes)."""
-    h = hashlib.blake2b(digest_size=20)
-    for a in arrays:
-        a = np.ascontiguousarray(a)
-        h.update(f"{a.dtype.str}{a.shape}".encode())
-        h.update(a.tobytes())
-    return h.digest()
+_BLOCKS = LockedCache(BLOCK_CACHE_BYTES, getsizeof=nbytes, name="influence blocks")
+_digest = digest
 
 
 def _model_constants() -> bytes:
@@ -477,37 +414,10 @@ def _relabel(*ids: np.ndarray) -> np.ndarray:
     return np.argsort(np.argsort(first))[inv]
 
 
-def _block_get(key: bytes):
-    with _LOCK:
-        blk = _BLOCKS.get(key)
-        if blk is not None:
-            _BLOCKS.move_to_end(key)
-        return blk
-
-
-def _block_put(key: bytes, blk: tuple[np.ndarray, ...]) -> None:
-    global _block_bytes
-    size = sum(b.nbytes for b in blk)
-    if size > BLOCK_CACHE_BYTES // 4:
-        return
-    with _LOCK:
-        if key in _BLOCKS:
-            return
-        _BLOCKS[key] = blk
-        _block_bytes += size
-        while _block_bytes > BLOCK_CACHE_BYTES and _BLOCKS:
-            _, old = _BLOCKS.popitem(last=False)
-            _block_bytes -= sum(b.nbytes for b in old)
-
-
 def clear_caches() -> None:
     """Forget every cached block, surface ``kappa`` and factored system (benchmarks, tests)."""
-    global _block_bytes
-    with _LOCK:
-        _BLOCKS.clear()
-        _block_bytes = 0
-        _KAPPA.clear()
-        _CACHE.clear()
+    for c in (_BLOCKS, _KAPPA, _CACHE):
+        c.clear()
 
 
 def _groups(ids: np.ndarray) -> list[np.ndarray | slice]:
@@ -561,12 +471,11 @@ def _velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs,
             # which receiving/inducing strips share a surface / a panel, as small matrices
             same = _digest(sr[1][:, None] == se[1][None, :], pr[1][:, None] == pe[1][None, :])
             key = kr + ke + same + const
-            blk = _block_get(key)
+            blk = _BLOCKS.get(key)
             if blk is None:
-                blk = tuple(_induced(points[r], [d[r] for d in dirs], r_a[c], r_b[c],
-                                     _bound_core4(strips, recv[r], idx[c]), ta4[c],
-                                     tb4[c]))  # fmt: skip
-                _block_put(key, blk)
+                blk = _BLOCKS.put(key, tuple(_induced(
+                    points[r], [d[r] for d in dirs], r_a[c], r_b[c],
+                    _bound_core4(strips, recv[r], idx[c]), ta4[c], tb4[c])))  # fmt: skip
             sel = (
                 (r, c)
                 if isinstance(r, slice) and isinstance(c, slice)
@@ -604,8 +513,7 @@ def _subset(strips: Strips, m: np.ndarray) -> Strips:
     return replace(strips, **per)
 
 
-_KAPPA: OrderedDict[bytes, np.ndarray] = OrderedDict()
-_KAPPA_SIZE = 64
+_KAPPA = LockedCache(64, name="surface kappa")
 
 #: Spanwise resolution of the kappa solve (:func:`coarsen`): each run of like strips is merged to
 #: ``max(KAPPA_STRIPS_PER_PANEL, KAPPA_DENSITY_FRACTION * its density)`` strips per metre (at
@@ -807,17 +715,11 @@ def flap_factors(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int) -
         ssec = _Sections(cla=sec.cla[m], tau=sec.tau[m])
         per_panel = KAPPA_STRIPS_PER_PANEL
         key = surface_key(sub, ssec, n_main, n_flap) + repr(per_panel).encode()
-        with _LOCK:
-            k = _KAPPA.get(key)
-            if k is not None:
-                _KAPPA.move_to_end(key)
+        k = _KAPPA.get(key)
         if k is None:
             k = _surface_kappa(sub, ssec, n_main, n_flap, per_panel)
             k.setflags(write=False)
-            with _LOCK:
-                _KAPPA[key] = k
-                while len(_KAPPA) > _KAPPA_SIZE:
-                    _KAPPA.popitem(last=False)
+            k = _KAPPA.put(key, k)
         kappa[m] = k
     return kappa
 
@@ -861,19 +763,18 @@ def build_elements(
                     vt=np.concatenate([v1, v2]), t1=t1, t2=t2)  # fmt: skip
 
 
-def geometry_key(strips: Strips, sec: SectionArrays, *extra) -> str:
-    """Hash of everything the influence matrix depends on (for the caller's cache)."""
-    h = hashlib.sha1()
-    arrays = (strips.r_a, strips.r_b, strips.chord, strips.chord_vec, strips.normal, strips.width,
-              strips.control_chord_fraction, strips.panel, sec.cla, sec.tau)  # fmt: skip
-    for arr in arrays:
-        h.update(np.ascontiguousarray(arr, dtype=float).tobytes())
-    h.update(repr(extra).encode())
-    return h.hexdigest()
+def geometry_key(strips: Strips, sec: SectionArrays, *extra) -> bytes:
+    """Hash of everything the factored system depends on: the strips' geometry, control chord
+    fractions and control gains, which strips share a panel / surface / module (cores, flap
+    groups), the section lift slopes and ``tau``, and ``extra`` (element counts, constants)."""
+    gains = [strips.control_gain[k] for k in sorted(strips.control_gain)]
+    return digest(strips.r_a, strips.r_b, strips.chord, strips.chord_vec, strips.normal,
+                  strips.span_vec, strips.width, strips.control_chord_fraction, *gains,
+                  _relabel(strips.panel), _relabel(strips.surface), _relabel(strips.module),
+                  sec.cla, sec.tau) + repr(extra).encode()  # fmt: skip
 
 
-_CACHE: OrderedDict[str, Elements] = OrderedDict()
-_CACHE_SIZE = 8
+_CACHE = LockedCache(8, name="factored systems")
 
 
 def cached_elements(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int) -> Elements:
@@ -884,14 +785,19 @@ def cached_elements(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int
     )
     el = _CACHE.get(key)
     if el is None:
-        with blas_threads():
-            el = build_elements(strips, sec, n_main, n_flap)
-        _CACHE[key] = el
-        while len(_CACHE) > _CACHE_SIZE:
-            _CACHE.popitem(last=False)
-    else:
-        _CACHE.move_to_end(key)
+        el = _CACHE.put(key, build_elements(strips, sec, n_main, n_flap))
     return el
+
+
+def solve_factored(lu: tuple[np.ndarray, np.ndarray], rhs: np.ndarray) -> np.ndarray:
+    """``A x = rhs`` from the LU factors ``(lu, piv)`` of :func:`scipy.linalg.lu_factor`, safe
+    to call from several threads on one (cached) factorisation.
+
+    SciPy's LAPACK wrapper of ``getrs`` (1.17) turns the 0-based pivots into 1-based ones *in
+    place* around the call and back afterwards, so concurrent solves with one shared ``piv``
+    corrupt it (wrong solutions, heap corruption: 4 threads gave Cl_p 3 % off and crashes);
+    each call gets its own copy of the pivots (N integers)."""
+    return lu_solve((lu[0], lu[1].copy()), rhs, check_finite=False)
 
 
 def velocity_maps(points: np.ndarray, cg: np.ndarray, dirs) -> np.ndarray:
@@ -925,6 +831,7 @@ class CoupledModel:
     ):
         self.strips, self.sec, self.cg, self.density = strips, sec, np.asarray(cg, float), density
         self.inputs = sec.inputs
+        use_blas_threads()
         self.el = el = cached_elements(strips, sec, n_main, n_flap)
         st = strips
         dl = st.r_b - st.r_a
@@ -965,9 +872,8 @@ class CoupledModel:
         vn, c1, c2 = vc[:, :n], vc[:, n : 2 * n], vc[:, 2 * n :]
         vpm = np.sqrt(c1 * c1 + c2 * c2)
         rhs = -(vn + vpm * (-self._alpha_l0 + el.flap_weight * d_eff))
-        with blas_threads():
-            g = lu_solve(el.lu, np.ascontiguousarray(rhs.T), check_finite=False)  # (N,B)
-            vind = el.vt @ g  # (2N,B): induced flow along t1, t2 at the bound midpoints
+        g = solve_factored(el.lu, np.ascontiguousarray(rhs.T))  # (N,B)
+        vind = el.vt @ g  # (2N,B): induced flow along t1, t2 at the bound midpoints
         g = g.T
         vm = x @ self._m_mid
         a1 = vm[:, :n] + vind[:n].T

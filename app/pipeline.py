@@ -56,7 +56,15 @@ def run_pipeline(
     synthesize: bool = True,
 ) -> PipelineResult:
     """Run every stage that can run. ``model`` defaults to the file's ``[analysis] model``,
-    then "coupled"."""
+    then "coupled".  Thread-safe; every stage runs under one BLAS thread count
+    (:func:`aero.blas.use_blas_threads`), so results do not depend on what other threads run."""
+    from aero.blas import use_blas_threads
+
+    use_blas_threads()
+    return _run(assembly, model=model, inviscid=inviscid, synthesize=synthesize)
+
+
+def _run(assembly: Assembly, *, model: str | None, inviscid: bool, synthesize: bool):
     from aero.analysis import analyze
     from geometry.layout import build_aircraft
     from synth.design import synthesize_result

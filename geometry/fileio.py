@@ -4,35 +4,47 @@ or a full disk never leaves a half-written assembly, parameter file, mesh or rep
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
 from pathlib import Path
+
+
+def _create_temp(path: Path) -> tuple[int, Path]:
+    """Create a new, empty temporary file beside ``path``: (descriptor, its path).
+
+    Opened with mode 0666 and ``O_EXCL``: the kernel applies the process umask itself, so a new
+    file gets the usual ``0666 & ~umask`` without reading the umask (``os.umask`` can only be
+    read by setting it, which is process-wide and races with other threads creating files)."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0)
+    for _ in range(100):
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
+        try:
+            return os.open(tmp, flags, 0o666), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"{path}: no free temporary file name beside it")
 
 
 def atomic_write(path: str | os.PathLike, data: str | bytes) -> Path:
     """Write ``data`` to a temporary file beside ``path``, fsync it, then ``os.replace`` it over
     ``path``.  Text is written as UTF-8 with ``\\n`` line ends.  On any failure the old file is
-    untouched and no temporary file is left behind.  Returns ``Path(path)``."""
+    untouched and no temporary file is left behind.  An existing file's permission bits are kept;
+    a new file gets ``0666 & ~umask``.  Returns ``Path(path)``."""
     path = Path(path)
     raw = data.encode("utf-8") if isinstance(data, str) else data
-    try:  # keep an existing file's permissions; a new one gets the usual 0666 & ~umask
-        mode = path.stat().st_mode & 0o7777
+    try:
+        mode: int | None = path.stat().st_mode & 0o7777
     except FileNotFoundError:
-        mode = 0o666 & ~_umask()
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        mode = None
+    fd, tmp = _create_temp(path)
     try:
         with os.fdopen(fd, "wb") as f:
+            if mode is not None:
+                os.fchmod(f.fileno(), mode)
             f.write(raw)
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, mode)  # mkstemp creates 0600
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     return path
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask

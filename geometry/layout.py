@@ -7,13 +7,11 @@ y right, z down ("up" is -z).  Lengths m, angles rad inside (degrees in params).
 from __future__ import annotations
 
 import math
-import threading
-from collections import OrderedDict
-from typing import Any
 
 import numpy as np
 
 from geometry.aircraft import Aircraft, Body, ControlSurface, Panel, Reference
+from geometry.cache import LockedCache
 from geometry.catalog import resolve_params
 from geometry.errors import AssemblyError
 
@@ -23,9 +21,7 @@ REFERENCE_PORT = {"wing_segment": "nose", "tail": "front", "vtail": "front", "po
 DETACHED_ORIGIN = np.array([-2.0, 0.0, 0.0])
 DETACHED_STEP = np.array([0.0, 0.8, 0.0])
 
-_CACHE: OrderedDict[int, tuple[Any, Aircraft]] = OrderedDict()
-_CACHE_SIZE = 32
-_CACHE_LOCK = threading.Lock()  # the GUI session builds from a worker thread too
+_CACHE = LockedCache(32, name="aircraft")
 
 
 def _outboard(sign: float, dihedral_deg: float) -> np.ndarray:
@@ -211,17 +207,12 @@ def build_aircraft(asm) -> Aircraft:
 
     Results are cached per Assembly object (assemblies are immutable; edits make new ones)."""
     key = id(asm)  # safe: the cache holds the assembly, so its id cannot be reused meanwhile
-    with _CACHE_LOCK:
-        hit = _CACHE.get(key)
-        if hit is not None and hit[0] is asm:
-            _CACHE.move_to_end(key)
-            return hit[1]
+    hit = _CACHE.get(key)
+    if hit is not None and hit[0] is asm:
+        return hit[1]
     ac = _build(asm)
-    with _CACHE_LOCK:
-        _CACHE[key] = (asm, ac)
-        while len(_CACHE) > _CACHE_SIZE:
-            _CACHE.popitem(last=False)
-    return ac
+    got = _CACHE.put(key, (asm, ac))  # another thread's build of the same assembly may win
+    return got[1] if got[0] is asm else ac
 
 
 def _build(asm) -> Aircraft:

@@ -357,13 +357,22 @@ def test_numpy_values_are_stored_as_python(asm3, tmp_path):
 
 
 def test_atomic_write_permissions(tmp_path):
-    """New files get 0666 & ~umask (not mkstemp's 0600); existing files keep their mode."""
+    """New files get 0666 & ~umask (not mkstemp's 0600); existing files keep their mode; the
+    process umask is never changed (it is process-wide: other threads create files too)."""
+    import unittest.mock
+
     from geometry.fileio import atomic_write
 
-    new = atomic_write(tmp_path / "new.txt", "a")
-    mask = os.umask(0)
-    os.umask(mask)
-    assert new.stat().st_mode & 0o777 == 0o666 & ~mask
+    mask = os.umask(0o027)  # a umask other than the usual 022, set by the test itself
+    try:
+        with unittest.mock.patch("os.umask", side_effect=AssertionError("os.umask called")):
+            new = atomic_write(tmp_path / "new.txt", "a")
+    finally:
+        os.umask(mask)
+    assert new.stat().st_mode & 0o777 == 0o640
+    os.chmod(new, 0o604)
+    atomic_write(new, b"c")
+    assert new.stat().st_mode & 0o777 == 0o604 and new.read_bytes() == b"c"
     os.chmod(new, 0o640)
     atomic_write(new, b"b")
     assert new.stat().st_mode & 0o777 == 0o640 and new.read_bytes() == b"b"
