@@ -50,4 +50,3 @@ def test_pipeline_from_four_threads_equals_single_threaded():
         for i, g in zip(order, got, strict=True):
             assert g == single[i], f"case {i} differs under threads"
     assert blas_thread_counts() and all(n == BLAS_THREADS for n in blas_thread_counts())
-
