@@ -17,7 +17,7 @@ from aero.classic import ClassicModel
 from aero.coupled import N_FLAP, N_MAIN, CoupledModel
 from aero.derivatives import coefficients, derivative_states, derivatives_from
 from aero.errors import AeroError
-from aero.forces import refine_junctions, section_arrays
+from aero.forces import section_arrays
 from aero.linear import linear_from_loads, linear_states, name_modes
 from aero.result import AeroResult, SectionData, StripLoads, Trim
 from aero.trim import PITCH_INPUT, body_velocity, trim
@@ -75,7 +75,7 @@ def _strips_of(aircraft: Aircraft, density: float, spacing: str) -> Strips:
     hit = _STRIPS.get(key)
     if hit is not None and hit[0] is aircraft:
         return hit[1]
-    strips = refine_junctions(make_strips(aircraft, density, spacing=spacing), aircraft)
+    strips = make_strips(aircraft, density, spacing=spacing)
     got = _STRIPS.put(key, (aircraft, strips))
     return got[1] if got[0] is aircraft else strips
 

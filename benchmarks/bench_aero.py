@@ -48,9 +48,7 @@ def main() -> None:
     asm = load_assembly(ROOT / "assets/aircraft/5seg_vtail.toml")
     ac = build_aircraft(asm)
     mp = mass_properties(ac)
-    from aero.forces import refine_junctions
-
-    st = refine_junctions(make_strips(ac, DEFAULT_DENSITY), ac)
+    st = make_strips(ac, DEFAULT_DENSITY)
     kw = dict(airspeed=asm.airspeed, air_density=asm.density, mass=mp, strips=st)
     print(f"5seg_vtail, {DEFAULT_DENSITY:.0f} strips/m: {st.n} strips")
     res = {}
@@ -80,7 +78,7 @@ def main() -> None:
                 coupled.clear_caches()
             a2 = set_field(asm, "right2", "span", 0.5 + 0.004 * (i + 1))
             ac2 = build_aircraft(a2)
-            st2 = refine_junctions(make_strips(ac2, DEFAULT_DENSITY), ac2)
+            st2 = make_strips(ac2, DEFAULT_DENSITY)
             t = time.perf_counter()
             analyze(ac2, **dict(kw, strips=st2))
             out.append(time.perf_counter() - t)
@@ -105,7 +103,7 @@ def main() -> None:
             print("  OptVL not installed: skipped")
     print("cost vs strip count (coupled; classic warm):")
     for dens in (24, 48, 96, 192, 384, 600):
-        s = refine_junctions(make_strips(ac, dens), ac)
+        s = make_strips(ac, dens)
         k = dict(kw, strips=s)
         coupled.clear_caches()
         t = time.perf_counter()

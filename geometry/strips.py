@@ -12,6 +12,7 @@ import numpy as np
 
 from geometry.aircraft import Aircraft
 from geometry.conventions import CONTROL_INPUTS
+from geometry.junctions import over_chord
 
 #: Default strip density [strips per metre of panel length; tails ``KIND_SCALE`` times that];
 #: chosen in ``aero`` by the convergence study (every key derivative of the reference aircraft
@@ -82,8 +83,9 @@ def _edges(n: int, spacing: str, cuts=(), counts=None) -> np.ndarray:
 def junctions(aircraft: Aircraft, tol: float = 1e-3) -> list[list[float]]:
     """Per panel (``aircraft.panels`` order), the sorted span fractions ``0 < t < 1`` at which
     another surface's panel ends on it (a fin standing on its tailplane): a panel end point that
-    lies in the panel's plane (within 2 % of its chord), over its chord and ``tol`` inside its
-    span.  :func:`make_strips` puts a strip edge there, with uniform strips on either side."""
+    lies in the panel's plane and over its chord (:func:`geometry.junctions.over_chord`) and
+    ``tol`` inside its span.  :func:`make_strips` puts a strip edge there, with uniform strips on
+    either side: the only place strips are split at junctions."""
     out: list[list[float]] = []
     for p in aircraft.panels:
         a, b = np.asarray(p.le_start, float), np.asarray(p.le_end, float)
@@ -101,16 +103,15 @@ def junctions(aircraft: Aircraft, tol: float = 1e-3) -> list[list[float]]:
                 if not tol < t < 1.0 - tol:
                     continue
                 c = p.chord_start + t * (p.chord_end - p.chord_start)
-                on = rel - t * d
-                dc = float(on @ cv)
-                if abs(float(on @ nrm)) < 0.02 * c and -0.01 * c < dc < 1.01 * c:
+                if over_chord(rel - t * d, cv, nrm, c):
                     ts.add(round(t, 9))
         out.append(sorted(ts))
     return out
 
 
 def _interval_counts(n_total: float, cuts: list[float]) -> list[int]:
-    """Strips per sub-interval between ``[0, *cuts, 1]`` at ``n_total`` strips per panel."""
+    """Strips per sub-interval between ``[0, *cuts, 1]`` at ``n_total`` strips per panel, each
+    rounded up (the small epsilon keeps 96 * 0.5 = 48 from becoming 49 through rounding)."""
     t = [0.0, *cuts, 1.0]
     pairs = zip(t[:-1], t[1:], strict=True)
     return [max(1, math.ceil(n_total * (t1 - t0) - 1e-9)) for t0, t1 in pairs]
@@ -122,9 +123,8 @@ def _panel_cuts(aircraft: Aircraft, density: float, per_module: dict[str, int], 
     out = []
     for p, cuts in zip(aircraft.panels, junctions(aircraft), strict=True):
         if p.module_id in per_module:
-            out.append(([], [max(1, int(per_module[p.module_id]))]))
+            out.append((cuts, _interval_counts(max(1, int(per_module[p.module_id])), cuts)))
             continue
-        # the small epsilon keeps 96 * 0.5 = 48 from becoming 49 through rounding
         n = _interval_counts(density * scale.get(p.kind, 1.0) * p.length, cuts)
         if sum(n) < MIN_PER_PANEL:
             n = _interval_counts(MIN_PER_PANEL, cuts)
@@ -151,7 +151,8 @@ def make_strips(
     kind_scale: dict[str, float] | None = None,
 ) -> Strips:
     """Cut every panel into strips: ``ceil(density * length)`` per panel (at least
-    ``MIN_PER_PANEL``), or ``per_module[id]`` strips per panel of that module;
+    ``MIN_PER_PANEL``), or ``per_module[id]`` strips per panel of that module (shared out over
+    the two sides of a junction, each side's share rounded up);
     ``spacing`` "uniform" or "cosine" (bunched at both panel ends).  Junctions
     (:func:`junctions`: a fin standing on a tailplane) get a strip edge, with
     ``ceil(density * length)`` strips spread over each side (equal widths left and right of a

@@ -17,7 +17,6 @@ from aero.forces import (
     pitch_rate_camber,
     point_velocity,
     profile_and_moment,
-    refine_junctions,
     section_arrays,
 )
 from geometry.assembly import load_assembly
@@ -80,7 +79,7 @@ NAMES = ["3seg_twin", "5seg_twin", "5seg_vtail"]
 def test_classic_evaluate_matches_reference(name):
     asm = load_assembly(f"assets/aircraft/{name}.toml")
     ac = build_aircraft(asm)
-    st = refine_junctions(make_strips(ac, 24.0), ac)
+    st = make_strips(ac, 24.0)
     per, *_ = surface_sections(ac, st, asm.airspeed, asm.density, False)
     sec = section_arrays(st, per, False)
     model = classic.ClassicModel(ac, st, sec, mass_properties(ac).cg, asm.density)

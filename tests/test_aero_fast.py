@@ -1,6 +1,6 @@
 """The coupled model's fast path (fused, projected Biot-Savart blocks; LU + projected induced
 velocities; state-linear maps in ``evaluate``) against the plain reference formulas kept here:
-the (P,E,3) :func:`aero.coupled.horseshoe_velocity` with the full core array, and the original
+the (P,E,3) :func:`aero.vortex.horseshoe_velocity` with the full core array, and the original
 (B,N,3) evaluation with ``point_velocity`` / ``in_plane`` / ``profile_and_moment``."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.linalg import lu_solve
 
-from aero import coupled
+from aero import chordwise, coarsen, coupled, flap3d, grouping, influence, vortex
 from aero.analysis import surface_sections
 from aero.forces import (
     cross,
@@ -21,7 +21,6 @@ from aero.forces import (
     pitch_rate_camber,
     point_velocity,
     profile_and_moment,
-    refine_junctions,
     section_arrays,
 )
 from geometry.assembly import load_assembly
@@ -34,25 +33,25 @@ from geometry.strips import make_strips
 def _case(name: str, density: float = 12.0):
     asm = load_assembly(f"assets/aircraft/{name}.toml")
     ac = build_aircraft(asm)
-    st = refine_junctions(make_strips(ac, density), ac)
+    st = make_strips(ac, density)
     per, *_ = surface_sections(ac, st, asm.airspeed, asm.density, False)
     return asm, st, section_arrays(st, per, False), mass_properties(ac)
 
 
 def _reference_velocity(st, recv, idx, r_a, r_b, points):
-    rc = coupled.cross_surface_bound_core(st, recv, idx)
-    trail = coupled.trailing_cores(coupled.core_radius(st)[idx], r_a, r_b)
-    return coupled.horseshoe_velocity(points, r_a, r_b, rc, rc_trail=trail)
+    rc = vortex.cross_surface_bound_core(st, recv, idx)
+    trail = vortex.trailing_cores(vortex.core_radius(st)[idx], r_a, r_b)
+    return vortex.horseshoe_velocity(points, r_a, r_b, rc, rc_trail=trail)
 
 
 @pytest.mark.parametrize("name", ["3seg_twin", "5seg_twin", "5seg_vtail"])
 def test_influence_matches_reference(name):
     _, st, sec, _ = _case(name)
     for n_main, n_flap in ((1, 0), (2, 2)):
-        idx, r_a, r_b, r_col, _ = coupled._layout(st, sec, n_main, n_flap)
+        idx, r_a, r_b, r_col, _ = chordwise.layout(st, sec, n_main, n_flap)
         ref = np.einsum("pek,pk->pe", _reference_velocity(st, idx, idx, r_a, r_b, r_col),
                         st.normal[idx])  # fmt: skip
-        fast = coupled._normalwash(st, idx, r_a, r_b, r_col)
+        fast = influence.normalwash(st, idx, r_a, r_b, r_col)
         assert np.abs(fast - ref).max() <= 1e-12 * np.abs(ref).max()
 
 
@@ -68,7 +67,7 @@ def test_evaluate_matches_reference(name):
     ctl = 0.1 * rng.standard_normal((nb, len(model.inputs)))
     fast = model.evaluate(vel, om, ctl, detail=True)
     # reference: the original evaluation with the explicit induced-velocity operator
-    idx, r_a, r_b, _, _ = coupled._layout(st, sec, 1, 0)
+    idx, r_a, r_b, _, _ = chordwise.layout(st, sec, 1, 0)
     vm = _reference_velocity(st, np.arange(st.n), idx, r_a, r_b, st.r_qc)
     d_eff = effective_flap(flap_deflection(ctl, sec))
     vcol = point_velocity(el.r_col, cg, vel, om)
@@ -99,18 +98,18 @@ def _reference_kappa(st, sec, n_main=2, n_flap=2):
     kappa = np.ones(st.n)
     cf = st.control_chord_fraction
     flapped = (cf > 0) & (cf < 1)
-    for group in coupled.surface_groups(st):
+    for group in grouping.surface_groups(st):
         m = np.isin(st.surface, group)
         if not np.any(flapped[m]):
             continue
-        fine = coupled._subset(st, m)
-        sub, ssec = coupled.coarsen(fine, coupled._Sections(cla=sec.cla[m], tau=sec.tau[m]),
-                                    coupled.KAPPA_STRIPS_PER_PANEL)  # fmt: skip
+        fine = grouping.subset(st, m)
+        sub, ssec = coarsen.coarsen(fine, chordwise.Sections(cla=sec.cla[m], tau=sec.tau[m]),
+                                    flap3d.KAPPA_STRIPS_PER_PANEL)  # fmt: skip
         cflapped = (sub.control_chord_fraction > 0) & (sub.control_chord_fraction < 1)
         panels = np.unique(sub.panel[cflapped])
         sums = []
         for nm, nf in ((1, 0), (n_main, n_flap)):
-            idx, r_a, r_b, r_col, fw = coupled._layout(sub, ssec, nm, nf)
+            idx, r_a, r_b, r_col, fw = chordwise.layout(sub, ssec, nm, nf)
             a = np.einsum("pek,pk->pe", _reference_velocity(sub, idx, idx, r_a, r_b, r_col),
                           sub.normal[idx])  # fmt: skip
             rhs = np.stack([np.where(sub.panel[idx] == p, -fw, 0.0) for p in panels], axis=1)
@@ -129,7 +128,7 @@ def _reference_kappa(st, sec, n_main=2, n_flap=2):
 def test_kappa_matches_reference(name, density):
     _, st, sec, _ = _case(name, density)
     coupled.clear_caches()
-    fast = coupled.flap_factors(st, sec, 2, 2)
+    fast = flap3d.flap_factors(st, sec, 2, 2)
     assert np.abs(fast - _reference_kappa(st, sec)).max() <= 1e-10
     assert np.all(fast[(st.control_chord_fraction <= 0) | (st.control_chord_fraction >= 1)] == 1)
 
@@ -139,8 +138,8 @@ def test_coarse_kappa_lattice():
     control ends, and is a pure function of the strips."""
     for name in ("3seg_twin", "5seg_vtail"):
         _, st, sec, _ = _case(name, 96.0)
-        ssec = coupled._Sections(cla=sec.cla, tau=sec.tau)
-        c, csec = coupled.coarsen(st, ssec, coupled.KAPPA_STRIPS_PER_PANEL)
+        ssec = chordwise.Sections(cla=sec.cla, tau=sec.tau)
+        c, csec = coarsen.coarsen(st, ssec, flap3d.KAPPA_STRIPS_PER_PANEL)
         assert c.n < st.n
         for p in np.unique(st.panel):
             f, k = st.panel == p, c.panel == p
@@ -149,13 +148,13 @@ def test_coarse_kappa_lattice():
             for cf in np.unique(st.control_chord_fraction[f]):
                 fw = st.width[f & (st.control_chord_fraction == cf)].sum()
                 assert np.isclose(c.width[k & (c.control_chord_fraction == cf)].sum(), fw)
-        c2, _ = coupled.coarsen(st, ssec, coupled.KAPPA_STRIPS_PER_PANEL)
+        c2, _ = coarsen.coarsen(st, ssec, flap3d.KAPPA_STRIPS_PER_PANEL)
         assert all(np.array_equal(getattr(c, f), getattr(c2, f)) for f in ("r_a", "r_b", "chord"))
 
 
 def test_surface_groups():
     _, st, _, _ = _case("3seg_twin")
-    names = [sorted(st.surface_names[i] for i in g) for g in coupled.surface_groups(st)]
+    names = [sorted(st.surface_names[i] for i in g) for g in grouping.surface_groups(st)]
     assert sorted(names) == [["tail_l.horizontal", "tail_l.vertical"],
                              ["tail_r.horizontal", "tail_r.vertical"], ["wing"]]  # fmt: skip
 

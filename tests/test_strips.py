@@ -42,7 +42,12 @@ def test_counts():
     assert n[0] == int(np.ceil(DEFAULT_DENSITY * 0.5))  # exactly 48, not 49
     assert strip_counts(ac, density=1.0).min() == MIN_PER_PANEL
     s = make_strips(ac, per_module={"tail_l": 3})
-    assert (s.panel == ac.panels.index(ac.panels_of("tail_l")[0])).sum() == 3
+    # 3 asked; the fin stands on the middle of the tailplane: a strip edge there, and each side's
+    # share (1.5) rounded up
+    on = s.panel == ac.panels.index(ac.panels_of("tail_l")[0])
+    assert on.sum() == 4
+    fin_root_y = ac.panels_of("tail_l")[1].le_start[1]  # the boom, mid-tailplane
+    assert np.isclose(s.r_b[on][1, 1], fin_root_y) and np.isclose(s.r_a[on][2, 1], fin_root_y)
     assert s.n == len(s.chord) == len(s.r_a) == len(s.control_gain["aileron"])
 
 
@@ -170,3 +175,41 @@ def test_mirror_image_aircraft_gives_mirrored_strips():
         assert left.chord_vec[j] == pytest.approx(_mirror(right.chord_vec[i]), abs=1e-12)
         for k, sign in (("aileron", -1), ("elevator", 1), ("rudder", -1), ("flap", 1)):
             assert left.control_gain[k][j] == sign * right.control_gain[k][i]
+
+
+def test_junction_test_closed_form():
+    """A point lies on a surface when within 2 % of the chord of its plane and -1..101 % along
+    its chord (chord 0.2 m, chord along +x... here LE -> TE is -x, normal -z)."""
+    from geometry.junctions import over_chord
+
+    cv, nv, c = np.array([-1.0, 0.0, 0.0]), np.array([0.0, 0.0, -1.0]), 0.2
+    pts = np.array([[-0.1, 0.3, 0.0],  # mid-chord, in plane, anywhere along the span
+                    [-0.1, 0.0, 0.0039],  # 1.95 % of the chord off the plane
+                    [-0.1, 0.0, -0.0041],  # 2.05 % off
+                    [0.0019, 0.0, 0.0],  # 0.95 % ahead of the leading edge
+                    [0.0021, 0.0, 0.0],  # 1.05 % ahead
+                    [-0.2019, 0.0, 0.0],  # 100.95 % along
+                    [-0.2021, 0.0, 0.0]])  # fmt: skip
+    assert over_chord(pts, cv, nv, c).tolist() == [True, True, False, True, False, True, False]
+
+
+@pytest.mark.parametrize("density", [12.0, 96.0])
+@pytest.mark.parametrize("spacing", ["uniform", "cosine"])
+def test_no_junction_inside_a_strip(density, spacing):
+    """Strips are split at junctions once, by make_strips: no other surface's panel ends inside
+    a strip (its end trailing leg would pass through the strip's collocation point)."""
+    from geometry.junctions import over_chord, panel_ends
+
+    files = sorted(AIRCRAFT_DIR.glob("*.toml"))
+    files += sorted((AIRCRAFT_DIR.parent.parent / "tests/data/validation").glob("*.toml"))
+    found = 0
+    for f in files:
+        s = make_strips(build_aircraft(load_assembly(f)), density, spacing=spacing)
+        ends, end_surf, _ = panel_ends(s)
+        for p, sp in zip(ends, end_surf, strict=True):
+            rel = p - s.r_le
+            t = np.einsum("nk,nk->n", rel, s.span_vec) / s.width + 0.5
+            on = over_chord(rel, s.chord_vec, s.normal, s.chord) & (s.surface != sp)
+            found += int(np.any(on & (np.abs(t) < 1.5)))  # a junction near this strip...
+            assert not np.any(on & (t > 0.01) & (t < 0.99)), f.name  # ...never inside it
+    assert found > 0  # the layouts do have junctions
