@@ -256,7 +256,6 @@ def bound_core4(strips: Strips, recv: np.ndarray, ind: np.ndarray):
     return rb4_of
 
 
-
 def model_constants() -> bytes:
     """The constants every influence value depends on (part of every cache key)."""
     return repr((CORE_FRACTION, BOUND_CORE_CHORD, tuple(float(v) for v in AFT))).encode()
