@@ -19,13 +19,14 @@ from aero.derivatives import coefficients, derivative_states, derivatives_from
 from aero.errors import AeroError
 from aero.forces import section_arrays
 from aero.linear import linear_from_loads, linear_states, name_modes
+from aero.preflight import preflight
 from aero.result import AeroResult, SectionData, StripLoads, Trim
 from aero.trim import PITCH_INPUT, body_velocity, trim
 from geometry.aircraft import Aircraft
 from geometry.cache import LockedCache
 from geometry.conventions import reynolds
 from geometry.mass import MassProperties, mass_properties
-from geometry.strips import DEFAULT_DENSITY, Strips, make_strips
+from geometry.strips import DEFAULT_DENSITY, Strips, make_strips, strip_counts
 
 MODELS = ("coupled", "classic")
 
@@ -134,13 +135,25 @@ def _analyze(source, *, model, inviscid, density, spacing, airspeed, air_density
     spacing = spacing or params.get("spacing", "uniform")
     if not aircraft.panels:
         raise AeroError("no lifting surface attached")
+    mps: list[MassProperties] = [] if mass is None else [mass]
+
+    def mass_kg() -> float:
+        if not mps:
+            mps.append(mass_properties(aircraft))
+        return mps[0].mass
+
+    def n_strips() -> int:
+        return strips.n if strips is not None else int(strip_counts(aircraft, density).sum())
+
+    pre = preflight(aircraft, mass_kg, n_strips)  # milliseconds: before any aerodynamics
+    mp = mps[0]
     if strips is None:
         strips = _strips_of(aircraft, density, spacing)
-    mp = mass if mass is not None else mass_properties(aircraft)
     ref = aircraft.reference
     per, by_name, by_surf, warns = surface_sections(
         aircraft, strips, airspeed, rho, inviscid, altitude
     )
+    warns = [*pre.warnings, *warns]
     sec = section_arrays(strips, per, inviscid)
     if model == "coupled":
         ev = CoupledModel(strips, sec, mp.cg, rho, *chordwise)

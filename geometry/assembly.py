@@ -464,14 +464,16 @@ def _validate_attach(asm: Assembly) -> None:
         if key in taken:
             raise _err(f"port '{m.attach}' is already taken ({taken[key]})", m.id, "attach")
         taken[key] = f"by '{m.id}'"
+    rooted: set[str] = set()  # modules with a path to the root (each chain walked once)
     for m in asm.modules:  # cycles
         chain, cur = [m.id], m
-        while cur.host is not None:
+        while cur.host is not None and cur.id not in rooted:
             cur = by_id[cur.host[0]]
             if cur.id in chain:
                 loop = " -> ".join([*chain[chain.index(cur.id) :], cur.id])
                 raise _err(f"attachment cycle {loop}: no path to the root", m.id, "attach")
             chain.append(cur.id)
+        rooted.update(chain)
 
 
 def validate(asm: Assembly) -> Assembly:

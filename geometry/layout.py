@@ -417,21 +417,26 @@ def check_intersections(aircraft: Aircraft) -> None:
     joined = {frozenset((c, h)) for c, (h, _) in aircraft.attachments.items()}
     parts = _parts(aircraft)
     ids = [i for i in aircraft.module_types if parts[i][0] or parts[i][1]]
-    boxes = {i: _box(*parts[i]) for i in ids}
-    for j, b_id in enumerate(ids):
-        for a_id in ids[:j]:
-            if frozenset((a_id, b_id)) in joined:
-                continue
-            (lo_a, hi_a), (lo_b, hi_b) = boxes[a_id], boxes[b_id]
-            if np.any(lo_a > hi_b + 1e-9) or np.any(lo_b > hi_a + 1e-9):
-                continue
-            hit = _first_hit(parts[a_id], parts[b_id])
-            if hit:
-                raise AssemblyError(
-                    f"intersects module '{a_id}' (its {hit[1]} crosses the {hit[0]} of "
-                    f"'{a_id}'); move or resize one of them",
-                    module=b_id, field="attach",
-                )  # fmt: skip
+    if not ids:
+        return
+    boxes = [_box(*parts[i]) for i in ids]
+    lo = np.array([b[0] for b in boxes]) - 1e-9
+    hi = np.array([b[1] for b in boxes])
+    # bounding boxes that overlap, all pairs at once (a 400-segment chain has 80,000 pairs);
+    # (j, i) with i < j in the order of the pair loop, so the first hit reported is the same
+    overlap = np.all(lo[:, None, :] <= hi[None, :, :], axis=2)
+    overlap &= overlap.T
+    for j, i in zip(*np.nonzero(np.tril(overlap, -1)), strict=True):
+        a_id, b_id = ids[i], ids[j]
+        if frozenset((a_id, b_id)) in joined:
+            continue
+        hit = _first_hit(parts[a_id], parts[b_id])
+        if hit:
+            raise AssemblyError(
+                f"intersects module '{a_id}' (its {hit[1]} crosses the {hit[0]} of "
+                f"'{a_id}'); move or resize one of them",
+                module=b_id, field="attach",
+            )  # fmt: skip
 
 
 def _first_hit(pa, pb) -> tuple[str, str] | None:

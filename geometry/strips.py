@@ -24,6 +24,17 @@ DEFAULT_DENSITY = 96.0
 KIND_SCALE: dict[str, float] = {"horizontal": 3.0, "vertical": 3.0, "vtail": 3.0}
 #: Fewest strips on any panel.
 MIN_PER_PANEL = 4
+#: Aspect ratio up to which a surface gets the full strip density; a more slender surface gets
+#: ``density * FULL_DENSITY_ASPECT_RATIO / AR``, i.e. the strips of an AR-20 surface of its
+#: mean chord, but never strips wider than ``1 / MIN_STRIPS_PER_CHORD`` chords.  The spanwise
+#: discretisation error of a lifting line depends on the strips per span, not per metre (the
+#: validation set reaches AR 18: unchanged), so a long chain of segments does not explode into
+#: tens of thousands of strips.
+FULL_DENSITY_ASPECT_RATIO = 20.0
+#: The coupled model's strips must stay narrower than the chord: the vortex core (0.1 x width)
+#: reaches the own collocation point (c/2 behind the bound leg) at a width of 5 chords, which
+#: raises the lift slope (an AR-200 wing at 0.2 strips per chord: CL_alpha +40 %).
+MIN_STRIPS_PER_CHORD = 2.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,27 +97,26 @@ def junctions(aircraft: Aircraft, tol: float = 1e-3) -> list[list[float]]:
     lies in the panel's plane and over its chord (:func:`geometry.junctions.over_chord`) and
     ``tol`` inside its span.  :func:`make_strips` puts a strip edge there, with uniform strips on
     either side: the only place strips are split at junctions."""
-    out: list[list[float]] = []
-    for p in aircraft.panels:
-        a, b = np.asarray(p.le_start, float), np.asarray(p.le_end, float)
-        d = b - a
-        length2 = float(d @ d)
-        cv = np.asarray(p.chord_vec, float)
-        nrm = np.cross(cv, d / math.sqrt(length2))
-        ts = set()
-        for q in aircraft.panels:
-            if q.surface_id == p.surface_id:
-                continue
-            for r in (q.le_start, q.le_end):
-                rel = np.asarray(r, float) - a
-                t = float(rel @ d) / length2
-                if not tol < t < 1.0 - tol:
-                    continue
-                c = p.chord_start + t * (p.chord_end - p.chord_start)
-                if over_chord(rel - t * d, cv, nrm, c):
-                    ts.add(round(t, 9))
-        out.append(sorted(ts))
-    return out
+    panels = aircraft.panels
+    if not panels:
+        return []
+    # all panels against every panel's two leading-edge end points at once (P x 2P): a
+    # 400-segment chain has 320,000 pairs
+    a = np.array([p.le_start for p in panels], dtype=float)
+    d = np.array([p.le_end for p in panels], dtype=float) - a
+    length2 = np.einsum("pk,pk->p", d, d)
+    cv = np.array([p.chord_vec for p in panels], dtype=float)
+    nrm = np.cross(cv, d / np.sqrt(length2)[:, None])
+    c0 = np.array([p.chord_start for p in panels])
+    c1 = np.array([p.chord_end for p in panels])
+    surf = np.array([p.surface_id for p in panels])
+    ends = np.concatenate([a[:, None], (a + d)[:, None]], axis=1).reshape(-1, 3)
+    rel = ends[None, :, :] - a[:, None, :]  # (P, 2P, 3)
+    t = np.einsum("pek,pk->pe", rel, d) / length2[:, None]
+    c = c0[:, None] + t * (c1 - c0)[:, None]
+    hit = (np.repeat(surf, 2)[None, :] != surf[:, None]) & (t > tol) & (t < 1.0 - tol)
+    hit &= over_chord(rel - t[..., None] * d[:, None, :], cv[:, None, :], nrm[:, None, :], c)
+    return [sorted({round(float(x), 9) for x in t[k, hit[k]]}) for k in range(len(panels))]
 
 
 def _interval_counts(n_total: float, cuts: list[float]) -> list[int]:
@@ -117,15 +127,33 @@ def _interval_counts(n_total: float, cuts: list[float]) -> list[int]:
     return [max(1, math.ceil(n_total * (t1 - t0) - 1e-9)) for t0, t1 in pairs]
 
 
+def aspect_scale(aircraft: Aircraft) -> dict[str, float]:
+    """Density factor per surface: ``min(1, FULL_DENSITY_ASPECT_RATIO / AR)`` with
+    ``AR = b^2 / S`` of the surface's panels (``b`` the summed panel lengths)."""
+    span: dict[str, float] = {}
+    area: dict[str, float] = {}
+    for p in aircraft.panels:
+        span[p.surface_id] = span.get(p.surface_id, 0.0) + p.length
+        a = p.length * 0.5 * (p.chord_start + p.chord_end)
+        area[p.surface_id] = area.get(p.surface_id, 0.0) + a
+    return {k: min(1.0, FULL_DENSITY_ASPECT_RATIO * area[k] / (b * b)) if b > 0 else 1.0
+            for k, b in span.items()}  # fmt: skip
+
+
 def _panel_cuts(aircraft: Aircraft, density: float, per_module: dict[str, int], kind_scale=None):
     """(sub-interval breakpoints, strips per sub-interval) of every panel."""
     scale = KIND_SCALE if kind_scale is None else kind_scale
+    slender = aspect_scale(aircraft)
     out = []
     for p, cuts in zip(aircraft.panels, junctions(aircraft), strict=True):
         if p.module_id in per_module:
             out.append((cuts, _interval_counts(max(1, int(per_module[p.module_id])), cuts)))
             continue
-        n = _interval_counts(density * scale.get(p.kind, 1.0) * p.length, cuts)
+        dens = density * scale.get(p.kind, 1.0)
+        if slender[p.surface_id] < 1.0:
+            chord = 0.5 * (p.chord_start + p.chord_end)
+            dens = min(dens, max(dens * slender[p.surface_id], MIN_STRIPS_PER_CHORD / chord))
+        n = _interval_counts(dens * p.length, cuts)
         if sum(n) < MIN_PER_PANEL:
             n = _interval_counts(MIN_PER_PANEL, cuts)
         out.append((cuts, n))
@@ -150,9 +178,10 @@ def make_strips(
     spacing: str = "uniform",
     kind_scale: dict[str, float] | None = None,
 ) -> Strips:
-    """Cut every panel into strips: ``ceil(density * length)`` per panel (at least
-    ``MIN_PER_PANEL``), or ``per_module[id]`` strips per panel of that module (shared out over
-    the two sides of a junction, each side's share rounded up);
+    """Cut every panel into strips: ``ceil(density * length)`` per panel (tails
+    ``KIND_SCALE`` times that, surfaces more slender than ``FULL_DENSITY_ASPECT_RATIO`` less:
+    :func:`aspect_scale`; at least ``MIN_PER_PANEL``), or ``per_module[id]`` strips per panel
+    of that module (shared out over the two sides of a junction, each side's share rounded up);
     ``spacing`` "uniform" or "cosine" (bunched at both panel ends).  Junctions
     (:func:`junctions`: a fin standing on a tailplane) get a strip edge, with
     ``ceil(density * length)`` strips spread over each side (equal widths left and right of a
