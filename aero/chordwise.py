@@ -71,28 +71,32 @@ def calibrate(cf: float, cla: float, tau: float, n_main: int, n_flap: int) -> tu
 
 def layout(strips: Strips, sec: Sections | SectionArrays, n_main: int, n_flap: int):
     """Horseshoe elements of every strip: (strip index, r_a, r_b, r_col, flap weight) (E,...).
-    Control strips (0 < cf < 1) get ``n_main + n_flap`` chordwise elements when that is > 1."""
+    Control strips (0 < cf < 1) get ``n_main + n_flap`` chordwise elements when that is > 1,
+    in strip order."""
     cf = np.asarray(strips.control_chord_fraction, dtype=float)
     resolved = (cf > 0.0) & (cf < 1.0) & (n_main + n_flap > 1)
-    d1 = strips.chord * sec.cla / (4.0 * np.pi)  # single-element collocation distance
-    rows = []  # (strip, shift of bound leg from c/4 [m], collocation behind bound [m], flap w)
-    for i in range(strips.n):
-        c = strips.chord[i]
-        if not resolved[i]:
-            rows.append((i, 0.0, d1[i], sec.tau[i]))
-            continue
-        s, k = calibrate(
-            round(float(cf[i]), 6), float(sec.cla[i]), float(sec.tau[i]), n_main, n_flap
-        )
-        edges = _element_fractions(float(cf[i]), n_main, n_flap)
-        for e in range(len(edges) - 1):
-            dx = edges[e + 1] - edges[e]
-            xv = edges[e] + 0.25 * dx
-            rows.append((i, (xv - 0.25) * c, 0.5 * s * dx * c, k if e >= n_main else 0.0))
-    arr = np.array(rows)
-    idx = arr[:, 0].astype(int)
-    shift = arr[:, 1][:, None] * strips.chord_vec[idx]
-    r_a = strips.r_a[idx] + shift
-    r_b = strips.r_b[idx] + shift
-    r_col = 0.5 * (r_a + r_b) + arr[:, 2][:, None] * strips.chord_vec[idx]
-    return idx, r_a, r_b, r_col, arr[:, 3]
+    ne = np.where(resolved, n_main + n_flap, 1)
+    idx = np.repeat(np.arange(strips.n), ne)
+    shift = np.zeros(len(idx))  # of the bound leg from c/4, in chords
+    col = np.repeat(strips.chord * sec.cla / (4.0 * np.pi), ne)  # collocation behind it [m]
+    fw = np.repeat(np.asarray(sec.tau, dtype=float), ne)
+    if np.any(resolved):
+        first = np.concatenate([[0], np.cumsum(ne)[:-1]])
+        keys = np.stack([np.round(cf, 6), sec.cla, sec.tau], axis=1)[resolved]
+        uniq, which = np.unique(keys, axis=0, return_inverse=True)
+        rows = first[resolved][:, None] + np.arange(n_main + n_flap)[None, :]  # (R, n)
+        for u, (cfu, cla, tau) in enumerate(uniq):
+            s, k = calibrate(float(cfu), float(cla), float(tau), n_main, n_flap)
+            edges = _element_fractions(float(cfu), n_main, n_flap)
+            dx = np.diff(edges)
+            xv = edges[:-1] + 0.25 * dx
+            r = rows[which.ravel() == u]
+            shift[r] = xv - 0.25
+            col[r] = (0.5 * s * dx)[None, :] * strips.chord[idx[r]]
+            fw[r] = np.where(np.arange(len(dx)) >= n_main, k, 0.0)[None, :]
+        shift *= strips.chord[idx]
+    cvec = strips.chord_vec[idx]
+    r_a = strips.r_a[idx] + shift[:, None] * cvec
+    r_b = strips.r_b[idx] + shift[:, None] * cvec
+    r_col = 0.5 * (r_a + r_b) + col[:, None] * cvec
+    return idx, r_a, r_b, r_col, fw

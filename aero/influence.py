@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from aero.vortex import bound_core4, core_radius, induced_along, model_constants, trailing_cores
+from aero.vortex import core_arrays, core_radius, induced_along, model_constants, trailing_cores
 from geometry.cache import LockedCache, digest, nbytes
 from geometry.strips import Strips
 
@@ -71,24 +71,46 @@ def velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs,
           for c, (sl, pl) in zip(ge, es, strict=True)]  # fmt: skip
     outs = [np.empty((len(points), len(r_a))) for _ in dirs]
     rows_all, cols_all = np.arange(len(points)), np.arange(len(r_a))
+    blocks, missing = [], []
     for r, kr, (sr, pr) in zip(gr, hr, rs, strict=True):
         for c, ke, (se, pe) in zip(ge, he, es, strict=True):
             # which receiving/inducing strips share a surface / a panel, as small matrices
             same = digest(sr[1][:, None] == se[1][None, :], pr[1][:, None] == pe[1][None, :])
             key = kr + ke + same + const
             blk = _BLOCKS.get(key)
+            blocks.append([r, c, key, blk])
             if blk is None:
-                blk = _BLOCKS.put(key, tuple(induced_along(
-                    points[r], [d[r] for d in dirs], r_a[c], r_b[c],
-                    bound_core4(strips, recv[r], idx[c]), ta4[c], tb4[c])))  # fmt: skip
-            sel = (
-                (r, c)
-                if isinstance(r, slice) and isinstance(c, slice)
-                else np.ix_(rows_all[r], cols_all[c])
-            )
-            for o, b in zip(outs, blk, strict=True):
-                o[sel] = b
+                missing.append(blocks[-1])
+    if sum(_size(r, len(points)) * _size(c, len(r_a)) for r, c, *_ in missing) > 0.5 * outs[0].size:
+        # mostly cold (a new design): one kernel call for the whole matrix, sliced into the
+        # missing blocks -- each entry is computed on its own, so the values are bitwise those
+        # of the block-by-block path
+        full = induced_along(points, dirs, r_a, r_b, ta4, tb4, *core_arrays(strips, recv, idx))
+        for b in missing:
+            sel = _sel(b[0], b[1], rows_all, cols_all)
+            b[3] = _BLOCKS.put(b[2], tuple(np.ascontiguousarray(f[sel]) for f in full))
+    for b in missing:
+        if b[3] is None:
+            r, c = b[0], b[1]
+            b[3] = _BLOCKS.put(b[2], tuple(induced_along(
+                points[r], [d[r] for d in dirs], r_a[c], r_b[c], ta4[c], tb4[c],
+                *core_arrays(strips, recv[r], idx[c]))))  # fmt: skip
+    for r, c, _, blk in blocks:
+        sel = _sel(r, c, rows_all, cols_all)
+        for o, b in zip(outs, blk, strict=True):
+            o[sel] = b
     return outs
+
+
+def _size(index: slice | np.ndarray, n: int) -> int:
+    return len(range(n)[index]) if isinstance(index, slice) else len(index)
+
+
+def _sel(r, c, rows_all: np.ndarray, cols_all: np.ndarray):
+    """Index of block (r, c) in the assembled matrix (slices where both are contiguous)."""
+    if isinstance(r, slice) and isinstance(c, slice):
+        return r, c
+    return np.ix_(rows_all[r], cols_all[c])
 
 
 def normalwash(strips: Strips, idx, r_a, r_b, r_col) -> np.ndarray:

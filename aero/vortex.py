@@ -16,6 +16,7 @@ kernel the model builds its matrices with (projected on given directions, block 
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from geometry.conventions import AFT
@@ -148,112 +149,127 @@ def horseshoe_velocity(
     return out
 
 
-#: Entries (points x elements) per block of :func:`induced_along`: the temporaries stay in cache.
-_BLOCK = 24_000
-
-
-def induced_along(p, dirs, a, b, rb4_of, rt4a, rt4b) -> list[np.ndarray]:
+def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind) -> list[np.ndarray]:
     """Components (P,E) of the induced velocity along ``dirs`` (list of (P,3)) at points ``p``
-    (P,3) of the horseshoes ``a -> b`` (E): the same Vatistas-core Biot-Savart sum as
-    :func:`horseshoe_velocity`, with the trailing legs written out for ``AFT = -x`` (the zero
-    components of the cross products dropped), fused in place block by block and projected
-    on the directions without the (P,E,3) array.  ``rb4_of(s, e)`` the bound-leg core^4 of
-    points ``s`` (slice), ``rt4a``/``rt4b`` (E,) the trailing-leg cores^4."""
+    (P,3) of the horseshoes ``a -> b`` (E), with this model's cores: the same Vatistas-core
+    Biot-Savart sum as :func:`horseshoe_velocity` with the bound-leg cores of
+    :func:`cross_surface_bound_core`, compiled (numba) and fused per (point, element) pair, the
+    trailing legs written out for ``AFT = -x`` and projected on the directions without the
+    (P,E,3) array.
+
+    Parameters
+    ----------
+    p : (P, 3) array
+        Receiving points [m].
+    dirs : list of (P, 3) arrays
+        Unit directions to project on.
+    a, b : (E, 3) arrays
+        Bound-leg ends [m].
+    rt4a, rt4b : (E,) arrays
+        Core radii^4 of the trailing legs leaving ``a`` and ``b`` [m^4].
+    recv : tuple
+        Of the receiving points' strips: surface ids (P,), panel ids (P,), span vectors (P,3)
+        and chords (P,) [m].
+    ind : tuple
+        Of the inducing elements' strips: own core radii^4 (E,) [m^4], surface ids, panel ids,
+        span vectors and chords.
+
+    Returns
+    -------
+    list of (P, E) arrays
+        Velocity per unit circulation [1/m] along each direction.
+    """
+    surf_r, pan_r, sv_r, c_r = recv
+    rc4, surf_e, pan_e, sv_e, c_e = ind
     if tuple(float(v) for v in AFT) != (-1.0, 0.0, 0.0):  # pragma: no cover - convention
-        rc = np.sqrt(np.sqrt(rb4_of(slice(0, len(p)))))
-        v = horseshoe_velocity(p, a, b, rc, rc_trail=(rt4a**0.25, rt4b**0.25))
+        other = (surf_r[:, None] != surf_e[None, :]) | (
+            (pan_r[:, None] != pan_e[None, :]) & (np.abs(sv_r @ sv_e.T) <= 0.99)
+        )
+        cc4 = (c_r[:, None] * (BOUND_CORE_CHORD**2 * c_e)[None, :]) ** 2
+        rb = np.where(other, np.maximum(rc4[None, :], cc4), rc4[None, :]) ** 0.25
+        v = horseshoe_velocity(p, a, b, rb, rc_trail=(rt4a**0.25, rt4b**0.25))
         return [np.einsum("pek,pk->pe", v, d) for d in dirs]
+    f64 = np.float64
+    out = np.empty((len(dirs), p.shape[0], a.shape[0]))
+    _induced_kernel(
+        np.ascontiguousarray(p, f64), np.ascontiguousarray(np.stack(dirs), f64),
+        np.ascontiguousarray(a, f64), np.ascontiguousarray(b, f64),
+        np.ascontiguousarray(rt4a, f64), np.ascontiguousarray(rt4b, f64),
+        np.ascontiguousarray(surf_r, np.int64), np.ascontiguousarray(pan_r, np.int64),
+        np.ascontiguousarray(sv_r, f64), np.ascontiguousarray(c_r, f64),
+        np.ascontiguousarray(rc4, f64), np.ascontiguousarray(surf_e, np.int64),
+        np.ascontiguousarray(pan_e, np.int64), np.ascontiguousarray(sv_e, f64),
+        np.ascontiguousarray(BOUND_CORE_CHORD**2 * np.asarray(c_e, f64)), out,
+    )  # fmt: skip
+    return list(out)
+
+
+@numba.njit(cache=True, nogil=True, fastmath=False)
+def _induced_kernel(p, dirs, a, b, rt4a, rt4b, surf_r, pan_r, sv_r, c_r, rc4, surf_e, pan_e,
+                    sv_e, cc2_e, out):  # fmt: skip  (numba: one pass over the (P,E) pairs)
+    # IEEE arithmetic in the order of horseshoe_velocity's formulas (no fastmath): the inner
+    # loop runs over contiguous element arrays, branch-free, so LLVM vectorises it
+    four_pi = 4.0 * np.pi
+    ne = a.shape[0]
     r0 = b - a
-    l02 = np.einsum("ek,ek->e", r0, r0)
-    l02pi = l02 * _FOUR_PI
-    r0x, r0y, r0z = r0[:, 0], r0[:, 1], r0[:, 2]
-    ax, ay, az = a[:, 0], a[:, 1], a[:, 2]
-    bx, by, bz = b[:, 0], b[:, 1], b[:, 2]
-    outs = [np.empty((p.shape[0], a.shape[0])) for _ in dirs]
-    chunk = max(1, _BLOCK // max(1, a.shape[0]))
-    for s0 in range(0, p.shape[0], chunk):
-        s = slice(s0, s0 + chunk)
-        q = p[s]
-        x1 = q[:, 0, None] - ax
-        y1 = q[:, 1, None] - ay
-        z1 = q[:, 2, None] - az
-        x2 = q[:, 0, None] - bx
-        y2 = q[:, 1, None] - by
-        z2 = q[:, 2, None] - bz
-        n1 = np.sqrt(x1 * x1 + y1 * y1 + z1 * z1)
-        n1 += 1e-15
-        n2 = np.sqrt(x2 * x2 + y2 * y2 + z2 * z2)
-        n2 += 1e-15
-        # bound leg a -> b
-        cx = y1 * z2
-        cx -= z1 * y2
-        cy = z1 * x2
-        cy -= x1 * z2
-        cz = x1 * y2
-        cz -= y1 * x2
-        h2 = cx * cx
-        h2 += cy * cy
-        h2 += cz * cz
-        h2 /= l02
-        dot = r0x * x1
-        dot += r0y * y1
-        dot += r0z * z1
-        dot /= n1
-        t = r0x * x2
-        t += r0y * y2
-        t += r0z * z2
-        t /= n2
-        dot -= t
-        h2 *= h2
-        h2 += rb4_of(s)
-        den = np.sqrt(h2, out=h2)
-        den *= l02pi
-        k = np.divide(dot, den, out=dot)
-        cx *= k
-        cy *= k
-        cz *= k
-        vx, vy, vz = cx, cy, cz
-        # trailing legs along -x: u x r = (0, z, -y), |u x r|^2 = z^2 + y^2, u . r = -x
-        for x, y, z, n, r4, sign in ((x2, y2, z2, n2, rt4b, 1.0), (x1, y1, z1, n1, rt4a, -1.0)):
-            h2 = z * z
-            h2 += y * y
-            h2 *= h2
-            h2 += r4
-            den = np.sqrt(h2, out=h2)
-            den *= _FOUR_PI
-            k = np.divide(x, n, out=n)
-            np.subtract(1.0, k, out=k)
-            if sign < 0:
-                np.negative(k, out=k)
-            k /= den
-            vy += z * k
-            k *= y
-            vz -= k
-        for out, d in zip(outs, dirs, strict=True):
-            dq = d[s]
-            o = vx * dq[:, 0, None]
-            o += vy * dq[:, 1, None]
-            o += vz * dq[:, 2, None]
-            out[s] = o
-    return outs
+    l02 = np.empty(ne)
+    for j in range(ne):
+        l02[j] = r0[j, 0] * r0[j, 0] + r0[j, 1] * r0[j, 1] + r0[j, 2] * r0[j, 2]
+    l02pi = l02 * four_pi
+    ax, ay, az = a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy()
+    bx, by, bz = b[:, 0].copy(), b[:, 1].copy(), b[:, 2].copy()
+    r0x, r0y, r0z = r0[:, 0].copy(), r0[:, 1].copy(), r0[:, 2].copy()
+    svx, svy, svz = sv_e[:, 0].copy(), sv_e[:, 1].copy(), sv_e[:, 2].copy()
+    vx = np.empty(ne)
+    vy = np.empty(ne)
+    vz = np.empty(ne)
+    for i in range(p.shape[0]):
+        px, py, pz = p[i, 0], p[i, 1], p[i, 2]
+        si, pi_, ci = surf_r[i], pan_r[i], c_r[i]
+        sx, sy, sz = sv_r[i, 0], sv_r[i, 1], sv_r[i, 2]
+        for j in range(ne):
+            x1, y1, z1 = px - ax[j], py - ay[j], pz - az[j]
+            x2, y2, z2 = px - bx[j], py - by[j], pz - bz[j]
+            n1 = np.sqrt(x1 * x1 + y1 * y1 + z1 * z1) + 1e-15
+            n2 = np.sqrt(x2 * x2 + y2 * y2 + z2 * z2) + 1e-15
+            # bound-leg core: own, or chord-scale from another surface or a panel at an angle
+            # (cross_surface_bound_core)
+            sdot = sx * svx[j] + sy * svy[j] + sz * svz[j]
+            other = (si != surf_e[j]) | ((pi_ != pan_e[j]) & (abs(sdot) <= 0.99))
+            cc = ci * cc2_e[j]
+            rb4 = max(rc4[j], cc * cc) if other else rc4[j]
+            cx = y1 * z2 - z1 * y2
+            cy = z1 * x2 - x1 * z2
+            cz = x1 * y2 - y1 * x2
+            h2 = (cx * cx + cy * cy + cz * cz) / l02[j]
+            dot = (r0x[j] * x1 + r0y[j] * y1 + r0z[j] * z1) / n1 - (
+                r0x[j] * x2 + r0y[j] * y2 + r0z[j] * z2
+            ) / n2
+            k = dot / (np.sqrt(h2 * h2 + rb4) * l02pi[j])
+            wx, wy, wz = cx * k, cy * k, cz * k
+            # trailing legs along -x: u x r = (0, z, -y), |u x r|^2 = z^2 + y^2, u . r = -x
+            h2 = z2 * z2 + y2 * y2
+            k = (1.0 - x2 / n2) / (np.sqrt(h2 * h2 + rt4b[j]) * four_pi)
+            wy += z2 * k
+            wz -= k * y2
+            h2 = z1 * z1 + y1 * y1
+            k = -(1.0 - x1 / n1) / (np.sqrt(h2 * h2 + rt4a[j]) * four_pi)
+            vx[j] = wx
+            vy[j] = wy + z1 * k
+            vz[j] = wz - k * y1
+        for d in range(dirs.shape[0]):
+            dx, dy, dz = dirs[d, i, 0], dirs[d, i, 1], dirs[d, i, 2]
+            for j in range(ne):
+                out[d, i, j] = vx[j] * dx + vy[j] * dy + vz[j] * dz
 
 
-def bound_core4(strips: Strips, recv: np.ndarray, ind: np.ndarray):
-    """``s -> core^4`` (len(recv[s]), E) of :func:`cross_surface_bound_core`, block by block."""
-    rc4 = core_radius(strips)[ind] ** 4
-    surf, pan, sv = strips.surface[ind], strips.panel[ind], strips.span_vec[ind]
-    cc2 = BOUND_CORE_CHORD**2 * strips.chord[ind]
-
-    def rb4_of(s):
-        r = recv[s]
-        other = strips.surface[r][:, None] != surf[None, :]
-        parallel = np.abs(strips.span_vec[r] @ sv.T) > 0.99
-        other |= (strips.panel[r][:, None] != pan[None, :]) & ~parallel
-        cc4 = strips.chord[r][:, None] * cc2[None, :]
-        cc4 *= cc4
-        return np.where(other, np.maximum(rc4[None, :], cc4), rc4[None, :])
-
-    return rb4_of
+def core_arrays(strips: Strips, recv: np.ndarray, ind: np.ndarray) -> tuple[tuple, tuple]:
+    """The per-strip arrays :func:`induced_along` needs for receiving strips ``recv`` and
+    inducing strips ``ind`` (see there)."""
+    r = (strips.surface[recv], strips.panel[recv], strips.span_vec[recv], strips.chord[recv])
+    e = (core_radius(strips)[ind] ** 4, strips.surface[ind], strips.panel[ind],
+         strips.span_vec[ind], strips.chord[ind])  # fmt: skip
+    return r, e
 
 
 def model_constants() -> bytes:

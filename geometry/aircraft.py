@@ -8,6 +8,7 @@ mutated after construction.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -31,6 +32,11 @@ class ControlSurface:
         return self.chord_fraction >= 1.0
 
 
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
 @dataclass(frozen=True)
 class Panel:
     """A straight, trapezoidal lifting-surface piece between two sections.
@@ -52,12 +58,14 @@ class Panel:
     airfoil: str  # airfoil name (a file assets/airfoils/<name>.dat or a user file)
     control: ControlSurface | None = None
 
-    @property
+    # derived vectors are computed once per panel (panels are immutable) and handed out
+    # read-only: strips, junctions and meshes ask for them per panel
+    @cached_property
     def span_vec(self) -> np.ndarray:
         d = np.asarray(self.le_end) - np.asarray(self.le_start)
-        return d / np.linalg.norm(d)
+        return _frozen(d / np.linalg.norm(d))
 
-    @property
+    @cached_property
     def chord_vec(self) -> np.ndarray:
         """Unit vector leading edge -> trailing edge, incidence included (conventions): aft (-x)
         made perpendicular to the span, then rotated by ``incidence_deg`` about ``span_vec``
@@ -68,13 +76,13 @@ class Panel:
         c0 /= np.linalg.norm(c0)
         n0 = np.cross(c0, s)
         th = np.radians(self.incidence_deg)
-        return np.cos(th) * c0 - np.sin(th) * n0
+        return _frozen(np.cos(th) * c0 - np.sin(th) * n0)
 
-    @property
+    @cached_property
     def normal(self) -> np.ndarray:
         """Unit ``chord_vec x span_vec``: the lifting side (-z on a wing, -y on a fin)."""
         n = np.cross(self.chord_vec, self.span_vec)
-        return n / np.linalg.norm(n)
+        return _frozen(n / np.linalg.norm(n))
 
     @property
     def length(self) -> float:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from geometry.aircraft import Aircraft
+from geometry.cache import LockedCache
 from geometry.conventions import CONTROL_INPUTS
 from geometry.junctions import over_chord
 
@@ -119,6 +120,19 @@ def junctions(aircraft: Aircraft, tol: float = 1e-3) -> list[list[float]]:
     return [sorted({round(float(x), 9) for x in t[k, hit[k]]}) for k in range(len(panels))]
 
 
+_JUNCTIONS = LockedCache(16, name="junctions")
+
+
+def _junctions_of(aircraft: Aircraft) -> list[list[float]]:
+    """:func:`junctions`, once per Aircraft object (the strip count check and the strip cutting
+    both need them; keyed by identity, the entry keeps the object alive)."""
+    hit = _JUNCTIONS.get(id(aircraft))
+    if hit is not None and hit[0] is aircraft:
+        return hit[1]
+    got = _JUNCTIONS.put(id(aircraft), (aircraft, junctions(aircraft)))
+    return got[1] if got[0] is aircraft else junctions(aircraft)
+
+
 def _interval_counts(n_total: float, cuts: list[float]) -> list[int]:
     """Strips per sub-interval between ``[0, *cuts, 1]`` at ``n_total`` strips per panel, each
     rounded up (the small epsilon keeps 96 * 0.5 = 48 from becoming 49 through rounding)."""
@@ -145,7 +159,7 @@ def _panel_cuts(aircraft: Aircraft, density: float, per_module: dict[str, int], 
     scale = KIND_SCALE if kind_scale is None else kind_scale
     slender = aspect_scale(aircraft)
     out = []
-    for p, cuts in zip(aircraft.panels, junctions(aircraft), strict=True):
+    for p, cuts in zip(aircraft.panels, _junctions_of(aircraft), strict=True):
         if p.module_id in per_module:
             out.append((cuts, _interval_counts(max(1, int(per_module[p.module_id])), cuts)))
             continue
