@@ -204,18 +204,23 @@ def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind) -> list[np.ndarray]:
     return list(out)
 
 
-@numba.njit(cache=True, nogil=True, fastmath=False)
+# error_model="numpy": IEEE division (inf/nan, as numpy) instead of Python's ZeroDivisionError
+# checks, which kept LLVM from vectorising the loop (6x slower)
+@numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 def _induced_kernel(p, dirs, a, b, rt4a, rt4b, surf_r, pan_r, sv_r, c_r, rc4, surf_e, pan_e,
                     sv_e, cc2_e, out):  # fmt: skip  (numba: one pass over the (P,E) pairs)
-    # IEEE arithmetic in the order of horseshoe_velocity's formulas (no fastmath): the inner
-    # loop runs over contiguous element arrays, branch-free, so LLVM vectorises it
+    # IEEE arithmetic (no fastmath) over contiguous element arrays, vectorised by LLVM;
+    # divisions and square roots dominate, so each distance's reciprocal is formed once
     four_pi = 4.0 * np.pi
     ne = a.shape[0]
     r0 = b - a
-    l02 = np.empty(ne)
+    inv_l02 = np.empty(ne)
+    inv_l02pi = np.empty(ne)
     for j in range(ne):
-        l02[j] = r0[j, 0] * r0[j, 0] + r0[j, 1] * r0[j, 1] + r0[j, 2] * r0[j, 2]
-    l02pi = l02 * four_pi
+        l02 = r0[j, 0] * r0[j, 0] + r0[j, 1] * r0[j, 1] + r0[j, 2] * r0[j, 2]
+        inv_l02[j] = 1.0 / l02
+        inv_l02pi[j] = 1.0 / (l02 * four_pi)
+    inv_4pi = 1.0 / four_pi
     ax, ay, az = a[:, 0].copy(), a[:, 1].copy(), a[:, 2].copy()
     bx, by, bz = b[:, 0].copy(), b[:, 1].copy(), b[:, 2].copy()
     r0x, r0y, r0z = r0[:, 0].copy(), r0[:, 1].copy(), r0[:, 2].copy()
@@ -230,8 +235,8 @@ def _induced_kernel(p, dirs, a, b, rt4a, rt4b, surf_r, pan_r, sv_r, c_r, rc4, su
         for j in range(ne):
             x1, y1, z1 = px - ax[j], py - ay[j], pz - az[j]
             x2, y2, z2 = px - bx[j], py - by[j], pz - bz[j]
-            n1 = np.sqrt(x1 * x1 + y1 * y1 + z1 * z1) + 1e-15
-            n2 = np.sqrt(x2 * x2 + y2 * y2 + z2 * z2) + 1e-15
+            i1 = 1.0 / (np.sqrt(x1 * x1 + y1 * y1 + z1 * z1) + 1e-15)
+            i2 = 1.0 / (np.sqrt(x2 * x2 + y2 * y2 + z2 * z2) + 1e-15)
             # bound-leg core: own, or chord-scale from another surface or a panel at an angle
             # (cross_surface_bound_core)
             sdot = sx * svx[j] + sy * svy[j] + sz * svz[j]
@@ -241,19 +246,19 @@ def _induced_kernel(p, dirs, a, b, rt4a, rt4b, surf_r, pan_r, sv_r, c_r, rc4, su
             cx = y1 * z2 - z1 * y2
             cy = z1 * x2 - x1 * z2
             cz = x1 * y2 - y1 * x2
-            h2 = (cx * cx + cy * cy + cz * cz) / l02[j]
-            dot = (r0x[j] * x1 + r0y[j] * y1 + r0z[j] * z1) / n1 - (
+            h2 = (cx * cx + cy * cy + cz * cz) * inv_l02[j]
+            dot = (r0x[j] * x1 + r0y[j] * y1 + r0z[j] * z1) * i1 - (
                 r0x[j] * x2 + r0y[j] * y2 + r0z[j] * z2
-            ) / n2
-            k = dot / (np.sqrt(h2 * h2 + rb4) * l02pi[j])
+            ) * i2
+            k = dot * inv_l02pi[j] / np.sqrt(h2 * h2 + rb4)
             wx, wy, wz = cx * k, cy * k, cz * k
             # trailing legs along -x: u x r = (0, z, -y), |u x r|^2 = z^2 + y^2, u . r = -x
             h2 = z2 * z2 + y2 * y2
-            k = (1.0 - x2 / n2) / (np.sqrt(h2 * h2 + rt4b[j]) * four_pi)
+            k = (1.0 - x2 * i2) * inv_4pi / np.sqrt(h2 * h2 + rt4b[j])
             wy += z2 * k
             wz -= k * y2
             h2 = z1 * z1 + y1 * y1
-            k = -(1.0 - x1 / n1) / (np.sqrt(h2 * h2 + rt4a[j]) * four_pi)
+            k = -(1.0 - x1 * i1) * inv_4pi / np.sqrt(h2 * h2 + rt4a[j])
             vx[j] = wx
             vy[j] = wy + z1 * k
             vz[j] = wz - k * y1
