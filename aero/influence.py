@@ -69,7 +69,6 @@ def velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs,
     he = [digest(r_a[c], r_b[c], ta4[c], tb4[c], strips.width[idx[c]], strips.chord[idx[c]],
                   strips.span_vec[idx[c]], sl[0], pl[0])
           for c, (sl, pl) in zip(ge, es, strict=True)]  # fmt: skip
-    outs = [np.empty((len(points), len(r_a))) for _ in dirs]
     rows_all, cols_all = np.arange(len(points)), np.arange(len(r_a))
     blocks, missing = [], []
     for r, kr, (sr, pr) in zip(gr, hr, rs, strict=True):
@@ -81,14 +80,18 @@ def velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs,
             blocks.append([r, c, key, blk])
             if blk is None:
                 missing.append(blocks[-1])
-    if sum(_size(r, len(points)) * _size(c, len(r_a)) for r, c, *_ in missing) > 0.5 * outs[0].size:
+    if sum(_size(r, len(points)) * _size(c, len(r_a)) for r, c, *_ in missing) > 0.5 * len(
+        points
+    ) * len(r_a):
         # mostly cold (a new design): one kernel call for the whole matrix, sliced into the
         # missing blocks -- each entry is computed on its own, so the values are bitwise those
         # of the block-by-block path
         full = induced_along(points, dirs, r_a, r_b, ta4, tb4, *core_arrays(strips, recv, idx))
         for b in missing:
             sel = _sel(b[0], b[1], rows_all, cols_all)
-            b[3] = _BLOCKS.put(b[2], tuple(np.ascontiguousarray(f[sel]) for f in full))
+            _BLOCKS.put(b[2], tuple(np.ascontiguousarray(f[sel]) for f in full))
+        return full  # the cached blocks hold the same values
+    outs = [np.empty((len(points), len(r_a))) for _ in dirs]
     for b in missing:
         if b[3] is None:
             r, c = b[0], b[1]
