@@ -4,8 +4,7 @@ numerical lifting line), solved together with the 2D section data.
 Vortex system (:mod:`aero.vortex`)
     One horseshoe per strip: bound leg on the quarter-chord segment ``r_a -> r_b``, trailing legs
     to infinity along ``conventions.AFT``; Vatistas cores with the junction rules described
-    there.  Influence matrices are assembled from per-module blocks cached by content
-    (:mod:`aero.influence`).
+    there; the influence matrices of :mod:`aero.influence`.
 
 Collocation and boundary condition (:mod:`aero.chordwise`)
     The collocation point lies on the chord line ``d = c cl_alpha / (4 pi)`` behind the bound leg
@@ -36,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import lu_factor, lu_solve
 
-from aero import flap3d, influence
+from aero import flap3d
 from aero.blas import use_blas_threads
 from aero.chordwise import N_FLAP, N_MAIN, layout
 from aero.flap3d import KAPPA_STRIPS_PER_PANEL, flap_factors
@@ -50,8 +49,8 @@ __all__ = ["N_FLAP", "N_MAIN", "CoupledModel", "Elements", "cached_elements", "c
 
 
 def clear_caches() -> None:
-    """Forget every cached influence block, surface ``kappa`` and factored system."""
-    for c in (influence._BLOCKS, flap3d._KAPPA, _CACHE):
+    """Forget every cached surface ``kappa`` and factored system."""
+    for c in (flap3d._KAPPA, _CACHE):
         c.clear()
 
 

@@ -11,7 +11,7 @@ core (:func:`trailing_cores`), and the bound leg of another surface or of a pane
 a chord-scale core (:func:`cross_surface_bound_core`).
 
 :func:`horseshoe_velocity` is the general (P,E,3) reference; :func:`induced_along` is the fused
-kernel the model builds its matrices with (projected on given directions, block by block).
+kernel the model builds its matrices with (projected on given directions).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The coupled model's fast path (fused, projected Biot-Savart blocks; LU + projected induced
+"""The coupled model's fast path (compiled, projected Biot-Savart kernel; LU + projected induced
 velocities; state-linear maps in ``evaluate``) against the plain reference formulas kept here:
 the (P,E,3) :func:`aero.vortex.horseshoe_velocity` with the full core array, and the original
 (B,N,3) evaluation with ``point_velocity`` / ``in_plane`` / ``profile_and_moment``."""
@@ -172,7 +172,7 @@ def test_result_independent_of_edit_history():
     for span in (0.52, 0.47):  # edits of one module, then back
         analyze(set_field(asm, "right2", "span", span), **kw)
     analyze(set_field(asm, "left1", "span", 0.45), **kw)
-    coupled._CACHE.clear()  # the blocks and kappas stay: only they are reused
+    coupled._CACHE.clear()  # the surface kappas stay: only they are reused
     again = analyze(asm, **kw).derivatives
     cached = analyze(asm, **kw).derivatives
     assert again == fresh
