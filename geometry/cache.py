@@ -32,35 +32,20 @@ def digest(*arrays: Any) -> bytes:
     return h.digest()
 
 
-def nbytes(value: Any) -> int:
-    """Bytes of the arrays in ``value`` (an array, or a tuple/list of arrays; others count 1)."""
-    if isinstance(value, np.ndarray):
-        return int(value.nbytes)
-    if isinstance(value, tuple | list):
-        return max(1, sum(nbytes(v) for v in value))
-    return 1
-
-
 class LockedCache:
     """A thread-safe LRU cache.
 
     Parameters
     ----------
     maxsize : int
-        Largest total size: the entry count, or with ``getsizeof`` the sum of the entries' sizes.
-    getsizeof : callable, optional
-        Size of one value (e.g. :func:`nbytes` for a byte budget); entries larger than
-        ``maxsize / 4`` are computed but not kept (they would evict everything else).
+        Most entries kept; the least recently used goes first.
     name : str
-        For messages and :func:`clear_all`.
+        What it holds (for diagnostics).
     """
 
-    def __init__(
-        self, maxsize: int, getsizeof: Callable[[Any], int] | None = None, name: str = ""
-    ) -> None:
-        self._cache: cachetools.LRUCache = cachetools.LRUCache(maxsize, getsizeof=getsizeof)
+    def __init__(self, maxsize: int, name: str = "") -> None:
+        self._cache: cachetools.LRUCache = cachetools.LRUCache(maxsize)
         self._lock = threading.Lock()
-        self._sizeof = getsizeof
         self.name = name
         with _ALL_LOCK:
             _ALL.append(self)
@@ -73,8 +58,6 @@ class LockedCache:
     def put(self, key: Hashable, value: Any) -> Any:
         """Store ``value`` unless ``key`` is already there; returns the value now cached (the
         earlier one if another thread stored it first, so every caller sees one object)."""
-        if self._sizeof is not None and self._sizeof(value) > self._cache.maxsize // 4:
-            return value
         with self._lock:
             old = self._cache.get(key)
             if old is not None:
@@ -96,12 +79,6 @@ class LockedCache:
     def __len__(self) -> int:
         with self._lock:
             return len(self._cache)
-
-    @property
-    def currsize(self) -> int:
-        """Total size of the entries (count, or the sum of ``getsizeof``)."""
-        with self._lock:
-            return int(self._cache.currsize)
 
 
 def clear_all() -> None:

@@ -50,3 +50,34 @@ def test_pipeline_from_four_threads_equals_single_threaded():
         for i, g in zip(order, got, strict=True):
             assert g == single[i], f"case {i} differs under threads"
     assert blas_thread_counts() and all(n == BLAS_THREADS for n in blas_thread_counts())
+
+
+def test_locked_cache_lru_and_first_stored_wins():
+    import threading
+
+    from geometry.cache import LockedCache
+
+    c = LockedCache(2, name="test")
+    assert c.put("a", 1) == 1 and c.put("b", 2) == 2
+    assert c.get("a") == 1  # a is now the most recent
+    c.put("c", 3)  # evicts b, the least recently used
+    assert c.get("b") is None and c.get("a") == 1 and c.get("c") == 3 and len(c) == 2
+    assert c.put("a", 99) == 1  # an entry already stored stays: every caller sees one object
+    calls = []
+    barrier = threading.Barrier(4)
+
+    def compute():
+        calls.append(1)
+        return object()
+
+    def worker(out, i):
+        barrier.wait()
+        out[i] = c.get_or_compute("k", compute)
+
+    got = [None] * 4
+    ts = [threading.Thread(target=worker, args=(got, i)) for i in range(4)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    assert len(calls) >= 1 and all(g is got[0] for g in got)  # computed maybe twice, one kept
