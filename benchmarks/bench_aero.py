@@ -64,9 +64,9 @@ def main() -> None:
               f"median {1e3 * res[model]:6.2f} ms, best {1e3 * best:6.2f} ms "
               f"over {args.repeats}")  # fmt: skip
     # cold: a changed geometry (right2's span edited as in the app) -> new strips, influence
-    # matrices (only the blocks of changed modules: the rest is in the block cache from the
-    # previous analysis), LU, flap factors kappa (only of changed surface groups), then trim +
-    # derivatives + linear model + modes; "fully cold": every cache cleared first
+    # matrices, LU, flap factors kappa (only of changed surface groups: the tails' kappa is
+    # cached from the previous analysis), then trim + derivatives + linear model + modes;
+    # "fully cold": every cache cleared first
     from geometry.assembly import set_field
 
     colds, fulls = [], []
@@ -82,7 +82,7 @@ def main() -> None:
             t = time.perf_counter()
             analyze(ac2, **dict(kw, strips=st2))
             out.append(time.perf_counter() - t)
-    print(f"  coupled, cold after an edit (right2's span: its influence blocks, LU, wing kappa, "
+    print(f"  coupled, cold after an edit (right2's span: influence matrices, LU, wing kappa, "
           f"then the analysis): median {1e3 * statistics.median(colds):.0f} ms, best "
           f"{1e3 * min(colds):.0f} ms over {len(colds)}")  # fmt: skip
     print(f"  coupled, fully cold (no cache): median {1e3 * statistics.median(fulls):.0f} ms, "
