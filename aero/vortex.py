@@ -207,8 +207,9 @@ def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind) -> list[np.ndarray]:
 # error_model="numpy": IEEE division (inf/nan, as numpy) instead of Python's ZeroDivisionError
 # checks, which kept LLVM from vectorising the loop (6x slower)
 @numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
-def _induced_kernel(p, dirs, a, b, rt4a, rt4b, surf_r, pan_r, sv_r, c_r, rc4, surf_e, pan_e,
-                    sv_e, cc2_e, out):  # fmt: skip  (numba: one pass over the (P,E) pairs)
+def _induced_kernel(
+    p, dirs, a, b, rt4a, rt4b, surf_r, pan_r, sv_r, c_r, rc4, surf_e, pan_e, sv_e, cc2_e, out
+):
     # IEEE arithmetic (no fastmath) over contiguous element arrays, vectorised by LLVM;
     # divisions and square roots dominate, so each distance's reciprocal is formed once
     four_pi = 4.0 * np.pi
