@@ -24,6 +24,7 @@ from typing import Any
 import control
 import numpy as np
 
+from aero.blas import use_blas_threads
 from geometry.assembly import DESIGN_DEFAULTS, DESIGN_LAWS
 from geometry.conventions import G0
 from synth import gmvc as _gmvc
@@ -464,21 +465,6 @@ def _zeta(lam) -> float:
     return float(-lam.real / abs(lam)) if lam is not None else math.nan
 
 
-_CONTROLLER = None
-
-
-def _blas_one_thread():
-    """One BLAS thread while synthesising: the matrices are small, so threads only contend
-    (threadpoolctl, per call and thread-safe; the controller is built once: it inspects the
-    loaded libraries)."""
-    global _CONTROLLER
-    from threadpoolctl import ThreadpoolController
-
-    if _CONTROLLER is None:
-        _CONTROLLER = ThreadpoolController()
-    return _CONTROLLER.limit(limits=1, user_api="blas")
-
-
 def synthesize(
     linear,
     max_deflection_deg: dict[str, float],
@@ -498,18 +484,18 @@ def synthesize(
     axes: dict[str, AxisDesign] = {}
     errors: dict[str, str] = {}
     # small matrices: BLAS threads only add contention (and the GUI worker runs beside others)
-    with _blas_one_thread():
-        for axis in AXES:
-            try:
-                limit = max_deflection_deg.get(AXIS_INPUT[axis], 0.0)
-                roll = axes.get("roll") if axis == "yaw" else None
-                if roll is not None and "rudder" not in tuple(linear.lat_inputs):
-                    roll = None  # design_axis raises the missing-rudder error
-                axes[axis] = design_axis(linear, axis, limit, spec, roll,
-                                         (given or {}).get(axis))  # fmt: skip
-            except SynthError as e:
-                msg = str(e)
-                errors[axis] = msg[len(axis) + 2 :] if msg.startswith(f"{axis}: ") else msg
+    use_blas_threads()  # one BLAS thread, set once per process (aero.blas: why)
+    for axis in AXES:
+        try:
+            limit = max_deflection_deg.get(AXIS_INPUT[axis], 0.0)
+            roll = axes.get("roll") if axis == "yaw" else None
+            if roll is not None and "rudder" not in tuple(linear.lat_inputs):
+                roll = None  # design_axis raises the missing-rudder error
+            axes[axis] = design_axis(linear, axis, limit, spec, roll,
+                                     (given or {}).get(axis))  # fmt: skip
+        except SynthError as e:
+            msg = str(e)
+            errors[axis] = msg[len(axis) + 2 :] if msg.startswith(f"{axis}: ") else msg
     warnings = tuple(f"{n}: {w}" for n, a in axes.items() for w in a.warnings)
     return SynthResult(
         axes=axes,
