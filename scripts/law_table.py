@@ -49,12 +49,19 @@ def rows_for(path: Path) -> tuple[str, list[list[str]], dict]:
     from geometry.assembly import load_assembly
     from synth.design import synthesize_result
 
+    from geometry.errors import StripsynthError
+
     asm = load_assembly(path)
-    aero = analyze(asm)
+    tally = {c: [0, 0] for c, _, _ in COLUMNS}
+    try:
+        aero = analyze(asm)
+    except StripsynthError as e:  # e.g. 3seg_elevon does not trim with the viscous polars
+        return path.stem, [[path.stem, "all", f"not analysed: {e}"]
+                           + [""] * (2 * len(COLUMNS) + 1)], tally  # fmt: skip
     design = dict(getattr(asm, "design", None) or {})
     ours = synthesize_result(aero, design)
     px4 = synthesize_result(aero, {**design, "law": "px4-autotune"})
-    rows, tally = [], {c: [0, 0] for c, _, _ in COLUMNS}
+    rows = []
     for axis in ("roll", "pitch", "yaw"):
         a, b = ours.axes.get(axis), px4.axes.get(axis)
         if a is None or b is None:

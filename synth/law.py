@@ -168,8 +168,17 @@ def design(
     ki_grid: np.ndarray = KI_GRID,
 ) -> Design:
     """The robust law on one scenario (module docstring); grids scaled by the inverse
-    steady-state gain ``ff``; the search asks ``targets.tightened()``."""
-    targets = targets.tightened()
+    steady-state gain ``ff``.  The search asks ``targets.tightened()`` first; where nothing
+    meets those, the checked targets themselves (no headroom), and only then the least-bad."""
+    d = _design(scn, nominal, corners, targets.tightened(), betas, kp_grid, ki_grid)
+    if d.met:
+        return d
+    d2 = _design(scn, nominal, corners, targets, betas, kp_grid, ki_grid)
+    return replace(d2, evaluated=d.evaluated + d2.evaluated)
+
+
+def _design(scn, nominal, corners, targets, betas, kp_grid, ki_grid) -> Design:
+    """One search of :func:`design` for ``targets`` as given."""
     F = float(scn.ff[scn.loop])
     KP, KI = np.meshgrid(kp_grid * F, ki_grid * F, indexing="ij")
     kp, ki = KP.ravel(), KI.ravel()
