@@ -47,9 +47,8 @@ def _fmt(x: float, col: str) -> str:
 def rows_for(path: Path) -> tuple[str, list[list[str]], dict]:
     from aero.analysis import analyze
     from geometry.assembly import load_assembly
-    from synth.design import synthesize_result
-
     from geometry.errors import StripsynthError
+    from synth.design import synthesize_result
 
     asm = load_assembly(path)
     tally = {c: [0, 0] for c, _, _ in COLUMNS}
