@@ -263,11 +263,12 @@ def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, 
     reduced = _step(tr, rr, spr, sr, "reduced", command, sign)
     poles_s = _continuous(poles_z, Ts)
     stable = bool(_scn.rate_loop_stable(poles_z[None], Ts)[0])
-    w_gc = float(ev_nom.w_gc[0])
+    w_gc = _one(ev_nom.w_gc)
     wn, zeta = _loop_mode(poles_s, w_gc)
     # robust block: every corner
-    pm = np.array([e.pm_deg[0] for e in evs]) if evs else np.array([math.inf])
-    gm = np.array([min(e.gm_db[0], -e.gr_db[0]) for e in evs]) if evs else np.array([math.inf])
+    pm = np.array([_one(e.pm_deg) for e in evs]) if evs else np.array([math.inf])
+    gm = (np.array([min(_one(e.gm_db), -_one(e.gr_db)) for e in evs]) if evs
+          else np.array([math.inf]))  # fmt: skip
     os_ = np.array([e.overshoot[0, 0] for e in evs]) if evs else np.array([0.0])
     st = np.array([bool(e.stable[0]) for e in evs]) if evs else np.array([True])
     bad = (~st) | (pm < targets.robust_pm_deg) | (gm < targets.robust_gm_db) | (
@@ -304,15 +305,15 @@ def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, 
     disturbance = {
         "moment_fraction": _scn.DISTURBANCE_FRACTION,
         "peak_rate_deg_s": math.degrees(dpeak),
-        "recovery_s": float(ev_nom.dist_recovery[0]),
+        "recovery_s": _one(ev_nom.dist_recovery),
         "peak_deflection_deg": math.degrees(float(np.abs(dsurf).max())),
         "t": t,
         "rate": drate,
         "deflection": sign * dsurf,
     }
     # nominal targets
-    m_gm = float(min(ev_nom.gm_db[0], -ev_nom.gr_db[0]))
-    m_pm = float(ev_nom.pm_deg[0])
+    m_gm = min(_one(ev_nom.gm_db), -_one(ev_nom.gr_db))
+    m_pm = _one(ev_nom.pm_deg)
     notes = []
     if not stable:
         notes.append("closed loop unstable (nominal)")
@@ -369,7 +370,7 @@ def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, 
         wn_min=math.nan,
         wn_max=math.pi / (10.0 * Ts),
         gain_crossover=w_gc,
-        gain_reduction_margin_db=float(ev_nom.gr_db[0]),
+        gain_reduction_margin_db=_one(ev_nom.gr_db),
         stable_full=stable,
         targets_met=not notes,
         target_notes=tuple(notes),
@@ -383,6 +384,11 @@ def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, 
         robust=robust,
         disturbance=disturbance,
     )
+
+
+def _one(x) -> float:
+    """The single value of a one-candidate evaluation array ((1,) or (1, 1))."""
+    return float(np.ravel(x)[0])
 
 
 def _range_warnings(axis: str, P: float, I: float, FF: float, imax: float) -> list[str]:
@@ -411,9 +417,9 @@ def _trade(scn, nominal, kp, ki, beta) -> tuple[np.ndarray, np.ndarray, np.ndarr
     P and feed-forward, as crossover [rad/s] vs peak deflection [deg] and phase margin [deg]."""
     scale = np.geomspace(0.25, 4.0, 9)
     e = scn.evaluate(nominal, np.full(scale.size, kp), ki * scale, [beta])
-    order = np.argsort(e.w_gc)
-    return (np.asarray(e.w_gc)[order], np.degrees(e.peak_deflection[0])[order],
-            np.asarray(e.pm_deg)[order])  # fmt: skip
+    w, pm = np.ravel(e.w_gc), np.ravel(e.pm_deg)  # (nc,) or (1, nc) (yaw)
+    order = np.argsort(w)
+    return w[order], np.degrees(e.peak_deflection[0])[order], pm[order]
 
 
 def _turn_extra(scn, nominal, kp, ki, beta, states, sp, rate, surf, poles_z, spec, linear):

@@ -97,29 +97,33 @@ class Design:
     active: tuple[Variant, ...] = field(default_factory=tuple)
 
 
+def _b(x: np.ndarray, like: np.ndarray) -> np.ndarray:
+    """``x`` ((nc,) or (nb, nc)) broadcast to the (nb, nc) shape of ``like``."""
+    return np.broadcast_to(x if np.ndim(x) == 2 else np.asarray(x)[None], like.shape)
+
+
 def _nominal_ok(e: Evaluation, limit: float, t: Targets) -> tuple[np.ndarray, dict]:
     """(nb, nc) mask of the nominal targets, and per target its own mask (for reasons)."""
+    o = e.overshoot
     masks = {
-        "phase_margin": (e.pm_deg >= t.pm_deg)[None] & np.ones_like(e.overshoot, bool),
-        "gain_margin": ((e.gm_db >= t.gm_db) & (e.gr_db <= -t.gm_db))[None]
-        & np.ones_like(e.overshoot, bool),
-        "stability": e.stable[None] & np.ones_like(e.overshoot, bool),
-        "overshoot": e.overshoot <= t.overshoot,
+        "phase_margin": _b(e.pm_deg >= t.pm_deg, o),
+        "gain_margin": _b((e.gm_db >= t.gm_db) & (e.gr_db <= -t.gm_db), o),
+        "stability": _b(e.stable, o),
+        "overshoot": o <= t.overshoot,
         "deflection": e.peak_deflection <= limit * (1.0 + 1e-9),
-        "crossover": ~(e.w_gc > t.max_crossover)[None] & np.ones_like(e.overshoot, bool),
+        "crossover": _b(~(e.w_gc > t.max_crossover), o),
     }
     ok = np.logical_and.reduce(list(masks.values()))
     return ok, masks
 
 
 def _robust_ok(e: Evaluation, t: Targets) -> tuple[np.ndarray, dict]:
+    o = e.overshoot
     masks = {
-        "robust_phase_margin": (e.pm_deg >= t.robust_pm_deg)[None]
-        & np.ones_like(e.overshoot, bool),
-        "robust_gain_margin": ((e.gm_db >= t.robust_gm_db) & (e.gr_db <= -t.robust_gm_db))[None]
-        & np.ones_like(e.overshoot, bool),
-        "robust_stability": e.stable[None] & np.ones_like(e.overshoot, bool),
-        "robust_overshoot": e.overshoot <= t.robust_overshoot,
+        "robust_phase_margin": _b(e.pm_deg >= t.robust_pm_deg, o),
+        "robust_gain_margin": _b((e.gm_db >= t.robust_gm_db) & (e.gr_db <= -t.robust_gm_db), o),
+        "robust_stability": _b(e.stable, o),
+        "robust_overshoot": o <= t.robust_overshoot,
     }
     return np.logical_and.reduce(list(masks.values())), masks
 
@@ -149,11 +153,11 @@ def _shortfall(e_nom: Evaluation, robust: list[Evaluation], limit: float, t: Tar
         return np.maximum(0.0, (lim - x) / max(abs(lim), 1e-9))
 
     s = over(e_nom.overshoot, t.overshoot) + over(e_nom.peak_deflection, limit)
-    s = s + (under(e_nom.pm_deg, t.pm_deg) + under(e_nom.gm_db, t.gm_db))[None]
+    s = s + _b(under(e_nom.pm_deg, t.pm_deg) + under(e_nom.gm_db, t.gm_db), s)
     s = s + np.where(e_nom.stable, 0.0, 10.0)[None]
     for e in robust:
         s = s + over(e.overshoot, t.robust_overshoot)
-        s = s + (under(e.pm_deg, t.robust_pm_deg) + under(e.gm_db, t.robust_gm_db))[None]
+        s = s + _b(under(e.pm_deg, t.robust_pm_deg) + under(e.gm_db, t.robust_gm_db), s)
         s = s + np.where(e.stable, 0.0, 10.0)[None]
     return np.where(np.isfinite(s), s, 1e9)
 
@@ -266,7 +270,8 @@ def _search(scn, nominal, active, kp, ki, betas, targets, count):
     ok = np.zeros_like(pre)
     rise = np.full(pre.shape, np.inf)
     if keep.size:
-        evals = scn.evaluate_many([nominal, *active], kp[keep], ki[keep], betas)
+        evals = scn.evaluate_many([nominal, *active], kp[keep], ki[keep], betas,
+                                  mask=pre[:, keep])  # fmt: skip
         sub, _ = _nominal_ok(evals[0], scn.limit, targets)
         for ev in evals[1:]:
             sub &= _robust_ok(ev, targets)[0]
@@ -294,7 +299,7 @@ def _shortfall_robust(e: Evaluation, t: Targets) -> np.ndarray:
     under = np.maximum(0.0, (t.robust_pm_deg - e.pm_deg) / t.robust_pm_deg) + np.maximum(
         0.0, (t.robust_gm_db - e.gm_db) / t.robust_gm_db
     )
-    s = over + under[None] + np.where(e.stable, 0.0, 10.0)[None]
+    s = over + _b(under, over) + _b(np.where(e.stable, 0.0, 10.0), over)
     return np.where(np.isfinite(s), s, 1e9)
 
 

@@ -171,13 +171,14 @@ class Scenario:
         betas=(1.0,),
         window: float = DESIGN_WINDOW_S,
         stride: int = DESIGN_STRIDE,
+        mask: np.ndarray | None = None,
     ) -> list[Evaluation]:
         """Every design quantity of candidates ``(kp, ki)`` on each of ``variants``, for the
         designed loop's feed-forward ``beta * ff`` of each of ``betas``: step quantities are
         (nb, nc) arrays, margins and the disturbance (independent of the feed-forward) (nc,) --
         except for yaw, whose feed-forward enters the loop (:attr:`ff_in_loop`): there the
-        margins and the disturbance are those of ``betas[0]``.  The variants' closed loops are
-        simulated as one stack."""
+        margins are (nb, nc) too, and ``mask`` (nb, nc) limits the simulations to those pairs
+        (:meth:`_evaluate_turn`).  The variants' closed loops are simulated as one stack."""
         kp, ki = np.atleast_1d(np.asarray(kp, float)), np.atleast_1d(np.asarray(ki, float))
         betas = np.atleast_1d(np.asarray(betas, float))
         j = self.loop
@@ -185,7 +186,7 @@ class Scenario:
         n = int(round(window / (self.sample_time * stride))) + 1
         t = np.arange(n) * self.sample_time * stride
         if self.ff_in_loop:
-            return self._evaluate_turn(variants, kp, ki, betas, n, stride)
+            return self._evaluate_turn(variants, kp, ki, betas, n, stride, mask)
         nc = len(kp)
         built = []
         for v in variants:
@@ -221,53 +222,68 @@ class Scenario:
                                   os_, peak, rise, iae, dpk, drec))  # fmt: skip
         return out
 
-    def _evaluate_turn(self, variants, kp, ki, betas, n: int, stride: int) -> list[Evaluation]:
+    def _evaluate_turn(self, variants, kp, ki, betas, n: int, stride: int,
+                       mask: np.ndarray | None = None) -> list[Evaluation]:  # fmt: skip
         """:meth:`evaluate_many` of the coordinated turn entry (yaw): the feed-forward enters
-        the closed loop through the coordination, so each beta is its own closed loop; the
-        roll pulse is a step minus the same step delayed by the pulse (linear, time
-        invariant), the pulse rounded to the stride."""
-        j, F, nc = self.loop, float(self.ff[self.loop]), len(kp)
+        the closed loop through the coordination, so each beta is its own closed loop (and its
+        own margins: (nb, nc) arrays here); the roll pulse is a step minus the same step
+        delayed by the pulse (linear, time invariant), the pulse rounded to the stride.
+        ``mask`` (nb, nc): simulate only these (beta, candidate) pairs (the others come back
+        as failing: infinite overshoot); an unstable pair is infinite overshoot too."""
+        j, F, nc, nb = self.loop, float(self.ff[self.loop]), len(kp), len(betas)
+        mask = np.ones((nb, nc), bool) if mask is None else np.asarray(mask, bool)
         shift = max(1, int(round(self.pulse / (self.sample_time * stride))))
         t = np.arange(n) * self.sample_time * stride
-        built, keys = [], []
+        built, idx = [], []
         for v in variants:
-            for b in betas:
-                cl = self.closed(v, kp, ki, b * F)
+            for ib, b in enumerate(betas):
+                sel = np.flatnonzero(mask[ib])
+                idx.append(sel)
+                if sel.size == 0:
+                    built.append(None)
+                    continue
+                cl = self.closed(v, kp[sel], ki[sel], b * F)
                 p = cl.plant
                 m = p.n_inputs
                 dist = DISTURBANCE_FRACTION * self.limit * cl.B[:, :, m + j]
-                Bu = np.stack([cl.B[:, :, 0], dist],
-                              axis=-1)  # fmt: skip
+                Bu = np.stack([cl.B[:, :, 0], dist], axis=-1)
                 rows = np.array([p.rate_index[j], p.surface_index(j), 3])  # r, rudder, phi
                 built.append((cl, Bu, rows))
-                keys.append((v, b))
-        ys = _stacked_columns(built, n, stride)
+        live = [bb for bb in built if bb is not None]
+        ys_live = iter(_stacked_columns(live, n, stride)) if live else iter(())
+        ys = [None if bb is None else next(ys_live) for bb in built]
         out = []
+        inf = np.full((nb, nc), np.inf)
         for iv, v in enumerate(variants):
-            os_b, peak_b, rise_b, iae_b = [], [], [], []
+            os_, peak, rise, iae = inf.copy(), inf.copy(), inf.copy(), inf.copy()
+            gm, pm, gr, wgc = (np.full((nb, nc), x) for x in (np.inf, np.inf, -np.inf, np.nan))
+            stable = np.ones(nc, bool)
+            dpk, drec = np.full(nc, np.inf), np.full(nc, np.inf)
             for ib, b in enumerate(betas):
-                k = iv * len(betas) + ib
-                cl, _, _ = built[k]
-                y = ys[k][:, :, 0, :] * self.roll_command  # roll-rate step response
-                y = y - np.concatenate([np.zeros((nc, shift, 3)), y[:, :-shift]], axis=1)
+                mg = self.loop_margins(v, kp, ki, b * F)
+                gm[ib], pm[ib], gr[ib], wgc[ib] = mg["gm_db"], mg["pm_deg"], mg["gr_db"], mg["w_gc"]
+                k = iv * nb + ib
+                if built[k] is None:
+                    continue
+                sel, cl, y3 = idx[k], built[k][0], ys[k]
+                y = y3[:, :, 0, :] * self.roll_command  # roll-rate step response
+                y = y - np.concatenate([np.zeros((sel.size, shift, 3)), y[:, :-shift]], axis=1)
                 target = self.turn_gain * y[:, -1, 2]
                 _, r = step_metrics(t, y[:, :, 0], target)
                 o = turn_overshoot(y[:, :, 0], self.turn_gain * y[:, :, 2], target)
                 pk = np.abs(y[:, :, 1]).max(axis=1)
-                stable = rate_loop_stable(cl.poles, self.sample_time)
-                if ib == 0:
-                    mg = self.loop_margins(v, kp, ki, b * F)
-                    st0 = stable
-                    dpk, drec = disturbance_metrics(t, ys[k][:, :, 1, 0])
-                bad = ~stable | ~np.isfinite(pk)
-                os_b.append(np.where(bad, np.inf, o))
-                peak_b.append(np.where(bad, np.inf, pk))
-                rise_b.append(r)
+                st = rate_loop_stable(cl.poles, self.sample_time)
+                stable[sel] &= st
+                bad = ~st | ~np.isfinite(pk)
+                os_[ib, sel] = np.where(bad, np.inf, o)
+                peak[ib, sel] = np.where(bad, np.inf, pk)
+                rise[ib, sel] = r
                 err = np.abs(self.turn_gain * y[:, :, 2] - y[:, :, 0]).sum(axis=-1)
-                iae_b.append(err * (t[1] - t[0]) / np.abs(np.where(target == 0, np.nan, target)))
-            out.append(Evaluation(mg["gm_db"], mg["pm_deg"], mg["gr_db"], mg["w_gc"], st0,
-                                  np.stack(os_b), np.stack(peak_b), np.stack(rise_b),
-                                  np.stack(iae_b), dpk, drec))  # fmt: skip
+                iae[ib, sel] = err * (t[1] - t[0]) / np.abs(np.where(target == 0, np.nan, target))
+                first = ~np.isfinite(dpk[sel])  # the disturbance of the first beta evaluated
+                dp, dr = disturbance_metrics(t, y3[:, :, 1, 0])
+                dpk[sel[first]], drec[sel[first]] = dp[first], dr[first]
+            out.append(Evaluation(gm, pm, gr, wgc, stable, os_, peak, rise, iae, dpk, drec))
         return out
 
     def responses(self, v: Variant, kp: float, ki: float, beta: float = 1.0,
