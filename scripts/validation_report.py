@@ -133,22 +133,25 @@ GAIN_TARGET_PCT = 10.0
 
 
 def verdict(results: list[dict]) -> list[str]:
-    """The targets of the accuracy report, counted from the results (never asserted by hand)."""
+    """The targets of the accuracy report, counted from the results (never asserted by hand).
+    Gains: AVL's gains flown on our model meet every nominal and robust target there
+    (``Comparison.cross``); a missing or failed axis counts as a miss."""
     deriv_ok, gain_misses = [], []
     for res in results:
         c = res["cmp"]["coupled"]
         deriv_ok.append(not any(_miss(c.get(k)) for k in KEY_DERIVATIVES))
-        for axis, rows in c.gains.items():
-            for r in rows:
-                if r.key in GAIN_KEYS and r.diff_pct is not None and \
-                        abs(r.diff_pct) > GAIN_TARGET_PCT:  # fmt: skip
-                    gain_misses.append(f"{res['asm'].name}: {axis} {r.key} {r.diff_pct:+.1f} %")
+        for axis in ("roll", "pitch", "yaw"):
+            x = c.cross.get(axis)
+            if x is None or not x["targets_met"]:
+                why = "; ".join(x["notes"]) if x else "not designed"
+                gain_misses.append(f"{res['asm'].name}: {axis} ({why})")
     n = len(results)
+    missed = {m.split(":")[0] for m in gain_misses}
     L = ["## Verdict", "",
          f"- Key derivatives within 10 % of AVL with the right sign (`coupled`): "
          f"**{sum(deriv_ok)} of {n}** aircraft.",
-         f"- Gains (P, I, FF) designed from both models within {GAIN_TARGET_PCT:g} %: "
-         f"**{n - len({m.split(':')[0] for m in gain_misses})} of {n}** aircraft"
+         f"- Gains designed from AVL's derivatives meet every target flown on our model (all "
+         f"three axes): **{n - len(missed)} of {n}** aircraft"
          + (" — misses: " + "; ".join(gain_misses) if gain_misses else "") + "."]  # fmt: skip
     return L + [""]
 
@@ -171,19 +174,13 @@ DISCUSSION = """## Discussion
   -Cm0/Cm_delta_e, and the camber moment Cm0 of the PSU 94-097 wing comes from thin-airfoil
   theory on our side and from AVL's chordwise camber-slope sampling on the other; AVL's own value
   still moves by 0.06 deg from 8 to 16 chordwise panels.  Trim alpha agrees to ~0.2 deg.
-- **Yaw gains** follow the Dutch-roll terms (Cn_beta, Cn_r, CY_beta, Cl_beta): the yaw
-  bandwidth is a fixed ratio (1.2) of the frequency at which a P-only damper reaches the design
-  damping (docs/autopilot.md), so a few % of derivative difference gives a few % of gain
-  difference (an earlier rule, "highest wn keeping the closed-loop Dutch-roll damping", moved
-  yaw I by up to 65 % here).  Roll `P` is ~0 on every aircraft (the airframe's own roll damping
-  already exceeds the target) and is compared absolutely, as is any `I` below 0.2 P wn.
-- **Where the gain target is missed** (see the verdict): a deflection-limited axis whose
-  feed-forward alone already uses most of the throw.  On the 7-segment wing the 60 deg/s roll
-  step needs 15 of the 20 deg of aileron in steady state (FF), so only the last 5 deg are left
-  for the transient: a 3.5 % difference in Cl_delta_a moves the allowed wn by 12 % and I (~wn^2)
-  by ~22 %.  That is the physics of the rule, not a model error; it says the aircraft is
-  aileron-limited at that roll rate.  What closes it: a smaller `[design] roll.step_deg_s`, more
-  aileron (chord or throw), or a bandwidth rule with headroom (e.g. peak <= 90 % of the limit).
+- **Gains** (the robust law, docs/autopilot.md): the law's optimum is flat (many designs meet
+  every target with nearly the same tracking), so two models a few % apart may land on gains
+  some 10-40 % apart in P or FF that fly alike; the integral gain, which carries the tracking, is
+  the best determined.  What the verdict counts is whether AVL's gains, flown on our model, meet
+  every nominal and robust target there: with a +-25 % uncertainty box that is the question a
+  builder needs answered.  An aircraft without a roll control (1seg_vtail) has no coordinated
+  turn to design yaw in: its yaw (and roll) count as misses.
 - **`classic`** (the source study's per-surface corrections) is 30-100 % off on Cl_p and
   Cl_delta_a (no spanwise induction), 35-78 % on Cn_beta / Cn_r / Cn_delta_r (no sidewash, no
   fin-tailplane interaction, V-tail panels treated independently) and up to 47 % on Cm_alpha

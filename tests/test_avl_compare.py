@@ -11,13 +11,15 @@ from functools import cache
 from pathlib import Path
 
 import pytest
+from conftest import optional_missing  # noqa: E402
 
-from aero.avl_run import AvlRunError, optvl_available, solve_files
+from aero.avl_run import AvlRunError, solve_files
 from aero.result import DERIVATIVE_KEYS
 from app.compare import compare_assembly
 from geometry.assembly import load_assembly
 
-pytestmark = pytest.mark.skipif(not optvl_available(), reason="optvl not installed")
+# skipped only outside CI: with CI=true a missing optvl fails (tests/test_optional.py)
+pytestmark = pytest.mark.skipif(optional_missing("optvl"), reason="optvl not installed")
 
 ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = ("3seg_twin", "5seg_twin", "5seg_vtail")

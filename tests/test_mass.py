@@ -203,8 +203,7 @@ def test_no_mass_is_clear_error():
 
 @pytest.mark.parametrize("path", REFERENCE, ids=[p.stem for p in REFERENCE])
 def test_reference_aircraft_mass(path):
-    layout = pytest.importorskip("geometry.layout")
-    assembly = pytest.importorskip("geometry.assembly")
+    from geometry import assembly, layout
     ac = layout.build_aircraft(assembly.load_assembly(path))
     mp = MP.mass_properties(ac)
     expect = sum(

@@ -115,8 +115,7 @@ def twin(extra_point_masses=()) -> Aircraft:
 
 
 def reference_aircraft(path: Path) -> Aircraft:
-    layout = pytest.importorskip("geometry.layout")
-    assembly = pytest.importorskip("geometry.assembly")
+    from geometry import assembly, layout
     return layout.build_aircraft(assembly.load_assembly(path))
 
 

@@ -9,6 +9,8 @@ import math
 
 import numpy as np
 import pytest
+import trimesh  # noqa: E402
+import viser  # noqa: E402
 
 from app import screenshot as shot
 from app.screenshot import (
@@ -21,10 +23,6 @@ from app.screenshot import (
     project_pose,
     write_png,
 )
-
-viser = pytest.importorskip("viser")
-trimesh = pytest.importorskip("trimesh")
-
 
 # --------------------------------------------------------------------------- no browser
 
