@@ -13,7 +13,7 @@ from conftest import OPTIONAL, in_ci, optional_missing
 def test_optional_extra_present_in_ci(name):
     present = importlib.util.find_spec(OPTIONAL[name].split(".")[0]) is not None
     if in_ci():
-        assert present, f"{name} is missing in CI: install the test extra (pip install -e '.[test]')"
+        assert present, f"{name} is missing in CI: pip install -e '.[test]'"
     else:
         assert optional_missing(name) == (not present)
 
