@@ -181,6 +181,14 @@ DISCUSSION = """## Discussion
   every nominal and robust target there: with a +-25 % uncertainty box that is the question a
   builder needs answered.  An aircraft without a roll control (1seg_vtail) has no coordinated
   turn to design yaw in: its yaw (and roll) count as misses.
+- **Where the gain verdict misses**: structural ones first -- 1seg_vtail has no aileron and
+  3seg_elevon no rudder, so an axis is not designed (the export gate refuses both aircraft: a
+  missing axis is a miss everywhere).  Then the yaw turn entry, which the robust law designs at
+  the edge of its targets (the search's 2 deg / 3 point headroom is smaller than what a few %
+  of Dutch-roll derivatives move there): AVL's yaw gains flown on our model keep 30 deg of PM
+  (3seg_short_arm) or overshoot 31 % (7seg_twin) at one or three of the 32 corners; our own
+  gains meet every target on both.  3seg_elevon's pitch (tailless: the elevons' moment and lift
+  come from the same surface) with AVL's gains overshoots at the strong-control corners.
 - **`classic`** (the source study's per-surface corrections) is 30-100 % off on Cl_p and
   Cl_delta_a (no spanwise induction), 35-78 % on Cn_beta / Cn_r / Cn_delta_r (no sidewash, no
   fin-tailplane interaction, V-tail panels treated independently) and up to 47 % on Cm_alpha
