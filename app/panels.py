@@ -444,6 +444,7 @@ class Panels:
         verdict = shown.safety if shown is not None else None
         if synth is not None:
             warn = [f"- {w}" for w in synth.warnings]  # every axis' warnings, once each
+            warn += [f"- {w}" for w in (verdict.warnings if verdict is not None else ())]
             gate = ""
             if verdict is not None and not verdict.safe:
                 gate = "\n\n**Export refused**\n" + "\n".join(f"- {r}" for r in verdict.reasons)

@@ -160,6 +160,7 @@ def summary_text(pipe: PipelineResult) -> str:
         out += ["", "export: " + ("safe" if v.safe else "REFUSED (stripsynth export --force "
                                   "writes the files marked UNSAFE)")]  # fmt: skip
         out += [f"  refused: {r}" for r in v.reasons]
+        out += [f"warning: {w}" for w in v.warnings]
     if pipe.warnings:
         out += [""] + [f"warning: {w}" for w in pipe.warnings]
     if pipe.errors:

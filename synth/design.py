@@ -401,13 +401,15 @@ def _range_warnings(axis: str, P: float, I: float, FF: float, imax: float) -> li
         if not lo <= v <= hi:
             out.append(f"PX4 {name} = {v:.3g} is outside its range {lo:g}..{hi:g}")
     ap = {"P": px4_to_ardupilot(P), "I": px4_to_ardupilot(I), "FF": px4_to_ardupilot(FF)}
+    from synth.export import AP_PREFIX
+
     for name, v in ap.items():
         lo, hi = ARDUPILOT_RANGES[axis][name]
         if not lo <= v <= hi:
             out.append(
-                f"ArduPilot {name} = {v:.3g} is outside its documented range {lo:g}..{hi:g}: "
-                "the range is a tuning guide, not a limit; check SCALING_SPEED and the servo "
-                "throw (45 deg notional = full throw) before flying it"
+                f"ArduPilot {AP_PREFIX[axis]}_{name} = {v:.3g} is outside its documented tuning "
+                f"range {lo:g}..{hi:g}: fine for this law, but check that SCALING_SPEED is the "
+                "trim airspeed before flying"
             )
     return out
 
