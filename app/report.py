@@ -429,8 +429,9 @@ def _markdown(
             "",
         ]
         captions = {
-            "steps": "Step responses (rate command, response, deflection with its limit)",
-            "tradeoff": "Peak deflection against the closed-loop natural frequency",
+            "steps": "Step responses (rate command, response, the worst corners faint; deflection "
+            "with its limit; the 10 % moment disturbance)",
+            "tradeoff": "Peak deflection against the loop's crossover (integral gain scaled)",
             "poles": "Closed-loop poles",
         }
         for key, name in synth_pngs.items():
