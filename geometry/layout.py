@@ -7,13 +7,11 @@ y right, z down ("up" is -z).  Lengths m, angles rad inside (degrees in params).
 from __future__ import annotations
 
 import math
-import threading
-from collections import OrderedDict
-from typing import Any
 
 import numpy as np
 
 from geometry.aircraft import Aircraft, Body, ControlSurface, Panel, Reference
+from geometry.cache import LockedCache
 from geometry.catalog import resolve_params
 from geometry.errors import AssemblyError
 
@@ -23,9 +21,7 @@ REFERENCE_PORT = {"wing_segment": "nose", "tail": "front", "vtail": "front", "po
 DETACHED_ORIGIN = np.array([-2.0, 0.0, 0.0])
 DETACHED_STEP = np.array([0.0, 0.8, 0.0])
 
-_CACHE: OrderedDict[int, tuple[Any, Aircraft]] = OrderedDict()
-_CACHE_SIZE = 32
-_CACHE_LOCK = threading.Lock()  # the GUI session builds from a worker thread too
+_CACHE = LockedCache(32, name="aircraft")
 
 
 def _outboard(sign: float, dihedral_deg: float) -> np.ndarray:
@@ -211,17 +207,12 @@ def build_aircraft(asm) -> Aircraft:
 
     Results are cached per Assembly object (assemblies are immutable; edits make new ones)."""
     key = id(asm)  # safe: the cache holds the assembly, so its id cannot be reused meanwhile
-    with _CACHE_LOCK:
-        hit = _CACHE.get(key)
-        if hit is not None and hit[0] is asm:
-            _CACHE.move_to_end(key)
-            return hit[1]
+    hit = _CACHE.get(key)
+    if hit is not None and hit[0] is asm:
+        return hit[1]
     ac = _build(asm)
-    with _CACHE_LOCK:
-        _CACHE[key] = (asm, ac)
-        while len(_CACHE) > _CACHE_SIZE:
-            _CACHE.popitem(last=False)
-    return ac
+    got = _CACHE.put(key, (asm, ac))  # another thread's build of the same assembly may win
+    return got[1] if got[0] is asm else ac
 
 
 def _build(asm) -> Aircraft:
@@ -426,21 +417,26 @@ def check_intersections(aircraft: Aircraft) -> None:
     joined = {frozenset((c, h)) for c, (h, _) in aircraft.attachments.items()}
     parts = _parts(aircraft)
     ids = [i for i in aircraft.module_types if parts[i][0] or parts[i][1]]
-    boxes = {i: _box(*parts[i]) for i in ids}
-    for j, b_id in enumerate(ids):
-        for a_id in ids[:j]:
-            if frozenset((a_id, b_id)) in joined:
-                continue
-            (lo_a, hi_a), (lo_b, hi_b) = boxes[a_id], boxes[b_id]
-            if np.any(lo_a > hi_b + 1e-9) or np.any(lo_b > hi_a + 1e-9):
-                continue
-            hit = _first_hit(parts[a_id], parts[b_id])
-            if hit:
-                raise AssemblyError(
-                    f"intersects module '{a_id}' (its {hit[1]} crosses the {hit[0]} of "
-                    f"'{a_id}'); move or resize one of them",
-                    module=b_id, field="attach",
-                )  # fmt: skip
+    if not ids:
+        return
+    boxes = [_box(*parts[i]) for i in ids]
+    lo = np.array([b[0] for b in boxes]) - 1e-9
+    hi = np.array([b[1] for b in boxes])
+    # bounding boxes that overlap, all pairs at once (a 400-segment chain has 80,000 pairs);
+    # (j, i) with i < j in the order of the pair loop, so the first hit reported is the same
+    overlap = np.all(lo[:, None, :] <= hi[None, :, :], axis=2)
+    overlap &= overlap.T
+    for j, i in zip(*np.nonzero(np.tril(overlap, -1)), strict=True):
+        a_id, b_id = ids[i], ids[j]
+        if frozenset((a_id, b_id)) in joined:
+            continue
+        hit = _first_hit(parts[a_id], parts[b_id])
+        if hit:
+            raise AssemblyError(
+                f"intersects module '{a_id}' (its {hit[1]} crosses the {hit[0]} of "
+                f"'{a_id}'); move or resize one of them",
+                module=b_id, field="attach",
+            )  # fmt: skip
 
 
 def _first_hit(pa, pb) -> tuple[str, str] | None:

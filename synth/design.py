@@ -24,6 +24,7 @@ from typing import Any
 import control
 import numpy as np
 
+from aero.blas import use_blas_threads
 from geometry.assembly import DESIGN_DEFAULTS, DESIGN_LAWS
 from geometry.conventions import G0
 from synth import gmvc as _gmvc
@@ -262,11 +263,12 @@ def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, 
     reduced = _step(tr, rr, spr, sr, "reduced", command, sign)
     poles_s = _continuous(poles_z, Ts)
     stable = bool(_scn.rate_loop_stable(poles_z[None], Ts)[0])
-    w_gc = float(ev_nom.w_gc[0])
+    w_gc = _one(ev_nom.w_gc)
     wn, zeta = _loop_mode(poles_s, w_gc)
     # robust block: every corner
-    pm = np.array([e.pm_deg[0] for e in evs]) if evs else np.array([math.inf])
-    gm = np.array([min(e.gm_db[0], -e.gr_db[0]) for e in evs]) if evs else np.array([math.inf])
+    pm = np.array([_one(e.pm_deg) for e in evs]) if evs else np.array([math.inf])
+    gm = (np.array([min(_one(e.gm_db), -_one(e.gr_db)) for e in evs]) if evs
+          else np.array([math.inf]))  # fmt: skip
     os_ = np.array([e.overshoot[0, 0] for e in evs]) if evs else np.array([0.0])
     st = np.array([bool(e.stable[0]) for e in evs]) if evs else np.array([True])
     bad = (~st) | (pm < targets.robust_pm_deg) | (gm < targets.robust_gm_db) | (
@@ -303,15 +305,15 @@ def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, 
     disturbance = {
         "moment_fraction": _scn.DISTURBANCE_FRACTION,
         "peak_rate_deg_s": math.degrees(dpeak),
-        "recovery_s": float(ev_nom.dist_recovery[0]),
+        "recovery_s": _one(ev_nom.dist_recovery),
         "peak_deflection_deg": math.degrees(float(np.abs(dsurf).max())),
         "t": t,
         "rate": drate,
         "deflection": sign * dsurf,
     }
     # nominal targets
-    m_gm = float(min(ev_nom.gm_db[0], -ev_nom.gr_db[0]))
-    m_pm = float(ev_nom.pm_deg[0])
+    m_gm = min(_one(ev_nom.gm_db), -_one(ev_nom.gr_db))
+    m_pm = _one(ev_nom.pm_deg)
     notes = []
     if not stable:
         notes.append("closed loop unstable (nominal)")
@@ -368,7 +370,7 @@ def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, 
         wn_min=math.nan,
         wn_max=math.pi / (10.0 * Ts),
         gain_crossover=w_gc,
-        gain_reduction_margin_db=float(ev_nom.gr_db[0]),
+        gain_reduction_margin_db=_one(ev_nom.gr_db),
         stable_full=stable,
         targets_met=not notes,
         target_notes=tuple(notes),
@@ -384,6 +386,11 @@ def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, 
     )
 
 
+def _one(x) -> float:
+    """The single value of a one-candidate evaluation array ((1,) or (1, 1))."""
+    return float(np.ravel(x)[0])
+
+
 def _range_warnings(axis: str, P: float, I: float, FF: float, imax: float) -> list[str]:
     """Gains outside PX4's or ArduPilot's documented ranges, with what to check."""
     from synth.units import px4_to_ardupilot
@@ -394,13 +401,15 @@ def _range_warnings(axis: str, P: float, I: float, FF: float, imax: float) -> li
         if not lo <= v <= hi:
             out.append(f"PX4 {name} = {v:.3g} is outside its range {lo:g}..{hi:g}")
     ap = {"P": px4_to_ardupilot(P), "I": px4_to_ardupilot(I), "FF": px4_to_ardupilot(FF)}
+    from synth.export import AP_PREFIX
+
     for name, v in ap.items():
         lo, hi = ARDUPILOT_RANGES[axis][name]
         if not lo <= v <= hi:
             out.append(
-                f"ArduPilot {name} = {v:.3g} is outside its documented range {lo:g}..{hi:g}: "
-                "the range is a tuning guide, not a limit; check SCALING_SPEED and the servo "
-                "throw (45 deg notional = full throw) before flying it"
+                f"ArduPilot {AP_PREFIX[axis]}_{name} = {v:.3g} is outside its documented tuning "
+                f"range {lo:g}..{hi:g}: fine for this law, but check that SCALING_SPEED is the "
+                "trim airspeed before flying"
             )
     return out
 
@@ -410,9 +419,9 @@ def _trade(scn, nominal, kp, ki, beta) -> tuple[np.ndarray, np.ndarray, np.ndarr
     P and feed-forward, as crossover [rad/s] vs peak deflection [deg] and phase margin [deg]."""
     scale = np.geomspace(0.25, 4.0, 9)
     e = scn.evaluate(nominal, np.full(scale.size, kp), ki * scale, [beta])
-    order = np.argsort(e.w_gc)
-    return (np.asarray(e.w_gc)[order], np.degrees(e.peak_deflection[0])[order],
-            np.asarray(e.pm_deg)[order])  # fmt: skip
+    w, pm = np.ravel(e.w_gc), np.ravel(e.pm_deg)  # (nc,) or (1, nc) (yaw)
+    order = np.argsort(w)
+    return w[order], np.degrees(e.peak_deflection[0])[order], pm[order]
 
 
 def _turn_extra(scn, nominal, kp, ki, beta, states, sp, rate, surf, poles_z, spec, linear):
@@ -464,21 +473,6 @@ def _zeta(lam) -> float:
     return float(-lam.real / abs(lam)) if lam is not None else math.nan
 
 
-_CONTROLLER = None
-
-
-def _blas_one_thread():
-    """One BLAS thread while synthesising: the matrices are small, so threads only contend
-    (threadpoolctl, per call and thread-safe; the controller is built once: it inspects the
-    loaded libraries)."""
-    global _CONTROLLER
-    from threadpoolctl import ThreadpoolController
-
-    if _CONTROLLER is None:
-        _CONTROLLER = ThreadpoolController()
-    return _CONTROLLER.limit(limits=1, user_api="blas")
-
-
 def synthesize(
     linear,
     max_deflection_deg: dict[str, float],
@@ -498,18 +492,18 @@ def synthesize(
     axes: dict[str, AxisDesign] = {}
     errors: dict[str, str] = {}
     # small matrices: BLAS threads only add contention (and the GUI worker runs beside others)
-    with _blas_one_thread():
-        for axis in AXES:
-            try:
-                limit = max_deflection_deg.get(AXIS_INPUT[axis], 0.0)
-                roll = axes.get("roll") if axis == "yaw" else None
-                if roll is not None and "rudder" not in tuple(linear.lat_inputs):
-                    roll = None  # design_axis raises the missing-rudder error
-                axes[axis] = design_axis(linear, axis, limit, spec, roll,
-                                         (given or {}).get(axis))  # fmt: skip
-            except SynthError as e:
-                msg = str(e)
-                errors[axis] = msg[len(axis) + 2 :] if msg.startswith(f"{axis}: ") else msg
+    use_blas_threads()  # one BLAS thread, set once per process (aero.blas: why)
+    for axis in AXES:
+        try:
+            limit = max_deflection_deg.get(AXIS_INPUT[axis], 0.0)
+            roll = axes.get("roll") if axis == "yaw" else None
+            if roll is not None and "rudder" not in tuple(linear.lat_inputs):
+                roll = None  # design_axis raises the missing-rudder error
+            axes[axis] = design_axis(linear, axis, limit, spec, roll,
+                                     (given or {}).get(axis))  # fmt: skip
+        except SynthError as e:
+            msg = str(e)
+            errors[axis] = msg[len(axis) + 2 :] if msg.startswith(f"{axis}: ") else msg
     warnings = tuple(f"{n}: {w}" for n, a in axes.items() for w in a.warnings)
     return SynthResult(
         axes=axes,
