@@ -165,7 +165,7 @@ def cmd_analyze(args) -> int:
 def cmd_serve(args) -> int:
     from app.server import serve
 
-    serve(args.file, host=args.host, port=args.port)
+    serve(args.file, host=args.host, port=args.port, token=args.token, workspace=args.workspace)
     return 0
 
 
@@ -205,7 +205,16 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("serve", help="open the browser configurator (default command)")
     s.add_argument("file", nargs="?", help="assembly file (default: the 3-segment twin-tail)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080; next free if busy)")
-    s.add_argument("--host", default="127.0.0.1", help="interface to bind (default 127.0.0.1)")
+    s.add_argument("--host", default="127.0.0.1",
+                   help="interface to bind (default 127.0.0.1); any other address needs the "
+                   "access token (generated and printed in the URL unless --token)")  # fmt: skip
+    s.add_argument("--token", default=None,
+                   help="access token clients must present (turns the gate on, also on "
+                   "127.0.0.1)")  # fmt: skip
+    s.add_argument("--workspace", default=None, metavar="DIR",
+                   help="the only directory the browser may save into (default: the opened "
+                   "file's directory; for a new design or a bundled example: the user data "
+                   "directory's stripsynth folder)")  # fmt: skip
     s.set_defaults(func=cmd_serve)
 
     s = sub.add_parser("validate", help="check assembly files")

@@ -126,7 +126,9 @@ class Panels:
         self.open_button = gui.add_upload_button("Open", icon=viser.Icon.FOLDER_OPEN,
                                                  mime_type=".toml,text/plain,*/*")  # fmt: skip
         self.open_button.on_upload(lambda e: app.open_upload(e.target.value, e.client))
-        self.save_path = gui.add_text("Save as path", initial_value="")
+        # a file name in the server's workspace (app.workspace), never a path
+        self.save_path = gui.add_text("Save as name", initial_value="",
+                                      hint="a file name, e.g. my_plane.toml")  # fmt: skip
         b = gui.add_button("Save as", icon=viser.Icon.DEVICE_FLOPPY)
         b.on_click(lambda e: app.file_action("Save as", e.client))
         self.undo_button = gui.add_button("Undo", icon=viser.Icon.ARROW_BACK_UP, disabled=True)

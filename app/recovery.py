@@ -7,6 +7,8 @@ Recovery files live under ``$STRIPSYNTH_RECOVERY_DIR``, else ``$XDG_CACHE_HOME/s
 a stray ``*.recovery.toml`` next to a design would be confusing). One file per assembly path:
 ``<stem>-<hash of the absolute path>.recovery.toml``, ``untitled.recovery.toml`` without a path.
 The first line is a comment naming the original file and the time, so it can be inspected by hand.
+Recovery files are private to the user (``0600``; the directory is created ``0700``): they hold
+unsaved designs, and a shared machine's other users have no business reading them.
 """
 
 from __future__ import annotations
@@ -64,10 +66,10 @@ class RecoveryStore:
     def write(self, text: str, original: str | os.PathLike | None) -> Path:
         """Atomically write ``text`` (assembly TOML) as the recovery of ``original``."""
         target = self.path_for(original)
-        self.dir.mkdir(parents=True, exist_ok=True)
+        self.dir.mkdir(mode=0o700, parents=True, exist_ok=True)
         orig = str(Path(original).resolve()) if original is not None else "<untitled>"
         head = f"{HEADER} of {orig} at {time.strftime('%Y-%m-%dT%H:%M:%S')}\n"
-        return atomic_write(target, head + text)
+        return atomic_write(target, head + text, mode=0o600)
 
     def remove(self, original: str | os.PathLike | None) -> None:
         try:

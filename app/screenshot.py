@@ -331,10 +331,16 @@ class Browser:
             ) from e
 
     def view(
-        self, server: viser.ViserServer, size: tuple[int, int] = (1280, 800), timeout: float = 60.0
+        self,
+        server: viser.ViserServer,
+        size: tuple[int, int] = (1280, 800),
+        timeout: float = 60.0,
+        url: str | None = None,
     ) -> SceneView:
-        """Open ``server`` in a new page of ``size`` (width, height) and wait for its client."""
-        return SceneView(self._browser, server, size, timeout)
+        """Open ``server`` in a new page of ``size`` (width, height) and wait for its client.
+        ``url``: the address to open (default: the server's own port on 127.0.0.1; the app's
+        ``url`` when a token gate stands in front)."""
+        return SceneView(self._browser, server, size, timeout, url)
 
     def close(self) -> None:
         if self._closed:
@@ -356,7 +362,12 @@ class SceneView:
     """One browser page connected to one viser server, with its :attr:`client` handle."""
 
     def __init__(
-        self, browser: Any, server: viser.ViserServer, size: tuple[int, int], timeout: float
+        self,
+        browser: Any,
+        server: viser.ViserServer,
+        size: tuple[int, int],
+        timeout: float,
+        url: str | None = None,
     ):
         self.server, self.size, self.timeout = server, (int(size[0]), int(size[1])), timeout
         self._context = browser.new_context(
@@ -366,7 +377,7 @@ class SceneView:
             self.page = self._context.new_page()
             self.page.set_default_timeout(timeout * 1000)
             known = set(server.get_clients())
-            self.page.goto(f"http://127.0.0.1:{server.get_port()}/")
+            self.page.goto(url or f"http://127.0.0.1:{server.get_port()}/")
             self.page.add_style_tag(content=HIDE_TOAST_CSS)
             self.client = self._wait_client(known)
             # camera (position, look-at) pairs as reported by the browser

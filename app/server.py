@@ -28,29 +28,54 @@ from typing import Any
 import numpy as np
 import viser
 
+from app.gate import GateError, TokenGate, is_loopback, require_aiohttp
 from app.panels import Panels, status_text
 from app.recovery import Recovery, RecoveryStore
 from app.scene import SceneView, aircraft_meshes, world_to_body
 from app.session import Session, SessionState
+from app.workspace import Workspace, WorkspaceError
 from geometry.errors import AssemblyError, StripsynthError
 
 log = logging.getLogger(__name__)
 
 
 class StripsynthApp:
-    """A running configurator: ``server`` (ViserServer), ``session``, ``port``, ``url``."""
+    """A running configurator: ``server`` (ViserServer), ``session``, ``port``, ``url``.
+
+    ``token``: clients must present it (see :mod:`app.gate`); required for a non-loopback
+    ``host``. ``workspace``: the only directory "Save" / "Save as" write into (default: see
+    :func:`app.workspace.default_workspace`)."""
 
     def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 0,
-                 verbose: bool = False):  # fmt: skip
+                 verbose: bool = False, *, token: str | None = None,
+                 workspace: Workspace | None = None):  # fmt: skip
         from geometry.catalog import load_catalog
 
+        if not is_loopback(host) and not token:
+            raise GateError(f"serving on {host} (beyond this machine) needs an access token")
+        if token:
+            require_aiohttp()  # before anything listens
         self.session = session
+        self.workspace = workspace or Workspace.for_file(session.path)
+        self.token = token or None
+        self.gate: TokenGate | None = None
+        # behind the gate viser listens on loopback only, on a free port
+        vhost, vport = ("127.0.0.1", 0) if token else (host, port)
         with contextlib.redirect_stdout(io.StringIO()):  # viser prints a banner regardless
-            self.server = viser.ViserServer(host=host, port=port, verbose=verbose)
+            self.server = viser.ViserServer(host=vhost, port=vport, verbose=verbose)
         self.host = host
         self.port = self.server.get_port()
-        shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
-        self.url = f"http://{shown}:{self.port}/"
+        if token:
+            try:
+                self.gate = TokenGate(self.port, token, host=host, port=port).start()
+            except BaseException:
+                with contextlib.redirect_stdout(io.StringIO()):
+                    self.server.stop()
+                raise
+            self.port = self.gate.port
+        shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
+        shown = f"[{shown}]" if ":" in shown else shown
+        self.url = f"http://{shown}:{self.port}/" + (f"?token={token}" if token else "")
         self._ui = threading.RLock()  # every GUI / scene mutation from our threads
         self._drag: dict[str, dict[str, Any]] = {}
         self._avl: dict[int, Any] = {}  # id(result.assembly) -> (assembly, comparison)
@@ -80,6 +105,8 @@ class StripsynthApp:
         """Stop the worker (joined), the server (threads joined); remove a clean recovery."""
         self._unsubscribe()
         self.session.close()
+        if self.gate is not None:
+            self.gate.stop()
         with contextlib.redirect_stdout(io.StringIO()):
             self.server.stop()
 
@@ -142,10 +169,10 @@ class StripsynthApp:
 
     def _guard(self, fn, client: Any = None, where: Any = None) -> str | None:
         """Run a session call; a user error becomes a message (returned), never a crash."""
+        if where is not None:  # an old message goes; fn may leave a new one (e.g. "saved ...")
+            where.content = ""
         try:
             fn()
-            if where is not None:
-                where.content = ""
             return None
         except StripsynthError as e:
             self._say(str(e), client, where=where)
@@ -259,22 +286,48 @@ class StripsynthApp:
         return err
 
     # ------------------------------------------------------------------ files
-    def file_action(self, label: str, client: Any = None) -> str | None:
+    def file_action(self, label: str, client: Any = None, overwrite: bool = False) -> str | None:
+        """``New``, ``Save`` (the opened file, if it lies in the workspace) or "Save as" (the file
+        name typed into "Save as name", inside the workspace; an existing file other than the
+        opened one is overwritten only with ``overwrite``, which the confirmation dialog
+        gives). Returns the error / question shown, or None."""
         s, where = self.session, self.panels.file_msg
         if label == "New":
             return self._guard(s.new, client, where)
         if label == "Save":
-            return self._guard(lambda: self._saved(s.save(), client), client, where)
+            return self._guard(lambda: self._saved(s.save(self.workspace.check_save(s.path)),
+                                                   client), client, where)  # fmt: skip
         if label == "Save as":
-            p = self.panels.save_path.value.strip()
-            if not p:
-                self._say("type a file path into 'Save as path' first", client, where=where)
-                return "no path"
-            path = Path(os.path.expanduser(p))
-            if path.suffix != ".toml":
-                path = path.with_suffix(".toml")
+            name = self.panels.save_path.value
+            try:
+                path = self.workspace.target(name)
+            except WorkspaceError as e:
+                self._say(str(e), client, where=where)
+                return str(e)
+            same = s.path is not None and path.resolve() == Path(s.path).resolve()
+            if path.exists() and not same and not overwrite:
+                msg = f"{path.name} exists in the workspace: confirm to overwrite it"
+                self._say(msg, client, where=where)
+                if client is not None:
+                    self._confirm_overwrite(client, path.name)
+                return msg
             return self._guard(lambda: self._saved(s.save(path), client), client, where)
         raise ValueError(label)
+
+    def _confirm_overwrite(self, client: Any, name: str) -> None:
+        """A per-tab dialog: overwrite ``name`` (if the name field still says so) or not."""
+        with client.gui.add_modal(f"Overwrite {name}?") as modal:
+            client.gui.add_markdown(f"`{name}` already exists in `{self.workspace.root}`.")
+
+            def yes(_e) -> None:
+                modal.close()
+                with contextlib.suppress(WorkspaceError):  # the name was edited meanwhile
+                    if self.workspace.target(self.panels.save_path.value).name != name:
+                        return
+                    self.file_action("Save as", client, overwrite=True)
+
+            client.gui.add_button("Overwrite", color="red").on_click(yes)
+            client.gui.add_button("Cancel").on_click(lambda _e: modal.close())
 
     def _saved(self, path: Path, client: Any) -> None:
         self._say(f"saved {path}", client, error=False, where=self.panels.file_msg)
@@ -389,11 +442,16 @@ def create_app(
     *,
     recovery: RecoveryStore | bool | None = True,
     offer_recovery: bool = True,
+    token: str | None = None,
+    workspace: str | os.PathLike | None = None,
 ) -> StripsynthApp:
     """A running app (non-blocking) on ``host:port`` (0: a free port; see ``.port``/``.url``).
-    ``recovery``: a RecoveryStore, True (default directory) or False/None (no autosave)."""
+    ``recovery``: a RecoveryStore, True (default directory) or False/None (no autosave).
+    ``token``: put the access-token gate in front (required for a non-loopback ``host``).
+    ``workspace``: the directory saves are confined to (default: see :mod:`app.workspace`)."""
     session = _session_for(path_or_assembly, recovery)
-    app = StripsynthApp(session, host=host, port=port)
+    ws = Workspace.for_file(session.path, workspace)
+    app = StripsynthApp(session, host=host, port=port, token=token, workspace=ws)
     if offer_recovery:
         rec = session.find_recovery()
         if rec is not None:
@@ -406,10 +464,21 @@ def serve(
     host: str = "127.0.0.1",
     port: int = 8080,
     open_recovery: bool | None = None,
+    *,
+    token: str | None = None,
+    workspace: str | os.PathLike | None = None,
 ) -> None:
     """Run the configurator until Ctrl+C. ``open_recovery``: None asks in the browser when a
-    recovery file exists, True restores it at once, False ignores (keeps) it."""
-    app = create_app(path, host=host, port=port, offer_recovery=False)
+    recovery file exists, True restores it at once, False ignores (keeps) it. A non-loopback
+    ``host`` gets a fresh access token unless ``token`` gives one; ``token`` on loopback turns
+    the gate on too."""
+    from app.gate import new_token
+
+    if token is None and not is_loopback(host):
+        require_aiohttp()  # refuse before generating a token nobody could use
+        token = new_token()
+    app = create_app(path, host=host, port=port, offer_recovery=False, token=token,
+                     workspace=workspace)  # fmt: skip
     rec = app.session.find_recovery()
     if rec is not None:
         print(f"stripsynth: found {rec.describe()}")
@@ -421,8 +490,13 @@ def serve(
             app.offer_recovery(rec)
             print("stripsynth: the browser will offer to restore it")
     print(f"stripsynth: serving {app.session.assembly.name!r} at {app.url}  (Ctrl+C to stop)")
-    if host not in ("127.0.0.1", "localhost", "::1"):
-        print(f"stripsynth: listening on {host}: reachable from other machines")
+    print(f"stripsynth: saves go to {app.workspace.root} (Save as takes a file name)")
+    if not is_loopback(host):
+        print(f"stripsynth: listening on {host}: reachable from other machines with the link "
+              "above (it carries the access token; anyone with it can edit and save)")  # fmt: skip
+        if host in ("0.0.0.0", "::"):
+            print(f"stripsynth: from another machine use this machine's address instead of "
+                  f"{'127.0.0.1' if host == '0.0.0.0' else '::1'}")  # fmt: skip
     try:
         while True:
             time.sleep(0.5)

@@ -97,12 +97,15 @@ def test_drop_onto_port_and_away(app):
     assert app.wait_idle(120)
 
 
-def test_download_and_save_as(app, tmp_path):
+def test_download_and_save_as(app, tmp_path, monkeypatch):
     app.panels.server.gui  # noqa: B018 (the panels are built)
     assert app.download("toml") is None
     name, data = app.last_download
     assert name.endswith(".toml") and data.startswith(b"format = 1")
-    app.panels.save_path.value = str(tmp_path / "saved")
+    # the default aircraft is a bundled example: its workspace is the user data dir
+    assert app.workspace.root.name == "stripsynth" and not app.workspace.contains(app.session.path)
+    monkeypatch.setattr(app, "workspace", type(app.workspace)(tmp_path))
+    app.panels.save_path.value = "saved"
     assert app.file_action("Save as") is None
     assert (tmp_path / "saved.toml").is_file() and app.session.path == tmp_path / "saved.toml"
 
