@@ -40,9 +40,20 @@ DOWNLOADS = {
     "Download .avl": "avl",
     "Download report": "report",
 }
+#: Camera buttons of the Status window: label -> ``app.screenshot`` view preset.
+CAMERA_VIEWS = {"Fit": "iso", "Top": "top", "Side": "side", "Front": "front"}
+#: The floating Status window (top left of the canvas): always in sight, whatever the panel
+#: scrolls to. Its tab label is how screenshots find it (``app.screenshot``).
+STATUS_TAB = "Status"
+STATUS_WIDTH = 360.0  # px
 AXES = ("roll", "pitch", "yaw")
 PREVIEW_INPUTS = ("aileron", "elevator", "rudder")
 NO_CONTROL = "none"
+#: The one-line hint under the palette (drag and drop is not discoverable otherwise).
+HINT = (
+    "_Tip: click a module to select it; drag it onto a free port to attach it, or away from "
+    "the aircraft to detach it._"
+)
 
 
 def field_label(path: str, spec: FieldSpec) -> str:
@@ -50,8 +61,9 @@ def field_label(path: str, spec: FieldSpec) -> str:
     return f"{path} [{spec.unit}]" if spec.unit else path
 
 
-def _step(spec: FieldSpec) -> float:
-    return {"m": 0.01, "deg": 0.5, "kg": 0.01}.get(spec.unit, 0.01)
+def number_text(v: float) -> str:
+    """A model number as the field shows it (6 significant digits, no float noise)."""
+    return format(float(v), ".6g")
 
 
 def known_airfoils() -> list[str]:
@@ -91,7 +103,15 @@ class Panels:
         gui = self.server.gui
         gui.configure_theme(show_logo=False, show_share_button=False, control_width="large",
                             dark_mode=False)  # fmt: skip
-        self.status = gui.add_markdown("**stripsynth** — starting…")
+        # the status line lives in its own floating window so it never scrolls out of sight
+        self.status_panel = gui.add_panel()
+        with self.status_panel.add_tab(STATUS_TAB, viser.Icon.INFO_CIRCLE):
+            self.status = gui.add_markdown("**stripsynth** — starting…")
+            self.camera_buttons = gui.add_button_group("Camera", options=tuple(CAMERA_VIEWS))
+            self.camera_buttons.on_click(
+                lambda e: self.app.frame(CAMERA_VIEWS[e.target.value], e.client)
+            )
+        self.status_panel.float(x=12, y=12, width=STATUS_WIDTH)
         # File starts collapsed so the results tabs sit high in the panel without scrolling
         with gui.add_folder("File", expand_by_default=False):
             self._file_panel(gui)
@@ -160,6 +180,7 @@ class Panels:
         self.selected = gui.add_dropdown("Selected module", options=("(none)",))
         self.selected.on_update(lambda e: app.select_from_gui(e.target.value))
         self.palette_msg = gui.add_markdown("")
+        gui.add_markdown(HINT)
 
     def _view_panel(self, gui) -> None:
         self.preview = {}
@@ -171,8 +192,6 @@ class Panels:
         self.show_strips = gui.add_checkbox("Show strips", True)
         self.show_strips.on_update(lambda e: self.app.set_strips_visible(e.target.value))
         self.legend = gui.add_html(legend_html(0.0, 1.0, False))
-        gui.add_markdown("_Click a module to select it; drag it onto a port to attach, "
-                         "away from everything to detach._")  # fmt: skip
 
     def preview_values(self) -> dict[str, float]:
         return {k: float(np.radians(s.value)) for k, s in self.preview.items()}
@@ -180,14 +199,35 @@ class Panels:
     def _flight_panel(self, gui) -> None:
         self.flight = {}
         for key, label in (("airspeed", "airspeed [m/s]"), ("altitude", "altitude [m]")):
-            h = gui.add_number(label, initial_value=0.0, step=0.5)
+            # text, not a number input: a number input sends nothing for "abc" (no message)
+            h = gui.add_text(label, initial_value="")
             err = gui.add_markdown("", visible=False)
             h.on_update(lambda e, k=key: self._flight_edit(k, e.target.value))
             self.flight[key] = (h, err)
 
     def _flight_edit(self, key: str, value: Any) -> None:
-        err = self.app.set_flight(key, value)
-        self._show_error(self.flight[key][1], err)
+        if getattr(self._updating, "on", False):
+            return
+        h, md = self.flight[key]
+        try:
+            number = float(str(value).strip())
+        except ValueError:
+            err = f"{key}: must be a number, got '{value}'"
+        else:
+            err = self.app.set_flight(key, number)
+        self._show_error(md, err)
+        if err:  # the field shows what the model uses, the message what was refused
+            asm = self.app.session.assembly
+            self._put(h, number_text(asm.airspeed if key == "airspeed" else asm.altitude))
+
+    def _put(self, handle: Any, value: Any) -> None:
+        """Set a field from Python without it counting as a user edit."""
+        was = getattr(self._updating, "on", False)
+        self._updating.on = True
+        try:
+            handle.value = value
+        finally:
+            self._updating.on = was
 
     def _gains_panel(self, gui) -> None:
         self.design = {}
@@ -296,9 +336,8 @@ class Panels:
                     self._build_fields(gui, mid, spec.fields, path + ".", has_ctrl)
                 continue
             label = field_label(path, spec)
-            if spec.type == "float":
-                h = gui.add_number(label, initial_value=float(spec.default or 0.0),
-                                   step=_step(spec))  # fmt: skip
+            if spec.type == "float":  # text: "abc" must reach us to be refused with a message
+                h = gui.add_text(label, initial_value=number_text(spec.default or 0.0))
             elif spec.type == "choice":
                 h = gui.add_dropdown(label, options=spec.choices or ("",))
             elif spec.type == "airfoil":
@@ -322,6 +361,8 @@ class Panels:
             else:
                 msg = self.app.set_field(mid, path, v)
             self._show_error(f.error, msg)
+            if msg:  # refused: the field goes back to the value the model uses
+                self._refresh_field(f, self.app.session.state())
 
         handle.on_update(changed)
 
@@ -341,28 +382,35 @@ class Panels:
         partner = self.app.session.partner(mid)
         pair = f" · mirrored with `{partner}`" if partner else ""
         self.props_head.content = f"**{mid}** ({m.type}) — {where}{pair}"
-        self._updating.on = True
+        for f in self.fields.values():
+            self._refresh_field(f, state, params)
+
+    def _refresh_field(self, f: _Field, state: SessionState, params: dict | None = None) -> None:
+        """Show the model's value of one Properties field (its error message stays)."""
+        from geometry.catalog import resolve_params
+
+        if params is None:
+            if self._shape is None or self._shape[0] not in state.assembly.ids:
+                return
+            m = state.assembly.module(self._shape[0])
+            params = resolve_params(m.type, m.params)
+        v: Any = params
+        for part in f.path.split("."):
+            v = v.get(part) if isinstance(v, dict) else None
+        if f.path.endswith(".type") and f.spec is not None and v is None:
+            v = NO_CONTROL
+        if v is None:
+            return
+        if f.spec is not None and f.spec.type == "airfoil":
+            opts = _airfoils(str(v))
+            if tuple(opts) != tuple(f.handle.options):
+                f.handle.options = opts
+        if f.spec is not None and f.spec.type == "float" and isinstance(v, int | float):
+            v = number_text(v)
         try:
-            for path, f in self.fields.items():
-                v: Any = params
-                for part in path.split("."):
-                    v = v.get(part) if isinstance(v, dict) else None
-                if path.endswith(".type") and f.spec is not None and v is None:
-                    v = NO_CONTROL
-                if v is None:
-                    continue
-                if f.error.visible:  # keep what the user typed next to its error
-                    continue
-                if f.spec is not None and f.spec.type == "airfoil":
-                    opts = _airfoils(str(v))
-                    if tuple(opts) != tuple(f.handle.options):
-                        f.handle.options = opts
-                try:
-                    f.handle.value = float(v) if isinstance(v, int | float) else v
-                except Exception:
-                    pass
-        finally:
-            self._updating.on = False
+            self._put(f.handle, v)
+        except Exception:
+            pass
 
     # ---------------------------------------------------------------- per-state rendering
     def render(self, state: SessionState) -> None:
@@ -391,9 +439,8 @@ class Panels:
         self._updating.on = True
         try:
             vals = {"airspeed": asm.airspeed, "altitude": asm.altitude}
-            for k, (h, err) in self.flight.items():
-                if not err.visible:
-                    h.value = float(vals[k])
+            for k, (h, _err) in self.flight.items():
+                h.value = number_text(vals[k])
             design = asm.design_params
             synth = state.valid.synth if state.valid is not None else None
             for axis, d in self.design.items():
@@ -486,6 +533,10 @@ def status_text(state: SessionState) -> str:
     else:
         t = sum(r.timings.values()) * 1000 if r.timings else 0.0
         line = f"✓ up to date ({t:.0f} ms)"
+    if r is not None and r.aero is not None and state.current:
+        y = float(np.asarray(r.aero.mass.cg, float)[1])
+        if abs(y) > 1e-3:  # ASYMMETRY_TOL of app.server
+            line += f"\n\n⚠ **asymmetric**: CG y = {y:+.3f} m (the aircraft rolls at trim)"
     errs = "".join(f"\n- ⚠ {e}" for e in (r.errors if r is not None else ()))
     return f"{head}\n\n{line}{errs}"
 

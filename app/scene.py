@@ -131,10 +131,14 @@ class SceneView:
         self.axes = sc.add_frame("/aircraft/axes", axes_length=0.25, axes_radius=0.006)
         self.strips = None
         self.cg = sc.add_icosphere("/aircraft/cg", radius=0.022, color=COLOR_CG, visible=False)
-        self.cg_label = sc.add_label("/aircraft/cg_label", "CG", visible=False)
+        # CG and NP lie a few cm apart: CG's text above its marker, NP's below its own (screen
+        # space), so the two stay readable from every view
+        self.cg_label = sc.add_label("/aircraft/cg_label", "CG", anchor="bottom-center",
+                                     visible=False)  # fmt: skip
         self.np_marker = sc.add_icosphere("/aircraft/np", radius=0.018, color=COLOR_NP,
                                           visible=False)  # fmt: skip
-        self.np_label = sc.add_label("/aircraft/np_label", "NP", visible=False)
+        self.np_label = sc.add_label("/aircraft/np_label", "NP", anchor="top-center",
+                                     visible=False)  # fmt: skip
         self.ports = None
         self.candidate = sc.add_icosphere("/aircraft/candidate", radius=0.035,
                                           color=COLOR_CANDIDATE, visible=False)  # fmt: skip
@@ -280,8 +284,8 @@ class SceneView:
                                            thickness_units="world")  # fmt: skip
         cg = np.asarray(aero.mass.cg, float)
         npt = np.array([aero.neutral_point_x, 0.0, cg[2]])
-        self.cg.position, self.cg_label.position = cg, cg + [0, 0, -0.06]
-        self.np_marker.position, self.np_label.position = npt, npt + [0, 0, -0.06]
+        self.cg.position, self.cg_label.position = cg, cg + [0, 0, -0.03]
+        self.np_marker.position, self.np_label.position = npt, npt + [0, 0, 0.03]
         for h in (self.cg, self.cg_label, self.np_marker, self.np_label):
             h.visible = True
         self.cl_range = (lo, hi)

@@ -51,13 +51,17 @@ BROWSER_ARGS: tuple[str, ...] = (
 #: The client shows a "Software WebGL rendering detected" toast on every SwiftShader run.
 HIDE_TOAST_CSS = ".mantine-Notifications-root{display:none !important}"
 
-#: Toggles the control panel (the mantine Paper holding the connection status icon).
+#: Toggles the control panel (the mantine Paper holding the connection status icon) and the
+#: app's floating Status window (the Paper holding the "Status" tab, ``app.panels.STATUS_TAB``).
 _PANEL_JS = """(hidden) => {
   const icon = document.querySelector('.tabler-icon-cloud-check, .tabler-icon-cloud-off');
   const panel = icon && icon.closest('.mantine-Paper-root');
   if (!panel) return false;
-  panel.style.visibility = hidden ? 'hidden' : 'visible';
-  return true;
+  const tab = [...document.querySelectorAll('[role=tab]')]
+    .find(t => t.innerText.trim() === 'Status');
+  const status = tab && tab.closest('.mantine-Paper-root');
+  for (const p of [panel, status]) if (p) p.style.visibility = hidden ? 'hidden' : 'visible';
+  return status ? 'both' : 'panel';
 }"""
 
 _INSTALL_HINT = (
@@ -370,6 +374,7 @@ class SceneView:
         url: str | None = None,
     ):
         self.server, self.size, self.timeout = server, (int(size[0]), int(size[1])), timeout
+        self._status_window = True  # until a look finds none (set_panel_visible)
         self._context = browser.new_context(
             viewport={"width": self.size[0], "height": self.size[1]}, device_scale_factor=1
         )
@@ -411,7 +416,14 @@ class SceneView:
         self.page.wait_for_selector(
             ".tabler-icon-cloud-check, .tabler-icon-cloud-off", state="attached"
         )
-        self.page.evaluate(_PANEL_JS, not visible)
+        found = self.page.evaluate(_PANEL_JS, not visible)
+        t0 = time.monotonic()
+        # the app's Status window may render a moment after the panel: look for it a little
+        # while, once per page (a plain viser server has none)
+        while found != "both" and self._status_window and time.monotonic() - t0 < 2.0:
+            time.sleep(0.05)
+            found = self.page.evaluate(_PANEL_JS, not visible)
+        self._status_window = found == "both"
 
     def panel_width(self) -> float:
         """Width [px] of the control panel plus its margin to the right page edge (0 if none)."""
@@ -570,14 +582,16 @@ def render_views(
     app = None
     try:
         # no autosave and no recovery modal: a screenshot must not touch the user's recovery file
-        app = create_app(assembly, host="127.0.0.1", port=0, recovery=False, offer_recovery=False)
+        # a path keeps its file name (the status line shows it); an Assembly is untitled
+        src = path_or_assembly if isinstance(path_or_assembly, (str, os.PathLike)) else assembly
+        app = create_app(src, host="127.0.0.1", port=0, recovery=False, offer_recovery=False)
         app.wait_idle(timeout)
         out = {}
         with browser.view(app.server, size, timeout) as v:
             v.set_panel_visible(panel)
             covered = v.panel_width() if panel else 0.0
             for view in views:
-                v.set_camera(_beside_panel(view, points, v.size, covered))
+                v.set_camera(frame_beside_panel(view, points, v.size, covered))
                 out[view] = v.wait_stable(has_content, timeout=timeout)
         return out
     finally:
@@ -589,20 +603,36 @@ def render_views(
                 browser.close()
 
 
-def _beside_panel(view: str, points: np.ndarray, size: tuple[int, int], covered: float):
+def frame_beside_panel(view: str, points: np.ndarray, size: tuple[int, int], covered: float):
     """The ``view`` preset framed in the part of the page left of a panel ``covered`` px wide:
-    fitted to the narrower aspect, then shifted so the aircraft is centred in that part."""
+    fitted to the narrower aspect, then shifted so the aircraft is centred in that part.
+
+    The shift is corrected on the projected points (a few passes): a sideways shift moves near
+    points further than far ones, which pushed a wide aircraft's near wing tip under the panel
+    in the iso view."""
     w, h = size
     free = max(w - covered, 0.3 * w)
     pose = camera_preset(view, points, aspect=free / h, margin=1.15 if covered > 0 else 1.06)
     if covered <= 0:
         return pose
-    fwd = np.asarray(pose.look_at) - np.asarray(pose.position)
-    dist = float(np.linalg.norm(fwd))
-    right = np.cross(fwd / dist, pose.up)
+    pts = np.asarray(points, float).reshape(-1, 3)
+    position, look_at = np.asarray(pose.position, float), np.asarray(pose.look_at, float)
     f = (h / 2) / math.tan(pose.fov / 2)  # px per unit of tangent
-    shift = right * (w - free) / 2 / f * dist
-    return CameraPose(pose.position + shift, pose.look_at + shift, pose.up, pose.fov)
+    for _ in range(12):
+        fwd = look_at - position
+        dist = float(np.linalg.norm(fwd))
+        right = np.cross(fwd / dist, pose.up)
+        right /= np.linalg.norm(right)
+        px = project_pose(pts, CameraPose(position, look_at, pose.up, pose.fov), size)
+        lo, hi = px.min(axis=0), px.max(axis=0)
+        du = 0.5 * (lo[0] + hi[0]) - free / 2  # > 0: the aircraft sits right of the centre
+        too_big = (hi[0] - lo[0]) > 0.9 * free or (hi[1] - lo[1]) > 0.9 * h
+        if abs(du) < 1.0 and not too_big:
+            break
+        shift = right * du / f * dist
+        back = -fwd * (0.06 if too_big else 0.0)
+        position, look_at = position + shift + back, look_at + shift
+    return CameraPose(position, look_at, pose.up, pose.fov)
 
 
 def render(

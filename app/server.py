@@ -38,6 +38,16 @@ from geometry.errors import AssemblyError, StripsynthError
 
 log = logging.getLogger(__name__)
 
+#: Width [px] of the control panel plus its margin ("large" controls): views are framed in the
+#: part of the canvas left of it.
+PANEL_PX = 400.0
+#: The page the starting camera is framed for, before a tab reports its size: a small one, so
+#: on larger pages the aircraft still lies beside the panel (a little smaller); the camera
+#: buttons and reframing after an add use each tab's own size.
+DEFAULT_PAGE = (960, 600)
+#: Lateral CG offset [m] above which the aircraft is called asymmetric.
+ASYMMETRY_TOL = 1e-3
+
 
 class StripsynthApp:
     """A running configurator: ``server`` (ViserServer), ``session``, ``port``, ``url``.
@@ -91,6 +101,7 @@ class StripsynthApp:
             self.panels = Panels(self.server, self, tuple(load_catalog()))
         self.server.on_client_connect(self._on_connect)
         self._unsubscribe = session.subscribe(self._on_session)
+        self._frame_initial()
         session.start()
 
     # ------------------------------------------------------------------ lifecycle
@@ -121,6 +132,9 @@ class StripsynthApp:
                 self.scene.set_selection(state.selection)
                 self.panels.render_file_state(state)
                 self.panels.show_properties(state)
+            if event == "file":  # another aircraft: frame it
+                self._frame_initial()
+                self.frame("iso")
 
     def _render(self, state: SessionState) -> None:
         t0 = time.perf_counter()
@@ -183,10 +197,63 @@ class StripsynthApp:
             self._say(msg, client, where=where)
             return msg
 
+    # ------------------------------------------------------------------ camera
+    def _pose(self, view: str, size: tuple[int, int]):
+        from app.screenshot import aircraft_points, frame_beside_panel
+
+        try:
+            pts = aircraft_points(self.session.aircraft())
+        except StripsynthError:
+            return None
+        return frame_beside_panel(view, pts, size, min(PANEL_PX, 0.5 * size[0]))
+
+    def _frame_initial(self) -> None:
+        """The camera new tabs start with (and "Reset View" returns to): the aircraft framed
+        in iso view, beside the panel, for a :data:`DEFAULT_PAGE` window."""
+        pose = self._pose("iso", DEFAULT_PAGE)
+        if pose is None:
+            return
+        cam = self.server.initial_camera
+        cam.fov, cam.up = pose.fov, pose.up
+        cam.position, cam.look_at = pose.position, pose.look_at
+
+    def frame(self, view: str = "iso", client: Any = None) -> None:
+        """Point the camera of ``client`` (default: every tab) at the whole aircraft from the
+        ``view`` preset (iso, top, side, front), beside the panel."""
+        clients = [client] if client is not None else list(self.server.get_clients().values())
+        for c in clients:
+            cam = c.camera
+            w, h = int(cam.image_width or 0), int(cam.image_height or 0)
+            pose = self._pose(view, (w, h) if w > 0 and h > 0 else DEFAULT_PAGE)
+            if pose is None:
+                return
+            with self._ui, c.atomic():
+                cam.fov = pose.fov
+                cam.up_direction = pose.up
+                cam.position = pose.position
+                cam.look_at = pose.look_at
+
     # ------------------------------------------------------------------ palette / edits
     def add(self, type_name: str, client: Any = None) -> str | None:
-        return self._guard(lambda: self.session.add_module(type_name), client,
-                           self.panels.palette_msg)  # fmt: skip
+        """A palette button: add the module (with its mirrored partner when mirrored editing
+        is on), say what was added or that the aircraft is now asymmetric, frame it."""
+        where = self.panels.palette_msg
+        err = self._guard(lambda: self.session.add_module(type_name), client, where)
+        if err is not None:
+            return err
+        added = self.session.last_added
+        y = self.session.asymmetry()
+        if abs(y) > ASYMMETRY_TOL:
+            how = ("tick 'Edit mirrored pairs together' to add mirrored pairs, or "
+                   if not self.session.mirror_edits else "")  # fmt: skip
+            self._say(f"added {added[0]}: the aircraft is now asymmetric (CG y = {y:+.3f} m, "
+                      f"it rolls at trim); {how}use Mirror to add its partner", client,
+                      where=where)  # fmt: skip
+        elif len(added) == 2:
+            self._say(f"added the mirrored pair {added[0]} / {added[1]}", None, error=False,
+                      where=where)  # fmt: skip
+        self.frame("iso")
+        return None
 
     def delete(self, client: Any = None) -> str | None:
         return self._guard(lambda: self.session.delete(), client, self.panels.palette_msg)

@@ -196,6 +196,7 @@ class Session:
         self._result: PipelineResult | None = None
         self._valid: PipelineResult | None = None
         self._pairs: dict[str, str] = {}  # explicit mirror pairs (both directions)
+        self.last_added: tuple[str, ...] = ()  # ids the newest add_module created
         self.mirror_edits = mirror_edits
         self._compute = compute or default_compute
         self._listeners: list[Listener] = []
@@ -447,13 +448,16 @@ class Session:
         """Add a ``type_name`` module at the free compatible port of ``near`` (default: the
         selection) nearest to it, else of the root, else the nearest free one anywhere (ports
         where it would intersect something are skipped), else unattached beside the aircraft.
-        Selects it and returns its id."""
+        With ``mirror_edits`` on, a module added off the symmetry plane comes with its mirrored
+        partner on the mirrored port (one undo step; :attr:`last_added` lists both), so the
+        aircraft stays symmetric. Selects the (first) new module and returns its id."""
         from geometry.layout import placement
 
         with self._lock:
             ac = self.aircraft()
+            asm = self._assembly
             near = near or self._selection or self._root_id()
-            self._assembly.module(near)
+            asm.module(near)
             free = self._ops.free_ports(ac, type_name)
             ref = np.asarray(placement(ac, near), float)
 
@@ -469,28 +473,47 @@ class Session:
             order = sorted(free, key=lambda a: (owner(a) != near, owner(a) != root, dist(a)))
             pts = np.array(list(ac.ports.values()) or [[0.0, 0.0, 0.0]])
             beside = (float(pts[:, 0].mean()), float(pts[:, 1].max()) + 0.8, 0.0)
-            tries: list[tuple[str | None, tuple | None, str]] = []
+            Try = tuple[str | None, tuple | None, str, tuple[str, str] | None]
+            tries: list[Try] = []
             for a in order:
                 h, p = a.split(".", 1)
                 y = float(np.asarray(ac.ports[(h, p)])[1])
                 side = "right" if y > 1e-6 else "left" if y < -1e-6 else None
-                tries.append((a, None, self._new_id(type_name, side)))
-            tries.append((None, beside, self._new_id(type_name, None)))
+                mid = self._new_id(type_name, side)
+                pair = None
+                if self.mirror_edits and side is not None:
+                    m_at, m_id = self._mirrored_attach(asm, a), mirror_id(mid)
+                    if m_at in free and m_at != a and m_id is not None and m_id not in asm.ids:
+                        pair = (m_id, m_at)
+                if pair is not None:  # the pair first; the single module if the pair fails
+                    tries.append((a, None, mid, pair))
+                tries.append((a, None, mid, None))
+            tries.append((None, beside, self._new_id(type_name, None), None))
         first: AssemblyError | None = None
-        for attach, position, mid in tries:
+        for attach, position, mid, pair in tries:
+
+            def op(a: Assembly, at=attach, pos=position, i=mid, pr=pair) -> Assembly:
+                a = self._ops.add_module(a, type_name, attach=at, module_id=i, position=pos)
+                if pr is not None:
+                    a = self._ops.add_module(a, type_name, attach=pr[1], module_id=pr[0])
+                return a
+
             try:
                 # outside the lock-held block above, so listeners never run under it
-                self._edit(
-                    lambda a, at=attach, pos=position, i=mid: self._ops.add_module(
-                        a, type_name, attach=at, module_id=i, position=pos
-                    ),
-                    selection=mid,
-                )
+                self._edit(op, selection=mid)
+                self.last_added = (mid,) if pair is None else (mid, pair[0])
                 return mid
             except AssemblyError as e:
                 first = first or e
         assert first is not None
         raise first
+
+    def asymmetry(self) -> float:
+        """Lateral CG offset of the current aircraft [m] (body y; 0 for a mirror-symmetric
+        one): an aircraft that is not symmetric rolls at trim."""
+        from geometry.mass import mass_properties
+
+        return float(mass_properties(self.aircraft()).cg[1])
 
     def _subtree(self, module_id: str) -> list[str]:
         kids = [module_id]

@@ -225,6 +225,15 @@ def _span_and_clp(page) -> tuple[float, float]:
     return b, float(rows["Clp"][0])
 
 
+def _field(page, label: str):
+    """The input of a labelled panel row (viser 1.1.1's text inputs do not carry the id their
+    label points at, so ``get_by_label`` finds nothing)."""
+    row = page.locator(".mantine-Flex-root").filter(
+        has=page.locator("label").filter(has_text=re.compile(f"^{re.escape(label)}$"))
+    )
+    return row.locator("input")
+
+
 def _wait(pred, timeout=TIMEOUT, what="condition"):
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
@@ -270,44 +279,64 @@ def _scene_shot(v: SceneView, pose) -> np.ndarray:
     return img
 
 
+def _tip_strips(shot: Shot, ac0, half: float) -> list[str]:
+    """The sides ("left", "right") that show strip ticks just beyond ``ac0``'s wing tips."""
+    chord = ac0.panels[0].chord_start
+    x0, x1 = -0.1 * chord, -0.4 * chord  # the front of the chord, where the ticks are
+    beyond = {
+        side: np.array([[x0, s * (half + 0.1), 0], [x0, s * (half + 0.4), 0],
+                        [x1, s * (half + 0.4), 0], [x1, s * (half + 0.1), 0]])
+        for side, s in (("left", -1), ("right", 1))
+    }  # fmt: skip
+    return [side for side, poly in beyond.items() if shot.fraction(strip_like, poly) > 0.1]
+
+
 def test_add_wing_segment_button(browser):
-    """Clicking "Add wing segment" adds one segment at a wing tip: strips appear beyond exactly
-    one tip, and the Derivatives panel shows the longer span and a stronger roll damping."""
+    """Clicking "Add wing segment" with "Edit mirrored pairs together" ticked (the default)
+    adds a segment at both tips: strips appear beyond both, the Derivatives panel shows the
+    span grown by two segments and a stronger roll damping. Unticked, one click adds one
+    segment at one tip and the panel says the aircraft is now asymmetric."""
     with running(AIRCRAFT / "3seg_twin.toml") as app, opened(browser, app) as v:
         ac0 = app.session.aircraft()
         half = ac0.reference.b / 2
         pts = np.vstack(
-            [aircraft_points(ac0), _to_world([[0, -half - 0.55, 0], [0, half + 0.55, 0]])]
+            [aircraft_points(ac0), _to_world([[0, -half - 1.05, 0], [0, half + 1.05, 0]])]
         )
         pose = camera_preset("top", pts, aspect=SIZE[0] / SIZE[1])
         before = Shot(_scene_shot(v, pose), pose, SIZE)
+        assert _tip_strips(before, ac0, half) == []
         v.page.get_by_role("tab", name="Derivatives").click()
         b0, clp0 = _wait(lambda: _span_and_clp(v.page), what="derivatives table")
         assert b0 == pytest.approx(ac0.reference.b, abs=1e-3)
 
         n0 = len(app.session.assembly.modules)
         v.page.get_by_role("button", name="Add wing segment").click()
-        _wait(lambda: len(app.session.assembly.modules) == n0 + 1, what="the new module")
+        _wait(lambda: len(app.session.assembly.modules) == n0 + 2, what="the new pair")
         assert app.wait_idle(TIMEOUT)
         b1, clp1 = _wait(lambda: (r := _span_and_clp(v.page))[0] != b0 and r, what="new span")
-        assert b1 == pytest.approx(b0 + 0.5, abs=1e-3)  # the catalog default span
+        assert b1 == pytest.approx(b0 + 1.0, abs=1e-3)  # two segments of the default 0.5 m
         assert clp1 < clp0 < 0  # more roll damping with the longer wing
-
+        assert v.page.get_by_text("added the mirrored pair").is_visible()
         after = Shot(_scene_shot(v, pose), pose, SIZE)
-        chord = ac0.panels[0].chord_start
-        x0, x1 = -0.1 * chord, -0.4 * chord  # the front of the chord, where the ticks are
-        beyond = {
-            side: np.array([[x0, s * (half + 0.1), 0], [x0, s * (half + 0.4), 0],
-                            [x1, s * (half + 0.4), 0], [x1, s * (half + 0.1), 0]])
-            for side, s in (("left", -1), ("right", 1))
-        }  # fmt: skip
-        grown = [side for side, poly in beyond.items() if after.fraction(strip_like, poly) > 0.1]
+        assert _tip_strips(after, ac0, half) == ["left", "right"]
+
+        # without mirrored editing: one segment, and the panel says the aircraft is asymmetric
+        app.undo()  # (the Undo button sits in the collapsed File folder)
+        _wait(lambda: len(app.session.assembly.modules) == n0, what="undo")
+        v.page.get_by_label("Edit mirrored pairs together").uncheck()
+        _wait(lambda: not app.session.mirror_edits, what="mirroring off")
+        v.page.get_by_role("button", name="Add wing segment").click()
+        _wait(lambda: len(app.session.assembly.modules) == n0 + 1, what="the new module")
+        assert app.wait_idle(TIMEOUT)
+        v.page.locator("span").filter(
+            has_text=re.compile(r"now asymmetric \(CG y = [-+]0\.\d{3} m")
+        ).first.wait_for()
+        status = v.page.get_by_text(re.compile(r"asymmetric.*: CG y ="))
+        _wait(lambda: status.count() >= 1, what="the status line's asymmetry note")
+        one = Shot(_scene_shot(v, pose), pose, SIZE)
+        grown = _tip_strips(one, ac0, half)
         assert len(grown) == 1, grown
-        for poly in beyond.values():
-            assert before.fraction(strip_like, poly) == 0.0
-        # the rest of the picture is essentially unchanged outside the new tip and the CG/NP
-        new_id = next(m.id for m in app.session.assembly.modules if m.id not in ac0.module_params)
-        assert new_id.startswith(grown[0])
+        assert app.session.last_added[0].startswith(grown[0])
 
 
 TIP_EXTRA = """
@@ -403,7 +432,7 @@ def test_bad_field_value_shows_error_and_keeps_aircraft(browser):
         selected = _scene_shot(v, pose)  # right1 highlighted
         assert compare_images(selected, before)[1] > 0.001
         page.get_by_role("tab", name="Properties").click()
-        field = page.get_by_label("span [m]")
+        field = _field(page, "span [m]")
         _wait(lambda: field.count() == 1 and field.input_value() not in ("",), what="span field")
         field.fill("-1")
         field.press("Enter")
@@ -416,3 +445,161 @@ def test_bad_field_value_shows_error_and_keeps_aircraft(browser):
         page.get_by_role("tab", name="Derivatives").click()
         assert _wait(lambda: _span_and_clp(page), what="derivatives") == d0
         assert_same_picture(_scene_shot(v, pose), selected, "bad_value")
+
+
+# --------------------------------------------------------------------------- first-user fixes
+
+
+def _client_pose(v: SceneView):
+    """The camera the browser reports (what the user sees)."""
+    from app.screenshot import CameraPose
+
+    cam = v.client.camera
+    return CameraPose(np.asarray(cam.position, float), np.asarray(cam.look_at, float),
+                      np.asarray(cam.up_direction, float), float(cam.fov))  # fmt: skip
+
+
+def _framed(v: SceneView, ac, covered: float) -> tuple[float, float]:
+    """(fraction of the free canvas width, of its height) the aircraft's projection spans;
+    asserts it lies wholly inside the canvas left of the panel."""
+    px = project_pose(aircraft_points(ac), _client_pose(v), SIZE)
+    lo, hi = px.min(axis=0), px.max(axis=0)
+    free = SIZE[0] - covered
+    assert lo[0] >= -1 and lo[1] >= -1 and hi[0] <= free + 1 and hi[1] <= SIZE[1] + 1, (lo, hi)
+    return float((hi[0] - lo[0]) / free), float((hi[1] - lo[1]) / SIZE[1])
+
+
+def test_camera_frames_the_aircraft_and_view_buttons(browser):
+    """A new tab starts with the whole aircraft framed beside the panel (filling most of the
+    free width or height, not a quarter of it); Top / Side / Front point the camera along the
+    body axes and still frame it; adding modules reframes the grown aircraft."""
+    from app.scene import BODY_TO_WORLD
+
+    with running(AIRCRAFT / "5seg_vtail.toml") as app, opened(browser, app) as v:
+        ac = app.session.aircraft()
+        covered = v.panel_width()
+        fx, fy = _framed(v, ac, covered)
+        assert max(fx, fy) > 0.7, (fx, fy)
+        axes = {"Top": (0, 0, -1), "Side": (0, -1, 0), "Front": (1, 0, 0)}  # body, to camera
+        for label, back in axes.items():
+            start = np.asarray(v.client.camera.position, float)
+            v.page.get_by_role("button", name=label, exact=True).click()
+            _wait(lambda s=start: not np.allclose(v.client.camera.position, s), what=label)
+            time.sleep(0.3)  # the browser's echo of the final pose
+            pose = _client_pose(v)
+            d = pose.position - pose.look_at
+            assert d / np.linalg.norm(d) == pytest.approx(BODY_TO_WORLD @ back, abs=1e-3)
+            fx, fy = _framed(v, ac, covered)
+            assert max(fx, fy) > 0.7, (label, fx, fy)
+        v.page.get_by_role("button", name="Fit", exact=True).click()
+        time.sleep(0.5)
+        n0 = len(app.session.assembly.modules)
+        for _ in range(2):  # two pairs: the wing grows by 2 m, beyond the old framing
+            v.page.get_by_role("button", name="Add wing segment").click()
+        _wait(lambda: len(app.session.assembly.modules) == n0 + 4, what="two pairs")
+        assert app.wait_idle(TIMEOUT)
+        big = app.session.aircraft()
+        _wait(lambda: max(_framed_soft(v, big, covered)) > 0.7, what="reframed")
+        _framed(v, big, covered)
+
+
+def _framed_soft(v: SceneView, ac, covered: float) -> tuple[float, float]:
+    try:
+        return _framed(v, ac, covered)
+    except AssertionError:
+        return (0.0, 0.0)
+
+
+def test_cg_and_np_labels_do_not_overlap(browser):
+    """The CG and NP labels, a few cm apart in space, are drawn apart on screen: rendered one
+    at a time, the pixels each label covers do not meet (top and iso views)."""
+    from app.scene import SceneView as AppScene
+
+    with running(AIRCRAFT / "5seg_twin.toml") as app, opened(browser, app) as v:  # SM 10 %
+        sc: AppScene = app.scene
+        ac = app.session.aircraft()
+        v.set_panel_visible(False)
+        for view in ("top", "iso"):
+            pose = camera_preset(view, aircraft_points(ac), aspect=SIZE[0] / SIZE[1])
+            v.set_camera(pose)
+            shots = {}
+            for shown in ("none", "cg", "np"):
+                sc.cg_label.visible = shown == "cg"
+                sc.np_label.visible = shown == "np"
+                app.server.flush()
+                # a render request travels behind the visibility update on the same socket
+                img = v.client.get_render(SIZE[1], SIZE[0], transport_format="png", timeout=30)
+                shots[shown] = img[..., :3].astype(int)
+            # near the two markers only: thin strip edges flicker by a pixel between renders
+            aero = app.session.valid_result.aero
+            mid = np.asarray(aero.mass.cg, float)
+            u, w = Shot(shots["none"], pose, SIZE).px(mid[None])[0].round().astype(int)
+            win = np.zeros(shots["none"].shape[:2], bool)
+            win[max(w - 60, 0) : w + 60, max(u - 80, 0) : u + 80] = True
+            # a label is a solid box; an opening drops the one-pixel flicker of strip edges
+            from scipy.ndimage import binary_opening
+
+            def label_px(img):
+                d = (np.abs(img - shots["none"]).max(axis=2) > 40) & win
+                return binary_opening(d, structure=np.ones((3, 3), bool))
+
+            cg, nps = label_px(shots["cg"]), label_px(shots["np"])
+            assert cg.sum() > 30 and nps.sum() > 30, (view, cg.sum(), nps.sum())  # both drawn
+            ys, xs = np.nonzero(cg)
+            box_cg = (xs.min(), ys.min(), xs.max(), ys.max())
+            ys, xs = np.nonzero(nps)
+            box_np = (xs.min(), ys.min(), xs.max(), ys.max())
+            apart = (box_cg[2] < box_np[0] or box_np[2] < box_cg[0]
+                     or box_cg[3] < box_np[1] or box_np[3] < box_cg[1])  # fmt: skip
+            if not apart:
+                for k, img in shots.items():
+                    _keep(img.astype(np.uint8), f"labels_{view}_{k}")
+            assert apart, (view, box_cg, box_np)
+        sc.cg_label.visible = sc.np_label.visible = True
+
+
+def test_status_stays_in_sight_and_panel_hint(browser):
+    """The status window (file name, "up to date") stays on screen while the panel is
+    scrolled to its bottom; the palette shows the drag-and-drop hint without opening anything;
+    the status names the opened file (what ``screenshot --panel`` shows)."""
+    with running(AIRCRAFT / "3seg_twin.toml") as app, opened(browser, app) as v:
+        page = v.page
+        page.get_by_role("tab", name="Derivatives").click()
+        status = page.get_by_text(re.compile(r"up to date \(\d+ ms\)"))
+        status.wait_for()
+        assert page.get_by_text("3seg_twin.toml", exact=True).is_visible()
+        hint = page.get_by_text(re.compile(r"drag it onto a free port to attach it"))
+        assert hint.is_visible()
+        # scroll the control panel to its very end
+        box = page.get_by_role("tab", name="Derivatives").bounding_box()
+        page.mouse.move(box["x"] + 20, box["y"] + 60)
+        for _ in range(30):
+            page.mouse.wheel(0, 600)
+        time.sleep(0.5)
+        assert not hint.is_visible() or hint.bounding_box()["y"] < 0  # the panel did scroll
+        sb = status.bounding_box()
+        assert sb is not None and 0 <= sb["y"] and sb["y"] + sb["height"] <= SIZE[1]
+        top = page.evaluate("(el) => document.elementFromPoint(el.x, el.y) !== null", sb)
+        assert top
+
+
+def test_rejected_value_shows_error_and_model_value(browser):
+    """Typing an out-of-range span or "abc" shows the error under the field and puts the
+    value the model uses back into the field."""
+    with running(AIRCRAFT / "3seg_twin.toml") as app, opened(browser, app) as v:
+        s, page = app.session, v.page
+        s.select("right1")
+        page.get_by_role("tab", name="Properties").click()
+        field = _field(page, "span [m]")
+        _wait(lambda: field.count() == 1 and field.input_value() == "0.5", what="span field")
+        for typed, why in (("-0.3", r"right1.*span.*out of range"), ("abc", r"must be a number")):
+            field.fill(typed)
+            field.press("Enter")
+            err = page.get_by_text(re.compile(why))
+            err.wait_for(state="visible")
+            _wait(lambda: field.input_value() == "0.5", what=f"the model's value after {typed}")
+            assert s.assembly.module("right1").params.get("span", 0.5) == 0.5
+        field.fill("0.6")
+        field.press("Enter")
+        _wait(lambda: s.assembly.module("right1").params["span"] == 0.6, what="a good value")
+        page.get_by_text(re.compile(r"must be a number")).wait_for(state="hidden")

@@ -51,19 +51,45 @@ def test_panels_show_derivatives_gains_and_steps(app):
     assert "up to date" in p.status.content or "incomplete" in p.status.content
 
 
-def test_palette_button_adds_a_module_and_undo_removes_it(app):
+def test_palette_button_adds_a_mirrored_pair_and_undo_removes_it(app):
+    """Mirrored editing on (the default): "Add wing segment" adds both tips' segments in one
+    undo step; the aircraft stays symmetric."""
     s = app.session
     n, pushes = len(s.assembly.ids), app.pushes
     app.panels.add_buttons["wing_segment"].value = True  # fires the click callback
-    assert len(s.assembly.ids) == n + 1
+    assert len(s.assembly.ids) == n + 2
+    a, b = s.last_added
+    assert s.partner(a) == b and abs(s.asymmetry()) < 1e-9
+    assert "mirrored pair" in app.panels.palette_msg.content
     assert app.wait_idle(120) and app.pushes > pushes
-    new = s.assembly.ids[-1]
-    assert app.server.scene.get_handle_by_name(f"/aircraft/m/{new}") is not None
-    assert app.panels.props_head.content.startswith(f"**{new}**")
+    for new in (a, b):
+        assert app.server.scene.get_handle_by_name(f"/aircraft/m/{new}") is not None
+    assert app.panels.props_head.content.startswith(f"**{a}**")
+    assert "asymmetric" not in app.panels.status.content
     app.panels.undo_button.value = True
     assert len(s.assembly.ids) == n
     assert app.wait_idle(120)
-    assert app.server.scene.get_handle_by_name(f"/aircraft/m/{new}") is None
+    assert app.server.scene.get_handle_by_name(f"/aircraft/m/{a}") is None
+
+
+def test_palette_button_without_mirroring_says_asymmetric(app):
+    s = app.session
+    app.panels.mirror_edits.value = False
+    try:
+        n = len(s.assembly.ids)
+        app.panels.add_buttons["wing_segment"].value = True
+        assert len(s.assembly.ids) == n + 1
+        y = s.asymmetry()
+        assert abs(y) > 0.05  # one 0.5 m segment on one side of a 1.5 m wing
+        msg = app.panels.palette_msg.content
+        assert "asymmetric" in msg and f"{y:+.3f} m" in msg and "Edit mirrored pairs" in msg
+        assert app.wait_idle(120)
+        assert "asymmetric" in app.panels.status.content  # and it stays said
+        s.undo()
+        assert app.wait_idle(120)
+        assert "asymmetric" not in app.panels.status.content
+    finally:
+        app.panels.mirror_edits.value = True
 
 
 def test_properties_field_edit_and_bad_value(app):
@@ -71,13 +97,18 @@ def test_properties_field_edit_and_bad_value(app):
     s.select("right1")
     f = app.panels.fields["span"]
     assert f.handle.label == "span [m]"
-    f.handle.value = 0.55
+    f.handle.value = "0.55"
     assert s.assembly.module("right1").params["span"] == pytest.approx(0.55)
     before = s.assembly
-    f.handle.value = -1.0
+    f.handle.value = "-1"
     assert s.assembly is before  # not applied
     assert f.error.visible and "out of range" in f.error.content
-    f.handle.value = 0.5
+    assert f.handle.value == "0.55"  # the field shows what the model uses again
+    f.handle.value = "abc"
+    assert s.assembly is before
+    assert f.error.visible and "must be a number" in f.error.content and "'abc'" in f.error.content
+    assert f.handle.value == "0.55"
+    f.handle.value = "0.5"
     assert not f.error.visible
     assert app.wait_idle(120)
     s.undo()
