@@ -481,14 +481,16 @@ def test_camera_frames_the_aircraft_and_view_buttons(browser):
         fx, fy = _framed(v, ac, covered)
         assert max(fx, fy) > 0.7, (fx, fy)
         axes = {"Top": (0, 0, -1), "Side": (0, -1, 0), "Front": (1, 0, 0)}  # body, to camera
-        for label, back in axes.items():
-            start = np.asarray(v.client.camera.position, float)
-            v.page.get_by_role("button", name=label, exact=True).click()
-            _wait(lambda s=start: not np.allclose(v.client.camera.position, s), what=label)
-            time.sleep(0.3)  # the browser's echo of the final pose
+
+        def looks_along(back) -> bool:
             pose = _client_pose(v)
             d = pose.position - pose.look_at
-            assert d / np.linalg.norm(d) == pytest.approx(BODY_TO_WORLD @ back, abs=1e-3)
+            return bool(np.allclose(d / np.linalg.norm(d), BODY_TO_WORLD @ back, atol=1e-3))
+
+        for label, back in axes.items():
+            v.page.get_by_role("button", name=label, exact=True).click()
+            _wait(lambda b=back: looks_along(b), what=f"the {label} view")
+            time.sleep(0.3)  # the browser's echo of the final pose
             fx, fy = _framed(v, ac, covered)
             assert max(fx, fy) > 0.7, (label, fx, fy)
         v.page.get_by_role("button", name="Fit", exact=True).click()
@@ -539,8 +541,8 @@ def test_cg_and_np_labels_do_not_overlap(browser):
             # a label is a solid box; an opening drops the one-pixel flicker of strip edges
             from scipy.ndimage import binary_opening
 
-            def label_px(img):
-                d = (np.abs(img - shots["none"]).max(axis=2) > 40) & win
+            def label_px(img, none=shots["none"], win=win):
+                d = (np.abs(img - none).max(axis=2) > 40) & win
                 return binary_opening(d, structure=np.ones((3, 3), bool))
 
             cg, nps = label_px(shots["cg"]), label_px(shots["np"])
