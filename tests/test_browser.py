@@ -478,8 +478,8 @@ def test_camera_frames_the_aircraft_and_view_buttons(browser):
     with running(AIRCRAFT / "5seg_vtail.toml") as app, opened(browser, app) as v:
         ac = app.session.aircraft()
         covered = v.panel_width()
-        fx, fy = _framed(v, ac, covered)
-        assert max(fx, fy) > 0.7, (fx, fy)
+        # the first camera reports may predate the starting pose: wait for it to settle
+        _wait(lambda: max(_framed_soft(v, ac, covered)) > 0.7, what="the starting view")
         axes = {"Top": (0, 0, -1), "Side": (0, -1, 0), "Front": (1, 0, 0)}  # body, to camera
 
         def looks_along(back) -> bool:
@@ -489,8 +489,9 @@ def test_camera_frames_the_aircraft_and_view_buttons(browser):
 
         for label, back in axes.items():
             v.page.get_by_role("button", name=label, exact=True).click()
-            _wait(lambda b=back: looks_along(b), what=f"the {label} view")
-            time.sleep(0.3)  # the browser's echo of the final pose
+            # the browser echoes fov and pose in separate messages: wait for the final pose
+            _wait(lambda b=back: looks_along(b) and max(_framed_soft(v, ac, covered)) > 0.7,
+                  what=f"the {label} view")  # fmt: skip
             fx, fy = _framed(v, ac, covered)
             assert max(fx, fy) > 0.7, (label, fx, fy)
         v.page.get_by_role("button", name="Fit", exact=True).click()
