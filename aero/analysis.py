@@ -86,6 +86,26 @@ def _strips_of(aircraft: Aircraft, density: float, spacing: str) -> Strips:
     return strips
 
 
+def pitch_control(aircraft: Aircraft) -> tuple[str, tuple[str, str]]:
+    """The pitch control's name ("elevator", "elevon", "ruddervator", joined by "/" when
+    mixed) and the usual remedies when trim needs more than it gives: (trailing edges up,
+    trailing edges down). A tailless aircraft trims nose-up with reflex, not with a tail's
+    download; moving the CG aft lowers the nose-up moment needed but also the static margin."""
+    panels = [p for p in aircraft.panels if p.control is not None]
+    types = sorted({p.control.type for p in panels if p.control.gains.get(PITCH_INPUT)})
+    name = "/".join(types) or "elevator"
+    if not any(p.kind in ("horizontal", "vtail") for p in aircraft.panels):
+        return name, (
+            "a reflexed airfoil (less nose-down pitching moment), the CG further aft (keep a "
+            "positive static margin), or a tail",
+            "the CG further forward, or an airfoil with less reflex",
+        )
+    return name, (
+        f"the CG further aft, or a larger tail or {name}",
+        f"the CG further forward, or a larger tail or {name}",
+    )
+
+
 def analyze(
     source,
     *,
@@ -147,7 +167,8 @@ def analyze(
     inputs = ev.inputs
     maxdef = {k: aircraft.max_deflection_deg(k) for k in inputs}
     lim = np.radians(maxdef[PITCH_INPUT]) if PITCH_INPUT in maxdef else None
-    tp = trim(ev, airspeed, mp.mass, ref.c, lim)
+    control, remedies = pitch_control(aircraft)
+    tp = trim(ev, airspeed, mp.mass, ref.c, lim, control=control, remedies=remedies)
     # strip loads at trim and the airfoil range check
     det = ev.evaluate(body_velocity(airspeed, tp.alpha), np.zeros((1, 3)), tp.controls[None],
                       detail=True)  # fmt: skip

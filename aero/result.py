@@ -168,7 +168,8 @@ class AeroResult:
             "trim": self.trim.to_json(),
             "derivatives": {k: float(v) for k, v in self.derivatives.items()},
             "neutral_point_x": self.neutral_point_x,
-            "static_margin": self.static_margin,
+            "static_margin": self.static_margin,  # fraction of c (kept: the v1 key)
+            "static_margin_pct_mac": 100.0 * self.static_margin,
             "modes": [
                 {
                     "name": md.name,

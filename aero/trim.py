@@ -54,11 +54,15 @@ def trim(
     alpha_guess: float = 0.05,
     tol: float = 1e-9,
     max_iter: int = 25,
+    control: str = "elevator",
+    remedies: tuple[str, str] = ("", ""),
 ) -> TrimPoint:
     """Solve level-flight trim.  ``max_deflection`` [rad] of the pitch control (None: no limit).
 
     Raises :class:`AeroError` when there is no pitch control, the iteration does not converge
-    or the deflection exceeds the limit (with the shortfall in the message).
+    or the deflection exceeds the limit (with the shortfall in the message). ``control`` names
+    the pitch control in that message ("elevon", "ruddervator"); ``remedies`` are appended to
+    it when the trim needs trailing edges up (index 0) or down (index 1).
     """
     if PITCH_INPUT not in model.inputs:
         raise AeroError("no pitch control: no elevator, elevon or ruddervator on the aircraft")
@@ -96,9 +100,13 @@ def trim(
             f"{np.degrees(x[0]):.1f} deg, elevator {np.degrees(x[1]):.1f} deg)"
         )
     if max_deflection is not None and abs(x[1]) > max_deflection:
+        up = x[1] < 0  # conventions: positive pitch input = trailing edges down
+        fix = remedies[0 if up else 1]
         raise AeroError(
-            f"untrimmable at {airspeed:.1f} m/s: needs {np.degrees(x[1]):+.1f} deg of elevator, "
-            f"limit +-{np.degrees(max_deflection):.1f} deg"
+            f"untrimmable at {airspeed:.1f} m/s: needs {np.degrees(x[1]):+.1f} deg of {control}, "
+            f"limit +-{np.degrees(max_deflection):.1f} deg (trailing edges "
+            f"{'up: more nose-up' if up else 'down: more nose-down'} moment than the {control} "
+            f"can give)" + (f"; usual remedies: {fix}" if fix else "")
         )
     thrust = w * np.sin(x[0]) - ld.force[0, 0]
     return TrimPoint(float(x[0]), ctl[0], float(thrust), ld.force[0], ld.moment[0], it, res)

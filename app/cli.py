@@ -146,18 +146,19 @@ def cmd_analyze(args) -> int:
         if doc is not None:
             doc["avl"] = comparison.avl_json
             doc["comparison"] = comparison.to_json()
-    if args.json:
-        json.dump(doc, sys.stdout, indent=2, default=float)
+    if args.json:  # errors are in the document ("errors"), not on stderr as well
+        from app.pipeline import json_numbers
+
+        json.dump(json_numbers(doc), sys.stdout, indent=2, default=float)
         print()
-    else:
-        print(summary_text(pipe))
+    else:  # the tables to stdout, each error once, to stderr
+        print(summary_text(pipe, errors=False))
         if comparison is not None:
             print()
             print(comparison.to_markdown())
+        for e in pipe.errors:
+            print(f"error: {e}", file=sys.stderr)
     if pipe.aero is None:  # geometry or trim failed: nothing useful was produced
-        if not args.json:
-            for e in pipe.errors:
-                print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
     return 0
 

@@ -104,6 +104,13 @@ class Comparison:
         rows = [self.get(k) for k in keys if self.get(k).diff_pct is not None]
         return max(rows, key=lambda r: abs(r.diff_pct))
 
+    @property
+    def static_margin_pct(self) -> Row:
+        """The static margin in % MAC (how people read it; ``static_margin`` is a fraction)."""
+        r = self.static_margin
+        return Row("static margin [% MAC]", 100 * r.ours, 100 * r.avl, r.diff_pct,
+                   100 * r.diff_abs)  # fmt: skip
+
     def to_json(self) -> dict[str, Any]:
         def rj(r: Row) -> dict[str, Any]:
             return {"ours": r.ours, "avl": r.avl, "diff_pct": r.diff_pct, "diff_abs": r.diff_abs}
@@ -113,7 +120,8 @@ class Comparison:
             "model": self.model,
             "derivatives": {r.key: rj(r) for r in self.derivatives},
             "trim": {r.key: rj(r) for r in self.trim},
-            "static_margin": rj(self.static_margin),
+            "static_margin": rj(self.static_margin),  # fraction of c (kept: the v1 key)
+            "static_margin_pct_mac": rj(self.static_margin_pct),
             "gains": {a: {r.key: rj(r) for r in rows} for a, rows in self.gains.items()},
             "step": {a: {r.key: rj(r) for r in rows} for a, rows in self.step.items()},
             "avl": self.avl_json,
@@ -123,15 +131,17 @@ class Comparison:
     def to_markdown(self, title: bool = True) -> str:
         out = [f"### {self.name} — `{self.model}` vs AVL", ""] if title else []
 
+        # every "ours" here is the like-for-like run (inviscid 2D data, as AVL has): its trim
+        # differs from the main (viscous) table, so the column says so beside the numbers
         def table(head: str, rows) -> list[str]:
-            t = [f"| {head} | ours | AVL | difference |", "|---|---:|---:|---:|"]
+            t = [f"| {head} | ours (inviscid) | AVL | difference |", "|---|---:|---:|---:|"]
             for r in rows:
                 flag = "" if r.sign_ok else " **sign**"
                 t.append(f"| {r.key} | {r.ours:.4g} | {r.avl:.4g} | {r.text()}{flag} |")
             return t + [""]
 
         out += table("derivative (per rad)", self.derivatives)
-        out += table("trim", (*self.trim, self.static_margin))
+        out += table("trim (inviscid, like for like)", (*self.trim, self.static_margin_pct))
         if self.gains:
             rows = [Row(f"{a} {r.key}", r.ours, r.avl, r.diff_pct, r.diff_abs)
                     for a, rs in self.gains.items() for r in rs]  # fmt: skip

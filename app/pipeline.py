@@ -7,9 +7,12 @@ stages that could run still return their results.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from geometry.errors import StripsynthError
 
@@ -45,7 +48,26 @@ class PipelineResult:
             doc.update(self.synth.to_json())
         doc["errors"] = list(self.errors)
         doc["warnings"] = list(self.warnings)  # aero's and synth's, collected by run_pipeline
-        return doc
+        return json_numbers(doc)
+
+
+#: Significant digits of the numbers in JSON documents.
+JSON_DIGITS = 12
+
+
+def json_numbers(obj: Any, digits: int = JSON_DIGITS) -> Any:
+    """``obj`` with every float rounded to ``digits`` significant digits (containers copied):
+    an input that went through a unit conversion comes back as given (a 30 deg/s step is
+    30.0, not 29.999999999999996 after deg -> rad -> deg), and no result needs more digits."""
+    if isinstance(obj, float):
+        return float(f"{obj:.{digits}g}") if math.isfinite(obj) else obj
+    if isinstance(obj, dict):
+        return {k: json_numbers(v, digits) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_numbers(v, digits) for v in obj]
+    if isinstance(obj, np.floating | np.integer | np.ndarray):
+        return json_numbers(obj.tolist(), digits)
+    return obj
 
 
 def run_pipeline(

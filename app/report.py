@@ -239,14 +239,15 @@ def _load(path: str | os.PathLike) -> Assembly:
     return load_assembly(path)
 
 
-def _synth_figures(synth) -> dict[str, Any]:
-    """The synthesis figures by report key, from :mod:`synth.figures`."""
+def _synth_figures(synth, modes=()) -> dict[str, Any]:
+    """The synthesis figures by report key, from :mod:`synth.figures` (``modes``: the
+    open-loop airframe modes, to name the closed-loop poles)."""
     from synth import figures
 
     return {
         "steps": figures.step_figure(synth),
         "tradeoff": figures.trade_figure(synth),
-        "poles": figures.pole_figure(synth),
+        "poles": figures.pole_figure(synth, modes),
     }
 
 
@@ -306,7 +307,7 @@ def write_report(
     if synth is not None and synth.axes:
         t0 = time.perf_counter()
         progress("report: step responses, deflection vs wn, pole map")
-        for key, fig in _synth_figures(synth).items():
+        for key, fig in _synth_figures(synth, aero.modes).items():
             synth_pngs[key] = figure(key, fig, key)
         extra_t["synth figures"] = time.perf_counter() - t0
 

@@ -127,8 +127,9 @@ def gains_text(synth: SynthResult, markdown: bool = False) -> str:
     return _table(header, rows, markdown)
 
 
-def summary_text(pipe: PipelineResult) -> str:
-    """The ``stripsynth analyze`` printout."""
+def summary_text(pipe: PipelineResult, errors: bool = True) -> str:
+    """The ``stripsynth analyze`` printout; ``errors=False`` leaves the errors out (the CLI
+    prints them to stderr, once)."""
     out = [f"{pipe.assembly.name}"]
     if pipe.aero is not None:
         a = pipe.aero
@@ -144,6 +145,6 @@ def summary_text(pipe: PipelineResult) -> str:
                            + "; ".join(a.target_notes))  # fmt: skip
     if pipe.warnings:
         out += [""] + [f"warning: {w}" for w in pipe.warnings]
-    if pipe.errors:
+    if pipe.errors and errors:
         out += [""] + [f"error: {e}" for e in pipe.errors]
     return "\n".join(out)

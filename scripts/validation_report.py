@@ -80,7 +80,8 @@ def section(res: dict) -> list[str]:
         L.append(f"| {kk} | {a.avl:.4g} | {a.ours:.4g} | {_pct(a)}{mark(a)} | {b.ours:.4g} | "
                  f"{_pct(b)}{mark(b)} |")  # fmt: skip
     L += ["", "| trim | AVL | coupled | Δ | classic | Δ |", "|---|---:|---:|---:|---:|---:|"]
-    for a, b in zip((*co.trim, co.static_margin), (*cl.trim, cl.static_margin), strict=True):
+    trim_rows = zip((*co.trim, co.static_margin_pct), (*cl.trim, cl.static_margin_pct), strict=True)
+    for a, b in trim_rows:  # static margin in % MAC, as everywhere people read it
         L.append(f"| {a.key} | {a.avl:.4g} | {a.ours:.4g} | {_pct(a)} | {b.ours:.4g} | {_pct(b)} |")
     if co.gains:
         L += ["", "| gain (PX4) | from AVL | coupled | Δ | classic | Δ |",

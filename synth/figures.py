@@ -17,6 +17,8 @@ from synth.result import SynthResult  # noqa: E402
 
 _COLORS = {"reduced": "tab:blue", "full": "tab:orange"}
 _AXIS_COLORS = {"roll": "tab:blue", "pitch": "tab:green", "yaw": "tab:purple"}
+#: Pole-label offsets [points] per axis, so the loops' labels do not print over each other.
+_LABEL_OFFSET = {"roll": (5, 4), "pitch": (5, -11), "yaw": (-62, 6)}
 
 
 def step_figure(synth: SynthResult) -> Figure:
@@ -67,13 +69,57 @@ def trade_figure(synth: SynthResult) -> Figure:
     return fig
 
 
-def pole_figure(synth: SynthResult) -> Figure:
+#: Airframe modes each loop's full model carries (``aero.result.Mode.name``).
+_AXIS_MODES = {
+    "roll": ("roll", "spiral", "dutch roll"),
+    "yaw": ("roll", "spiral", "dutch roll"),
+    "pitch": ("short period", "phugoid"),
+}
+
+
+def pole_labels(axis, modes=()) -> list[tuple[complex, str]]:
+    """What each closed-loop pole of ``axis``'s full model (an ``AxisDesign``) is, for the
+    plot: ``"rate loop"`` when it matches a pole of the reduced closed loop (the designed
+    loop with actuator and delay), else the nearest open-loop airframe mode of that axis
+    (``modes``: ``aero.result.Mode``; e.g. the Dutch roll that the roll loop leaves almost as
+    it is, which otherwise reads like a badly damped rate loop), ``"integrator"`` at the
+    origin, else ``"slow mode"`` / ``"other"``. Upper half-plane only (conjugates mirror)."""
+    full = np.asarray(axis.poles.get("full", []), complex)
+    red = np.asarray(axis.poles.get("reduced", []), complex)
+    ol = [
+        (m.name, complex(m.eigenvalue)) for m in modes if m.name in _AXIS_MODES.get(axis.axis, ())
+    ]
+    scale = max(float(axis.wn), 1e-6)
+    out = []
+    for p in full:
+        if p.imag < -1e-9:
+            continue
+        if abs(p) < 1e-3 * scale:
+            out.append((p, "integrator"))
+            continue
+        if red.size and np.min(np.abs(red - p)) < 0.2 * max(abs(p), 0.1 * scale):
+            out.append((p, "rate loop"))
+            continue
+        near = min(ol, key=lambda nm: abs(nm[1] - p), default=None)
+        if near is not None and abs(near[1] - p) < 0.35 * max(abs(near[1]), 0.1 * scale):
+            out.append((p, near[0]))
+        elif abs(p) < 0.1 * scale:
+            out.append((p, "slow mode"))
+        else:
+            out.append((p, "other"))
+    return out
+
+
+def pole_figure(synth: SynthResult, modes=()) -> Figure:
     """Closed-loop poles per axis: placed target, reduced model with actuator and delay, full
-    model (the Pade delay's fast poles are outside the view)."""
+    model (the Pade delay's fast poles are outside the view). Each full-model pole is labelled
+    with its loop and what it is (:func:`pole_labels`; ``modes`` are the open-loop airframe
+    modes, ``AeroResult.modes``)."""
     fig = Figure(figsize=(6.0, 5.0), layout="constrained")
     ax = fig.subplots()
     marks = {"target": ("x", 60), "reduced": ("o", 30), "full": ("+", 60)}
     lim = 1.0
+    integrators = False
     for a in synth.axes.values():
         for key, (m, size) in marks.items():
             p = np.asarray(a.poles.get(key, []), complex)
@@ -82,14 +128,29 @@ def pole_figure(synth: SynthResult) -> Figure:
                 continue
             lim = max(lim, float(np.max(np.abs(p))))
             ax.scatter(p.real, p.imag, marker=m, s=size, color=_AXIS_COLORS.get(a.axis),
-                       label=f"{a.axis} {key}")  # fmt: skip
+                       label=f"{a.axis} loop: {key}")  # fmt: skip
+        # name the airframe modes and each loop's dominant pole; the rest is in the legend
+        shown = [(p, w) for p, w in pole_labels(a, modes) if abs(p) < 4.0 * a.wn]
+        loop = [p for p, w in shown if w == "rate loop"]
+        named = [(p, w) for p, w in shown if w not in ("rate loop", "integrator")]
+        if loop:
+            named.append((max(loop, key=lambda z: (z.imag, -abs(z))), "rate loop"))
+        dx, dy = _LABEL_OFFSET.get(a.axis, (4, 3))
+        for p, what in named:
+            ax.annotate(f"{a.axis}: {what}", (p.real, p.imag), xytext=(dx, dy),
+                        textcoords="offset points", fontsize=7,
+                        color=_AXIS_COLORS.get(a.axis))  # fmt: skip
+        integrators |= any(w == "integrator" for _p, w in shown)
+    if integrators:
+        ax.annotate("integrators (0)", (0.0, 0.0), xytext=(-78, -12), textcoords="offset points",
+                    fontsize=7)  # fmt: skip
     ax.axvline(0.0, color="k", lw=0.8)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlim(-1.1 * lim, 0.2 * lim)
     ax.set_ylim(-1.1 * lim, 1.1 * lim)
     ax.set_xlabel("real [1/s]")
     ax.set_ylabel("imag [rad/s]")
-    ax.set_title("closed-loop poles")
+    ax.set_title("closed-loop poles (labels: loop: what the pole is)")
     ax.grid(alpha=0.3)
     if synth.axes:
         ax.legend(fontsize=7, ncol=3)

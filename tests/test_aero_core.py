@@ -197,7 +197,9 @@ def test_untrimmable_reports_shortfall():
     r = analyze(asm)
     m = r.mass
     heavy = MassProperties(3 * m.mass, m.cg + np.array([0.12, 0.0, 0.0]), m.inertia)
-    with pytest.raises(AeroError, match=r"needs [-+]\d+\.\d deg of elevator, limit \+-20\.0 deg"):
+    # the V-tail's pitch control is named as it is
+    shortfall = r"needs [-+]\d+\.\d deg of ruddervator, limit \+-20\.0 deg"
+    with pytest.raises(AeroError, match=shortfall):
         analyze(asm, mass=heavy)
 
 

@@ -99,8 +99,14 @@ def test_json_block_and_markdown():
     assert {"roll", "pitch"} <= set(j["avl"]["gains"])
     assert set(j["avl"]["step"]) == set(j["avl"]["gains"])
     assert j["avl"]["richardson"] is True
+    assert j["static_margin_pct_mac"]["ours"] == pytest.approx(100 * aero.static_margin)
+    assert j["avl"]["static_margin_pct_mac"] == pytest.approx(100 * avl.static_margin)
     md = cmp.to_markdown()
     assert "Cm_delta_e" in md and "**sign**" not in md
+    # beside the numbers: which run they come from, and the static margin in % MAC
+    assert "| trim (inviscid, like for like) | ours (inviscid) | AVL | difference |" in md
+    sm = next(ln for ln in md.splitlines() if ln.startswith("| static margin [% MAC] |"))
+    assert f"{100 * aero.static_margin:.4g}" in sm
     # Richardson: the extrapolated control derivatives are larger than the plain 4-chordwise
     for k in ("Cl_delta_a", "Cm_delta_e", "Cn_delta_r"):
         assert abs(avl.derivatives[k]) > abs(avl.derivatives_n[k])
