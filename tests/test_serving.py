@@ -273,3 +273,53 @@ def test_cli_serve_help_names_the_options(capsys):
         cli.main(["serve", "--help"])
     text = capsys.readouterr().out
     assert "--token" in text and "--workspace" in text
+
+
+def test_save_as_in_the_browser_refuses_paths_and_confirms_overwrite(plane, tmp_path):
+    """In Chromium: "../x" in "Save as name" is refused with the message in the File panel and
+    nothing written; an existing file's name opens "Overwrite <name>?", and only its Overwrite
+    button replaces the file."""
+    import re
+
+    from app.screenshot import Browser
+
+    other = plane.parent / "other.toml"
+    other.write_text("# someone else's design\n")
+    a = create_app(plane, recovery=False, offer_recovery=False)
+    try:
+        assert a.wait_idle(TIMEOUT)
+        with Browser() as b, b.view(a.server, (960, 700), TIMEOUT) as v:
+            page = v.page
+            page.get_by_text("File", exact=True).click()  # the folder starts collapsed
+            row = page.locator(".mantine-Flex-root").filter(
+                has=page.locator("label").filter(has_text=re.compile(r"^Save as name$"))
+            )
+            name = row.locator("input")
+            before = _snapshot(tmp_path)
+            name.fill("../x")
+            name.press("Enter")
+            _wait(lambda: a.panels.save_path.value == "../x")
+            page.get_by_role("button", name="Save as", exact=True).click()
+            page.locator("span").filter(has_text="no folders").first.wait_for()
+            assert _snapshot(tmp_path) == before
+
+            name.fill("other")
+            name.press("Enter")
+            _wait(lambda: a.panels.save_path.value == "other")
+            page.get_by_role("button", name="Save as", exact=True).click()
+            page.get_by_text("Overwrite other.toml?").wait_for()
+            assert other.read_text() == "# someone else's design\n"
+            page.get_by_role("button", name="Overwrite", exact=True).click()
+            _wait(lambda: other.read_text().startswith("format = 1"))
+            assert a.session.path == other
+    finally:
+        a.stop()
+
+
+def _wait(pred, timeout: float = TIMEOUT) -> None:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if pred():
+            return
+        time.sleep(0.05)
+    raise AssertionError("timed out")
