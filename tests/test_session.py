@@ -49,6 +49,7 @@ def test_starts_with_default_aircraft_and_computes(session):
 
 
 def test_add_attaches_at_a_free_port_and_selects(session):
+    session.mirror_edits = False  # one module per add (with mirroring on: the pair)
     n = len(ids(session))
     mid = session.add_module("wing_segment")
     m = session.assembly.module(mid)
