@@ -184,7 +184,12 @@ def _ws(port: int, headers: dict[str, str]) -> str:
         except InvalidStatus as e:
             return f"refused {e.response.status_code}"
 
-    return asyncio.run(go())
+    # a thread of its own: Playwright's sync API (the browser tests) keeps an event loop
+    # running in the main thread, where asyncio.run refuses to start another
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(1) as ex:
+        return ex.submit(asyncio.run, go()).result(60)
 
 
 @pytest.fixture
