@@ -155,10 +155,12 @@ class TokenGate:
             )
         except aiohttp.ClientError as e:
             return web.Response(status=502, text=f"stripsynth: configurator not reachable: {e}\n")
+        # no permessage-deflate: viser turns it off too (too slow for its large messages)
         down = web.WebSocketResponse(
             protocols=(up.protocol,) if up.protocol else (),
             max_msg_size=MAX_MESSAGE,
             autoclose=False,
+            compress=False,
         )
         await down.prepare(request)
         self._sockets.add(down)
@@ -239,6 +241,11 @@ class TokenGate:
             await self._runner.cleanup()
         if self._session is not None:
             await self._session.close()
+        # what is still pending (a send to a client that went away) ends here, not at close
+        rest = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+        for t in rest:
+            t.cancel()
+        await asyncio.gather(*rest, return_exceptions=True)
 
     def stop(self) -> None:
         loop, thread = self._loop, self._thread
