@@ -328,3 +328,14 @@ def _wait(pred, timeout: float = TIMEOUT) -> None:
             return
         time.sleep(0.05)
     raise AssertionError("timed out")
+
+
+def test_cli_refuses_a_missing_workspace(capsys, tmp_path):
+    from app import cli
+
+    assert cli.main(["serve", "--workspace", str(tmp_path / "nope"), "--port", "0"]) == 2
+    out, err = capsys.readouterr()
+    assert (
+        out == ""
+        and err.strip() == f"error: --workspace {tmp_path / 'nope'}: not an existing directory"
+    )
