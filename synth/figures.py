@@ -6,6 +6,8 @@ peak-deflection vs wn trade curves, and the closed-loop pole map.
 
 from __future__ import annotations
 
+import math
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -79,17 +81,19 @@ _AXIS_MODES = {
 
 def pole_labels(axis, modes=()) -> list[tuple[complex, str]]:
     """What each closed-loop pole of ``axis``'s full model (an ``AxisDesign``) is, for the
-    plot: ``"rate loop"`` when it matches a pole of the reduced closed loop (the designed
-    loop with actuator and delay), else the nearest open-loop airframe mode of that axis
-    (``modes``: ``aero.result.Mode``; e.g. the Dutch roll that the roll loop leaves almost as
-    it is, which otherwise reads like a badly damped rate loop), ``"integrator"`` at the
-    origin, else ``"slow mode"`` / ``"other"``. Upper half-plane only (conjugates mirror)."""
+    plot: ``"integrator"`` at the origin; ``"rate loop"`` when it matches a pole of the reduced
+    closed loop if the design carries one; else the open-loop airframe mode of that axis it
+    stayed near (``modes``: ``aero.result.Mode``; e.g. the Dutch roll that the roll loop leaves
+    almost as it is, which otherwise reads like a badly damped rate loop); else, far from every
+    airframe mode, a pole the loop made or moved (servo, integrator, a mode the loop pulled
+    away): ``"rate loop"`` (``"slow mode"`` near the origin). Upper half-plane only."""
     full = np.asarray(axis.poles.get("full", []), complex)
     red = np.asarray(axis.poles.get("reduced", []), complex)
     ol = [
         (m.name, complex(m.eigenvalue)) for m in modes if m.name in _AXIS_MODES.get(axis.axis, ())
     ]
-    scale = max(float(axis.wn), 1e-6)
+    wn = float(axis.wn)
+    scale = wn if math.isfinite(wn) and wn > 0 else 1.0
     out = []
     for p in full:
         if p.imag < -1e-9:
@@ -106,7 +110,7 @@ def pole_labels(axis, modes=()) -> list[tuple[complex, str]]:
         elif abs(p) < 0.1 * scale:
             out.append((p, "slow mode"))
         else:
-            out.append((p, "other"))
+            out.append((p, "other" if red.size else "rate loop"))
     return out
 
 
@@ -120,17 +124,21 @@ def pole_figure(synth: SynthResult, modes=()) -> Figure:
     marks = {"target": ("x", 60), "reduced": ("o", 30), "full": ("+", 60)}
     lim = 1.0
     integrators = False
+    # one view radius for every loop: an airframe mode outside one loop's bandwidth (the short
+    # period beside a slow pitch loop) is still in the picture; the delay's poles are not
+    wns = [float(a.wn) for a in synth.axes.values() if math.isfinite(a.wn) and a.wn > 0]
+    view = 4.0 * max(wns, default=1.0)
     for a in synth.axes.values():
         for key, (m, size) in marks.items():
             p = np.asarray(a.poles.get(key, []), complex)
-            p = p[np.abs(p) < 4.0 * a.wn]
+            p = p[np.abs(p) < view]
             if not p.size:
                 continue
             lim = max(lim, float(np.max(np.abs(p))))
             ax.scatter(p.real, p.imag, marker=m, s=size, color=_AXIS_COLORS.get(a.axis),
                        label=f"{a.axis} loop: {key}")  # fmt: skip
         # name the airframe modes and each loop's dominant pole; the rest is in the legend
-        shown = [(p, w) for p, w in pole_labels(a, modes) if abs(p) < 4.0 * a.wn]
+        shown = [(p, w) for p, w in pole_labels(a, modes) if abs(p) < view]
         loop = [p for p, w in shown if w == "rate loop"]
         named = [(p, w) for p, w in shown if w not in ("rate loop", "integrator")]
         if loop:
