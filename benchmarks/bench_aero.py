@@ -48,9 +48,7 @@ def main() -> None:
     asm = load_assembly(ROOT / "assets/aircraft/5seg_vtail.toml")
     ac = build_aircraft(asm)
     mp = mass_properties(ac)
-    from aero.forces import refine_junctions
-
-    st = refine_junctions(make_strips(ac, DEFAULT_DENSITY), ac)
+    st = make_strips(ac, DEFAULT_DENSITY)
     kw = dict(airspeed=asm.airspeed, air_density=asm.density, mass=mp, strips=st)
     print(f"5seg_vtail, {DEFAULT_DENSITY:.0f} strips/m: {st.n} strips")
     res = {}
@@ -66,9 +64,9 @@ def main() -> None:
               f"median {1e3 * res[model]:6.2f} ms, best {1e3 * best:6.2f} ms "
               f"over {args.repeats}")  # fmt: skip
     # cold: a changed geometry (right2's span edited as in the app) -> new strips, influence
-    # matrices (only the blocks of changed modules: the rest is in the block cache from the
-    # previous analysis), LU, flap factors kappa (only of changed surface groups), then trim +
-    # derivatives + linear model + modes; "fully cold": every cache cleared first
+    # matrices, LU, flap factors kappa (only of changed surface groups: the tails' kappa is
+    # cached from the previous analysis), then trim + derivatives + linear model + modes;
+    # "fully cold": every cache cleared first
     from geometry.assembly import set_field
 
     colds, fulls = [], []
@@ -80,11 +78,11 @@ def main() -> None:
                 coupled.clear_caches()
             a2 = set_field(asm, "right2", "span", 0.5 + 0.004 * (i + 1))
             ac2 = build_aircraft(a2)
-            st2 = refine_junctions(make_strips(ac2, DEFAULT_DENSITY), ac2)
+            st2 = make_strips(ac2, DEFAULT_DENSITY)
             t = time.perf_counter()
             analyze(ac2, **dict(kw, strips=st2))
             out.append(time.perf_counter() - t)
-    print(f"  coupled, cold after an edit (right2's span: its influence blocks, LU, wing kappa, "
+    print(f"  coupled, cold after an edit (right2's span: influence matrices, LU, wing kappa, "
           f"then the analysis): median {1e3 * statistics.median(colds):.0f} ms, best "
           f"{1e3 * min(colds):.0f} ms over {len(colds)}")  # fmt: skip
     print(f"  coupled, fully cold (no cache): median {1e3 * statistics.median(fulls):.0f} ms, "
@@ -105,7 +103,7 @@ def main() -> None:
             print("  OptVL not installed: skipped")
     print("cost vs strip count (coupled; classic warm):")
     for dens in (24, 48, 96, 192, 384, 600):
-        s = refine_junctions(make_strips(ac, dens), ac)
+        s = make_strips(ac, dens)
         k = dict(kw, strips=s)
         coupled.clear_caches()
         t = time.perf_counter()
