@@ -24,17 +24,20 @@ def _create_temp(path: Path) -> tuple[int, Path]:
     raise FileExistsError(f"{path}: no free temporary file name beside it")
 
 
-def atomic_write(path: str | os.PathLike, data: str | bytes) -> Path:
+def atomic_write(path: str | os.PathLike, data: str | bytes, mode: int | None = None) -> Path:
     """Write ``data`` to a temporary file beside ``path``, fsync it, then ``os.replace`` it over
     ``path``.  Text is written as UTF-8 with ``\\n`` line ends.  On any failure the old file is
     untouched and no temporary file is left behind.  An existing file's permission bits are kept;
-    a new file gets ``0666 & ~umask``.  Returns ``Path(path)``."""
+    a new file gets ``0666 & ~umask``.  Returns ``Path(path)``.
+
+    ``mode``: the permission bits of the result instead (e.g. ``0o600`` for a private file)."""
     path = Path(path)
     raw = data.encode("utf-8") if isinstance(data, str) else data
-    try:
-        mode: int | None = path.stat().st_mode & 0o7777
-    except FileNotFoundError:
-        mode = None
+    if mode is None:
+        try:
+            mode = path.stat().st_mode & 0o7777
+        except FileNotFoundError:
+            mode = None
     fd, tmp = _create_temp(path)
     try:
         with os.fdopen(fd, "wb") as f:
