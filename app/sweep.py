@@ -211,8 +211,8 @@ def row_of(pipe) -> dict[str, Any]:
             row[f"{axis}_{k}"] = _num(robust.get(k))
         corner = robust.get("worst_corner")
         row[f"{axis}_worst_corner"] = None if corner is None else _corner_text(corner)
-    if pipe.synth is not None:
-        row["FW_AIRSPD_TRIM"] = row["SCALING_SPEED"] = pipe.synth.airspeed
+    if pipe.synth is not None:  # the gains' trim airspeed (the design point)
+        row["FW_AIRSPD_TRIM"] = row["SCALING_SPEED"] = doc["flight"]["airspeed"]
     row["warnings"] = " | ".join(doc["warnings"])
     row["code_version"] = code_version()
     return row
