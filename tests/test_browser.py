@@ -604,5 +604,5 @@ def test_rejected_value_shows_error_and_model_value(browser):
             assert s.assembly.module("right1").params.get("span", 0.5) == 0.5
         field.fill("0.6")
         field.press("Enter")
-        _wait(lambda: s.assembly.module("right1").params["span"] == 0.6, what="a good value")
+        _wait(lambda: s.assembly.module("right1").params.get("span") == 0.6, what="a good value")
         page.get_by_text(re.compile(r"must be a number")).wait_for(state="hidden")
