@@ -439,13 +439,19 @@ def step_metrics(t: np.ndarray, y: np.ndarray, target: float) -> tuple[float, fl
     return peak, (rise if math.isfinite(rise) else math.inf), over
 
 
+#: Length of the step maneuvers [s]: the rate loop's own time scale.
+STEP_SECONDS = 2.0
+
+
 def _compare(axis: str, hist: History, full, amplitude: float, target: float) -> StepMetrics:
+    """JSBSim against the linear response over the window both cover."""
     i = AXIS_INDEX[axis]
-    t_end = float(full.t[-1])
+    t_end = min(float(full.t[-1]), float(hist.t[-1]))
     m = hist.t <= t_end + 1e-9
     y = hist.rate[m, i] - hist.rate[0, i]
     peak, rise, over = step_metrics(hist.t[m], y, target)
-    lpeak, lrise, lover = step_metrics(full.t, full.rate * amplitude, target)
+    ml = full.t <= t_end + 1e-9
+    lpeak, lrise, lover = step_metrics(full.t[ml], full.rate[ml] * amplitude, target)
     return StepMetrics(
         axis=axis,
         command=float(target),
@@ -544,10 +550,11 @@ def fly(pipe, maneuvers=MANEUVERS, turbulence: str = "none", seconds: float | No
         progress=None, param_overrides: dict | None = None) -> FlightReport:  # fmt: skip
     """Export (into ``root`` or a temporary directory), trim and fly (module docstring).
 
-    ``seconds`` overrides each step maneuver's length (default: the linear response's window,
-    at least 2 s) and the turbulence run's (default 20 s); ``amplitude`` scales the reference
-    steps; ``progress(msg)`` is called before each run; ``param_overrides`` replace PX4
-    parameters of the exported file (what-if runs)."""
+    ``seconds`` overrides each step maneuver's length (default :data:`STEP_SECONDS`, the rate
+    loop's own time scale: a held 30 deg/s pitch step flown for the linear check's 5 s is a
+    loop through the stall at fixed throttle) and the turbulence run's (default 20 s);
+    ``amplitude`` scales the reference steps; ``progress(msg)`` is called before each run;
+    ``param_overrides`` replace PX4 parameters of the exported file (what-if runs)."""
     import time
 
     if pipe.synth is None or pipe.aero is None:
@@ -573,7 +580,7 @@ def fly(pipe, maneuvers=MANEUVERS, turbulence: str = "none", seconds: float | No
         steps, hists, walls, dbl, turb = {}, {}, {}, {}, {}
 
         def window(ax):
-            return seconds if seconds is not None else max(2.0, float(ax.full.t[-1]))
+            return seconds if seconds is not None else min(STEP_SECONDS, float(ax.full.t[-1]))
 
         for m in maneuvers:
             say(f"flying {m}")
