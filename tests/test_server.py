@@ -56,6 +56,15 @@ def test_panels_show_derivatives_gains_and_steps(app):
     assert "up to date" in p.status.content or "incomplete" in p.status.content
 
 
+def test_gains_tab_lists_each_warning_once(app):
+    """Every synthesis warning appears exactly once in the Gains tab (it was shown twice: once
+    from the collected list, once per axis)."""
+    p, r = app.panels, app.session.result
+    assert r is not None and r.synth is not None and r.synth.warnings
+    for w in r.synth.warnings:
+        assert p.gains.content.count(w) == 1, w
+
+
 def test_palette_button_adds_a_mirrored_pair_and_undo_removes_it(app):
     """Mirrored editing on (the default): "Add wing segment" adds both tips' segments in one
     undo step; the aircraft stays symmetric."""
