@@ -260,12 +260,14 @@ class Scenario:
             stable = np.ones(nc, bool)
             dpk, drec = np.full(nc, np.inf), np.full(nc, np.inf)
             for ib, b in enumerate(betas):
-                mg = self.loop_margins(v, kp, ki, b * F)
-                gm[ib], pm[ib], gr[ib], wgc[ib] = mg["gm_db"], mg["pm_deg"], mg["gr_db"], mg["w_gc"]
                 k = iv * nb + ib
                 if built[k] is None:
                     continue
                 sel, cl, y3 = idx[k], built[k][0], ys[k]
+                # margins of the simulated pairs only (the others already failed them)
+                mg = self.loop_margins(v, kp[sel], ki[sel], b * F)
+                gm[ib, sel], pm[ib, sel] = mg["gm_db"], mg["pm_deg"]
+                gr[ib, sel], wgc[ib, sel] = mg["gr_db"], mg["w_gc"]
                 y = y3[:, :, 0, :] * self.roll_command  # roll-rate step response
                 y = y - np.concatenate([np.zeros((sel.size, shift, 3)), y[:, :-shift]], axis=1)
                 target = self.turn_gain * y[:, -1, 2]
