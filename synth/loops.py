@@ -37,7 +37,6 @@ __all__ = [
     "Margins",
     "discretize",
     "closed_loop",
-    "simulate",
     "broken_loop_response",
     "margins",
     "frequency_grid",
@@ -135,10 +134,6 @@ class ClosedLoop:
         """Closed-loop eigenvalues in the z-plane, (nc, N)."""
         return np.linalg.eigvals(self.A)
 
-    def stable(self, rtol: float = 0.0) -> np.ndarray:
-        """Per candidate: every pole strictly inside the unit circle."""
-        return np.abs(self.poles).max(axis=-1) < 1.0 - rtol
-
 
 def _layout(plant: DiscretePlant) -> tuple[int, int, int]:
     """Sizes: plant states, delay-line length per input, total states with ``m`` integrators."""
@@ -182,20 +177,6 @@ def closed_loop(
         B[:, integ, j] = plant.sample_time
         B[:, :ns, m + j] = plant.Gamma[:, j]  # input disturbance through the servo/hold
     return ClosedLoop(A, B, plant)
-
-
-def simulate(cl: ClosedLoop, w: np.ndarray, n_steps: int, rows: np.ndarray) -> np.ndarray:
-    """Response to constant inputs ``w`` (nc, 2m) or (2m,) from rest, outputs ``rows`` of the
-    state: array (nc, n_steps, len(rows)); sample ``k`` is ``t = k Ts``."""
-    nc, N, _ = cl.A.shape
-    b = np.einsum("cij,cj->ci", cl.B, np.broadcast_to(np.asarray(w, float), (nc, cl.B.shape[2])))
-    z = np.zeros((nc, N))
-    out = np.empty((nc, n_steps, len(rows)))
-    At = np.ascontiguousarray(np.swapaxes(cl.A, 1, 2))
-    for k in range(n_steps):
-        out[:, k] = z[:, rows]
-        z = np.einsum("cj,cji->ci", z, At) + b
-    return out
 
 
 @functools.lru_cache(maxsize=16)

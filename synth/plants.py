@@ -95,14 +95,6 @@ class RatePlant:
         """The steady-state gain the feed-forward inverts (``steady_gain``, else static)."""
         return self.steady_gain if np.isfinite(self.steady_gain) else self.static_gain
 
-    @property
-    def open_loop_wn(self) -> float:
-        """Natural frequency of the bare-airframe mode [rad/s] (|pole| for the roll mode)."""
-        return float(np.sqrt(abs(self.den[-1]))) if self.order == 2 else abs(self.den[-1])
-
-    def tf(self) -> control.TransferFunction:
-        return control.tf(list(self.num), list(self.den))
-
 
 def _model_and_input(linear, axis: str) -> tuple[control.StateSpace, int]:
     """The lon/lat StateSpace of ``axis`` and the column of its control input."""
@@ -189,16 +181,6 @@ def reduced_plant(linear, axis: str) -> RatePlant:
     )
 
 
-def full_plant(linear, axis: str) -> tuple[control.StateSpace, float]:
-    """The full lon/lat model of ``axis`` with its control input in the torque convention.
-
-    Returns ``(sys, sign)``: ``sys`` maps the torque-convention deflection [rad] to the axis'
-    rate [rad/s] (the other lateral input held at trim); ``sign`` as :attr:`RatePlant.sign`.
-    """
-    m, sign = full_matrices(linear, axis)
-    return control.ss(*m), sign
-
-
 class StateMatrices(NamedTuple):
     """A state space as plain matrices (what the synthesis' inner loops need of one: ``A``,
     ``B``, ``C``, ``D``, without building a ``control.StateSpace``)."""
@@ -210,7 +192,9 @@ class StateMatrices(NamedTuple):
 
 
 def full_matrices(linear, axis: str) -> tuple[StateMatrices, float]:
-    """:func:`full_plant` as :class:`StateMatrices` (the same numbers)."""
+    """The full lon/lat model of ``axis`` with its control input in the torque convention, as
+    :class:`StateMatrices` mapping the deflection [rad] to the axis' rate [rad/s] (the other
+    lateral input held at trim), and ``sign`` as :attr:`RatePlant.sign`."""
     sys, col = _model_and_input(linear, axis)
     _, k = AXIS_MODEL[axis]
     B = np.asarray(sys.B, float)[:, col]
