@@ -111,10 +111,7 @@ def cmd_export(args) -> int:
         for w in verdict.warnings:
             print(f"warning: {w}", file=sys.stderr)
         if not verdict.safe and not args.force:
-            for r in verdict.reasons:
-                print(f"error: refused: {r}", file=sys.stderr)
-            print("error: no autopilot parameters written (--force writes them marked UNSAFE)",
-                  file=sys.stderr)  # fmt: skip
+            _print_refusal(verdict.reasons)
             refused = True
         elif pipe.synth is None or pipe.aero is None:
             raise StripsynthError("; ".join(pipe.errors) or "no gains could be designed")
@@ -224,20 +221,23 @@ def cmd_serve(args) -> int:
 def cmd_report(args) -> int:
     from app.report import write_report
 
-    written = write_report(args.file, args.out, progress=_progress, force=args.force)
+    refused: list[str] = []
+    written = write_report(args.file, args.out, progress=_progress, force=args.force,
+                           refused=refused)  # fmt: skip
     for p in written.values():
         print(f"wrote {p}")
-    if "px4" not in written:
-        from app.pipeline import run_pipeline
-
-        verdict = run_pipeline(_load(args.file)).safety
-        if not verdict.safe:
-            for r in verdict.reasons:
-                print(f"error: refused: {r}", file=sys.stderr)
-            print("error: no autopilot parameters written (--force writes them marked UNSAFE)",
-                  file=sys.stderr)  # fmt: skip
-            return EXIT_BAD_INPUT
+    if refused:
+        _print_refusal(refused)
+        return EXIT_BAD_INPUT
     return 0
+
+
+def _print_refusal(reasons) -> None:
+    """The safety gate's refusal on stderr: one line per reason, then what was not written."""
+    for r in reasons:
+        print(f"error: refused: {r}", file=sys.stderr)
+    print("error: no autopilot parameters written (--force writes them marked UNSAFE)",
+          file=sys.stderr)  # fmt: skip
 
 
 def cmd_screenshot(args) -> int:

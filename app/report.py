@@ -257,6 +257,7 @@ def write_report(
     progress: Progress = print,
     force: bool = False,
     flight: bool = True,
+    refused: list[str] | None = None,
 ) -> dict[str, Path]:
     """Analyse ``assembly_path`` and write the report into ``out_dir`` (created if needed).
 
@@ -264,7 +265,8 @@ def write_report(
     ``tradeoff``, ``poles``, ``px4``, ``ardupilot``, ``flight`` (the last six only when gains
     could be designed; the parameter files only when the safety gate passes, or with
     ``force``, then marked ``# UNSAFE``: :mod:`synth.safety`; ``flight``, the JSBSim section of
-    :mod:`app.fly`, unless ``flight`` is False).  ``progress`` gets one line per stage.  Raises
+    :mod:`app.fly`, unless ``flight`` is False; ``refused``, if given, receives the gate's
+    reasons when it kept the parameter files back).  ``progress`` gets one line per stage.  Raises
     :class:`StripsynthError` when the
     file is invalid or the aircraft cannot be analysed (no trim)."""
     import matplotlib
@@ -309,6 +311,9 @@ def write_report(
 
     synth_pngs: dict[str, str] = {}
     params_texts: dict[str, tuple[str, str]] = {}
+    verdict = pipe.safety  # the parameter files only when the gate passes (or forced)
+    if not (verdict.safe or force) and refused is not None:
+        refused.extend(verdict.reasons)
     if synth is not None and synth.axes:
         t0 = time.perf_counter()
         progress("report: step responses, deflection vs wn, pole map")
@@ -321,7 +326,6 @@ def write_report(
 
         prov = Provenance.from_aero(pipe.aero, pipe.assembly.name, content)
         stem = src.stem
-        verdict = pipe.safety
         if verdict.safe or force:
             unsafe = () if verdict.safe else verdict.reasons
             for key, suffix, text in (

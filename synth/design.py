@@ -27,6 +27,7 @@ import numpy as np
 from aero.blas import use_blas_threads
 from geometry.assembly import DESIGN_DEFAULTS, DESIGN_LAWS
 from geometry.conventions import G0
+from geometry.errors import StripsynthError
 from synth import gmvc as _gmvc
 from synth import law as _law
 from synth import scenario as _scn
@@ -109,7 +110,7 @@ class DesignSpec:
             raise SynthError(f"[design] law: {law!r} is not one of {', '.join(LAWS)}")
         try:
             unc = Uncertainty.from_dict(d.get("uncertainty"))
-        except Exception as e:  # StripsynthError with the field named
+        except StripsynthError as e:  # the field is named; the synthesis' own error type
             raise SynthError(str(e)) from None
         return cls(
             actuator_tau=number(d.get("actuator_tau", DEFAULT_TAU), "actuator_tau", strict=False),
@@ -224,6 +225,7 @@ def design_axis(
         model = "full"
     nominal, corners = spec.nominal, spec.uncertainty.corners()
     targets = _law.Targets(max_crossover=aspec.wn if aspec.wn is not None else math.inf)
+    corner_evals = None  # the law's evaluation of its design on every corner, if it has one
     if given is not None:
         kp, ki, beta = given[0], given[1], given[2] / F
         limited_by = "given"
@@ -232,6 +234,7 @@ def design_axis(
                   "ki_grid": _law.YAW_KI_GRID} if model == "coordinated" else {})  # fmt: skip
         d = _law.design(scn, nominal, corners, targets, **grids)
         kp, ki, beta, limited_by = d.kp, d.ki, d.beta, d.limited_by
+        corner_evals = list(d.corner_evaluations) or None
     else:
         at = _gmvc.autotune(scn.plant(nominal), scn.loop, limit, axis)
         kp, ki, beta = at.P * limit, at.I * limit, at.FF * limit / F
@@ -242,16 +245,19 @@ def design_axis(
     ff = beta * F
     return _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit,
                   max_deflection_deg, command, requested, limited_by, model, warn,
-                  aspec)  # fmt: skip
+                  aspec, corner_evals)  # fmt: skip
 
 
 def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, limit_deg,
-           command, requested, limited_by, model, warn, aspec) -> AxisDesign:  # fmt: skip
+           command, requested, limited_by, model, warn, aspec,
+           corner_evals=None) -> AxisDesign:  # fmt: skip
     """Nominal, robust and disturbance checks of the chosen gains; the :class:`AxisDesign`."""
     nominal, corners = spec.nominal, spec.uncertainty.corners()
     Ts = spec.sample_time
     ev_nom = scn.evaluate(nominal, [kp], [ki], [beta])
-    evs = scn.evaluate_many(corners, [kp], [ki], [beta]) if corners else []
+    if corner_evals is None:
+        corner_evals = scn.evaluate_many(corners, [kp], [ki], [beta]) if corners else []
+    evs = corner_evals
     t, rate, sp, surf, drate, dsurf, poles_z, states = scn.responses(nominal, kp, ki, beta)
     sign = plant.sign
     target = float(sp[-1]) if axis == "yaw" and model == "coordinated" else command
@@ -521,18 +527,3 @@ def synthesize_result(aero, design: dict | None = None) -> SynthResult:
     """:func:`synthesize` on an :class:`aero.result.AeroResult` (its linear model, deflection
     limits and airspeed)."""
     return synthesize(aero.linear, dict(aero.max_deflection_deg), design, aero.airspeed)
-
-
-def synthesize_strict(
-    linear,
-    max_deflection_deg: dict[str, float],
-    design: dict | None = None,
-    airspeed: float | None = None,
-    axes: tuple[str, ...] = AXES,
-) -> SynthResult:
-    """:func:`synthesize`, raising :class:`SynthError` if any of ``axes`` could not be designed."""
-    result = synthesize(linear, max_deflection_deg, design, airspeed)
-    missing = [a for a in axes if a in result.errors]
-    if missing:
-        raise SynthError("; ".join(f"{a}: {result.errors[a]}" for a in missing))
-    return result

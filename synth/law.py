@@ -95,6 +95,8 @@ class Design:
     misses: tuple[str, ...] = ()  # targets missed (met = False)
     evaluated: int = 0  # candidate x variant evaluations (for the benchmark)
     active: tuple[Variant, ...] = field(default_factory=tuple)
+    # the design evaluated on every corner (the order of ``corners``): the checks reuse it
+    corner_evaluations: tuple[Evaluation, ...] = field(default_factory=tuple, repr=False)
 
 
 def _b(x: np.ndarray, like: np.ndarray) -> np.ndarray:
@@ -156,9 +158,7 @@ def _shortfall(e_nom: Evaluation, robust: list[Evaluation], limit: float, t: Tar
     s = s + _b(under(e_nom.pm_deg, t.pm_deg) + under(e_nom.gm_db, t.gm_db), s)
     s = s + np.where(e_nom.stable, 0.0, 10.0)[None]
     for e in robust:
-        s = s + over(e.overshoot, t.robust_overshoot)
-        s = s + _b(under(e.pm_deg, t.robust_pm_deg) + under(e.gm_db, t.robust_gm_db), s)
-        s = s + np.where(e.stable, 0.0, 10.0)[None]
+        s = s + _robust_excess(e, t)
     return np.where(np.isfinite(s), s, 1e9)
 
 
@@ -206,11 +206,11 @@ def _design(scn, nominal, corners, targets, betas, kp_grid, ki_grid) -> Design:
             if choice2 is not None:
                 jb, jc = choice2
                 cand = (float(kp2[jc]), float(ki2[jc]), float(b2[jb]))
-        worst = _failing_corner(scn, corners, cand, targets)
+        worst, evals = _failing_corner(scn, corners, cand, targets)
         if worst is None:
             why = _limited_by(scn, nominal, active, cand, targets)
             return Design(cand[0], cand[1], cand[2], cand[2] * F, True, why, evaluated=count,
-                          active=tuple(active))  # fmt: skip
+                          active=tuple(active), corner_evaluations=tuple(evals))  # fmt: skip
         if worst in active:
             break
         active.append(worst)
@@ -281,26 +281,29 @@ def _search(scn, nominal, active, kp, ki, betas, targets, count):
     return _pick(ok, rise, ki), ok, count
 
 
-def _failing_corner(scn: Scenario, corners, cand, targets: Targets) -> Variant | None:
-    """The corner where ``cand`` misses a robust target by most (None: it meets them all)."""
+def _failing_corner(scn: Scenario, corners, cand, targets: Targets):
+    """``(corner, evaluations)``: the corner where ``cand`` misses a robust target by most
+    (None: it meets them all), and ``cand`` evaluated on every corner."""
     kp, ki, beta = cand
     worst, worst_s = None, 0.0
-    for v, e in zip(corners, scn.evaluate_many(corners, [kp], [ki], [beta]), strict=True):
+    evals = scn.evaluate_many(corners, [kp], [ki], [beta])
+    for v, e in zip(corners, evals, strict=True):
         ok, _ = _robust_ok(e, targets)
         if not ok[0, 0]:
-            s = float(_shortfall_robust(e, targets)[0, 0])
+            s = float(_robust_excess(e, targets)[0, 0])
             if worst is None or s > worst_s:
                 worst, worst_s = v, s
-    return worst
+    return worst, evals
 
 
-def _shortfall_robust(e: Evaluation, t: Targets) -> np.ndarray:
+def _robust_excess(e: Evaluation, t: Targets) -> np.ndarray:
+    """(nb, nc): how far the robust targets are missed on one corner (0 = met, inf where a
+    quantity is)."""
     over = np.maximum(0.0, (e.overshoot - t.robust_overshoot) / t.robust_overshoot)
     under = np.maximum(0.0, (t.robust_pm_deg - e.pm_deg) / t.robust_pm_deg) + np.maximum(
         0.0, (t.robust_gm_db - e.gm_db) / t.robust_gm_db
     )
-    s = over + _b(under, over) + _b(np.where(e.stable, 0.0, 10.0), over)
-    return np.where(np.isfinite(s), s, 1e9)
+    return over + _b(under, over) + _b(np.where(e.stable, 0.0, 10.0), over)
 
 
 def _limited_by(scn, nominal, active, cand, targets: Targets) -> str:
@@ -330,9 +333,11 @@ def _least_bad(scn, nominal, corners, kp, ki, betas, targets, count, active) -> 
     misses = []
     _, masks = _nominal_ok(e, scn.limit, targets)
     misses += [k for k, m in masks.items() if not m[ib, ic]]
-    for r in scn.evaluate_many(corners, kp[ic : ic + 1], ki[ic : ic + 1], betas[ib : ib + 1]):
+    evals = scn.evaluate_many(corners, kp[ic : ic + 1], ki[ic : ic + 1], betas[ib : ib + 1])
+    for r in evals:
         _, rm = _robust_ok(r, targets)
         misses += [k for k, m in rm.items() if not m[0, 0] and k not in misses]
     F = float(scn.ff[scn.loop])
     return Design(float(kp[ic]), float(ki[ic]), float(betas[ib]), float(betas[ib]) * F, False,
-                  misses[0] if misses else "grid", tuple(misses), count, active)  # fmt: skip
+                  misses[0] if misses else "grid", tuple(misses), count, active,
+                  tuple(evals))  # fmt: skip

@@ -43,8 +43,10 @@ class SafetyVerdict:
 def assess(aero, synth, errors: tuple[str, ...] = ()) -> SafetyVerdict:
     """The verdict for an analysis (``aero``: :class:`aero.result.AeroResult` or None, ``synth``:
     :class:`synth.result.SynthResult` or None, ``errors``: the pipeline's one-line errors)."""
-    axis_errors = tuple(f"{a}: " for a in (synth.errors if synth is not None else {}))
-    reasons = [f"analysis failed: {e}" for e in errors if not e.startswith(axis_errors or ("\0",))]
+    # an axis' error is listed once, below, as that axis not being designed
+    axis_errors = tuple(f"{a}: " for a in (synth.errors if synth is not None else ()))
+    reasons = [f"analysis failed: {e}" for e in errors
+               if not (axis_errors and e.startswith(axis_errors))]  # fmt: skip
     warnings: list[str] = []
     if aero is None:
         if not reasons:
