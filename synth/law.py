@@ -156,7 +156,7 @@ def _shortfall(e_nom: Evaluation, robust: list[Evaluation], limit: float, t: Tar
 
     s = over(e_nom.overshoot, t.overshoot) + over(e_nom.peak_deflection, limit)
     s = s + _b(under(e_nom.pm_deg, t.pm_deg) + under(e_nom.gm_db, t.gm_db), s)
-    s = s + np.where(e_nom.stable, 0.0, 10.0)[None]
+    s = s + _b(np.where(e_nom.stable, 0.0, 10.0), s)
     for e in robust:
         s = s + _robust_excess(e, t)
     return np.where(np.isfinite(s), s, 1e9)

@@ -176,117 +176,153 @@ class Scenario:
         """Every design quantity of candidates ``(kp, ki)`` on each of ``variants``, for the
         designed loop's feed-forward ``beta * ff`` of each of ``betas``: step quantities are
         (nb, nc) arrays, margins and the disturbance (independent of the feed-forward) (nc,) --
-        except for yaw, whose feed-forward enters the loop (:attr:`ff_in_loop`): there the
-        margins are (nb, nc) too, and ``mask`` (nb, nc) limits the simulations to those pairs
-        (:meth:`_evaluate_turn`).  The variants' closed loops are simulated as one stack."""
+        except for yaw, whose feed-forward enters the loop (:attr:`ff_in_loop`): there every
+        quantity but the disturbance is (nb, nc), and ``mask`` (nb, nc) limits the simulations
+        to those pairs (the others come back failing: infinite overshoot).  The variants'
+        closed loops are simulated as one stack; an unstable design has infinite overshoot and
+        peak deflection."""
         kp, ki = np.atleast_1d(np.asarray(kp, float)), np.atleast_1d(np.asarray(ki, float))
         betas = np.atleast_1d(np.asarray(betas, float))
-        j = self.loop
-        F = float(self.ff[j])
-        n = int(round(window / (self.sample_time * stride))) + 1
-        t = np.arange(n) * self.sample_time * stride
         if self.ff_in_loop:
-            return self._evaluate_turn(variants, kp, ki, betas, n, stride, mask)
-        nc = len(kp)
-        built = []
-        for v in variants:
-            cl = self.closed(v, kp, ki)
-            p = cl.plant
-            m = p.n_inputs
-            # the command enters the loop as (FF + kp) at the command slot and Ts at the
-            # integrator: split into the FF part (a unit at the slot) and the feedback part,
-            # so the response to any FF is one linear combination
-            ns, L, N = _loops._layout(p)
-            d0, integ = ns + j * L, ns + m * L + j
-            Bu = np.zeros((nc, N, 3))
-            Bu[:, d0, 0] = 1.0
-            Bu[:, d0, 1], Bu[:, integ, 1] = kp, self.sample_time
-            Bu[:, :ns, 2] = DISTURBANCE_FRACTION * self.limit * p.Gamma[:, j]
-            built.append((cl, Bu, np.array([p.rate_index[j], p.surface_index(j)])))
-        ys = _stacked_columns(built, n, stride)
+            return self._evaluate_turn(variants, kp, ki, betas, window, stride, mask)
+        ys = self.simulate([(v, kp, ki, None) for v in variants], window, stride)
         out = []
-        cmd = self.command
-        for v, (cl, _, _), y in zip(variants, built, ys, strict=True):
+        for v, y in zip(variants, ys, strict=True):
             mg = self.loop_margins(v, kp, ki)
-            stable = rate_loop_stable(cl.poles, self.sample_time)
-            bF = betas[:, None, None] * F
-            step_rate = (bF * y[None, :, :, 0, 0] + y[None, :, :, 1, 0]) * cmd
-            step_surf = (bF * y[None, :, :, 0, 1] + y[None, :, :, 1, 1]) * cmd
-            os_, rise = step_metrics(t, step_rate, np.full(step_rate.shape[:2], cmd))
-            iae = np.abs(cmd - step_rate).sum(axis=-1) * (t[1] - t[0]) / abs(cmd)
-            peak = np.abs(step_surf).max(axis=-1)
-            dpk, drec = disturbance_metrics(t, y[:, :, 2, 0])
-            bad = ~stable[None] | ~np.isfinite(peak)
-            os_, peak = np.where(bad, np.inf, os_), np.where(bad, np.inf, peak)
+            stable = self.stable(v, kp, ki)
+            q = self.step_quantities(y, betas[:, None], stride)
+            bad = ~stable[None] | ~np.isfinite(q["peak"])
+            os_, peak = np.where(bad, np.inf, q["overshoot"]), np.where(bad, np.inf, q["peak"])
+            dpk, drec = self.disturbance_quantities(y, stride)
             out.append(Evaluation(mg["gm_db"], mg["pm_deg"], mg["gr_db"], mg["w_gc"], stable,
-                                  os_, peak, rise, iae, dpk, drec))  # fmt: skip
+                                  os_, peak, q["rise"], q["iae"], dpk, drec))  # fmt: skip
         return out
 
-    def _evaluate_turn(self, variants, kp, ki, betas, n: int, stride: int,
-                       mask: np.ndarray | None = None) -> list[Evaluation]:  # fmt: skip
-        """:meth:`evaluate_many` of the coordinated turn entry (yaw): the feed-forward enters
-        the closed loop through the coordination, so each beta is its own closed loop (and its
-        own margins: (nb, nc) arrays here); the roll pulse is a step minus the same step
-        delayed by the pulse (linear, time invariant), the pulse rounded to the stride.
-        ``mask`` (nb, nc): simulate only these (beta, candidate) pairs (the others come back
-        as failing: infinite overshoot); an unstable pair is infinite overshoot too."""
-        j, F, nc, nb = self.loop, float(self.ff[self.loop]), len(kp), len(betas)
+    def _evaluate_turn(self, variants, kp, ki, betas, window, stride, mask) -> list[Evaluation]:
+        """:meth:`evaluate_many` of the coordinated turn entry (yaw): each beta its own closed
+        loop, so its own margins and stability."""
+        F, nc, nb = float(self.ff[self.loop]), len(kp), len(betas)
         mask = np.ones((nb, nc), bool) if mask is None else np.asarray(mask, bool)
-        shift = max(1, int(round(self.pulse / (self.sample_time * stride))))
-        t = np.arange(n) * self.sample_time * stride
-        built, idx = [], []
-        for v in variants:
-            for ib, b in enumerate(betas):
-                sel = np.flatnonzero(mask[ib])
-                idx.append(sel)
-                if sel.size == 0:
-                    built.append(None)
-                    continue
-                cl = self.closed(v, kp[sel], ki[sel], b * F)
-                p = cl.plant
-                m = p.n_inputs
-                dist = DISTURBANCE_FRACTION * self.limit * cl.B[:, :, m + j]
-                Bu = np.stack([cl.B[:, :, 0], dist], axis=-1)
-                rows = np.array([p.rate_index[j], p.surface_index(j), 3])  # r, rudder, phi
-                built.append((cl, Bu, rows))
-        live = [bb for bb in built if bb is not None]
-        ys_live = iter(_stacked_columns(live, n, stride)) if live else iter(())
-        ys = [None if bb is None else next(ys_live) for bb in built]
+        sels = [np.flatnonzero(mask[ib]) for ib in range(nb)]
+        reqs = [
+            (v, kp[s], ki[s], b * F)
+            for v in variants
+            for b, s in zip(betas, sels, strict=True)
+            if s.size
+        ]
+        ys = iter(self.simulate(reqs, window, stride))
         out = []
-        inf = np.full((nb, nc), np.inf)
-        for iv, v in enumerate(variants):
-            os_, peak, rise, iae = inf.copy(), inf.copy(), inf.copy(), inf.copy()
-            gm, pm, gr, wgc = (np.full((nb, nc), x) for x in (np.inf, np.inf, -np.inf, np.nan))
-            stable = np.ones(nc, bool)
+        for v in variants:
+            gm, pm, gr, wgc, os_, peak, rise, iae = (
+                np.full((nb, nc), x)
+                for x in (np.inf, np.inf, -np.inf, np.nan, np.inf, np.inf, np.inf, np.inf)
+            )
+            stable = np.ones((nb, nc), bool)
             dpk, drec = np.full(nc, np.inf), np.full(nc, np.inf)
-            for ib, b in enumerate(betas):
-                k = iv * nb + ib
-                if built[k] is None:
+            for ib, (b, sel) in enumerate(zip(betas, sels, strict=True)):
+                if sel.size == 0:
                     continue
-                sel, cl, y3 = idx[k], built[k][0], ys[k]
-                # margins of the simulated pairs only (the others already failed them)
+                y = next(ys)
                 mg = self.loop_margins(v, kp[sel], ki[sel], b * F)
                 gm[ib, sel], pm[ib, sel] = mg["gm_db"], mg["pm_deg"]
                 gr[ib, sel], wgc[ib, sel] = mg["gr_db"], mg["w_gc"]
-                y = y3[:, :, 0, :] * self.roll_command  # roll-rate step response
-                y = y - np.concatenate([np.zeros((sel.size, shift, 3)), y[:, :-shift]], axis=1)
-                target = self.turn_gain * y[:, -1, 2]
-                _, r = step_metrics(t, y[:, :, 0], target)
-                o = turn_overshoot(y[:, :, 0], self.turn_gain * y[:, :, 2], target)
-                pk = np.abs(y[:, :, 1]).max(axis=1)
-                st = rate_loop_stable(cl.poles, self.sample_time)
-                stable[sel] &= st
-                bad = ~st | ~np.isfinite(pk)
-                os_[ib, sel] = np.where(bad, np.inf, o)
-                peak[ib, sel] = np.where(bad, np.inf, pk)
-                rise[ib, sel] = r
-                err = np.abs(self.turn_gain * y[:, :, 2] - y[:, :, 0]).sum(axis=-1)
-                iae[ib, sel] = err * (t[1] - t[0]) / np.abs(np.where(target == 0, np.nan, target))
+                st = self.stable(v, kp[sel], ki[sel], b * F)
+                q = self.turn_quantities(y, stride)
+                bad = ~st | ~np.isfinite(q["peak"])
+                stable[ib, sel] = st
+                os_[ib, sel] = np.where(bad, np.inf, q["overshoot"])
+                peak[ib, sel] = np.where(bad, np.inf, q["peak"])
+                rise[ib, sel], iae[ib, sel] = q["rise"], q["iae"]
                 first = ~np.isfinite(dpk[sel])  # the disturbance of the first beta evaluated
-                dp, dr = disturbance_metrics(t, y3[:, :, 1, 0])
+                dp, dr = self.disturbance_quantities(y, stride)
                 dpk[sel[first]], drec[sel[first]] = dp[first], dr[first]
             out.append(Evaluation(gm, pm, gr, wgc, stable, os_, peak, rise, iae, dpk, drec))
         return out
+
+    # -- the pieces of an evaluation, for the search to compute only what it needs ----------
+
+    def _build(self, v: Variant, kp, ki, ff_loop):
+        """The design simulation of candidates on ``v``: ``(closed loop, input columns (nc, N,
+        q), output rows)``.  Roll and pitch (``ff_loop`` None): columns FF part, feedback part,
+        disturbance -- the command enters as ``(FF + kp)`` at the command slot and ``Ts`` at the
+        integrator, so the response to any FF is one linear combination of the first two;
+        rows: rate, surface.  Yaw: the roll-rate command column and the disturbance; rows:
+        yaw rate, rudder, bank."""
+        j = self.loop
+        if self.ff_in_loop:
+            cl = self.closed(v, kp, ki, ff_loop)
+            p = cl.plant
+            dist = DISTURBANCE_FRACTION * self.limit * cl.B[:, :, p.n_inputs + j]
+            rows = np.array([p.rate_index[j], p.surface_index(j), 3])
+            return cl, np.stack([cl.B[:, :, 0], dist], axis=-1), rows
+        cl = self.closed(v, kp, ki)
+        p = cl.plant
+        ns, L, N = _loops._layout(p)
+        d0, integ = ns + j * L, ns + p.n_inputs * L + j
+        Bu = np.zeros((len(kp), N, 3))
+        Bu[:, d0, 0] = 1.0
+        Bu[:, d0, 1], Bu[:, integ, 1] = kp, self.sample_time
+        Bu[:, :ns, 2] = DISTURBANCE_FRACTION * self.limit * p.Gamma[:, j]
+        return cl, Bu, np.array([p.rate_index[j], p.surface_index(j)])
+
+    def simulate(
+        self, requests, window: float = DESIGN_WINDOW_S, stride: int = DESIGN_STRIDE
+    ) -> list[np.ndarray]:
+        """Raw design responses of ``requests`` ``[(variant, kp, ki, ff_loop), ...]`` (each
+        kp, ki (nc,)), simulated as one stack: per request (nc, n, q, rows) (:meth:`_build`)."""
+        n = int(round(window / (self.sample_time * stride))) + 1
+        built = [
+            self._build(v, np.asarray(a, float), np.asarray(b, float), f) for v, a, b, f in requests
+        ]
+        return _stacked_columns(built, n, stride) if built else []
+
+    def stable(self, v: Variant, kp, ki, ff_loop: float | None = None) -> np.ndarray:
+        """(nc,) bool: the candidates' closed loops stable (:func:`rate_loop_stable`)."""
+        return rate_loop_stable(self.closed(v, kp, ki, ff_loop).poles, self.sample_time)
+
+    def _t(self, y: np.ndarray, stride: int) -> np.ndarray:
+        """Sample times [s] of raw responses ``y`` (nc, n, ...)."""
+        return np.arange(y.shape[1]) * self.sample_time * stride
+
+    def step_quantities(
+        self, y: np.ndarray, betas: np.ndarray, stride: int = DESIGN_STRIDE
+    ) -> dict[str, np.ndarray]:
+        """Step quantities (roll, pitch) of raw responses ``y`` (nc, n, 3, 2) for feed-forward
+        fractions ``betas`` broadcasting against (nc,) (e.g. (nb, 1): (nb, nc) results):
+        ``overshoot`` [%], ``peak`` deflection [rad], ``rise`` [s], ``iae`` [s]; stability not
+        applied."""
+        t = self._t(y, stride)
+        cmd, F = self.command, float(self.ff[self.loop])
+        bF = np.asarray(betas, float)[..., None] * F
+        step_rate = (bF * y[..., 0, 0] + y[..., 1, 0]) * cmd
+        step_surf = (bF * y[..., 0, 1] + y[..., 1, 1]) * cmd
+        os_, rise = step_metrics(t, step_rate, np.full(step_rate.shape[:-1], cmd))
+        iae = np.abs(cmd - step_rate).sum(axis=-1) * (t[1] - t[0]) / abs(cmd)
+        peak = np.abs(step_surf).max(axis=-1)
+        return {"overshoot": os_, "peak": peak, "rise": rise, "iae": iae}
+
+    def turn_quantities(self, y3: np.ndarray, stride: int = DESIGN_STRIDE) -> dict[str, np.ndarray]:
+        """Turn-entry quantities (yaw) of raw responses ``y3`` (nc, n, 2, 3), as
+        :meth:`step_quantities`: the roll pulse is a step minus the same step delayed by the
+        pulse (linear, time invariant), the pulse rounded to the stride."""
+        t = self._t(y3, stride)
+        shift = max(1, int(round(self.pulse / (self.sample_time * stride))))
+        y = y3[:, :, 0, :] * self.roll_command  # roll-rate step response
+        y = y - np.concatenate([np.zeros((y.shape[0], shift, 3)), y[:, :-shift]], axis=1)
+        target = self.turn_gain * y[:, -1, 2]
+        _, rise = step_metrics(t, y[:, :, 0], target)
+        os_ = turn_overshoot(y[:, :, 0], self.turn_gain * y[:, :, 2], target)
+        err = np.abs(self.turn_gain * y[:, :, 2] - y[:, :, 0]).sum(axis=-1)
+        iae = err * (t[1] - t[0]) / np.abs(np.where(target == 0, np.nan, target))
+        peak = np.abs(y[:, :, 1]).max(axis=1)
+        return {"overshoot": os_, "peak": peak, "rise": rise, "iae": iae}
+
+    def disturbance_quantities(
+        self, y: np.ndarray, stride: int = DESIGN_STRIDE
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Peak rate [rad/s] and recovery [s] of the disturbance column of raw responses."""
+        col = y[:, :, 1, 0] if self.ff_in_loop else y[:, :, 2, 0]
+        return disturbance_metrics(self._t(y, stride), col)
 
     def responses(self, v: Variant, kp: float, ki: float, beta: float = 1.0,
                   window: float = REPORT_WINDOW_S) -> tuple[np.ndarray, ...]:  # fmt: skip
