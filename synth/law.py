@@ -39,6 +39,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from synth.memo import Memo
 from synth.scenario import Evaluation, Scenario
 from synth.uncertainty import Variant
 
@@ -93,7 +94,7 @@ class Design:
     met: bool  # every nominal and robust target met
     limited_by: str  # the target that stopped a faster design
     misses: tuple[str, ...] = ()  # targets missed (met = False)
-    evaluated: int = 0  # candidate x variant evaluations (for the benchmark)
+    evaluated: int = 0  # closed-loop simulations the search ran (variant x loop; benchmark)
     active: tuple[Variant, ...] = field(default_factory=tuple)
     # the design evaluated on every corner (the order of ``corners``): the checks reuse it
     corner_evaluations: tuple[Evaluation, ...] = field(default_factory=tuple, repr=False)
@@ -174,22 +175,22 @@ def design(
     """The robust law on one scenario (module docstring); grids scaled by the inverse
     steady-state gain ``ff``.  The search asks ``targets.tightened()`` first; where nothing
     meets those, the checked targets themselves (no headroom), and only then the least-bad."""
-    d = _design(scn, nominal, corners, targets.tightened(), betas, kp_grid, ki_grid)
-    if d.met:
-        return d
-    d2 = _design(scn, nominal, corners, targets, betas, kp_grid, ki_grid)
-    return replace(d2, evaluated=d.evaluated + d2.evaluated)
+    memo = Memo(scn)  # the responses do not depend on the targets: both searches share them
+    d = _design(memo, nominal, corners, targets.tightened(), betas, kp_grid, ki_grid)
+    if not d.met:
+        d = _design(memo, nominal, corners, targets, betas, kp_grid, ki_grid)
+    return replace(d, evaluated=memo.simulated)
 
 
-def _design(scn, nominal, corners, targets, betas, kp_grid, ki_grid) -> Design:
+def _design(memo: Memo, nominal, corners, targets, betas, kp_grid, ki_grid) -> Design:
     """One search of :func:`design` for ``targets`` as given."""
+    scn = memo.scn
     F = float(scn.ff[scn.loop])
     KP, KI = np.meshgrid(kp_grid * F, ki_grid * F, indexing="ij")
     kp, ki = KP.ravel(), KI.ravel()
     active: list[Variant] = [v for v in seed_corners(corners) if v in corners]
-    count = 0
     for _ in range(MAX_ROUNDS):
-        choice, ok, count = _search(scn, nominal, active, kp, ki, betas, targets, count)
+        choice = _search(memo, nominal, active, kp, ki, betas, targets)
         if choice is None:
             break
         ib, ic = choice
@@ -202,20 +203,20 @@ def _design(scn, nominal, corners, targets, betas, kp_grid, ki_grid) -> Design:
             kp2 = np.repeat(cand[0] * f, 3)
             ki2 = np.tile(cand[1] * f, 3)
             b2 = np.unique(np.clip(cand[2] + np.array([-db, 0.0, db]), 0.05, 1.0))[::-1]
-            choice2, _, count = _search(scn, nominal, active, kp2, ki2, b2, targets, count)
+            choice2 = _search(memo, nominal, active, kp2, ki2, b2, targets)
             if choice2 is not None:
                 jb, jc = choice2
                 cand = (float(kp2[jc]), float(ki2[jc]), float(b2[jb]))
         worst, evals = _failing_corner(scn, corners, cand, targets)
         if worst is None:
             why = _limited_by(scn, nominal, active, cand, targets)
-            return Design(cand[0], cand[1], cand[2], cand[2] * F, True, why, evaluated=count,
+            return Design(cand[0], cand[1], cand[2], cand[2] * F, True, why,
                           active=tuple(active), corner_evaluations=tuple(evals))  # fmt: skip
         if worst in active:
             break
         active.append(worst)
     # nothing meets every target: the design that misses them least, on every corner
-    return _least_bad(scn, nominal, corners, kp, ki, betas, targets, count, tuple(active))
+    return _least_bad(memo, nominal, corners, kp, ki, betas, targets, tuple(active))
 
 
 def seed_corners(corners: list[Variant]) -> list[Variant]:
@@ -241,44 +242,73 @@ def seed_corners(corners: list[Variant]) -> list[Variant]:
 _FIELDS = ("control_power", "damping", "static_stability", "servo_tau", "delay")
 
 
-def _margin_prefilter(scn, nominal, active, kp, ki, betas, targets) -> np.ndarray:
-    """(nb, nc) mask of the margin targets (nominal and active corners), from the cheap loop
-    frequency responses: the closed-loop simulations then run only where it holds."""
-    F = float(scn.ff[scn.loop])
-    pre = np.ones((len(betas), len(kp)), bool)
-    for v in [nominal, *active]:
-        nom = v is nominal
-        pm_t = targets.pm_deg if nom else targets.robust_pm_deg
-        gm_t = targets.gm_db if nom else targets.robust_gm_db
-        for ib, b in enumerate(betas if scn.ff_in_loop else betas[:1]):
-            mg = scn.loop_margins(v, kp, ki, b * F if scn.ff_in_loop else None)
-            m = (mg["pm_deg"] >= pm_t) & (mg["gm_db"] >= gm_t) & (mg["gr_db"] <= -gm_t)
-            if nom:
-                m &= ~(mg["w_gc"] > targets.max_crossover)
-            if scn.ff_in_loop:
-                pre[ib] &= m
-            else:
-                pre &= m[None]
-    return pre & (kp > 0)[None]
+#: Candidate pairs checked on the active corners per batch, in order of nominal tracking IAE.
+CHUNK = 12
 
 
-def _search(scn, nominal, active, kp, ki, betas, targets, count):
-    """Candidates on the nominal model and the active corners (margins first, then one batch
-    of simulations of the survivors); the pick ``(beta index, candidate index)`` or None."""
-    pre = _margin_prefilter(scn, nominal, active, kp, ki, betas, targets)
-    keep = np.flatnonzero(pre.any(axis=0))
-    ok = np.zeros_like(pre)
-    rise = np.full(pre.shape, np.inf)
-    if keep.size:
-        evals = scn.evaluate_many([nominal, *active], kp[keep], ki[keep], betas,
-                                  mask=pre[:, keep])  # fmt: skip
-        sub, _ = _nominal_ok(evals[0], scn.limit, targets)
-        for ev in evals[1:]:
-            sub &= _robust_ok(ev, targets)[0]
-        ok[:, keep] = sub & pre[:, keep]
-        rise[:, keep] = np.where(np.isfinite(evals[0].iae), evals[0].iae, np.inf)
-        count += sub.size * len(evals)
-    return _pick(ok, rise, ki), ok, count
+def _search(memo: Memo, nominal, active, kp, ki, betas, targets: Targets):
+    """The pick ``(beta index, candidate index)`` of :func:`_pick` over the pairs meeting the
+    nominal targets and the robust ones on every active corner, or None.
+
+    Lazily, cheapest test first: nominal margins, nominal manoeuvre, nominal stability; then
+    the survivors in order of their tracking IAE are checked on the active corners (margins,
+    manoeuvre, stability), a batch at a time, until the first that meets every target is found
+    and every pair within :data:`RISE_TIE` of its IAE has been checked.  Pairs beyond that can
+    neither be the pick nor tie with it, so the pick equals that of checking every pair."""
+    scn = memo.scn
+    nb, nc = len(betas), len(kp)
+    ib, ic = np.divmod(np.arange(nb * nc), nc)
+    keep = kp[ic] > 0
+    ib, ic = ib[keep], ic[keep]
+    mg = memo.margins(nominal, kp, ki, betas, ib, ic)
+    keep = _margins_ok(mg, targets.pm_deg, targets.gm_db) & ~(mg["w_gc"] > targets.max_crossover)
+    ib, ic = ib[keep], ic[keep]
+    (q,) = memo.quantities([(nominal, ib, ic)], kp, ki, betas)
+    keep = (q["overshoot"] <= targets.overshoot) & (q["peak"] <= scn.limit * (1.0 + 1e-9))
+    ib, ic, iae = ib[keep], ic[keep], q["iae"][keep]
+    keep = memo.stable(nominal, kp, ki, betas, ib, ic) & np.isfinite(iae)
+    ib, ic, iae = ib[keep], ic[keep], iae[keep]
+    order = np.argsort(iae, kind="stable")
+    ok = np.zeros((nb, nc), bool)
+    rise = np.full((nb, nc), np.inf)
+    rise[ib, ic] = iae
+    best = np.inf
+    for start in range(0, order.size, CHUNK):
+        if iae[order[start]] > best * (1.0 + RISE_TIE):
+            break
+        sel = order[start : start + CHUNK]
+        met = _robust_pairs(memo, active, kp, ki, betas, ib[sel], ic[sel], targets)
+        ok[ib[sel][met], ic[sel][met]] = True
+        if met.any():
+            best = min(best, float(iae[sel][met].min()))
+    return _pick(ok, rise, ki)
+
+
+def _margins_ok(mg: dict, pm_deg: float, gm_db: float) -> np.ndarray:
+    """Phase margin, gain margin and gain-reduction margin each at least the target."""
+    return (mg["pm_deg"] >= pm_deg) & (mg["gm_db"] >= gm_db) & (mg["gr_db"] <= -gm_db)
+
+
+def _robust_pairs(memo: Memo, active, kp, ki, betas, ib, ic, targets: Targets) -> np.ndarray:
+    """Bool over the pairs: the robust targets met on every active corner.  Corner by corner,
+    the corner that has failed most pairs so far first, and on each the margins first, then the
+    manoeuvre, then stability: a pair is dropped at its first miss."""
+    met = np.ones(ib.size, bool)
+    for v in sorted(active, key=lambda c: -memo.failures[c]):
+        idx = np.flatnonzero(met)
+        mg = memo.margins(v, kp, ki, betas, ib[idx], ic[idx])
+        good = _margins_ok(mg, targets.robust_pm_deg, targets.robust_gm_db)
+        idx = idx[good]
+        (q,) = memo.quantities([(v, ib[idx], ic[idx])], kp, ki, betas)
+        good = (q["overshoot"] <= targets.robust_overshoot) & np.isfinite(q["peak"])
+        idx = idx[good]
+        idx = idx[memo.stable(v, kp, ki, betas, ib[idx], ic[idx])]
+        memo.failures[v] += int(met.sum()) - idx.size
+        met[:] = False
+        met[idx] = True
+        if not met.any():
+            break
+    return met
 
 
 def _failing_corner(scn: Scenario, corners, cand, targets: Targets):
@@ -322,11 +352,12 @@ def _limited_by(scn, nominal, active, cand, targets: Targets) -> str:
     return "tracking"  # more integral gain meets every target but does not track better
 
 
-def _least_bad(scn, nominal, corners, kp, ki, betas, targets, count, active) -> Design:
+def _least_bad(memo: Memo, nominal, corners, kp, ki, betas, targets, active) -> Design:
     """No design meets every target: the grid point with the smallest shortfall over the
     nominal model and the active corners, then its misses over every corner."""
+    scn = memo.scn
     e, *robust = scn.evaluate_many([nominal, *active], kp, ki, betas)
-    count += e.overshoot.size * (1 + len(active))
+    memo.simulated += e.overshoot.size * (1 + len(active))
     s = _shortfall(e, robust, scn.limit, targets)
     s = np.where((kp > 0)[None], s, np.inf)
     ib, ic = np.unravel_index(np.argmin(s), s.shape)
@@ -339,5 +370,5 @@ def _least_bad(scn, nominal, corners, kp, ki, betas, targets, count, active) -> 
         misses += [k for k, m in rm.items() if not m[0, 0] and k not in misses]
     F = float(scn.ff[scn.loop])
     return Design(float(kp[ic]), float(ki[ic]), float(betas[ib]), float(betas[ib]) * F, False,
-                  misses[0] if misses else "grid", tuple(misses), count, active,
+                  misses[0] if misses else "grid", tuple(misses), 0, active,
                   tuple(evals))  # fmt: skip
