@@ -31,6 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from synth.kernels import margin_rows
+
 __all__ = [
     "Airframe",
     "DiscretePlant",
@@ -259,42 +261,10 @@ def margins(omega: np.ndarray, loops: np.ndarray, w_min: float = 0.0) -> dict[st
     between grid points, crossings below ``w_min`` [rad/s] ignored (they belong to the outer
     loops: the phugoid, the spiral).  Phase margin: at the gain crossover of smallest |margin| (as
     ``control.stability_margins``); gain margin: the smallest increase (>= 0 dB) and the largest
-    reduction (< 0 dB) over the -180 deg crossings.  Arrays of shape (K,): ``gm_db``, ``pm_deg``,
-    ``w_pc``, ``w_gc``, ``gr_db``."""
-    loops = np.atleast_2d(loops)
-    K = loops.shape[0]
-    mag = np.abs(loops)
-    phase = np.degrees(np.unwrap(np.angle(loops), axis=-1))
-    lw, lm = np.log(omega), np.log(np.maximum(mag, 1e-300))
-    above = omega[None, :-1] >= w_min
-    r, i = np.nonzero((np.signbit(lm[:, :-1]) != np.signbit(lm[:, 1:])) & above)
-    f = lm[r, i] / (lm[r, i] - lm[r, i + 1])
-    ph = phase[r, i] + f * (phase[r, i + 1] - phase[r, i])
-    pmv = (ph + 360.0) % 360.0 - 180.0
-    pm, wgc = np.full(K, math.inf), np.full(K, math.nan)
-    first = _first_min(r, np.abs(pmv))
-    pm[r[first]] = pmv[first]
-    wgc[r[first]] = np.exp(lw[i[first]] + f[first] * (lw[i[first] + 1] - lw[i[first]]))
-    k = np.floor((phase + 180.0) / 360.0)
-    r, i = np.nonzero((k[:, :-1] != k[:, 1:]) & above)
-    target = 360.0 * np.maximum(k[r, i], k[r, i + 1]) - 180.0
-    f = (target - phase[r, i]) / (phase[r, i + 1] - phase[r, i])
-    g = -20.0 * (lm[r, i] + f * (lm[r, i + 1] - lm[r, i])) / math.log(10.0)
-    gm, wpc, red = np.full(K, math.inf), np.full(K, math.nan), np.full(K, -math.inf)
-    pos = np.flatnonzero(g >= 0.0)
-    first = pos[_first_min(r[pos], g[pos])]
-    gm[r[first]] = g[first]
-    wpc[r[first]] = np.exp(lw[i[first]] + f[first] * (lw[i[first] + 1] - lw[i[first]]))
-    neg = g < 0.0
-    np.maximum.at(red, r[neg], g[neg])
-    return {"gm_db": gm, "pm_deg": pm, "w_pc": wpc, "w_gc": wgc, "gr_db": red}
-
-
-def _first_min(rows: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Per distinct ``rows`` (sorted, as from ``np.nonzero``), the position of the first
-    smallest of ``values``."""
-    if rows.size == 0:
-        return rows
-    order = np.lexsort((np.arange(rows.size), values, rows))
-    ro = rows[order]
-    return order[np.r_[True, ro[1:] != ro[:-1]]]
+    reduction (< 0 dB) over the -180 deg crossings (the phase unwrapped along the grid).  Arrays
+    of shape (K,): ``gm_db``, ``pm_deg``, ``w_pc``, ``w_gc``, ``gr_db`` (compiled:
+    :func:`synth.kernels.margin_rows`)."""
+    loops = np.ascontiguousarray(np.atleast_2d(loops), dtype=complex)
+    m = margin_rows(np.asarray(omega, float), loops, float(w_min))
+    return {"gm_db": m[:, 0], "pm_deg": m[:, 1], "w_pc": m[:, 2], "w_gc": m[:, 3],
+            "gr_db": m[:, 4]}  # fmt: skip

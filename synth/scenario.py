@@ -26,6 +26,7 @@ import numpy as np
 
 from geometry.conventions import G0
 from synth import loops as _loops
+from synth.kernels import propagate
 from synth.plants import _control_sign
 from synth.uncertainty import Variant
 
@@ -134,16 +135,6 @@ class Scenario:
     def closed(self, v: Variant, kp, ki, ff_loop: float | None = None) -> _loops.ClosedLoop:
         p = self.plant(v)
         return _loops.closed_loop(p, *self.gains(kp, ki, ff_loop), self._Rx(p))
-
-    def commands(self, n_steps: int, stride: int = 1) -> np.ndarray:
-        """The reference manoeuvre as loop commands per (strided) sample, (n_steps, m)."""
-        w = np.zeros((n_steps, len(self.ff)))
-        if self.ff_in_loop:  # the turn entry: a roll-rate pulse
-            t = np.arange(n_steps) * self.sample_time * stride
-            w[:, 0] = np.where(t < self.pulse - 1e-12, self.roll_command, 0.0)
-        else:
-            w[:, self.loop] = self.command
-        return w
 
     @property
     def ff_in_loop(self) -> bool:
@@ -324,27 +315,40 @@ class Scenario:
         col = y[:, :, 1, 0] if self.ff_in_loop else y[:, :, 2, 0]
         return disturbance_metrics(self._t(y, stride), col)
 
-    def responses(self, v: Variant, kp: float, ki: float, beta: float = 1.0,
-                  window: float = REPORT_WINDOW_S) -> tuple[np.ndarray, ...]:  # fmt: skip
+    def responses(
+        self, v: Variant, kp: float, ki: float, beta: float = 1.0, window: float = REPORT_WINDOW_S
+    ) -> tuple[np.ndarray, ...]:
         """One design's reference manoeuvre and disturbance response at full time resolution:
         ``(t, rate, set_point, surface, dist_rate, dist_surface, poles, states)`` (SI, torque
         convention), ``poles`` in the z-plane, ``states`` the sampled plant states of the
-        manoeuvre (n, n_states)."""
+        manoeuvre (n, n_states).
+
+        Both are step responses of the closed loop (one simulation, two input columns); the
+        turn entry's roll pulse is the step minus the same step delayed by the pulse's whole
+        samples (linear, time invariant: the input is held over each sample)."""
         ff_loop = beta * float(self.ff[self.loop])
         cl = self.closed(v, [kp], [ki], ff_loop)
         p = cl.plant
         j, m = self.loop, p.n_inputs
         n = int(round(window / (self.sample_time * REPORT_STRIDE))) + 1
-        rows = np.array([p.rate_index[j], p.surface_index(j)] + list(range(p.n_states)))
-        w = np.zeros((n, 2 * m))
-        w[:, :m] = self.commands(n, REPORT_STRIDE)
-        step = _simulate(cl, w, rows, REPORT_STRIDE)[0]
-        wd = np.zeros((n, 2 * m))
-        wd[:, m + j] = DISTURBANCE_FRACTION * self.limit
-        dist = _simulate(cl, wd, rows, REPORT_STRIDE)[0]
-        Rx = self._Rx(p)[j]
-        set_point = step[:, 2:] @ Rx + w[:, j]
         t = np.arange(n) * self.sample_time * REPORT_STRIDE
+        rows = np.array([p.rate_index[j], p.surface_index(j)] + list(range(p.n_states)))
+        w = np.zeros(2 * m)
+        if self.ff_in_loop:  # the turn entry: a roll-rate pulse
+            w[0] = self.roll_command
+            held = int(np.count_nonzero(t < self.pulse - 1e-12))
+        else:
+            w[j] = self.command
+            held = n
+        wd = np.zeros(2 * m)
+        wd[m + j] = DISTURBANCE_FRACTION * self.limit
+        Bu = (cl.B[0] @ np.column_stack([w, wd]))[None]
+        y = simulate_columns(cl.A, Bu, n, rows, REPORT_STRIDE)[0]  # (n, 2, rows)
+        step, dist = y[:, 0].copy(), y[:, 1]
+        if held < n:
+            step[held:] -= y[: n - held, 0]
+        Rx = self._Rx(p)[j]
+        set_point = step[:, 2:] @ Rx + np.where(t < self.pulse - 1e-12, w[j], 0.0)
         return (t, step[:, 0], set_point, step[:, 1], dist[:, 0], dist[:, 1], cl.poles[0],
                 step[:, 2:])  # fmt: skip
 
@@ -359,26 +363,6 @@ def _strided(A: np.ndarray, stride: int) -> tuple[np.ndarray, np.ndarray]:
         S = S + As
         As = As @ A
     return As, S
-
-
-def _simulate(cl: _loops.ClosedLoop, w: np.ndarray, rows: np.ndarray, stride: int = 1):
-    """``cl`` driven by the input history ``w`` (n_steps, n_inputs), one row per ``stride``
-    samples (the input held over each stride), from rest: (nc, n_steps, len(rows))."""
-    nc, N, _ = cl.A.shape
-    n = w.shape[0]
-    As, S = _strided(cl.A, stride)
-    At = np.ascontiguousarray(np.swapaxes(As, 1, 2))
-    SB = np.ascontiguousarray(np.swapaxes(S @ cl.B, 1, 2))
-    out = np.empty((nc, n, len(rows)))
-    z = np.zeros((nc, N))
-    changes = np.r_[True, np.any(w[1:] != w[:-1], axis=1)]
-    b = None
-    for k in range(n):
-        out[:, k] = z[:, rows]
-        if changes[k]:
-            b = np.einsum("j,cji->ci", w[k], SB)
-        z = np.einsum("cj,cji->ci", z, At) + b
-    return out
 
 
 def _stacked_columns(built, n: int, stride: int) -> list[np.ndarray]:
@@ -408,15 +392,12 @@ def _stacked_columns(built, n: int, stride: int) -> list[np.ndarray]:
 
 def simulate_columns(A: np.ndarray, B: np.ndarray, n: int, rows: np.ndarray, stride: int = 1):
     """Step responses of every column of ``B`` (nc, N, q) from rest through ``A`` (nc, N, N):
-    array (nc, n, q, len(rows)), one sample per ``stride``."""
+    array (nc, n, q, len(rows)), one sample per ``stride`` (compiled:
+    :func:`synth.kernels.propagate`)."""
     As, S = _strided(A, stride)
     SB = S @ B  # (nc, N, q)
-    Z = np.zeros_like(B)
-    out = np.empty((A.shape[0], n, B.shape[2], len(rows)))
-    for k in range(n):
-        out[:, k] = np.swapaxes(Z[:, rows, :], 1, 2)
-        Z = As @ Z + SB
-    return out
+    return propagate(np.ascontiguousarray(As), np.ascontiguousarray(SB),
+                     np.asarray(rows, np.int64), int(n))  # fmt: skip
 
 
 def rate_loop_stable(poles: np.ndarray, sample_time: float) -> np.ndarray:

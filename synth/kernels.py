@@ -1,0 +1,106 @@
+"""Compiled inner loops of the design search (numba): the batched time propagation of the
+closed loops and the loop margins of a batch of frequency responses.
+
+Both are small-matrix loops (10-20 states, 240 frequencies) run thousands of times per design,
+where NumPy's per-call overhead costs more than the arithmetic; compiled, they run at the
+speed of the arithmetic.  Each is the plain algorithm of its NumPy reference in
+``tests/test_synth_kernels.py``, which checks them against each other.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["propagate", "margin_rows"]
+
+_JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
+
+
+@numba.njit(**_JIT)
+def propagate(As: np.ndarray, SB: np.ndarray, rows: np.ndarray, n: int) -> np.ndarray:
+    """``Z[k+1] = As Z[k] + SB`` from ``Z[0] = 0`` for every candidate (``As`` (nc, N, N),
+    ``SB`` (nc, N, q)): the rows ``rows`` of ``Z[k]``, (nc, n, q, len(rows))."""
+    nc, N, _ = As.shape
+    q = SB.shape[2]
+    R = rows.size
+    out = np.empty((nc, n, q, R))
+    Z = np.zeros((N, q))
+    Zn = np.zeros((N, q))
+    for c in range(nc):
+        Z[:] = 0.0
+        for k in range(n):
+            for a in range(q):
+                for r in range(R):
+                    out[c, k, a, r] = Z[rows[r], a]
+            if k == n - 1:
+                break
+            for i in range(N):
+                for a in range(q):
+                    s = 0.0
+                    for j in range(N):
+                        s += As[c, i, j] * Z[j, a]
+                    Zn[i, a] = s + SB[c, i, a]
+            Z, Zn = Zn, Z
+    return out
+
+
+@numba.njit(**_JIT)
+def margin_rows(omega: np.ndarray, loops: np.ndarray, w_min: float) -> np.ndarray:
+    """Margins of each row of ``loops`` (K, W) (:func:`synth.loops.margins`): (K, 5) columns
+    gain margin [dB], phase margin [deg], phase crossover [rad/s], gain crossover [rad/s],
+    gain-reduction margin [dB]."""
+    K, W = loops.shape
+    out = np.empty((K, 5))
+    lw = np.log(omega)
+    lm = np.empty(W)
+    ph = np.empty(W)
+    raw = np.empty(W)
+    ln10 = math.log(10.0)
+    for r in range(K):
+        for i in range(W):
+            z = loops[r, i]
+            lm[i] = math.log(max(abs(z), 1e-300))
+            raw[i] = math.atan2(z.imag, z.real)
+        # np.unwrap (period 2 pi), then degrees
+        cum = 0.0
+        ph[0] = raw[0] * (180.0 / math.pi)
+        for i in range(1, W):
+            d = raw[i] - raw[i - 1]
+            dm = (d + math.pi) % (2.0 * math.pi) - math.pi
+            if dm == -math.pi and d > 0:
+                dm = math.pi
+            corr = dm - d
+            if abs(d) < math.pi:
+                corr = 0.0
+            cum += corr
+            ph[i] = (raw[i] + cum) * (180.0 / math.pi)
+        pm, wgc, best = math.inf, math.nan, math.inf
+        gm, wpc, red = math.inf, math.nan, -math.inf
+        for i in range(W - 1):
+            if omega[i] < w_min:
+                continue
+            if (math.copysign(1.0, lm[i]) < 0) != (math.copysign(1.0, lm[i + 1]) < 0):
+                f = lm[i] / (lm[i] - lm[i + 1])
+                p = ph[i] + f * (ph[i + 1] - ph[i])
+                pmv = (p + 360.0) % 360.0 - 180.0
+                if abs(pmv) < best:
+                    best = abs(pmv)
+                    pm = pmv
+                    wgc = math.exp(lw[i] + f * (lw[i + 1] - lw[i]))
+            k0 = math.floor((ph[i] + 180.0) / 360.0)
+            k1 = math.floor((ph[i + 1] + 180.0) / 360.0)
+            if k0 != k1:
+                target = 360.0 * max(k0, k1) - 180.0
+                f = (target - ph[i]) / (ph[i + 1] - ph[i])
+                g = -20.0 * (lm[i] + f * (lm[i + 1] - lm[i])) / ln10
+                if g >= 0.0:
+                    if g < gm:
+                        gm = g
+                        wpc = math.exp(lw[i] + f * (lw[i + 1] - lw[i]))
+                elif g > red:
+                    red = g
+        out[r, 0], out[r, 1], out[r, 2], out[r, 3], out[r, 4] = gm, pm, wpc, wgc, red
+    return out

@@ -1,0 +1,134 @@
+"""The compiled kernels (synth.kernels) against their plain NumPy algorithms, kept here as the
+reference: the loop margins of random and of real loop frequency responses, and the batched
+time propagation of closed loops.  Equal to rounding (1e-9 relative)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_synth_support import synthetic_linear
+
+from synth import loops as L
+from synth import scenario as S
+from synth.kernels import margin_rows, propagate
+from synth.uncertainty import Uncertainty
+
+TS = 0.004
+
+
+def _first_min(rows: np.ndarray, values: np.ndarray) -> np.ndarray:
+    if rows.size == 0:
+        return rows
+    order = np.lexsort((np.arange(rows.size), values, rows))
+    ro = rows[order]
+    return order[np.r_[True, ro[1:] != ro[:-1]]]
+
+
+def reference_margins(omega, loops, w_min=0.0):
+    """The margins in NumPy: unwrapped phase, crossings found by sign changes, log-linear
+    interpolation (the algorithm of synth.loops.margins)."""
+    loops = np.atleast_2d(loops)
+    K = loops.shape[0]
+    mag = np.abs(loops)
+    phase = np.degrees(np.unwrap(np.angle(loops), axis=-1))
+    lw, lm = np.log(omega), np.log(np.maximum(mag, 1e-300))
+    above = omega[None, :-1] >= w_min
+    r, i = np.nonzero((np.signbit(lm[:, :-1]) != np.signbit(lm[:, 1:])) & above)
+    f = lm[r, i] / (lm[r, i] - lm[r, i + 1])
+    ph = phase[r, i] + f * (phase[r, i + 1] - phase[r, i])
+    pmv = (ph + 360.0) % 360.0 - 180.0
+    pm, wgc = np.full(K, math.inf), np.full(K, math.nan)
+    first = _first_min(r, np.abs(pmv))
+    pm[r[first]] = pmv[first]
+    wgc[r[first]] = np.exp(lw[i[first]] + f[first] * (lw[i[first] + 1] - lw[i[first]]))
+    k = np.floor((phase + 180.0) / 360.0)
+    r, i = np.nonzero((k[:, :-1] != k[:, 1:]) & above)
+    target = 360.0 * np.maximum(k[r, i], k[r, i + 1]) - 180.0
+    f = (target - phase[r, i]) / (phase[r, i + 1] - phase[r, i])
+    g = -20.0 * (lm[r, i] + f * (lm[r, i + 1] - lm[r, i])) / math.log(10.0)
+    gm, wpc, red = np.full(K, math.inf), np.full(K, math.nan), np.full(K, -math.inf)
+    pos = np.flatnonzero(g >= 0.0)
+    first = pos[_first_min(r[pos], g[pos])]
+    gm[r[first]] = g[first]
+    wpc[r[first]] = np.exp(lw[i[first]] + f[first] * (lw[i[first] + 1] - lw[i[first]]))
+    neg = g < 0.0
+    np.maximum.at(red, r[neg], g[neg])
+    return {"gm_db": gm, "pm_deg": pm, "w_pc": wpc, "w_gc": wgc, "gr_db": red}
+
+
+def _same(a, b):
+    for key in ("gm_db", "pm_deg", "w_pc", "w_gc", "gr_db"):
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-9, atol=1e-9, err_msg=key)
+
+
+def test_margins_of_real_loops_equal_the_numpy_algorithm():
+    """Roll and the coupled yaw loop of a synthetic aircraft on every corner, a grid of gains
+    (crossings above and below 0 dB, several -180 deg crossings, a slow-crossing floor)."""
+    lin = synthetic_linear()
+    omega = L.frequency_grid(TS)
+    kp = np.geomspace(0.002, 2.0, 25)
+    ki = np.geomspace(0.01, 20.0, 25)
+    scenarios = [
+        S.single_loop(lin, "roll", 0.05, 0.5, math.radians(20), TS),
+        S.turn_entry(
+            lin, (0.05, 0.05, 0.5), 0.1, math.radians(20), math.radians(60), math.radians(25), TS
+        ),
+    ]
+    n_gm = 0
+    for scn in scenarios:
+        for v in Uncertainty().corners()[::5]:
+            R, Y = L.broken_loop_response(
+                scn.plant(v), scn.loop, omega, (scn.ff, scn.kp, scn.ki), scn._Rx(scn.plant(v))
+            )
+            loops = L.loop_transfer(R, Y, np.full(kp.size, 0.03), kp, ki, omega, TS)
+            for w_min in (0.0, 1.2):
+                got = L.margins(omega, loops, w_min)
+                _same(got, reference_margins(omega, loops, w_min))
+                n_gm += int(np.isfinite(got["gm_db"]).sum())
+    assert n_gm > 50  # the comparison covered finite gain margins, not only "never crossed"
+
+
+def test_margins_of_random_responses_equal_the_numpy_algorithm():
+    rng = np.random.default_rng(7)
+    omega = np.geomspace(0.05, 700.0, 240)
+    phase = np.cumsum(rng.normal(-0.05, 0.3, (200, omega.size)), axis=1)
+    mag = np.exp(np.cumsum(rng.normal(-0.02, 0.4, (200, omega.size)), axis=1) + 1.0)
+    loops = mag * np.exp(1j * phase)
+    _same(L.margins(omega, loops), reference_margins(omega, loops))
+    m = margin_rows(omega, np.ascontiguousarray(loops), 0.0)
+    assert np.isfinite(m[:, 1]).any() and np.isfinite(m[:, 0]).any()
+
+
+def test_propagate_equals_the_matrix_recursion():
+    rng = np.random.default_rng(3)
+    nc, N, q, n = 5, 9, 3, 40
+    A = rng.normal(0, 0.3, (nc, N, N))
+    SB = rng.normal(0, 1.0, (nc, N, q))
+    rows = np.array([0, 4, 8])
+    got = propagate(A, SB, rows, n)
+    Z = np.zeros((nc, N, q))
+    for k in range(n):
+        np.testing.assert_allclose(
+            got[:, k], np.swapaxes(Z[:, rows, :], 1, 2), rtol=1e-12, atol=1e-12
+        )
+        Z = A @ Z + SB
+
+
+@pytest.mark.parametrize("stride", [1, 3])
+def test_strided_columns_equal_sample_by_sample_simulation(stride):
+    """simulate_columns with a stride: every stride-th sample of the per-sample recursion."""
+    lin = synthetic_linear()
+    scn = S.single_loop(lin, "pitch", 0.05, 0.5, math.radians(20), TS)
+    v = Uncertainty().corners()[-1]
+    cl, Bu, rows = scn._build(v, np.array([0.02, 0.05]), np.array([0.3, 0.9]), None)
+    n = 30
+    got = S.simulate_columns(cl.A, Bu, n, rows, stride)
+    Z = np.zeros_like(Bu)
+    ref = []
+    for _ in range(n * stride):
+        ref.append(np.swapaxes(Z[:, rows, :], 1, 2))
+        Z = cl.A @ Z + Bu
+    ref = np.stack(ref[::stride], axis=1)
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
