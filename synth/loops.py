@@ -210,23 +210,21 @@ def broken_loop_response(
     ff, kp, ki = ff.copy(), kp.copy(), ki.copy()
     ff[j] = kp[j] = ki[j] = 0.0
     cl = closed_loop(plant, ff[None], kp[None], ki[None], Rx)
-    A = cl.A[0].copy()
     ns, L, N = _layout(plant)
     d0 = ns + j * L
-    A[d0, :] = 0.0  # loop j's command slot is the injected signal, not its controller
-    A[ns + m * L + j, :] = 0.0  # and its integrator is part of the controller transfer
-    b = np.zeros(N)
-    b[d0] = 1.0
+    # Broken, loop j's delay line is a pure delay z^-L from the break to its servo input (its
+    # oldest slot), and its integrator belongs to the controller transfer: solve only the rest
+    # (plant and the other loops), driven through the oldest slot's column.
+    own = set(range(d0, d0 + L)) | {ns + m * L + j}
+    rest = np.array([i for i in range(N) if i not in own])
+    A = cl.A[0][np.ix_(rest, rest)]
+    g = cl.A[0][rest, d0 + L - 1]
     Rx_ = np.zeros((m, ns)) if Rx is None else np.asarray(Rx, float)
-    c_r = np.zeros(N)
-    c_r[:ns] = Rx_[j]
-    c_y = np.zeros(N)
-    c_y[plant.rate_index[j]] = 1.0
     z = np.exp(1j * omega * plant.sample_time)
-    # x(z) = (zI - A)^-1 b z^0: the injected command enters the slot at the next sample
-    M = z[:, None, None] * np.eye(N)[None] - A[None]
-    x = np.linalg.solve(M, np.broadcast_to(b.astype(complex), (omega.size, N))[..., None])[..., 0]
-    return x @ c_r, x @ c_y
+    M = z[:, None, None] * np.eye(rest.size)[None] - A[None]
+    x = np.linalg.solve(M, np.broadcast_to(g.astype(complex), (omega.size, rest.size))[..., None])
+    x = x[..., 0] * (z ** -L)[:, None]  # rest[i] < ns for the plant states (they come first)
+    return x[:, :ns] @ Rx_[j], x[:, plant.rate_index[j]]
 
 
 def loop_transfer(
