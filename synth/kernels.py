@@ -14,7 +14,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["propagate", "margin_rows"]
+__all__ = ["propagate", "margin_rows", "hessenberg", "hessenberg_responses"]
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
@@ -104,3 +104,101 @@ def margin_rows(omega: np.ndarray, loops: np.ndarray, w_min: float) -> np.ndarra
                     red = g
         out[r, 0], out[r, 1], out[r, 2], out[r, 3], out[r, 4] = gm, pm, wpc, wgc, red
     return out
+
+
+@numba.njit(**_JIT)
+def hessenberg_responses(H: np.ndarray, b: np.ndarray, C: np.ndarray, z: np.ndarray):
+    """``C (z I - H)^-1 b`` at every ``z`` for an upper Hessenberg ``H`` (k, k): (len(z),
+    len(C)) complex.  Gaussian elimination with partial pivoting between neighbouring rows,
+    O(k^2) per frequency (the frequency responses of the loop margins)."""
+    k = H.shape[0]
+    nz = z.size
+    out = np.empty((nz, C.shape[0]), dtype=np.complex128)
+    M = np.empty((k, k), dtype=np.complex128)
+    x = np.empty(k, dtype=np.complex128)
+    for f in range(nz):
+        for i in range(k):
+            for j in range(k):
+                M[i, j] = -H[i, j]
+            M[i, i] += z[f]
+            x[i] = b[i]
+        # forward elimination: only the subdiagonal entry is below the pivot
+        for i in range(k - 1):
+            if abs(M[i + 1, i]) > abs(M[i, i]):
+                for j in range(i, k):
+                    t = M[i, j]
+                    M[i, j] = M[i + 1, j]
+                    M[i + 1, j] = t
+                t = x[i]
+                x[i] = x[i + 1]
+                x[i + 1] = t
+            if M[i + 1, i] != 0:
+                r = M[i + 1, i] / M[i, i]
+                for j in range(i + 1, k):
+                    M[i + 1, j] -= r * M[i, j]
+                x[i + 1] -= r * x[i]
+        for i in range(k - 1, -1, -1):
+            s = x[i]
+            for j in range(i + 1, k):
+                s -= M[i, j] * x[j]
+            x[i] = s / M[i, i]
+        for c in range(C.shape[0]):
+            s = 0.0 + 0.0j
+            for i in range(k):
+                s += C[c, i] * x[i]
+            out[f, c] = s
+    return out
+
+
+@numba.njit(**_JIT)
+def hessenberg(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(H, Q)`` with ``A = Q H Q^T``, ``H`` upper Hessenberg, ``Q`` orthogonal (Householder
+    reflections; a small real matrix)."""
+    k = A.shape[0]
+    H = A.copy()
+    Q = np.eye(k)
+    v = np.empty(k)
+    for c in range(k - 2):
+        alpha = 0.0
+        for i in range(c + 1, k):
+            alpha += H[i, c] * H[i, c]
+        alpha = math.sqrt(alpha)
+        if alpha == 0.0:
+            continue
+        if H[c + 1, c] > 0:
+            alpha = -alpha
+        vn = 0.0
+        for i in range(k):
+            v[i] = 0.0
+        v[c + 1] = H[c + 1, c] - alpha
+        for i in range(c + 2, k):
+            v[i] = H[i, c]
+        for i in range(c + 1, k):
+            vn += v[i] * v[i]
+        if vn == 0.0:
+            continue
+        # H = P H P, Q = Q P with P = I - 2 v v^T / (v^T v)
+        for j in range(k):
+            s = 0.0
+            for i in range(c + 1, k):
+                s += v[i] * H[i, j]
+            s *= 2.0 / vn
+            for i in range(c + 1, k):
+                H[i, j] -= s * v[i]
+        for i in range(k):
+            s = 0.0
+            for j in range(c + 1, k):
+                s += H[i, j] * v[j]
+            s *= 2.0 / vn
+            for j in range(c + 1, k):
+                H[i, j] -= s * v[j]
+        for i in range(k):
+            s = 0.0
+            for j in range(c + 1, k):
+                s += Q[i, j] * v[j]
+            s *= 2.0 / vn
+            for j in range(c + 1, k):
+                Q[i, j] -= s * v[j]
+        for i in range(c + 2, k):
+            H[i, c] = 0.0
+    return H, Q

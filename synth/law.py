@@ -207,7 +207,7 @@ def _design(memo: Memo, nominal, corners, targets, betas, kp_grid, ki_grid) -> D
             if choice2 is not None:
                 jb, jc = choice2
                 cand = (float(kp2[jc]), float(ki2[jc]), float(b2[jb]))
-        worst, evals = _failing_corner(scn, corners, cand, targets)
+        worst, evals = _failing_corner(memo, corners, cand, targets)
         if worst is None:
             why = _limited_by(scn, nominal, active, cand, targets)
             return Design(cand[0], cand[1], cand[2], cand[2] * F, True, why,
@@ -243,18 +243,19 @@ _FIELDS = ("control_power", "damping", "static_stability", "servo_tau", "delay")
 
 
 #: Candidate pairs checked on the active corners per batch, in order of nominal tracking IAE.
-CHUNK = 12
+CHUNK = 24
 
 
 def _search(memo: Memo, nominal, active, kp, ki, betas, targets: Targets):
     """The pick ``(beta index, candidate index)`` of :func:`_pick` over the pairs meeting the
     nominal targets and the robust ones on every active corner, or None.
 
-    Lazily, cheapest test first: nominal margins, nominal manoeuvre, nominal stability; then
-    the survivors in order of their tracking IAE are checked on the active corners (margins,
-    manoeuvre, stability), a batch at a time, until the first that meets every target is found
-    and every pair within :data:`RISE_TIE` of its IAE has been checked.  Pairs beyond that can
-    neither be the pick nor tie with it, so the pick equals that of checking every pair."""
+    Lazily, cheapest test first: nominal margins, then the nominal manoeuvre; the survivors
+    in order of their tracking IAE are then checked for nominal stability and on the active
+    corners (margins, manoeuvre, stability), a batch at a time, until the first that meets
+    every target is found and every pair within :data:`RISE_TIE` of its IAE has been checked.
+    Pairs beyond that can neither be the pick nor tie with it, so the pick equals that of
+    checking every pair."""
     scn = memo.scn
     nb, nc = len(betas), len(kp)
     ib, ic = np.divmod(np.arange(nb * nc), nc)
@@ -266,7 +267,7 @@ def _search(memo: Memo, nominal, active, kp, ki, betas, targets: Targets):
     (q,) = memo.quantities([(nominal, ib, ic)], kp, ki, betas)
     keep = (q["overshoot"] <= targets.overshoot) & (q["peak"] <= scn.limit * (1.0 + 1e-9))
     ib, ic, iae = ib[keep], ic[keep], q["iae"][keep]
-    keep = memo.stable(nominal, kp, ki, betas, ib, ic) & np.isfinite(iae)
+    keep = np.isfinite(iae)
     ib, ic, iae = ib[keep], ic[keep], iae[keep]
     order = np.argsort(iae, kind="stable")
     ok = np.zeros((nb, nc), bool)
@@ -277,6 +278,7 @@ def _search(memo: Memo, nominal, active, kp, ki, betas, targets: Targets):
         if iae[order[start]] > best * (1.0 + RISE_TIE):
             break
         sel = order[start : start + CHUNK]
+        sel = sel[memo.stable(nominal, kp, ki, betas, ib[sel], ic[sel])]
         met = _robust_pairs(memo, active, kp, ki, betas, ib[sel], ic[sel], targets)
         ok[ib[sel][met], ic[sel][met]] = True
         if met.any():
@@ -311,12 +313,11 @@ def _robust_pairs(memo: Memo, active, kp, ki, betas, ib, ic, targets: Targets) -
     return met
 
 
-def _failing_corner(scn: Scenario, corners, cand, targets: Targets):
+def _failing_corner(memo: Memo, corners, cand, targets: Targets):
     """``(corner, evaluations)``: the corner where ``cand`` misses a robust target by most
     (None: it meets them all), and ``cand`` evaluated on every corner."""
-    kp, ki, beta = cand
     worst, worst_s = None, 0.0
-    evals = scn.evaluate_many(corners, [kp], [ki], [beta])
+    evals = memo.evaluations(corners, *cand)
     for v, e in zip(corners, evals, strict=True):
         ok, _ = _robust_ok(e, targets)
         if not ok[0, 0]:

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from synth.kernels import margin_rows
+from synth.kernels import hessenberg, hessenberg_responses, margin_rows
 
 __all__ = [
     "Airframe",
@@ -81,6 +81,28 @@ class DiscretePlant:
     @property
     def n_states(self) -> int:
         return self.Phi.shape[0]
+
+    @functools.cached_property
+    def open_structure(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The gain-independent part of :func:`closed_loop`'s matrices ``(A0, B0, Cy)``: the
+        plant, the delay lines (the oldest slot drives the servo), the integrators' memory, the
+        external inputs' entry points, the rate outputs (computed once per plant)."""
+        ns, L, N = _layout(self)
+        m = self.n_inputs
+        Cy = np.zeros((m, ns))
+        Cy[np.arange(m), list(self.rate_index)] = 1.0
+        A0 = np.zeros((N, N))
+        B0 = np.zeros((N, 2 * m))
+        A0[:ns, :ns] = self.Phi
+        for j in range(m):
+            d0, integ = ns + j * L, ns + m * L + j  # d0: the slot of the command just computed
+            A0[:ns, d0 + L - 1] = self.Gamma[:, j]
+            for i in range(1, L):
+                A0[d0 + i, d0 + i - 1] = 1.0
+            A0[integ, integ] = 1.0
+            B0[integ, j] = self.sample_time
+            B0[:ns, m + j] = self.Gamma[:, j]  # input disturbance through the servo/hold
+        return A0, B0, Cy
 
     def surface_index(self, j: int) -> int:
         """Index of input ``j``'s servo state (the surface deflection)."""
@@ -159,25 +181,18 @@ def closed_loop(
     nc, m = kp.shape
     ns, L, N = _layout(plant)
     Rx = np.zeros((m, ns)) if Rx is None else np.asarray(Rx, float)
-    Cy = np.zeros((m, ns))
-    Cy[np.arange(m), list(plant.rate_index)] = 1.0
-    A = np.zeros((nc, N, N))
-    B = np.zeros((nc, N, 2 * m))
-    A[:, :ns, :ns] = plant.Phi
+    A0, B0, Cy = plant.open_structure
+    A = np.empty((nc, N, N))
+    A[:] = A0
+    B = np.empty((nc, N, 2 * m))
+    B[:] = B0
     for j in range(m):
-        d0 = ns + j * L  # first slot of input j's delay line: the command just computed
-        A[:, :ns, d0 + L - 1] = plant.Gamma[:, j]  # the oldest slot drives the servo
-        for i in range(1, L):
-            A[:, d0 + i, d0 + i - 1] = 1.0
-        integ = ns + m * L + j
+        d0, integ = ns + j * L, ns + m * L + j
         # c_j = FF r + kp (r - y) + ki I,  r = Rx x + w
         A[:, d0, :ns] = (ff[:, j] + kp[:, j])[:, None] * Rx[j] - kp[:, j][:, None] * Cy[j]
         A[:, d0, integ] = ki[:, j]
         B[:, d0, j] = ff[:, j] + kp[:, j]
         A[:, integ, :ns] = plant.sample_time * (Rx[j] - Cy[j])
-        A[:, integ, integ] = 1.0
-        B[:, integ, j] = plant.sample_time
-        B[:, :ns, m + j] = plant.Gamma[:, j]  # input disturbance through the servo/hold
     return ClosedLoop(A, B, plant)
 
 
@@ -220,11 +235,16 @@ def broken_loop_response(
     A = cl.A[0][np.ix_(rest, rest)]
     g = cl.A[0][rest, d0 + L - 1]
     Rx_ = np.zeros((m, ns)) if Rx is None else np.asarray(Rx, float)
+    C = np.zeros((2, rest.size))  # outputs: the set-point and the rate (plant states first)
+    C[0, :ns] = Rx_[j]
+    C[1, plant.rate_index[j]] = 1.0
+    # Hessenberg form once, then O(k^2) per frequency (synth.kernels.hessenberg_responses)
+    H, Q = hessenberg(np.ascontiguousarray(A))
     z = np.exp(1j * omega * plant.sample_time)
-    M = z[:, None, None] * np.eye(rest.size)[None] - A[None]
-    x = np.linalg.solve(M, np.broadcast_to(g.astype(complex), (omega.size, rest.size))[..., None])
-    x = x[..., 0] * (z ** -L)[:, None]  # rest[i] < ns for the plant states (they come first)
-    return x[:, :ns] @ Rx_[j], x[:, plant.rate_index[j]]
+    out = hessenberg_responses(H.astype(complex), (Q.T @ g).astype(complex),
+                               (C @ Q).astype(complex), z)  # fmt: skip
+    out = out * (z**-L)[:, None]
+    return out[:, 0], out[:, 1]
 
 
 def loop_transfer(

@@ -19,7 +19,13 @@ from collections import defaultdict
 
 import numpy as np
 
-from synth.scenario import DESIGN_STRIDE, DESIGN_WINDOW_S, Scenario
+from synth.scenario import (
+    DESIGN_STRIDE,
+    DESIGN_WINDOW_S,
+    Evaluation,
+    Scenario,
+    rate_loop_stable,
+)
 from synth.uncertainty import Variant
 
 __all__ = ["Memo"]
@@ -40,7 +46,9 @@ class Memo:
         self.turn = scn.ff_in_loop
         self._margins: dict[tuple, tuple[float, ...]] = {}
         self._responses: dict[tuple, np.ndarray] = {}
+        self._loops: dict[tuple, np.ndarray] = {}  # closed-loop matrices of the simulated
         self._stable: dict[tuple, bool] = {}
+        self._variants: dict[Variant, int] = {}
         self.simulated = 0
         #: per variant, how many pairs have failed a robust target there (the search checks
         #: the corner most likely to fail first)
@@ -49,35 +57,41 @@ class Memo:
         self.n = int(round(DESIGN_WINDOW_S / (scn.sample_time * DESIGN_STRIDE))) + 1
 
     def _keys(self, v: Variant, kp, ki, betas, ib, ic) -> list[tuple]:
+        """One key per pair: (variant number, kp, ki[, beta]) (numbers hash faster than
+        variants)."""
+        vi = self._variants.setdefault(v, len(self._variants))
+        kp, ki, betas = kp.tolist(), ki.tolist(), np.asarray(betas, float).tolist()
         if self.turn:
-            return [(v, kp[c], ki[c], betas[b]) for b, c in zip(ib, ic, strict=True)]
-        return [(v, kp[c], ki[c]) for c in ic]
+            pairs = zip(ib.tolist(), ic.tolist(), strict=True)
+            return [(vi, kp[c], ki[c], betas[b]) for b, c in pairs]
+        return [(vi, kp[c], ki[c]) for c in ic.tolist()]
 
-    def _ff(self, key: tuple) -> float | None:
-        """The closed loop's own feed-forward [rad per rad/s] (yaw), else None."""
-        return key[3] * self.F if self.turn else None
+    def _variant(self, vi: int) -> Variant:
+        return next(v for v, i in self._variants.items() if i == vi)
 
-    @staticmethod
-    def _missing(keys: list[tuple], store: dict) -> dict[float | None, list[tuple]]:
-        """The keys not yet in ``store``, without repeats, grouped by variant and feed-forward
-        (one batched call per group)."""
-        groups: dict[tuple, list[tuple]] = defaultdict(list)
-        seen = set()
+    def _missing(self, keys: list[tuple], store: dict):
+        """The keys not yet in ``store``, without repeats, grouped by variant: ``[(variant,
+        keys, kp, ki, ff_loop), ...]`` with the gains as arrays (ff_loop None for roll and
+        pitch, else one per key)."""
+        groups: dict[int, dict[tuple, None]] = defaultdict(dict)
         for k in keys:
-            if k not in store and k not in seen:
-                seen.add(k)
-                groups[(k[0], k[3] if len(k) > 3 else None)].append(k)
-        return groups
+            if k not in store:
+                groups[k[0]][k] = None
+        out = []
+        for vi, ks in groups.items():
+            ks = list(ks)
+            g = np.array(ks)[:, 1:]
+            ff = g[:, 2] * self.F if self.turn else None
+            out.append((self._variant(vi), ks, g[:, 0].copy(), g[:, 1].copy(), ff))
+        return out
 
     def margins(self, v: Variant, kp, ki, betas, ib, ic) -> dict[str, np.ndarray]:
         """Loop margins (:meth:`Scenario.loop_margins`) of the pairs, arrays over the pairs."""
         keys = self._keys(v, kp, ki, betas, ib, ic)
-        for (var, _), ks in self._missing(keys, self._margins).items():
-            a = np.array([k[1] for k in ks])
-            b = np.array([k[2] for k in ks])
-            mg = self.scn.loop_margins(var, a, b, self._ff(ks[0]))
-            for i, k in enumerate(ks):
-                self._margins[k] = tuple(float(mg[n][i]) for n in _MARGIN_KEYS)
+        for var, ks, a, b, ff in self._missing(keys, self._margins):
+            mg = self.scn.loop_margins(var, a, b, ff)
+            vals = np.column_stack([mg[n] for n in _MARGIN_KEYS]).tolist()
+            self._margins.update(zip(ks, vals, strict=True))
         vals = np.array([self._margins[k] for k in keys]).reshape(len(keys), 4)
         return {n: vals[:, i] for i, n in enumerate(_MARGIN_KEYS)}
 
@@ -86,17 +100,16 @@ class Memo:
     ) -> list[dict[str, np.ndarray]]:
         """Step (roll, pitch) or turn-entry (yaw) quantities of pairs ``(variant, ib, ic)``
         (:meth:`Scenario.step_quantities`; stability not applied), every missing response of
-        every request simulated in one stack."""
+        every request simulated in one stack (without the disturbance, which the search does
+        not use)."""
         keys = [self._keys(v, kp, ki, betas, ib, ic) for v, ib, ic in requests]
         groups = self._missing([k for ks in keys for k in ks], self._responses)
-        reqs = [
-            (var, np.array([k[1] for k in ks]), np.array([k[2] for k in ks]), self._ff(ks[0]))
-            for (var, _), ks in groups.items()
-        ]
-        for ks, y in zip(groups.values(), self.scn.simulate(reqs), strict=True):
+        reqs = [(var, a, b, ff) for var, _, a, b, ff in groups]
+        ys, loops = self.scn.simulate_loops(reqs, disturbance=False)
+        for (_, ks, *_), y, A in zip(groups, ys, loops, strict=True):
             self.simulated += len(ks)
-            for i, k in enumerate(ks):
-                self._responses[k] = y[i]
+            self._responses.update(zip(ks, y, strict=True))
+            self._loops.update(zip(ks, A, strict=True))
         out = []
         for (_, ib, _), ks in zip(requests, keys, strict=True):
             y = np.array([self._responses[k] for k in ks]).reshape(len(ks), self.n, *self._shape)
@@ -108,16 +121,50 @@ class Memo:
 
     @property
     def _shape(self) -> tuple[int, int]:
-        """(columns, rows) of one raw response (:meth:`Scenario._build`)."""
-        return (2, 3) if self.turn else (3, 2)
+        """(columns, rows) of one raw response (:meth:`Scenario._build`, no disturbance)."""
+        return (1, 3) if self.turn else (2, 2)
 
     def stable(self, v: Variant, kp, ki, betas, ib, ic) -> np.ndarray:
-        """Closed-loop stability (:meth:`Scenario.stable`) of the pairs, bool over the pairs."""
+        """Closed-loop stability (:meth:`Scenario.stable`) of the pairs, bool over the pairs
+        (from the simulated loops' matrices where the pair was simulated)."""
         keys = self._keys(v, kp, ki, betas, ib, ic)
-        for (var, _), ks in self._missing(keys, self._stable).items():
-            a = np.array([k[1] for k in ks])
-            b = np.array([k[2] for k in ks])
-            st = self.scn.stable(var, a, b, self._ff(ks[0]))
-            for i, k in enumerate(ks):
-                self._stable[k] = bool(st[i])
+        new = [k for k in dict.fromkeys(keys) if k not in self._stable]
+        have = [k for k in new if k in self._loops]
+        if have:
+            A = np.array([self._loops[k] for k in have])
+            st = rate_loop_stable(np.linalg.eigvals(A), self.scn.sample_time)
+            self._stable.update(zip(have, st.tolist(), strict=True))
+        for var, ks, a, b, ff in self._missing(new, self._stable):
+            st = self.scn.stable(var, a, b, ff)
+            self._stable.update(zip(ks, st.tolist(), strict=True))
         return np.array([self._stable[k] for k in keys], bool)
+
+    def evaluations(self, variants: list[Variant], kp: float, ki: float, beta: float):
+        """One design on each of ``variants`` as :class:`synth.scenario.Evaluation` s of shape
+        (1, 1), as the robust checks read them (margins, stability, the manoeuvre; the
+        disturbance is not evaluated here: NaN).  The variants' responses are simulated in one
+        stack and their eigenvalues found in one call per state size."""
+        a, b, bb = np.array([kp]), np.array([ki]), np.array([beta])
+        i0 = np.zeros(1, int)
+        qs = self.quantities([(v, i0, i0) for v in variants], a, b, bb)
+        keys = [self._keys(v, a, b, bb, i0, i0)[0] for v in variants]
+        new = [k for k in dict.fromkeys(keys) if k not in self._stable]
+        by_size: dict[int, list[tuple]] = defaultdict(list)
+        for k in new:
+            by_size[self._loops[k].shape[0]].append(k)
+        for ks in by_size.values():
+            lam = np.linalg.eigvals(np.array([self._loops[k] for k in ks]))
+            st = rate_loop_stable(lam, self.scn.sample_time)
+            self._stable.update(zip(ks, st.tolist(), strict=True))
+        out = []
+        nan = np.full((1, 1), np.nan)
+        for v, q, k in zip(variants, qs, keys, strict=True):
+            mg = self.margins(v, a, b, bb, i0, i0)
+            stable = np.array([[self._stable[k]]])
+            bad = ~stable | ~np.isfinite(q["peak"]).reshape(1, 1)
+            os_ = np.where(bad, np.inf, q["overshoot"].reshape(1, 1))
+            peak = np.where(bad, np.inf, q["peak"].reshape(1, 1))
+            margins = [mg[n][None] for n in _MARGIN_KEYS]
+            rise, iae = q["rise"].reshape(1, 1), q["iae"].reshape(1, 1)
+            out.append(Evaluation(*margins, stable, os_, peak, rise, iae, nan, nan))
+        return out

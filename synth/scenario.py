@@ -103,21 +103,21 @@ class Scenario:
         R[:, : self.A.shape[0]] = self.Rx
         return R
 
-    def gains(self, kp, ki, ff_loop: float | None = None) -> tuple[np.ndarray, ...]:
+    def gains(self, kp, ki, ff_loop=None) -> tuple[np.ndarray, ...]:
         """(nc, m) arrays of every loop's ff, kp, ki with the candidates in loop ``loop`` (and
-        its feed-forward ``ff_loop``, default :attr:`ff`)."""
-        nc = len(kp)
-        ff = np.broadcast_to(self.ff, (nc, len(self.ff))).copy()
+        its feed-forward ``ff_loop``: one value or one per candidate; default :attr:`ff`)."""
+        nc, m = len(kp), len(self.ff)
+        ff, KP, KI = np.empty((nc, m)), np.empty((nc, m)), np.empty((nc, m))
+        ff[:], KP[:], KI[:] = self.ff, self.kp, self.ki
         if ff_loop is not None:
             ff[:, self.loop] = ff_loop
-        KP = np.broadcast_to(self.kp, (nc, len(self.ff))).copy()
-        KI = np.broadcast_to(self.ki, (nc, len(self.ff))).copy()
         KP[:, self.loop], KI[:, self.loop] = kp, ki
         return ff, KP, KI
 
-    def loop_margins(self, v: Variant, kp, ki, ff_loop: float | None = None, omega=None):
+    def loop_margins(self, v: Variant, kp, ki, ff_loop=None, omega=None):
         """Margins of the designed loop broken at its controller output, per candidate
-        (:func:`synth.loops.margins`)."""
+        (:func:`synth.loops.margins`); ``ff_loop``: the loop's feed-forward, one value or one
+        per candidate (default :attr:`ff`)."""
         omega = _loops.frequency_grid(self.sample_time) if omega is None else omega
         key = (v, omega.size, float(omega[0]), float(omega[-1]))
         RY = self._broken.get(key)
@@ -129,10 +129,11 @@ class Scenario:
             self._broken[key] = RY
         R, Y = RY
         ff = float(self.ff[self.loop]) if ff_loop is None else ff_loop
-        L = _loops.loop_transfer(R, Y, np.full(len(kp), ff), kp, ki, omega, self.sample_time)
+        ff = np.broadcast_to(np.asarray(ff, float), (len(kp),))
+        L = _loops.loop_transfer(R, Y, ff, kp, ki, omega, self.sample_time)
         return _loops.margins(omega, L, self.slow_crossing)
 
-    def closed(self, v: Variant, kp, ki, ff_loop: float | None = None) -> _loops.ClosedLoop:
+    def closed(self, v: Variant, kp, ki, ff_loop=None) -> _loops.ClosedLoop:
         p = self.plant(v)
         return _loops.closed_loop(p, *self.gains(kp, ki, ff_loop), self._Rx(p))
 
@@ -232,28 +233,31 @@ class Scenario:
 
     # -- the pieces of an evaluation, for the search to compute only what it needs ----------
 
-    def _build(self, v: Variant, kp, ki, ff_loop):
+    def _build(self, v: Variant, kp, ki, ff_loop, disturbance: bool = True):
         """The design simulation of candidates on ``v``: ``(closed loop, input columns (nc, N,
         q), output rows)``.  Roll and pitch (``ff_loop`` None): columns FF part, feedback part,
         disturbance -- the command enters as ``(FF + kp)`` at the command slot and ``Ts`` at the
         integrator, so the response to any FF is one linear combination of the first two;
         rows: rate, surface.  Yaw: the roll-rate command column and the disturbance; rows:
-        yaw rate, rudder, bank."""
+        yaw rate, rudder, bank.  ``disturbance=False``: without the disturbance column (the
+        search does not use it)."""
         j = self.loop
         if self.ff_in_loop:
             cl = self.closed(v, kp, ki, ff_loop)
             p = cl.plant
             dist = DISTURBANCE_FRACTION * self.limit * cl.B[:, :, p.n_inputs + j]
             rows = np.array([p.rate_index[j], p.surface_index(j), 3])
-            return cl, np.stack([cl.B[:, :, 0], dist], axis=-1), rows
+            cols = [cl.B[:, :, 0], dist] if disturbance else [cl.B[:, :, 0]]
+            return cl, np.stack(cols, axis=-1), rows
         cl = self.closed(v, kp, ki)
         p = cl.plant
         ns, L, N = _loops._layout(p)
         d0, integ = ns + j * L, ns + p.n_inputs * L + j
-        Bu = np.zeros((len(kp), N, 3))
+        Bu = np.zeros((len(kp), N, 3 if disturbance else 2))
         Bu[:, d0, 0] = 1.0
         Bu[:, d0, 1], Bu[:, integ, 1] = kp, self.sample_time
-        Bu[:, :ns, 2] = DISTURBANCE_FRACTION * self.limit * p.Gamma[:, j]
+        if disturbance:
+            Bu[:, :ns, 2] = DISTURBANCE_FRACTION * self.limit * p.Gamma[:, j]
         return cl, Bu, np.array([p.rate_index[j], p.surface_index(j)])
 
     def simulate(
@@ -261,13 +265,26 @@ class Scenario:
     ) -> list[np.ndarray]:
         """Raw design responses of ``requests`` ``[(variant, kp, ki, ff_loop), ...]`` (each
         kp, ki (nc,)), simulated as one stack: per request (nc, n, q, rows) (:meth:`_build`)."""
+        return self.simulate_loops(requests, window, stride)[0]
+
+    def simulate_loops(
+        self,
+        requests,
+        window: float = DESIGN_WINDOW_S,
+        stride: int = DESIGN_STRIDE,
+        disturbance: bool = True,
+    ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """:meth:`simulate`, and each request's closed-loop matrices (nc, N, N) (for their
+        eigenvalues later)."""
         n = int(round(window / (self.sample_time * stride))) + 1
         built = [
-            self._build(v, np.asarray(a, float), np.asarray(b, float), f) for v, a, b, f in requests
+            self._build(v, np.asarray(a, float), np.asarray(b, float), f, disturbance)
+            for v, a, b, f in requests
         ]
-        return _stacked_columns(built, n, stride) if built else []
+        ys = _stacked_columns(built, n, stride) if built else []
+        return ys, [cl.A for cl, _, _ in built]
 
-    def stable(self, v: Variant, kp, ki, ff_loop: float | None = None) -> np.ndarray:
+    def stable(self, v: Variant, kp, ki, ff_loop=None) -> np.ndarray:
         """(nc,) bool: the candidates' closed loops stable (:func:`rate_loop_stable`)."""
         return rate_loop_stable(self.closed(v, kp, ki, ff_loop).poles, self.sample_time)
 
