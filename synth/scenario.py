@@ -19,6 +19,7 @@ reference manoeuvre and the disturbance response, batched over candidates.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -89,12 +90,18 @@ class Scenario:
     _broken: dict = field(default_factory=dict, repr=False)
 
     def plant(self, v: Variant) -> _loops.DiscretePlant:
-        """The variant's sampled airframe (cached per variant)."""
+        """The variant's sampled airframe (cached per variant; the transport delay does not
+        change the sampled matrices, so variants differing only in it share them)."""
         p = self._plants.get(v)
         if p is None:
-            A, B = v.apply(self.A, self.B, self.model)
-            af = _loops.Airframe(A, B, self.rate_index)
-            p = _loops.discretize(af, v.servo_tau, self.sample_time, v.delay)
+            same = self._plants.get(dataclasses.replace(v, delay=0.0))
+            if same is None:
+                A, B = v.apply(self.A, self.B, self.model)
+                af = _loops.Airframe(A, B, self.rate_index)
+                same = _loops.discretize(af, v.servo_tau, self.sample_time, 0.0)
+                self._plants[dataclasses.replace(v, delay=0.0)] = same
+            d = _loops.delay_samples(v.delay, self.sample_time)
+            p = same if d == same.delay else dataclasses.replace(same, delay=d)
             self._plants[v] = p
         return p
 
@@ -123,9 +130,23 @@ class Scenario:
         RY = self._broken.get(key)
         if RY is None:  # independent of the designed loop's gains: once per variant
             p = self.plant(v)
-            RY = _loops.broken_loop_response(
-                p, self.loop, omega, (self.ff, self.kp, self.ki), self._Rx(p)
-            )
+            if len(self.ff) == 1:
+                # a single loop's broken response is the plant's behind the loop's own delay
+                # line, z^-(1 + d): computed once without the transport delay
+                key0 = (dataclasses.replace(v, delay=0.0), *key[1:])
+                RY0 = self._broken.get(key0)
+                if RY0 is None:
+                    p0 = self.plant(key0[0])
+                    RY0 = _loops.broken_loop_response(
+                        p0, self.loop, omega, (self.ff, self.kp, self.ki), self._Rx(p0)
+                    )
+                    self._broken[key0] = RY0
+                shift = np.exp(-1j * omega * self.sample_time * p.delay)
+                RY = (RY0[0] * shift, RY0[1] * shift)
+            else:
+                RY = _loops.broken_loop_response(
+                    p, self.loop, omega, (self.ff, self.kp, self.ki), self._Rx(p)
+                )
             self._broken[key] = RY
         R, Y = RY
         ff = float(self.ff[self.loop]) if ff_loop is None else ff_loop
