@@ -3,7 +3,8 @@
 Times ``synth.design.synthesize_result`` (the three rate loops with the robust law: the search
 over the uncertainty box, then the checks on all 32 corners; what the GUI reruns on every edit)
 on each reference aircraft, and the PX4-autotune law beside it, interleaved in the same run
-(median of ``--repeats``), with the ratio, the per-axis split and the search's evaluation count.
+(median of ``--repeats``), with the ratio and the number of closed-loop simulations the search ran
+(variant x closed loop, over the three axes).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args(argv)
     print(f"{'aircraft':12s} {'robust [ms]':>12s} {'px4-autotune [ms]':>18s} {'ratio':>6s} "
-          f"{'evaluations':>12s}")  # fmt: skip
+          f"{'simulations':>12s}")  # fmt: skip
     for name in AIRCRAFT:
         aero = analyze(load_assembly(ROOT / "assets" / "aircraft" / f"{name}.toml"))
         synthesize_result(aero)  # warm the caches python-control and numpy build once

@@ -23,11 +23,12 @@ response plateaus near 90 %), and among those within :data:`RISE_TIE` of it the 
 integral gain** (the low-frequency disturbance rejection; Astrom and Hagglund's MIGO
 criterion).
 
-Search: a log grid over ``(kp, ki)`` (scaled by ``1/G0``) times a grid of ``beta``, evaluated on
-the nominal model and an *active set* of corners (batched, :mod:`synth.scenario`); the best
-design is then checked on every corner, and a corner it fails joins the active set (a few
-rounds at most).  A local refinement around the winner follows: three shrinking lattices
-(x1.33, x1.15, x1.07 in P and I, a quarter, an eighth, a sixteenth of the beta step).
+Search: a log grid over ``(kp, ki)`` (scaled by ``1/G0``) times a grid of ``beta``, on the
+nominal model and an *active set* of corners, lazily and cheapest test first (:func:`_search`;
+every evaluation kept in a :class:`synth.memo.Memo` for the later rounds); the best design is
+then checked on every corner, and a corner it fails joins the active set (a few rounds at
+most).  A local refinement around the winner follows: three shrinking lattices (x1.33, x1.15,
+x1.07 in P and I, a quarter, an eighth, a sixteenth of the beta step).
 When nothing meets every target, the design that misses them least is returned with
 ``met = False`` (the export gate refuses it).
 """

@@ -1,0 +1,74 @@
+"""The lazy search (synth.law._search with synth.memo.Memo) picks what checking every candidate
+pair would pick: the reference here evaluates the whole grid on the nominal model and every
+active corner (Scenario.evaluate_many) and applies the law's targets and pick rule to it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_synth_support import MAX_DEFL, synthetic_linear
+
+from synth import law
+from synth import scenario as S
+from synth.design import DesignSpec, synthesize
+from synth.memo import Memo
+from synth.plants import reduced_plant
+
+TS = 0.004
+
+
+def _scenarios():
+    lin = synthetic_linear()
+    out = {}
+    for axis, deg in (("roll", 60.0), ("pitch", 30.0)):
+        F = 1.0 / reduced_plant(lin, axis).ff_gain
+        out[axis] = S.single_loop(lin, axis, F, math.radians(deg), math.radians(20), TS)
+    roll = synthesize(lin, MAX_DEFL).axes["roll"]
+    F = 1.0 / reduced_plant(lin, "yaw").ff_gain
+    out["yaw"] = S.turn_entry(
+        lin,
+        (roll.ff_rad, roll.kp_rad, roll.ki_rad),
+        F,
+        math.radians(20),
+        roll.command,
+        math.radians(25),
+        TS,
+    )
+    return out
+
+
+def _exhaustive(scn, nominal, active, kp, ki, betas, targets):
+    e, *robust = scn.evaluate_many([nominal, *active], kp, ki, betas)
+    ok, _ = law._nominal_ok(e, scn.limit, targets)
+    for r in robust:
+        ok &= law._robust_ok(r, targets)[0]
+    ok &= (kp > 0)[None]
+    rise = np.where(np.isfinite(e.iae), e.iae, np.inf)
+    return law._pick(ok, rise, ki), int(ok.sum())
+
+
+@pytest.mark.parametrize(("axis", "tight"), [("roll", True), ("pitch", False), ("yaw", True)])
+def test_lazy_search_picks_what_the_exhaustive_check_picks(axis, tight):
+    scn = _scenarios()[axis]
+    spec = DesignSpec.from_dict(None)
+    corners = spec.uncertainty.corners()
+    active = law.seed_corners(corners)
+    targets = law.Targets().tightened() if tight else law.Targets()
+    F = float(scn.ff[scn.loop])
+    grids = (
+        (law.YAW_KP_GRID, law.YAW_KI_GRID, law.YAW_BETA_GRID)
+        if axis == "yaw"
+        else (law.KP_GRID, law.KI_GRID, law.BETA_GRID)
+    )
+    KP, KI = np.meshgrid(grids[0] * F, grids[1] * F, indexing="ij")
+    kp, ki, betas = KP.ravel(), KI.ravel(), grids[2]
+    ref, n_ok = _exhaustive(scn, spec.nominal, active, kp, ki, betas, targets)
+    memo = Memo(scn)
+    got = law._search(memo, spec.nominal, active, kp, ki, betas, targets)
+    assert n_ok > 1  # a real choice among several feasible pairs
+    assert got == ref
+    # and it did less work than the exhaustive check's one simulation per pair and variant
+    pairs = len(kp) * (len(betas) if axis == "yaw" else 1) * (1 + len(active))
+    assert memo.simulated < pairs
