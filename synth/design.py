@@ -175,11 +175,42 @@ def _reduced_response(linear, axis, kp, ki, ff, command, spec: DesignSpec, limit
     servo and sample time: a rate step."""
     rp = reduced_plant(linear, axis)
     A, B = np.asarray(rp.ss.A, float), np.asarray(rp.ss.B, float)
-    scn = _scn.Scenario(axis, "reduced", A, B, (A.shape[0] - 1,), 0, np.array([ff]),
-                        np.zeros(1), np.zeros(1), np.zeros((1, A.shape[0])), command, limit,
-                        spec.sample_time)  # fmt: skip
+    scn = _scn.Scenario(
+        axis,
+        "reduced",
+        A,
+        B,
+        (A.shape[0] - 1,),
+        0,
+        np.array([ff]),
+        np.zeros(1),
+        np.zeros(1),
+        np.zeros((1, A.shape[0])),
+        command,
+        limit,
+        spec.sample_time,
+    )
     t, rate, sp, surf, *_ = scn.responses(spec.nominal, kp, ki)
     return t, rate, sp, surf
+
+
+@dataclass(frozen=True)
+class _Axis:
+    """What one axis' design and checks share: the model, the plant, how it is flown, the
+    targets and the deflection scale."""
+
+    linear: object  # aero.result.LinearModel
+    axis: str
+    plant: object  # synth.plants.RatePlant
+    scn: _scn.Scenario
+    spec: DesignSpec
+    targets: _law.Targets
+    F: float  # rad of deflection per rad/s, the inverse steady-state gain
+    limit: float  # rad, the deflection at |u| = 1
+    limit_deg: float
+    command: float  # rad/s, the designed reference manoeuvre
+    requested: float  # rad/s, the step the user asked for
+    model: str  # "coordinated" (yaw in the turn entry) | "full"
 
 
 def design_axis(
@@ -196,14 +227,44 @@ def design_axis(
     turn entry (:func:`synth.scenario.turn_entry`), without it on its own.  ``given``: gains
     ``(kp_rad, ki_rad, ff_rad)`` to check instead of designing (e.g. gains designed from
     another model: ``limited_by = "given"``)."""
+    warn: list[str] = []
+    ax = _axis_context(linear, axis, max_deflection_deg, spec, roll, warn)
+    corner_evals = None  # the law's evaluation of its design on every corner, if it has one
+    if given is not None:
+        kp, ki, beta = given[0], given[1], given[2] / ax.F
+        limited_by = "given"
+    elif spec.law == "robust":
+        grids = (
+            {"betas": _law.YAW_BETA_GRID, "kp_grid": _law.YAW_KP_GRID, "ki_grid": _law.YAW_KI_GRID}
+            if ax.model == "coordinated"
+            else {}
+        )
+        d = _law.design(ax.scn, spec.nominal, spec.uncertainty.corners(), ax.targets, **grids)
+        kp, ki, beta, limited_by = d.kp, d.ki, d.beta, d.limited_by
+        corner_evals = list(d.corner_evaluations) or None
+    else:
+        at = _gmvc.autotune(ax.scn.plant(spec.nominal), ax.scn.loop, ax.limit, axis)
+        kp, ki, beta = at.P * ax.limit, at.I * ax.limit, at.FF * ax.limit / ax.F
+        limited_by = "px4-autotune"
+        if not at.sane:
+            warn.append(
+                f"PX4 autotune would reject these gains (P {at.P:.3g}, I {at.I:.3g}, "
+                f"FF {at.FF:.3g}: its gate is 0 < P < 4, I < 10, FF < 2)"
+            )
+    return _check(ax, kp, ki, beta, limited_by, warn, corner_evals)
+
+
+def _axis_context(linear, axis, max_deflection_deg, spec, roll, warn: list[str]) -> _Axis:
+    """The :class:`_Axis` of one loop (the reference step reduced to what the surface can hold
+    in steady state, with a warning in ``warn``); raises :class:`SynthError`."""
     aspec = spec.axes[axis]
     plant = reduced_plant(linear, axis)
     if not (max_deflection_deg and max_deflection_deg > 0):
         raise SynthError(f"{axis}: max deflection of the {AXIS_INPUT[axis]} must be > 0 deg")
     limit = math.radians(max_deflection_deg)
-    F = 1.0 / plant.ff_gain  # rad of deflection per rad/s, the inverse steady-state gain
+    F = 1.0 / plant.ff_gain
     requested = math.radians(aspec.step_deg_s)
-    command, warn = requested, []
+    command = requested
     steady = F * requested
     if steady > STEADY_HEADROOM * limit:
         command = STEADY_HEADROOM * limit / F
@@ -214,74 +275,140 @@ def design_axis(
         )
     Ts = spec.sample_time
     if axis == "yaw" and roll is not None:
-        scn = _scn.turn_entry(linear, (roll.ff_rad, roll.kp_rad, roll.ki_rad), F, command,
-                              roll.command, limit, Ts)  # fmt: skip
+        roll_gains = (roll.ff_rad, roll.kp_rad, roll.ki_rad)
+        scn = _scn.turn_entry(linear, roll_gains, F, command, roll.command, limit, Ts)
         model = "coordinated"
     else:
         if axis == "yaw":
-            warn.append("no roll loop: yaw designed and checked alone (a yaw-rate step on its "
-                        "own ends in a flat turn)")  # fmt: skip
+            warn.append(
+                "no roll loop: yaw designed and checked alone (a yaw-rate step on its "
+                "own ends in a flat turn)"
+            )
         scn = _scn.single_loop(linear, axis, F, command, limit, Ts)
         model = "full"
-    nominal, corners = spec.nominal, spec.uncertainty.corners()
     targets = _law.Targets(max_crossover=aspec.wn if aspec.wn is not None else math.inf)
-    corner_evals = None  # the law's evaluation of its design on every corner, if it has one
-    if given is not None:
-        kp, ki, beta = given[0], given[1], given[2] / F
-        limited_by = "given"
-    elif spec.law == "robust":
-        grids = ({"betas": _law.YAW_BETA_GRID, "kp_grid": _law.YAW_KP_GRID,
-                  "ki_grid": _law.YAW_KI_GRID} if model == "coordinated" else {})  # fmt: skip
-        d = _law.design(scn, nominal, corners, targets, **grids)
-        kp, ki, beta, limited_by = d.kp, d.ki, d.beta, d.limited_by
-        corner_evals = list(d.corner_evaluations) or None
-    else:
-        at = _gmvc.autotune(scn.plant(nominal), scn.loop, limit, axis)
-        kp, ki, beta = at.P * limit, at.I * limit, at.FF * limit / F
-        limited_by = "px4-autotune"
-        if not at.sane:
-            warn.append(f"PX4 autotune would reject these gains (P {at.P:.3g}, I {at.I:.3g}, "
-                        f"FF {at.FF:.3g}: its gate is 0 < P < 4, I < 10, FF < 2)")  # fmt: skip
-    ff = beta * F
-    return _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit,
-                  max_deflection_deg, command, requested, limited_by, model, warn,
-                  aspec, corner_evals)  # fmt: skip
+    return _Axis(
+        linear,
+        axis,
+        plant,
+        scn,
+        spec,
+        targets,
+        F,
+        limit,
+        float(max_deflection_deg),
+        command,
+        requested,
+        model,
+    )
 
 
-def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, limit_deg,
-           command, requested, limited_by, model, warn, aspec,
-           corner_evals=None) -> AxisDesign:  # fmt: skip
+def _check(ax: _Axis, kp, ki, beta, limited_by, warn, corner_evals=None) -> AxisDesign:
     """Nominal, robust and disturbance checks of the chosen gains; the :class:`AxisDesign`."""
+    spec, scn, plant = ax.spec, ax.scn, ax.plant
     nominal, corners = spec.nominal, spec.uncertainty.corners()
     Ts = spec.sample_time
+    ff = beta * ax.F
     ev_nom = scn.evaluate(nominal, [kp], [ki], [beta])
     if corner_evals is None:
         corner_evals = scn.evaluate_many(corners, [kp], [ki], [beta]) if corners else []
-    evs = corner_evals
     t, rate, sp, surf, drate, dsurf, poles_z, states = scn.responses(nominal, kp, ki, beta)
     sign = plant.sign
-    target = float(sp[-1]) if axis == "yaw" and model == "coordinated" else command
+    target = float(sp[-1]) if ax.model == "coordinated" else ax.command
     full = _step(t, rate, sp, surf, "full", target, sign)
-    if model == "coordinated":  # the yaw loop's own overshoot (synth.scenario.turn_overshoot)
+    if ax.model == "coordinated":  # the yaw loop's own overshoot (synth.scenario.turn_overshoot)
         os_turn = float(_scn.turn_overshoot(rate[None], sp[None], np.array([target]))[0])
         full = replace(full, overshoot=os_turn)
-    tr, rr, spr, sr = _reduced_response(linear, axis, kp, ki, ff, command, spec, limit)
-    reduced = _step(tr, rr, spr, sr, "reduced", command, sign)
+    tr, rr, spr, sr = _reduced_response(ax.linear, ax.axis, kp, ki, ff, ax.command, spec, ax.limit)
+    reduced = _step(tr, rr, spr, sr, "reduced", ax.command, sign)
     poles_s = _continuous(poles_z, Ts)
     stable = bool(_scn.rate_loop_stable(poles_z[None], Ts)[0])
     w_gc = _one(ev_nom.w_gc)
     wn, zeta = _loop_mode(poles_s, w_gc)
-    # robust block: every corner
+    robust = _robust_block(ax, corners, corner_evals, kp, ki, beta)
+    disturbance = {
+        "moment_fraction": _scn.DISTURBANCE_FRACTION,
+        "peak_rate_deg_s": math.degrees(float(np.abs(drate).max())),
+        "recovery_s": _one(ev_nom.dist_recovery),
+        "peak_deflection_deg": math.degrees(float(np.abs(dsurf).max())),
+        "t": t,
+        "rate": drate,
+        "deflection": sign * dsurf,
+    }
+    m_gm = min(_one(ev_nom.gm_db), -_one(ev_nom.gr_db))
+    m_pm = _one(ev_nom.pm_deg)
+    notes = _target_notes(ax, stable, m_pm, m_gm, full, kp, robust, len(corners))
+    if notes:
+        warn.append(
+            "targets missed: " + "; ".join(notes) + ": do not fly these gains untested; "
+            "narrow [design.uncertainty] if servo and model are known better"
+        )
+    P, I, FFn = kp / ax.limit, ki / ax.limit, ff / ax.limit
+    imax = float(min(1.0, max(0.05, (1.0 - beta) * ax.F * ax.requested / ax.limit + TRIM_BUDGET)))
+    warn += _range_warnings(ax.axis, P, I, FFn, imax)
+    yaw_extra = (
+        _turn_extra(scn, nominal, kp, ki, beta, states, sp, rate, surf, poles_z, spec, ax.linear)
+        if ax.model == "coordinated"
+        else {}
+    )
+    trade = _trade(scn, nominal, kp, ki, beta)
+    return AxisDesign(
+        axis=ax.axis,
+        control_input=plant.control_input,
+        wn=wn,
+        zeta=zeta,
+        wn_mode="auto" if spec.axes[ax.axis].wn is None else "fixed",
+        limited_by=limited_by,
+        P=float(P),
+        I=float(I),
+        FF=float(FFn),
+        kp_rad=float(kp),
+        ki_rad=float(ki),
+        ff_rad=float(ff),
+        max_deflection_deg=ax.limit_deg,
+        command=float(ax.command),
+        reduced=reduced,
+        full=full,
+        gain_margin_db=m_gm,
+        phase_margin_deg=m_pm,
+        trade_wn=trade[0],
+        trade_peak_deg=trade[1],
+        warnings=tuple(warn),
+        sign=plant.sign,
+        command_requested=float(ax.requested),
+        wn_min=math.nan,
+        wn_max=math.pi / (10.0 * Ts),
+        gain_crossover=w_gc,
+        gain_reduction_margin_db=_one(ev_nom.gr_db),
+        stable_full=stable,
+        targets_met=not notes,
+        target_notes=tuple(notes),
+        trade_phase_margin_deg=trade[2],
+        trade_model=ax.model,
+        poles={"full": poles_s},
+        coordinated=yaw_extra,
+        law=spec.law,
+        beta=float(beta),
+        imax=imax,
+        robust=robust,
+        disturbance=disturbance,
+    )
+
+
+def _robust_block(ax: _Axis, corners, evs, kp, ki, beta) -> dict:
+    """The JSON ``robust`` block: the design on every corner (worst margins and overshoot, the
+    worst corner, how many fail) and the two corner responses drawn behind the nominal."""
+    t = ax.targets
     pm = np.array([_one(e.pm_deg) for e in evs]) if evs else np.array([math.inf])
-    gm = (np.array([min(_one(e.gm_db), -_one(e.gr_db)) for e in evs]) if evs
-          else np.array([math.inf]))  # fmt: skip
+    gm = (
+        np.array([min(_one(e.gm_db), -_one(e.gr_db)) for e in evs]) if evs else np.array([math.inf])
+    )
     os_ = np.array([e.overshoot[0, 0] for e in evs]) if evs else np.array([0.0])
     st = np.array([bool(e.stable[0]) for e in evs]) if evs else np.array([True])
-    bad = (~st) | (pm < targets.robust_pm_deg) | (gm < targets.robust_gm_db) | (
-        os_ > targets.robust_overshoot)  # fmt: skip
-    score = np.where(~st, 1e9, 0.0) + np.maximum(0, targets.robust_pm_deg - pm) / 35.0
-    score = score + np.maximum(0, targets.robust_gm_db - gm) / 5.0
-    score = score + np.maximum(0, os_ - targets.robust_overshoot) / 30.0
+    bad = (~st) | (pm < t.robust_pm_deg) | (gm < t.robust_gm_db) | (os_ > t.robust_overshoot)
+    score = np.where(~st, 1e9, 0.0) + np.maximum(0, t.robust_pm_deg - pm) / 35.0
+    score = score + np.maximum(0, t.robust_gm_db - gm) / 5.0
+    score = score + np.maximum(0, os_ - t.robust_overshoot) / 30.0
     iw = int(np.argmax(score)) if bad.any() else int(np.argmin(pm))
     envelope = []
     if corners:
@@ -292,10 +419,12 @@ def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, 
         if pick[1] == pick[0]:
             pick[1] = order[1] if len(order) > 1 else order[0]
         for i in pick:
-            tc, rc, spc, sc_, *_ = scn.responses(corners[i], kp, ki, beta)
-            envelope.append({"corner": corners[i].label(), "t": tc, "rate": rc,
-                             "deflection": sign * sc_})  # fmt: skip
-    robust = {
+            tc, rc, _, sc_, *_ = ax.scn.responses(corners[i], kp, ki, beta)
+            deflection = ax.plant.sign * sc_
+            envelope.append(
+                {"corner": corners[i].label(), "t": tc, "rate": rc, "deflection": deflection}
+            )
+    return {
         "corners": len(corners),
         "worst_pm_deg": float(pm.min()),
         "worst_gm_db": float(gm.min()),
@@ -307,89 +436,34 @@ def _check(linear, axis, plant, scn, spec, targets, kp, ki, ff, beta, F, limit, 
         "failing_corners": int(bad.sum()),
         "envelope": envelope,
     }
-    dpeak = float(np.abs(drate).max())
-    disturbance = {
-        "moment_fraction": _scn.DISTURBANCE_FRACTION,
-        "peak_rate_deg_s": math.degrees(dpeak),
-        "recovery_s": _one(ev_nom.dist_recovery),
-        "peak_deflection_deg": math.degrees(float(np.abs(dsurf).max())),
-        "t": t,
-        "rate": drate,
-        "deflection": sign * dsurf,
-    }
-    # nominal targets
-    m_gm = min(_one(ev_nom.gm_db), -_one(ev_nom.gr_db))
-    m_pm = _one(ev_nom.pm_deg)
+
+
+def _target_notes(ax: _Axis, stable, m_pm, m_gm, full, kp, robust, n_corners) -> list[str]:
+    """One line per missed target (nominal at full time resolution, then the robust block)."""
+    t = ax.targets
     notes = []
     if not stable:
         notes.append("closed loop unstable (nominal)")
-    if m_pm < targets.pm_deg:
-        notes.append(f"phase margin {m_pm:.0f} deg < {targets.pm_deg:g} deg")
-    if m_gm < targets.gm_db:
-        notes.append(f"gain margin {m_gm:.1f} dB < {targets.gm_db:g} dB")
-    if full.overshoot > targets.overshoot + 0.5:  # 0.5 points: reported at full resolution
-        notes.append(f"overshoot {full.overshoot:.0f} % > {targets.overshoot:g} %")
-    if full.peak_deflection_deg > limit_deg * 1.01:
-        notes.append(f"peak {plant.control_input} {full.peak_deflection_deg:.1f} deg > limit "
-                     f"{limit_deg:g} deg")  # fmt: skip
+    if m_pm < t.pm_deg:
+        notes.append(f"phase margin {m_pm:.0f} deg < {t.pm_deg:g} deg")
+    if m_gm < t.gm_db:
+        notes.append(f"gain margin {m_gm:.1f} dB < {t.gm_db:g} dB")
+    if full.overshoot > t.overshoot + 0.5:  # 0.5 points: reported at full resolution
+        notes.append(f"overshoot {full.overshoot:.0f} % > {t.overshoot:g} %")
+    if full.peak_deflection_deg > ax.limit_deg * 1.01:
+        notes.append(
+            f"peak {ax.plant.control_input} {full.peak_deflection_deg:.1f} deg > limit "
+            f"{ax.limit_deg:g} deg"
+        )
     if not kp > 0:
         notes.append("P is not positive")
     if not robust["met"]:
         notes.append(
-            f"robust targets missed on {robust['failing_corners']} of {len(corners)} corners "
+            f"robust targets missed on {robust['failing_corners']} of {n_corners} corners "
             f"(worst: PM {robust['worst_pm_deg']:.0f} deg, GM {robust['worst_gm_db']:.1f} dB, "
             f"overshoot {robust['worst_overshoot']:.0f} % at {robust['worst_corner']})"
         )
-    if notes:
-        warn.append("targets missed: " + "; ".join(notes) + ": do not fly these gains untested; "
-                    "narrow [design.uncertainty] if servo and model are known better")  # fmt: skip
-    P, I, FFn = kp / limit, ki / limit, ff / limit
-    imax = float(min(1.0, max(0.05, (1.0 - beta) * F * requested / limit + TRIM_BUDGET)))
-    warn += _range_warnings(axis, P, I, FFn, imax)
-    yaw_extra = _turn_extra(scn, nominal, kp, ki, beta, states, sp, rate, surf, poles_z, spec,
-                            linear) if model == "coordinated" else {}  # fmt: skip
-    trade = _trade(scn, nominal, kp, ki, beta)
-    return AxisDesign(
-        axis=axis,
-        control_input=plant.control_input,
-        wn=wn,
-        zeta=zeta,
-        wn_mode="auto" if aspec.wn is None else "fixed",
-        limited_by=limited_by,
-        P=float(P),
-        I=float(I),
-        FF=float(FFn),
-        kp_rad=float(kp),
-        ki_rad=float(ki),
-        ff_rad=float(ff),
-        max_deflection_deg=float(limit_deg),
-        command=float(command),
-        reduced=reduced,
-        full=full,
-        gain_margin_db=m_gm,
-        phase_margin_deg=m_pm,
-        trade_wn=trade[0],
-        trade_peak_deg=trade[1],
-        warnings=tuple(warn),
-        sign=plant.sign,
-        command_requested=float(requested),
-        wn_min=math.nan,
-        wn_max=math.pi / (10.0 * Ts),
-        gain_crossover=w_gc,
-        gain_reduction_margin_db=_one(ev_nom.gr_db),
-        stable_full=stable,
-        targets_met=not notes,
-        target_notes=tuple(notes),
-        trade_phase_margin_deg=trade[2],
-        trade_model=model,
-        poles={"full": poles_s},
-        coordinated=yaw_extra,
-        law=spec.law,
-        beta=float(beta),
-        imax=imax,
-        robust=robust,
-        disturbance=disturbance,
-    )
+    return notes
 
 
 def _one(x) -> float:
@@ -436,8 +510,9 @@ def _turn_extra(scn, nominal, kp, ki, beta, states, sp, rate, surf, poles_z, spe
     phi_end = float(states[-1, 3])
     beta_ss = states[:, 0] / V
     _, _, _, _, _, _, _, states_off = scn.responses(nominal, 1e-12, 0.0, 0.0)
-    single = _scn.single_loop(linear, "yaw", float(scn.ff[1]), scn.command, scn.limit,
-                              spec.sample_time)  # fmt: skip
+    single = _scn.single_loop(
+        linear, "yaw", float(scn.ff[1]), scn.command, scn.limit, spec.sample_time
+    )
     m1 = single.loop_margins(nominal, np.array([kp]), np.array([ki]))
     lat = np.linalg.eigvals(np.asarray(linear.lat.A, float))
     osc = lat[np.abs(lat.imag) > 1e-6]
@@ -505,8 +580,7 @@ def synthesize(
             roll = axes.get("roll") if axis == "yaw" else None
             if roll is not None and "rudder" not in tuple(linear.lat_inputs):
                 roll = None  # design_axis raises the missing-rudder error
-            axes[axis] = design_axis(linear, axis, limit, spec, roll,
-                                     (given or {}).get(axis))  # fmt: skip
+            axes[axis] = design_axis(linear, axis, limit, spec, roll, (given or {}).get(axis))
         except SynthError as e:
             msg = str(e)
             errors[axis] = msg[len(axis) + 2 :] if msg.startswith(f"{axis}: ") else msg

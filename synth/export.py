@@ -106,9 +106,13 @@ def _axis_comment(synth: SynthResult, axis: str) -> list[str]:
         f"{axis}: law {a.law} (limited by {a.limited_by}), FF = {a.beta:.2f} x inverse static "
         f"gain, IMAX {a.imax:.3g}; nominal GM {a.gain_margin_db:.1f} dB, PM "
         f"{a.phase_margin_deg:.0f} deg, overshoot {a.full.overshoot:.0f} %"
-        + (f"; worst of {rb['corners']} corners: GM {rb['worst_gm_db']:.1f} dB, PM "
-           f"{rb['worst_pm_deg']:.0f} deg, overshoot {rb['worst_overshoot']:.0f} %" if rb else "")
-    ]  # fmt: skip
+        + (
+            f"; worst of {rb['corners']} corners: GM {rb['worst_gm_db']:.1f} dB, PM "
+            f"{rb['worst_pm_deg']:.0f} deg, overshoot {rb['worst_overshoot']:.0f} %"
+            if rb
+            else ""
+        )
+    ]
     out += [f"{axis}: WARNING: {w}" for w in a.warnings]
     return out
 
@@ -121,8 +125,12 @@ def px4_params_text(synth: SynthResult, prov: Provenance, unsafe: tuple[str, ...
     """The QGroundControl ``.params`` text (``unsafe``: the safety gate's reasons, if the user
     forced the export)."""
     lines = _unsafe_lines(unsafe)
-    lines += ["# Onboard parameters for Vehicle 1", "#", "# Stack: PX4 Pro",
-              "# Vehicle: Fixed Wing"]  # fmt: skip
+    lines += [
+        "# Onboard parameters for Vehicle 1",
+        "#",
+        "# Stack: PX4 Pro",
+        "# Vehicle: Fixed Wing",
+    ]
     lines += [f"# {s}" for s in prov.lines(synth)]
     lines += [
         "# gains in PX4 units (normalised output per rad/s, per rad); keep FW_ARSP_SCALE_EN = 1"
@@ -136,8 +144,7 @@ def px4_params_text(synth: SynthResult, prov: Provenance, unsafe: tuple[str, ...
         if a is None:
             continue
         pre = PX4_PREFIX[axis]
-        rows += [(f"{pre}_P", a.P), (f"{pre}_I", a.I), (f"{pre}_FF", a.FF),
-                 (f"{pre}_IMAX", a.imax)]  # fmt: skip
+        rows += [(f"{pre}_P", a.P), (f"{pre}_I", a.I), (f"{pre}_FF", a.FF), (f"{pre}_IMAX", a.imax)]
     rows.append(("FW_AIRSPD_TRIM", synth.airspeed))
     lines += [f"1\t1\t{n}\t{_fmt(v)}\t{MAV_PARAM_TYPE_REAL32}" for n, v in rows]
     return "\n".join(lines) + "\n"
@@ -156,8 +163,10 @@ def ardupilot_parm_text(synth: SynthResult, prov: Provenance, unsafe: tuple[str,
         if a is None:
             continue
         pre = AP_PREFIX[axis]
-        rows += [(f"{pre}_{k}", _fmt(px4_to_ardupilot(v))) for k, v in
-                 (("P", a.P), ("I", a.I), ("FF", a.FF))]  # fmt: skip
+        rows += [
+            (f"{pre}_{k}", _fmt(px4_to_ardupilot(v)))
+            for k, v in (("P", a.P), ("I", a.I), ("FF", a.FF))
+        ]
     if "yaw" in synth.axes:
         rows.append(("YAW_RATE_ENABLE", "1"))
     rows.append(("SCALING_SPEED", _fmt(synth.airspeed)))
@@ -165,14 +174,16 @@ def ardupilot_parm_text(synth: SynthResult, prov: Provenance, unsafe: tuple[str,
     return "\n".join(lines) + "\n"
 
 
-def write_px4(synth: SynthResult, path: str | os.PathLike, prov: Provenance,
-              unsafe: tuple[str, ...] = ()) -> None:  # fmt: skip
+def write_px4(
+    synth: SynthResult, path: str | os.PathLike, prov: Provenance, unsafe: tuple[str, ...] = ()
+) -> None:
     """Write :func:`px4_params_text` to ``path`` atomically."""
     atomic_write(path, px4_params_text(synth, prov, unsafe))
 
 
-def write_ardupilot(synth: SynthResult, path: str | os.PathLike, prov: Provenance,
-                    unsafe: tuple[str, ...] = ()) -> None:  # fmt: skip
+def write_ardupilot(
+    synth: SynthResult, path: str | os.PathLike, prov: Provenance, unsafe: tuple[str, ...] = ()
+) -> None:
     """Write :func:`ardupilot_parm_text` to ``path`` atomically."""
     atomic_write(path, ardupilot_parm_text(synth, prov, unsafe))
 

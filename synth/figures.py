@@ -47,8 +47,12 @@ def step_figure(synth: SynthResult) -> Figure:
         d = a.disturbance
         if "t" in d:
             bot.plot(d["t"], np.degrees(d["rate"]), color="tab:orange", label="rate [deg/s]")
-            bot.plot(d["t"], np.degrees(d["deflection"]), color="tab:gray",
-                     label=f"{a.control_input} [deg]")  # fmt: skip
+            bot.plot(
+                d["t"],
+                np.degrees(d["deflection"]),
+                color="tab:gray",
+                label=f"{a.control_input} [deg]",
+            )
             bot.legend(fontsize=8)
         rb = a.robust
         top.set_title(
@@ -75,8 +79,9 @@ def trade_figure(synth: SynthResult) -> Figure:
         ok = np.isfinite(a.trade_peak_deg)
         (line,) = ax.semilogx(a.trade_wn[ok], a.trade_peak_deg[ok], "o-", ms=3, label=a.axis)
         ax.axhline(a.max_deflection_deg, color=line.get_color(), ls=":", lw=1)
-        ax.plot([a.gain_crossover], [a.full.peak_deflection_deg], "*", ms=12,
-                color=line.get_color())  # fmt: skip
+        ax.plot(
+            [a.gain_crossover], [a.full.peak_deflection_deg], "*", ms=12, color=line.get_color()
+        )
     ax.set_xlabel("gain crossover [rad/s]")
     ax.set_ylabel("peak deflection for the reference step [deg]")
     ax.set_title("deflection vs crossover, I scaled x0.25..4 (dotted: limits, star: chosen)")
@@ -150,8 +155,14 @@ def pole_figure(synth: SynthResult, modes=()) -> Figure:
             if not p.size:
                 continue
             lim = max(lim, float(np.max(np.abs(p))))
-            ax.scatter(p.real, p.imag, marker=m, s=size, color=_AXIS_COLORS.get(a.axis),
-                       label=f"{a.axis} loop")  # fmt: skip
+            ax.scatter(
+                p.real,
+                p.imag,
+                marker=m,
+                s=size,
+                color=_AXIS_COLORS.get(a.axis),
+                label=f"{a.axis} loop",
+            )
         # name the airframe modes and each loop's dominant pole; the rest is in the legend
         shown = [(p, w) for p, w in pole_labels(a, modes) if abs(p) < view]
         loop = [p for p, w in shown if w == "rate loop"]
@@ -160,13 +171,19 @@ def pole_figure(synth: SynthResult, modes=()) -> Figure:
             named.append((max(loop, key=lambda z: (z.imag, -abs(z))), "rate loop"))
         dx, dy = _LABEL_OFFSET.get(a.axis, (4, 3))
         for p, what in named:
-            ax.annotate(f"{a.axis}: {what}", (p.real, p.imag), xytext=(dx, dy),
-                        textcoords="offset points", fontsize=7,
-                        color=_AXIS_COLORS.get(a.axis))  # fmt: skip
+            ax.annotate(
+                f"{a.axis}: {what}",
+                (p.real, p.imag),
+                xytext=(dx, dy),
+                textcoords="offset points",
+                fontsize=7,
+                color=_AXIS_COLORS.get(a.axis),
+            )
         integrators |= any(w == "integrator" for _p, w in shown)
     if integrators:
-        ax.annotate("integrators (0)", (0.0, 0.0), xytext=(-78, -12), textcoords="offset points",
-                    fontsize=7)  # fmt: skip
+        ax.annotate(
+            "integrators (0)", (0.0, 0.0), xytext=(-78, -12), textcoords="offset points", fontsize=7
+        )
     ax.axvline(0.0, color="k", lw=0.8)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlim(-1.1 * lim, 0.2 * lim)

@@ -146,8 +146,9 @@ def autotune(plant: _loops.DiscretePlant, j: int, limit: float, axis: str) -> Au
     """PX4's autotune law on loop ``j`` of ``plant`` (module docstring)."""
     num, den = identify_arx(plant, j, limit, axis)
     kff = (1.0 + den[1] + den[2]) / sum(num)
-    kc, ki, kd = compute_pid_gmvc(np.asarray(num) * kff, den, plant.sample_time, SIGMA, DELTA,
-                                  LAMBDA)  # fmt: skip
+    kc, ki, kd = compute_pid_gmvc(
+        np.asarray(num) * kff, den, plant.sample_time, SIGMA, DELTA, LAMBDA
+    )
     P, I, FF = kc, kc * ki / INTEGRAL_DIVISOR, kff
     sane = 0 < P < 4 and 0 < I < 10 and 0 < FF < 2
     return Autotune(num, den, kff, kc, ki, kd, P, I, FF, bool(sane))

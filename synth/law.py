@@ -73,11 +73,15 @@ class Targets:
         """What the search asks (:data:`HEADROOM`): the check then passes on a model a few %
         different (gains designed from AVL's derivatives, the design's coarser time grid)."""
         h = HEADROOM
-        return replace(self, pm_deg=self.pm_deg + h["pm_deg"], gm_db=self.gm_db + h["gm_db"],
-                       overshoot=self.overshoot - h["overshoot"],
-                       robust_pm_deg=self.robust_pm_deg + h["pm_deg"],
-                       robust_gm_db=self.robust_gm_db + h["gm_db"],
-                       robust_overshoot=self.robust_overshoot - h["robust_overshoot"])  # fmt: skip
+        return replace(
+            self,
+            pm_deg=self.pm_deg + h["pm_deg"],
+            gm_db=self.gm_db + h["gm_db"],
+            overshoot=self.overshoot - h["overshoot"],
+            robust_pm_deg=self.robust_pm_deg + h["pm_deg"],
+            robust_gm_db=self.robust_gm_db + h["gm_db"],
+            robust_overshoot=self.robust_overshoot - h["robust_overshoot"],
+        )
 
 
 #: Headroom of the search over the checked targets (deg, dB, % points).
@@ -106,29 +110,31 @@ def _b(x: np.ndarray, like: np.ndarray) -> np.ndarray:
     return np.broadcast_to(x if np.ndim(x) == 2 else np.asarray(x)[None], like.shape)
 
 
+def _target_masks(
+    e: Evaluation, pm_deg: float, gm_db: float, overshoot: float, prefix: str = ""
+) -> dict[str, np.ndarray]:
+    """Per target (named ``prefix`` + phase_margin, gain_margin, stability, overshoot) its
+    (nb, nc) mask on one evaluation."""
+    o = e.overshoot
+    return {
+        f"{prefix}phase_margin": _b(e.pm_deg >= pm_deg, o),
+        f"{prefix}gain_margin": _b((e.gm_db >= gm_db) & (e.gr_db <= -gm_db), o),
+        f"{prefix}stability": _b(e.stable, o),
+        f"{prefix}overshoot": o <= overshoot,
+    }
+
+
 def _nominal_ok(e: Evaluation, limit: float, t: Targets) -> tuple[np.ndarray, dict]:
     """(nb, nc) mask of the nominal targets, and per target its own mask (for reasons)."""
-    o = e.overshoot
-    masks = {
-        "phase_margin": _b(e.pm_deg >= t.pm_deg, o),
-        "gain_margin": _b((e.gm_db >= t.gm_db) & (e.gr_db <= -t.gm_db), o),
-        "stability": _b(e.stable, o),
-        "overshoot": o <= t.overshoot,
-        "deflection": e.peak_deflection <= limit * (1.0 + 1e-9),
-        "crossover": _b(~(e.w_gc > t.max_crossover), o),
-    }
-    ok = np.logical_and.reduce(list(masks.values()))
-    return ok, masks
+    masks = _target_masks(e, t.pm_deg, t.gm_db, t.overshoot)
+    masks["deflection"] = e.peak_deflection <= limit * (1.0 + 1e-9)
+    masks["crossover"] = _b(~(e.w_gc > t.max_crossover), e.overshoot)
+    return np.logical_and.reduce(list(masks.values())), masks
 
 
 def _robust_ok(e: Evaluation, t: Targets) -> tuple[np.ndarray, dict]:
-    o = e.overshoot
-    masks = {
-        "robust_phase_margin": _b(e.pm_deg >= t.robust_pm_deg, o),
-        "robust_gain_margin": _b((e.gm_db >= t.robust_gm_db) & (e.gr_db <= -t.robust_gm_db), o),
-        "robust_stability": _b(e.stable, o),
-        "robust_overshoot": o <= t.robust_overshoot,
-    }
+    """:func:`_nominal_ok` of the robust targets (one corner)."""
+    masks = _target_masks(e, t.robust_pm_deg, t.robust_gm_db, t.robust_overshoot, "robust_")
     return np.logical_and.reduce(list(masks.values())), masks
 
 
@@ -211,8 +217,16 @@ def _design(memo: Memo, nominal, corners, targets, betas, kp_grid, ki_grid) -> D
         worst, evals = _failing_corner(memo, corners, cand, targets)
         if worst is None:
             why = _limited_by(scn, nominal, active, cand, targets)
-            return Design(cand[0], cand[1], cand[2], cand[2] * F, True, why,
-                          active=tuple(active), corner_evaluations=tuple(evals))  # fmt: skip
+            return Design(
+                cand[0],
+                cand[1],
+                cand[2],
+                cand[2] * F,
+                True,
+                why,
+                active=tuple(active),
+                corner_evaluations=tuple(evals),
+            )
         if worst in active:
             break
         active.append(worst)
@@ -229,10 +243,18 @@ def seed_corners(corners: list[Variant]) -> list[Variant]:
         return []
     lo = {k: min(getattr(c, k) for c in corners) for k in _FIELDS}
     hi = {k: max(getattr(c, k) for c in corners) for k in _FIELDS}
-    strong = dict(control_power=hi["control_power"], damping=lo["damping"],
-                  static_stability=lo["static_stability"], delay=hi["delay"])  # fmt: skip
-    weak = dict(control_power=lo["control_power"], damping=lo["damping"],
-                static_stability=hi["static_stability"], delay=lo["delay"])  # fmt: skip
+    strong = dict(
+        control_power=hi["control_power"],
+        damping=lo["damping"],
+        static_stability=lo["static_stability"],
+        delay=hi["delay"],
+    )
+    weak = dict(
+        control_power=lo["control_power"],
+        damping=lo["damping"],
+        static_stability=hi["static_stability"],
+        delay=lo["delay"],
+    )
     return [
         Variant(**strong, servo_tau=hi["servo_tau"]),
         Variant(**strong, servo_tau=lo["servo_tau"]),
@@ -371,6 +393,15 @@ def _least_bad(memo: Memo, nominal, corners, kp, ki, betas, targets, active) -> 
         _, rm = _robust_ok(r, targets)
         misses += [k for k, m in rm.items() if not m[0, 0] and k not in misses]
     F = float(scn.ff[scn.loop])
-    return Design(float(kp[ic]), float(ki[ic]), float(betas[ib]), float(betas[ib]) * F, False,
-                  misses[0] if misses else "grid", tuple(misses), 0, active,
-                  tuple(evals))  # fmt: skip
+    return Design(
+        float(kp[ic]),
+        float(ki[ic]),
+        float(betas[ib]),
+        float(betas[ib]) * F,
+        False,
+        misses[0] if misses else "grid",
+        tuple(misses),
+        0,
+        active,
+        tuple(evals),
+    )

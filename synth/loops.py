@@ -241,8 +241,9 @@ def broken_loop_response(
     # Hessenberg form once, then O(k^2) per frequency (synth.kernels.hessenberg_responses)
     H, Q = hessenberg(np.ascontiguousarray(A))
     z = np.exp(1j * omega * plant.sample_time)
-    out = hessenberg_responses(H.astype(complex), (Q.T @ g).astype(complex),
-                               (C @ Q).astype(complex), z)  # fmt: skip
+    out = hessenberg_responses(
+        H.astype(complex), (Q.T @ g).astype(complex), (C @ Q).astype(complex), z
+    )
     out = out * (z**-L)[:, None]
     return out[:, 0], out[:, 1]
 
@@ -284,5 +285,4 @@ def margins(omega: np.ndarray, loops: np.ndarray, w_min: float = 0.0) -> dict[st
     :func:`synth.kernels.margin_rows`)."""
     loops = np.ascontiguousarray(np.atleast_2d(loops), dtype=complex)
     m = margin_rows(np.asarray(omega, float), loops, float(w_min))
-    return {"gm_db": m[:, 0], "pm_deg": m[:, 1], "w_pc": m[:, 2], "w_gc": m[:, 3],
-            "gr_db": m[:, 4]}  # fmt: skip
+    return {"gm_db": m[:, 0], "pm_deg": m[:, 1], "w_pc": m[:, 2], "w_gc": m[:, 3], "gr_db": m[:, 4]}

@@ -109,8 +109,9 @@ class PX4RateController:
         ei = np.where(self.sat_pos, np.minimum(e, 0.0), e)
         ei = np.where(self.sat_neg, np.maximum(ei, 0.0), ei)
         i_factor = np.maximum(0.0, 1.0 - (ei / I_FACTOR_RATE) ** 2)
-        self.integrator = np.clip(self.integrator + i_factor * g["I"] * ei * self.dt,
-                                  -g["IMAX"], g["IMAX"])  # fmt: skip
+        self.integrator = np.clip(
+            self.integrator + i_factor * g["I"] * ei * self.dt, -g["IMAX"], g["IMAX"]
+        )
         u = torque * s * s + self.trim
         self.unclipped = u
         out = np.clip(u, -1.0, 1.0)
@@ -133,8 +134,9 @@ class PX4AttitudeController:
         self.y_max = math.radians(p["FW_Y_RMAX"])
         self.v_min = float(p.get("FW_AIRSPD_STALL", p.get("FW_AIRSPD_MIN", 1.0)))
 
-    def update(self, roll: float, pitch: float, roll_sp: float, pitch_sp: float,
-               airspeed: float) -> np.ndarray:  # fmt: skip
+    def update(
+        self, roll: float, pitch: float, roll_sp: float, pitch_sp: float, airspeed: float
+    ) -> np.ndarray:
         """Body-rate set-points (3,) [rad/s] from attitude and set-points [rad]."""
         roll_rate = (roll_sp - roll) / self.r_tc
         pitch_rate = (pitch_sp - pitch) / self.p_tc
@@ -147,11 +149,13 @@ class PX4AttitudeController:
         p = roll_rate - math.sin(pitch) * yaw_rate
         q = math.cos(roll) * pitch_rate + math.cos(pitch) * math.sin(roll) * yaw_rate
         r = -math.sin(roll) * pitch_rate + math.cos(roll) * math.cos(pitch) * yaw_rate
-        return np.array([
-            min(max(p, -self.r_max), self.r_max),
-            min(max(q, -self.p_max_neg), self.p_max_pos),
-            min(max(r, -self.y_max), self.y_max),
-        ])  # fmt: skip
+        return np.array(
+            [
+                min(max(p, -self.r_max), self.r_max),
+                min(max(q, -self.p_max_neg), self.p_max_pos),
+                min(max(r, -self.y_max), self.y_max),
+            ]
+        )
 
 
 @dataclass

@@ -153,11 +153,19 @@ class SynthResult:
             rb = a.robust
             margins[name]["robust"] = {
                 k: (num(rb[k]) if isinstance(rb[k], float) else rb[k])
-                for k in ("corners", "worst_pm_deg", "worst_gm_db", "worst_overshoot",
-                          "worst_corner", "worst_corner_factors", "all_stable", "met",
-                          "failing_corners")
+                for k in (
+                    "corners",
+                    "worst_pm_deg",
+                    "worst_gm_db",
+                    "worst_overshoot",
+                    "worst_corner",
+                    "worst_corner_factors",
+                    "all_stable",
+                    "met",
+                    "failing_corners",
+                )
                 if k in rb
-            }  # fmt: skip
+            }
             margins[name]["targets_met"] = a.targets_met
             margins[name]["target_notes"] = list(a.target_notes)
             dist = a.disturbance
@@ -171,9 +179,10 @@ class SynthResult:
                 gains[name]["design_model"] = a.trade_model
                 step[name]["scenario"] = "coordinated_turn_entry"
                 step[name]["coordinated_turn"] = {
-                    k: num(v) for k, v in c.items()
+                    k: num(v)
+                    for k, v in c.items()
                     if isinstance(v, float) and not k.startswith(("single_loop", "dutch_roll"))
-                }  # fmt: skip
+                }
                 margins[name]["single_loop"] = {  # yaw loop alone, aileron fixed
                     "gain_margin_db": num(c["single_loop_gain_margin_db"]),
                     "phase_margin_deg": num(c["single_loop_phase_margin_deg"]),
@@ -184,12 +193,20 @@ class SynthResult:
                     "wn_open": num(c["dutch_roll_wn_open"]),
                     "wn_closed": num(c["dutch_roll_wn_closed"]),
                 }
-        design = {"law": self.law, "actuator_tau": self.actuator_tau,
-                  "sample_time": self.sample_time}  # fmt: skip
+        design = {
+            "law": self.law,
+            "actuator_tau": self.actuator_tau,
+            "sample_time": self.sample_time,
+        }
         if self.uncertainty is not None:
             design["uncertainty"] = self.uncertainty.to_json()
-        return {"gains": gains, "step": step, "margins": margins, "synth_errors": self.errors,
-                "design": design}  # fmt: skip
+        return {
+            "gains": gains,
+            "step": step,
+            "margins": margins,
+            "synth_errors": self.errors,
+            "design": design,
+        }
 
 
 def flatten(x: Any, prefix: str = "", out: dict | None = None) -> dict[str, Any]:

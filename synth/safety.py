@@ -45,8 +45,9 @@ def assess(aero, synth, errors: tuple[str, ...] = ()) -> SafetyVerdict:
     :class:`synth.result.SynthResult` or None, ``errors``: the pipeline's one-line errors)."""
     # an axis' error is listed once, below, as that axis not being designed
     axis_errors = tuple(f"{a}: " for a in (synth.errors if synth is not None else ()))
-    reasons = [f"analysis failed: {e}" for e in errors
-               if not (axis_errors and e.startswith(axis_errors))]  # fmt: skip
+    reasons = [
+        f"analysis failed: {e}" for e in errors if not (axis_errors and e.startswith(axis_errors))
+    ]
     warnings: list[str] = []
     if aero is None:
         if not reasons:

@@ -207,8 +207,21 @@ class Scenario:
             bad = ~stable[None] | ~np.isfinite(q["peak"])
             os_, peak = np.where(bad, np.inf, q["overshoot"]), np.where(bad, np.inf, q["peak"])
             dpk, drec = self.disturbance_quantities(y, stride)
-            out.append(Evaluation(mg["gm_db"], mg["pm_deg"], mg["gr_db"], mg["w_gc"], stable,
-                                  os_, peak, q["rise"], q["iae"], dpk, drec))  # fmt: skip
+            out.append(
+                Evaluation(
+                    mg["gm_db"],
+                    mg["pm_deg"],
+                    mg["gr_db"],
+                    mg["w_gc"],
+                    stable,
+                    os_,
+                    peak,
+                    q["rise"],
+                    q["iae"],
+                    dpk,
+                    drec,
+                )
+            )
         return out
 
     def _evaluate_turn(self, variants, kp, ki, betas, window, stride, mask) -> list[Evaluation]:
@@ -387,8 +400,16 @@ class Scenario:
             step[held:] -= y[: n - held, 0]
         Rx = self._Rx(p)[j]
         set_point = step[:, 2:] @ Rx + np.where(t < self.pulse - 1e-12, w[j], 0.0)
-        return (t, step[:, 0], set_point, step[:, 1], dist[:, 0], dist[:, 1], cl.poles[0],
-                step[:, 2:])  # fmt: skip
+        return (
+            t,
+            step[:, 0],
+            set_point,
+            step[:, 1],
+            dist[:, 0],
+            dist[:, 1],
+            cl.poles[0],
+            step[:, 2:],
+        )
 
 
 def _strided(A: np.ndarray, stride: int) -> tuple[np.ndarray, np.ndarray]:
@@ -434,8 +455,9 @@ def simulate_columns(A: np.ndarray, B: np.ndarray, n: int, rows: np.ndarray, str
     :func:`synth.kernels.propagate`)."""
     As, S = _strided(A, stride)
     SB = S @ B  # (nc, N, q)
-    return propagate(np.ascontiguousarray(As), np.ascontiguousarray(SB),
-                     np.asarray(rows, np.int64), int(n))  # fmt: skip
+    return propagate(
+        np.ascontiguousarray(As), np.ascontiguousarray(SB), np.asarray(rows, np.int64), int(n)
+    )
 
 
 def rate_loop_stable(poles: np.ndarray, sample_time: float) -> np.ndarray:
@@ -519,9 +541,14 @@ def slow_crossing(linear) -> float:
 
 
 def turn_entry(
-    linear, roll_gains: tuple[float, float, float], ff_yaw: float, turn_rate: float,
-    roll_rate: float, limit: float, Ts: float,
-) -> Scenario:  # fmt: skip
+    linear,
+    roll_gains: tuple[float, float, float],
+    ff_yaw: float,
+    turn_rate: float,
+    roll_rate: float,
+    limit: float,
+    Ts: float,
+) -> Scenario:
     """Yaw in the coordinated turn entry, the roll loop closed with ``roll_gains`` (ff, kp, ki)."""
     lat = linear.lat
     inputs = tuple(linear.lat_inputs)
