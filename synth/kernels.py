@@ -151,6 +151,19 @@ def hessenberg_responses(H: np.ndarray, b: np.ndarray, C: np.ndarray, z: np.ndar
 
 
 @numba.njit(**_JIT)
+def _reflect_columns(M: np.ndarray, v: np.ndarray, start: int, vn: float) -> None:
+    """``M <- M P`` in place, ``P = I - 2 v v^T / vn`` with ``v`` zero before ``start``."""
+    k = v.size
+    for i in range(M.shape[0]):
+        s = 0.0
+        for j in range(start, k):
+            s += M[i, j] * v[j]
+        s *= 2.0 / vn
+        for j in range(start, k):
+            M[i, j] -= s * v[j]
+
+
+@numba.njit(**_JIT)
 def hessenberg(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(H, Q)`` with ``A = Q H Q^T``, ``H`` upper Hessenberg, ``Q`` orthogonal (Householder
     reflections; a small real matrix)."""
@@ -185,20 +198,8 @@ def hessenberg(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             s *= 2.0 / vn
             for i in range(c + 1, k):
                 H[i, j] -= s * v[i]
-        for i in range(k):
-            s = 0.0
-            for j in range(c + 1, k):
-                s += H[i, j] * v[j]
-            s *= 2.0 / vn
-            for j in range(c + 1, k):
-                H[i, j] -= s * v[j]
-        for i in range(k):
-            s = 0.0
-            for j in range(c + 1, k):
-                s += Q[i, j] * v[j]
-            s *= 2.0 / vn
-            for j in range(c + 1, k):
-                Q[i, j] -= s * v[j]
+        _reflect_columns(H, v, c + 1, vn)
+        _reflect_columns(Q, v, c + 1, vn)
         for i in range(c + 2, k):
             H[i, c] = 0.0
     return H, Q

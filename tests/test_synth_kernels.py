@@ -12,7 +12,7 @@ from test_synth_support import synthetic_linear
 
 from synth import loops as L
 from synth import scenario as S
-from synth.kernels import margin_rows, propagate
+from synth.kernels import hessenberg, hessenberg_responses, margin_rows, propagate
 from synth.uncertainty import Uncertainty
 
 TS = 0.004
@@ -132,3 +132,21 @@ def test_strided_columns_equal_sample_by_sample_simulation(stride):
         Z = cl.A @ Z + Bu
     ref = np.stack(ref[::stride], axis=1)
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
+
+
+def test_hessenberg_reduction_and_its_frequency_responses():
+    """A = Q H Q^T with H upper Hessenberg and Q orthogonal; C (zI - H)^-1 b equal to a dense
+    solve at every z (the broken-loop responses)."""
+    rng = np.random.default_rng(11)
+    A = rng.normal(0, 0.4, (11, 11))
+    H, Q = hessenberg(A)
+    np.testing.assert_allclose(Q @ H @ Q.T, A, atol=1e-13)
+    np.testing.assert_allclose(Q.T @ Q, np.eye(11), atol=1e-13)
+    assert np.abs(np.tril(H, -2)).max() == 0.0
+    b, C = rng.normal(size=11), rng.normal(size=(2, 11))
+    z = np.exp(1j * np.geomspace(0.01, 3.1, 50))
+    got = hessenberg_responses(
+        H.astype(complex), (Q.T @ b).astype(complex), (C @ Q).astype(complex), z
+    )
+    ref = np.array([C @ np.linalg.solve(zz * np.eye(11) - A, b) for zz in z])
+    np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-12)
