@@ -21,7 +21,7 @@ import tomli_w
 from geometry.catalog import check_params, load_catalog, module_type
 from geometry.conventions import isa_density
 from geometry.errors import AssemblyError
-from geometry.fileio import atomic_write
+from geometry.fileio import atomic_write, read_text
 from geometry.strips import DEFAULT_DENSITY
 
 FORMAT = 1
@@ -286,14 +286,7 @@ def parse_assembly(text: str, source: str = "<string>") -> Assembly:
 
 def load_assembly(path: str | Path) -> Assembly:
     """Read and validate the assembly file ``path`` (never modifies it)."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise AssemblyError(f"cannot read: {e.strerror}", file=str(path)) from None
-    except UnicodeDecodeError:
-        raise AssemblyError("not a UTF-8 text file", file=str(path)) from None
-    return parse_assembly(text, str(path))
+    return parse_assembly(read_text(path, AssemblyError), str(path))
 
 
 # ------------------------------------------------------------------------------------------------

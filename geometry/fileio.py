@@ -5,7 +5,37 @@ from __future__ import annotations
 
 import os
 import secrets
+from collections.abc import Callable
 from pathlib import Path
+
+
+def read_text(path: str | os.PathLike, error: Callable[..., Exception]) -> str:
+    """Read the UTF-8 text file ``path`` (an assembly, a kit).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to read.
+    error : callable
+        The exception class to raise, called as ``error(message, file=str(path))`` (e.g.
+        ``AssemblyError``, ``KitError``), so a read failure is a one-line error naming the file.
+
+    Returns
+    -------
+    str
+        The file's text.
+
+    Raises
+    ------
+    error
+        The file cannot be read (``cannot read: <reason>``) or is not UTF-8 text.
+    """
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except OSError as e:
+        raise error(f"cannot read: {e.strerror}", file=str(path)) from None
+    except UnicodeDecodeError:
+        raise error("not a UTF-8 text file", file=str(path)) from None
 
 
 def _create_temp(path: Path) -> tuple[int, Path]:

@@ -43,6 +43,7 @@ from geometry.assembly import (
     validate,
 )
 from geometry.errors import AssemblyError, StripsynthError
+from geometry.fileio import read_text
 
 FORMAT = 1
 TOP_KEYS = ("format", "name", "bases", "vary")
@@ -390,11 +391,4 @@ def _check_axis_values(kit: Kit) -> None:
 
 def load_kit(path: str | Path) -> Kit:
     """Read and validate the kit file ``path`` (never modifies it or its bases)."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise KitError(f"cannot read: {e.strerror}", file=str(path)) from None
-    except UnicodeDecodeError:
-        raise KitError("not a UTF-8 text file", file=str(path)) from None
-    return parse_kit(text, str(path))
+    return parse_kit(read_text(path, KitError), str(path))
