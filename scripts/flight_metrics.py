@@ -12,14 +12,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
+
+from docgen import REFERENCE
 
 from app.fly import fly
 from app.pipeline import run_pipeline
 from geometry.assembly import load_assembly
-
-ROOT = Path(__file__).resolve().parents[1]
-AIRCRAFT = ("3seg_twin", "5seg_twin", "5seg_vtail")
 
 
 def main() -> None:
@@ -38,8 +36,9 @@ def main() -> None:
             "p-turb std [rad/s] |", "|---|---|---|---|---|"]  # fmt: skip
     turb = ["| aircraft | max bank [deg] | max pitch from trim [deg] | rms rate [deg/s] | "
             "at a limit [s] |", "|---|---|---|---|---|"]  # fmt: skip
-    for name in AIRCRAFT:
-        pipe = run_pipeline(load_assembly(ROOT / "assets" / "aircraft" / f"{name}.toml"))
+    for path in REFERENCE:
+        name = path.stem
+        pipe = run_pipeline(load_assembly(path))
         rep = fly(pipe, turbulence="moderate", amplitude=args.amplitude, stem=name)
         docs[name] = rep.to_json()
         t = rep.trim

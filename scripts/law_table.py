@@ -13,17 +13,16 @@ counts, per column, where ours is at least as good.
 
 from __future__ import annotations
 
-import argparse
 import datetime
 import math
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from docgen import EXAMPLES, ROOT, VALIDATION, doc_parser, selected, splice
+
 sys.path.insert(0, str(ROOT))
 
-FILES = sorted((ROOT / "assets" / "aircraft").glob("*.toml"))
-FILES += sorted((ROOT / "tests" / "data" / "validation").glob("*.toml"))
+FILES = EXAMPLES + VALIDATION
 BEGIN, END = "<!-- law-table:begin -->", "<!-- law-table:end -->"
 #: (column, extractor, larger is better)
 COLUMNS = (
@@ -107,20 +106,10 @@ def table(files) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=str(ROOT / "docs" / "autopilot.md"))
-    ap.add_argument("--only", nargs="*", help="aircraft file stems")
-    args = ap.parse_args(argv)
-    files = [p for p in FILES if not args.only or p.stem in args.only]
-    block = table(files)
+    args = doc_parser(__doc__.splitlines()[0], ROOT / "docs" / "autopilot.md").parse_args(argv)
+    block = table(selected(FILES, args.only))
     out = Path(args.out)
-    text = out.read_text() if out.exists() else ""
-    if BEGIN in text and END in text:
-        pre, rest = text.split(BEGIN, 1)
-        _, post = rest.split(END, 1)
-        text = f"{pre}{BEGIN}\n{block}\n{END}{post}"
-    else:
-        text = f"{text}\n{BEGIN}\n{block}\n{END}\n"
+    text = splice(out.read_text() if out.exists() else "", block, BEGIN, END)
     from geometry.fileio import atomic_write
 
     atomic_write(out, text)

@@ -11,13 +11,13 @@ trim and static margin, and the rate-loop gains designed from each model and fro
 
 from __future__ import annotations
 
-import argparse
 import datetime
 import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from docgen import REFERENCE, ROOT, VALIDATION, doc_parser, selected
+
 sys.path.insert(0, str(ROOT))
 
 from aero.analysis import analyze  # noqa: E402
@@ -28,10 +28,7 @@ from geometry.assembly import load_assembly  # noqa: E402
 from geometry.fileio import atomic_write  # noqa: E402
 
 TARGET_PCT = 10.0
-FILES = [
-    ROOT / "assets" / "aircraft" / f"{n}.toml" for n in ("3seg_twin", "5seg_twin", "5seg_vtail")
-]
-FILES += sorted((ROOT / "tests" / "data" / "validation").glob("*.toml"))
+FILES = REFERENCE + VALIDATION
 
 
 def _pct(r) -> str:
@@ -206,11 +203,8 @@ DISCUSSION = """## Discussion
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=str(ROOT / "docs" / "validation.md"))
-    ap.add_argument("--only", nargs="*", help="file stems to run (default: all)")
-    args = ap.parse_args(argv)
-    files = [f for f in FILES if not args.only or f.stem in args.only]
+    args = doc_parser(__doc__.splitlines()[0], ROOT / "docs" / "validation.md").parse_args(argv)
+    files = selected(FILES, args.only)
     results = []
     for f in files:
         res = run_one(f)
