@@ -246,6 +246,56 @@ def _components(aircraft: Aircraft) -> dict[int, int]:
     return {i: roots[find(i)] for i in range(n)}
 
 
+def _component_ids(aircraft: Aircraft, components: str) -> dict[int, int]:
+    """AVL component index (from 1) per panel index: ``"connected"`` or ``"surface"``."""
+    if components == "connected":
+        return _components(aircraft)
+    if components == "surface":
+        ids = {
+            sid: k + 1 for k, sid in enumerate(dict.fromkeys(p.surface_id for p in aircraft.panels))
+        }
+        return {i: ids[p.surface_id] for i, p in enumerate(aircraft.panels)}
+    raise ValueError(f"components must be 'connected' or 'surface', not {components!r}")
+
+
+def _panel_sections(
+    p: Panel,
+    strips: float,
+    tips: tuple[bool, bool],
+    attached: list[float],
+    *,
+    tip_fraction: float,
+    min_span: int,
+    sspace: float,
+) -> list[tuple[np.ndarray, float, int, float]]:
+    """The AVL sections a panel starts: ``(LE [m, body axes], chord [m], nspan, sspace)`` each.
+
+    Breakpoints along the panel are the attachments of other panels (``attached``, fractions of
+    its length) and, at a free tip (``tips``: start, end), a short sine-spaced interval bunched
+    at the tip (+sine bunches at an interval's start, -sine at its end).  ``strips`` is the
+    panel's strip count at uniform density; each interval gets its share (at least
+    ``min_span``, 3 in a tip interval at twice the density).
+    """
+    a, b = np.asarray(p.le_start, float), np.asarray(p.le_end, float)
+    tip0, tip1 = tips
+    lo, hi = (tip_fraction if tip0 else 0.0), (1 - tip_fraction if tip1 else 1.0)
+    inner = sorted({round(t, 6) for t in attached if lo + 1e-3 < t < hi - 1e-3})
+    brk = [0.0] + ([lo] if tip0 else []) + inner + ([hi] if tip1 else []) + [1.0]
+    cuts = []
+    for k in range(len(brk) - 1):
+        f0, f1 = brk[k], brk[k + 1]
+        if tip0 and k == 0:
+            cuts.append((f0, max(3, math.ceil(2 * strips * (f1 - f0))), 2.0))
+        elif tip1 and k == len(brk) - 2:
+            cuts.append((f0, max(3, math.ceil(2 * strips * (f1 - f0))), -2.0))
+        else:
+            cuts.append((f0, max(min_span, math.ceil(strips * (f1 - f0) - 1e-9)), sspace))
+    return [
+        (a + f * (b - a), p.chord_start + f * (p.chord_end - p.chord_start), nn, sp)
+        for f, nn, sp in cuts
+    ]
+
+
 def avl_model(
     aircraft: Aircraft,
     *,
@@ -264,16 +314,45 @@ def avl_model(
 ) -> AvlModel:
     """Build the AVL model of ``aircraft`` (see the module docstring for the choices).
 
-    ``density_by_kind``: strips per metre per panel kind ("wing", "horizontal", "vertical",
-    "vtail"), overriding ``nspan_density``; default :data:`DEFAULT_DENSITY_BY_KIND` for tails.
-    ``components``: "connected" (default: touching panels, e.g. a fin on its tailplane, form
-    one AVL component) or "surface" (one component per ``surface_id``; AVL then applies its
-    finite vortex core between fin and tailplane, which suppresses the endplate effect and
-    does not converge with the lattice — kept only to show the sensitivity, docs/avl.md).
-    ``cspace``: AVL chordwise spacing parameter (1 cosine, 0 uniform).
-    ``tip_fraction``: length of the extra sine-spaced interval at each free tip, as a fraction
-    of that panel's length (0 disables it).  ``airfoil_dir``: where the assembly's own airfoil
-    files live (geometry.airfoils search order).
+    Parameters
+    ----------
+    aircraft : Aircraft
+        The aircraft in body axes.
+    section_data : mapping of str to SectionData, optional
+        Per airfoil name; when given, each section gets ``CLAF = cl_alpha / 2 pi``.
+    mass : MassProperties, optional
+        Its CG is the reference point (default: the origin).
+    nchord : int
+        Chordwise vortices per surface (1 to :data:`MAX_CHORDWISE`).
+    nspan_density : float
+        Spanwise strips per metre of panel length [1/m].
+    spacing : {"uniform", "cosine"}
+        Spanwise spacing within an interval.
+    min_span : int
+        Fewest strips in an interval.
+    tip_fraction : float
+        Length of the extra sine-spaced interval at each free tip, as a fraction of that
+        panel's length (0 disables it).
+    cspace : float
+        AVL's chordwise spacing parameter (1 cosine, 0 uniform).
+    density_by_kind : mapping of str to float, optional
+        Strips per metre [1/m] per panel kind ("wing", "horizontal", "vertical", "vtail"),
+        overriding ``nspan_density``; default :data:`DEFAULT_DENSITY_BY_KIND` for tails.
+    components : {"connected", "surface"}
+        "connected" (default): touching panels, e.g. a fin on its tailplane, form one AVL
+        component; "surface": one component per ``surface_id`` (AVL then applies its finite
+        vortex core between fin and tailplane, which suppresses the endplate effect and does
+        not converge with the lattice; kept only to show the sensitivity, docs/avl.md).
+    cdp : float
+        AVL's profile drag coefficient ``CDp``.
+    airfoil_dir : str or Path, optional
+        Where the assembly's own airfoil files live (geometry.airfoils search order).
+
+    Returns
+    -------
+    AvlModel
+        Surfaces, sections, reference values and airfoil coordinates; not yet checked against
+        AVL's limits (:meth:`AvlModel.check_limits`).
     """
     if spacing not in _SPACE:
         raise ValueError(f"spacing must be one of {sorted(_SPACE)}, not {spacing!r}")
@@ -285,15 +364,7 @@ def avl_model(
     dens = dict(DEFAULT_DENSITY_BY_KIND if density_by_kind is None else density_by_kind)
     free = _free_ends(aircraft) if tip_fraction > 0 else set()
     attached = _attachments(aircraft)
-    if components == "connected":
-        comp = _components(aircraft)
-    elif components == "surface":
-        ids = {
-            sid: k + 1 for k, sid in enumerate(dict.fromkeys(p.surface_id for p in aircraft.panels))
-        }
-        comp = {i: ids[p.surface_id] for i, p in enumerate(aircraft.panels)}
-    else:
-        raise ValueError(f"components must be 'connected' or 'surface', not {components!r}")
+    comp = _component_ids(aircraft, components)
     airfoils: dict[str, np.ndarray] = {}
 
     def claf(name: str) -> float | None:
@@ -313,28 +384,15 @@ def avl_model(
         common = dict(ainc_deg=float(p0.incidence_deg), airfoil=stem, claf=claf(p0.airfoil))
         pts: list[tuple[np.ndarray, float, int, float]] = []  # (LE, chord, nspan, sspace)
         for i, p in zip(run, panels, strict=True):
-            a, b = np.asarray(p.le_start, float), np.asarray(p.le_end, float)
-            n = dens.get(p.kind, nspan_density) * p.length  # strips at uniform density
-            tip0, tip1 = (i, 0) in free, (i, 1) in free
-            # breakpoints along the panel: attachments of other panels, and at a free tip a
-            # short sine-spaced interval bunched at the tip (+sine bunches at an interval's
-            # start, -sine at its end)
-            lo, hi = (tip_fraction if tip0 else 0.0), (1 - tip_fraction if tip1 else 1.0)
-            inner = sorted({round(t, 6) for t in attached.get(i, []) if lo + 1e-3 < t < hi - 1e-3})
-            brk = [0.0] + ([lo] if tip0 else []) + inner + ([hi] if tip1 else []) + [1.0]
-            cuts = []
-            for k in range(len(brk) - 1):
-                f0, f1 = brk[k], brk[k + 1]
-                if tip0 and k == 0:
-                    cuts.append((f0, max(3, math.ceil(2 * n * (f1 - f0))), 2.0))
-                elif tip1 and k == len(brk) - 2:
-                    cuts.append((f0, max(3, math.ceil(2 * n * (f1 - f0))), -2.0))
-                else:
-                    cuts.append((f0, max(min_span, math.ceil(n * (f1 - f0) - 1e-9)), sspace))
-            for f, nn, sp in cuts:
-                pts.append(
-                    (a + f * (b - a), p.chord_start + f * (p.chord_end - p.chord_start), nn, sp)
-                )
+            pts += _panel_sections(
+                p,
+                dens.get(p.kind, nspan_density) * p.length,
+                ((i, 0) in free, (i, 1) in free),
+                attached.get(i, []),
+                tip_fraction=tip_fraction,
+                min_span=min_span,
+                sspace=sspace,
+            )
         pl = panels[-1]
         pts.append((np.asarray(pl.le_end, float), pl.chord_end, 0, sspace))
         sections = [
@@ -348,18 +406,13 @@ def avl_model(
         )
         surfaces.append(
             AvlSurface(
-                _stem(name),
-                comp[run[0]],
-                int(nchord),
-                float(cspace),
-                tuple(sections),
-                tuple(run),
-            )  # fmt: skip
+                _stem(name), comp[run[0]], int(nchord), float(cspace), tuple(sections), tuple(run)
+            )
         )
 
     ref = aircraft.reference
     xyz_ref = to_avl_axes(mass.cg) if mass is not None else (0.0, 0.0, 0.0)
-    model = AvlModel(
+    return AvlModel(
         title=aircraft.name or "stripsynth",
         sref=float(ref.S),
         cref=float(ref.c),
@@ -369,7 +422,6 @@ def avl_model(
         surfaces=tuple(surfaces),
         airfoils=airfoils,
     )
-    return model
 
 
 def _f(v: float) -> str:
@@ -451,34 +503,27 @@ def mass_text(mass: MassProperties, *, density: float = 1.225, g: float = G0) ->
     )
 
 
-def avl_text(
-    aircraft: Aircraft,
-    *,
-    section_data: Mapping[str, SectionData] | None = None,
-    mass: MassProperties | None = None,
-    nchord: int = DEFAULT_NCHORD,
-    nspan_density: float = DEFAULT_SPAN_DENSITY,
-    spacing: str = "uniform",
-    cdp: float = 0.0,
-    **kw,
-) -> str:
-    """The ``.avl`` text of ``aircraft`` (arguments as :func:`write_avl`)."""
-    return render(
-        avl_model(
-            aircraft,
-            section_data=section_data,
-            mass=mass,
-            nchord=nchord,
-            nspan_density=nspan_density,
-            spacing=spacing,
-            cdp=cdp,
-            **kw,
-        )  # fmt: skip
-    )
+def avl_text(aircraft: Aircraft, **kw) -> str:
+    """The ``.avl`` text of ``aircraft``.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+        The aircraft in body axes.
+    **kw
+        :func:`avl_model`'s keyword arguments.
+
+    Returns
+    -------
+    str
+        The geometry file (:func:`render`).
+    """
+    return render(avl_model(aircraft, **kw))
 
 
-def write_model(model: AvlModel, path: str | Path, *, mass: MassProperties | None = None,
-                density: float = 1.225) -> list[Path]:  # fmt: skip
+def write_model(
+    model: AvlModel, path: str | Path, *, mass: MassProperties | None = None, density: float = 1.225
+) -> list[Path]:
     """Write ``model`` to ``path`` (+ airfoil ``.dat`` beside it, + ``.mass``); atomic."""
     model.check_limits()
     path = Path(path)
@@ -501,20 +546,35 @@ def write_avl(
     aircraft: Aircraft,
     path: str | Path,
     *,
-    section_data: Mapping[str, SectionData] | None = None,
     mass: MassProperties | None = None,
-    nchord: int = DEFAULT_NCHORD,
-    nspan_density: float = DEFAULT_SPAN_DENSITY,
-    spacing: str = "uniform",
-    cdp: float = 0.0,
     density: float = 1.225,
     **kw,
 ) -> list[Path]:
-    """Write ``aircraft`` as ``path`` (``.avl``), its airfoil files beside it and, when ``mass``
-    is given, ``<stem>.mass`` (CG as reference point).  Returns the written paths, ``.avl`` first.
+    """Write ``aircraft`` as an AVL geometry file, its airfoil files beside it and its mass file.
 
-    Raises :class:`AvlExportError` when the lattice would exceed AVL's array limits.
+    Parameters
+    ----------
+    aircraft : Aircraft
+        The aircraft in body axes.
+    path : str or Path
+        The ``.avl`` file; the airfoil ``.dat`` files go beside it.
+    mass : MassProperties, optional
+        When given, ``<stem>.mass`` is written too, and the CG is the reference point.
+    density : float
+        Air density in the ``.mass`` file [kg/m^3].
+    **kw
+        :func:`avl_model`'s other keyword arguments (``section_data``, ``nchord``,
+        ``nspan_density``, ``spacing``, ``cdp``, ...).
+
+    Returns
+    -------
+    list of Path
+        The written files, ``.avl`` first.
+
+    Raises
+    ------
+    AvlExportError
+        The lattice would exceed AVL's array limits.
     """
-    model = avl_model(aircraft, section_data=section_data, mass=mass, nchord=nchord,
-                      nspan_density=nspan_density, spacing=spacing, cdp=cdp, **kw)  # fmt: skip
+    model = avl_model(aircraft, mass=mass, **kw)
     return write_model(model, path, mass=mass, density=density)
