@@ -372,8 +372,12 @@ class Simulator:
     def fly(self, name: str, seconds: float, setpoint) -> History:
         """Run ``seconds`` from the current state; ``setpoint(t, state) -> (rate_sp (3,), mask
         (3,) bool)``: axes with mask False get their trim only."""
+        from aero.jsbsim_model import TORQUE_TO_COMMAND
+
         f = self.fdm
         self._move_trim()
+        # torque convention -> JSBSim's commands (pitch: nose-down positive)
+        commands = [(prop, sign, AXIS_INDEX[ax]) for ax, (prop, sign) in TORQUE_TO_COMMAND.items()]
         n = int(round(seconds / DT))
         rec = {k: np.zeros((n, 3)) for k in ("rate", "sp", "att", "u")}
         sc = {k: np.zeros(n) for k in ("V", "h", "alpha", "beta")}
@@ -388,9 +392,8 @@ class Simulator:
             un = self.unallocated(u)  # the allocator's saturation flags, next sample
             self.rate.set_saturation(self.rate.sat_pos | (un > 1e-9),
                                      self.rate.sat_neg | (un < -1e-9))  # fmt: skip
-            f["fcs/aileron-cmd-norm"] = u[0]
-            f["fcs/elevator-cmd-norm"] = -u[1]  # torque convention -> nose-down positive
-            f["fcs/rudder-cmd-norm"] = u[2]
+            for prop, sign, k in commands:
+                f[prop] = sign * u[k]
             rec["rate"][i], rec["sp"][i], rec["att"][i], rec["u"][i] = st["rate"], sp, st["att"], u
             sc["V"][i] = st["V"]
             sc["h"][i] = f["position/h-sl-ft"] * FT
@@ -427,12 +430,36 @@ def _crossing(t: np.ndarray, y: np.ndarray, level: float) -> float:
     return float(t[k - 1] + (level - y[k - 1]) / (y[k] - y[k - 1]) * (t[k] - t[k - 1]))
 
 
-def step_metrics(t: np.ndarray, y: np.ndarray, target: float) -> tuple[float, float, float]:
-    """(peak, rise 10-90 % [s], overshoot [%]) of ``y`` tracking ``target`` > 0.
+def interpolated_step_metrics(
+    t: np.ndarray, y: np.ndarray, target: float
+) -> tuple[float, float, float]:
+    """Peak, 10-90 % rise time and overshoot of one response, crossings interpolated.
 
-    The same definitions as ``control.step_info`` with ``yfinal = target``, but the crossings are
-    interpolated between samples: the 250 Hz histories and the synthesis' 1000-point grids then
-    measure the same rise time (sample-quantised rise times differ by up to 4 ms)."""
+    The same definitions as ``control.step_info`` with ``yfinal = target``, but the 10 % and
+    90 % crossings are interpolated between samples.  That is why this is not
+    ``synth.scenario.step_metrics``: that one takes the first sample at or above each level,
+    which is right on the synthesis' own grid but would make the 250 Hz JSBSim histories and
+    the 1000-point linear responses differ by up to 4 ms of sample quantisation; here both are
+    measured the same way.  It also returns the peak, which the flight tables print.
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times [s], increasing.
+    y : ndarray
+        The response at ``t`` (rate [rad/s], from its initial value).
+    target : float
+        The commanded step (> 0, same unit as ``y``).
+
+    Returns
+    -------
+    peak : float
+        Largest ``y`` (nan for an empty response).
+    rise : float
+        10-90 % rise time [s] (inf if ``y`` never reaches 90 % of ``target``).
+    overshoot : float
+        ``max(0, 100 (peak / target - 1))`` [%].
+    """
     peak = float(np.max(y)) if y.size else math.nan
     rise = _crossing(t, y, 0.9 * target) - _crossing(t, y, 0.1 * target)
     over = max(0.0, 100.0 * (peak / target - 1.0))
@@ -449,9 +476,9 @@ def _compare(axis: str, hist: History, full, amplitude: float, target: float) ->
     t_end = min(float(full.t[-1]), float(hist.t[-1]))
     m = hist.t <= t_end + 1e-9
     y = hist.rate[m, i] - hist.rate[0, i]
-    peak, rise, over = step_metrics(hist.t[m], y, target)
+    peak, rise, over = interpolated_step_metrics(hist.t[m], y, target)
     ml = full.t <= t_end + 1e-9
-    lpeak, lrise, lover = step_metrics(full.t[ml], full.rate[ml] * amplitude, target)
+    lpeak, lrise, lover = interpolated_step_metrics(full.t[ml], full.rate[ml] * amplitude, target)
     return StepMetrics(
         axis=axis,
         command=float(target),
@@ -687,6 +714,28 @@ def history_figure(h: History):
     return fig
 
 
+def _step_cells(m: StepMetrics, width: str = "") -> list[str]:
+    """One step maneuver's numbers as table cells, ``width`` characters each (e.g. "9").
+
+    Command, peak JSBSim / linear [deg/s], rise JSBSim / linear [s], overshoot JSBSim / linear
+    [%], max deflection [deg]; a measure that is not finite (never reached) is "-".
+    """
+
+    def num(x: float, fmt: str) -> str:
+        return format(x, width + fmt) if np.isfinite(x) else "-"
+
+    return [
+        format(math.degrees(m.command), width + ".1f"),
+        num(math.degrees(m.peak_nonlinear), ".1f"),
+        num(math.degrees(m.peak_linear), ".1f"),
+        num(m.rise_nonlinear, ".3f"),
+        num(m.rise_linear, ".3f"),
+        num(m.overshoot_nonlinear, ".0f"),
+        num(m.overshoot_linear, ".0f"),
+        format(m.max_deflection_deg, width + ".1f"),
+    ]
+
+
 def summary_text(report: FlightReport) -> str:
     """Plain-text table of a :class:`FlightReport` (CLI and report)."""
     tr = report.trim
@@ -698,17 +747,8 @@ def summary_text(report: FlightReport) -> str:
         f"{'over NL':>9}{'over lin':>9}{'max defl':>9}",
         f"{'':<11}{'deg/s':>9}{'deg/s':>9}{'deg/s':>9}{'s':>9}{'s':>9}{'%':>9}{'%':>9}{'deg':>9}",
     ]
-
-    def f(x, fmt):
-        return format(x, fmt) if np.isfinite(x) else "-"
-
     for name, m in report.steps.items():
-        lines.append(
-            f"{name:<11}{math.degrees(m.command):>9.1f}{f(math.degrees(m.peak_nonlinear), '9.1f')}"
-            f"{f(math.degrees(m.peak_linear), '9.1f')}{f(m.rise_nonlinear, '9.3f')}"
-            f"{f(m.rise_linear, '9.3f')}{f(m.overshoot_nonlinear, '9.0f')}"
-            f"{f(m.overshoot_linear, '9.0f')}{m.max_deflection_deg:>9.1f}"
-        )
+        lines.append(f"{name:<11}" + "".join(_step_cells(m, width="9")))
     if report.doublets:
         d = report.doublets
         lines.append(f"doublets: max deflection {d['max_deflection_deg']:.1f} deg, at a limit "
@@ -768,15 +808,9 @@ def markdown_table(report: FlightReport) -> str:
     rows = ["| maneuver | step [deg/s] | peak JSBSim / linear [deg/s] | rise JSBSim / linear [s] "
             "| overshoot JSBSim / linear [%] | max deflection [deg] |",
             "|---|---|---|---|---|---|"]  # fmt: skip
-
-    def f(x, fmt):
-        return format(x, fmt) if np.isfinite(x) else "-"
-
     for name, m in report.steps.items():
+        c = _step_cells(m)
         rows.append(
-            f"| {name} | {math.degrees(m.command):.1f} | {f(math.degrees(m.peak_nonlinear), '.1f')}"
-            f" / {f(math.degrees(m.peak_linear), '.1f')} | {f(m.rise_nonlinear, '.3f')} / "
-            f"{f(m.rise_linear, '.3f')} | {f(m.overshoot_nonlinear, '.0f')} / "
-            f"{f(m.overshoot_linear, '.0f')} | {m.max_deflection_deg:.1f} |"
+            f"| {name} | {c[0]} | {c[1]} / {c[2]} | {c[3]} / {c[4]} | {c[5]} / {c[6]} | {c[7]} |"
         )
     return "\n".join(rows)
