@@ -32,7 +32,6 @@ from geometry.conventions import G0
 STATES = ("u", "v", "w", "p", "q", "r", "phi", "theta")
 LON = ("u", "w", "q", "theta")
 LAT = ("v", "p", "r", "phi")
-STEP = 1e-4  # relative to V for velocities, rad/s * V/b-ish scale for rates (see below)
 
 
 def linear_states(airspeed: float, alpha0: float, controls0: np.ndarray, span: float):
@@ -72,14 +71,6 @@ def _rhs(x: np.ndarray, force: np.ndarray, moment: np.ndarray, mass, inertia, th
     dphi = p + (q * np.sin(phi) + r * np.cos(phi)) * np.tan(th)
     dth = q * np.cos(phi) - r * np.sin(phi)
     return np.column_stack([du, dv, dw, dom, dphi, dth])
-
-
-def linearize(model, trim_pt, airspeed, mass, inertia, ref, input_names) -> LinearModel:
-    """The full linear model from one batched evaluation of ``model`` (see module docstring)."""
-    vel, om, ctl, steps = linear_states(airspeed, trim_pt.alpha, trim_pt.controls, ref.b)
-    ld = model.evaluate(vel, om, ctl)
-    return linear_from_loads(ld.force, ld.moment, vel, om, steps, trim_pt, airspeed, mass,
-                             inertia, input_names)  # fmt: skip
 
 
 def linear_from_loads(force, moment, vel, om, steps, trim_pt, airspeed, mass, inertia, inputs):

@@ -263,12 +263,6 @@ def aircraft_points(aircraft: Aircraft, body_to_world: np.ndarray | None = None)
     return np.asarray(pts) @ r.T
 
 
-def aircraft_bounds(aircraft: Aircraft, body_to_world: np.ndarray | None = None):
-    """World-space axis-aligned bounds ``(lo, hi)`` of :func:`aircraft_points`."""
-    pts = aircraft_points(aircraft, body_to_world)
-    return pts.min(axis=0), pts.max(axis=0)
-
-
 def project(points: np.ndarray, position, wxyz, fov: float, size: tuple[int, int]) -> np.ndarray:
     """Pixel coordinates ``(N, 2)`` of world ``points`` for a viser camera (OpenCV convention:
     camera x right, y down, z forward); ``size`` is (width, height) of the canvas."""

@@ -31,7 +31,6 @@ _AXIS_LABELS = {
     "side": ("x [m] (nose →)", "−z [m] (up)"),
     "front": ("−y [m] (seen from ahead: right wing ←)", "−z [m] (up)"),
 }
-VIEW_NAMES: tuple[str, ...] = tuple(_PROJ)
 
 SURFACE_COLOR = "#9db4c8"  # lifting surfaces
 CONTROL_COLOR = "#e8a33d"  # control surfaces

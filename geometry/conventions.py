@@ -70,26 +70,14 @@ import numpy as np
 
 G0 = 9.80665  # m/s^2, standard gravity
 RHO_SEA_LEVEL = 1.225  # kg/m^3, ISA sea level
-MU_SEA_LEVEL = 1.789e-5  # Pa s, ISA sea-level dynamic viscosity
 
 #: Control inputs a strip can respond to, in the order used for arrays and state-space inputs.
 CONTROL_INPUTS: tuple[str, ...] = ("aileron", "elevator", "rudder", "flap")
-
-#: Which inputs each control-surface type serves.
-CONTROL_FUNCTIONS: dict[str, tuple[str, ...]] = {
-    "aileron": ("aileron",),
-    "flap": ("flap",),
-    "elevon": ("elevator", "aileron"),
-    "elevator": ("elevator",),
-    "rudder": ("rudder",),
-    "ruddervator": ("elevator", "rudder"),
-}
 
 #: Body-axis unit vectors.
 X_AXIS = np.array([1.0, 0.0, 0.0])
 Y_AXIS = np.array([0.0, 1.0, 0.0])
 Z_AXIS = np.array([0.0, 0.0, 1.0])
-UP = -Z_AXIS
 #: Direction of the free stream past the aircraft in cruise (air moves aft): wakes trail along it.
 AFT = -X_AXIS
 
@@ -119,12 +107,6 @@ def isa_viscosity(altitude: float) -> float:
 def reynolds(airspeed: float, chord, density: float, altitude: float = 0.0):
     """Chord Reynolds number for ``airspeed`` [m/s], ``chord`` [m], ``density`` [kg/m^3]."""
     return density * airspeed * np.asarray(chord) / isa_viscosity(altitude)
-
-
-def rotation_x(angle: float) -> np.ndarray:
-    """Right-hand rotation matrix about body x by ``angle`` [rad]."""
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def rotation_y(angle: float) -> np.ndarray:
