@@ -1,8 +1,10 @@
-"""Shared fixtures: the shipped reference aircraft."""
+"""Shared fixtures and helpers: the shipped reference aircraft, the GUI app, warm timings."""
 
 from __future__ import annotations
 
 import os
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -46,3 +48,23 @@ def asm3():
     from geometry.assembly import load_assembly
 
     return load_assembly(AIRCRAFT_DIR / "3seg_twin.toml")
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory):
+    """The GUI app (default aircraft, recovery in a temporary directory), idle; one a module."""
+    from app.recovery import RecoveryStore
+    from app.server import create_app
+
+    a = create_app(recovery=RecoveryStore(tmp_path_factory.mktemp("recovery")))
+    assert a.wait_idle(120)
+    yield a
+    a.stop()
+
+
+def mean_seconds(fn: Callable[[], object], repeat: int) -> float:
+    """Mean wall time [s] of ``repeat`` calls of ``fn`` (warm it up first: this times only)."""
+    t0 = time.perf_counter()
+    for _ in range(repeat):
+        fn()
+    return (time.perf_counter() - t0) / repeat

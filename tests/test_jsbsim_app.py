@@ -3,20 +3,6 @@
 
 from __future__ import annotations
 
-import pytest
-
-from app.recovery import RecoveryStore
-from app.server import create_app
-
-
-@pytest.fixture(scope="module")
-def app(tmp_path_factory):
-    store = RecoveryStore(tmp_path_factory.mktemp("recovery"))
-    a = create_app(recovery=store)
-    assert a.wait_idle(120)
-    yield a
-    a.stop()
-
 
 def test_flight_tab_flies_on_demand(app):
     tab = app.panels.flight_tab

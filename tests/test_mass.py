@@ -4,12 +4,12 @@ symmetry, module bookkeeping, sign of Ixz, warm timing."""
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
+from conftest import mean_seconds
 
 from geometry import mass as MP
 from geometry import mesh as M
@@ -204,6 +204,7 @@ def test_no_mass_is_clear_error():
 @pytest.mark.parametrize("path", REFERENCE, ids=[p.stem for p in REFERENCE])
 def test_reference_aircraft_mass(path):
     from geometry import assembly, layout
+
     ac = layout.build_aircraft(assembly.load_assembly(path))
     mp = MP.mass_properties(ac)
     expect = sum(
@@ -221,8 +222,5 @@ def test_warm_mass_properties_fast():
 
     ac = five_segment_twin()
     MP.mass_properties(ac)
-    t0 = time.perf_counter()
-    for _ in range(50):
-        MP.mass_properties(ac)
-    dt = (time.perf_counter() - t0) / 50
+    dt = mean_seconds(lambda: MP.mass_properties(ac), 50)
     assert dt < 0.005, f"{dt * 1e3:.2f} ms"

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import trimesh
+from conftest import mean_seconds
 
 from geometry import mesh as M
 from geometry.aircraft import Aircraft, Body, ControlSurface, Panel, Reference
@@ -116,6 +116,7 @@ def twin(extra_point_masses=()) -> Aircraft:
 
 def reference_aircraft(path: Path) -> Aircraft:
     from geometry import assembly, layout
+
     return layout.build_aircraft(assembly.load_assembly(path))
 
 
@@ -382,11 +383,12 @@ def test_warm_meshing_is_fast():
     """GUI budget: < 20 ms to mesh the 5-segment twin-tail aircraft after warm-up."""
     ac = five_segment_twin()
     M.aircraft_mesh(ac)
-    t0 = time.perf_counter()
-    for _ in range(20):
+
+    def mesh():
         M.module_meshes(ac)
         M.aircraft_mesh(ac, {"aileron": 0.1, "elevator": -0.05})
-    dt = (time.perf_counter() - t0) / 20
+
+    dt = mean_seconds(mesh, 20)
     assert dt < 0.02, f"{dt * 1e3:.1f} ms"
 
 

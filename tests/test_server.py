@@ -14,15 +14,6 @@ from app.server import create_app
 from geometry.assembly import DEFAULT_AIRCRAFT
 
 
-@pytest.fixture(scope="module")
-def app(tmp_path_factory):
-    store = RecoveryStore(tmp_path_factory.mktemp("recovery"))
-    a = create_app(recovery=store)
-    assert a.wait_idle(120)
-    yield a
-    a.stop()
-
-
 def test_serves_http_on_loopback(app):
     assert app.port > 0 and app.url == f"http://127.0.0.1:{app.port}/"
     with urllib.request.urlopen(app.url, timeout=10) as r:

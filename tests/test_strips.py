@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import mean_seconds
 
 from geometry.assembly import ASSETS, load_assembly, parse_assembly
 from geometry.conventions import CONTROL_INPUTS
@@ -143,13 +144,8 @@ def test_cosine_spacing_bunches_at_ends(asm3):
 
 
 def test_strips_fast():
-    import time
-
     ac = build_aircraft(load_assembly(AIRCRAFT_DIR / "5seg_twin.toml"))
-    t0 = time.perf_counter()
-    for _ in range(20):
-        make_strips(ac)
-    assert (time.perf_counter() - t0) / 20 < 0.01
+    assert mean_seconds(lambda: make_strips(ac), 20) < 0.01
 
 
 def test_mirror_image_aircraft_gives_mirrored_strips():

@@ -30,30 +30,24 @@ def _kit(tmp_path: Path, body: str, bases=("3seg_twin",), name: str = "kit.toml"
     return p
 
 
+def _airspeeds_x_pod_masses(airspeeds: list[float]) -> str:
+    """A kit body: ``airspeeds`` [m/s] x pod masses 0.8 and 0.9 kg."""
+    return f"""
+[[vary]]
+flight = "airspeed"
+values = {airspeeds}
+
+[[vary]]
+modules = ["pod"]
+field = "mass"
+values = [0.8, 0.9]
+"""
+
+
 #: 3 airspeeds (5 m/s is untrimmable: a failing row) x 2 pod masses on the 3-segment twin.
-SMALL = """
-[[vary]]
-flight = "airspeed"
-values = [5.0, 14.0, 17.0]
-
-[[vary]]
-modules = ["pod"]
-field = "mass"
-values = [0.8, 0.9]
-"""
-
-
+SMALL = _airspeeds_x_pod_masses([5.0, 14.0, 17.0])
 #: 3 airspeeds x 2 pod masses, all flying: the kit the kill tests interrupt.
-SIX = """
-[[vary]]
-flight = "airspeed"
-values = [13.0, 15.0, 17.0]
-
-[[vary]]
-modules = ["pod"]
-field = "mass"
-values = [0.8, 0.9]
-"""
+SIX = _airspeeds_x_pod_masses([13.0, 15.0, 17.0])
 
 
 # --------------------------------------------------------------------------- kit files
