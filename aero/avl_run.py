@@ -123,7 +123,7 @@ class AvlResult:
             "derivatives": dict(self.derivatives),
             "richardson": self.richardson,
             "neutral_point_x": self.neutral_point_x,
-            "static_margin": self.static_margin,  # fraction of c (kept: the v1 key)
+            "static_margin": self.static_margin,  # fraction of c (kept for existing readers)
             "static_margin_pct_mac": 100.0 * self.static_margin,
             "lattice": {"nchord": self.nchord, "nspan_density": self.nspan_density, **self.mesh},
             "seconds": self.seconds,

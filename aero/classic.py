@@ -17,7 +17,7 @@ from the strips (so it changes as modules are added):
   collocation point (the generalised 3/4-chord point, which gives thin-airfoil theory's
   pitch-rate lift), with the section moments of :mod:`aero.forces`.
 
-Known accuracy against AVL (issue 3): 50-85 % off on Cl_p and Cl_delta_a (no spanwise
+Known accuracy against AVL (docs/validation.md): 50-85 % off on Cl_p and Cl_delta_a (no spanwise
 induction) and ~70 % on a V-tail's sideslip/yaw terms; kept to compare with the source study.
 """
 

@@ -22,7 +22,7 @@ velocity vary linearly along the chord, ``alpha(x) = alpha_0 + eps x/c`` with
 ``A1 = eps/2``, ``A2 = 0``, so ``cl = pi (2 A0 + A1) = 2 pi alpha(3c/4)`` (the lift is that of
 the 3/4-chord angle: the collocation point captures it) and ``cm_c/4 = pi/4 (A2 - A1) =
 -pi eps/8``, scaled here by ``cl_alpha / 2 pi``.  Nose-up pitch on a wing gives ``eps > 0`` and
-a nose-down section moment (pitch damping); ``tests/test_aero_forces.py`` checks the sign.
+a nose-down section moment (pitch damping); ``tests/test_aero_core.py`` checks the sign.
 """
 
 from __future__ import annotations

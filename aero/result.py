@@ -168,7 +168,7 @@ class AeroResult:
             "trim": self.trim.to_json(),
             "derivatives": {k: float(v) for k, v in self.derivatives.items()},
             "neutral_point_x": self.neutral_point_x,
-            "static_margin": self.static_margin,  # fraction of c (kept: the v1 key)
+            "static_margin": self.static_margin,  # fraction of c (kept for existing readers)
             "static_margin_pct_mac": 100.0 * self.static_margin,
             "modes": [
                 {

@@ -31,7 +31,7 @@ AXES_ = ("roll", "pitch", "yaw")
 
 #: Below these |AVL| values a derivative is "near zero": the absolute difference is reported.
 NEAR_ZERO = 0.02
-#: The derivatives the accuracy target applies to (issue 7).
+#: The derivatives the accuracy target (within 10 % of AVL, docs/validation.md) applies to.
 KEY_DERIVATIVES: tuple[str, ...] = (
     "CL_alpha", "Cm_alpha", "Cl_p", "Cm_q", "Cn_r", "Cn_beta", "Cl_delta_a", "Cm_delta_e",
     "Cn_delta_r",
@@ -126,7 +126,7 @@ class Comparison:
             "model": self.model,
             "derivatives": {r.key: rj(r) for r in self.derivatives},
             "trim": {r.key: rj(r) for r in self.trim},
-            "static_margin": rj(self.static_margin),  # fraction of c (kept: the v1 key)
+            "static_margin": rj(self.static_margin),  # fraction of c (kept for existing readers)
             "static_margin_pct_mac": rj(self.static_margin_pct),
             "gains": {a: {r.key: rj(r) for r in rows} for a, rows in self.gains.items()},
             "step": {a: {r.key: rj(r) for r in rows} for a, rows in self.step.items()},

@@ -1,4 +1,4 @@
-"""First-user fixes (issue 14) checked without a browser: mirrored adds, refused values, CLI
+"""First-user fixes checked without a browser: mirrored adds, refused values, CLI
 streams, trim messages, units and input echoes in JSON, the even-segment example, pole labels.
 The browser side (framing, labels, status window, field restore) is in tests/test_browser.py."""
 

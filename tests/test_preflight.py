@@ -51,7 +51,7 @@ def test_400_segment_chain_answers_at_once():
     seconds = time.perf_counter() - t0
     assert len(asm.modules) == 400 and res.aero is None
     assert res.errors == ("no pitch control: no elevator, elevon or ruddervator on the aircraft",)
-    assert seconds < 1.0  # was 4 minutes (19,200 strips built and factored first)
+    assert seconds < 1.0  # refused before 19,200 strips are built and factored (minutes)
     with_tail = run_pipeline(parse_assembly(chain(400, tail=True), "chain.toml"))
     assert len(with_tail.errors) == 1 and "span 200.0 m is beyond" in with_tail.errors[0]
 

@@ -1,4 +1,4 @@
-"""Serving security (issue 16): saves confined to a workspace, remote access gated by a token.
+"""Serving security: saves confined to a workspace, remote access gated by a token.
 
 The gate is tested with real connections: HTTP (urllib), a websocket client speaking viser's
 subprotocol, and headless Chromium (the page a user opens)."""
