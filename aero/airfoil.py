@@ -133,8 +133,16 @@ def _thin_cached(name: str, path: str, mtime: float) -> SectionData:
 
 #: Per-Reynolds-number fields of a polar file row that map onto SectionData.
 ROW_FIELDS: tuple[str, ...] = (
-    "cl0", "cl_alpha", "cm0", "cd0", "cd1", "cd2", "alpha_min_deg", "alpha_max_deg", "cl_max",
-)  # fmt: skip
+    "cl0",
+    "cl_alpha",
+    "cm0",
+    "cd0",
+    "cd1",
+    "cd2",
+    "alpha_min_deg",
+    "alpha_max_deg",
+    "cl_max",
+)
 
 
 def polar_path(dat_path: str | Path) -> Path:

@@ -195,8 +195,11 @@ def _runs(aircraft: Aircraft) -> list[list[int]]:
 
 def _free_ends(aircraft: Aircraft) -> set[tuple[int, int]]:
     """(panel index, 0 start | 1 end) of panel ends touching no other panel (tips)."""
-    pts = [(i, k, np.asarray(pt)) for i, p in enumerate(aircraft.panels) for k, pt in
-           ((0, p.le_start), (1, p.le_end))]  # fmt: skip
+    pts = [
+        (i, k, np.asarray(pt))
+        for i, p in enumerate(aircraft.panels)
+        for k, pt in ((0, p.le_start), (1, p.le_end))
+    ]
     free = set()
     for i, k, pt in pts:
         if not any(j != i and np.linalg.norm(pt - q) < 1e-4 for j, _, q in pts):

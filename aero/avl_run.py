@@ -229,8 +229,9 @@ def run_model(
         if models_2n is not None:
             geos.append(write_model(models_2n, wd / f"{stem}_2n.avl")[0].name)
         trim = "elevator" if "elevator" in model.controls else None
-        cases, log = solve_files(wd, geos, airspeed=airspeed, density=density, CL=CL,
-                                 trim_control=trim, timeout=timeout)  # fmt: skip
+        cases, log = solve_files(
+            wd, geos, airspeed=airspeed, density=density, CL=CL, trim_control=trim, timeout=timeout
+        )
         return cases, log, wd, time.perf_counter() - t0
     finally:
         if tmp is not None:

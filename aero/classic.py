@@ -100,8 +100,18 @@ class ClassicModel:
         ``(B,6) @ (6,kN)`` products of the state ``(vel, omega)``; the totals are one
         ``(B,3N) @ (3N,6)`` product of per-strip coefficients with fixed vectors."""
         st = self.strips
-        key = digest(st.r_qc, st.normal, st.chord_vec, st.span_vec, st.chord, self.r_col,
-                      self.cg, self.sec.cla, self.in_wash, self.wing_surface)  # fmt: skip
+        key = digest(
+            st.r_qc,
+            st.normal,
+            st.chord_vec,
+            st.span_vec,
+            st.chord,
+            self.r_col,
+            self.cg,
+            self.sec.cla,
+            self.in_wash,
+            self.wing_surface,
+        )
         maps = _MAPS.get_or_compute(key, self._maps)
         for k, v in maps.items():
             setattr(self, k, v)
@@ -117,11 +127,16 @@ class ClassicModel:
         rel = st.r_qc - self.cg
         zero = np.zeros_like(t1)
         iw = np.flatnonzero(self.in_wash) if self.wing_surface >= 0 else np.zeros(0, int)
-        fm = np.concatenate([np.concatenate([t1, t2, zero]),
-                             np.concatenate([cross(rel, t1), cross(rel, t2), st.span_vec])],
-                            axis=1)  # fmt: skip
+        fm = np.concatenate(
+            [
+                np.concatenate([t1, t2, zero]),
+                np.concatenate([cross(rel, t1), cross(rel, t2), st.span_vec]),
+            ],
+            axis=1,
+        )
         return {
-            "_t1": t1, "_t2": t2,
+            "_t1": t1,
+            "_t2": t2,
             "_m_col": velocity_maps(self.r_col, self.cg, [st.normal, st.chord_vec]),
             "_m_qc": velocity_maps(st.r_qc, self.cg, [t1, t2]),
             "_fm": fm,
@@ -130,8 +145,9 @@ class ClassicModel:
             # strips in the wing's downwash, the directions it is projected on there (3, 4 nw)
             "_iw": iw,
             "_wash_dirs": np.ascontiguousarray(
-                np.concatenate([st.normal[iw], st.chord_vec[iw], t1[iw], t2[iw]]).T),
-        }  # fmt: skip
+                np.concatenate([st.normal[iw], st.chord_vec[iw], t1[iw], t2[iw]]).T
+            ),
+        }
 
     def evaluate(
         self, vel: np.ndarray, omega: np.ndarray, controls: np.ndarray, detail: bool = False

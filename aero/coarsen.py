@@ -29,8 +29,13 @@ def coarsen(strips: Strips, sec, per_panel: float) -> tuple[Strips, Sections]:
     if n < 2:
         return strips, Sections(cla=sec.cla, tau=sec.tau)
     brk = strips.panel[1:] != strips.panel[:-1]
-    for a in (strips.module, strips.control_chord_fraction, sec.cla, sec.tau,
-              *strips.control_gain.values()):  # fmt: skip
+    for a in (
+        strips.module,
+        strips.control_chord_fraction,
+        sec.cla,
+        sec.tau,
+        *strips.control_gain.values(),
+    ):
         brk |= a[1:] != a[:-1]
     brk |= junction_edges(strips)
     starts = np.concatenate([[0], np.flatnonzero(brk) + 1])
@@ -69,9 +74,21 @@ def coarsen(strips: Strips, sec, per_panel: float) -> tuple[Strips, Sections]:
     normal = np.cross(cv, span_vec)
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     r_qc = 0.5 * (r_a + r_b)
-    per = {f.name: getattr(strips, f.name)[first] for f in fields(strips)
-           if isinstance(getattr(strips, f.name), np.ndarray)}  # fmt: skip
-    per.update(r_a=r_a, r_b=r_b, r_qc=r_qc, r_le=r_qc - 0.25 * chord[:, None] * cv, chord=chord,
-               width=width, chord_vec=cv, span_vec=span_vec, normal=normal)  # fmt: skip
+    per = {
+        f.name: getattr(strips, f.name)[first]
+        for f in fields(strips)
+        if isinstance(getattr(strips, f.name), np.ndarray)
+    }
+    per.update(
+        r_a=r_a,
+        r_b=r_b,
+        r_qc=r_qc,
+        r_le=r_qc - 0.25 * chord[:, None] * cv,
+        chord=chord,
+        width=width,
+        chord_vec=cv,
+        span_vec=span_vec,
+        normal=normal,
+    )
     per["control_gain"] = {k: v[first] for k, v in strips.control_gain.items()}
     return replace(strips, **per), Sections(cla=sec.cla[first], tau=sec.tau[first])

@@ -89,8 +89,15 @@ def build_elements(
     kappa = flap_factors(strips, sec, n_main, n_flap)
     t1, t2 = plane_basis(strips)
     v1, v2 = velocity_along(strips, np.arange(strips.n), idx, r_a, r_b, strips.r_qc, [t1, t2])
-    return Elements(r_col=r_col, flap_weight=fw * kappa, kappa=kappa, lu=lu,
-                    vt=np.concatenate([v1, v2]), t1=t1, t2=t2)  # fmt: skip
+    return Elements(
+        r_col=r_col,
+        flap_weight=fw * kappa,
+        kappa=kappa,
+        lu=lu,
+        vt=np.concatenate([v1, v2]),
+        t1=t1,
+        t2=t2,
+    )
 
 
 def geometry_key(strips: Strips, sec: SectionArrays, *extra) -> bytes:
@@ -98,10 +105,25 @@ def geometry_key(strips: Strips, sec: SectionArrays, *extra) -> bytes:
     fractions and control gains, which strips share a panel / surface / module (cores, flap
     groups), the section lift slopes and ``tau``, and ``extra`` (element counts, constants)."""
     gains = [strips.control_gain[k] for k in sorted(strips.control_gain)]
-    return digest(strips.r_a, strips.r_b, strips.chord, strips.chord_vec, strips.normal,
-                  strips.span_vec, strips.width, strips.control_chord_fraction, *gains,
-                  relabel(strips.panel), relabel(strips.surface), relabel(strips.module),
-                  sec.cla, sec.tau) + repr(extra).encode()  # fmt: skip
+    return (
+        digest(
+            strips.r_a,
+            strips.r_b,
+            strips.chord,
+            strips.chord_vec,
+            strips.normal,
+            strips.span_vec,
+            strips.width,
+            strips.control_chord_fraction,
+            *gains,
+            relabel(strips.panel),
+            relabel(strips.surface),
+            relabel(strips.module),
+            sec.cla,
+            sec.tau,
+        )
+        + repr(extra).encode()
+    )
 
 
 _CACHE = LockedCache(8, name="factored systems")
@@ -172,11 +194,15 @@ class CoupledModel:
         rel = st.r_qc - self.cg
         zero = np.zeros_like(t1)
         # rows: rho G a1, rho G a2 (Kutta-Joukowski), D a1, D a2 (profile drag), section moment
-        self._fm = np.concatenate([
-            np.concatenate([c1, c2, t1, t2, zero]),
-            np.concatenate([cross(rel, c1), cross(rel, c2), cross(rel, t1), cross(rel, t2),
-                            st.span_vec]),
-        ], axis=1)  # fmt: skip
+        self._fm = np.concatenate(
+            [
+                np.concatenate([c1, c2, t1, t2, zero]),
+                np.concatenate(
+                    [cross(rel, c1), cross(rel, c2), cross(rel, t1), cross(rel, t2), st.span_vec]
+                ),
+            ],
+            axis=1,
+        )
         self._cn = cross(st.chord_vec, st.normal).T  # omega . (c x n) = (omega x c) . n
         self._c1, self._c2 = c1, c2
         self._alpha_l0 = sec.alpha_l0

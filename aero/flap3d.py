@@ -49,10 +49,26 @@ def surface_key(strips: Strips, sec, n_main: int, n_flap: int) -> bytes:
     lift slopes and
     ``tau``, the element counts and the model constants."""
     gains = [strips.control_gain[k] for k in sorted(strips.control_gain)]
-    return digest(strips.r_a, strips.r_b, strips.chord, strips.chord_vec, strips.normal,
-                  strips.span_vec, strips.width, strips.control_chord_fraction, *gains,
-                  relabel(strips.panel), relabel(strips.surface), relabel(strips.module),
-                  sec.cla, sec.tau, np.array([n_main, n_flap])) + model_constants()  # fmt: skip
+    return (
+        digest(
+            strips.r_a,
+            strips.r_b,
+            strips.chord,
+            strips.chord_vec,
+            strips.normal,
+            strips.span_vec,
+            strips.width,
+            strips.control_chord_fraction,
+            *gains,
+            relabel(strips.panel),
+            relabel(strips.surface),
+            relabel(strips.module),
+            sec.cla,
+            sec.tau,
+            np.array([n_main, n_flap]),
+        )
+        + model_constants()
+    )
 
 
 def surface_kappa(

@@ -13,8 +13,11 @@ from geometry.strips import Strips
 
 def subset(strips: Strips, m: np.ndarray) -> Strips:
     """The strips selected by ``m`` (one surface) as a :class:`Strips` of their own."""
-    per = {f.name: getattr(strips, f.name)[m] for f in fields(strips)
-           if isinstance(getattr(strips, f.name), np.ndarray)}  # fmt: skip
+    per = {
+        f.name: getattr(strips, f.name)[m]
+        for f in fields(strips)
+        if isinstance(getattr(strips, f.name), np.ndarray)
+    }
     per["control_gain"] = {k: v[m] for k, v in strips.control_gain.items()}
     return replace(strips, **per)
 

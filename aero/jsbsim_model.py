@@ -173,12 +173,28 @@ def _aerodynamics(root, tables: AeroTables, inputs: list[str]):
             return p
 
         p = head("basic", f"{c}(alpha, beta), controls neutral, no rates")
-        _table_2d(p, "aero/alpha-rad", "aero/beta-rad", tables.alpha_deg, tables.beta_deg,
-                  tables.static[c], D2R, D2R)  # fmt: skip
+        _table_2d(
+            p,
+            "aero/alpha-rad",
+            "aero/beta-rad",
+            tables.alpha_deg,
+            tables.beta_deg,
+            tables.static[c],
+            D2R,
+            D2R,
+        )
         for k in inputs:
             p = head(k, f"{c} increment of the {k}(alpha, input)")
-            _table_2d(p, "aero/alpha-rad", f"fcs/stripsynth/{k}-rad", tables.alpha_deg,
-                      tables.control_deg[k], tables.control[k][c], D2R, D2R)  # fmt: skip
+            _table_2d(
+                p,
+                "aero/alpha-rad",
+                f"fcs/stripsynth/{k}-rad",
+                tables.alpha_deg,
+                tables.control_deg[k],
+                tables.control[k][c],
+                D2R,
+                D2R,
+            )
         for r, (scale, rate) in _RATE.items():
             p = head(r, f"d{c}/d({r} normalised)(alpha)")
             _sub(p, "property", scale)
@@ -186,8 +202,14 @@ def _aerodynamics(root, tables: AeroTables, inputs: list[str]):
             _table_1d(p, "aero/alpha-rad", tables.alpha_deg, tables.rates[r][c], D2R)
 
 
-def _flight_control(root, aero: AeroResult, surfs: list[Surface], inputs: list[str],
-                    servo_tau: float, rate_limit_deg_s: float):  # fmt: skip
+def _flight_control(
+    root,
+    aero: AeroResult,
+    surfs: list[Surface],
+    inputs: list[str],
+    servo_tau: float,
+    rate_limit_deg_s: float,
+):
     fcs = _sub(root, "flight_control", name="stripsynth")
     ch = _sub(fcs, "channel", name="commands")
     # conventional command + trim, clipped to +-1, scaled to our input [rad]
@@ -275,9 +297,13 @@ def motor_power_watts(aero: AeroResult) -> float:
     return thrust_lbf / THROTTLE_AT_TRIM * 745.7 / 550.0
 
 
-def model_xml(aero: AeroResult, tables: AeroTables, name: str,
-              servo_tau: float = DEFAULT_SERVO_TAU,
-              rate_limit_deg_s: float = DEFAULT_RATE_LIMIT_DEG_S) -> str:  # fmt: skip
+def model_xml(
+    aero: AeroResult,
+    tables: AeroTables,
+    name: str,
+    servo_tau: float = DEFAULT_SERVO_TAU,
+    rate_limit_deg_s: float = DEFAULT_RATE_LIMIT_DEG_S,
+) -> str:
     """The ``<fdm_config>`` document (see module docstring)."""
     if not servo_tau > 0:
         raise AeroError(f"servo tau must be > 0 s, got {servo_tau!r}")
@@ -291,8 +317,11 @@ def model_xml(aero: AeroResult, tables: AeroTables, name: str,
     root = ET.Element("fdm_config", name=name, version="2.0", release="ALPHA")
     hdr = _sub(root, "fileheader")
     _sub(hdr, "author", "stripsynth")
-    _sub(hdr, "description",
-         f"{name}: strip-model tables at {aero.airspeed:g} m/s ({aero.model} model)")  # fmt: skip
+    _sub(
+        hdr,
+        "description",
+        f"{name}: strip-model tables at {aero.airspeed:g} m/s ({aero.model} model)",
+    )
     met = _sub(root, "metrics")
     _sub(met, "wingarea", _num(ref.S), unit="M2")
     _sub(met, "wingspan", _num(ref.b), unit="M")
@@ -313,7 +342,7 @@ def model_xml(aero: AeroResult, tables: AeroTables, name: str,
         ("ixz", inertia[0, 2]),
         ("iyz", -inertia[1, 2]),
     ):
-        _sub(mb, tag, _num(v), unit="KG*M2")  # fmt: skip
+        _sub(mb, tag, _num(v), unit="KG*M2")
     _sub(mb, "emptywt", _num(mp.mass), unit="KG")
     _loc(mb, mp.cg, "CG")
     _contacts(root, aero)
@@ -354,18 +383,26 @@ def reset_xml(aero: AeroResult, altitude: float) -> str:
 
 
 def engine_xml(aero: AeroResult) -> str:
-    return ('<?xml version="1.0"?>\n<electric_engine name="stripsynth_motor">\n'
-            f'  <power unit="WATTS"> {_num(motor_power_watts(aero))} </power>\n'
-            "</electric_engine>\n")  # fmt: skip
+    return (
+        '<?xml version="1.0"?>\n<electric_engine name="stripsynth_motor">\n'
+        f'  <power unit="WATTS"> {_num(motor_power_watts(aero))} </power>\n'
+        "</electric_engine>\n"
+    )
 
 
 THRUSTER_XML = '<?xml version="1.0"?>\n<direct name="stripsynth_direct">\n</direct>\n'
 
 
-def write_jsbsim(aero: AeroResult, root_dir: str | Path, stem: str, *,
-                 altitude: float | None = None, servo_tau: float = DEFAULT_SERVO_TAU,
-                 rate_limit_deg_s: float = DEFAULT_RATE_LIMIT_DEG_S,
-                 tables: AeroTables | None = None) -> Path:  # fmt: skip
+def write_jsbsim(
+    aero: AeroResult,
+    root_dir: str | Path,
+    stem: str,
+    *,
+    altitude: float | None = None,
+    servo_tau: float = DEFAULT_SERVO_TAU,
+    rate_limit_deg_s: float = DEFAULT_RATE_LIMIT_DEG_S,
+    tables: AeroTables | None = None,
+) -> Path:
     """Write the JSBSim root ``root_dir`` (``aircraft/<stem>/<stem>.xml``, ``reset00.xml``,
     ``Engines/``).  ``altitude`` [m] defaults to the ISA altitude of the analysis' density.
     Returns the aircraft's XML path."""

@@ -63,7 +63,7 @@ class AeroTables:
         self, alpha_deg: float, beta_deg: float = 0.0, controls_deg: dict[str, float] | None = None
     ) -> dict[str, float]:
         """The coefficients the tables give at one state without rates (bilinear, like JSBSim's
-        table lookup), for checks against the strip model."""  # fmt: skip
+        table lookup), for checks against the strip model."""
         from scipy.interpolate import RegularGridInterpolator
 
         out = {}
@@ -71,8 +71,9 @@ class AeroTables:
             f = RegularGridInterpolator((self.alpha_deg, self.beta_deg), self.static[c])
             v = float(f([[alpha_deg, beta_deg]])[0])
             for k, d in (controls_deg or {}).items():
-                g = RegularGridInterpolator((self.alpha_deg, self.control_deg[k]),
-                                            self.control[k][c])  # fmt: skip
+                g = RegularGridInterpolator(
+                    (self.alpha_deg, self.control_deg[k]), self.control[k][c]
+                )
                 v += float(g([[alpha_deg, d]])[0])
             out[c] = v
         return out
@@ -85,8 +86,9 @@ def evaluator(aero: AeroResult, altitude: float = 0.0):
     from aero.coupled import CoupledModel
     from aero.forces import section_arrays
 
-    per, _, _, _ = surface_sections(aero.aircraft, aero.strips, aero.airspeed, aero.density,
-                                    aero.inviscid, altitude)  # fmt: skip
+    per, _, _, _ = surface_sections(
+        aero.aircraft, aero.strips, aero.airspeed, aero.density, aero.inviscid, altitude
+    )
     sec = section_arrays(aero.strips, per, aero.inviscid)
     if aero.model == "coupled":
         model = CoupledModel(aero.strips, sec, aero.mass.cg, aero.density, *aero.extra["chordwise"])
@@ -223,8 +225,11 @@ def build_tables(aero: AeroResult, altitude: float = 0.0, stall: bool = True) ->
         c[:, inputs.index(k)] = Dd.ravel()
         ctl.append(c)
     # rate perturbations: +/- for p, q, r at each alpha
-    rscale = {"p": 2 * V / aero.reference.b, "q": 2 * V / aero.reference.c,
-              "r": 2 * V / aero.reference.b}  # fmt: skip
+    rscale = {
+        "p": 2 * V / aero.reference.b,
+        "q": 2 * V / aero.reference.c,
+        "r": 2 * V / aero.reference.b,
+    }
     for j, name in enumerate("pqr"):
         for sgn in (1.0, -1.0):
             o = np.zeros((na, 3))
@@ -232,8 +237,9 @@ def build_tables(aero: AeroResult, altitude: float = 0.0, stall: bool = True) ->
             vel.append(body_velocity(V, al))
             om.append(o)
             ctl.append(np.tile(trim_ctl, (na, 1)))
-    force, moment = evaluate_states(aero, model, per, np.vstack(vel), np.vstack(om),
-                                    np.vstack(ctl), stall)  # fmt: skip
+    force, moment = evaluate_states(
+        aero, model, per, np.vstack(vel), np.vstack(om), np.vstack(ctl), stall
+    )
     coef = _coefs(force, moment, aero)
     pos = 0
     static = {c: coef[c][pos : pos + na * nb].reshape(na, nb) for c in COEFS}

@@ -124,12 +124,26 @@ def linear_from_loads(force, moment, vel, om, steps, trim_pt, airspeed, mass, in
     lat_in = tuple(n for n in ("aileron", "rudder") if n in inputs)
     bl = B[np.ix_(lon_idx, [inputs.index(n) for n in lon_in])]
     bt = B[np.ix_(lat_idx, [inputs.index(n) for n in lat_in])]
-    lon = control.ss(A[np.ix_(lon_idx, lon_idx)], bl.reshape(4, len(lon_in)), np.eye(4),
-                     np.zeros((4, len(lon_in))), states=list(LON), inputs=list(lon_in),
-                     outputs=list(LON), name="lon")  # fmt: skip
-    lat = control.ss(A[np.ix_(lat_idx, lat_idx)], bt.reshape(4, len(lat_in)), np.eye(4),
-                     np.zeros((4, len(lat_in))), states=list(LAT), inputs=list(lat_in),
-                     outputs=list(LAT), name="lat")  # fmt: skip
+    lon = control.ss(
+        A[np.ix_(lon_idx, lon_idx)],
+        bl.reshape(4, len(lon_in)),
+        np.eye(4),
+        np.zeros((4, len(lon_in))),
+        states=list(LON),
+        inputs=list(lon_in),
+        outputs=list(LON),
+        name="lon",
+    )
+    lat = control.ss(
+        A[np.ix_(lat_idx, lat_idx)],
+        bt.reshape(4, len(lat_in)),
+        np.eye(4),
+        np.zeros((4, len(lat_in))),
+        states=list(LAT),
+        inputs=list(lat_in),
+        outputs=list(LAT),
+        name="lat",
+    )
     return LinearModel(lon, lat, lon_in, lat_in, dim, float(V), trim_pt.alpha, trim_pt.alpha), A, B
 
 
@@ -168,8 +182,11 @@ def name_modes(lon_eigs, lat_eigs) -> tuple[Mode, ...]:
         modes += [_mode("phugoid", complex(r)) for r in reals[:2]]
     pairs, reals = _split(np.asarray(lat_eigs))
     if len(pairs) == 1 and len(reals) == 2:
-        modes += [_mode("roll", complex(reals[1])), _mode("spiral", complex(reals[0])),
-                  _mode("dutch roll", pairs[0])]  # fmt: skip
+        modes += [
+            _mode("roll", complex(reals[1])),
+            _mode("spiral", complex(reals[0])),
+            _mode("dutch roll", pairs[0]),
+        ]
     elif len(pairs) == 2:
         modes += [_mode("dutch roll", pairs[1]), _mode("roll-spiral", pairs[0])]
     else:

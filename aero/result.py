@@ -19,10 +19,26 @@ from geometry.strips import Strips
 #: Keys of ``AeroResult.derivatives`` that the JSON contract requires (stability axes, per rad,
 #: rates normalised p b/2V, q c/2V, r b/2V; control derivatives per rad of the input).
 DERIVATIVE_KEYS: tuple[str, ...] = (
-    "CL_alpha", "Cm_alpha", "CY_beta", "Cl_beta", "Cn_beta", "Cl_p", "Cn_p", "Cm_q", "CL_q",
-    "Cl_r", "Cn_r", "CY_r", "Cl_delta_a", "Cn_delta_a", "Cm_delta_e", "CL_delta_e",
-    "Cn_delta_r", "CY_delta_r", "Cl_delta_r",
-)  # fmt: skip
+    "CL_alpha",
+    "Cm_alpha",
+    "CY_beta",
+    "Cl_beta",
+    "Cn_beta",
+    "Cl_p",
+    "Cn_p",
+    "Cm_q",
+    "CL_q",
+    "Cl_r",
+    "Cn_r",
+    "CY_r",
+    "Cl_delta_a",
+    "Cn_delta_a",
+    "Cm_delta_e",
+    "CL_delta_e",
+    "Cn_delta_r",
+    "CY_delta_r",
+    "Cl_delta_r",
+)
 
 
 @dataclass(frozen=True)

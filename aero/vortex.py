@@ -133,13 +133,18 @@ def horseshoe_velocity(
         den = np.sqrt(h2 * h2 + rb4)
         k = np.where(den > tiny, dot / (l02 * np.maximum(den, tiny) * _FOUR_PI), 0.0)
         vx, vy, vz = cx * k, cy * k, cz * k
-        for (x, y, z, n), sign, r4 in (((x2, y2, z2, n2), 1.0, rt4[0]),
-                                        ((x1, y1, z1, n1), -1.0, rt4[1])):  # fmt: skip
+        for (x, y, z, n), sign, r4 in (
+            ((x2, y2, z2, n2), 1.0, rt4[0]),
+            ((x1, y1, z1, n1), -1.0, rt4[1]),
+        ):
             cx, cy, cz = uy * z - uz * y, uz * x - ux * z, ux * y - uy * x
             h2 = cx * cx + cy * cy + cz * cz
             den = np.sqrt(h2 * h2 + r4)
-            k = np.where(den > tiny, sign * (1.0 + (ux * x + uy * y + uz * z) / n)
-                         / (np.maximum(den, tiny) * _FOUR_PI), 0.0)  # fmt: skip
+            k = np.where(
+                den > tiny,
+                sign * (1.0 + (ux * x + uy * y + uz * z) / n) / (np.maximum(den, tiny) * _FOUR_PI),
+                0.0,
+            )
             vx += cx * k
             vy += cy * k
             vz += cz * k
@@ -192,15 +197,23 @@ def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind) -> list[np.ndarray]:
     f64 = np.float64
     out = np.empty((len(dirs), p.shape[0], a.shape[0]))
     _induced_kernel(
-        np.ascontiguousarray(p, f64), np.ascontiguousarray(np.stack(dirs), f64),
-        np.ascontiguousarray(a, f64), np.ascontiguousarray(b, f64),
-        np.ascontiguousarray(rt4a, f64), np.ascontiguousarray(rt4b, f64),
-        np.ascontiguousarray(surf_r, np.int64), np.ascontiguousarray(pan_r, np.int64),
-        np.ascontiguousarray(sv_r, f64), np.ascontiguousarray(c_r, f64),
-        np.ascontiguousarray(rc4, f64), np.ascontiguousarray(surf_e, np.int64),
-        np.ascontiguousarray(pan_e, np.int64), np.ascontiguousarray(sv_e, f64),
-        np.ascontiguousarray(BOUND_CORE_CHORD**2 * np.asarray(c_e, f64)), out,
-    )  # fmt: skip
+        np.ascontiguousarray(p, f64),
+        np.ascontiguousarray(np.stack(dirs), f64),
+        np.ascontiguousarray(a, f64),
+        np.ascontiguousarray(b, f64),
+        np.ascontiguousarray(rt4a, f64),
+        np.ascontiguousarray(rt4b, f64),
+        np.ascontiguousarray(surf_r, np.int64),
+        np.ascontiguousarray(pan_r, np.int64),
+        np.ascontiguousarray(sv_r, f64),
+        np.ascontiguousarray(c_r, f64),
+        np.ascontiguousarray(rc4, f64),
+        np.ascontiguousarray(surf_e, np.int64),
+        np.ascontiguousarray(pan_e, np.int64),
+        np.ascontiguousarray(sv_e, f64),
+        np.ascontiguousarray(BOUND_CORE_CHORD**2 * np.asarray(c_e, f64)),
+        out,
+    )
     return list(out)
 
 
@@ -273,8 +286,13 @@ def core_arrays(strips: Strips, recv: np.ndarray, ind: np.ndarray) -> tuple[tupl
     """The per-strip arrays :func:`induced_along` needs for receiving strips ``recv`` and
     inducing strips ``ind`` (see there)."""
     r = (strips.surface[recv], strips.panel[recv], strips.span_vec[recv], strips.chord[recv])
-    e = (core_radius(strips)[ind] ** 4, strips.surface[ind], strips.panel[ind],
-         strips.span_vec[ind], strips.chord[ind])  # fmt: skip
+    e = (
+        core_radius(strips)[ind] ** 4,
+        strips.surface[ind],
+        strips.panel[ind],
+        strips.span_vec[ind],
+        strips.chord[ind],
+    )
     return r, e
 
 

@@ -92,8 +92,10 @@ def cmd_export(args) -> int:
 
     wanted = [k for k in ("stl", "glb", "px4", "ardupilot", "avl", "jsbsim") if getattr(args, k)]
     if not wanted:
-        print("error: nothing to export: give --stl, --glb, --px4, --ardupilot, --avl or --jsbsim",
-              file=sys.stderr)  # fmt: skip
+        print(
+            "error: nothing to export: give --stl, --glb, --px4, --ardupilot, --avl or --jsbsim",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     asm = _load(args.file)
     aircraft = build_aircraft(asm)
@@ -131,8 +133,9 @@ def cmd_export(args) -> int:
         from geometry.mass import mass_properties
 
         mass = mass_properties(aircraft)
-        for p in write_avl(aircraft, args.avl, mass=mass, nchord=args.avl_nchord,
-                           density=asm.density):  # fmt: skip
+        for p in write_avl(
+            aircraft, args.avl, mass=mass, nchord=args.avl_nchord, density=asm.density
+        ):
             print(f"wrote {p}")
     if args.jsbsim:
         print(f"wrote {_export_jsbsim(asm, args)}")
@@ -148,8 +151,9 @@ def _export_jsbsim(asm, args) -> Path:
     if pipe.aero is None:
         raise StripsynthError("; ".join(pipe.errors) or "no aerodynamic model")
     tau = pipe.synth.actuator_tau if pipe.synth is not None else DEFAULT_SERVO_TAU
-    return export_model(pipe, args.jsbsim, Path(args.file).stem, servo_tau=tau,
-                        rate_limit_deg_s=args.servo_rate)  # fmt: skip
+    return export_model(
+        pipe, args.jsbsim, Path(args.file).stem, servo_tau=tau, rate_limit_deg_s=args.servo_rate
+    )
 
 
 def cmd_fly(args) -> int:
@@ -162,9 +166,18 @@ def cmd_fly(args) -> int:
         raise StripsynthError("; ".join(pipe.errors) or "no gains could be designed")
     maneuvers = MANEUVERS if args.maneuver == "all" else (args.maneuver,)
     root = Path(args.out) / "jsbsim" if args.out else None
-    report = fly(pipe, maneuvers, args.turbulence, args.seconds, args.amplitude, root=root,
-                 stem=Path(args.file).stem, gyro_noise=args.gyro_noise,
-                 gyro_cutoff_hz=args.gyro_cutoff, progress=_progress)  # fmt: skip
+    report = fly(
+        pipe,
+        maneuvers,
+        args.turbulence,
+        args.seconds,
+        args.amplitude,
+        root=root,
+        stem=Path(args.file).stem,
+        gyro_noise=args.gyro_noise,
+        gyro_cutoff_hz=args.gyro_cutoff,
+        progress=_progress,
+    )
     if args.out:
         for p in write_outputs(report, args.out):
             print(f"wrote {p}", file=sys.stderr if args.json else sys.stdout)
@@ -222,8 +235,9 @@ def cmd_report(args) -> int:
     from app.report import write_report
 
     refused: list[str] = []
-    written = write_report(args.file, args.out, progress=_progress, force=args.force,
-                           refused=refused)  # fmt: skip
+    written = write_report(
+        args.file, args.out, progress=_progress, force=args.force, refused=refused
+    )
     for p in written.values():
         print(f"wrote {p}")
     if refused:
@@ -236,8 +250,10 @@ def _print_refusal(reasons) -> None:
     """The safety gate's refusal on stderr: one line per reason, then what was not written."""
     for r in reasons:
         print(f"error: refused: {r}", file=sys.stderr)
-    print("error: no autopilot parameters written (--force writes them marked UNSAFE)",
-          file=sys.stderr)  # fmt: skip
+    print(
+        "error: no autopilot parameters written (--force writes them marked UNSAFE)",
+        file=sys.stderr,
+    )
 
 
 def cmd_screenshot(args) -> int:
@@ -298,16 +314,25 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("serve", help="open the browser configurator (default command)")
     s.add_argument("file", nargs="?", help="assembly file (default: the 3-segment twin-tail)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080; next free if busy)")
-    s.add_argument("--host", default="127.0.0.1",
-                   help="interface to bind (default 127.0.0.1); any other address needs the "
-                   "access token (generated and printed in the URL unless --token)")  # fmt: skip
-    s.add_argument("--token", default=None,
-                   help="access token clients must present (turns the gate on, also on "
-                   "127.0.0.1)")  # fmt: skip
-    s.add_argument("--workspace", default=None, metavar="DIR",
-                   help="the only directory the browser may save into (default: the opened "
-                   "file's directory; for a new design or a bundled example: the user data "
-                   "directory's stripsynth folder)")  # fmt: skip
+    s.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="interface to bind (default 127.0.0.1); any other address needs the "
+        "access token (generated and printed in the URL unless --token)",
+    )
+    s.add_argument(
+        "--token",
+        default=None,
+        help="access token clients must present (turns the gate on, also on 127.0.0.1)",
+    )
+    s.add_argument(
+        "--workspace",
+        default=None,
+        metavar="DIR",
+        help="the only directory the browser may save into (default: the opened "
+        "file's directory; for a new design or a bundled example: the user data "
+        "directory's stripsynth folder)",
+    )
     s.set_defaults(func=cmd_serve)
 
     s = sub.add_parser("validate", help="check assembly files")
@@ -322,8 +347,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("file")
     s.add_argument("--json", action="store_true", help="print the JSON document")
     s.add_argument("--model", choices=models, default=None, help="3D model (default coupled)")
-    s.add_argument("--inviscid", action="store_true",
-                   help="2D data from thin-airfoil theory, no profile drag (like AVL)")  # fmt: skip
+    s.add_argument(
+        "--inviscid",
+        action="store_true",
+        help="2D data from thin-airfoil theory, no profile drag (like AVL)",
+    )
     s.add_argument("--compare", choices=("avl",), help="also run AVL (needs stripsynth[avl])")
     s.set_defaults(func=cmd_analyze)
 
@@ -336,25 +364,52 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--avl", metavar="OUT.avl", help="AVL geometry (+ .mass, airfoil files)")
     s.add_argument("--avl-nchord", type=int, default=8, help="AVL chordwise panels (default 8)")
     s.add_argument("--jsbsim", metavar="DIR", help="JSBSim root: DIR/aircraft/<stem>/<stem>.xml")
-    s.add_argument("--servo-rate", type=float, default=450.0, metavar="DEG_S",
-                   help="JSBSim servo rate limit (default 450 deg/s)")  # fmt: skip
+    s.add_argument(
+        "--servo-rate",
+        type=float,
+        default=450.0,
+        metavar="DEG_S",
+        help="JSBSim servo rate limit (default 450 deg/s)",
+    )
     s.add_argument("--model", choices=models, default=None)
     s.add_argument("--force", action="store_true", help=FORCE_HELP)
     s.set_defaults(func=cmd_export)
 
     s = sub.add_parser("fly", help="fly the gains in JSBSim (PX4 rate loops, 250 Hz)")
     s.add_argument("file")
-    s.add_argument("--maneuver", default="all",
-                   choices=("roll_step", "pitch_step", "yaw_turn", "doublets", "all"))  # fmt: skip
+    s.add_argument(
+        "--maneuver",
+        default="all",
+        choices=("roll_step", "pitch_step", "yaw_turn", "doublets", "all"),
+    )
     s.add_argument("--turbulence", default="none", choices=("none", "light", "moderate", "severe"))
-    s.add_argument("--seconds", type=float, default=None, metavar="S",
-                   help="run length (default: the linear window; turbulence 20 s)")  # fmt: skip
-    s.add_argument("--amplitude", type=float, default=1.0,
-                   help="fraction of the synthesis' reference steps (default 1)")  # fmt: skip
-    s.add_argument("--gyro-noise", type=float, default=0.0, metavar="RAD_S",
-                   help="gyro white noise, standard deviation [rad/s] (default 0)")  # fmt: skip
-    s.add_argument("--gyro-cutoff", type=float, default=0.0, metavar="HZ",
-                   help="gyro low pass as PX4's IMU_GYRO_CUTOFF (default 0: none)")  # fmt: skip
+    s.add_argument(
+        "--seconds",
+        type=float,
+        default=None,
+        metavar="S",
+        help="run length (default: the linear window; turbulence 20 s)",
+    )
+    s.add_argument(
+        "--amplitude",
+        type=float,
+        default=1.0,
+        help="fraction of the synthesis' reference steps (default 1)",
+    )
+    s.add_argument(
+        "--gyro-noise",
+        type=float,
+        default=0.0,
+        metavar="RAD_S",
+        help="gyro white noise, standard deviation [rad/s] (default 0)",
+    )
+    s.add_argument(
+        "--gyro-cutoff",
+        type=float,
+        default=0.0,
+        metavar="HZ",
+        help="gyro low pass as PX4's IMU_GYRO_CUTOFF (default 0: none)",
+    )
     s.add_argument("-o", "--out", metavar="DIR", help="write CSV, figures, flight.json, model")
     s.add_argument("--json", action="store_true", help="print the JSON document")
     s.add_argument("--model", choices=models, default=None)
@@ -376,8 +431,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("sweep", help="gains for every configuration of a kit (docs/sweep.md)")
     s.add_argument("kit", metavar="KIT.toml")
-    s.add_argument("-o", "--out", metavar="DIR", help="output directory (required unless "
-                   "--dry-run); rerunning resumes")  # fmt: skip
+    s.add_argument(
+        "-o",
+        "--out",
+        metavar="DIR",
+        help="output directory (required unless --dry-run); rerunning resumes",
+    )
     s.add_argument("--workers", type=int, help="processes (default: every core)")
     s.add_argument(
         "--dask",

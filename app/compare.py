@@ -33,9 +33,16 @@ AXES_ = ("roll", "pitch", "yaw")
 NEAR_ZERO = 0.02
 #: The derivatives the accuracy target (within 10 % of AVL, docs/validation.md) applies to.
 KEY_DERIVATIVES: tuple[str, ...] = (
-    "CL_alpha", "Cm_alpha", "Cl_p", "Cm_q", "Cn_r", "Cn_beta", "Cl_delta_a", "Cm_delta_e",
+    "CL_alpha",
+    "Cm_alpha",
+    "Cl_p",
+    "Cm_q",
+    "Cn_r",
+    "Cn_beta",
+    "Cl_delta_a",
+    "Cm_delta_e",
     "Cn_delta_r",
-)  # fmt: skip
+)
 GAIN_KEYS = ("P", "I", "FF")
 #: An integral gain below this fraction of P * wn is compared absolutely (see _synth_rows).
 I_FLOOR_FRACTION = 0.2
@@ -44,12 +51,22 @@ I_FLOOR_FRACTION = 0.2
 _COEF: dict[str, dict[str, str]] = {
     "CL": {"alpha": "CL_alpha", "q": "CL_q", "elevator": "CL_delta_e"},
     "CY": {"beta": "CY_beta", "r": "CY_r", "rudder": "CY_delta_r"},
-    "Cl": {"beta": "Cl_beta", "p": "Cl_p", "r": "Cl_r", "aileron": "Cl_delta_a",
-           "rudder": "Cl_delta_r"},
+    "Cl": {
+        "beta": "Cl_beta",
+        "p": "Cl_p",
+        "r": "Cl_r",
+        "aileron": "Cl_delta_a",
+        "rudder": "Cl_delta_r",
+    },
     "Cm": {"alpha": "Cm_alpha", "q": "Cm_q", "elevator": "Cm_delta_e"},
-    "Cn": {"beta": "Cn_beta", "p": "Cn_p", "r": "Cn_r", "aileron": "Cn_delta_a",
-           "rudder": "Cn_delta_r"},
-}  # fmt: skip
+    "Cn": {
+        "beta": "Cn_beta",
+        "p": "Cn_p",
+        "r": "Cn_r",
+        "aileron": "Cn_delta_a",
+        "rudder": "Cn_delta_r",
+    },
+}
 
 
 @dataclass(frozen=True)
@@ -114,8 +131,7 @@ class Comparison:
     def static_margin_pct(self) -> Row:
         """The static margin in % MAC (how people read it; ``static_margin`` is a fraction)."""
         r = self.static_margin
-        return Row("static margin [% MAC]", 100 * r.ours, 100 * r.avl, r.diff_pct,
-                   100 * r.diff_abs)  # fmt: skip
+        return Row("static margin [% MAC]", 100 * r.ours, 100 * r.avl, r.diff_pct, 100 * r.diff_abs)
 
     def to_json(self) -> dict[str, Any]:
         def rj(r: Row) -> dict[str, Any]:
@@ -149,12 +165,18 @@ class Comparison:
         out += table("derivative (per rad)", self.derivatives)
         out += table("trim (inviscid, like for like)", (*self.trim, self.static_margin_pct))
         if self.gains:
-            rows = [Row(f"{a} {r.key}", r.ours, r.avl, r.diff_pct, r.diff_abs)
-                    for a, rs in self.gains.items() for r in rs]  # fmt: skip
+            rows = [
+                Row(f"{a} {r.key}", r.ours, r.avl, r.diff_pct, r.diff_abs)
+                for a, rs in self.gains.items()
+                for r in rs
+            ]
             out += table("gain (PX4 units)", rows)
         if self.step:
-            rows = [Row(f"{a} {r.key}", r.ours, r.avl, r.diff_pct, r.diff_abs)
-                    for a, rs in self.step.items() for r in rs]  # fmt: skip
+            rows = [
+                Row(f"{a} {r.key}", r.ours, r.avl, r.diff_pct, r.diff_abs)
+                for a, rs in self.step.items()
+                for r in rs
+            ]
             out += table("step (full model)", rows)
         out += [f"- {n}" for n in self.notes]
         return "\n".join(out).rstrip() + "\n"
@@ -218,8 +240,16 @@ def avl_linear_model(aero: AeroResult, avl_derivatives: dict[str, float]) -> Lin
                 if si in rows:
                     B[i, j] += acc[rows[si]]
         outputs = [str(o) for o in sys.output_labels]
-        return control.ss(A, B, sys.C, sys.D, states=states, inputs=list(inputs),
-                          outputs=outputs, name=f"{sys.name}_avl")  # fmt: skip
+        return control.ss(
+            A,
+            B,
+            sys.C,
+            sys.D,
+            states=states,
+            inputs=list(inputs),
+            outputs=outputs,
+            name=f"{sys.name}_avl",
+        )
 
     return LinearModel(
         lon=patch(lin.lon, tuple(lin.lon_inputs)),
@@ -295,24 +325,35 @@ def compare(aero: AeroResult, avl, *, design: dict | None = None, synth: bool = 
             # optimum is flat, so two near-equal models may pick gains some % apart that fly
             # the same; what must hold is that either model's gains meet the other's targets
             given = {k: (a.kp_rad, a.ki_rad, a.ff_rad) for k, a in avl_s.axes.items()}
-            flown = synthesize(aero.linear, dict(aero.max_deflection_deg), design,
-                               aero.airspeed, given=given)  # fmt: skip
+            flown = synthesize(
+                aero.linear, dict(aero.max_deflection_deg), design, aero.airspeed, given=given
+            )
             for axis in ("roll", "pitch", "yaw"):
                 a = flown.axes.get(axis)
-                cross[axis] = {"targets_met": a is not None and a.targets_met,
-                               "notes": list(a.target_notes) if a is not None else
-                               [flown.errors.get(axis, "not designed")]}  # fmt: skip
+                cross[axis] = {
+                    "targets_met": a is not None and a.targets_met,
+                    "notes": list(a.target_notes)
+                    if a is not None
+                    else [flown.errors.get(axis, "not designed")],
+                }
             avl_json["cross"] = cross
         except StripsynthError as e:  # the project's own errors; the derivatives still stand
             notes.append(f"gains not compared: {e}")
             cross = {axis: {"targets_met": False, "notes": [str(e)]} for axis in AXES_}
     name = getattr(aero.aircraft, "name", "") or "aircraft"
-    return Comparison(name, aero.model, drows, trows, sm, gains, step, avl_json, tuple(notes),
-                      cross)  # fmt: skip
+    return Comparison(
+        name, aero.model, drows, trows, sm, gains, step, avl_json, tuple(notes), cross
+    )
 
 
-def compare_assembly(assembly, *, model: str = "coupled", design: dict | None = None,
-                     avl_kw: dict | None = None, synth: bool = True):  # fmt: skip
+def compare_assembly(
+    assembly,
+    *,
+    model: str = "coupled",
+    design: dict | None = None,
+    avl_kw: dict | None = None,
+    synth: bool = True,
+):
     """Analyse ``assembly`` like for like (``--inviscid``; AVL's CLAF from the same section
     lift slopes, same trim) and compare.  Returns ``(Comparison, AeroResult, AvlResult)``."""
     from aero.analysis import analyze

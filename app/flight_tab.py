@@ -30,8 +30,9 @@ class FlightTab:
             "the coordinated turn entry and turbulence, against the linear prediction "
             "(docs/jsbsim.md). Runs on demand only."
         )
-        self.turbulence = gui.add_dropdown("Turbulence", ("none", "light", "moderate", "severe"),
-                                           initial_value="moderate")  # fmt: skip
+        self.turbulence = gui.add_dropdown(
+            "Turbulence", ("none", "light", "moderate", "severe"), initial_value="moderate"
+        )
         self.button = gui.add_button("Fly in JSBSim", icon=viser.Icon.PLANE)
         self.button.on_click(lambda e: self.fly(e.client))
         self.status = gui.add_markdown("")
@@ -41,12 +42,16 @@ class FlightTab:
         for key in MANEUVERS:  # the flown rate against the linear full model, same step
             self.plots[key] = gui.add_uplot(
                 empty,
-                (vu.Series(label="t [s]"),
-                 vu.Series(label="command [deg/s]", stroke="#888", dash=(6, 4), width=1.5),
-                 vu.Series(label="JSBSim [deg/s]", stroke="#1f77b4", width=2),
-                 vu.Series(label="linear [deg/s]", stroke="#ff7f0e", dash=(4, 3), width=1.5)),
-                scales={"x": vu.Scale(time=False)}, title=key.replace("_", " "), aspect=1.8,
-            )  # fmt: skip
+                (
+                    vu.Series(label="t [s]"),
+                    vu.Series(label="command [deg/s]", stroke="#888", dash=(6, 4), width=1.5),
+                    vu.Series(label="JSBSim [deg/s]", stroke="#1f77b4", width=2),
+                    vu.Series(label="linear [deg/s]", stroke="#ff7f0e", dash=(4, 3), width=1.5),
+                ),
+                scales={"x": vu.Scale(time=False)},
+                title=key.replace("_", " "),
+                aspect=1.8,
+            )
         self.busy = False
         self.thread: threading.Thread | None = None
 
@@ -70,16 +75,22 @@ class FlightTab:
 
             try:
                 rep = fly(r, MANEUVERS, turbulence, progress=progress)
-                lines = [f"**{r.assembly.name}** — JSBSim trim alpha {rep.trim.alpha_deg:.2f} deg "
-                         f"(ours {rep.trim.ours_alpha_deg:.2f}), elevator "
-                         f"{rep.trim.elevator_deg:.2f} deg (ours {rep.trim.ours_elevator_deg:.2f})",
-                         "", markdown_table(rep)]  # fmt: skip
+                lines = [
+                    f"**{r.assembly.name}** — JSBSim trim alpha {rep.trim.alpha_deg:.2f} deg "
+                    f"(ours {rep.trim.ours_alpha_deg:.2f}), elevator "
+                    f"{rep.trim.elevator_deg:.2f} deg (ours {rep.trim.ours_elevator_deg:.2f})",
+                    "",
+                    markdown_table(rep),
+                ]
                 t = rep.turbulence
                 if t:
-                    lines += ["", f"{t['level']} turbulence, {t['seconds']:.0f} s wings level: "
-                              f"max bank {t['max_bank_deg']:.1f} deg, max pitch "
-                              f"{t['max_pitch_deg']:.1f} deg, a surface at its limit "
-                              f"{t['saturated_s']:.2f} s"]  # fmt: skip
+                    lines += [
+                        "",
+                        f"{t['level']} turbulence, {t['seconds']:.0f} s wings level: "
+                        f"max bank {t['max_bank_deg']:.1f} deg, max pitch "
+                        f"{t['max_pitch_deg']:.1f} deg, a surface at its limit "
+                        f"{t['saturated_s']:.2f} s",
+                    ]
                 self.result.content = "\n".join(lines)
                 self._plot(rep, r.synth)
                 self.status.content = f"flown in {sum(rep.wall_s.values()):.1f} s of simulation"

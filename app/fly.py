@@ -138,19 +138,30 @@ class History:
         return float(at.sum() * DT)
 
     def max_deflection_deg(self) -> float:
-        return max((float(np.degrees(np.abs(v)).max()) for v in self.surfaces.values()),
-                   default=0.0)  # fmt: skip
+        return max(
+            (float(np.degrees(np.abs(v)).max()) for v in self.surfaces.values()), default=0.0
+        )
 
     def csv_text(self) -> str:
-        cols = ["t_s", "p_deg_s", "q_deg_s", "r_deg_s", "p_sp_deg_s", "q_sp_deg_s", "r_sp_deg_s",
-                "phi_deg", "theta_deg", "psi_deg", "airspeed_m_s", "altitude_m", "alpha_deg",
-                "beta_deg", "u_roll", "u_pitch", "u_yaw"]  # fmt: skip
+        cols = (
+            "t_s p_deg_s q_deg_s r_deg_s p_sp_deg_s q_sp_deg_s r_sp_deg_s phi_deg theta_deg "
+            "psi_deg airspeed_m_s altitude_m alpha_deg beta_deg u_roll u_pitch u_yaw"
+        ).split()
         cols += [f"{k}_deg" for k in self.surfaces]
         data = np.column_stack(
-            [self.t, np.degrees(self.rate), np.degrees(self.rate_sp), np.degrees(self.attitude),
-             self.airspeed, self.altitude, np.degrees(self.alpha), np.degrees(self.beta),
-             self.torque] + [np.degrees(v) for v in self.surfaces.values()]
-        )  # fmt: skip
+            [
+                self.t,
+                np.degrees(self.rate),
+                np.degrees(self.rate_sp),
+                np.degrees(self.attitude),
+                self.airspeed,
+                self.altitude,
+                np.degrees(self.alpha),
+                np.degrees(self.beta),
+                self.torque,
+            ]
+            + [np.degrees(v) for v in self.surfaces.values()]
+        )
         lines = [",".join(cols)] + [",".join(f"{x:.6g}" for x in row) for row in data]
         return "\n".join(lines) + "\n"
 
@@ -219,8 +230,16 @@ def px4_params(pipe) -> dict[str, float]:
 class Simulator:
     """One JSBSim instance of an exported model, trimmed, with PX4's controllers."""
 
-    def __init__(self, root: str | Path, stem: str, params: dict[str, float], aero,
-                 gyro_noise: float = 0.0, gyro_cutoff_hz: float = 0.0, seed: int = 0):  # fmt: skip
+    def __init__(
+        self,
+        root: str | Path,
+        stem: str,
+        params: dict[str, float],
+        aero,
+        gyro_noise: float = 0.0,
+        gyro_cutoff_hz: float = 0.0,
+        seed: int = 0,
+    ):
         import jsbsim
 
         from aero.jsbsim_model import surfaces
@@ -234,20 +253,25 @@ class Simulator:
             try:
                 ok = fdm.load_model(stem)
             except Exception as e:  # JSBSim's own exception types (LogExceptionError, ...)
-                raise FlightError(f"{self.root}: JSBSim rejected model '{stem}': "
-                                  f"{_first_line(str(e))}") from e  # fmt: skip
+                raise FlightError(
+                    f"{self.root}: JSBSim rejected model '{stem}': {_first_line(str(e))}"
+                ) from e
             if not ok:
-                raise FlightError(f"{self.root}: JSBSim could not load model '{stem}': "
-                                  f"{_first_line(out())}")  # fmt: skip
+                raise FlightError(
+                    f"{self.root}: JSBSim could not load model '{stem}': {_first_line(out())}"
+                )
             try:
                 if not fdm.load_ic("reset00", True):
-                    raise FlightError(f"{self.root}: JSBSim could not read reset00.xml of "
-                                      f"'{stem}': {_first_line(out())}")  # fmt: skip
+                    raise FlightError(
+                        f"{self.root}: JSBSim could not read reset00.xml of "
+                        f"'{stem}': {_first_line(out())}"
+                    )
             except FlightError:
                 raise
             except Exception as e:
-                raise FlightError(f"{self.root}: JSBSim rejected reset00.xml of '{stem}': "
-                                  f"{_first_line(str(e))}") from e  # fmt: skip
+                raise FlightError(
+                    f"{self.root}: JSBSim rejected reset00.xml of '{stem}': {_first_line(str(e))}"
+                ) from e
         self.fdm = fdm
         self.params = params
         self.rate = PX4RateController(params, DT)
@@ -269,16 +293,14 @@ class Simulator:
                 fdm["simulation/do_simple_trim"] = 1
             except Exception as e:
                 why = [ln.strip() for ln in out().splitlines() if "trimmable" in ln]
-                raise FlightError(f"{self.root}: JSBSim's trim of '{self.stem}' failed at "
-                                  f"{self.aero.airspeed:g} m/s: {_first_line(str(e))}"
-                                  + (f" ({why[0]})" if why else "")) from e  # fmt: skip
+                raise FlightError(
+                    f"{self.root}: JSBSim's trim of '{self.stem}' failed at "
+                    f"{self.aero.airspeed:g} m/s: {_first_line(str(e))}"
+                    + (f" ({why[0]})" if why else "")
+                ) from e
         k = 1.35594  # JSBSim's slug ft^2 -> kg m^2
-        i = np.array([[fdm["inertia/ixx-slugs_ft2"], fdm["inertia/ixy-slugs_ft2"],
-                       fdm["inertia/ixz-slugs_ft2"]],
-                      [fdm["inertia/ixy-slugs_ft2"], fdm["inertia/iyy-slugs_ft2"],
-                       fdm["inertia/iyz-slugs_ft2"]],
-                      [fdm["inertia/ixz-slugs_ft2"], fdm["inertia/iyz-slugs_ft2"],
-                       fdm["inertia/izz-slugs_ft2"]]]) * k  # fmt: skip
+        rows = (("xx", "xy", "xz"), ("xy", "yy", "yz"), ("xz", "yz", "zz"))
+        i = np.array([[fdm[f"inertia/i{c}-slugs_ft2"] for c in row] for row in rows]) * k
         # GetIxy/Ixz/Iyz return the tensor entries (FGMassBalance.h)
         return JSBSimTrim(
             alpha_deg=fdm["aero/alpha-deg"],
@@ -321,10 +343,10 @@ class Simulator:
         return {
             "rate": np.array(
                 [f["velocities/p-rad_sec"], f["velocities/q-rad_sec"], f["velocities/r-rad_sec"]]
-            ),  # fmt: skip
+            ),
             "att": np.array(
                 [f["attitude/phi-rad"], f["attitude/theta-rad"], f["attitude/psi-rad"]]
-            ),  # fmt: skip
+            ),
             "V": f["velocities/vt-fps"] * FT,
         }
 
@@ -333,16 +355,18 @@ class Simulator:
         from aero.jsbsim_model import COMMANDS
 
         self.alloc_inputs = [k for k in COMMANDS if k in self.aero.max_deflection_deg]
-        self.alloc_G = np.array([[s.gains.get(k, 0.0) for k in self.alloc_inputs]
-                                 for s in self.surfs]).reshape(len(self.surfs), -1)  # fmt: skip
+        self.alloc_G = np.array(
+            [[s.gains.get(k, 0.0) for k in self.alloc_inputs] for s in self.surfs]
+        ).reshape(len(self.surfs), -1)
         self.alloc_pinv = np.linalg.pinv(self.alloc_G) if self.alloc_G.size else self.alloc_G.T
         self.alloc_lim = np.radians([s.max_deflection_deg for s in self.surfs])
         self.alloc_max = np.radians([self.aero.max_deflection_deg[k] for k in self.alloc_inputs])
         axis = {"aileron": 0, "elevator": 1, "rudder": 2}
         self.alloc_axis = np.array([axis[k] for k in self.alloc_inputs], int)
         # our input [rad] = sign x torque-convention command x max_deflection (aero.jsbsim_model)
-        self.alloc_sign = np.array([{"aileron": -1.0, "elevator": -1.0, "rudder": 1.0}[k]
-                                    for k in self.alloc_inputs])  # fmt: skip
+        self.alloc_sign = np.array(
+            [{"aileron": -1.0, "elevator": -1.0, "rudder": 1.0}[k] for k in self.alloc_inputs]
+        )
 
     def unallocated(self, u: np.ndarray) -> np.ndarray:
         """PX4's ``unallocated_torque`` (3,): the torque set-point ``u`` (trim included) minus
@@ -390,8 +414,9 @@ class Simulator:
             u = self.rate.update(meas, sp, st["V"])
             u = np.where(mask, u, self.rate.trim)
             un = self.unallocated(u)  # the allocator's saturation flags, next sample
-            self.rate.set_saturation(self.rate.sat_pos | (un > 1e-9),
-                                     self.rate.sat_neg | (un < -1e-9))  # fmt: skip
+            self.rate.set_saturation(
+                self.rate.sat_pos | (un > 1e-9), self.rate.sat_neg | (un < -1e-9)
+            )
             for prop, sign, k in commands:
                 f[prop] = sign * u[k]
             rec["rate"][i], rec["sp"][i], rec["att"][i], rec["u"][i] = st["rate"], sp, st["att"], u
@@ -403,9 +428,20 @@ class Simulator:
                 surf[s.name][i] = f[p]
             f.run()
         rec["att"][:, 2] = np.unwrap(rec["att"][:, 2])  # heading without the 360-deg jumps
-        return History(name, np.arange(n) * DT, rec["rate"], rec["sp"], rec["att"], sc["V"],
-                       sc["h"], sc["alpha"], sc["beta"], rec["u"], surf,
-                       {s.name: s.max_deflection_deg for s in self.surfs})  # fmt: skip
+        return History(
+            name,
+            np.arange(n) * DT,
+            rec["rate"],
+            rec["sp"],
+            rec["att"],
+            sc["V"],
+            sc["h"],
+            sc["alpha"],
+            sc["beta"],
+            rec["u"],
+            surf,
+            {s.name: s.max_deflection_deg for s in self.surfs},
+        )
 
     def turbulence(self, level: str, seed: int | None = None) -> None:
         """Reset to the raised trim (:meth:`reset`) and switch JSBSim's MIL-F-8785C turbulence
@@ -530,8 +566,9 @@ def doublets(sim: Simulator, commands: dict[str, float], seconds_each: float = 1
         if k < len(order):
             tau = t - k * span
             c = commands[order[k]]
-            out[AXIS_INDEX[order[k]]] = c if tau < seconds_each else (
-                -c if tau < 2 * seconds_each else 0.0)  # fmt: skip
+            out[AXIS_INDEX[order[k]]] = (
+                c if tau < seconds_each else (-c if tau < 2 * seconds_each else 0.0)
+            )
         return out, mask
 
     return sim.fly("doublets", span * len(order), sp)
@@ -567,14 +604,29 @@ def export_model(pipe, root: str | Path, stem: str, **kw) -> Path:
 
     if pipe.aero is None:
         raise StripsynthError("; ".join(pipe.errors) or "no aerodynamic model")
-    return write_jsbsim(pipe.aero, root, stem, altitude=pipe.assembly.altitude
-                        if "density" not in pipe.assembly.flight else None, **kw)  # fmt: skip
+    return write_jsbsim(
+        pipe.aero,
+        root,
+        stem,
+        altitude=pipe.assembly.altitude if "density" not in pipe.assembly.flight else None,
+        **kw,
+    )
 
 
-def fly(pipe, maneuvers=MANEUVERS, turbulence: str = "none", seconds: float | None = None,
-        amplitude: float = 1.0, root: str | Path | None = None, stem: str = "aircraft",
-        gyro_noise: float = 0.0, gyro_cutoff_hz: float = 0.0, seed: int = 1,
-        progress=None, param_overrides: dict | None = None) -> FlightReport:  # fmt: skip
+def fly(
+    pipe,
+    maneuvers=MANEUVERS,
+    turbulence: str = "none",
+    seconds: float | None = None,
+    amplitude: float = 1.0,
+    root: str | Path | None = None,
+    stem: str = "aircraft",
+    gyro_noise: float = 0.0,
+    gyro_cutoff_hz: float = 0.0,
+    seed: int = 1,
+    progress=None,
+    param_overrides: dict | None = None,
+) -> FlightReport:
     """Export (into ``root`` or a temporary directory), trim and fly (module docstring).
 
     ``seconds`` overrides each step maneuver's length (default :data:`STEP_SECONDS`, the rate
@@ -636,10 +688,12 @@ def fly(pipe, maneuvers=MANEUVERS, turbulence: str = "none", seconds: float | No
                 dbl = {
                     "max_deflection_deg": h.max_deflection_deg(),
                     "saturated_s": h.saturated_time(),
-                    **{f"peak_{a}_deg_s": float(np.degrees(np.abs(h.rate[:, AXIS_INDEX[a]]).max()))
-                       for a in axes},
+                    **{
+                        f"peak_{a}_deg_s": float(np.degrees(np.abs(h.rate[:, AXIS_INDEX[a]]).max()))
+                        for a in axes
+                    },
                     "max_bank_deg": float(np.degrees(np.abs(h.attitude[:, 0]).max())),
-                }  # fmt: skip
+                }
             hists[m] = h
             walls[m] = time.perf_counter() - t0
         if turbulence != "none":
@@ -751,8 +805,10 @@ def summary_text(report: FlightReport) -> str:
         lines.append(f"{name:<11}" + "".join(_step_cells(m, width="9")))
     if report.doublets:
         d = report.doublets
-        lines.append(f"doublets: max deflection {d['max_deflection_deg']:.1f} deg, at a limit "
-                     f"{d['saturated_s']:.2f} s, max bank {d['max_bank_deg']:.1f} deg")  # fmt: skip
+        lines.append(
+            f"doublets: max deflection {d['max_deflection_deg']:.1f} deg, at a limit "
+            f"{d['saturated_s']:.2f} s, max bank {d['max_bank_deg']:.1f} deg"
+        )
     if report.turbulence:
         t = report.turbulence
         lines.append(
@@ -789,12 +845,12 @@ def flight_figure(report: FlightReport, synth):
             m = report.steps[key]
             i = AXIS_INDEX[m.axis]
             full = synth.axes[m.axis].full
-            amp = m.command / float(synth.axes[m.axis].command if key != "yaw_turn"
-                                    else full.rate_cmd[-1])  # fmt: skip
+            amp = m.command / float(
+                synth.axes[m.axis].command if key != "yaw_turn" else full.rate_cmd[-1]
+            )
             ax.plot(h.t, np.degrees(h.rate[:, i] - h.rate[0, i]), label="JSBSim")
             ax.plot(full.t, np.degrees(full.rate * amp), ls="--", label="linear (full model)")
-            ax.plot(full.t, np.degrees(full.rate_cmd * amp), color="gray", lw=0.8,
-                    label="command")  # fmt: skip
+            ax.plot(full.t, np.degrees(full.rate_cmd * amp), color="gray", lw=0.8, label="command")
             ax.set_xlim(0, float(full.t[-1]))
             ax.set_title(key.replace("_", " "))
             ax.set_ylabel(f"{'pqr'[i]} [deg/s]")
@@ -805,9 +861,11 @@ def flight_figure(report: FlightReport, synth):
 
 def markdown_table(report: FlightReport) -> str:
     """The report's "Flight (JSBSim)" table."""
-    rows = ["| maneuver | step [deg/s] | peak JSBSim / linear [deg/s] | rise JSBSim / linear [s] "
-            "| overshoot JSBSim / linear [%] | max deflection [deg] |",
-            "|---|---|---|---|---|---|"]  # fmt: skip
+    rows = [
+        "| maneuver | step [deg/s] | peak JSBSim / linear [deg/s] | rise JSBSim / linear [s] "
+        "| overshoot JSBSim / linear [%] | max deflection [deg] |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, m in report.steps.items():
         c = _step_cells(m)
         rows.append(

@@ -445,8 +445,12 @@ def _markdown(
     if not verdict.safe:
         md += ["## Export refused by the safety gate", ""]
         md += [f"- {r}" for r in verdict.reasons]
-        md += ["", "No autopilot parameters are written unless forced (`--force`; the files "
-               "then start with one `# UNSAFE: <reason>` line per reason).", ""]  # fmt: skip
+        md += [
+            "",
+            "No autopilot parameters are written unless forced (`--force`; the files "
+            "then start with one `# UNSAFE: <reason>` line per reason).",
+            "",
+        ]
     if verdict.warnings:
         md += ["## Safety warnings", ""] + [f"- {w}" for w in verdict.warnings] + [""]
     if params_texts:
@@ -468,23 +472,19 @@ def _flight_section(pipe: PipelineResult, figure) -> str:
         return f"## Flight (JSBSim)\n\nnot flown: {e}\n\n"
     png = figure("flight", flight_figure(rep, pipe.synth), "flight")
     t, tr = rep.turbulence, rep.trim
-    return "\n".join([
-        "## Flight (JSBSim)",
-        "",
+    intro = (
         "The exported model (`stripsynth export --jsbsim`) flown in JSBSim at 250 Hz with PX4's "
         "rate controller on the parameters above (acro steps of the reference sizes; the "
         "coordinated turn entry; `stripsynth fly`, docs/jsbsim.md).  JSBSim's own trim: alpha "
         f"{tr.alpha_deg:.2f} deg (ours {tr.ours_alpha_deg:.2f}), elevator "
         f"{tr.elevator_deg:.2f} deg (ours {tr.ours_elevator_deg:.2f}), throttle "
-        f"{tr.throttle:.2f}.",
-        "",
-        markdown_table(rep),
-        "",
+        f"{tr.throttle:.2f}."
+    )
+    gusts = (
         f"Moderate MIL-F-8785C turbulence, {t['seconds']:.0f} s wings level: max bank "
         f"{t['max_bank_deg']:.1f} deg, max pitch {t['max_pitch_deg']:.1f} deg from trim, rms "
         f"body rate {t['rms_rate_deg_s']:.0f} deg/s, a surface at its limit for "
-        f"{t['saturated_s']:.2f} s.",
-        "",
-        f"![JSBSim flight]({png})",
-        "",
-    ]) + "\n"  # fmt: skip
+        f"{t['saturated_s']:.2f} s."
+    )
+    parts = ["## Flight (JSBSim)", intro, markdown_table(rep), gusts, f"![JSBSim flight]({png})"]
+    return "\n\n".join(parts) + "\n\n"

@@ -125,23 +125,31 @@ class SceneView:
         sc = self.server.scene
         sc.configure_environment_map(None)  # cheap headless rendering (notes/viser.md)
         sc.world_axes.visible = False
-        sc.add_grid("/grid", width=4.0, height=4.0, cell_size=0.25, section_size=1.0,
-                    position=(0.0, 0.0, -0.45))  # fmt: skip
+        sc.add_grid(
+            "/grid",
+            width=4.0,
+            height=4.0,
+            cell_size=0.25,
+            section_size=1.0,
+            position=(0.0, 0.0, -0.45),
+        )
         self.root = sc.add_frame("/aircraft", show_axes=False, wxyz=AIRCRAFT_WXYZ)
         self.axes = sc.add_frame("/aircraft/axes", axes_length=0.25, axes_radius=0.006)
         self.strips = None
         self.cg = sc.add_icosphere("/aircraft/cg", radius=0.022, color=COLOR_CG, visible=False)
         # CG and NP lie a few cm apart: CG's text above its marker, NP's below its own (screen
         # space), so the two stay readable from every view
-        self.cg_label = sc.add_label("/aircraft/cg_label", "CG", anchor="bottom-center",
-                                     visible=False)  # fmt: skip
-        self.np_marker = sc.add_icosphere("/aircraft/np", radius=0.018, color=COLOR_NP,
-                                          visible=False)  # fmt: skip
-        self.np_label = sc.add_label("/aircraft/np_label", "NP", anchor="top-center",
-                                     visible=False)  # fmt: skip
+        self.cg_label = sc.add_label(
+            "/aircraft/cg_label", "CG", anchor="bottom-center", visible=False
+        )
+        self.np_marker = sc.add_icosphere(
+            "/aircraft/np", radius=0.018, color=COLOR_NP, visible=False
+        )
+        self.np_label = sc.add_label("/aircraft/np_label", "NP", anchor="top-center", visible=False)
         self.ports = None
-        self.candidate = sc.add_icosphere("/aircraft/candidate", radius=0.035,
-                                          color=COLOR_CANDIDATE, visible=False)  # fmt: skip
+        self.candidate = sc.add_icosphere(
+            "/aircraft/candidate", radius=0.035, color=COLOR_CANDIDATE, visible=False
+        )
         self.server.initial_camera.position = (-1.6, -2.2, 1.5)
         self.server.initial_camera.look_at = (-0.25, 0.0, 0.0)
 
@@ -171,26 +179,40 @@ class SceneView:
             frame = sc.add_frame(base, show_axes=False)
         fixed = None
         if len(mm.fixed.faces):
-            fixed = sc.add_mesh_simple(f"{base}/fixed", np.asarray(mm.fixed.vertices, np.float32),
-                                       np.asarray(mm.fixed.faces, np.uint32), color=surf,
-                                       opacity=opacity, receive_shadow=False)  # fmt: skip
+            fixed = sc.add_mesh_simple(
+                f"{base}/fixed",
+                np.asarray(mm.fixed.vertices, np.float32),
+                np.asarray(mm.fixed.faces, np.uint32),
+                color=surf,
+                opacity=opacity,
+                receive_shadow=False,
+            )
             self._bind(fixed, mid)
         controls = []
         for k, cm in enumerate(mm.controls):
             a = np.asarray(cm.hinge_a, float)
             hinge = sc.add_frame(f"{base}/c{k}", show_axes=False, position=a)
             color = COLOR_UNATTACHED if not mm.attached else COLOR_CONTROL
-            h = sc.add_mesh_simple(f"{base}/c{k}/mesh",
-                                   np.asarray(cm.mesh.vertices - a, np.float32),
-                                   np.asarray(cm.mesh.faces, np.uint32), color=color,
-                                   opacity=opacity, receive_shadow=False)  # fmt: skip
+            h = sc.add_mesh_simple(
+                f"{base}/c{k}/mesh",
+                np.asarray(cm.mesh.vertices - a, np.float32),
+                np.asarray(cm.mesh.faces, np.uint32),
+                color=color,
+                opacity=opacity,
+                receive_shadow=False,
+            )
             self._bind(h, mid)
             controls.append((hinge, h, cm))
         bodies = []
         for k, b in enumerate(mm.bodies):
-            h = sc.add_mesh_simple(f"{base}/b{k}", np.asarray(b.vertices, np.float32),
-                                   np.asarray(b.faces, np.uint32), color=body,
-                                   opacity=opacity, receive_shadow=False)  # fmt: skip
+            h = sc.add_mesh_simple(
+                f"{base}/b{k}",
+                np.asarray(b.vertices, np.float32),
+                np.asarray(b.faces, np.uint32),
+                color=body,
+                opacity=opacity,
+                receive_shadow=False,
+            )
             self._bind(h, mid)
             bodies.append(h)
         nodes = _ModuleNodes(_mesh_key(mm), frame, fixed, controls, bodies, mm.attached)
@@ -279,9 +301,9 @@ class SceneView:
         # world-unit thickness just under the strip width: the ticks read as one band per strip
         # (a cl map over the front half) at any zoom, with hairline gaps between strips
         width = float(np.median(s.width)) if len(s.width) else 0.01
-        self.strips = sc.add_line_segments("/aircraft/strips", pts, cols,
-                                           thickness=STRIP_FILL * width,
-                                           thickness_units="world")  # fmt: skip
+        self.strips = sc.add_line_segments(
+            "/aircraft/strips", pts, cols, thickness=STRIP_FILL * width, thickness_units="world"
+        )
         cg = np.asarray(aero.mass.cg, float)
         npt = np.array([aero.neutral_point_x, 0.0, cg[2]])
         self.cg.position, self.cg_label.position = cg, cg + [0, 0, -0.03]
@@ -299,9 +321,13 @@ class SceneView:
             if self.ports is not None:
                 self.ports.visible = False
             return
-        self.ports = sc.add_point_cloud("/aircraft/ports", np.asarray(points, np.float32),
-                                        colors=COLOR_PORT, point_size=0.03,
-                                        point_shape="circle")  # fmt: skip
+        self.ports = sc.add_point_cloud(
+            "/aircraft/ports",
+            np.asarray(points, np.float32),
+            colors=COLOR_PORT,
+            point_size=0.03,
+            point_shape="circle",
+        )
 
     def show_candidate(self, position: np.ndarray | None) -> None:
         if position is None:

@@ -41,8 +41,9 @@ def _table(header: list[str], rows: list[list[str]], markdown: bool) -> str:
         lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
         lines += ["| " + " | ".join(r) + " |" for r in rows]
         return "\n".join(lines)
-    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h)
-              for i, h in enumerate(header)]  # fmt: skip
+    widths = [
+        max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)
+    ]
     fmt = "  ".join(f"{{:<{w}}}" if i == 0 else f"{{:>{w}}}" for i, w in enumerate(widths))
     return "\n".join(fmt.format(*r) for r in [header, *rows])
 
@@ -85,8 +86,11 @@ def derivatives_text(
         row = [label if markdown else key, f"{v:+.4f}", unit]
         if reference is not None:
             pair = reference.get(key)
-            row += ["—", "—", ""] if pair is None else [
-                f"{pair[0]:+.4f}", f"{pair[1]:+.4f}", difference_text(*pair)]  # fmt: skip
+            row += (
+                ["—", "—", ""]
+                if pair is None
+                else [f"{pair[0]:+.4f}", f"{pair[1]:+.4f}", difference_text(*pair)]
+            )
         rows.append(row)
     return _table(header, rows, markdown)
 
@@ -106,8 +110,11 @@ def modes_text(aero: AeroResult, markdown: bool = False) -> str:
         if md.stable:
             verdict = "stable"
         else:
-            verdict = f"UNSTABLE (doubles in {md.time_to_double:.1f} s)" if md.time_to_double \
-                else "UNSTABLE"  # fmt: skip
+            verdict = (
+                f"UNSTABLE (doubles in {md.time_to_double:.1f} s)"
+                if md.time_to_double
+                else "UNSTABLE"
+            )
         rows.append([md.name, eig, f"{md.wn:.3f}", f"{md.zeta:.3f}", verdict])
     return _table(["mode", "eigenvalue [1/s]", "wn [rad/s]", "zeta", "verdict"], rows, markdown)
 
@@ -123,23 +130,48 @@ def gains_text(synth: SynthResult, markdown: bool = False) -> str:
         nan = float("nan")
         worst = f"{rb.get('worst_gm_db', nan):.0f} / {rb.get('worst_pm_deg', nan):.0f}"
         dist = f"{d.get('peak_rate_deg_s', nan):.1f} / {d.get('recovery_s', nan):.2f}"
-        rows.append([
-            name, PX4_PREFIX[name], f"{a.P:.3f}", f"{a.I:.3f}", f"{a.FF:.3f}", f"{a.imax:.2f}",
-            AP_PREFIX[name], f"{px4_to_ardupilot(a.P):.3f}", f"{px4_to_ardupilot(a.I):.3f}",
-            f"{px4_to_ardupilot(a.FF):.3f}",
-            f"{a.gain_margin_db:.0f} / {a.phase_margin_deg:.0f}",
-            worst,
-            f"{a.full.rise_time:.2f}", f"{a.full.overshoot:.0f} / "
-            f"{rb.get('worst_overshoot', nan):.0f}",
-            dist,
-            f"{a.full.peak_deflection_deg:.1f} / {a.max_deflection_deg:.0f}",
-            "yes" if a.targets_met else "NO",
-        ])  # fmt: skip
+        rows.append(
+            [
+                name,
+                PX4_PREFIX[name],
+                f"{a.P:.3f}",
+                f"{a.I:.3f}",
+                f"{a.FF:.3f}",
+                f"{a.imax:.2f}",
+                AP_PREFIX[name],
+                f"{px4_to_ardupilot(a.P):.3f}",
+                f"{px4_to_ardupilot(a.I):.3f}",
+                f"{px4_to_ardupilot(a.FF):.3f}",
+                f"{a.gain_margin_db:.0f} / {a.phase_margin_deg:.0f}",
+                worst,
+                f"{a.full.rise_time:.2f}",
+                f"{a.full.overshoot:.0f} / {rb.get('worst_overshoot', nan):.0f}",
+                dist,
+                f"{a.full.peak_deflection_deg:.1f} / {a.max_deflection_deg:.0f}",
+                "yes" if a.targets_met else "NO",
+            ]
+        )
     for name, msg in synth.errors.items():
         rows.append([name] + ["—"] * 15 + [msg])
-    header = ["axis", "PX4", "P", "I", "FF", "IMAX", "ArduPilot", "P", "I", "FF",
-              "GM/PM [dB/deg]", "worst GM/PM", "rise [s]", "overshoot/worst [%]",
-              "dist. peak [deg/s] / back [s]", "peak/max defl [deg]", "targets"]  # fmt: skip
+    header = [
+        "axis",
+        "PX4",
+        "P",
+        "I",
+        "FF",
+        "IMAX",
+        "ArduPilot",
+        "P",
+        "I",
+        "FF",
+        "GM/PM [dB/deg]",
+        "worst GM/PM",
+        "rise [s]",
+        "overshoot/worst [%]",
+        "dist. peak [deg/s] / back [s]",
+        "peak/max defl [deg]",
+        "targets",
+    ]
     return _table(header, rows, markdown)
 
 
@@ -149,17 +181,34 @@ def summary_text(pipe: PipelineResult, errors: bool = True) -> str:
     out = [f"{pipe.assembly.name}"]
     if pipe.aero is not None:
         a = pipe.aero
-        out += ["", f"model: {a.model}{' (inviscid)' if a.inviscid else ''}, "
-                f"{a.strips.n} strips", "", aircraft_text(a), "", derivatives_text(a), "",
-                modes_text(a)]  # fmt: skip
+        out += [
+            "",
+            f"model: {a.model}{' (inviscid)' if a.inviscid else ''}, {a.strips.n} strips",
+            "",
+            aircraft_text(a),
+            "",
+            derivatives_text(a),
+            "",
+            modes_text(a),
+        ]
     if pipe.synth is not None:
         law = pipe.synth.law
-        out += ["", f"rate-loop gains (law {law}; valid at the trim airspeed; worst = over "
-                "the uncertainty box; dist. = 10 % moment step):",
-                gains_text(pipe.synth)]  # fmt: skip
+        out += [
+            "",
+            f"rate-loop gains (law {law}; valid at the trim airspeed; worst = over "
+            "the uncertainty box; dist. = 10 % moment step):",
+            gains_text(pipe.synth),
+        ]
         v = pipe.safety
-        out += ["", "export: " + ("safe" if v.safe else "REFUSED (stripsynth export --force "
-                                  "writes the files marked UNSAFE)")]  # fmt: skip
+        out += [
+            "",
+            "export: "
+            + (
+                "safe"
+                if v.safe
+                else "REFUSED (stripsynth export --force writes the files marked UNSAFE)"
+            ),
+        ]
         out += [f"  refused: {r}" for r in v.reasons]
         out += [f"warning: {w}" for w in v.warnings]
     if pipe.warnings:

@@ -63,8 +63,10 @@ class WorkerLost(RuntimeError):
     """A worker process died mid-sweep (killed, out of memory); the rows written are kept."""
 
     def __init__(self, cause: BaseException):
-        super().__init__(f"a worker process died ({type(cause).__name__}: {cause}); the rows "
-                         "written so far are kept: rerun the same command to resume")  # fmt: skip
+        super().__init__(
+            f"a worker process died ({type(cause).__name__}: {cause}); the rows "
+            "written so far are kept: rerun the same command to resume"
+        )
 
 
 # ------------------------------------------------------------------------------------------------
@@ -82,8 +84,20 @@ def result_columns() -> list[str]:
     from app.compare import KEY_DERIVATIVES
     from synth.export import AP_PREFIX, PX4_PREFIX
 
-    cols = ["ok", "error", "safe", "unsafe_reasons", "mass", "cg_x", "cg_y", "cg_z",
-            "static_margin", "trim_alpha_deg", "trim_elevator_deg", *KEY_DERIVATIVES]  # fmt: skip
+    cols = [
+        "ok",
+        "error",
+        "safe",
+        "unsafe_reasons",
+        "mass",
+        "cg_x",
+        "cg_y",
+        "cg_z",
+        "static_margin",
+        "trim_alpha_deg",
+        "trim_elevator_deg",
+        *KEY_DERIVATIVES,
+    ]
     for m in MODES:
         cols += [f"{_mode_key(m)}_wn", f"{_mode_key(m)}_zeta"]
     for axis in _axes_names():
@@ -99,8 +113,15 @@ def result_columns() -> list[str]:
 
 
 #: Per-axis margin columns: nominal (full model) and the worst corner of the robust check.
-MARGIN_KEYS = ("gm_db", "pm_deg", "overshoot", "worst_gm_db", "worst_pm_deg", "worst_overshoot",
-               "worst_corner")  # fmt: skip
+MARGIN_KEYS = (
+    "gm_db",
+    "pm_deg",
+    "overshoot",
+    "worst_gm_db",
+    "worst_pm_deg",
+    "worst_overshoot",
+    "worst_corner",
+)
 _STRING_COLUMNS = {"config", "base", "error", "unsafe_reasons", "warnings", "code_version"}
 _BOOL_COLUMNS = {"ok", "safe"}
 
@@ -111,8 +132,10 @@ def columns(kit: Kit) -> list[str]:
     res = result_columns()
     for a in kit.axes:
         if a.column in res or a.column in ("config", "base"):
-            raise SweepError(f"{kit.source}: {a.label}: column '{a.column}' is also a result "
-                             "column; give the axis name = \"...\"")  # fmt: skip
+            raise SweepError(
+                f"{kit.source}: {a.label}: column '{a.column}' is also a result "
+                'column; give the axis name = "..."'
+            )
     return cols + res
 
 
@@ -221,8 +244,9 @@ def row_of(pipe) -> dict[str, Any]:
 def _corner_text(corner: Any) -> str:
     """The robust check's worst corner as one cell (a dict as ``k=v`` pairs)."""
     if isinstance(corner, dict):
-        return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                         for k, v in corner.items())  # fmt: skip
+        return ", ".join(
+            f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in corner.items()
+        )
     return str(corner)
 
 
@@ -265,8 +289,14 @@ def run_one(task: Task) -> dict[str, Any]:
     except Exception as e:  # noqa: BLE001 - a failing configuration is a row, not the end
         row = dict.fromkeys(result_columns())
         err = _one_line(e)
-        row.update(ok=False, error=err, safe=False, unsafe_reasons=f"analysis failed: {err}",
-                   warnings="", code_version=code_version())  # fmt: skip
+        row.update(
+            ok=False,
+            error=err,
+            safe=False,
+            unsafe_reasons=f"analysis failed: {err}",
+            warnings="",
+            code_version=code_version(),
+        )
     timings["total"] = time.perf_counter() - t0
     row["config"] = task.id
     return {"row": row, "px4": px4, "parm": parm, "timings": timings}
@@ -301,8 +331,9 @@ def write_result(out: Path, res: dict[str, Any]) -> None:
     if res["px4"] is not None:
         atomic_write(out / "params" / f"{cid}.params", res["px4"])
         atomic_write(out / "params" / f"{cid}.parm", res["parm"])
-    atomic_write(out / "rows" / f"{cid}.json",
-                 json.dumps({"row": res["row"], "timings": res["timings"]}))  # fmt: skip
+    atomic_write(
+        out / "rows" / f"{cid}.json", json.dumps({"row": res["row"], "timings": res["timings"]})
+    )
 
 
 # ------------------------------------------------------------------------------------------------
@@ -352,8 +383,7 @@ class Engine:
 
             # spawn: the workers start clean (no copied threads or locks of the parent)
             ctx = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx,
-                                             initializer=_init_worker)  # fmt: skip
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker)
             return self
         import logging
 
@@ -362,9 +392,13 @@ class Engine:
         if self.dask == "local":
             # one single-threaded worker process per core, like the local pool; the workers'
             # shutdown chatter (heartbeats to a closed scheduler) is not the user's concern
-            self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                         processes=True, dashboard_address=None,
-                                         silence_logs=logging.CRITICAL)  # fmt: skip
+            self._cluster = LocalCluster(
+                n_workers=self.workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.CRITICAL,
+            )
             self._client = Client(self._cluster)
         else:
             try:
@@ -404,8 +438,9 @@ class Engine:
             return
         from dask.distributed import as_completed
 
-        ac = as_completed([self._client.submit(fn, b, pure=False)
-                           for b in itertools.islice(batches, window)])  # fmt: skip
+        ac = as_completed(
+            [self._client.submit(fn, b, pure=False) for b in itertools.islice(batches, window)]
+        )
         for fut in ac:
             result = fut.result()
             fut.release()
@@ -473,8 +508,9 @@ def _read_row(path: Path) -> dict[str, Any] | None:
     return row if isinstance(row, dict) and "row" in row else None
 
 
-def _table_rows(configs: list[Configuration], rows: dict[str, dict[str, Any]],
-                cols: list[str]) -> list[dict[str, Any]]:  # fmt: skip
+def _table_rows(
+    configs: list[Configuration], rows: dict[str, dict[str, Any]], cols: list[str]
+) -> list[dict[str, Any]]:
     out = []
     for c in configs:
         r = rows.get(c.id)
@@ -638,8 +674,10 @@ def run_sweep(
         skipped = len(rows)
         stages["prepare"] = time.perf_counter() - t0
         n_workers = engine.workers if todo else workers
-        log(f"{kit.name}: {len(configs)} configurations, {skipped} done already, "
-            f"{len(todo)} to run on the {engine.name} ({n_workers} workers)")  # fmt: skip
+        log(
+            f"{kit.name}: {len(configs)} configurations, {skipped} done already, "
+            f"{len(todo)} to run on the {engine.name} ({n_workers} workers)"
+        )
         t0 = time.perf_counter()
         timings = _run(configs, todo, engine, out, rows, cols, progress) if todo else []
         stages["run"] = time.perf_counter() - t0
@@ -651,11 +689,17 @@ def run_sweep(
         write_sweep_report(out / "report.html", kit, table, cols)
         stages["table"] = time.perf_counter() - t0
     return SweepSummary(
-        out=out, total=len(configs), skipped=skipped, computed=len(todo),
-        ok=sum(bool(r["ok"]) for r in table), safe=sum(r["safe"] is True for r in table),
-        engine=engine.name, seconds=time.perf_counter() - t_start, timings=timings,
+        out=out,
+        total=len(configs),
+        skipped=skipped,
+        computed=len(todo),
+        ok=sum(bool(r["ok"]) for r in table),
+        safe=sum(r["safe"] is True for r in table),
+        engine=engine.name,
+        seconds=time.perf_counter() - t_start,
+        timings=timings,
         stages=stages,
-    )  # fmt: skip
+    )
 
 
 def _todo(
@@ -678,13 +722,15 @@ def _todo(
     return rows, todo
 
 
-def _check(kit: Kit, configs: list[Configuration], todo: list[Configuration],
-           engine: Engine) -> None:  # fmt: skip
+def _check(
+    kit: Kit, configs: list[Configuration], todo: list[Configuration], engine: Engine
+) -> None:
     """Validate ``todo`` on the engine; raise the kit error of the first invalid one (in kit
     order)."""
     items = list(enumerate(c.assembly for c in todo))
-    size = batch_size(len(items), engine.workers, distributed=engine.distributed,
-                      cost_s=CHECK_COST_S)  # fmt: skip
+    size = batch_size(
+        len(items), engine.workers, distributed=engine.distributed, cost_s=CHECK_COST_S
+    )
     bad = [e for errs in engine.map(check_batch, _batches(items, size)) for e in errs]
     if bad:
         i, why = min(bad)
@@ -701,8 +747,10 @@ def _write_configs(
         for f in c.airfoil_files:
             prev = airfoils.setdefault(f.name, f)
             if prev != f and prev.read_bytes() != f.read_bytes():
-                raise SweepError(f"{kit.source}: two bases use different airfoil files named "
-                                 f"{f.name} ({prev}, {f}); rename one")  # fmt: skip
+                raise SweepError(
+                    f"{kit.source}: two bases use different airfoil files named "
+                    f"{f.name} ({prev}, {f}); rename one"
+                )
         if c.id not in skip:
             _write_if_changed(out / "configs" / f"{c.id}.toml", c.toml())
     for name, f in airfoils.items():
@@ -716,8 +764,7 @@ def _run(configs, todo, engine, out, rows, cols, progress) -> list[dict[str, flo
 
     from tqdm import tqdm
 
-    tasks = [Task(c.id, c.toml(), str(out / "configs" / f"{c.id}.toml"), c.assembly)
-             for c in todo]  # fmt: skip
+    tasks = [Task(c.id, c.toml(), str(out / "configs" / f"{c.id}.toml"), c.assembly) for c in todo]
     size = batch_size(len(tasks), engine.workers, distributed=engine.distributed)
     cap = max(size, len(tasks) // (4 * engine.workers))  # still 4 batches per worker
     batches = geometry_batches(tasks, [geometry_key(c.assembly) for c in todo], size, cap)
@@ -725,8 +772,9 @@ def _run(configs, todo, engine, out, rows, cols, progress) -> list[dict[str, flo
     fn = functools.partial(run_batch, out=str(out) if shared_fs else None)
     timings: list[dict[str, float]] = []
     last_table = time.perf_counter()
-    with tqdm(total=len(tasks), unit="config", file=sys.stderr, disable=not progress,
-              dynamic_ncols=True) as bar:  # fmt: skip
+    with tqdm(
+        total=len(tasks), unit="config", file=sys.stderr, disable=not progress, dynamic_ncols=True
+    ) as bar:
         for batch in engine.map(fn, batches):
             for res in batch:
                 if not res.get("written"):

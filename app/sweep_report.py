@@ -14,11 +14,32 @@ from geometry.kit import Kit
 #: Rows of the table shown in the page (the CSV / Parquet files hold all of them).
 MAX_TABLE_ROWS = 500
 #: Columns of the page's table (the files hold every column).
-PAGE_COLUMNS = ("ok", "safe", "static_margin", "trim_alpha_deg", "FW_RR_P", "FW_RR_I",
-                "FW_RR_FF", "FW_PR_P", "FW_PR_I", "FW_PR_FF", "FW_YR_P", "FW_YR_I", "FW_YR_FF",
-                "roll_pm_deg", "pitch_pm_deg", "yaw_pm_deg")  # fmt: skip
-GAINS = (("FW_RR_P", "roll P"), ("FW_PR_P", "pitch P"), ("FW_YR_P", "yaw P"),
-         ("FW_RR_FF", "roll FF"), ("FW_PR_FF", "pitch FF"), ("FW_YR_FF", "yaw FF"))  # fmt: skip
+PAGE_COLUMNS = (
+    "ok",
+    "safe",
+    "static_margin",
+    "trim_alpha_deg",
+    "FW_RR_P",
+    "FW_RR_I",
+    "FW_RR_FF",
+    "FW_PR_P",
+    "FW_PR_I",
+    "FW_PR_FF",
+    "FW_YR_P",
+    "FW_YR_I",
+    "FW_YR_FF",
+    "roll_pm_deg",
+    "pitch_pm_deg",
+    "yaw_pm_deg",
+)
+GAINS = (
+    ("FW_RR_P", "roll P"),
+    ("FW_PR_P", "pitch P"),
+    ("FW_YR_P", "yaw P"),
+    ("FW_RR_FF", "roll FF"),
+    ("FW_PR_FF", "pitch FF"),
+    ("FW_YR_FF", "yaw FF"),
+)
 AXES = ("roll", "pitch", "yaw")
 
 
@@ -49,31 +70,49 @@ def axis_figure(kit: Kit, table: list[dict[str, Any]], column: str):
     for ax, gains in ((ax_p, GAINS[:3]), (ax_ff, GAINS[3:])):
         for (col, label), marker in zip(gains, ("o", "s", "^"), strict=True):
             for base, c in colours.items():
-                pts = [(at(r[column]) + shift[base], r[col]) for r in rows
-                       if r["base"] == base and r[col] is not None]  # fmt: skip
+                pts = [
+                    (at(r[column]) + shift[base], r[col])
+                    for r in rows
+                    if r["base"] == base and r[col] is not None
+                ]
                 if pts:
-                    ax.scatter(*zip(*pts, strict=True), color=c, marker=marker, s=22,
-                               label=f"{label}, {base}")  # fmt: skip
+                    ax.scatter(
+                        *zip(*pts, strict=True),
+                        color=c,
+                        marker=marker,
+                        s=22,
+                        label=f"{label}, {base}",
+                    )
         ax.set_ylabel("PX4 gain")
         ax.grid(alpha=0.3)
     ax_p.set_title("P gains")
     ax_ff.set_title("feed-forward gains")
-    for ax, key, title in ((ax_pm, "pm_deg", "phase margin, nominal"),
-                           (ax_wpm, "worst_pm_deg", "phase margin, worst corner")):  # fmt: skip
+    for ax, key, title in (
+        (ax_pm, "pm_deg", "phase margin, nominal"),
+        (ax_wpm, "worst_pm_deg", "phase margin, worst corner"),
+    ):
         for axis, marker in zip(AXES, ("o", "s", "^"), strict=True):
             for base, c in colours.items():
-                pts = [(at(r[column]) + shift[base], r[f"{axis}_{key}"]) for r in rows
-                       if r["base"] == base and r[f"{axis}_{key}"] is not None]  # fmt: skip
+                pts = [
+                    (at(r[column]) + shift[base], r[f"{axis}_{key}"])
+                    for r in rows
+                    if r["base"] == base and r[f"{axis}_{key}"] is not None
+                ]
                 if pts:
-                    ax.scatter(*zip(*pts, strict=True), color=c, marker=marker, s=22,
-                               label=f"{axis}, {base}")  # fmt: skip
-        bad = [at(r[column]) + shift[r["base"]] for r in rows
-               if r["safe"] is False or not r["ok"]]  # fmt: skip
+                    ax.scatter(
+                        *zip(*pts, strict=True),
+                        color=c,
+                        marker=marker,
+                        s=22,
+                        label=f"{axis}, {base}",
+                    )
+        bad = [at(r[column]) + shift[r["base"]] for r in rows if r["safe"] is False or not r["ok"]]
         if not any(r[f"{a}_{key}"] is not None for r in rows for a in AXES):
             ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center", color="0.5")
         if bad:
-            ax.scatter(bad, [0.0] * len(bad), color="#b00020", marker="x", s=40,
-                       label="unsafe / failed")  # fmt: skip
+            ax.scatter(
+                bad, [0.0] * len(bad), color="#b00020", marker="x", s=40, label="unsafe / failed"
+            )
         ax.set_title(title)
         ax.set_ylabel("deg")
         ax.grid(alpha=0.3)
@@ -103,11 +142,13 @@ def write_sweep_report(
     n_safe = sum(r["safe"] is True for r in table)
     n_unsafe = sum(r["safe"] is False for r in table)
     md = [f"# Sweep: {kit.name}", ""]
-    md.append(f"{len(table)} configurations of {len(kit.bases)} bases ({', '.join(kit.bases)}): "
-              f"{n_ok} analysed, {len(table) - n_ok} failed; {n_safe} pass the safety gate, "
-              f"{n_unsafe} do not.  Full table: `results.csv`, `results.parquet`; each "
-              "configuration's file: `configs/<config>.toml`; parameters of the safe ones: "
-              "`params/`.")  # fmt: skip
+    md.append(
+        f"{len(table)} configurations of {len(kit.bases)} bases ({', '.join(kit.bases)}): "
+        f"{n_ok} analysed, {len(table) - n_ok} failed; {n_safe} pass the safety gate, "
+        f"{n_unsafe} do not.  Full table: `results.csv`, `results.parquet`; each "
+        "configuration's file: `configs/<config>.toml`; parameters of the safe ones: "
+        "`params/`."
+    )
     images: dict[str, bytes] = {}
     md += ["", "## Gains and margins against each axis", ""]
     for a in kit.axes:
@@ -117,8 +158,10 @@ def write_sweep_report(
     bad = [r for r in table if not r["ok"] or r["safe"] is False]
     md += ["## Unsafe or failed configurations", ""]
     if bad:
-        md += ["| config | base | " + " | ".join(kit.columns) + " | why |",
-               "|---|---|" + "---|" * len(kit.columns) + "---|"]  # fmt: skip
+        md += [
+            "| config | base | " + " | ".join(kit.columns) + " | why |",
+            "|---|---|" + "---|" * len(kit.columns) + "---|",
+        ]
         for r in bad[:MAX_TABLE_ROWS]:
             why = r["error"] if not r["ok"] else r["unsafe_reasons"]
             md.append(
@@ -129,8 +172,11 @@ def write_sweep_report(
     else:
         md.append("None.")
     shown = table[:MAX_TABLE_ROWS]
-    md += ["", f"## Table ({len(shown)} of {len(table)} rows, {len(PAGE_COLUMNS)} of "
-           f"{len(cols)} columns)", ""]  # fmt: skip
+    md += [
+        "",
+        f"## Table ({len(shown)} of {len(table)} rows, {len(PAGE_COLUMNS)} of {len(cols)} columns)",
+        "",
+    ]
     head = ["config", "base", *kit.columns, *PAGE_COLUMNS]
     md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     md += ["| " + " | ".join(_cell(r.get(c)) for c in head) + " |" for r in shown]

@@ -59,9 +59,7 @@ def _control_outline(panel: Panel) -> np.ndarray | None:
     f = min(max(panel.control.chord_fraction, 0.0), 1.0)
     a, b, c = np.asarray(panel.le_start, float), np.asarray(panel.le_end, float), panel.chord_vec
     cs, ce = panel.chord_start, panel.chord_end
-    return np.array(
-        [a + (1 - f) * cs * c, b + (1 - f) * ce * c, b + ce * c, a + cs * c]
-    )  # fmt: skip
+    return np.array([a + (1 - f) * cs * c, b + (1 - f) * ce * c, b + ce * c, a + cs * c])
 
 
 def _draw_body(ax: Axes, body: Body, proj, alpha: float = 1.0) -> None:
@@ -121,15 +119,29 @@ def draw_view(
             _draw_body(ax, obj, proj, alpha)
             continue
         ax.add_patch(
-            Polygon(proj(_panel_outline(obj)), closed=True, facecolor=SURFACE_COLOR,
-                    edgecolor="#2b3d4f", linewidth=0.7, alpha=alpha, zorder=1)
-        )  # fmt: skip
+            Polygon(
+                proj(_panel_outline(obj)),
+                closed=True,
+                facecolor=SURFACE_COLOR,
+                edgecolor="#2b3d4f",
+                linewidth=0.7,
+                alpha=alpha,
+                zorder=1,
+            )
+        )
         ctrl = _control_outline(obj)
         if ctrl is not None:
             ax.add_patch(
-                Polygon(proj(ctrl), closed=True, facecolor=CONTROL_COLOR, edgecolor="#7a4b00",
-                        linewidth=0.5, alpha=alpha, zorder=1.5)
-            )  # fmt: skip
+                Polygon(
+                    proj(ctrl),
+                    closed=True,
+                    facecolor=CONTROL_COLOR,
+                    edgecolor="#7a4b00",
+                    linewidth=0.5,
+                    alpha=alpha,
+                    zorder=1.5,
+                )
+            )
 
     lines = None
     if strips is not None and strips.n:
@@ -158,8 +170,16 @@ def draw_view(
 
     if cg is not None:
         (h, v) = proj(np.asarray(cg, float))
-        ax.plot([h], [v], marker="o", markersize=8, markerfacecolor="white",
-                markeredgecolor="black", zorder=6, label="CG")  # fmt: skip
+        ax.plot(
+            [h],
+            [v],
+            marker="o",
+            markersize=8,
+            markerfacecolor="white",
+            markeredgecolor="black",
+            zorder=6,
+            label="CG",
+        )
         ax.plot([h], [v], marker="+", markersize=8, color="black", zorder=7)
     if neutral_point_x is not None and view in ("top", "side"):
         np_pt = np.array([neutral_point_x, 0.0, 0.0 if cg is None else float(cg[2])])

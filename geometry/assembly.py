@@ -251,8 +251,10 @@ def _from_doc(doc: dict[str, Any], source: str) -> Assembly:
         label = f"mass '{m['name']}'" if isinstance(m.get("name"), str) else f"mass #{i + 1}"
         for k in m:
             if k not in ("name", "mass", "position"):
-                raise _err(f"unknown field of [[mass]] {label}; allowed: name, mass, position",
-                           field=f"mass.{k}")  # fmt: skip
+                raise _err(
+                    f"unknown field of [[mass]] {label}; allowed: name, mass, position",
+                    field=f"mass.{k}",
+                )
         if not isinstance(m.get("name"), str):
             raise _err(f"{label}: missing or non-string 'name'", field="mass.name")
         mv = m.get("mass")
@@ -345,8 +347,9 @@ def _check_number(v: Any, lo: float, hi: float, unit: str, lo_excl: bool, field_
 def _validate_flight(flight: dict[str, Any]) -> None:
     for k, v in flight.items():
         if k not in FLIGHT_LIMITS:
-            raise _err(f"unknown [flight] key; allowed: {', '.join(FLIGHT_LIMITS)}", None,
-                       f"flight.{k}")  # fmt: skip
+            raise _err(
+                f"unknown [flight] key; allowed: {', '.join(FLIGHT_LIMITS)}", None, f"flight.{k}"
+            )
         lo, hi, excl = FLIGHT_LIMITS[k]
         unit = {"airspeed": "m/s", "altitude": "m", "density": "kg/m^3"}[k]
         _check_number(v, lo, hi, unit, excl, f"flight.{k}")
@@ -372,8 +375,9 @@ def _validate_design(design: dict[str, Any]) -> None:
                 if kk == "wn" and vv == "auto":
                     continue
                 if kk == "wn" and isinstance(vv, str):
-                    raise _err(f"must be \"auto\" or a number in (0, 200] rad/s, got '{vv}'",
-                               field=ff)  # fmt: skip
+                    raise _err(
+                        f"must be \"auto\" or a number in (0, 200] rad/s, got '{vv}'", field=ff
+                    )
                 lo, hi, unit = DESIGN_LIMITS[kk]
                 _check_number(vv, lo, hi, unit, True, ff)
         elif k == "law":
@@ -408,26 +412,28 @@ def _validate_analysis(analysis: dict[str, Any]) -> None:
         f = f"analysis.{k}"
         if k in ANALYSIS_CHOICES:
             if v not in ANALYSIS_CHOICES[k]:
-                raise _err(f"{v!r} is not allowed; allowed: {', '.join(ANALYSIS_CHOICES[k])}",
-                           field=f)  # fmt: skip
+                raise _err(
+                    f"{v!r} is not allowed; allowed: {', '.join(ANALYSIS_CHOICES[k])}", field=f
+                )
         elif k == "strip_density":
             _check_number(v, 0.0, 2000.0, "strips/m", True, f)
         else:
-            raise _err(f"unknown [analysis] key; allowed: {', '.join(ANALYSIS_DEFAULTS)}",
-                       field=f)  # fmt: skip
+            raise _err(f"unknown [analysis] key; allowed: {', '.join(ANALYSIS_DEFAULTS)}", field=f)
 
 
 def _validate_modules(asm: Assembly) -> None:
     if not asm.modules:
-        raise _err("no modules: the first [[module]] (the root) must be a wing_segment", None,
-                   "module")  # fmt: skip
+        raise _err(
+            "no modules: the first [[module]] (the root) must be a wing_segment", None, "module"
+        )
     seen: set[str] = set()
     for m in asm.modules:
         if not isinstance(m.id, str) or not ID_RE.match(m.id):
             raise _err(
                 f"invalid id {m.id!r}: use letters, digits, _ or -, starting with a letter",
-                str(m.id), "id",
-            )  # fmt: skip
+                str(m.id),
+                "id",
+            )
         if m.id in seen:
             raise _err("duplicate id; every module needs its own", m.id, "id")
         seen.add(m.id)
@@ -438,8 +444,11 @@ def _validate_modules(asm: Assembly) -> None:
             raise _err(e.message, m.id, e.field) from None
     root = asm.modules[0]
     if root.type != "wing_segment":
-        raise _err(f"the first module is the root and must be a wing_segment, not a {root.type}",
-                   root.id, "type")  # fmt: skip
+        raise _err(
+            f"the first module is the root and must be a wing_segment, not a {root.type}",
+            root.id,
+            "type",
+        )
     if root.attach is not None:
         raise _err("the first module is the root: it cannot attach to anything", root.id, "attach")
     _validate_attach(asm)
@@ -468,8 +477,9 @@ def _validate_attach(asm: Assembly) -> None:
         if host_id == m.id:
             raise _err("a module cannot attach to itself", m.id, "attach")
         if host_id not in by_id:
-            raise _err(f"no module '{host_id}' to attach to (modules: {', '.join(by_id)})",
-                       m.id, "attach")  # fmt: skip
+            raise _err(
+                f"no module '{host_id}' to attach to (modules: {', '.join(by_id)})", m.id, "attach"
+            )
         host_t = cat[by_id[host_id].type]
         want = cat[m.type].attaches_to
         okp = [p for p, s in host_t.ports.items() if s.kind == want]
@@ -477,16 +487,18 @@ def _validate_attach(asm: Assembly) -> None:
             raise _err(
                 f"a {host_t.name} has no port '{port}'; its ports: {', '.join(host_t.ports)}"
                 + (f" ({m.type} attaches to: {', '.join(okp)})" if okp else ""),
-                m.id, "attach",
-            )  # fmt: skip
+                m.id,
+                "attach",
+            )
         kind = host_t.ports[port].kind
         if kind != want:
             allowed = f"one of {', '.join(okp)}" if okp else f"no port of a {host_t.name}"
             raise _err(
                 f"a {m.type} cannot attach to '{m.attach}' (a {kind} port); it attaches to a "
                 f"{want} port: {allowed}",
-                m.id, "attach",
-            )  # fmt: skip
+                m.id,
+                "attach",
+            )
         if m.type == "wing_segment":
             taken[(m.id, own_join_port(m.type, port))] = f"'{m.id}' joins '{host_id}' there"
     for m in asm.modules:  # occupancy (own joins claimed first, so the message names the join)
@@ -579,8 +591,9 @@ def remove_module(asm: Assembly, module_id: str) -> Assembly:
     if target is asm.modules[0]:
         raise AssemblyError(
             "the root (first) module cannot be removed; remove the others first",
-            file=asm.source, module=module_id,
-        )  # fmt: skip
+            file=asm.source,
+            module=module_id,
+        )
     from geometry.layout import build_aircraft, placement
 
     ac = build_aircraft(asm)
@@ -621,8 +634,10 @@ def set_field(asm: Assembly, module_id: str, field: str, value: Any) -> Assembly
     if field in MODULE_KEYS:
         raise AssemblyError(
             f"'{field}' is not a parameter; use set_attach / the module list",
-            file=asm.source, module=module_id, field=field,
-        )  # fmt: skip
+            file=asm.source,
+            module=module_id,
+            field=field,
+        )
     params = copy.deepcopy(m.params)
     _set_path(params, field.split("."), _plain(value))
     return validate(replace(asm, modules=_replace_module(asm, replace(m, params=params))))
@@ -679,9 +694,11 @@ def free_ports(asm_or_aircraft, module_type_name: str, exclude: str | None = Non
     on it (so moving a module never offers a cycle)."""
     from geometry.layout import build_aircraft
 
-    ac = build_aircraft(asm_or_aircraft) if isinstance(asm_or_aircraft, Assembly) else (
-        asm_or_aircraft
-    )  # fmt: skip
+    ac = (
+        build_aircraft(asm_or_aircraft)
+        if isinstance(asm_or_aircraft, Assembly)
+        else (asm_or_aircraft)
+    )
     cat = load_catalog()
     want = module_type(module_type_name).attaches_to
     skip: set[str] = set()

@@ -57,9 +57,13 @@ class KitError(StripsynthError, ValueError):
     """Invalid kit file: ``kit.toml: vary #2 'boom_length': field 'values': message``."""
 
     def __init__(
-        self, message: str, *, file: str | None = None, axis: str | None = None,
+        self,
+        message: str,
+        *,
+        file: str | None = None,
+        axis: str | None = None,
         field: str | None = None,
-    ):  # fmt: skip
+    ):
         self.message, self.file, self.axis, self.field = message, file, axis, field
         super().__init__(str(self))
 
@@ -196,8 +200,9 @@ class Kit:
 
 
 def _tag(values: dict[str, Any]) -> str:
-    return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                     for k, v in values.items())  # fmt: skip
+    return ", ".join(
+        f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in values.items()
+    )
 
 
 def check_configuration(asm: Assembly) -> str | None:
@@ -232,8 +237,9 @@ def geometry_key(asm: Assembly) -> str:
     flight point, design settings, point masses and module ``mass`` values, none of which moves
     a strip.  Such configurations reuse each other's cached aerodynamic influence matrices, so
     a sweep runs them one after the other in one process."""
-    mods = tuple(replace(m, params={k: v for k, v in m.params.items() if k != "mass"})
-                 for m in asm.modules)  # fmt: skip
+    mods = tuple(
+        replace(m, params={k: v for k, v in m.params.items() if k != "mass"}) for m in asm.modules
+    )
     bare = replace(asm, name="", flight={}, design={}, masses=(), modules=mods, source=None)
     return hashlib.sha256(dumps_assembly(bare).encode("utf-8")).hexdigest()[:ID_LENGTH]
 
@@ -274,41 +280,58 @@ def _axis(i: int, t: Any, source: str) -> Axis:
         raise KitError("must be a [[vary]] table", file=source, axis=label)
     for k in t:
         if k not in VARY_KEYS:
-            raise KitError(f"unknown key; allowed: {', '.join(VARY_KEYS)}", file=source,
-                           axis=label, field=k)  # fmt: skip
+            raise KitError(
+                f"unknown key; allowed: {', '.join(VARY_KEYS)}", file=source, axis=label, field=k
+            )
     kinds = [k for k in AXIS_KINDS if k in t]
     if len(kinds) != 1:
-        raise KitError("give exactly one of modules = [...] (with field), flight = \"key\", "
-                       "design = \"key\", analysis = \"key\"", file=source, axis=label)  # fmt: skip
+        raise KitError(
+            'give exactly one of modules = [...] (with field), flight = "key", '
+            'design = "key", analysis = "key"',
+            file=source,
+            axis=label,
+        )
     kind = kinds[0]
     modules: tuple[str, ...] = ()
     if kind == "modules":
         mods = t["modules"]
         if not isinstance(mods, list) or not mods or not all(isinstance(m, str) for m in mods):
-            raise KitError("must be a non-empty list of module ids", file=source, axis=label,
-                           field="modules")  # fmt: skip
+            raise KitError(
+                "must be a non-empty list of module ids", file=source, axis=label, field="modules"
+            )
         modules = tuple(mods)
         fld = t.get("field")
         if not isinstance(fld, str) or not fld:
-            raise KitError('missing or non-string (the module parameter, e.g. "boom_length")',
-                           file=source, axis=label, field="field")  # fmt: skip
+            raise KitError(
+                'missing or non-string (the module parameter, e.g. "boom_length")',
+                file=source,
+                axis=label,
+                field="field",
+            )
         if fld.split(".")[0] in MODULE_KEYS:
-            raise KitError(f"'{fld}' is not a module parameter", file=source, axis=label,
-                           field="field")  # fmt: skip
+            raise KitError(
+                f"'{fld}' is not a module parameter", file=source, axis=label, field="field"
+            )
         column = f"{modules[0]}.{fld}" if len(modules) == 1 else fld
     else:
         if "field" in t:
-            raise KitError(f"a {kind} axis names its key in '{kind}', not in 'field'",
-                           file=source, axis=label, field="field")  # fmt: skip
+            raise KitError(
+                f"a {kind} axis names its key in '{kind}', not in 'field'",
+                file=source,
+                axis=label,
+                field="field",
+            )
         fld = t[kind]
         if not isinstance(fld, str) or not fld:
-            raise KitError(f'must be a string (e.g. {kind} = "airspeed")', file=source,
-                           axis=label, field=kind)  # fmt: skip
+            raise KitError(
+                f'must be a string (e.g. {kind} = "airspeed")', file=source, axis=label, field=kind
+            )
         column = f"{kind}.{fld}"
     name = t.get("name", column)
     if not isinstance(name, str) or not name:
-        raise KitError("must be a non-empty string (the result column)", file=source,
-                       axis=label, field="name")  # fmt: skip
+        raise KitError(
+            "must be a non-empty string (the result column)", file=source, axis=label, field="name"
+        )
     label = f"vary #{i} '{name}'"
     vals = t.get("values")
     if not isinstance(vals, list) or not vals:
@@ -329,12 +352,16 @@ def parse_kit(text: str, source: str = "<kit>") -> Kit:
         raise KitError(f"TOML syntax error: {e}", file=source) from None
     for k in doc:
         if k not in TOP_KEYS:
-            raise KitError(f"unknown top-level key; allowed: {', '.join(TOP_KEYS)}", file=source,
-                           field=k)  # fmt: skip
+            raise KitError(
+                f"unknown top-level key; allowed: {', '.join(TOP_KEYS)}", file=source, field=k
+            )
     fmt = doc.get("format")
     if isinstance(fmt, bool) or fmt != FORMAT:
-        raise KitError(f"missing or unsupported format {fmt!r}; this version reads "
-                       f"format = {FORMAT}", file=source, field="format")  # fmt: skip
+        raise KitError(
+            f"missing or unsupported format {fmt!r}; this version reads format = {FORMAT}",
+            file=source,
+            field="format",
+        )
     name = doc.get("name", Path(source).stem)
     if not isinstance(name, str):
         raise KitError(f"must be a string, got {name!r}", file=source, field="name")
@@ -344,16 +371,20 @@ def parse_kit(text: str, source: str = "<kit>") -> Kit:
         or not raw_bases
         or not all(isinstance(b, str) for b in raw_bases)
     ):
-        raise KitError("must be a non-empty list of assembly file paths", file=source,
-                       field="bases")  # fmt: skip
+        raise KitError(
+            "must be a non-empty list of assembly file paths", file=source, field="bases"
+        )
     here = Path(source).parent if not source.startswith("<") else Path.cwd()
     bases: dict[str, Assembly] = {}
     for b in raw_bases:
         path = Path(b) if Path(b).is_absolute() else here / b
         stem = path.stem
         if stem in bases:
-            raise KitError(f"two bases named '{stem}': give the files distinct names",
-                           file=source, field="bases")  # fmt: skip
+            raise KitError(
+                f"two bases named '{stem}': give the files distinct names",
+                file=source,
+                field="bases",
+            )
         try:
             bases[stem] = load_assembly(path)
         except AssemblyError as e:
@@ -365,12 +396,19 @@ def parse_kit(text: str, source: str = "<kit>") -> Kit:
     seen: dict[str, Axis] = {}
     for a in axes:
         if a.column in seen:
-            raise KitError(f"same column as {seen[a.column].label}; give one of them "
-                           "name = \"...\"", file=source, axis=a.label)  # fmt: skip
+            raise KitError(
+                f'same column as {seen[a.column].label}; give one of them name = "..."',
+                file=source,
+                axis=a.label,
+            )
         seen[a.column] = a
         if a.kind == "modules" and not any(a.applies(base) for base in bases.values()):
-            raise KitError(f"none of the modules {', '.join(a.modules)} is in any base",
-                           file=source, axis=a.label, field="modules")  # fmt: skip
+            raise KitError(
+                f"none of the modules {', '.join(a.modules)} is in any base",
+                file=source,
+                axis=a.label,
+                field="modules",
+            )
     kit = Kit(name, source, bases, axes)
     _check_axis_values(kit)
     return kit
@@ -385,8 +423,9 @@ def _check_axis_values(kit: Kit) -> None:
                 try:
                     validate(a.apply(base, v))
                 except AssemblyError as e:
-                    raise KitError(f"{v!r} on base '{stem}': {_strip_file(e)}",
-                                   file=kit.source, axis=a.label) from None  # fmt: skip
+                    raise KitError(
+                        f"{v!r} on base '{stem}': {_strip_file(e)}", file=kit.source, axis=a.label
+                    ) from None
 
 
 def load_kit(path: str | Path) -> Kit:

@@ -71,8 +71,9 @@ def _segment(mid: str, p: dict, anchor: np.ndarray, mode: str, out: _Out, analys
             raise AssemblyError(
                 f"an {ctrl['type']} needs a side, but the root segment straddles the symmetry "
                 "plane; use a flap here or put the control on an outer segment",
-                module=mid, field="control.type",
-            )  # fmt: skip
+                module=mid,
+                field="control.type",
+            )
     elif mode == "right":
         left, right = anchor, anchor + span * _outboard(1, dih)
         mid_le, pieces = 0.5 * (left + right), [(anchor, right)]
@@ -95,20 +96,22 @@ def _segment(mid: str, p: dict, anchor: np.ndarray, mode: str, out: _Out, analys
                 p["incidence"],
                 p["airfoil"],
                 _control(ctrl, gains),
-            )  # fmt: skip
+            )
         )
     out.panels += new
     cv = [q.chord_vec for q in new]
     cv_mid = cv[0] + cv[-1]
     cv_mid /= np.linalg.norm(cv_mid)
-    out.ports.update({
-        (mid, "left"): left,
-        (mid, "right"): right,
-        (mid, "nose"): mid_le,
-        (mid, "boom_left"): left + chord * cv[0],
-        (mid, "boom_center"): mid_le + chord * cv_mid,
-        (mid, "boom_right"): right + chord * cv[-1],
-    })  # fmt: skip
+    out.ports.update(
+        {
+            (mid, "left"): left,
+            (mid, "right"): right,
+            (mid, "nose"): mid_le,
+            (mid, "boom_left"): left + chord * cv[0],
+            (mid, "boom_center"): mid_le + chord * cv_mid,
+            (mid, "boom_right"): right + chord * cv[-1],
+        }
+    )
 
 
 def _boom(mid: str, p: dict, P: np.ndarray, out: _Out) -> np.ndarray:
@@ -136,7 +139,7 @@ def _tail(mid: str, p: dict, P: np.ndarray, out: _Out) -> None:
             hz["incidence"],
             hz["airfoil"],
             _control(hz["control"], {"elevator": 1.0}),
-        )  # fmt: skip
+        )
     )
     top = root + np.array([0.0, 0.0, -vt["height"]])
     out.panels.append(
@@ -151,7 +154,7 @@ def _tail(mid: str, p: dict, P: np.ndarray, out: _Out) -> None:
             0.0,
             vt["airfoil"],
             _control(vt["control"], {"rudder": 1.0}),
-        )  # fmt: skip
+        )
     )
 
 
@@ -435,8 +438,9 @@ def check_intersections(aircraft: Aircraft) -> None:
             raise AssemblyError(
                 f"intersects module '{a_id}' (its {hit[1]} crosses the {hit[0]} of "
                 f"'{a_id}'); move or resize one of them",
-                module=b_id, field="attach",
-            )  # fmt: skip
+                module=b_id,
+                field="attach",
+            )
 
 
 def _first_hit(pa, pb) -> tuple[str, str] | None:

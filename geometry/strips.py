@@ -81,8 +81,10 @@ def _edges(n: int, spacing: str, cuts=(), counts=None) -> np.ndarray:
     ``counts[k]`` strips on each sub-interval, spaced within it."""
     if cuts:
         t = [0.0, *cuts, 1.0]
-        parts = [t0 + (t1 - t0) * _edges(int(m), spacing)[:-1]
-                 for t0, t1, m in zip(t[:-1], t[1:], counts, strict=True)]  # fmt: skip
+        parts = [
+            t0 + (t1 - t0) * _edges(int(m), spacing)[:-1]
+            for t0, t1, m in zip(t[:-1], t[1:], counts, strict=True)
+        ]
         return np.concatenate([*parts, [1.0]])
     k = np.arange(n + 1) / n
     if spacing == "uniform":
@@ -150,8 +152,10 @@ def aspect_scale(aircraft: Aircraft) -> dict[str, float]:
         span[p.surface_id] = span.get(p.surface_id, 0.0) + p.length
         a = p.length * 0.5 * (p.chord_start + p.chord_end)
         area[p.surface_id] = area.get(p.surface_id, 0.0) + a
-    return {k: min(1.0, FULL_DENSITY_ASPECT_RATIO * area[k] / (b * b)) if b > 0 else 1.0
-            for k, b in span.items()}  # fmt: skip
+    return {
+        k: min(1.0, FULL_DENSITY_ASPECT_RATIO * area[k] / (b * b)) if b > 0 else 1.0
+        for k, b in span.items()
+    }
 
 
 def _panel_cuts(aircraft: Aircraft, density: float, per_module: dict[str, int], kind_scale=None):

@@ -26,16 +26,26 @@ def main() -> None:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     docs = {}
-    rows = ["| aircraft | maneuver | step [deg/s] | peak JSBSim / linear [deg/s] | "
-            "rise JSBSim / linear [s] | overshoot JSBSim / linear [%] | max defl. [deg] |",
-            "|---|---|---|---|---|---|---|"]  # fmt: skip
-    trims = ["| aircraft | alpha JSBSim / ours [deg] | elevator JSBSim / ours [deg] | throttle |",
-             "|---|---|---|---|"]  # fmt: skip
+    rows = [
+        "| aircraft | maneuver | step [deg/s] | peak JSBSim / linear [deg/s] | "
+        "rise JSBSim / linear [s] | overshoot JSBSim / linear [%] | max defl. [deg] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    trims = [
+        "| aircraft | alpha JSBSim / ours [deg] | elevator JSBSim / ours [deg] | throttle |",
+        "|---|---|---|---|",
+    ]
     imax = ["| aircraft | exported IMAX | IMAX 1.0 | linear |", "|---|---|---|---|"]
-    gust = ["| aircraft | sigma_w [m/s] | turb-down std [m/s] | sigma_p formula [rad/s] | "
-            "p-turb std [rad/s] |", "|---|---|---|---|---|"]  # fmt: skip
-    turb = ["| aircraft | max bank [deg] | max pitch from trim [deg] | rms rate [deg/s] | "
-            "at a limit [s] |", "|---|---|---|---|---|"]  # fmt: skip
+    gust = [
+        "| aircraft | sigma_w [m/s] | turb-down std [m/s] | sigma_p formula [rad/s] | "
+        "p-turb std [rad/s] |",
+        "|---|---|---|---|---|",
+    ]
+    turb = [
+        "| aircraft | max bank [deg] | max pitch from trim [deg] | rms rate [deg/s] | "
+        "at a limit [s] |",
+        "|---|---|---|---|---|",
+    ]
     for path in REFERENCE:
         name = path.stem
         pipe = run_pipeline(load_assembly(path))
@@ -54,14 +64,23 @@ def main() -> None:
                 f"{s.overshoot_linear:.1f} | {s.max_deflection_deg:.1f} |"
             )
         u = rep.turbulence
-        turb.append(f"| {name} | {u['max_bank_deg']:.1f} | {u['max_pitch_deg']:.1f} | "
-                    f"{u['rms_rate_deg_s']:.0f} | {u['saturated_s']:.2f} |")  # fmt: skip
+        turb.append(
+            f"| {name} | {u['max_bank_deg']:.1f} | {u['max_pitch_deg']:.1f} | "
+            f"{u['rms_rate_deg_s']:.0f} | {u['saturated_s']:.2f} |"
+        )
         # what-if: the roll step without PX4's integrator clamp binding
-        free = fly(pipe, ("roll_step",), amplitude=args.amplitude, stem=name,
-                   param_overrides={"FW_RR_IMAX": 1.0}).steps["roll_step"]  # fmt: skip
-        imax.append(f"| {name} | {math.degrees(rep.steps['roll_step'].peak_nonlinear):.1f} | "
-                    f"{math.degrees(free.peak_nonlinear):.1f} | "
-                    f"{math.degrees(free.peak_linear):.1f} |")  # fmt: skip
+        free = fly(
+            pipe,
+            ("roll_step",),
+            amplitude=args.amplitude,
+            stem=name,
+            param_overrides={"FW_RR_IMAX": 1.0},
+        ).steps["roll_step"]
+        imax.append(
+            f"| {name} | {math.degrees(rep.steps['roll_step'].peak_nonlinear):.1f} | "
+            f"{math.degrees(free.peak_nonlinear):.1f} | "
+            f"{math.degrees(free.peak_linear):.1f} |"
+        )
         gust.append(
             f"| {name} | {' | '.join(f'{v:.2f}' for v in turbulence_intensity(pipe, name))} |"
         )
@@ -98,8 +117,13 @@ def turbulence_intensity(pipe, name: str) -> tuple[float, float, float, float]:
         theta0 = math.radians(sim.trim.theta_deg)
 
         def sp(t, st):
-            rec.append((f["atmosphere/turb-down-fps"], f["atmosphere/p-turb-rad_sec"],
-                        f["position/h-sl-ft"]))  # fmt: skip
+            rec.append(
+                (
+                    f["atmosphere/turb-down-fps"],
+                    f["atmosphere/p-turb-rad_sec"],
+                    f["position/h-sl-ft"],
+                )
+            )
             return sim.att.update(st["att"][0], st["att"][1], 0.0, theta0, st["V"]), np.ones(
                 3, bool
             )

@@ -53,8 +53,9 @@ def main(argv: list[str] | None = None) -> int:
     with Browser() as browser:
         for name in args.aircraft or REFERENCE:
             t0 = time.perf_counter()
-            imgs = render_views(AIRCRAFT / f"{name}.toml", GOLDEN_VIEWS, GOLDEN_SIZE, TIMEOUT,
-                                browser=browser)  # fmt: skip
+            imgs = render_views(
+                AIRCRAFT / f"{name}.toml", GOLDEN_VIEWS, GOLDEN_SIZE, TIMEOUT, browser=browser
+            )
             for view, img in imgs.items():
                 path = GOLDEN / f"{name}_{view}.png"
                 if path.exists():

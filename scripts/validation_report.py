@@ -44,14 +44,27 @@ def run_one(path: Path) -> dict:
     t0 = time.perf_counter()
     co = analyze(asm, model="coupled", inviscid=True)
     cl = analyze(asm, model="classic", inviscid=True)
-    avl = run_avl(co.aircraft, airspeed=co.airspeed, density=co.density, mass=co.mass,
-                  section_data=co.airfoils, airfoil_dir=co.aircraft.base_dir,
-                  **VALIDATION_LATTICE)  # fmt: skip
+    avl = run_avl(
+        co.aircraft,
+        airspeed=co.airspeed,
+        density=co.density,
+        mass=co.mass,
+        section_data=co.airfoils,
+        airfoil_dir=co.aircraft.base_dir,
+        **VALIDATION_LATTICE,
+    )
     cmp_co = compare(co, avl, design=asm.design)
     cmp_cl = compare(cl, avl, design=asm.design)
     cmps = {"coupled": cmp_co, "classic": cmp_cl}
-    return {"path": path, "asm": asm, "coupled": co, "classic": cl, "avl": avl, "cmp": cmps,
-            "seconds": time.perf_counter() - t0}  # fmt: skip
+    return {
+        "path": path,
+        "asm": asm,
+        "coupled": co,
+        "classic": cl,
+        "avl": avl,
+        "cmp": cmps,
+        "seconds": time.perf_counter() - t0,
+    }
 
 
 def section(res: dict) -> list[str]:
@@ -74,15 +87,20 @@ def section(res: dict) -> list[str]:
         a, b = co.get(k), cl.get(k)
         mark = lambda r, key=k: " ❌" if key in KEY_DERIVATIVES and _miss(r) else ""  # noqa: E731
         kk = f"**{k}**" if k in KEY_DERIVATIVES else k
-        L.append(f"| {kk} | {a.avl:.4g} | {a.ours:.4g} | {_pct(a)}{mark(a)} | {b.ours:.4g} | "
-                 f"{_pct(b)}{mark(b)} |")  # fmt: skip
+        L.append(
+            f"| {kk} | {a.avl:.4g} | {a.ours:.4g} | {_pct(a)}{mark(a)} | {b.ours:.4g} | "
+            f"{_pct(b)}{mark(b)} |"
+        )
     L += ["", "| trim | AVL | coupled | Δ | classic | Δ |", "|---|---:|---:|---:|---:|---:|"]
     trim_rows = zip((*co.trim, co.static_margin_pct), (*cl.trim, cl.static_margin_pct), strict=True)
     for a, b in trim_rows:  # static margin in % MAC, as everywhere people read it
         L.append(f"| {a.key} | {a.avl:.4g} | {a.ours:.4g} | {_pct(a)} | {b.ours:.4g} | {_pct(b)} |")
     if co.gains:
-        L += ["", "| gain (PX4) | from AVL | coupled | Δ | classic | Δ |",
-              "|---|---:|---:|---:|---:|---:|"]  # fmt: skip
+        L += [
+            "",
+            "| gain (PX4) | from AVL | coupled | Δ | classic | Δ |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
         for axis, rows in co.gains.items():
             crow = {r.key: r for r in cl.gains.get(axis, ())}
             for r in rows:
@@ -110,16 +128,24 @@ def summary(results: list[dict]) -> list[str]:
         for k in KEY_DERIVATIVES:
             r = c.get(k)
             cells.append((_pct(r) if abs(r.avl) > 1e-9 else "n/a") + (" ❌" if _miss(r) else ""))
-        g = [(f"{a} {r.key}", r) for a, rows in c.gains.items() for r in rows
-             if r.diff_pct is not None and r.key in GAIN_KEYS]  # fmt: skip
+        g = [
+            (f"{a} {r.key}", r)
+            for a, rows in c.gains.items()
+            for r in rows
+            if r.diff_pct is not None and r.key in GAIN_KEYS
+        ]
         gw = max(g, key=lambda x: abs(x[1].diff_pct)) if g else None
         gtxt = f"{gw[0]} {gw[1].diff_pct:+.1f} %" if gw else "—"
         if gw and abs(gw[1].diff_pct) > GAIN_TARGET_PCT:
             gtxt += " ❌"
         L.append(f"| {res['asm'].name} | " + " | ".join(cells) + f" | {gtxt} |")
-    L += ["", "Same for `classic` (the source study's per-surface corrections):", "",
-          "| aircraft | " + " | ".join(KEY_DERIVATIVES) + " |",
-          "|---|" + "---:|" * len(KEY_DERIVATIVES)]  # fmt: skip
+    L += [
+        "",
+        "Same for `classic` (the source study's per-surface corrections):",
+        "",
+        "| aircraft | " + " | ".join(KEY_DERIVATIVES) + " |",
+        "|---|" + "---:|" * len(KEY_DERIVATIVES),
+    ]
     for res in results:
         c = res["cmp"]["classic"]
         cells = [_pct(c.get(k)) + (" ❌" if _miss(c.get(k)) else "") for k in KEY_DERIVATIVES]
@@ -145,12 +171,16 @@ def verdict(results: list[dict]) -> list[str]:
                 gain_misses.append(f"{res['asm'].name}: {axis} ({why})")
     n = len(results)
     missed = {m.split(":")[0] for m in gain_misses}
-    L = ["## Verdict", "",
-         f"- Key derivatives within 10 % of AVL with the right sign (`coupled`): "
-         f"**{sum(deriv_ok)} of {n}** aircraft.",
-         f"- Gains designed from AVL's derivatives meet every target flown on our model (all "
-         f"three axes): **{n - len(missed)} of {n}** aircraft"
-         + (" — misses: " + "; ".join(gain_misses) if gain_misses else "") + "."]  # fmt: skip
+    L = [
+        "## Verdict",
+        "",
+        f"- Key derivatives within 10 % of AVL with the right sign (`coupled`): "
+        f"**{sum(deriv_ok)} of {n}** aircraft.",
+        f"- Gains designed from AVL's derivatives meet every target flown on our model (all "
+        f"three axes): **{n - len(missed)} of {n}** aircraft"
+        + (" — misses: " + "; ".join(gain_misses) if gain_misses else "")
+        + ".",
+    ]
     return L + [""]
 
 

@@ -39,8 +39,9 @@ def reference_evaluate(self, vel, omega, controls, detail=False):
     vqc = point_velocity(st.r_qc, self.cg, vel, omega)
 
     def section_cl(v):
-        a = np.arctan2(np.einsum("bnk,nk->bn", v, st.normal),
-                       np.einsum("bnk,nk->bn", v, st.chord_vec))  # fmt: skip
+        a = np.arctan2(
+            np.einsum("bnk,nk->bn", v, st.normal), np.einsum("bnk,nk->bn", v, st.chord_vec)
+        )
         return a, self.a * (a - sec.alpha_l0 + sec.tau * d_eff)
 
     alpha, cl = section_cl(vcol)

@@ -19,8 +19,17 @@ from aero.analysis import analyze
 from geometry.assembly import load_assembly
 from geometry.strips import DEFAULT_DENSITY, KIND_SCALE
 
-KEY = ("CL_alpha", "Cm_alpha", "Cn_beta", "Cl_p", "Cm_q", "Cn_r", "Cl_delta_a", "Cm_delta_e",
-       "Cn_delta_r")  # fmt: skip
+KEY = (
+    "CL_alpha",
+    "Cm_alpha",
+    "Cn_beta",
+    "Cl_p",
+    "Cm_q",
+    "Cn_r",
+    "Cl_delta_a",
+    "Cm_delta_e",
+    "Cn_delta_r",
+)
 REFERENCE = ("3seg_twin", "5seg_twin", "5seg_vtail")
 
 

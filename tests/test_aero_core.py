@@ -38,8 +38,17 @@ def results():
 
 
 def rect_wing(span=2.0, chord=0.25):
-    p = Panel("w", "wing", "wing", np.array([0.0, -span / 2, 0.0]), np.array([0.0, span / 2, 0.0]),
-              chord, chord, 0.0, "n63010a")  # fmt: skip
+    p = Panel(
+        "w",
+        "wing",
+        "wing",
+        np.array([0.0, -span / 2, 0.0]),
+        np.array([0.0, span / 2, 0.0]),
+        chord,
+        chord,
+        0.0,
+        "n63010a",
+    )
     return Aircraft("rect", (p,), (), Reference(span * chord, span, chord), {}, {}, {})
 
 
@@ -114,9 +123,26 @@ def test_pitch_rate_section_moment_sign():
 @pytest.mark.parametrize("name", REF_AIRCRAFT)
 def test_symmetric_aircraft_no_cross_coupling(results, name):
     d = results[name].derivatives
-    for k in ("Cl_alpha", "Cn_alpha", "CY_alpha", "Cm_beta", "CL_beta", "CD_beta", "Cm_p",
-              "Cm_r", "CL_p", "Cl_q", "Cn_q", "CY_q", "Cl_delta_e", "Cn_delta_e", "Cm_delta_a",
-              "CL_delta_a", "Cm_delta_r", "CL_delta_r"):  # fmt: skip
+    for k in (
+        "Cl_alpha",
+        "Cn_alpha",
+        "CY_alpha",
+        "Cm_beta",
+        "CL_beta",
+        "CD_beta",
+        "Cm_p",
+        "Cm_r",
+        "CL_p",
+        "Cl_q",
+        "Cn_q",
+        "CY_q",
+        "Cl_delta_e",
+        "Cn_delta_e",
+        "Cm_delta_a",
+        "CL_delta_a",
+        "Cm_delta_r",
+        "CL_delta_r",
+    ):
         assert abs(d[k]) < 1e-7, k
 
 
@@ -143,8 +169,10 @@ def test_finite_difference_step_is_verified(results):
     tr = r.trim
     m = CoupledModel(r.strips, section_arrays(r.strips, _sections(r), False), r.mass.cg, r.density)
     c0 = np.array([math.radians(tr.controls_deg[k]) for k in m.inputs])
-    ds = [stability_derivatives(m, r.airspeed, math.radians(tr.alpha_deg), c0, r.reference, s)
-          for s in (0.1, 1.0, 10.0)]  # fmt: skip
+    ds = [
+        stability_derivatives(m, r.airspeed, math.radians(tr.alpha_deg), c0, r.reference, s)
+        for s in (0.1, 1.0, 10.0)
+    ]
     for k in DERIVATIVE_KEYS:
         ref = ds[1][k]
         for d in (ds[0], ds[2]):
@@ -154,15 +182,30 @@ def test_finite_difference_step_is_verified(results):
 
 def _sections(r):
     by = r.extra["airfoils_by_surface"]
-    return [by[f"{r.strips.surface_names[s]}:{r.strips.airfoil_names[a]}"]
-            for s, a in zip(r.strips.surface, r.strips.airfoil, strict=True)]  # fmt: skip
+    return [
+        by[f"{r.strips.surface_names[s]}:{r.strips.airfoil_names[a]}"]
+        for s, a in zip(r.strips.surface, r.strips.airfoil, strict=True)
+    ]
 
 
 # --- signs, trim, modes ---------------------------------------------------------------------
 
-SIGNS = {"CL_alpha": 1, "Cm_alpha": -1, "CY_beta": -1, "Cl_beta": -1, "Cn_beta": 1, "Cl_p": -1,
-         "Cm_q": -1, "Cn_r": -1, "Cl_delta_a": -1, "Cm_delta_e": -1, "Cn_delta_r": 1,
-         "CY_delta_r": -1, "CL_q": 1, "CL_delta_e": 1}  # fmt: skip
+SIGNS = {
+    "CL_alpha": 1,
+    "Cm_alpha": -1,
+    "CY_beta": -1,
+    "Cl_beta": -1,
+    "Cn_beta": 1,
+    "Cl_p": -1,
+    "Cm_q": -1,
+    "Cn_r": -1,
+    "Cl_delta_a": -1,
+    "Cm_delta_e": -1,
+    "Cn_delta_r": 1,
+    "CY_delta_r": -1,
+    "CL_q": 1,
+    "CL_delta_e": 1,
+}
 # CY_delta_r < 0: rudder trailing edge towards +y pushes the fin towards -y (AVL agrees: -0.197,
 # -0.118, -0.274 on the three reference aircraft).
 

@@ -49,8 +49,9 @@ def test_influence_matches_reference(name):
     _, st, sec, _ = _case(name)
     for n_main, n_flap in ((1, 0), (2, 2)):
         idx, r_a, r_b, r_col, _ = chordwise.layout(st, sec, n_main, n_flap)
-        ref = np.einsum("pek,pk->pe", _reference_velocity(st, idx, idx, r_a, r_b, r_col),
-                        st.normal[idx])  # fmt: skip
+        ref = np.einsum(
+            "pek,pk->pe", _reference_velocity(st, idx, idx, r_a, r_b, r_col), st.normal[idx]
+        )
         fast = influence.normalwash(st, idx, r_a, r_b, r_col)
         assert np.abs(fast - ref).max() <= 1e-12 * np.abs(ref).max()
 
@@ -103,19 +104,25 @@ def _reference_kappa(st, sec, n_main=2, n_flap=2):
         if not np.any(flapped[m]):
             continue
         fine = grouping.subset(st, m)
-        sub, ssec = coarsen.coarsen(fine, chordwise.Sections(cla=sec.cla[m], tau=sec.tau[m]),
-                                    flap3d.KAPPA_STRIPS_PER_PANEL)  # fmt: skip
+        sub, ssec = coarsen.coarsen(
+            fine, chordwise.Sections(cla=sec.cla[m], tau=sec.tau[m]), flap3d.KAPPA_STRIPS_PER_PANEL
+        )
         cflapped = (sub.control_chord_fraction > 0) & (sub.control_chord_fraction < 1)
         panels = np.unique(sub.panel[cflapped])
         sums = []
         for nm, nf in ((1, 0), (n_main, n_flap)):
             idx, r_a, r_b, r_col, fw = chordwise.layout(sub, ssec, nm, nf)
-            a = np.einsum("pek,pk->pe", _reference_velocity(sub, idx, idx, r_a, r_b, r_col),
-                          sub.normal[idx])  # fmt: skip
+            a = np.einsum(
+                "pek,pk->pe", _reference_velocity(sub, idx, idx, r_a, r_b, r_col), sub.normal[idx]
+            )
             rhs = np.stack([np.where(sub.panel[idx] == p, -fw, 0.0) for p in panels], axis=1)
             gam = np.linalg.solve(a, rhs)
-            sums.append([(gam[:, j] * sub.width[idx])[sub.panel[idx] == p].sum()
-                         for j, p in enumerate(panels)])  # fmt: skip
+            sums.append(
+                [
+                    (gam[:, j] * sub.width[idx])[sub.panel[idx] == p].sum()
+                    for j, p in enumerate(panels)
+                ]
+            )
         sk = np.ones(fine.n)
         for j, p in enumerate(panels):
             sk[(fine.panel == p) & flapped[m]] = sums[1][j] / sums[0][j]
@@ -155,8 +162,11 @@ def test_coarse_kappa_lattice():
 def test_surface_groups():
     _, st, _, _ = _case("3seg_twin")
     names = [sorted(st.surface_names[i] for i in g) for g in grouping.surface_groups(st)]
-    assert sorted(names) == [["tail_l.horizontal", "tail_l.vertical"],
-                             ["tail_r.horizontal", "tail_r.vertical"], ["wing"]]  # fmt: skip
+    assert sorted(names) == [
+        ["tail_l.horizontal", "tail_l.vertical"],
+        ["tail_r.horizontal", "tail_r.vertical"],
+        ["wing"],
+    ]
 
 
 def test_result_independent_of_edit_history():

@@ -25,20 +25,60 @@ ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = ("3seg_twin", "5seg_twin", "5seg_vtail")
 
 #: Expected signs (AVL's conventions = ours) of the key derivatives.
-SIGNS = {"CL_alpha": 1, "Cm_alpha": -1, "Cl_p": -1, "Cm_q": -1, "Cn_r": -1, "Cn_beta": 1,
-         "Cl_delta_a": -1, "Cm_delta_e": -1, "Cn_delta_r": 1, "CY_beta": -1, "Cl_beta": -1,
-         "CL_q": 1, "CL_delta_e": 1, "CY_delta_r": -1}  # fmt: skip
+SIGNS = {
+    "CL_alpha": 1,
+    "Cm_alpha": -1,
+    "Cl_p": -1,
+    "Cm_q": -1,
+    "Cn_r": -1,
+    "Cn_beta": 1,
+    "Cl_delta_a": -1,
+    "Cm_delta_e": -1,
+    "Cn_delta_r": 1,
+    "CY_beta": -1,
+    "Cl_beta": -1,
+    "CL_q": 1,
+    "CL_delta_e": 1,
+    "CY_delta_r": -1,
+}
 
 #: |ours - AVL| / |AVL| in % for `coupled`: about 1.5-2x what docs/validation.md shows for these
 #: runs, never beyond the 10 % target.
 TOL_PCT = {
-    "3seg_twin": {"CL_alpha": 2, "Cm_alpha": 6, "Cl_p": 2, "Cm_q": 2, "Cn_r": 5, "Cn_beta": 6,
-                  "Cl_delta_a": 2, "Cm_delta_e": 5, "Cn_delta_r": 6},
-    "5seg_twin": {"CL_alpha": 2, "Cm_alpha": 7, "Cl_p": 2, "Cm_q": 2, "Cn_r": 6, "Cn_beta": 7,
-                  "Cl_delta_a": 4, "Cm_delta_e": 5, "Cn_delta_r": 6},
-    "5seg_vtail": {"CL_alpha": 2, "Cm_alpha": 3, "Cl_p": 2, "Cm_q": 2, "Cn_r": 3, "Cn_beta": 2,
-                   "Cl_delta_a": 4, "Cm_delta_e": 6, "Cn_delta_r": 5},
-}  # fmt: skip
+    "3seg_twin": {
+        "CL_alpha": 2,
+        "Cm_alpha": 6,
+        "Cl_p": 2,
+        "Cm_q": 2,
+        "Cn_r": 5,
+        "Cn_beta": 6,
+        "Cl_delta_a": 2,
+        "Cm_delta_e": 5,
+        "Cn_delta_r": 6,
+    },
+    "5seg_twin": {
+        "CL_alpha": 2,
+        "Cm_alpha": 7,
+        "Cl_p": 2,
+        "Cm_q": 2,
+        "Cn_r": 6,
+        "Cn_beta": 7,
+        "Cl_delta_a": 4,
+        "Cm_delta_e": 5,
+        "Cn_delta_r": 6,
+    },
+    "5seg_vtail": {
+        "CL_alpha": 2,
+        "Cm_alpha": 3,
+        "Cl_p": 2,
+        "Cm_q": 2,
+        "Cn_r": 3,
+        "Cn_beta": 2,
+        "Cl_delta_a": 4,
+        "Cm_delta_e": 6,
+        "Cn_delta_r": 5,
+    },
+}
 #: Gains designed from ours vs from AVL's derivatives (same synthesis): the 10 % target.
 GAIN_TOL_PCT = {"roll": 10.0, "pitch": 10.0, "yaw": 10.0}
 

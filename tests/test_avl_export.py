@@ -47,9 +47,16 @@ def parse_avl(text: str) -> dict:
             i += 2
         elif kw == "SECTION":
             v = lines[i + 1].split()
-            sec = {"xyz": [float(x) for x in v[:3]], "chord": float(v[3]), "ainc": float(v[4]),
-                   "nspan": int(v[5]), "sspace": float(v[6]), "controls": [], "afile": None,
-                   "claf": None}  # fmt: skip
+            sec = {
+                "xyz": [float(x) for x in v[:3]],
+                "chord": float(v[3]),
+                "ainc": float(v[4]),
+                "nspan": int(v[5]),
+                "sspace": float(v[6]),
+                "controls": [],
+                "afile": None,
+                "claf": None,
+            }
             surfaces[-1]["sections"].append(sec)
             i += 2
         elif kw == "AFILE":

@@ -284,10 +284,16 @@ def _tip_strips(shot: Shot, ac0, half: float) -> list[str]:
     chord = ac0.panels[0].chord_start
     x0, x1 = -0.1 * chord, -0.4 * chord  # the front of the chord, where the ticks are
     beyond = {
-        side: np.array([[x0, s * (half + 0.1), 0], [x0, s * (half + 0.4), 0],
-                        [x1, s * (half + 0.4), 0], [x1, s * (half + 0.1), 0]])
+        side: np.array(
+            [
+                [x0, s * (half + 0.1), 0],
+                [x0, s * (half + 0.4), 0],
+                [x1, s * (half + 0.4), 0],
+                [x1, s * (half + 0.1), 0],
+            ]
+        )
         for side, s in (("left", -1), ("right", 1))
-    }  # fmt: skip
+    }
     return [side for side, poly in beyond.items() if shot.fraction(strip_like, poly) > 0.1]
 
 
@@ -455,8 +461,12 @@ def _client_pose(v: SceneView):
     from app.screenshot import CameraPose
 
     cam = v.client.camera
-    return CameraPose(np.asarray(cam.position, float), np.asarray(cam.look_at, float),
-                      np.asarray(cam.up_direction, float), float(cam.fov))  # fmt: skip
+    return CameraPose(
+        np.asarray(cam.position, float),
+        np.asarray(cam.look_at, float),
+        np.asarray(cam.up_direction, float),
+        float(cam.fov),
+    )
 
 
 def _framed(v: SceneView, ac, covered: float) -> tuple[float, float]:
@@ -490,8 +500,10 @@ def test_camera_frames_the_aircraft_and_view_buttons(browser):
         for label, back in axes.items():
             v.page.get_by_role("button", name=label, exact=True).click()
             # the browser echoes fov and pose in separate messages: wait for the final pose
-            _wait(lambda b=back: looks_along(b) and max(_framed_soft(v, ac, covered)) > 0.7,
-                  what=f"the {label} view")  # fmt: skip
+            _wait(
+                lambda b=back: looks_along(b) and max(_framed_soft(v, ac, covered)) > 0.7,
+                what=f"the {label} view",
+            )
             fx, fy = _framed(v, ac, covered)
             assert max(fx, fy) > 0.7, (label, fx, fy)
         v.page.get_by_role("button", name="Fit", exact=True).click()
@@ -552,8 +564,12 @@ def test_cg_and_np_labels_do_not_overlap(browser):
             box_cg = (xs.min(), ys.min(), xs.max(), ys.max())
             ys, xs = np.nonzero(nps)
             box_np = (xs.min(), ys.min(), xs.max(), ys.max())
-            apart = (box_cg[2] < box_np[0] or box_np[2] < box_cg[0]
-                     or box_cg[3] < box_np[1] or box_np[3] < box_cg[1])  # fmt: skip
+            apart = (
+                box_cg[2] < box_np[0]
+                or box_np[2] < box_cg[0]
+                or box_cg[3] < box_np[1]
+                or box_np[3] < box_cg[1]
+            )
             if not apart:
                 for k, img in shots.items():
                     _keep(img.astype(np.uint8), f"labels_{view}_{k}")

@@ -80,8 +80,13 @@ def test_analyze_json_contract(doc_3seg):
         g = d["gains"][axis]
         assert set(g) >= {"wn", "zeta", "P", "I", "FF", "kp_rad", "ki_rad", "ff_rad"}
         assert min(g["P"], g["I"], g["FF"]) >= 0  # autopilot torque convention
-        assert set(d["step"][axis]) >= {"rise_time", "overshoot", "settling_time",
-                                        "peak_deflection_deg", "model"}  # fmt: skip
+        assert set(d["step"][axis]) >= {
+            "rise_time",
+            "overshoot",
+            "settling_time",
+            "peak_deflection_deg",
+            "model",
+        }
         assert set(d["margins"][axis]) >= {"gain_margin_db", "phase_margin_deg"}
     # the trim it reports is level flight: L = W
     w = d["mass"]["mass"] * 9.80665
@@ -98,8 +103,9 @@ def test_export_params_round_trip(capsys, tmp_path, doc_3seg):
     from synth.export import read_ardupilot, read_px4
 
     px4, parm = tmp_path / "g.params", tmp_path / "g.parm"
-    rc, _, err = run(capsys, "export", AIRCRAFT / "3seg_twin.toml", "--px4", px4,
-                     "--ardupilot", parm)  # fmt: skip
+    rc, _, err = run(
+        capsys, "export", AIRCRAFT / "3seg_twin.toml", "--px4", px4, "--ardupilot", parm
+    )
     assert rc == 0, err
     p, a = read_px4(px4), read_ardupilot(parm)
     g = doc_3seg["gains"]

@@ -159,8 +159,15 @@ def test_static_margin_has_a_key_with_its_unit(doc):
 def test_json_numbers_rounds_floats_only():
     from app.pipeline import json_numbers
 
-    out = json_numbers({"a": [29.999999999999996, 1e-300, 3], "b": np.float64(0.1 + 0.2),
-                        "c": float("inf"), "d": "x", "e": True})  # fmt: skip
+    out = json_numbers(
+        {
+            "a": [29.999999999999996, 1e-300, 3],
+            "b": np.float64(0.1 + 0.2),
+            "c": float("inf"),
+            "d": "x",
+            "e": True,
+        }
+    )
     assert out == {"a": [30.0, 1e-300, 3], "b": 0.3, "c": float("inf"), "d": "x", "e": True}
     assert json_numbers(1.2345678901234567) == 1.23456789012
 

@@ -11,11 +11,20 @@ from geometry.conventions import G0
 from synth.px4_controller import Gyro, PX4AttitudeController, PX4RateController
 
 PARAMS = {
-    "FW_RR_P": 0.2, "FW_RR_I": 0.5, "FW_RR_FF": 0.4, "FW_RR_IMAX": 0.2,
-    "FW_PR_P": 0.3, "FW_PR_I": 0.6, "FW_PR_FF": 0.5, "FW_PR_IMAX": 0.4,
-    "FW_YR_P": 0.1, "FW_YR_I": 0.2, "FW_YR_FF": 0.3, "FW_YR_IMAX": 0.2,
+    "FW_RR_P": 0.2,
+    "FW_RR_I": 0.5,
+    "FW_RR_FF": 0.4,
+    "FW_RR_IMAX": 0.2,
+    "FW_PR_P": 0.3,
+    "FW_PR_I": 0.6,
+    "FW_PR_FF": 0.5,
+    "FW_PR_IMAX": 0.4,
+    "FW_YR_P": 0.1,
+    "FW_YR_I": 0.2,
+    "FW_YR_FF": 0.3,
+    "FW_YR_IMAX": 0.2,
     "FW_AIRSPD_TRIM": 15.0,
-}  # fmt: skip
+}
 
 
 def test_output_is_airspeed_scaled_pi_plus_ff():
@@ -33,8 +42,9 @@ def test_output_is_airspeed_scaled_pi_plus_ff():
     u1 = c.update(rate, sp, V)
     i_factor = 1.0 - (e / math.radians(400.0)) ** 2
     np.testing.assert_allclose(c.integrator - i_factor * I * e * 0.004 * 2, 0.0, atol=1e-12)
-    np.testing.assert_allclose(u1, s * s * (P * e + i_factor * I * e * 0.004) + s * FF * sp,
-                               rtol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        u1, s * s * (P * e + i_factor * I * e * 0.004) + s * FF * sp, rtol=1e-12
+    )
 
 
 def test_scaling_clamps_airspeed_and_can_be_disabled():
@@ -93,8 +103,7 @@ def test_gyro_low_pass_is_butterworth():
     dt, fc = 1.0 / 250.0, 30.0
     g = Gyro(dt, 0.0, fc)
     t = np.arange(4000) * dt
-    y = np.array([g.measure(np.array([math.sin(2 * math.pi * fc * ti), 1.0, 0.0]))
-                  for ti in t])  # fmt: skip
+    y = np.array([g.measure(np.array([math.sin(2 * math.pi * fc * ti), 1.0, 0.0])) for ti in t])
     assert y[-1, 1] == pytest.approx(1.0, abs=1e-9)
     amp = np.abs(y[2000:, 0]).max()
     assert amp == pytest.approx(1.0 / math.sqrt(2.0), rel=0.02)

@@ -86,13 +86,17 @@ def test_tables_reproduce_derivatives(case):
         up = tables.coefficients(a0, 0.0, {**base, inp: base.get(inp, 0.0) + dd})
         dn = tables.coefficients(a0, 0.0, {**base, inp: base.get(inp, 0.0) - dd})
         d = {c: (up[c] - dn[c]) / math.radians(2 * dd) for c in ("Cl", "Cm", "Cn")}
-        stab = {"Cl": d["Cl"] * math.cos(ar) + d["Cn"] * math.sin(ar), "Cm": d["Cm"],
-                "Cn": d["Cn"] * math.cos(ar) - d["Cl"] * math.sin(ar)}  # fmt: skip
+        stab = {
+            "Cl": d["Cl"] * math.cos(ar) + d["Cn"] * math.sin(ar),
+            "Cm": d["Cm"],
+            "Cn": d["Cn"] * math.cos(ar) - d["Cl"] * math.sin(ar),
+        }
         coef = {"delta_e": "Cm", "delta_a": "Cl", "delta_r": "Cn"}[key]
         assert stab[coef] == pytest.approx(der[f"{coef}_{key}"], rel=0.02), key
     # rates: body-axis tables rotated to stability axes at the trim alpha
-    body = np.array([[np.interp(a0, tables.alpha_deg, tables.rates[r][c]) for r in "pr"]
-                     for c in ("Cl", "Cn")])  # fmt: skip
+    body = np.array(
+        [[np.interp(a0, tables.alpha_deg, tables.rates[r][c]) for r in "pr"] for c in ("Cl", "Cn")]
+    )
     rot = np.array([[math.cos(ar), math.sin(ar)], [-math.sin(ar), math.cos(ar)]])
     stab = rot @ body @ rot.T
     assert stab[0, 0] == pytest.approx(der["Cl_p"], rel=0.02)
@@ -148,9 +152,11 @@ def test_mixer_signs_and_actuators(case):
     travel."""
     pipe, _, _, sim = case
     f = sim.fdm
-    for cmd, prop, sign in (("fcs/aileron-cmd-norm", "velocities/p-rad_sec", 1.0),
-                            ("fcs/elevator-cmd-norm", "velocities/q-rad_sec", -1.0),
-                            ("fcs/rudder-cmd-norm", "velocities/r-rad_sec", 1.0)):  # fmt: skip
+    for cmd, prop, sign in (
+        ("fcs/aileron-cmd-norm", "velocities/p-rad_sec", 1.0),
+        ("fcs/elevator-cmd-norm", "velocities/q-rad_sec", -1.0),
+        ("fcs/rudder-cmd-norm", "velocities/r-rad_sec", 1.0),
+    ):
         sim.reset()
         f[cmd] = 0.3
         for _ in range(25):  # 0.1 s
@@ -201,8 +207,12 @@ def test_cli_export_jsbsim(tmp_path):
     src = AIRCRAFT_DIR / "3seg_twin.toml"
     assert main(["export", str(src), "--jsbsim", str(tmp_path)]) == 0
     folder = tmp_path / "aircraft" / "3seg_twin"
-    for f in ("3seg_twin.xml", "reset00.xml", "Engines/stripsynth_motor.xml",
-              "Engines/stripsynth_direct.xml"):  # fmt: skip
+    for f in (
+        "3seg_twin.xml",
+        "reset00.xml",
+        "Engines/stripsynth_motor.xml",
+        "Engines/stripsynth_direct.xml",
+    ):
         assert (folder / f).is_file(), f
     import jsbsim
 
@@ -276,8 +286,9 @@ def test_elevon_mixing_and_trim(tmp_path):
     # travel, so both axes have unallocated torque of the commanded sign (closed form: the
     # right elevon asks e + a = -(0.8 + 0.8) x 25 deg, gets -25 deg; least squares splits the
     # 15 deg excess evenly between the elevator and aileron inputs: 7.5 / 25 = 0.3 each)
-    np.testing.assert_allclose(sim.unallocated(np.array([0.8, 0.8, 0.0])), [0.3, 0.3, 0.0],
-                               atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        sim.unallocated(np.array([0.8, 0.8, 0.0])), [0.3, 0.3, 0.0], atol=1e-12
+    )
     np.testing.assert_allclose(sim.unallocated(np.array([0.4, 0.4, 0.0])), 0.0, atol=1e-12)
 
 
@@ -308,8 +319,9 @@ def test_failed_trim_is_one_line_error(tmp_path):
     bad = tmp_path / "root"
     shutil.copytree(root, bad)
     motor = bad / "aircraft" / "3seg_twin" / "Engines" / "stripsynth_motor.xml"
-    motor.write_text(re.sub(r"<power unit=\"WATTS\">[^<]*<", '<power unit="WATTS"> 0 <',
-                            motor.read_text()))  # fmt: skip
+    motor.write_text(
+        re.sub(r"<power unit=\"WATTS\">[^<]*<", '<power unit="WATTS"> 0 <', motor.read_text())
+    )
     with pytest.raises(FlightError) as e:
         Simulator(bad, "3seg_twin", px4_params(pipe), pipe.aero)
     msg = str(e.value)

@@ -73,8 +73,9 @@ def test_moderate_turbulence_wings_level(case):
     sim.reset()
     sim.turbulence("moderate", seed=1)
     # JSBSim's MIL-spec scales use the height above sea level: the run starts 100 m up
-    assert sim.fdm["position/h-sl-ft"] * 0.3048 == pytest.approx(pipe.assembly.altitude + 100.0,
-                                                                 abs=0.5)  # fmt: skip
+    assert sim.fdm["position/h-sl-ft"] * 0.3048 == pytest.approx(
+        pipe.assembly.altitude + 100.0, abs=0.5
+    )
     assert sim.fdm["position/h-agl-ft"] * 0.3048 == pytest.approx(100.0, abs=0.5)
     h = wings_level(sim, 20.0)
     m = turbulence_metrics(sim, h)
@@ -106,15 +107,27 @@ def test_cli_fly_json_and_files(tmp_path, capsys):
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     step = doc["maneuvers"]["roll_step"]
-    for k in ("peak_nonlinear", "peak_linear", "rise_nonlinear", "rise_linear",
-              "overshoot_nonlinear", "max_deflection_deg"):  # fmt: skip
+    for k in (
+        "peak_nonlinear",
+        "peak_linear",
+        "rise_nonlinear",
+        "rise_linear",
+        "overshoot_nonlinear",
+        "max_deflection_deg",
+    ):
         assert isinstance(step[k], float), k
     assert step["peak_nonlinear"] == pytest.approx(step["peak_linear"], rel=0.10)
     for k in ("max_bank_deg", "max_pitch_deg", "rms_rate_deg_s", "saturated_s"):
         assert isinstance(doc["turbulence"][k], float), k
     assert doc["trim"]["alpha_deg"] == pytest.approx(doc["trim"]["ours_alpha_deg"], abs=0.5)
-    for f in ("roll_step.csv", "roll_step.png", "turbulence.csv", "turbulence.png",
-              "flight.json", "jsbsim/aircraft/5seg_vtail/5seg_vtail.xml"):  # fmt: skip
+    for f in (
+        "roll_step.csv",
+        "roll_step.png",
+        "turbulence.csv",
+        "turbulence.png",
+        "flight.json",
+        "jsbsim/aircraft/5seg_vtail/5seg_vtail.xml",
+    ):
         assert (tmp_path / f).is_file(), f
     rows = (tmp_path / "roll_step.csv").read_text().splitlines()
     assert rows[0].startswith("t_s,p_deg_s") and len(rows) == 1 + 500

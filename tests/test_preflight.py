@@ -28,14 +28,25 @@ VALIDATION_DIR = AIRCRAFT_DIR.parent.parent / "tests" / "data" / "validation"
 def chain(n: int, tail: bool = False) -> str:
     """An assembly file of ``n`` default wing segments in one straight chain (0.5 m each),
     optionally with a conventional tail on the root."""
-    lines = ["format = 1", 'name = "chain"', "[flight]", "airspeed = 15.0",
-             "[[module]]", 'id = "center"', 'type = "wing_segment"']  # fmt: skip
+    lines = [
+        "format = 1",
+        'name = "chain"',
+        "[flight]",
+        "airspeed = 15.0",
+        "[[module]]",
+        'id = "center"',
+        'type = "wing_segment"',
+    ]
     for side, count in (("left", (n - 1) // 2), ("right", n - 1 - (n - 1) // 2)):
         prev = "center"
         for k in range(1, count + 1):
             mid = f"{side}{k}"
-            lines += ["[[module]]", f'id = "{mid}"', 'type = "wing_segment"',
-                      f'attach = "{prev}.{side}"']  # fmt: skip
+            lines += [
+                "[[module]]",
+                f'id = "{mid}"',
+                'type = "wing_segment"',
+                f'attach = "{prev}.{side}"',
+            ]
             prev = mid
     if tail:
         lines += ["[[module]]", 'id = "tail"', 'type = "tail"', 'attach = "center.boom_center"']

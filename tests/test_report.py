@@ -84,24 +84,26 @@ def test_views_figure_saves(tmp_path, twin):
 
 
 def test_markdown_to_html_subset():
-    md = "\n".join([
-        "# Title <x>",
-        "",
-        "Some `code` and **bold** and [link](a.params).",
-        "",
-        "| a | b |",
-        "|---|---:|",
-        "| 1 | 2 |",
-        "",
-        "- error: bad",
-        "- warning: meh",
-        "",
-        "![fig](f.png)",
-        "",
-        "```",
-        "P_GAIN 0.1 <tag>",
-        "```",
-    ])  # fmt: skip
+    md = "\n".join(
+        [
+            "# Title <x>",
+            "",
+            "Some `code` and **bold** and [link](a.params).",
+            "",
+            "| a | b |",
+            "|---|---:|",
+            "| 1 | 2 |",
+            "",
+            "- error: bad",
+            "- warning: meh",
+            "",
+            "![fig](f.png)",
+            "",
+            "```",
+            "P_GAIN 0.1 <tag>",
+            "```",
+        ]
+    )
     out = markdown_to_html(md, "t", {"f.png": b"\x89PNGdata"})
     assert "<h1>Title &lt;x&gt;</h1>" in out
     assert "<code>code</code>" in out and "<strong>bold</strong>" in out
@@ -130,8 +132,10 @@ def test_write_atomic_leaves_no_partial_file(tmp_path, monkeypatch):
 
 def test_bad_file_raises_one_line_error(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text('format = 1\nname = "x"\n[flight]\nairspeed = -3.0\n[[module]]\nid = "w"\n'
-                   'type = "wing_segment"\n')  # fmt: skip
+    bad.write_text(
+        'format = 1\nname = "x"\n[flight]\nairspeed = -3.0\n[[module]]\nid = "w"\n'
+        'type = "wing_segment"\n'
+    )
     lines = []
     with pytest.raises(StripsynthError) as e:
         write_report(bad, tmp_path / "out", progress=lines.append)
@@ -157,8 +161,18 @@ def vtail_report(tmp_path_factory):
 
 def test_report_writes_every_part(vtail_report):
     out, written, lines = vtail_report
-    assert set(written) == {"md", "html", "views", "lift", "steps", "tradeoff", "poles", "px4",
-                            "ardupilot", "flight"}  # fmt: skip
+    assert set(written) == {
+        "md",
+        "html",
+        "views",
+        "lift",
+        "steps",
+        "tradeoff",
+        "poles",
+        "px4",
+        "ardupilot",
+        "flight",
+    }
     for p in written.values():
         assert p.parent == out and p.stat().st_size > 100
         assert p.stat().st_mode & 0o777 == 0o644
@@ -173,10 +187,17 @@ def test_report_writes_every_part(vtail_report):
 def test_report_markdown_content(vtail_report):
     out, written, _ = vtail_report
     md = written["md"].read_text()
-    for heading in ("## Modules", "## Mass, references and trim", "## Views",
-                    "## Spanwise lift distribution at trim", "## Stability derivatives",
-                    "## Modes", "## Rate-loop gains", "## Autopilot parameter files",
-                    "## Flight (JSBSim)"):  # fmt: skip
+    for heading in (
+        "## Modules",
+        "## Mass, references and trim",
+        "## Views",
+        "## Spanwise lift distribution at trim",
+        "## Stability derivatives",
+        "## Modes",
+        "## Rate-loop gains",
+        "## Autopilot parameter files",
+        "## Flight (JSBSim)",
+    ):
         assert heading in md, heading
     for mid in ("center", "left2", "right2", "pod", "vtail"):
         assert f"| `{mid}` |" in md

@@ -66,8 +66,9 @@ def test_high_static_margin_warns_not_refuses():
 @pytest.mark.parametrize("stem", ["no_pod", "asymmetric"])
 def test_cli_export_refuses_and_writes_nothing(capsys, tmp_path, stem, verdicts):
     out_p, out_a = tmp_path / "a.params", tmp_path / "a.parm"
-    rc, out, err = run(capsys, "export", UNSAFE / f"{stem}.toml", "--px4", out_p,
-                       "--ardupilot", out_a)  # fmt: skip
+    rc, out, err = run(
+        capsys, "export", UNSAFE / f"{stem}.toml", "--px4", out_p, "--ardupilot", out_a
+    )
     assert rc == 2
     assert not out_p.exists() and not out_a.exists()
     refused = [ln for ln in err.splitlines() if ln.startswith("error: refused: ")]
@@ -77,8 +78,16 @@ def test_cli_export_refuses_and_writes_nothing(capsys, tmp_path, stem, verdicts)
 
 def test_cli_force_marks_both_files_unsafe(capsys, tmp_path, verdicts):
     out_p, out_a = tmp_path / "a.params", tmp_path / "a.parm"
-    rc, out, err = run(capsys, "export", UNSAFE / "asymmetric.toml", "--px4", out_p,
-                       "--ardupilot", out_a, "--force")  # fmt: skip
+    rc, out, err = run(
+        capsys,
+        "export",
+        UNSAFE / "asymmetric.toml",
+        "--px4",
+        out_p,
+        "--ardupilot",
+        out_a,
+        "--force",
+    )
     assert rc == 0
     reasons = verdicts["asymmetric"].reasons
     for p in (out_p, out_a):

@@ -176,9 +176,12 @@ def _ws(port: int, headers: dict[str, str]) -> str:
 
     async def go() -> str:
         try:
-            async with connect(f"ws://127.0.0.1:{port}/", additional_headers=headers,
-                               subprotocols=[f"viser-v{viser.__version__}"],
-                               max_size=None) as c:  # fmt: skip
+            async with connect(
+                f"ws://127.0.0.1:{port}/",
+                additional_headers=headers,
+                subprotocols=[f"viser-v{viser.__version__}"],
+                max_size=None,
+            ) as c:
                 first = await asyncio.wait_for(c.recv(), 20)
                 return f"ok {len(first)}"
         except InvalidStatus as e:

@@ -179,13 +179,17 @@ def test_junction_test_closed_form():
     from geometry.junctions import over_chord
 
     cv, nv, c = np.array([-1.0, 0.0, 0.0]), np.array([0.0, 0.0, -1.0]), 0.2
-    pts = np.array([[-0.1, 0.3, 0.0],  # mid-chord, in plane, anywhere along the span
-                    [-0.1, 0.0, 0.0039],  # 1.95 % of the chord off the plane
-                    [-0.1, 0.0, -0.0041],  # 2.05 % off
-                    [0.0019, 0.0, 0.0],  # 0.95 % ahead of the leading edge
-                    [0.0021, 0.0, 0.0],  # 1.05 % ahead
-                    [-0.2019, 0.0, 0.0],  # 100.95 % along
-                    [-0.2021, 0.0, 0.0]])  # fmt: skip
+    pts = np.array(
+        [
+            [-0.1, 0.3, 0.0],  # mid-chord, in plane, anywhere along the span
+            [-0.1, 0.0, 0.0039],  # 1.95 % of the chord off the plane
+            [-0.1, 0.0, -0.0041],  # 2.05 % off
+            [0.0019, 0.0, 0.0],  # 0.95 % ahead of the leading edge
+            [0.0021, 0.0, 0.0],  # 1.05 % ahead
+            [-0.2019, 0.0, 0.0],  # 100.95 % along
+            [-0.2021, 0.0, 0.0],
+        ]
+    )
     assert over_chord(pts, cv, nv, c).tolist() == [True, True, False, True, False, True, False]
 
 

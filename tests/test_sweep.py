@@ -217,8 +217,13 @@ def test_failing_configuration_is_a_row():
 
 
 def _analyze_json(path: Path) -> dict:
-    out = subprocess.run([sys.executable, "-m", "app.cli", "analyze", str(path), "--json"],
-                         env=ENV, capture_output=True, text=True, check=False)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-m", "app.cli", "analyze", str(path), "--json"],
+        env=ENV,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     return json.loads(out.stdout)
 
 
@@ -226,19 +231,34 @@ def _expected_row(doc: dict) -> dict:
     """The row's numbers as the ``analyze --json`` document holds them."""
     from synth.units import px4_to_ardupilot
 
-    exp = {"mass": doc["mass"]["mass"], "static_margin": doc["static_margin"],
-           "trim_alpha_deg": doc["trim"]["alpha_deg"],
-           "trim_elevator_deg": doc["trim"]["elevator_deg"],
-           "warnings": " | ".join(doc["warnings"])}  # fmt: skip
+    exp = {
+        "mass": doc["mass"]["mass"],
+        "static_margin": doc["static_margin"],
+        "trim_alpha_deg": doc["trim"]["alpha_deg"],
+        "trim_elevator_deg": doc["trim"]["elevator_deg"],
+        "warnings": " | ".join(doc["warnings"]),
+    }
     exp["cg_x"], exp["cg_y"], exp["cg_z"] = doc["mass"]["cg"]
-    for k in ("CL_alpha", "Cm_alpha", "Cl_p", "Cm_q", "Cn_r", "Cn_beta", "Cl_delta_a",
-              "Cm_delta_e", "Cn_delta_r"):  # fmt: skip
+    for k in (
+        "CL_alpha",
+        "Cm_alpha",
+        "Cl_p",
+        "Cm_q",
+        "Cn_r",
+        "Cn_beta",
+        "Cl_delta_a",
+        "Cm_delta_e",
+        "Cn_delta_r",
+    ):
         exp[k] = doc["derivatives"][k]
     for m in doc["modes"]:
         exp[m["name"].replace(" ", "_") + "_wn"] = m["wn"]
         exp[m["name"].replace(" ", "_") + "_zeta"] = m["zeta"]
-    for axis, px4, ap in (("roll", "FW_RR", "RLL_RATE"), ("pitch", "FW_PR", "PTCH_RATE"),
-                          ("yaw", "FW_YR", "YAW_RATE")):  # fmt: skip
+    for axis, px4, ap in (
+        ("roll", "FW_RR", "RLL_RATE"),
+        ("pitch", "FW_PR", "PTCH_RATE"),
+        ("yaw", "FW_YR", "YAW_RATE"),
+    ):
         for k in ("P", "I", "FF"):
             exp[f"{px4}_{k}"] = doc["gains"][axis][k]
             exp[f"{ap}_{k}"] = px4_to_ardupilot(doc["gains"][axis][k])
@@ -261,17 +281,18 @@ def swept(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sweep")
     kit = load_kit(_kit(tmp, SMALL))
     local = run_sweep(kit, tmp / "local", workers=2, progress=False, log=lambda m: None)
-    dask = run_sweep(kit, tmp / "dask", workers=2, dask="local", progress=False,
-                     log=lambda m: None)  # fmt: skip
+    dask = run_sweep(kit, tmp / "dask", workers=2, dask="local", progress=False, log=lambda m: None)
     # an existing cluster by address: the path where the client writes every file
     import logging
 
     from dask.distributed import LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None,
-                      silence_logs=logging.CRITICAL) as cluster:  # fmt: skip
-        tcp = run_sweep(kit, tmp / "tcp", dask=cluster.scheduler_address, progress=False,
-                        log=lambda m: None)  # fmt: skip
+    with LocalCluster(
+        n_workers=2, threads_per_worker=1, dashboard_address=None, silence_logs=logging.CRITICAL
+    ) as cluster:
+        tcp = run_sweep(
+            kit, tmp / "tcp", dask=cluster.scheduler_address, progress=False, log=lambda m: None
+        )
     assert tcp.computed == 6 and tcp.engine.startswith("dask tcp://")
     return kit, tmp, local, dask
 
@@ -315,9 +336,21 @@ def test_parameter_files_for_the_safe_configurations_only(swept):
             assert r["unsafe_reasons"]
             continue
         p, a = read_px4(px4), read_ardupilot(parm)
-        for k in ("FW_RR_P", "FW_RR_I", "FW_RR_FF", "FW_RR_IMAX", "FW_PR_P", "FW_PR_I",
-                  "FW_PR_FF", "FW_PR_IMAX", "FW_YR_P", "FW_YR_I", "FW_YR_FF", "FW_YR_IMAX",
-                  "FW_AIRSPD_TRIM"):  # fmt: skip
+        for k in (
+            "FW_RR_P",
+            "FW_RR_I",
+            "FW_RR_FF",
+            "FW_RR_IMAX",
+            "FW_PR_P",
+            "FW_PR_I",
+            "FW_PR_FF",
+            "FW_PR_IMAX",
+            "FW_YR_P",
+            "FW_YR_I",
+            "FW_YR_FF",
+            "FW_YR_IMAX",
+            "FW_AIRSPD_TRIM",
+        ):
             assert p[k] == printed(r[k]), k
         for k in ("RLL_RATE_P", "PTCH_RATE_FF", "YAW_RATE_I", "SCALING_SPEED"):
             assert a[k] == printed(r[k]), k
@@ -370,11 +403,21 @@ def test_resume_recomputes_nothing(swept):
 def test_sigkill_then_rerun_leaves_one_row_per_configuration(tmp_path):
     kit_path = _kit(tmp_path, SIX)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "app.cli", "sweep", str(kit_path), "-o", str(out),
-           "--workers", "1"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "app.cli",
+        "sweep",
+        str(kit_path),
+        "-o",
+        str(out),
+        "--workers",
+        "1",
+    ]
     # its own session: the kill takes the pool's worker process with it, as a crash would
-    proc = subprocess.Popen(cmd, env=ENV, start_new_session=True, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        cmd, env=ENV, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     rows = out / "rows"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
@@ -407,8 +450,10 @@ def test_user_airfoil_beside_the_base_goes_beside_the_configs(tmp_path):
     (tmp_path / "mine.toml").write_text(base, encoding="utf-8")
     shutil.copy(AIRFOIL_DIR / "psu94097.dat", tmp_path / "myfoil.dat")  # no polar: thin airfoil
     kit_path = tmp_path / "kit.toml"
-    kit_path.write_text('format = 1\nbases = ["mine.toml"]\n[[vary]]\nflight = "airspeed"\n'
-                        "values = [14.0, 16.0]\n", encoding="utf-8")  # fmt: skip
+    kit_path.write_text(
+        'format = 1\nbases = ["mine.toml"]\n[[vary]]\nflight = "airspeed"\nvalues = [14.0, 16.0]\n',
+        encoding="utf-8",
+    )
     kit = load_kit(kit_path)
     c = kit.configurations()[0]
     assert c.airfoil_files == (tmp_path / "myfoil.dat",)
@@ -445,16 +490,23 @@ def test_geometry_key_groups_configurations_that_share_strips(tmp_path):
 def test_a_dead_worker_is_one_line_exit_1_and_the_rows_stay(tmp_path):
     kit_path = _kit(tmp_path, SIX)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "app.cli", "sweep", str(kit_path), "-o", str(out),
-           "--workers", "1"]  # fmt: skip
-    proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "app.cli",
+        "sweep",
+        str(kit_path),
+        "-o",
+        str(out),
+        "--workers",
+        "1",
+    ]
+    proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list((out / "rows").glob("*.json"))) < 2:
         time.sleep(0.02)
     children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
-    workers = [int(p) for p in children
-               if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text()]  # fmt: skip
+    workers = [int(p) for p in children if "spawn_main" in Path(f"/proc/{p}/cmdline").read_text()]
     assert workers, children
     os.kill(workers[0], signal.SIGKILL)  # the worker dies as an out-of-memory kill would
     _, err = proc.communicate(timeout=120)

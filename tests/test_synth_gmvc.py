@@ -15,8 +15,9 @@ from synth import loops as L
 
 def test_gmvc_matches_px4_unit_test_vector():
     # PX4 src/lib/pid_design/pid_design_test.cpp: kc 0.129, ki 11.911, kd 0.0463
-    kc, ki, kd = gmvc.compute_pid_gmvc((0.0098, -0.162, 0.147), (1.0, -1.814, 0.822), 0.004,
-                                       0.1, 1.0, 0.5)  # fmt: skip
+    kc, ki, kd = gmvc.compute_pid_gmvc(
+        (0.0098, -0.162, 0.147), (1.0, -1.814, 0.822), 0.004, 0.1, 1.0, 0.5
+    )
     assert kc == pytest.approx(0.129, abs=5e-4)
     assert ki == pytest.approx(11.911, abs=5e-3)
     assert kd == pytest.approx(0.0463, abs=5e-5)
@@ -51,6 +52,7 @@ def test_autotune_sanity_gate_and_units():
     assert at.P == at.kc and at.FF == at.kff
     assert at.I == pytest.approx(at.kc * at.ki / 5)
     # the design's numbers come from the PID formula on the normalised model
-    kc, ki, _ = gmvc.compute_pid_gmvc(np.asarray(at.num) * at.kff, at.den, 0.004, gmvc.SIGMA,
-                                      gmvc.DELTA, gmvc.LAMBDA)  # fmt: skip
+    kc, ki, _ = gmvc.compute_pid_gmvc(
+        np.asarray(at.num) * at.kff, at.den, 0.004, gmvc.SIGMA, gmvc.DELTA, gmvc.LAMBDA
+    )
     assert (kc, ki) == pytest.approx((at.kc, at.ki))

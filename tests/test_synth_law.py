@@ -133,8 +133,13 @@ def test_json_has_robust_and_disturbance_blocks(default):
     doc = default.to_json()
     for axis in ("roll", "pitch", "yaw"):
         rb = doc["margins"][axis]["robust"]
-        assert set(rb) >= {"corners", "worst_pm_deg", "worst_gm_db", "worst_overshoot",
-                           "worst_corner"}  # fmt: skip
+        assert set(rb) >= {
+            "corners",
+            "worst_pm_deg",
+            "worst_gm_db",
+            "worst_overshoot",
+            "worst_corner",
+        }
         assert set(doc["step"][axis]["disturbance"]) >= {"peak_rate_deg_s", "recovery_s"}
         assert math.isfinite(doc["gains"][axis]["IMAX"])
         # existing contract keys stay

@@ -121,8 +121,9 @@ def test_margins_equal_python_control(lin, axis):
 
 def test_coupled_yaw_gain_margin_puts_a_pole_on_the_unit_circle(lin):
     Ts = TS
-    scn = S.turn_entry(lin, (0.1, 0.05, 0.5), 0.1, math.radians(20), math.radians(60),
-                       math.radians(25), Ts)  # fmt: skip
+    scn = S.turn_entry(
+        lin, (0.1, 0.05, 0.5), 0.1, math.radians(20), math.radians(60), math.radians(25), Ts
+    )
     v = Variant(servo_tau=0.05, delay=0.008)
     kp, ki = 0.3, 0.2
     mg = scn.loop_margins(v, np.array([kp]), np.array([ki]), omega=np.geomspace(0.05, 780, 3000))
@@ -130,8 +131,11 @@ def test_coupled_yaw_gain_margin_puts_a_pole_on_the_unit_circle(lin):
     assert math.isfinite(g) and g > 1
 
     def radius(scale):
-        cl = L.closed_loop(scn.plant(v), *scn.gains(np.array([kp * scale]), np.array([ki * scale]),
-                           0.1 * scale), scn._Rx(scn.plant(v)))  # fmt: skip
+        cl = L.closed_loop(
+            scn.plant(v),
+            *scn.gains(np.array([kp * scale]), np.array([ki * scale]), 0.1 * scale),
+            scn._Rx(scn.plant(v)),
+        )
         return np.abs(cl.poles).max()
 
     assert radius(0.99 * g) < 1.0 < radius(1.01 * g)

@@ -17,13 +17,34 @@ V0 = 18.0
 
 DIM: dict[str, float] = {
     # longitudinal
-    "X_u": -0.15, "X_w": 0.35, "Z_u": -1.1, "Z_alpha": -180.0, "M_u": 0.0, "M_alpha": -60.0,
-    "M_q": -8.0, "Z_q": 0.0, "X_delta_e": 0.0, "Z_delta_e": -15.0, "M_delta_e": -90.0,
+    "X_u": -0.15,
+    "X_w": 0.35,
+    "Z_u": -1.1,
+    "Z_alpha": -180.0,
+    "M_u": 0.0,
+    "M_alpha": -60.0,
+    "M_q": -8.0,
+    "Z_q": 0.0,
+    "X_delta_e": 0.0,
+    "Z_delta_e": -15.0,
+    "M_delta_e": -90.0,
     # lateral
-    "Y_beta": -9.0, "Y_p": 0.0, "Y_r": 0.0, "L_beta": -20.0, "L_p": -15.0, "L_r": 3.0,
-    "N_beta": 15.0, "N_p": -0.6, "N_r": -2.0, "L_delta_a": -150.0, "N_delta_a": 3.0,
-    "Y_delta_a": 0.0, "L_delta_r": -3.0, "N_delta_r": 30.0, "Y_delta_r": -5.0,
-}  # fmt: skip
+    "Y_beta": -9.0,
+    "Y_p": 0.0,
+    "Y_r": 0.0,
+    "L_beta": -20.0,
+    "L_p": -15.0,
+    "L_r": 3.0,
+    "N_beta": 15.0,
+    "N_p": -0.6,
+    "N_r": -2.0,
+    "L_delta_a": -150.0,
+    "N_delta_a": 3.0,
+    "Y_delta_a": 0.0,
+    "L_delta_r": -3.0,
+    "N_delta_r": 30.0,
+    "Y_delta_r": -5.0,
+}
 
 
 def synthetic_linear(
