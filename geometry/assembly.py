@@ -167,7 +167,22 @@ class Assembly:
         return tuple(m.id for m in self.modules)
 
     def module(self, module_id: str) -> ModuleSpec:
-        """The module ``module_id``; :class:`AssemblyError` if there is none."""
+        """The module spec of one module.
+
+        Parameters
+        ----------
+        module_id : str
+            The module's id.
+
+        Returns
+        -------
+        ModuleSpec
+
+        Raises
+        ------
+        AssemblyError
+            There is no module ``module_id`` (the message lists the ids).
+        """
         for m in self.modules:
             if m.id == module_id:
                 return m
@@ -274,7 +289,25 @@ def _from_doc(doc: dict[str, Any], source: str) -> Assembly:
 
 
 def parse_assembly(text: str, source: str = "<string>") -> Assembly:
-    """Parse and validate assembly TOML ``text``; errors name ``source``."""
+    """Parse and validate assembly TOML text.
+
+    Parameters
+    ----------
+    text : str
+        The TOML document (``docs/format.md``).
+    source : str
+        The name errors give for the file.
+
+    Returns
+    -------
+    Assembly
+        The validated assembly (its ``source`` is ``source``).
+
+    Raises
+    ------
+    AssemblyError
+        A TOML syntax error or an invalid assembly (one line naming ``source``).
+    """
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -287,7 +320,23 @@ def parse_assembly(text: str, source: str = "<string>") -> Assembly:
 
 
 def load_assembly(path: str | Path) -> Assembly:
-    """Read and validate the assembly file ``path`` (never modifies it)."""
+    """Read and validate an assembly file (never modifies it).
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.toml`` assembly file.
+
+    Returns
+    -------
+    Assembly
+        The validated assembly.
+
+    Raises
+    ------
+    AssemblyError
+        The file cannot be read, is not UTF-8 text, or is not a valid assembly.
+    """
     return parse_assembly(read_text(path, AssemblyError), str(path))
 
 
@@ -305,7 +354,17 @@ def _literal(v: Any) -> str:
 
 
 def dumps_assembly(asm: Assembly) -> str:
-    """The assembly as TOML text (deterministic; only overrides are written)."""
+    """The assembly as TOML text (deterministic; only overrides of catalog defaults are written).
+
+    Parameters
+    ----------
+    asm : Assembly
+
+    Returns
+    -------
+    str
+        What :func:`load_assembly` reads back as the same assembly.
+    """
     head: dict[str, Any] = {"format": FORMAT, "name": asm.name}
     out = [tomli_w.dumps(head)]
     for key in ("flight", "design", "analysis"):
@@ -328,7 +387,15 @@ def dumps_assembly(asm: Assembly) -> str:
 
 
 def save_assembly(asm: Assembly, path: str | Path) -> None:
-    """Write ``asm`` to ``path`` atomically (temp file in the same directory, then os.replace)."""
+    """Write an assembly file atomically (temp file in the same directory, then ``os.replace``).
+
+    Parameters
+    ----------
+    asm : Assembly
+        The assembly to write (:func:`dumps_assembly`).
+    path : str or Path
+        The file; an existing one keeps its permission bits.
+    """
     atomic_write(path, dumps_assembly(asm))
 
 
@@ -455,8 +522,21 @@ def _validate_modules(asm: Assembly) -> None:
 
 
 def own_join_port(module_type_name: str, host_port: str) -> str:
-    """The module's own port that joins ``host_port``: a segment on ``right`` joins with its
-    ``left`` and vice versa; other modules join with their single "mount" port."""
+    """The module's own port that joins a host port.
+
+    Parameters
+    ----------
+    module_type_name : str
+        The catalog type of the attaching module.
+    host_port : str
+        The host's port name ("left", "right", ...).
+
+    Returns
+    -------
+    str
+        A wing segment on ``right`` joins with its ``left`` and vice versa; other modules join
+        with their single "mount" port.
+    """
     if module_type_name == "wing_segment":
         return {"right": "left", "left": "right"}[host_port]
     mt = load_catalog()[module_type_name]
@@ -521,7 +601,22 @@ def _validate_attach(asm: Assembly) -> None:
 
 
 def validate(asm: Assembly) -> Assembly:
-    """Check everything (tables, modules, ports, geometry); return ``asm`` or raise."""
+    """Check everything: tables, modules, ports, geometry (layout and intersections).
+
+    Parameters
+    ----------
+    asm : Assembly
+
+    Returns
+    -------
+    Assembly
+        ``asm`` itself, when it is valid.
+
+    Raises
+    ------
+    AssemblyError
+        The first problem found, naming the file (``asm.source``), module and field.
+    """
     from geometry.layout import build_aircraft, check_intersections
 
     try:
@@ -577,7 +672,32 @@ def add_module(
     params: dict[str, Any] | None = None,
     position: tuple[float, float, float] | None = None,
 ) -> Assembly:
-    """Append a module (id like "wing_segment3" when ``module_id`` is None)."""
+    """Append a module.
+
+    Parameters
+    ----------
+    asm : Assembly
+    type : str
+        Catalog module type ("wing_segment", "tail", ...).
+    attach : str, optional
+        "host.port" to attach to; None leaves the module unattached at ``position``.
+    module_id : str, optional
+        Its id; default: the type and the first free number ("wing_segment3").
+    params : dict, optional
+        Overrides of the catalog defaults (catalog units: m, kg, deg).
+    position : (float, float, float), optional
+        Where an unattached module lies, body axes [m].
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     mid = module_id if module_id is not None else _new_id(asm, type)
     pos = None if position is None else tuple(float(x) for x in position)
     spec = ModuleSpec(mid, type, attach, _plain(params or {}), pos)
@@ -586,7 +706,24 @@ def add_module(
 
 def remove_module(asm: Assembly, module_id: str) -> Assembly:
     """Remove a module; modules attached to it become unattached where they lie (their
-    ``position`` set to their current place), keeping their params.  The root cannot go."""
+    ``position`` set to their current place), keeping their params.  The root cannot go.
+
+    Parameters
+    ----------
+    asm : Assembly
+    module_id : str
+        The module to remove (not the first, root module).
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     target = asm.module(module_id)
     if target is asm.modules[0]:
         raise AssemblyError(
@@ -628,8 +765,29 @@ def _set_path(d: dict[str, Any], parts: list[str], value: Any) -> None:
 
 
 def set_field(asm: Assembly, module_id: str, field: str, value: Any) -> Assembly:
-    """Override the dotted ``field`` ("span", "horizontal.span", "control.max_deflection") of a
-    module; ``value`` None removes the override (back to the catalog default)."""
+    """Override one parameter of a module, or remove the override.
+
+    Parameters
+    ----------
+    asm : Assembly
+    module_id : str
+    field : str
+        Dotted parameter path ("span", "horizontal.span", "control.max_deflection"); not one of
+        the module keys (``id``, ``type``, ``attach``, ``position``).
+    value : any
+        The new value in the catalog's unit (m, kg, deg); None removes the override (back to the
+        catalog default).
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     m = asm.module(module_id)
     if field in MODULE_KEYS:
         raise AssemblyError(
@@ -649,8 +807,27 @@ def set_attach(
     attach: str | None,
     position: tuple[float, float, float] | None = None,
 ) -> Assembly:
-    """Attach a module to "host.port", or detach it (``attach`` None) to lie at ``position``
-    (default: where it is now)."""
+    """Attach a module to a port, or detach it.
+
+    Parameters
+    ----------
+    asm : Assembly
+    module_id : str
+    attach : str or None
+        "host.port", or None to detach the module.
+    position : (float, float, float), optional
+        Where a detached module lies, body axes [m]; default: where it is now.
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     m = asm.module(module_id)
     pos = None if position is None else tuple(float(x) for x in position)
     if attach is None and pos is None:
@@ -662,7 +839,26 @@ def set_attach(
 
 
 def set_flight(asm: Assembly, key: str, value: Any) -> Assembly:
-    """Set ``[flight]`` ``key`` (None removes it); setting altitude drops density and vice versa."""
+    """Set one ``[flight]`` value; setting altitude drops density and vice versa.
+
+    Parameters
+    ----------
+    asm : Assembly
+    key : str
+        "airspeed" [m/s], "altitude" [m] or "density" [kg/m^3].
+    value : any
+        The value; None removes the key.
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     flight, value = dict(asm.flight), _plain(value)
     if value is None:
         flight.pop(key, None)
@@ -675,23 +871,76 @@ def set_flight(asm: Assembly, key: str, value: Any) -> Assembly:
 
 
 def set_design(asm: Assembly, path: str, value: Any) -> Assembly:
-    """Set a ``[design]`` value by dotted path ("actuator_tau", "roll.wn"); None removes it."""
+    """Set one ``[design]`` value by dotted path.
+
+    Parameters
+    ----------
+    asm : Assembly
+    path : str
+        "actuator_tau" [s], "sample_time" [s], "law", "roll.wn" [rad/s], "yaw.step_deg_s"
+        [deg/s], ... (``docs/format.md``).
+    value : any
+        The value in the unit the format gives; None removes it.
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     design = copy.deepcopy(asm.design)
     _set_path(design, path.split("."), _plain(value))
     return validate(replace(asm, design=design))
 
 
 def set_analysis(asm: Assembly, key: str, value: Any) -> Assembly:
-    """Set an ``[analysis]`` value ("model", "strip_density", "spacing"); None removes it."""
+    """Set one ``[analysis]`` value.
+
+    Parameters
+    ----------
+    asm : Assembly
+    key : str
+        "model", "strip_density" [strips/m] or "spacing".
+    value : any
+        The value; None removes it.
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     analysis = dict(asm.analysis)
     _set_path(analysis, [key], _plain(value))
     return validate(replace(asm, analysis=analysis))
 
 
 def free_ports(asm_or_aircraft, module_type_name: str, exclude: str | None = None) -> list[str]:
-    """ "host.port" strings a ``module_type_name`` can attach to now (right kind, not occupied),
-    attached modules first.  ``exclude`` drops the ports of that module and everything hanging
-    on it (so moving a module never offers a cycle)."""
+    """The ports a module type can attach to now (right kind, not occupied).
+
+    Parameters
+    ----------
+    asm_or_aircraft : Assembly or Aircraft
+        The design (an Aircraft saves laying it out again).
+    module_type_name : str
+        The catalog type that would attach.
+    exclude : str, optional
+        A module id: its ports and those of everything hanging on it are left out (so moving
+        a module never offers a cycle).
+
+    Returns
+    -------
+    list of str
+        "host.port" strings, attached modules first.
+    """
     from geometry.layout import build_aircraft
 
     ac = (

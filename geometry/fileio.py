@@ -55,12 +55,27 @@ def _create_temp(path: Path) -> tuple[int, Path]:
 
 
 def atomic_write(path: str | os.PathLike, data: str | bytes, mode: int | None = None) -> Path:
-    """Write ``data`` to a temporary file beside ``path``, fsync it, then ``os.replace`` it over
-    ``path``.  Text is written as UTF-8 with ``\\n`` line ends.  On any failure the old file is
-    untouched and no temporary file is left behind.  An existing file's permission bits are kept;
-    a new file gets ``0666 & ~umask``.  Returns ``Path(path)``.
+    """Write a file so that a crash or a full disk never leaves it half-written.
 
-    ``mode``: the permission bits of the result instead (e.g. ``0o600`` for a private file)."""
+    ``data`` goes to a temporary file beside ``path``, is fsynced, then moved over ``path``
+    (``os.replace``).  On any failure the old file is untouched and no temporary file is left
+    behind.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write.
+    data : str or bytes
+        Text is written as UTF-8 with ``\\n`` line ends.
+    mode : int, optional
+        The permission bits of the result (e.g. ``0o600`` for a private file).  Default: an
+        existing file's bits are kept; a new file gets ``0666 & ~umask``.
+
+    Returns
+    -------
+    Path
+        ``Path(path)``.
+    """
     path = Path(path)
     raw = data.encode("utf-8") if isinstance(data, str) else data
     if mode is None:

@@ -94,11 +94,34 @@ class Axis:
         return f"vary #{self.index} '{self.column}'"
 
     def applies(self, asm: Assembly) -> bool:
-        """Whether the axis varies anything in ``asm``."""
+        """Whether the axis varies anything in an assembly.
+
+        Parameters
+        ----------
+        asm : Assembly
+
+        Returns
+        -------
+        bool
+            False only for a module axis none of whose modules ``asm`` has.
+        """
         return self.kind != "modules" or any(m in asm.ids for m in self.modules)
 
     def apply(self, asm: Assembly, value: Any) -> Assembly:
-        """``asm`` with this axis at ``value`` (not validated)."""
+        """An assembly with this axis at one value (not validated).
+
+        Parameters
+        ----------
+        asm : Assembly
+        value : any
+            One of the axis' values, in the unit of the field it varies.
+
+        Returns
+        -------
+        Assembly
+            A new assembly; as :func:`~geometry.assembly.set_flight`, setting altitude drops
+            density and vice versa.
+        """
         parts = self.field.split(".")
         if self.kind == "modules":
             mods = []
@@ -154,11 +177,33 @@ class Kit:
         return tuple(a.column for a in self.axes)
 
     def applicable(self, base: str) -> tuple[Axis, ...]:
-        """The axes that vary something in ``base``."""
+        """The axes that vary something in one base.
+
+        Parameters
+        ----------
+        base : str
+            The base's file stem.
+
+        Returns
+        -------
+        tuple of Axis
+            In file order.
+        """
         return tuple(a for a in self.axes if a.applies(self.bases[base]))
 
     def count(self, base: str | None = None) -> int:
-        """Number of configurations of ``base`` (all bases when None), without building them."""
+        """Number of configurations, without building them.
+
+        Parameters
+        ----------
+        base : str, optional
+            A base's file stem; None: all bases.
+
+        Returns
+        -------
+        int
+            The product of the applicable axes' value counts (summed over the bases).
+        """
         if base is None:
             return sum(self.count(b) for b in self.bases)
         return math.prod(len(a.values) for a in self.applicable(base))
@@ -166,11 +211,29 @@ class Kit:
     def configurations(
         self, limit: int | None = None, *, validate: bool = True
     ) -> list[Configuration]:
-        """Every configuration (``limit``: the first ``limit`` only) in a fixed order: bases in
-        file order, then the product of the applicable axes in file order (the last axis varying
-        fastest).  ``validate``: check each one (:func:`check_configuration`, the first invalid
-        one raises :class:`KitError`); ``False`` leaves that to the caller (a sweep checks them
-        in parallel), except when an axis varies an airfoil (the id needs the resolved files)."""
+        """Every configuration, in a fixed order.
+
+        Bases in file order, then the product of the applicable axes in file order (the last axis
+        varying fastest).
+
+        Parameters
+        ----------
+        limit : int, optional
+            Only the first ``limit`` configurations.
+        validate : bool
+            Check each one (:func:`check_configuration`; the first invalid one raises).  False
+            leaves that to the caller (a sweep checks them in parallel), except when an axis varies
+            an airfoil (the id needs the resolved files).
+
+        Returns
+        -------
+        list of Configuration
+
+        Raises
+        ------
+        KitError
+            With ``validate``: the first invalid configuration, named by base and values.
+        """
         validate = validate or any(a.field.split(".")[-1] == "airfoil" for a in self.axes)
         base_files = {stem: user_airfoil_files(b) for stem, b in self.bases.items()}
         out: list[Configuration] = []
@@ -194,8 +257,21 @@ class Kit:
         return out
 
     def error(self, base: str, values: dict[str, Any], message: str) -> KitError:
-        """The one-line error of an invalid configuration (``message`` from
-        :func:`check_configuration`)."""
+        """The one-line error of an invalid configuration.
+
+        Parameters
+        ----------
+        base : str
+            The base's file stem.
+        values : dict
+            Axis column -> value of the configuration.
+        message : str
+            Why it is invalid (from :func:`check_configuration`).
+
+        Returns
+        -------
+        KitError
+        """
         return KitError(f"base '{base}' [{_tag(values)}]: {message}", file=self.source)
 
 
@@ -206,7 +282,17 @@ def _tag(values: dict[str, Any]) -> str:
 
 
 def check_configuration(asm: Assembly) -> str | None:
-    """None if ``asm`` is a valid assembly, else why (module and field named, no file)."""
+    """Whether an assembly is valid, and if not why.
+
+    Parameters
+    ----------
+    asm : Assembly
+
+    Returns
+    -------
+    str or None
+        None when valid; else the reason, module and field named, without the file.
+    """
     try:
         validate(asm)
     except AssemblyError as e:
@@ -215,8 +301,18 @@ def check_configuration(asm: Assembly) -> str | None:
 
 
 def user_airfoil_files(asm: Assembly) -> tuple[Path, ...]:
-    """The airfoil files (``<name>.dat`` and its ``<name>.polar.json`` if any) a validated
-    assembly takes from beside its file rather than from the shipped ``assets/airfoils``."""
+    """The airfoil files a validated assembly takes from beside its file.
+
+    Parameters
+    ----------
+    asm : Assembly
+
+    Returns
+    -------
+    tuple of Path
+        ``<name>.dat`` and its ``<name>.polar.json`` if any, for every airfoil not from the shipped
+        ``assets/airfoils``; sorted by airfoil name.
+    """
     from geometry.airfoils import AIRFOIL_DIR, airfoil_path
     from geometry.layout import build_aircraft
 
@@ -233,10 +329,21 @@ def user_airfoil_files(asm: Assembly) -> tuple[Path, ...]:
 
 
 def geometry_key(asm: Assembly) -> str:
-    """A hash shared by configurations with the same lifting geometry: the assembly without its
-    flight point, design settings, point masses and module ``mass`` values, none of which moves
-    a strip.  Such configurations reuse each other's cached aerodynamic influence matrices, so
-    a sweep runs them one after the other in one process."""
+    """A hash shared by configurations with the same lifting geometry.
+
+    The assembly without its flight point, design settings, point masses and module ``mass``
+    values, none of which moves a strip.  Such configurations reuse each other's cached
+    aerodynamic influence matrices, so a sweep runs them one after the other in one process.
+
+    Parameters
+    ----------
+    asm : Assembly
+
+    Returns
+    -------
+    str
+        :data:`ID_LENGTH` hex digits of sha256.
+    """
     mods = tuple(
         replace(m, params={k: v for k, v in m.params.items() if k != "mass"}) for m in asm.modules
     )
@@ -245,9 +352,22 @@ def geometry_key(asm: Assembly) -> str:
 
 
 def config_id(asm: Assembly, airfoil_files: tuple[Path, ...] = ()) -> str:
-    """Content hash of an assembly: sha256 of its file text without the name (and of the bytes
-    of the user airfoil files it uses), shortened.  Two assemblies that analyse the same (same
-    modules, values, flight, design, analysis, airfoils) share it."""
+    """Content hash of an assembly: two assemblies that analyse the same share it.
+
+    The sha256 of its file text without the name (same modules, values, flight, design,
+    analysis), and of the bytes of the user airfoil files it uses.
+
+    Parameters
+    ----------
+    asm : Assembly
+    airfoil_files : tuple of Path
+        Its user airfoil files (:func:`user_airfoil_files`).
+
+    Returns
+    -------
+    str
+        :data:`ID_LENGTH` hex digits.
+    """
     h = hashlib.sha256(dumps_assembly(replace(asm, name="", source=None)).encode("utf-8"))
     for f in airfoil_files:
         h.update(b"\0" + f.name.encode() + b"\0" + f.read_bytes())
@@ -344,8 +464,27 @@ def _axis(i: int, t: Any, source: str) -> Axis:
 
 
 def parse_kit(text: str, source: str = "<kit>") -> Kit:
-    """Parse and validate kit TOML ``text`` (base paths relative to ``source``'s directory):
-    the file, every base assembly, every axis value on every base it applies to."""
+    """Parse and validate kit TOML text.
+
+    The file, every base assembly, every axis value on every base it applies to
+    (``docs/sweep.md``).
+
+    Parameters
+    ----------
+    text : str
+        The kit document.
+    source : str
+        The kit file's path: errors name it, and base paths are relative to its directory.
+
+    Returns
+    -------
+    Kit
+
+    Raises
+    ------
+    KitError
+        One line: file, axis, field.
+    """
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -429,5 +568,20 @@ def _check_axis_values(kit: Kit) -> None:
 
 
 def load_kit(path: str | Path) -> Kit:
-    """Read and validate the kit file ``path`` (never modifies it or its bases)."""
+    """Read and validate a kit file (never modifies it or its bases).
+
+    Parameters
+    ----------
+    path : str or Path
+        The kit ``.toml`` file.
+
+    Returns
+    -------
+    Kit
+
+    Raises
+    ------
+    KitError
+        The file cannot be read, is not UTF-8 text, or is not a valid kit.
+    """
     return parse_kit(read_text(path, KitError), str(path))

@@ -206,9 +206,21 @@ def _reference(panels: list[Panel]) -> Reference:
 
 
 def build_aircraft(asm) -> Aircraft:
-    """Resolve an (already validated) :class:`~geometry.assembly.Assembly` into body axes.
+    """Resolve an (already validated) assembly into panels and bodies in body axes.
 
-    Results are cached per Assembly object (assemblies are immutable; edits make new ones)."""
+    Results are cached per Assembly object (assemblies are immutable; edits make new ones).
+
+    Parameters
+    ----------
+    asm : Assembly
+        A validated :class:`~geometry.assembly.Assembly`.
+
+    Returns
+    -------
+    Aircraft
+        Panels, control surfaces, bodies, ports and the reference S/b/c [m^2, m, m], body axes
+        (``geometry.conventions``); the same object for the same assembly.
+    """
     key = id(asm)  # safe: the cache holds the assembly, so its id cannot be reused meanwhile
     hit = _CACHE.get(key)
     if hit is not None and hit[0] is asm:
@@ -292,8 +304,20 @@ def _build(asm) -> Aircraft:
 
 
 def placement(aircraft: Aircraft, module_id: str) -> tuple[float, float, float]:
-    """Where ``module_id`` lies now, as its ``position``: the LE mid-span of a segment, the boom
-    front of a tail / vtail, the rear end of a pod."""
+    """Where a module lies now, as its ``position``.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    module_id : str
+        An attached or unattached module.
+
+    Returns
+    -------
+    (float, float, float)
+        Body axes [m]: the LE mid-span of a segment, the boom front of a tail / vtail, the rear
+        end of a pod.
+    """
     t = aircraft.module_types.get(module_id) or aircraft.detached_types[module_id]
     p = aircraft.ports[(module_id, REFERENCE_PORT[t])]
     return (float(p[0]), float(p[1]), float(p[2]))
@@ -414,9 +438,20 @@ def _box(quads, bodies) -> tuple[np.ndarray, np.ndarray]:
 
 
 def check_intersections(aircraft: Aircraft) -> None:
-    """Raise :class:`AssemblyError` if two attached modules not joined at a port cross each
-    other: panel quadrilaterals (LE/TE corners) against each other and against body axes, and
-    bodies against bodies (axis distance < mean diameter)."""
+    """Check that no two attached modules not joined at a port cross each other.
+
+    Panel quadrilaterals (LE/TE corners) are tested against each other and against body axes,
+    and bodies against bodies (axis distance < mean diameter).
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+
+    Raises
+    ------
+    AssemblyError
+        Naming the two modules that cross.
+    """
     joined = {frozenset((c, h)) for c, (h, _) in aircraft.attachments.items()}
     parts = _parts(aircraft)
     ids = [i for i in aircraft.module_types if parts[i][0] or parts[i][1]]

@@ -55,7 +55,20 @@ class Lump:
 
 
 def solid_lump(mesh: trimesh.Trimesh, mass: float) -> Lump:
-    """``mass`` spread uniformly over the closed ``mesh``'s volume."""
+    """A mass spread uniformly over a closed mesh's volume.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Closed (watertight) mesh, body axes [m].
+    mass : float
+        [kg].
+
+    Returns
+    -------
+    Lump
+        Mass [kg], centre of mass [m] and inertia about it [kg m^2].
+    """
     v, com, j = _unit_props(mesh)
     return Lump(mass, com, (mass / v) * j)
 
@@ -69,7 +82,22 @@ def _unit_props(mesh: trimesh.Trimesh) -> tuple[float, np.ndarray, np.ndarray]:
 
 
 def combine(lumps: list[Lump]) -> MassProperties:
-    """Total mass, CG and inertia about the CG of ``lumps`` (parallel-axis transfer)."""
+    """Total mass, CG and inertia about the CG of rigid pieces (parallel-axis transfer).
+
+    Parameters
+    ----------
+    lumps : list of Lump
+
+    Returns
+    -------
+    MassProperties
+        Mass [kg], CG [m], inertia tensor about the CG [kg m^2], body axes (symmetrised).
+
+    Raises
+    ------
+    StripsynthError
+        The total mass is not positive.
+    """
     m = np.array([lp.mass for lp in lumps], dtype=float)
     total = float(m.sum())
     if not total > 0.0:
@@ -108,7 +136,19 @@ def _module_lump(mass: float, panel_keys: tuple, body_keys: tuple) -> Lump:
 
 
 def module_lumps(aircraft: Aircraft) -> dict[str, Lump]:
-    """Mass, centre of mass and inertia of each attached module with geometry."""
+    """Mass, centre of mass and inertia of each attached module with geometry.
+
+    Each module's ``mass`` parameter is spread over its mesh volume (cached by geometry).
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+
+    Returns
+    -------
+    dict of str to Lump
+        Per module id; unattached modules are left out.
+    """
     base_dir = _mesh._base_dir(aircraft)
     skip = set(aircraft.unattached)
     keys: dict[str, tuple[list, list]] = {}
@@ -126,8 +166,25 @@ def module_lumps(aircraft: Aircraft) -> dict[str, Lump]:
 
 
 def mass_properties(aircraft: Aircraft) -> MassProperties:
-    """Each attached module's mass spread over its mesh volume, plus point masses (parallel
-    axis); unattached modules are excluded.  Inertia about the CG, body axes (conventions)."""
+    """Mass properties of the aircraft: modules and point masses.
+
+    Each attached module's mass is spread over its mesh volume, point masses are added (parallel
+    axis); unattached modules are excluded.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+
+    Returns
+    -------
+    MassProperties
+        Mass [kg], CG [m], inertia about the CG [kg m^2], body axes (``geometry.conventions``).
+
+    Raises
+    ------
+    StripsynthError
+        The aircraft has no mass.
+    """
     lumps = list(module_lumps(aircraft).values())
     for _name, m, pos in aircraft.point_masses:
         lumps.append(Lump(float(m), np.asarray(pos, dtype=float), np.zeros((3, 3))))

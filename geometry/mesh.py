@@ -83,7 +83,17 @@ class ModuleMesh:
 
 
 def panel_frame(panel: Panel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Unit ``(chord_vec, span_vec, normal)`` of a panel, incidence included (conventions)."""
+    """Unit vectors of a panel, incidence included (``geometry.conventions``).
+
+    Parameters
+    ----------
+    panel : Panel
+
+    Returns
+    -------
+    chord_vec, span_vec, normal : ndarray
+        (3,) unit vectors, body axes: LE -> TE, along the LE line, and their cross product.
+    """
     return _frame(
         tuple(np.asarray(panel.le_start, float)),
         tuple(np.asarray(panel.le_end, float)),
@@ -270,7 +280,17 @@ def _body_mesh(key: tuple) -> trimesh.Trimesh:
 
 
 def body_mesh(body: Body) -> trimesh.Trimesh:
-    """Closed mesh of a boom (cylinder) or the pod (capsule) [m]; shared, read-only."""
+    """Closed mesh of a boom (cylinder) or the pod (capsule); shared, read-only.
+
+    Parameters
+    ----------
+    body : Body
+
+    Returns
+    -------
+    trimesh.Trimesh
+        Body axes [m].
+    """
     return _body_mesh(_body_key(body))
 
 
@@ -286,7 +306,20 @@ def _base_dir(aircraft: Aircraft) -> str | None:
 def panel_meshes(
     panel: Panel, base_dir: str | None = None
 ) -> tuple[trimesh.Trimesh | None, trimesh.Trimesh | None]:
-    """``(fixed, control)`` closed meshes of one panel (either may be ``None``); read-only."""
+    """Closed meshes of one panel, the control surface separate; shared, read-only.
+
+    Parameters
+    ----------
+    panel : Panel
+    base_dir : str, optional
+        Where the assembly's own airfoil files live (``geometry.airfoils`` search order).
+
+    Returns
+    -------
+    fixed, control : trimesh.Trimesh or None
+        The panel without its control surface and the control surface (either may be None),
+        body axes [m].
+    """
     p = _panel_pieces(_panel_key(panel, base_dir))
     return p.fixed, p.control
 
@@ -339,6 +372,16 @@ def module_meshes(aircraft: Aircraft, include_detached: bool = True) -> dict[str
 
     Attached modules come from ``aircraft.panels``/``bodies``; detached ones (``attached=False``)
     from ``aircraft.detached_panels``/``detached_bodies`` when the Aircraft has them.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    include_detached : bool
+        Also the unattached modules (drawn, not analysed).
+
+    Returns
+    -------
+    dict of str to ModuleMesh
     """
     base_dir = _base_dir(aircraft)
     groups = [(aircraft.panels, aircraft.bodies, True)]
@@ -366,7 +409,22 @@ def module_meshes(aircraft: Aircraft, include_detached: bool = True) -> dict[str
 
 
 def rotate_about(vertices: np.ndarray, a: np.ndarray, b: np.ndarray, angle: float) -> np.ndarray:
-    """``vertices`` (N,3) rotated right-handedly by ``angle`` [rad] about the axis ``a -> b``."""
+    """Points rotated right-handedly about an axis (Rodrigues).
+
+    Parameters
+    ----------
+    vertices : ndarray
+        (N, 3) points [m].
+    a, b : ndarray
+        (3,) two points on the axis, which runs ``a -> b`` [m].
+    angle : float
+        [rad].
+
+    Returns
+    -------
+    ndarray
+        (N, 3) rotated points [m].
+    """
     k = np.asarray(b, float) - np.asarray(a, float)
     k /= np.linalg.norm(k)
     kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
@@ -375,8 +433,20 @@ def rotate_about(vertices: np.ndarray, a: np.ndarray, b: np.ndarray, angle: floa
 
 
 def deflect(control_mesh: ControlMesh, delta_rad: float) -> trimesh.Trimesh:
-    """The control surface rotated by ``delta_rad`` about its hinge (positive: right-hand about
-    the span vector, trailing edge towards ``-normal``, conventions).  A new mesh unless 0."""
+    """The control surface rotated about its hinge.
+
+    Parameters
+    ----------
+    control_mesh : ControlMesh
+    delta_rad : float
+        Deflection [rad]; positive: right-hand about the span vector, trailing edge towards
+        ``-normal`` (``geometry.conventions``).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        A new mesh, unless ``delta_rad`` is 0 (then the shared one).
+    """
     if delta_rad == 0.0:
         return control_mesh.mesh
     verts = rotate_about(
@@ -386,7 +456,20 @@ def deflect(control_mesh: ControlMesh, delta_rad: float) -> trimesh.Trimesh:
 
 
 def control_deflection(control: ControlSurface, deflections: dict[str, float] | None) -> float:
-    """This surface's own deflection ``delta_f = sum gain * deflections[input]`` [rad]."""
+    """A surface's own deflection ``delta_f = sum gain * deflections[input]``.
+
+    Parameters
+    ----------
+    control : ControlSurface
+    deflections : dict of str to float, optional
+        Control input ("aileron", "elevator", ...) -> deflection [rad]; each surface moves by
+        ``gain * deflections[input]`` (default: none deflected).
+
+    Returns
+    -------
+    float
+        [rad].
+    """
     if not deflections:
         return 0.0
     return float(sum(g * deflections.get(k, 0.0) for k, g in control.gains.items()))
@@ -409,8 +492,22 @@ def aircraft_mesh(
     deflections: dict[str, float] | None = None,
     include_detached: bool = False,
 ) -> trimesh.Trimesh:
-    """All attached modules in one mesh [m], each control deflected by
-    ``gain * deflections[input]`` [rad] (``deflections``: control input -> rad)."""
+    """All attached modules in one mesh, each control surface deflected.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    deflections : dict of str to float, optional
+        Control input ("aileron", "elevator", ...) -> deflection [rad]; each surface moves by
+        ``gain * deflections[input]`` (default: none deflected).
+    include_detached : bool
+        Also the unattached modules (undeflected).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        Body axes [m].
+    """
     return _concat([m for _, _, m in _parts(aircraft, deflections, include_detached)])
 
 
@@ -423,7 +520,20 @@ _ROLE_COLOR = {"surface": COLOR_SURFACE, "control": COLOR_CONTROL, "body": COLOR
 def aircraft_scene(
     aircraft: Aircraft, deflections: dict[str, float] | None = None
 ) -> trimesh.Scene:
-    """A coloured scene, one node per solid named ``<module>/<role><k>`` (for GLB)."""
+    """A coloured scene, one node per solid named ``<module>/<role><k>`` (for GLB).
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    deflections : dict of str to float, optional
+        Control input ("aileron", "elevator", ...) -> deflection [rad]; each surface moves by
+        ``gain * deflections[input]`` (default: none deflected).
+
+    Returns
+    -------
+    trimesh.Scene
+        Body axes [m]; roles "surface", "control", "body".
+    """
     scene = trimesh.Scene()
     count: dict[tuple[str, str], int] = {}
     for mid, role, mesh in _parts(aircraft, deflections, include_detached=False):
@@ -438,8 +548,26 @@ def aircraft_scene(
 def export_bytes(
     aircraft: Aircraft, file_type: str, deflections: dict[str, float] | None = None
 ) -> bytes:
-    """The assembled aircraft as ``file_type`` "stl" (binary, one mesh) or "glb" (coloured
-    scene) file contents."""
+    """The assembled aircraft as mesh file contents.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    file_type : str
+        "stl" (binary, one mesh) or "glb" (coloured scene); a leading dot is allowed.
+    deflections : dict of str to float, optional
+        Control input ("aileron", "elevator", ...) -> deflection [rad]; each surface moves by
+        ``gain * deflections[input]`` (default: none deflected).
+
+    Returns
+    -------
+    bytes
+
+    Raises
+    ------
+    MeshExportError
+        An unknown ``file_type``.
+    """
     kind = file_type.lower().lstrip(".")
     if kind == "stl":
         return aircraft_mesh(aircraft, deflections).export(file_type="stl")
@@ -451,8 +579,27 @@ def export_bytes(
 def export_mesh(
     aircraft: Aircraft, path: str | os.PathLike, deflections: dict[str, float] | None = None
 ) -> Path:
-    """Write the assembled aircraft to ``path``: ``.stl`` (binary, one mesh) or ``.glb``
-    (coloured scene), atomically (temporary file beside it, then ``os.replace``)."""
+    """Write the assembled aircraft as a mesh file, atomically.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    path : str or os.PathLike
+        ``.stl`` (binary, one mesh) or ``.glb`` (coloured scene), in an existing directory.
+    deflections : dict of str to float, optional
+        Control input ("aileron", "elevator", ...) -> deflection [rad]; each surface moves by
+        ``gain * deflections[input]`` (default: none deflected).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    MeshExportError
+        An unknown suffix or a missing directory.
+    """
     path = Path(path)
     if path.suffix.lower() not in (".stl", ".glb"):
         raise MeshExportError(f"{path}: unknown mesh file type '{path.suffix}' (use .stl or .glb)")

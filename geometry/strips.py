@@ -95,11 +95,24 @@ def _edges(n: int, spacing: str, cuts=(), counts=None) -> np.ndarray:
 
 
 def junctions(aircraft: Aircraft, tol: float = 1e-3) -> list[list[float]]:
-    """Per panel (``aircraft.panels`` order), the sorted span fractions ``0 < t < 1`` at which
-    another surface's panel ends on it (a fin standing on its tailplane): a panel end point that
-    lies in the panel's plane and over its chord (:func:`geometry.junctions.over_chord`) and
-    ``tol`` inside its span.  :func:`make_strips` puts a strip edge there, with uniform strips on
-    either side: the only place strips are split at junctions."""
+    """Where other surfaces' panels end on each panel (a fin standing on its tailplane).
+
+    A panel end point counts when it lies in the panel's plane and over its chord
+    (:func:`geometry.junctions.over_chord`) and ``tol`` inside its span.  :func:`make_strips`
+    puts a strip edge there, with uniform strips on either side: the only place strips are split
+    at junctions.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    tol : float
+        Distance [m] from the panel plane, and from its span ends, within which an end counts.
+
+    Returns
+    -------
+    list of list of float
+        Per panel (``aircraft.panels`` order), the sorted span fractions ``0 < t < 1``.
+    """
     panels = aircraft.panels
     if not panels:
         return []
@@ -144,8 +157,18 @@ def _interval_counts(n_total: float, cuts: list[float]) -> list[int]:
 
 
 def aspect_scale(aircraft: Aircraft) -> dict[str, float]:
-    """Density factor per surface: ``min(1, FULL_DENSITY_ASPECT_RATIO / AR)`` with
-    ``AR = b^2 / S`` of the surface's panels (``b`` the summed panel lengths)."""
+    """Strip-density factor per surface, so slender surfaces stay a few thousand strips.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+
+    Returns
+    -------
+    dict of str to float
+        Per ``surface_id``: ``min(1, FULL_DENSITY_ASPECT_RATIO / AR)`` with ``AR = b^2 / S`` of
+        the surface's panels (``b`` the summed panel lengths).
+    """
     span: dict[str, float] = {}
     area: dict[str, float] = {}
     for p in aircraft.panels:
@@ -184,7 +207,18 @@ def strip_counts(
     per_module: dict[str, int] | None = None,
     kind_scale: dict[str, float] | None = None,
 ) -> np.ndarray:
-    """Strips per panel (in ``aircraft.panels`` order), as :func:`make_strips` cuts them."""
+    """Strips per panel, as :func:`make_strips` cuts them (without building them).
+
+    Parameters
+    ----------
+    aircraft, density, per_module, kind_scale
+        As :func:`make_strips`.
+
+    Returns
+    -------
+    ndarray of int
+        Per panel, in ``aircraft.panels`` order.
+    """
     cuts = _panel_cuts(aircraft, density, per_module or {}, kind_scale)
     return np.array([sum(n) for _, n in cuts], dtype=int)
 
@@ -196,18 +230,42 @@ def make_strips(
     spacing: str = "uniform",
     kind_scale: dict[str, float] | None = None,
 ) -> Strips:
-    """Cut every panel into strips: ``ceil(density * length)`` per panel (tails
-    ``KIND_SCALE`` times that, surfaces more slender than ``FULL_DENSITY_ASPECT_RATIO`` less:
-    :func:`aspect_scale`; at least ``MIN_PER_PANEL``), or ``per_module[id]`` strips per panel
-    of that module (shared out over the two sides of a junction, each side's share rounded up);
-    ``spacing`` "uniform" or "cosine" (bunched at both panel ends).  Junctions
-    (:func:`junctions`: a fin standing on a tailplane) get a strip edge, with
-    ``ceil(density * length)`` strips spread over each side (equal widths left and right of a
-    centred fin), so no panel end lies inside a strip and the strips meeting there are alike.
+    """Cut every attached lifting panel into strips.
+
+    Per panel ``ceil(density * length)`` strips (tails ``KIND_SCALE`` times that, surfaces more
+    slender than ``FULL_DENSITY_ASPECT_RATIO`` fewer: :func:`aspect_scale`; at least
+    ``MIN_PER_PANEL``), or ``per_module[id]`` strips per panel of that module (shared out over
+    the two sides of a junction, each side's share rounded up).  Junctions (:func:`junctions`: a
+    fin standing on a tailplane) get a strip edge, with ``ceil(density * length)`` strips spread
+    over each side (equal widths left and right of a centred fin), so no panel end lies inside a
+    strip and the strips meeting there are alike.
 
     Chord varies linearly along each panel; ``r_a``/``r_b`` lie on the quarter-chord line at the
     strip edges, ``chord`` and ``r_le`` are taken at mid-strip (so strip areas sum exactly to the
-    panel area for a linear chord)."""
+    panel area for a linear chord).
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    density : float
+        Wing strips per metre of panel length [1/m] (default :data:`DEFAULT_DENSITY`).
+    per_module : dict of str to int, optional
+        Module id -> strips per panel of that module, instead of the density.
+    spacing : {"uniform", "cosine"}
+        "cosine" bunches strips at both panel ends.
+    kind_scale : dict of str to float, optional
+        Density factor per panel kind (default :data:`KIND_SCALE`: tails 3x).
+
+    Returns
+    -------
+    Strips
+        Arrays over the N strips, body axes, SI (m, rad).
+
+    Raises
+    ------
+    ValueError
+        An unknown ``spacing``.
+    """
     panels = aircraft.panels
     cuts = _panel_cuts(aircraft, density, per_module or {}, kind_scale)
     counts = np.array([sum(n) for _, n in cuts], dtype=int)
