@@ -149,7 +149,18 @@ class AvlModel:
 
 
 def to_avl_axes(r) -> tuple[float, float, float]:
-    """Body axes (x fwd, y right, z down) -> AVL geometry axes (X aft, Y right, Z up) [m]."""
+    """Body axes (x fwd, y right, z down) to AVL's geometry axes (X aft, Y right, Z up).
+
+    Parameters
+    ----------
+    r : array_like
+        (3,) point [m].
+
+    Returns
+    -------
+    (float, float, float)
+        ``(-x, y, -z)`` [m].
+    """
     x, y, z = (float(v) for v in r)
     return (-x, y, -z)
 
@@ -432,7 +443,16 @@ def _f(v: float) -> str:
 
 
 def render(model: AvlModel) -> str:
-    """The ``.avl`` text of ``model`` (plain AVL syntax, ``#`` comments)."""
+    """The ``.avl`` text of a model (plain AVL syntax, ``#`` comments).
+
+    Parameters
+    ----------
+    model : AvlModel
+
+    Returns
+    -------
+    str
+    """
     L = [
         model.title,
         "#Mach",
@@ -477,15 +497,39 @@ def render(model: AvlModel) -> str:
 
 
 def airfoil_text(stem: str, coords: np.ndarray) -> str:
-    """Selig-format coordinate file (title line, then x y from TE over the upper side)."""
+    """Selig-format coordinate file (title line, then x y from TE over the upper side).
+
+    Parameters
+    ----------
+    stem : str
+        The title line (the airfoil's file stem).
+    coords : ndarray
+        (n, 2) normalised coordinates.
+
+    Returns
+    -------
+    str
+    """
     return stem + "\n" + "".join(f"{x:.6f} {y:.6f}\n" for x, y in coords)
 
 
 def mass_text(mass: MassProperties, *, density: float = 1.225, g: float = G0) -> str:
     """AVL ``.mass`` file: one lumped item at the CG with the inertia about it (AVL axes).
 
-    AVL's products are ``Ixy = sum m x y`` etc. in its own axes (X = -x, Z = -z), so
-    ``Ixz`` keeps its sign and ``Ixy``, ``Iyz`` flip relative to our body-axis products.
+    AVL's products are ``Ixy = sum m x y`` etc. in its own axes (X = -x, Z = -z), so ``Ixz``
+    keeps its sign and ``Ixy``, ``Iyz`` flip relative to our body-axis products.
+
+    Parameters
+    ----------
+    mass : MassProperties
+    density : float
+        [kg/m^3].
+    g : float
+        [m/s^2].
+
+    Returns
+    -------
+    str
     """
     inertia = np.asarray(mass.inertia, float)
     pxy, pxz, pyz = -inertia[0, 1], -inertia[0, 2], -inertia[1, 2]  # sum m r_i r_j, body axes
@@ -527,7 +571,28 @@ def avl_text(aircraft: Aircraft, **kw) -> str:
 def write_model(
     model: AvlModel, path: str | Path, *, mass: MassProperties | None = None, density: float = 1.225
 ) -> list[Path]:
-    """Write ``model`` to ``path`` (+ airfoil ``.dat`` beside it, + ``.mass``); atomic."""
+    """Write an AVL model, its airfoil ``.dat`` files beside it and its ``.mass``; atomic.
+
+    Parameters
+    ----------
+    model : AvlModel
+    path : str or Path
+        The ``.avl`` file (its directory is created).
+    mass : MassProperties, optional
+        When given, ``<stem>.mass`` is written too.
+    density : float
+        [kg/m^3], in the ``.mass`` file.
+
+    Returns
+    -------
+    list of Path
+        The written files, ``.avl`` first.
+
+    Raises
+    ------
+    AvlExportError
+        The lattice exceeds AVL's array limits.
+    """
     model.check_limits()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -175,8 +175,38 @@ def solve_files(
     trim_control: str | None = "elevator",
     timeout: float = 120.0,
 ) -> tuple[list[dict], str]:
-    """Solve the ``.avl`` files ``geometry`` (names relative to ``workdir``, which must hold
-    their airfoil files) in one worker process; returns the raw cases and AVL's output."""
+    """Solve ``.avl`` files in one OptVL worker process.
+
+    Parameters
+    ----------
+    workdir : str or Path
+        The directory holding the files and their airfoil files (AVL resolves them from the
+        working directory); the run files are written there.
+    geometry : list of str
+        ``.avl`` file names relative to ``workdir``.
+    airspeed : float
+        [m/s].
+    density : float
+        [kg/m^3].
+    CL : float
+        The lift coefficient to trim to.
+    trim_control : str or None
+        The control that trims Cm = 0 ("elevator"); None: alpha only.
+    timeout : float
+        [s].
+
+    Returns
+    -------
+    cases : list of dict
+        The worker's raw result per file.
+    log : str
+        AVL's output.
+
+    Raises
+    ------
+    AvlRunError
+        OptVL is missing, the worker failed or timed out, or AVL reported an error.
+    """
     wd = Path(workdir)
     spec = {"geometry": list(geometry), "velocity": airspeed, "density": density, "CL": CL}
     spec["trim_control"] = trim_control
@@ -213,9 +243,36 @@ def run_model(
     timeout: float = 120.0,
     stem: str = "aircraft",
 ) -> tuple[list[dict], str, Path, float]:
-    """Write ``model`` (and ``models_2n``) to ``workdir`` and solve in one worker process.
+    """Write an AVL model (and its 2x chordwise copy) and solve them in one worker process.
 
-    Returns the worker's raw cases, AVL's log, the directory and the wall time.
+    Parameters
+    ----------
+    model : AvlModel
+    airspeed : float
+        [m/s].
+    density : float
+        [kg/m^3].
+    CL : float
+        The lift coefficient to trim to.
+    models_2n : AvlModel, optional
+        The same model with twice the chordwise vortices (Richardson extrapolation).
+    workdir : str or Path, optional
+        Keep the files there; default a temporary directory, removed afterwards.
+    timeout : float
+        [s].
+    stem : str
+        File name stem of the ``.avl`` files.
+
+    Returns
+    -------
+    cases : list of dict
+        The worker's raw cases (``model`` first).
+    log : str
+        AVL's output.
+    workdir : Path
+        Where the files were written.
+    seconds : float
+        Wall time [s].
     """
     require_optvl()
     t0 = time.perf_counter()
@@ -238,6 +295,29 @@ def run_model(
             tmp.cleanup()
 
 
+def _derivatives(cases: list[dict], richardson: bool) -> tuple[dict, dict, dict | None]:
+    """Derivatives of the finest lattice solved (the last case), key and extra ones; with
+    ``richardson`` the control derivatives extrapolated ``2 f(2N) - f(N)`` from the first case
+    (they converge ~1/N in the chordwise count), and the coarse ones returned too."""
+    derivs, extra = _convert(cases[-1])
+    if not richardson:
+        return derivs, extra, None
+    derivs_n, extra_n = _convert(cases[0])
+    for table, coarse in ((derivs, derivs_n), (extra, extra_n)):
+        for k in table:
+            if "_delta_" in k:
+                table[k] = 2.0 * table[k] - coarse[k]
+    return derivs, extra, derivs_n
+
+
+def _check_trim(forces: dict, has_elevator: bool, cl_target: float) -> None:
+    """:class:`AvlRunError` unless AVL trimmed Cm = 0 (when it has an elevator) and the CL."""
+    if has_elevator and abs(forces["Cm"]) > 1e-4:
+        raise AvlRunError(f"AVL could not trim Cm = 0 (Cm = {forces['Cm']:.4f})")
+    if abs(forces["CL"] - cl_target) > 1e-4 * max(1.0, cl_target):
+        raise AvlRunError(f"AVL could not trim CL = {cl_target:.4f} (CL = {forces['CL']:.4f})")
+
+
 def run_avl(
     aircraft: Aircraft,
     *,
@@ -255,14 +335,52 @@ def run_avl(
     timeout: float = 120.0,
     **export_kw,
 ) -> AvlResult:
-    """Trim ``aircraft`` in AVL at ``airspeed`` [m/s], ``density`` [kg/m^3] with the CG and
-    weight of ``mass`` and return trim and derivatives in our conventions.
+    """Trim an aircraft in AVL and return trim and derivatives in our conventions.
 
-    ``section_data`` (name -> :class:`SectionData`) sets each section's ``CLAF`` to
-    ``cl_alpha / 2 pi``; pass the ``--inviscid`` data for a like-for-like comparison.
-    ``workdir`` keeps the export (``aircraft.avl``, airfoils, run files) there; by default a
-    temporary directory is used and removed.  Raises :class:`AvlRunError` (missing OptVL, AVL
-    error, timeout) or :class:`~aero.avl_export.AvlExportError` (array limits).
+    Parameters
+    ----------
+    aircraft : Aircraft
+    airspeed : float
+        [m/s].
+    density : float
+        [kg/m^3].
+    mass : MassProperties
+        Its CG is the reference point and its weight sets the CL to trim to.
+    section_data : mapping of str to SectionData, optional
+        Sets each section's ``CLAF`` to ``cl_alpha / 2 pi``; pass the ``--inviscid`` data for a
+        like-for-like comparison.
+    nchord : int
+        Chordwise vortices.
+    nspan_density : float
+        Spanwise strips per metre of the wing [1/m].
+    spacing : {"uniform", "cosine"}
+        Spanwise spacing.
+    richardson : bool
+        Also solve at ``2 nchord`` and extrapolate the control derivatives.
+    cdp : float
+        AVL's profile drag ``CDp``.
+    workdir : str or Path, optional
+        Keep the export (``aircraft.avl``, airfoils, run files) there; by default a temporary
+        directory is used and removed.
+    airfoil_dir : str or Path, optional
+        Where the assembly's own airfoil files live.
+    timeout : float
+        [s].
+    **export_kw
+        Other :func:`~aero.avl_export.avl_model` keywords.
+
+    Returns
+    -------
+    AvlResult
+        Trim, derivatives (stability axes, per rad; ``aero.result.DERIVATIVE_KEYS``), neutral
+        point [m, body x], static margin (fraction of c), timings, log.
+
+    Raises
+    ------
+    AvlRunError
+        OptVL missing, an AVL error, a timeout, or a trim AVL could not reach.
+    AvlExportError
+        The lattice exceeds AVL's array limits.
     """
     require_optvl()
     t0 = time.perf_counter()
@@ -287,20 +405,10 @@ def run_avl(
         timeout=timeout,
     )
     c = cases[-1]  # the finest lattice solved: trim and non-control derivatives come from it
-    derivs, extra = _convert(c)
-    derivs_n = None
-    if richardson:
-        derivs_n, extra_n = _convert(cases[0])
-        for table, coarse in ((derivs, derivs_n), (extra, extra_n)):
-            for k in table:
-                if "_delta_" in k:  # ~1/N in the chordwise count: extrapolate
-                    table[k] = 2.0 * table[k] - coarse[k]
+    derivs, extra, derivs_n = _derivatives(cases, richardson)
     forces, stab = c["forces"], c["stab"]
     defl = {k: float(v) for k, v in c["deflections"].items()}
-    if "elevator" in defl and abs(forces["Cm"]) > 1e-4:
-        raise AvlRunError(f"AVL could not trim Cm = 0 (Cm = {forces['Cm']:.4f})")
-    if abs(forces["CL"] - cl_target) > 1e-4 * max(1.0, cl_target):
-        raise AvlRunError(f"AVL could not trim CL = {cl_target:.4f} (CL = {forces['CL']:.4f})")
+    _check_trim(forces, "elevator" in defl, cl_target)
     trim = Trim(
         alpha_deg=float(c["alpha_deg"]),
         CL=float(forces["CL"]),

@@ -11,8 +11,9 @@ coefficient referenced to the perturbed state's own dynamic pressure (zero at Ma
 linear model; the dimensional ``X_u`` etc. of :mod:`aero.linear` carry the ``2 C0`` terms).
 
 Steps (``STEPS``): 1e-3 rad / 1e-3 of normalised rate / 1e-3 of u/V: the central-difference
-truncation error is O(h^2) ~ 1e-6 relative, round-off ~1e-13/h; ``tests/test_aero_derivatives``
-shows the values stable to < 1e-4 relative over 1e-4 .. 1e-2.
+truncation error is O(h^2) ~ 1e-6 relative, round-off ~1e-13/h;
+``tests/test_aero_core.py::test_finite_difference_step_is_verified`` checks the values stable to
+< 1e-3 relative over steps of 1e-4 .. 1e-2.
 """
 
 from __future__ import annotations
@@ -50,8 +51,31 @@ def derivative_states(
     ref: Reference,
     scale: float = 1.0,
 ) -> StateBatch:
-    """Row 0 the trim, then +/- pairs for u, alpha, beta, p, q, r and every input, then the
-    ``alpha = 0``, zero-control state (for CL_0, Cm_0, CD_0).  ``scale`` multiplies all steps."""
+    """The batch of states the derivatives are differenced from.
+
+    Row 0 the trim, then +/- pairs for u, alpha, beta, p, q, r and every input, then the
+    ``alpha = 0``, zero-control state (for CL_0, Cm_0, CD_0).
+
+    Parameters
+    ----------
+    airspeed : float
+        [m/s].
+    alpha0 : float
+        Trim angle of attack [rad].
+    controls0 : ndarray
+        (K,) trim control inputs [rad].
+    inputs : tuple of str
+        The model's control inputs, in ``controls0`` order.
+    ref : Reference
+        Reference S [m^2], b [m], c [m] (normalise the rates).
+    scale : float
+        Multiplies every step (:data:`STEPS`).
+
+    Returns
+    -------
+    StateBatch
+        Body-axis velocities [m/s], rates [rad/s], controls [rad], the variable names and steps.
+    """
     V = airspeed
     names = list(VARS) + [INPUT_SUFFIX.get(k, k) for k in inputs]
     steps = np.array([STEPS[v] for v in VARS] + [STEPS["control"]] * len(inputs)) * scale
@@ -91,7 +115,24 @@ def derivative_states(
 def coefficients(
     loads: Loads, vel: np.ndarray, density: float, ref: Reference
 ) -> dict[str, np.ndarray]:
-    """CL, CD, CY, Cl, Cm, Cn (B,) of each state in its own stability axes (own q)."""
+    """Force and moment coefficients of each state, in its own stability axes.
+
+    Parameters
+    ----------
+    loads : Loads
+        Forces [N] and moments about the CG [N m], body axes, (B, 3).
+    vel : ndarray
+        (B, 3) body-axis velocities [m/s] of the states (each with its own dynamic pressure).
+    density : float
+        [kg/m^3].
+    ref : Reference
+        S [m^2], b [m], c [m].
+
+    Returns
+    -------
+    dict of str to ndarray
+        "CL", "CD", "CY", "Cl", "Cm", "Cn", each (B,).
+    """
     alpha = np.arctan2(vel[:, 2], vel[:, 0])
     ca, sa = np.cos(alpha), np.sin(alpha)
 
@@ -111,8 +152,20 @@ def coefficients(
 
 
 def derivatives_from(coef: dict[str, np.ndarray], batch: StateBatch) -> dict[str, float]:
-    """Central differences of the coefficients of a :func:`derivative_states` batch, plus the
-    trim values (``CL_trim`` ...) and the ``alpha = 0`` values (``CL_0``, ``CD_0``, ``Cm_0``)."""
+    """Central differences of the coefficients of a :func:`derivative_states` batch.
+
+    Parameters
+    ----------
+    coef : dict of str to ndarray
+        :func:`coefficients` of the batch.
+    batch : StateBatch
+
+    Returns
+    -------
+    dict of str to float
+        ``<coef>_<var>`` per rad (rates per normalised rate, ``*_u`` per u/V), plus the trim
+        values (``CL_trim`` ...) and the ``alpha = 0`` values (``CL_0``, ``CD_0``, ``Cm_0``).
+    """
     out: dict[str, float] = {}
     for i, (name, h) in enumerate(zip(batch.names, batch.steps, strict=True)):
         for c in COEFS:
@@ -128,7 +181,28 @@ def derivatives_from(coef: dict[str, np.ndarray], batch: StateBatch) -> dict[str
 def stability_derivatives(
     model, airspeed: float, alpha0: float, controls0: np.ndarray, ref: Reference, scale=1.0
 ) -> dict[str, float]:
-    """All derivatives of ``model`` about the given trim in one batched evaluation."""
+    """All derivatives of a model about a trim, in one batched evaluation.
+
+    Parameters
+    ----------
+    model : CoupledModel or ClassicModel
+        The strip model: ``evaluate(vel, omega, controls)``, ``inputs``, ``density``.
+    airspeed : float
+        [m/s].
+    alpha0 : float
+        Trim angle of attack [rad].
+    controls0 : ndarray
+        (K,) trim inputs [rad], in ``model.inputs`` order.
+    ref : Reference
+        S [m^2], b [m], c [m].
+    scale : float
+        Multiplies every difference step.
+
+    Returns
+    -------
+    dict of str to float
+        As :func:`derivatives_from`.
+    """
     b = derivative_states(airspeed, alpha0, controls0, model.inputs, ref, scale)
     ld = model.evaluate(b.vel, b.omega, b.controls)
     return derivatives_from(coefficients(ld, b.vel, model.density, ref), b)

@@ -70,7 +70,18 @@ class Surface:
 
 
 def surfaces(aero: AeroResult) -> list[Surface]:
-    """The actuated surfaces of the aircraft, one per (module, side, gains)."""
+    """The actuated surfaces of the aircraft, one per (module, side, gains).
+
+    Parameters
+    ----------
+    aero : AeroResult
+        The analysis (aircraft, strips, trim, mass, density, airspeed).
+
+    Returns
+    -------
+    list of Surface
+        JSBSim-safe name, gains per control input, travel [deg] (the smallest of its panels).
+    """
     groups: dict[tuple, list] = {}
     for p in aero.aircraft.panels:
         c = p.control
@@ -101,7 +112,18 @@ def _safe(name: str) -> str:
 
 
 def density_altitude(density: float) -> float:
-    """ISA altitude [m] of ``density`` [kg/m^3] (inverse of ``conventions.isa_density``)."""
+    """ISA altitude of a density (inverse of ``conventions.isa_density``).
+
+    Parameters
+    ----------
+    density : float
+        [kg/m^3].
+
+    Returns
+    -------
+    float
+        [m].
+    """
     k = G0 / (287.05287 * 0.0065) - 1.0
     t = 288.15 * (density / RHO_SEA_LEVEL) ** (1.0 / k)
     return (288.15 - t) / 0.0065
@@ -291,8 +313,20 @@ def _contacts(root, aero: AeroResult):
 
 
 def motor_power_watts(aero: AeroResult) -> float:
-    """Electric power [W] for which the trim thrust is ``THROTTLE_AT_TRIM`` of full throttle
-    (the direct thruster's thrust [lbf] is the power in ft lbf/s)."""
+    """Electric power for which the trim thrust is ``THROTTLE_AT_TRIM`` of full throttle.
+
+    The direct thruster's thrust [lbf] is the power in ft lbf/s.
+
+    Parameters
+    ----------
+    aero : AeroResult
+        The analysis (aircraft, strips, trim, mass, density, airspeed).
+
+    Returns
+    -------
+    float
+        [W].
+    """
     thrust_lbf = max(float(aero.extra.get("thrust", 0.0)), 0.05 * aero.mass.mass * G0) / 4.4482216
     return thrust_lbf / THROTTLE_AT_TRIM * 745.7 / 550.0
 
@@ -304,7 +338,31 @@ def model_xml(
     servo_tau: float = DEFAULT_SERVO_TAU,
     rate_limit_deg_s: float = DEFAULT_RATE_LIMIT_DEG_S,
 ) -> str:
-    """The ``<fdm_config>`` document (see module docstring)."""
+    """The ``<fdm_config>`` document (see the module docstring).
+
+    Parameters
+    ----------
+    aero : AeroResult
+        The analysis (aircraft, strips, trim, mass, density, airspeed).
+    tables : AeroTables
+        The coefficient tables (:func:`aero.jsbsim_tables.build_tables`).
+    name : str
+        The model name (JSBSim-safe).
+    servo_tau : float
+        First-order actuator time constant [s], > 0.
+    rate_limit_deg_s : float
+        Surface rate limit [deg/s], > 0.
+
+    Returns
+    -------
+    str
+        The aircraft XML.
+
+    Raises
+    ------
+    AeroError
+        A servo time constant or rate limit that is not positive.
+    """
     if not servo_tau > 0:
         raise AeroError(f"servo tau must be > 0 s, got {servo_tau!r}")
     if not rate_limit_deg_s > 0:
@@ -364,8 +422,22 @@ def model_xml(
 
 
 def reset_xml(aero: AeroResult, altitude: float) -> str:
-    """Initial conditions: level flight at the design airspeed and (density) altitude, wings
-    level, heading north, our trim alpha; the terrain ``AGL_M`` below."""
+    """Initial conditions: level flight at the design airspeed and (density) altitude.
+
+    Wings level, heading north, our trim alpha; the terrain ``AGL_M`` below.
+
+    Parameters
+    ----------
+    aero : AeroResult
+        The analysis (aircraft, strips, trim, mass, density, airspeed).
+    altitude : float
+        Above sea level [m].
+
+    Returns
+    -------
+    str
+        ``reset00.xml``.
+    """
     root = ET.Element("initialize", name="reset00")
     _sub(root, "latitude", "47.0", unit="DEG")
     _sub(root, "longitude", "8.0", unit="DEG")
@@ -383,6 +455,17 @@ def reset_xml(aero: AeroResult, altitude: float) -> str:
 
 
 def engine_xml(aero: AeroResult) -> str:
+    """The electric engine file (power from :func:`motor_power_watts`).
+
+    Parameters
+    ----------
+    aero : AeroResult
+        The analysis (aircraft, strips, trim, mass, density, airspeed).
+
+    Returns
+    -------
+    str
+    """
     return (
         '<?xml version="1.0"?>\n<electric_engine name="stripsynth_motor">\n'
         f'  <power unit="WATTS"> {_num(motor_power_watts(aero))} </power>\n'
@@ -403,9 +486,35 @@ def write_jsbsim(
     rate_limit_deg_s: float = DEFAULT_RATE_LIMIT_DEG_S,
     tables: AeroTables | None = None,
 ) -> Path:
-    """Write the JSBSim root ``root_dir`` (``aircraft/<stem>/<stem>.xml``, ``reset00.xml``,
-    ``Engines/``).  ``altitude`` [m] defaults to the ISA altitude of the analysis' density.
-    Returns the aircraft's XML path."""
+    """Write a JSBSim root: ``aircraft/<stem>/<stem>.xml``, ``reset00.xml``, ``Engines/``.
+
+    Parameters
+    ----------
+    aero : AeroResult
+        The analysis (aircraft, strips, trim, mass, density, airspeed).
+    root_dir : str or Path
+        The JSBSim root directory (created if needed).
+    stem : str
+        The model name (made JSBSim-safe: letters, digits, ``-``, ``_``).
+    altitude : float, optional
+        [m]; default the ISA altitude of the analysis' density.
+    servo_tau : float
+        Actuator time constant [s].
+    rate_limit_deg_s : float
+        Surface rate limit [deg/s].
+    tables : AeroTables, optional
+        Precomputed tables; default built here.
+
+    Returns
+    -------
+    Path
+        The aircraft's XML file.
+
+    Raises
+    ------
+    AeroError
+        An empty name, an invalid servo, or a root that cannot be created.
+    """
     from aero.jsbsim_tables import build_tables
 
     stem = _safe(stem)

@@ -62,8 +62,24 @@ class AeroTables:
     def coefficients(
         self, alpha_deg: float, beta_deg: float = 0.0, controls_deg: dict[str, float] | None = None
     ) -> dict[str, float]:
-        """The coefficients the tables give at one state without rates (bilinear, like JSBSim's
-        table lookup), for checks against the strip model."""
+        """The coefficients the tables give at one state without rates.
+
+        Bilinear interpolation, like JSBSim's table lookup, for checks against the strip model.
+
+        Parameters
+        ----------
+        alpha_deg : float
+            [deg].
+        beta_deg : float
+            [deg].
+        controls_deg : dict of str to float, optional
+            Control input -> deflection [deg].
+
+        Returns
+        -------
+        dict of str to float
+            "CX", "CY", "CZ", "Cl", "Cm", "Cn" (body axes).
+        """
         from scipy.interpolate import RegularGridInterpolator
 
         out = {}
@@ -80,7 +96,21 @@ class AeroTables:
 
 
 def evaluator(aero: AeroResult, altitude: float = 0.0):
-    """The 3D model ``aero`` was computed with (same strips, sections, CG and density)."""
+    """The 3D model an analysis was computed with (same strips, sections, CG and density).
+
+    Parameters
+    ----------
+    aero : AeroResult
+        The analysis (aircraft, strips, trim, mass, density, airspeed).
+    altitude : float
+        [m] (the sections' Reynolds numbers).
+
+    Returns
+    -------
+    model : CoupledModel or ClassicModel
+    per : list of SectionData
+        Section data of each strip, as the analysis used them.
+    """
     from aero.analysis import surface_sections
     from aero.classic import ClassicModel
     from aero.coupled import CoupledModel
@@ -150,7 +180,30 @@ def _stall_increments(per: list[SectionData], base_dir, a_att: np.ndarray, cl: n
 
 
 def evaluate_states(aero: AeroResult, model, per, vel, omega, controls, stall: bool = True):
-    """Body force [N] and moment about the CG [N m] (B,3) of the strip model with section stall."""
+    """Body force and moment of the strip model with section stall, for a batch of states.
+
+    Parameters
+    ----------
+    aero : AeroResult
+        The analysis (aircraft, strips, trim, mass, density, airspeed).
+    model : CoupledModel or ClassicModel
+        From :func:`evaluator`.
+    per : list of SectionData
+        From :func:`evaluator`.
+    vel : ndarray
+        (B, 3) body-axis velocities [m/s].
+    omega : ndarray
+        (B, 3) body rates [rad/s].
+    controls : ndarray
+        (B, K) inputs [rad], in ``model.inputs`` order.
+    stall : bool
+        Add the strip-wise post-stall lift and drag increments (circulation not re-solved).
+
+    Returns
+    -------
+    force, moment : ndarray
+        (B, 3) [N] and about the CG [N m], body axes.
+    """
     ld = model.evaluate(vel, omega, controls, detail=stall)
     if not stall:
         return ld.force, ld.moment
@@ -192,7 +245,23 @@ def _coefs(force, moment, aero: AeroResult) -> dict[str, np.ndarray]:
 
 
 def build_tables(aero: AeroResult, altitude: float = 0.0, stall: bool = True) -> AeroTables:
-    """Evaluate every table of :class:`AeroTables` in one batched call of the strip model."""
+    """Evaluate every table of :class:`AeroTables` in one batched call of the strip model.
+
+    Parameters
+    ----------
+    aero : AeroResult
+        The analysis (aircraft, strips, trim, mass, density, airspeed).
+    altitude : float
+        [m] (the sections' Reynolds numbers).
+    stall : bool
+        With section stall (:func:`evaluate_states`).
+
+    Returns
+    -------
+    AeroTables
+        Coefficients over alpha, beta [deg], control increments per deflection [deg], rate
+        derivatives per normalised rate.
+    """
     model, per = evaluator(aero, altitude)
     V = aero.airspeed
     inputs = model.inputs

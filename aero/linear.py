@@ -35,10 +35,33 @@ LAT = ("v", "p", "r", "phi")
 
 
 def linear_states(airspeed: float, alpha0: float, controls0: np.ndarray, span: float):
-    """Perturbed states for the central differences: (vel, omega, controls, steps).
+    """Perturbed states for the central differences of the linear model.
 
-    Row 0 trim; rows 1+2i / 2+2i the +/- perturbation of STATES[i] (i < 6: aerodynamic
-    states) and of each input.  phi, theta only enter gravity and kinematics (no aero call)."""
+    Row 0 the trim; rows 1+2i / 2+2i the +/- perturbation of STATES[i] (i < 6: aerodynamic
+    states) and of each input.  phi, theta only enter gravity and kinematics (no aero call).
+
+    Parameters
+    ----------
+    airspeed : float
+        [m/s].
+    alpha0 : float
+        Trim angle of attack [rad].
+    controls0 : ndarray
+        (K,) trim inputs [rad].
+    span : float
+        Reference span [m] (sizes the rate steps).
+
+    Returns
+    -------
+    vel : ndarray
+        (B, 3) body-axis velocities [m/s].
+    omega : ndarray
+        (B, 3) body rates [rad/s].
+    controls : ndarray
+        (B, K) inputs [rad].
+    steps : ndarray
+        (6 + K,) step of each variable (m/s, rad/s, rad).
+    """
     x0 = np.array([airspeed * math.cos(alpha0), 0.0, airspeed * math.sin(alpha0), 0, 0, 0])
     hv = 1e-3 * airspeed
     hw = 1e-3 * 2 * airspeed / span
@@ -74,7 +97,32 @@ def _rhs(x: np.ndarray, force: np.ndarray, moment: np.ndarray, mass, inertia, th
 
 
 def linear_from_loads(force, moment, vel, om, steps, trim_pt, airspeed, mass, inertia, inputs):
-    """Assemble A, B (and the dimensional derivatives) from evaluated perturbations."""
+    """Assemble the linear model from the evaluated perturbations of :func:`linear_states`.
+
+    Parameters
+    ----------
+    force, moment : ndarray
+        (B, 3) aerodynamic force [N] and moment about the CG [N m], body axes, per state.
+    vel, om : ndarray
+        (B, 3) the states' velocities [m/s] and rates [rad/s].
+    steps : ndarray
+        The perturbation steps of :func:`linear_states`.
+    trim_pt : TrimPoint
+        The trim (alpha [rad], thrust [N]).
+    airspeed : float
+        [m/s].
+    mass : float
+        [kg].
+    inertia : array_like
+        (3, 3) inertia about the CG, body axes [kg m^2].
+    inputs : tuple of str
+        The control inputs, in column order of the controls.
+
+    Returns
+    -------
+    LinearModel
+        ``lon`` / ``lat`` state spaces (SI, rad) and the dimensional derivatives.
+    """
     inertia = np.asarray(inertia, float)
     nb = force.shape[0]
     x = np.zeros((nb, 8))
@@ -164,8 +212,20 @@ def _split(eigs):
 
 
 def name_modes(lon_eigs, lat_eigs) -> tuple[Mode, ...]:
-    """Name the eigenvalues: short period / phugoid (lon), roll / spiral / dutch roll (lat).
-    One mode per complex pair (the upper eigenvalue) and per real root."""
+    """Name the eigenvalues of the longitudinal and lateral models.
+
+    Short period / phugoid (lon), roll / spiral / dutch roll (lat); one mode per complex pair
+    (the upper eigenvalue) and per real root.
+
+    Parameters
+    ----------
+    lon_eigs, lat_eigs : array_like
+        Eigenvalues [1/s] of ``lon.A`` and ``lat.A``.
+
+    Returns
+    -------
+    tuple of Mode
+    """
     modes: list[Mode] = []
     pairs, reals = _split(np.asarray(lon_eigs))
     if len(pairs) == 2:

@@ -39,7 +39,22 @@ class TrimPoint:
 
 
 def body_velocity(airspeed: float, alpha, beta=0.0) -> np.ndarray:
-    """Body-axis velocity (B,3) for angle(s) of attack and sideslip [rad]."""
+    """Body-axis velocity for angles of attack and sideslip.
+
+    Parameters
+    ----------
+    airspeed : float
+        [m/s].
+    alpha : float or array_like
+        Angle(s) of attack [rad], shape (B,) or scalar.
+    beta : float or array_like
+        Sideslip [rad], broadcast to ``alpha``.
+
+    Returns
+    -------
+    ndarray
+        (B, 3) velocity of the aircraft through the air, body axes [m/s].
+    """
     a = np.atleast_1d(np.asarray(alpha, float))
     b = np.broadcast_to(np.asarray(beta, float), a.shape)
     return airspeed * np.stack([np.cos(a) * np.cos(b), np.sin(b), np.sin(a) * np.cos(b)], axis=1)
@@ -57,12 +72,45 @@ def trim(
     control: str = "elevator",
     remedies: tuple[str, str] = ("", ""),
 ) -> TrimPoint:
-    """Solve level-flight trim.  ``max_deflection`` [rad] of the pitch control (None: no limit).
+    """Solve level-flight trim: lift equals weight and the pitching moment is zero.
 
-    Raises :class:`AeroError` when there is no pitch control, the iteration does not converge
-    or the deflection exceeds the limit (with the shortfall in the message). ``control`` names
-    the pitch control in that message ("elevon", "ruddervator"); ``remedies`` are appended to
-    it when the trim needs trailing edges up (index 0) or down (index 1).
+    Newton iteration on (alpha, pitch control); thrust along body x balances drag.
+
+    Parameters
+    ----------
+    model : CoupledModel or ClassicModel
+        The strip model: ``evaluate(vel, omega, controls)``, ``inputs``, ``density``.
+    airspeed : float
+        [m/s].
+    mass : float
+        [kg].
+    chord : float
+        Reference chord [m] (scales the moment residual).
+    max_deflection : float, optional
+        Travel of the pitch control [rad]; None: no limit.
+    alpha_guess : float
+        Starting angle of attack [rad].
+    tol : float
+        Residual tolerance, relative to the weight (and weight x chord).
+    max_iter : int
+        Newton iterations at most.
+    control : str
+        How the message names the pitch control ("elevator", "elevon", "ruddervator").
+    remedies : (str, str)
+        Appended to the message when the trim needs trailing edges up (index 0) or down
+        (index 1).
+
+    Returns
+    -------
+    TrimPoint
+        alpha [rad], controls [rad] in ``model.inputs`` order, thrust [N], force [N] and moment
+        [N m] at trim (body axes), iterations, residual.
+
+    Raises
+    ------
+    AeroError
+        No pitch control, no convergence, or a deflection beyond ``max_deflection`` (with the
+        shortfall in the message).
     """
     if PITCH_INPUT not in model.inputs:
         raise AeroError("no pitch control: no elevator, elevon or ruddervator on the aircraft")
