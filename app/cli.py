@@ -37,6 +37,18 @@ def _progress(msg: str) -> None:
 
 
 def cmd_validate(args) -> int:
+    """``stripsynth validate``: check each file, one ok/error line per file.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``validate`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 all valid, 2 any invalid.
+    """
     from geometry.layout import build_aircraft
 
     bad = 0
@@ -76,6 +88,18 @@ def _field_lines(specs, indent: str = "  ") -> list[str]:
 
 
 def cmd_modules(args) -> int:
+    """``stripsynth modules``: the module catalog with defaults, units and limits.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``modules`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0.
+    """
     from geometry.catalog import load_catalog
 
     for t in load_catalog().values():
@@ -87,6 +111,18 @@ def cmd_modules(args) -> int:
 
 
 def cmd_export(args) -> int:
+    """``stripsynth export``: meshes, autopilot parameters (through the gate), AVL, JSBSim.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``export`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input (one line on stderr).
+    """
     from app.pipeline import run_pipeline
     from geometry.layout import build_aircraft
 
@@ -157,6 +193,18 @@ def _export_jsbsim(asm, args) -> Path:
 
 
 def cmd_fly(args) -> int:
+    """``stripsynth fly``: the exported gains flown in JSBSim (table or ``--json``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``fly`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input (one line on stderr).
+    """
     from app.fly import MANEUVERS, fly, write_outputs
     from app.pipeline import run_pipeline
 
@@ -192,6 +240,18 @@ def cmd_fly(args) -> int:
 
 
 def cmd_analyze(args) -> int:
+    """``stripsynth analyze``: trim, derivatives, modes and gains (table or ``--json``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``analyze`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input (one line on stderr).
+    """
     from app.pipeline import run_pipeline
     from app.summary import summary_text
 
@@ -225,6 +285,18 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_serve(args) -> int:
+    """``stripsynth serve``: the browser configurator, until interrupted.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``serve`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0.
+    """
     from app.server import serve
 
     serve(args.file, host=args.host, port=args.port, token=args.token, workspace=args.workspace)
@@ -232,6 +304,18 @@ def cmd_serve(args) -> int:
 
 
 def cmd_report(args) -> int:
+    """``stripsynth report``: report.md / report.html with figures and parameter files.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``report`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input or parameters refused by the gate.
+    """
     from app.report import write_report
 
     refused: list[str] = []
@@ -257,6 +341,18 @@ def _print_refusal(reasons) -> None:
 
 
 def cmd_screenshot(args) -> int:
+    """``stripsynth screenshot``: the configurator scene rendered to a PNG in headless Chromium.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``screenshot`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input (one line on stderr).
+    """
     from app.screenshot import screenshot
 
     try:
@@ -270,6 +366,18 @@ def cmd_screenshot(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    """``stripsynth sweep``: every configuration of a kit (``--dry-run``: the counts only).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``sweep`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input, 1 a dead worker (rows kept for the resume).
+    """
     from app.sweep import dry_run_text, run_sweep
     from geometry.kit import load_kit
 
@@ -304,13 +412,32 @@ def cmd_sweep(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``stripsynth`` argument parser: one sub-command per ``cmd_*`` (``func`` default).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
     p = argparse.ArgumentParser(
         prog="stripsynth",
         description="Modular fixed-wing configurator: strip-theory aerodynamics to PX4/ArduPilot "
         "rate-loop gains. Without a command, opens the configurator with the default aircraft.",
     )
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    _add_serve(sub)
+    _add_validate(sub)
+    _add_modules(sub)
+    _add_analyze(sub)
+    _add_export(sub)
+    _add_fly(sub)
+    _add_report(sub)
+    _add_screenshot(sub)
+    _add_sweep(sub)
+    return p
 
+
+def _add_serve(sub) -> None:
+    """The ``serve`` command's arguments."""
     s = sub.add_parser("serve", help="open the browser configurator (default command)")
     s.add_argument("file", nargs="?", help="assembly file (default: the 3-segment twin-tail)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080; next free if busy)")
@@ -335,18 +462,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.set_defaults(func=cmd_serve)
 
+
+def _add_validate(sub) -> None:
+    """The ``validate`` command's arguments."""
     s = sub.add_parser("validate", help="check assembly files")
     s.add_argument("files", nargs="+", metavar="FILE")
     s.set_defaults(func=cmd_validate)
 
+
+def _add_modules(sub) -> None:
+    """The ``modules`` command's arguments."""
     s = sub.add_parser("modules", help="list the module catalog with defaults and units")
     s.set_defaults(func=cmd_modules)
 
-    models = ("coupled", "classic")
+
+def _add_analyze(sub) -> None:
+    """The ``analyze`` command's arguments."""
     s = sub.add_parser("analyze", help="trim, derivatives, modes and gains of an assembly")
     s.add_argument("file")
     s.add_argument("--json", action="store_true", help="print the JSON document")
-    s.add_argument("--model", choices=models, default=None, help="3D model (default coupled)")
+    s.add_argument("--model", choices=MODELS, default=None, help="3D model (default coupled)")
     s.add_argument(
         "--inviscid",
         action="store_true",
@@ -355,6 +490,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--compare", choices=("avl",), help="also run AVL (needs stripsynth[avl])")
     s.set_defaults(func=cmd_analyze)
 
+
+def _add_export(sub) -> None:
+    """The ``export`` command's arguments."""
     s = sub.add_parser("export", help="write meshes, autopilot parameters or an AVL model")
     s.add_argument("file")
     s.add_argument("--stl", metavar="OUT.stl")
@@ -371,10 +509,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DEG_S",
         help="JSBSim servo rate limit (default 450 deg/s)",
     )
-    s.add_argument("--model", choices=models, default=None)
+    s.add_argument("--model", choices=MODELS, default=None)
     s.add_argument("--force", action="store_true", help=FORCE_HELP)
     s.set_defaults(func=cmd_export)
 
+
+def _add_fly(sub) -> None:
+    """The ``fly`` command's arguments."""
     s = sub.add_parser("fly", help="fly the gains in JSBSim (PX4 rate loops, 250 Hz)")
     s.add_argument("file")
     s.add_argument(
@@ -412,15 +553,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     s.add_argument("-o", "--out", metavar="DIR", help="write CSV, figures, flight.json, model")
     s.add_argument("--json", action="store_true", help="print the JSON document")
-    s.add_argument("--model", choices=models, default=None)
+    s.add_argument("--model", choices=MODELS, default=None)
     s.set_defaults(func=cmd_fly)
 
+
+def _add_report(sub) -> None:
+    """The ``report`` command's arguments."""
     s = sub.add_parser("report", help="write report.md / report.html with figures and params")
     s.add_argument("file")
     s.add_argument("-o", "--out", required=True, metavar="DIR")
     s.add_argument("--force", action="store_true", help=FORCE_HELP)
     s.set_defaults(func=cmd_report)
 
+
+def _add_screenshot(sub) -> None:
+    """The ``screenshot`` command's arguments."""
     s = sub.add_parser("screenshot", help="render the configurator scene to a PNG (headless)")
     s.add_argument("file")
     s.add_argument("-o", "--out", required=True, metavar="OUT.png")
@@ -429,6 +576,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--panel", action="store_true", help="include the GUI panel (default: scene)")
     s.set_defaults(func=cmd_screenshot)
 
+
+def _add_sweep(sub) -> None:
+    """The ``sweep`` command's arguments."""
     s = sub.add_parser("sweep", help="gains for every configuration of a kit (docs/sweep.md)")
     s.add_argument("kit", metavar="KIT.toml")
     s.add_argument(
@@ -446,13 +596,27 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--limit", type=int, metavar="N", help="only the first N configurations")
     s.add_argument("--dry-run", action="store_true", help="print the count per base and stop")
     s.set_defaults(func=cmd_sweep)
-    return p
 
 
+#: The 3D models a command can be told to use (``--model``).
+MODELS = ("coupled", "classic")
 FORCE_HELP = "write parameters the safety gate refuses, marked '# UNSAFE: <reason>'"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``stripsynth`` command; bare ``stripsynth`` serves the default aircraft.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input (file, module, field named in one line), 1 an
+        unexpected failure, 130 interrupted.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
