@@ -34,7 +34,17 @@ Progress = Callable[[str], Any]
 
 
 def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
-    """:func:`geometry.fileio.atomic_write` into a directory created if needed."""
+    """:func:`geometry.fileio.atomic_write` into a directory created if needed.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    data : bytes or str
+
+    Returns
+    -------
+    Path
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     return atomic_write(path, data)
@@ -91,9 +101,21 @@ def _li_class(item: str) -> str:
 
 
 def markdown_to_html(md: str, title: str, images: dict[str, bytes]) -> str:
-    """Render the markdown subset :func:`write_report` produces (headings, paragraphs, bullet
-    lists, GFM tables, fenced code, images) to one HTML page; images whose source is a key of
-    ``images`` are embedded as base64 data URIs so the page is self-contained."""
+    """A self-contained HTML page of the report's markdown subset (headings, tables, lists, code).
+
+    Parameters
+    ----------
+    md : str
+        The markdown text.
+    title : str
+        The page title.
+    images : dict of str to bytes
+        PNG file name -> contents: images the markdown names are inlined as data URLs.
+
+    Returns
+    -------
+    str
+    """
     lines = md.splitlines()
     out: list[str] = []
     i = 0
@@ -202,7 +224,18 @@ def _param_text(type_name: str, params: dict[str, Any]) -> str:
 
 
 def modules_table(assembly: Assembly, aircraft: Aircraft | None) -> str:
-    """Markdown table of the modules: id, type, where attached, every resolved field."""
+    """Markdown table of the modules: id, type, where attached, every resolved field.
+
+    Parameters
+    ----------
+    assembly : Assembly
+    aircraft : Aircraft or None
+        Its resolved parameters fill the fields column (None: no fields).
+
+    Returns
+    -------
+    str
+    """
     rows = ["| module | type | attached to | fields |", "|---|---|---|---|"]
     unattached = set(aircraft.unattached) if aircraft is not None else set()
     for m in assembly.modules:
@@ -251,6 +284,27 @@ def _synth_figures(synth, modes=()) -> dict[str, Any]:
     }
 
 
+def _write_params(
+    pipe: PipelineResult, content: bytes, stem: Path, written: dict[str, Path]
+) -> dict[str, tuple[str, str]]:
+    """Write ``<stem>.params`` (PX4) and ``<stem>.parm`` (ArduPilot), marked ``# UNSAFE`` with
+    the gate's reasons unless it passed; record them in ``written`` (keys ``px4``,
+    ``ardupilot``).  Returns key -> (file name, text) for the report's listing."""
+    from synth.export import Provenance, ardupilot_parm_text, px4_params_text
+
+    prov = Provenance.from_aero(pipe.aero, pipe.assembly.name, content)
+    verdict = pipe.safety
+    unsafe = () if verdict.safe else verdict.reasons
+    texts = {}
+    for key, suffix, text in (
+        ("px4", ".params", px4_params_text(pipe.synth, prov, unsafe)),
+        ("ardupilot", ".parm", ardupilot_parm_text(pipe.synth, prov, unsafe)),
+    ):
+        written[key] = write_atomic(stem.with_name(stem.name + suffix), text)
+        texts[key] = (written[key].name, text)
+    return texts
+
+
 def write_report(
     assembly_path: str | os.PathLike,
     out_dir: str | os.PathLike,
@@ -259,16 +313,36 @@ def write_report(
     flight: bool = True,
     refused: list[str] | None = None,
 ) -> dict[str, Path]:
-    """Analyse ``assembly_path`` and write the report into ``out_dir`` (created if needed).
+    """Analyse an assembly file and write the report.
 
-    Returns the written files by role: ``md``, ``html``, ``views``, ``lift``, ``steps``,
-    ``tradeoff``, ``poles``, ``px4``, ``ardupilot``, ``flight`` (the last six only when gains
-    could be designed; the parameter files only when the safety gate passes, or with
-    ``force``, then marked ``# UNSAFE``: :mod:`synth.safety`; ``flight``, the JSBSim section of
-    :mod:`app.fly`, unless ``flight`` is False; ``refused``, if given, receives the gate's
-    reasons when it kept the parameter files back).  ``progress`` gets one line per stage.  Raises
-    :class:`StripsynthError` when the
-    file is invalid or the aircraft cannot be analysed (no trim)."""
+    Parameters
+    ----------
+    assembly_path : str or os.PathLike
+        The assembly file.
+    out_dir : str or os.PathLike
+        The output directory (created if needed).
+    progress : callable
+        Gets one line per stage.
+    force : bool
+        Write the parameter files even when the safety gate refuses them, marked
+        ``# UNSAFE`` (:mod:`synth.safety`).
+    flight : bool
+        Include the JSBSim section (:mod:`app.fly`).
+    refused : list of str, optional
+        Receives the gate's reasons when it kept the parameter files back.
+
+    Returns
+    -------
+    dict of str to Path
+        The written files by role: ``md``, ``html``, ``views``, ``lift``, and when gains could
+        be designed ``steps``, ``tradeoff``, ``poles``, ``flight``, plus ``px4``, ``ardupilot``
+        when the gate passes (or with ``force``).
+
+    Raises
+    ------
+    StripsynthError
+        The file is invalid or the aircraft cannot be analysed (no trim).
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)  # headless; a no-op if a backend is already chosen
@@ -322,18 +396,8 @@ def write_report(
         extra_t["synth figures"] = time.perf_counter() - t0
 
         progress("report: PX4 .params and ArduPilot .parm")
-        from synth.export import Provenance, ardupilot_parm_text, px4_params_text
-
-        prov = Provenance.from_aero(pipe.aero, pipe.assembly.name, content)
-        stem = src.stem
         if verdict.safe or force:
-            unsafe = () if verdict.safe else verdict.reasons
-            for key, suffix, text in (
-                ("px4", ".params", px4_params_text(synth, prov, unsafe)),
-                ("ardupilot", ".parm", ardupilot_parm_text(synth, prov, unsafe)),
-            ):
-                written[key] = write_atomic(out / f"{stem}{suffix}", text)
-                params_texts[key] = (written[key].name, text)
+            params_texts = _write_params(pipe, content, out / src.stem, written)
 
     flight_md = ""
     if flight and synth is not None and synth.axes:
