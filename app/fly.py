@@ -220,7 +220,18 @@ class FlightReport:
 
 
 def px4_params(pipe) -> dict[str, float]:
-    """The PX4 parameters exactly as ``stripsynth export --px4`` prints them, parsed back."""
+    """The PX4 parameters exactly as ``stripsynth export --px4`` prints them, parsed back.
+
+    Parameters
+    ----------
+    pipe : PipelineResult
+        A pipeline result with aero and gains (:func:`app.pipeline.run_pipeline`).
+
+    Returns
+    -------
+    dict of str to float
+        PX4 parameter name -> value (PX4's units).
+    """
     from synth.export import Provenance, parse_px4, px4_params_text
 
     prov = Provenance.from_aero(pipe.aero, pipe.assembly.name, b"")
@@ -317,10 +328,16 @@ class Simulator:
 
     def reset(self, raised: bool = False) -> None:
         """Back to the trimmed initial state of ``reset00.xml`` (re-trimmed: JSBSim's trim is
-        deterministic).  ``raised``: the same, ``AGL_M`` higher, above terrain at the design
-        altitude (for the turbulence runs: JSBSim's MIL-spec model takes its height from the
-        altitude above sea level, ``FGWinds::Turbulence(in.AltitudeASL)``, so at the design
-        altitude it would see a height of 0 over terrain below sea level)."""
+        deterministic).
+
+        Parameters
+        ----------
+        raised : bool
+            The same, ``AGL_M`` higher, above terrain at the design altitude (for the turbulence
+            runs: JSBSim's MIL-spec model takes its height from the altitude above sea level,
+            ``FGWinds::Turbulence(in.AltitudeASL)``, so at the design altitude it would see a height
+            of 0 over terrain below sea level).
+        """
         fdm = self.fdm
         fdm["atmosphere/turb-type"] = 0
         fdm["fcs/aileron-cmd-norm"] = fdm["fcs/elevator-cmd-norm"] = 0.0
@@ -369,9 +386,21 @@ class Simulator:
         )
 
     def unallocated(self, u: np.ndarray) -> np.ndarray:
-        """PX4's ``unallocated_torque`` (3,): the torque set-point ``u`` (trim included) minus
-        what the surfaces deliver once each is clipped to its travel (elevons, ruddervators:
-        one saturated surface limits two axes)."""
+        """PX4's ``unallocated_torque``: what the surfaces cannot deliver of a torque set-point.
+
+        The set-point minus what the surfaces deliver once each is clipped to its travel (elevons,
+        ruddervators: one saturated surface limits two axes).
+
+        Parameters
+        ----------
+        u : ndarray
+            (3,) torque set-point, trim included, normalised [-1, 1].
+
+        Returns
+        -------
+        ndarray
+            (3,) in the same units.
+        """
         out = np.zeros(3)
         if not self.alloc_inputs:
             return out
@@ -394,8 +423,23 @@ class Simulator:
         self._trim_moved = True
 
     def fly(self, name: str, seconds: float, setpoint) -> History:
-        """Run ``seconds`` from the current state; ``setpoint(t, state) -> (rate_sp (3,), mask
-        (3,) bool)``: axes with mask False get their trim only."""
+        """Run from the current state under PX4's rate controller.
+
+        Parameters
+        ----------
+        name : str
+            The run's name (in the History).
+        seconds : float
+            [s].
+        setpoint : callable
+            ``setpoint(t, state) -> (rate_sp, mask)``: rate set-point (3,) [rad/s] and a (3,) bool
+            mask; axes with mask False get their trim only.
+
+        Returns
+        -------
+        History
+            The run at 250 Hz (rates, set-points, attitude, airspeed, altitude, deflections).
+        """
         from aero.jsbsim_model import TORQUE_TO_COMMAND
 
         f = self.fdm
@@ -444,8 +488,14 @@ class Simulator:
         )
 
     def turbulence(self, level: str, seed: int | None = None) -> None:
-        """Reset to the raised trim (:meth:`reset`) and switch JSBSim's MIL-F-8785C turbulence
-        on at ``level``."""
+        """Reset to the raised trim (:meth:`reset`) and switch JSBSim's MIL-F-8785C turbulence on.
+
+        Parameters
+        ----------
+        level : {"light", "moderate", "severe"}
+        seed : int, optional
+            The turbulence seed (default the simulator's).
+        """
         w20, sev = TURBULENCE[level]
         self.reset(raised=True)
         f = self.fdm
@@ -529,7 +579,23 @@ def _compare(axis: str, hist: History, full, amplitude: float, target: float) ->
 
 
 def rate_step(sim: Simulator, axis: str, command: float, seconds: float) -> History:
-    """PX4 acro: a ``command`` [rad/s] step on ``axis``, the other of roll/pitch held at 0."""
+    """PX4 acro: a rate step on one axis, the other of roll/pitch held at 0.
+
+    Parameters
+    ----------
+    sim : Simulator
+        A trimmed simulator (reset before each maneuver).
+    axis : {"roll", "pitch", "yaw"}
+    command : float
+        [rad/s].
+    seconds : float
+        [s].
+
+    Returns
+    -------
+    History
+        The run at 250 Hz (rates, set-points, attitude, airspeed, altitude, deflections).
+    """
     i = AXIS_INDEX[axis]
     sp = np.zeros(3)
     sp[i] = command
@@ -538,8 +604,26 @@ def rate_step(sim: Simulator, axis: str, command: float, seconds: float) -> Hist
 
 
 def yaw_turn(sim: Simulator, roll_rate: float, bank: float, seconds: float) -> History:
-    """The coordinated turn entry: ``roll_rate`` [rad/s] until ``bank`` [rad], then hold p = 0;
-    pitch and yaw set-points from PX4's attitude loop (turn coordination, trim pitch)."""
+    """The coordinated turn entry: a roll rate until the bank, then p = 0.
+
+    Pitch and yaw set-points come from PX4's attitude loop (turn coordination, trim pitch).
+
+    Parameters
+    ----------
+    sim : Simulator
+        A trimmed simulator (reset before each maneuver).
+    roll_rate : float
+        [rad/s].
+    bank : float
+        [rad].
+    seconds : float
+        [s].
+
+    Returns
+    -------
+    History
+        The run at 250 Hz (rates, set-points, attitude, airspeed, altitude, deflections).
+    """
     pulse = bank / roll_rate
     theta0 = math.radians(sim.trim.theta_deg)
     mask = np.ones(3, bool)
@@ -554,8 +638,24 @@ def yaw_turn(sim: Simulator, roll_rate: float, bank: float, seconds: float) -> H
 
 
 def doublets(sim: Simulator, commands: dict[str, float], seconds_each: float = 1.0) -> History:
-    """Rate doublets (+c for ``seconds_each``, -c as long, then 0 as long) on each axis in turn,
-    all three rate loops closed."""
+    """Rate doublets on each axis in turn, all three rate loops closed.
+
+    +c for ``seconds_each``, -c as long, then 0 as long.
+
+    Parameters
+    ----------
+    sim : Simulator
+        A trimmed simulator (reset before each maneuver).
+    commands : dict of str to float
+        Axis -> doublet amplitude [rad/s].
+    seconds_each : float
+        [s].
+
+    Returns
+    -------
+    History
+        The run at 250 Hz (rates, set-points, attitude, airspeed, altitude, deflections).
+    """
     order = [a for a in ("roll", "pitch", "yaw") if a in commands]
     span = 3 * seconds_each
     mask = np.ones(3, bool)
@@ -575,7 +675,20 @@ def doublets(sim: Simulator, commands: dict[str, float], seconds_each: float = 1
 
 
 def wings_level(sim: Simulator, seconds: float) -> History:
-    """The attitude loop holding wings level at the trim pitch (all three rate loops)."""
+    """The attitude loop holding wings level at the trim pitch (all three rate loops).
+
+    Parameters
+    ----------
+    sim : Simulator
+        A trimmed simulator (reset before each maneuver).
+    seconds : float
+        [s].
+
+    Returns
+    -------
+    History
+        The run at 250 Hz (rates, set-points, attitude, airspeed, altitude, deflections).
+    """
     theta0 = math.radians(sim.trim.theta_deg)
     mask = np.ones(3, bool)
 
@@ -587,6 +700,21 @@ def wings_level(sim: Simulator, seconds: float) -> History:
 
 
 def turbulence_metrics(sim: Simulator, hist: History) -> dict[str, Any]:
+    """The turbulence run's numbers.
+
+    Parameters
+    ----------
+    sim : Simulator
+        Its trim pitch is the reference.
+    hist : History
+        The wings-level run.
+
+    Returns
+    -------
+    dict
+        ``max_bank_deg``, ``max_pitch_deg`` (from the trim pitch), ``rms_rate_deg_s`` (of
+        ``|(p, q, r)|``), ``saturated_s`` (a surface at its limit), ``seconds``, ``units``.
+    """
     theta0 = math.radians(sim.trim.theta_deg)
     return {
         "max_bank_deg": float(np.degrees(np.abs(hist.attitude[:, 0]).max())),
@@ -599,7 +727,24 @@ def turbulence_metrics(sim: Simulator, hist: History) -> dict[str, Any]:
 
 
 def export_model(pipe, root: str | Path, stem: str, **kw) -> Path:
-    """Write the JSBSim root for a pipeline result (its aero must exist)."""
+    """Write the JSBSim root for a pipeline result (its aero must exist).
+
+    Parameters
+    ----------
+    pipe : PipelineResult
+        A pipeline result with aero and gains (:func:`app.pipeline.run_pipeline`).
+    root : str or Path
+        The JSBSim root directory.
+    stem : str
+        The model name.
+    **kw
+        :func:`aero.jsbsim_model.write_jsbsim` keywords (``servo_tau``, ...).
+
+    Returns
+    -------
+    Path
+        The aircraft XML.
+    """
     from aero.jsbsim_model import write_jsbsim
 
     if pipe.aero is None:
@@ -611,6 +756,35 @@ def export_model(pipe, root: str | Path, stem: str, **kw) -> Path:
         altitude=pipe.assembly.altitude if "density" not in pipe.assembly.flight else None,
         **kw,
     )
+
+
+def _check_fly_args(pipe, maneuvers, turbulence: str, amplitude: float, seconds) -> None:
+    """:class:`StripsynthError` (one line) for what :func:`fly` cannot fly."""
+    if pipe.synth is None or pipe.aero is None:
+        raise StripsynthError("; ".join(pipe.errors) or "no gains to fly")
+    bad = [m for m in maneuvers if m not in MANEUVERS]
+    if bad:
+        raise StripsynthError(f"unknown maneuver {bad[0]!r} (choose {', '.join(MANEUVERS)})")
+    if turbulence not in ("none", *TURBULENCE):
+        raise StripsynthError(f"unknown turbulence {turbulence!r} (none|light|moderate|severe)")
+    if not (amplitude > 0 and math.isfinite(amplitude)):
+        raise StripsynthError(f"amplitude must be > 0, got {amplitude!r}")
+    if seconds is not None and not (seconds > 0 and math.isfinite(seconds)):
+        raise StripsynthError(f"seconds must be > 0, got {seconds!r}")
+
+
+def _doublet_metrics(h: History, axes) -> dict[str, float]:
+    """The doublets run's numbers: max deflection [deg], time at a limit [s], peak rate per
+    designed axis [deg/s], max bank [deg]."""
+    return {
+        "max_deflection_deg": h.max_deflection_deg(),
+        "saturated_s": h.saturated_time(),
+        **{
+            f"peak_{a}_deg_s": float(np.degrees(np.abs(h.rate[:, AXIS_INDEX[a]]).max()))
+            for a in axes
+        },
+        "max_bank_deg": float(np.degrees(np.abs(h.attitude[:, 0]).max())),
+    }
 
 
 def fly(
@@ -629,24 +803,50 @@ def fly(
 ) -> FlightReport:
     """Export (into ``root`` or a temporary directory), trim and fly (module docstring).
 
-    ``seconds`` overrides each step maneuver's length (default :data:`STEP_SECONDS`, the rate
-    loop's own time scale: a held 30 deg/s pitch step flown for the linear check's 5 s is a
-    loop through the stall at fixed throttle) and the turbulence run's (default 20 s);
-    ``amplitude`` scales the reference steps; ``progress(msg)`` is called before each run;
-    ``param_overrides`` replace PX4 parameters of the exported file (what-if runs)."""
+    Parameters
+    ----------
+    pipe : PipelineResult
+        A pipeline result with aero and gains (:func:`app.pipeline.run_pipeline`).
+    maneuvers : sequence of str
+        Of :data:`MANEUVERS`.
+    turbulence : {"none", "light", "moderate", "severe"}
+        A wings-level run in that turbulence after the maneuvers.
+    seconds : float, optional
+        Each step maneuver's length [s] (default :data:`STEP_SECONDS`, the rate loop's own time
+        scale: a held 30 deg/s pitch step flown for 5 s is a loop through the stall at fixed
+        throttle) and the turbulence run's (default 20 s).
+    amplitude : float
+        Scales the synthesis' reference steps.
+    root : str or Path, optional
+        Keep the JSBSim model there.
+    stem : str
+        The model name.
+    gyro_noise : float
+        Gyro white noise, standard deviation [rad/s].
+    gyro_cutoff_hz : float
+        Gyro low pass as PX4's IMU_GYRO_CUTOFF [Hz] (0: none).
+    seed : int
+        Noise and turbulence seed.
+    progress : callable, optional
+        ``progress(msg)`` before each run.
+    param_overrides : dict, optional
+        PX4 parameters replacing those of the exported file (what-if runs).
+
+    Returns
+    -------
+    FlightReport
+        JSBSim's trim, step metrics against the linear full model, doublet and turbulence
+        numbers, the histories and wall times [s].
+
+    Raises
+    ------
+    StripsynthError
+        No gains, an unknown maneuver or turbulence level, a bad amplitude or length, or a
+        model JSBSim rejects or cannot trim (:class:`FlightError`).
+    """
     import time
 
-    if pipe.synth is None or pipe.aero is None:
-        raise StripsynthError("; ".join(pipe.errors) or "no gains to fly")
-    bad = [m for m in maneuvers if m not in MANEUVERS]
-    if bad:
-        raise StripsynthError(f"unknown maneuver {bad[0]!r} (choose {', '.join(MANEUVERS)})")
-    if turbulence not in ("none", *TURBULENCE):
-        raise StripsynthError(f"unknown turbulence {turbulence!r} (none|light|moderate|severe)")
-    if not (amplitude > 0 and math.isfinite(amplitude)):
-        raise StripsynthError(f"amplitude must be > 0, got {amplitude!r}")
-    if seconds is not None and not (seconds > 0 and math.isfinite(seconds)):
-        raise StripsynthError(f"seconds must be > 0, got {seconds!r}")
+    _check_fly_args(pipe, maneuvers, turbulence, amplitude, seconds)
     axes = pipe.synth.axes
     say = progress or (lambda msg: None)
     with contextlib.ExitStack() as stack:
@@ -685,15 +885,7 @@ def fly(
             else:
                 sim.reset()
                 h = doublets(sim, {a: amplitude * d.command for a, d in axes.items()})
-                dbl = {
-                    "max_deflection_deg": h.max_deflection_deg(),
-                    "saturated_s": h.saturated_time(),
-                    **{
-                        f"peak_{a}_deg_s": float(np.degrees(np.abs(h.rate[:, AXIS_INDEX[a]]).max()))
-                        for a in axes
-                    },
-                    "max_bank_deg": float(np.degrees(np.abs(h.attitude[:, 0]).max())),
-                }
+                dbl = _doublet_metrics(h, axes)
             hists[m] = h
             walls[m] = time.perf_counter() - t0
         if turbulence != "none":
@@ -709,8 +901,19 @@ def fly(
 
 
 def write_outputs(report: FlightReport, out_dir: str | Path) -> list[Path]:
-    """CSV per run, one figure per run (rates, attitude, deflections, airspeed / altitude) and
-    ``flight.json``; every file through ``atomic_write``."""
+    """CSV per run, one figure per run and ``flight.json``; every file through ``atomic_write``.
+
+    Parameters
+    ----------
+    report : FlightReport
+    out_dir : str or Path
+        Created if needed.
+
+    Returns
+    -------
+    list of Path
+        The written files.
+    """
     import json
 
     from geometry.fileio import atomic_write
@@ -734,8 +937,16 @@ def write_outputs(report: FlightReport, out_dir: str | Path) -> list[Path]:
 
 
 def history_figure(h: History):
-    """Four panels: rates with set-points, attitude, deflections with limits, airspeed and
-    altitude."""
+    """Four panels: rates with set-points, attitude, deflections with limits, airspeed and altitude.
+
+    Parameters
+    ----------
+    h : History
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -791,7 +1002,16 @@ def _step_cells(m: StepMetrics, width: str = "") -> list[str]:
 
 
 def summary_text(report: FlightReport) -> str:
-    """Plain-text table of a :class:`FlightReport` (CLI and report)."""
+    """Plain-text table of a flight (CLI).
+
+    Parameters
+    ----------
+    report : FlightReport
+
+    Returns
+    -------
+    str
+    """
     tr = report.trim
     lines = [
         f"JSBSim trim: alpha {tr.alpha_deg:.2f} deg (ours {tr.ours_alpha_deg:.2f}), elevator "
@@ -820,8 +1040,19 @@ def summary_text(report: FlightReport) -> str:
 
 
 def flight_figure(report: FlightReport, synth):
-    """The report's figure: each step maneuver's rate in JSBSim against the linear full model
-    (same gains, same step), and the turbulence run's bank and pitch."""
+    """The report's figure: each step maneuver in JSBSim against the linear full model, and the
+    turbulence run's bank and pitch.
+
+    Parameters
+    ----------
+    report : FlightReport
+    synth : SynthResult
+        The gains flown (their linear full-model steps are drawn).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -860,7 +1091,16 @@ def flight_figure(report: FlightReport, synth):
 
 
 def markdown_table(report: FlightReport) -> str:
-    """The report's "Flight (JSBSim)" table."""
+    """The report's "Flight (JSBSim)" table.
+
+    Parameters
+    ----------
+    report : FlightReport
+
+    Returns
+    -------
+    str
+    """
     rows = [
         "| maneuver | step [deg/s] | peak JSBSim / linear [deg/s] | rise JSBSim / linear [s] "
         "| overshoot JSBSim / linear [%] | max deflection [deg] |",
