@@ -127,7 +127,22 @@ _BOOL_COLUMNS = {"ok", "safe"}
 
 
 def columns(kit: Kit) -> list[str]:
-    """Every column of the results table, in order."""
+    """Every column of the results table, in order.
+
+    Parameters
+    ----------
+    kit : Kit
+
+    Returns
+    -------
+    list of str
+        ``config``, ``base``, the kit's axis columns, then :func:`result_columns`.
+
+    Raises
+    ------
+    SweepError
+        An axis column would shadow a result column.
+    """
     cols = ["config", "base", *kit.columns]
     res = result_columns()
     for a in kit.axes:
@@ -190,9 +205,21 @@ def _num(x: Any) -> float | None:
 
 
 def row_of(pipe) -> dict[str, Any]:
-    """The result columns of one pipeline run, read from its ``analyze --json`` document (so
-    ``stripsynth analyze configs/<id>.toml --json`` holds the same numbers), plus the safety
-    verdict and the gain names of the export files."""
+    """The result columns of one pipeline run.
+
+    Read from its ``analyze --json`` document (so ``stripsynth analyze configs/<id>.toml
+    --json`` holds the same numbers), plus the safety verdict and the gain names of the export
+    files.
+
+    Parameters
+    ----------
+    pipe : PipelineResult
+
+    Returns
+    -------
+    dict
+        Column -> value (SI units and degrees as the column names say; None where undefined).
+    """
     from app.compare import KEY_DERIVATIVES
     from synth.export import AP_PREFIX, PX4_PREFIX
     from synth.units import px4_to_ardupilot
@@ -263,8 +290,18 @@ class Task:
 
 
 def run_one(task: Task) -> dict[str, Any]:
-    """Run the pipeline on one configuration: ``{"row", "px4", "parm", "timings"}`` (the export
-    texts for a safe configuration, else None).  Never raises: a failure is a row."""
+    """Run the pipeline on one configuration.  Never raises: a failure is a row.
+
+    Parameters
+    ----------
+    task : Task
+
+    Returns
+    -------
+    dict
+        ``{"row", "px4", "parm", "timings"}``: the row, the export texts of a safe
+        configuration (else None), stage times [s].
+    """
     from app.pipeline import run_pipeline
     from geometry.assembly import parse_assembly
 
@@ -308,10 +345,21 @@ def _one_line(e: BaseException) -> str:
 
 
 def run_batch(tasks: list[Task], out: str | None = None) -> list[dict[str, Any]]:
-    """:func:`run_one` over a batch (the unit an engine schedules).  ``out``: the sweep
-    directory, when the worker shares the client's filesystem; each result's files are then
-    written the moment it is computed (its ``configs/`` file, then :func:`write_result`) and
-    the result says so."""
+    """:func:`run_one` over a batch (the unit an engine schedules).
+
+    Parameters
+    ----------
+    tasks : list of Task
+    out : str, optional
+        The sweep directory, when the worker shares the client's filesystem: each result's files
+        are then written the moment it is computed (its ``configs/`` file, then
+        :func:`write_result`) and the result says so.
+
+    Returns
+    -------
+    list of dict
+        :func:`run_one`'s results, in ``tasks`` order.
+    """
     results = []
     for t in tasks:
         if out is not None:  # the configuration's file first: a row implies its files exist
@@ -325,8 +373,16 @@ def run_batch(tasks: list[Task], out: str | None = None) -> list[dict[str, Any]]
 
 
 def write_result(out: Path, res: dict[str, Any]) -> None:
-    """The parameter files (if any), then the row file, each atomically: a row on disk means
-    its configuration's files are complete."""
+    """The parameter files (if any), then the row file, each atomically: a row on disk means its
+    configuration's files are complete.
+
+    Parameters
+    ----------
+    out : Path
+        The sweep directory.
+    res : dict
+        A :func:`run_one` result.
+    """
     cid = res["row"]["config"]
     if res["px4"] is not None:
         atomic_write(out / "params" / f"{cid}.params", res["px4"])
@@ -341,11 +397,28 @@ def write_result(out: Path, res: dict[str, Any]) -> None:
 
 
 def batch_size(n: int, workers: int, *, distributed: bool, cost_s: float = CONFIG_COST_S) -> int:
-    """Items per task, for ``n`` items of ``cost_s`` each on ``workers`` workers.  The client
-    (local pool) or the scheduler (Dask) handles tasks one at a time, so its share of the wall
-    time is ``workers * TASK_OVERHEAD_S / (batch * cost_s)``: the batch keeps that below
-    MAX_OVERHEAD, but small enough to leave 4 tasks per worker for load balance.  Configurations
-    on the local pool come out in batches of one: each row is written when it is computed."""
+    """Items per task.
+
+    The client (local pool) or the scheduler (Dask) handles tasks one at a time, so its share of
+    the wall time is ``workers * TASK_OVERHEAD_S / (batch * cost_s)``: the batch keeps that
+    below MAX_OVERHEAD, but small enough to leave 4 tasks per worker for load balance.
+    Configurations on the local pool come out in batches of one: each row is written when it is
+    computed.
+
+    Parameters
+    ----------
+    n : int
+        Items to run.
+    workers : int
+    distributed : bool
+        Dask (True) or the local pool.
+    cost_s : float
+        Cost of one item [s].
+
+    Returns
+    -------
+    int
+    """
     overhead = TASK_OVERHEAD_S["dask" if distributed else "local"]
     need = math.ceil(workers * overhead / (MAX_OVERHEAD * cost_s))
     return max(1, min(need, n // (4 * workers) or 1))
@@ -417,7 +490,19 @@ class Engine:
             self._cluster.close()
 
     def map(self, fn: Callable[[list], Any], batches: Iterable[list]) -> Iterator[Any]:
-        """``fn(batch)`` of every batch, in the order they finish."""
+        """``fn(batch)`` of every batch, in the order they finish.
+
+        Parameters
+        ----------
+        fn : callable
+            Run on the engine's workers (picklable).
+        batches : iterable of list
+
+        Returns
+        -------
+        iterator
+            ``fn``'s results.
+        """
         batches = iter(batches)
         window = 4 * self.workers
         if self._pool is not None:
@@ -451,7 +536,18 @@ class Engine:
 
 
 def check_batch(items: list[tuple[int, Assembly]]) -> list[tuple[int, str]]:
-    """(index, why) of every invalid assembly of a batch (``geometry.kit.check_configuration``)."""
+    """Which assemblies of a batch are invalid (``geometry.kit.check_configuration``).
+
+    Parameters
+    ----------
+    items : list of (int, Assembly)
+        Index and assembly.
+
+    Returns
+    -------
+    list of (int, str)
+        Index and why, of every invalid one.
+    """
     from geometry.kit import check_configuration
 
     out = []
@@ -532,7 +628,17 @@ def _csv_cell(v: Any) -> str:
 
 
 def write_table(out: Path, table: list[dict[str, Any]], cols: list[str]) -> None:
-    """``results.csv`` and ``results.parquet`` (both atomic)."""
+    """``results.csv`` and ``results.parquet`` (both atomic).
+
+    Parameters
+    ----------
+    out : Path
+        The sweep directory.
+    table : list of dict
+        The rows.
+    cols : list of str
+        The columns, in order (:func:`columns`).
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -571,8 +677,17 @@ def _arrow_value(v: Any, t) -> Any:
 
 
 def read_csv(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """The rows of a ``results.csv`` with their types back (floats exact, booleans, None for an
-    empty cell).  For tests and scripts that read a sweep."""
+    """The rows of a ``results.csv`` with their types back (for tests and scripts).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    list of dict
+        Floats exact, booleans, None for an empty cell.
+    """
     out = []
     with open(path, newline="", encoding="utf-8") as f:
         for r in csv.DictReader(f):
@@ -635,13 +750,39 @@ def run_sweep(
     progress: bool = True,
     log: Callable[[str], Any] | None = None,
 ) -> SweepSummary:
-    """Run (or resume) the sweep of ``kit`` into ``out``; see the module docstring.
+    """Run (or resume) the sweep of a kit; see the module docstring.
 
-    ``workers``: processes of the local pool or of ``dask="local"`` (default: every core).
-    ``limit``: only the first ``limit`` configurations (in the kit's order).  Every
-    configuration still to run is validated (on the engine, in parallel) before any is
-    analysed and before anything is written: the first invalid one raises
-    :class:`~geometry.kit.KitError`."""
+    Every configuration still to run is validated (on the engine, in parallel) before any is
+    analysed and before anything is written.
+
+    Parameters
+    ----------
+    kit : Kit
+    out : str or os.PathLike
+        The output directory; rerunning resumes (rows of the same code version are kept).
+    workers : int, optional
+        Processes of the local pool or of ``dask="local"`` (default: every core).
+    dask : str, optional
+        "local" (a LocalCluster) or a scheduler address ``tcp://host:8786``; default the local
+        pool.
+    limit : int, optional
+        Only the first ``limit`` configurations (in the kit's order).
+    progress : bool
+        Log progress lines.
+    log : callable, optional
+        Where they go (default stderr).
+
+    Returns
+    -------
+    SweepSummary
+
+    Raises
+    ------
+    KitError
+        The first invalid configuration.
+    WorkerLost
+        A worker process died (rows written so far are kept for the resume).
+    """
     import contextlib
 
     t_start = time.perf_counter()
@@ -789,9 +930,25 @@ def _run(configs, todo, engine, out, rows, cols, progress) -> list[dict[str, flo
 
 
 def geometry_batches(items: list, keys: list[str], size: int, cap: int) -> list[list]:
-    """Batches of at least ``size`` items (the overhead rule) that keep configurations of one
-    lifting geometry (:func:`geometry.kit.geometry_key`) together, up to ``cap`` per batch: one
-    worker then computes the geometry's influence matrices once and reuses them."""
+    """Batches that keep configurations of one lifting geometry together.
+
+    One worker then computes the geometry's influence matrices once and reuses them
+    (:func:`geometry.kit.geometry_key`).
+
+    Parameters
+    ----------
+    items : list
+    keys : list of str
+        The geometry key of each item.
+    size : int
+        At least this many items per batch (the overhead rule, :func:`batch_size`).
+    cap : int
+        At most this many per batch.
+
+    Returns
+    -------
+    list of list
+    """
     groups: dict[str, list] = {}
     for item, k in zip(items, keys, strict=True):
         groups.setdefault(k, []).append(item)
@@ -807,7 +964,18 @@ def geometry_batches(items: list, keys: list[str], size: int, cap: int) -> list[
 
 
 def dry_run_text(kit: Kit, limit: int | None = None) -> str:
-    """The configuration count per base (after validating every configuration)."""
+    """The configuration count per base (after validating every configuration).
+
+    Parameters
+    ----------
+    kit : Kit
+    limit : int, optional
+        Only the first ``limit`` configurations.
+
+    Returns
+    -------
+    str
+    """
     configs = kit.configurations(limit)
     lines = [f"{kit.name}: {len(configs)} configurations"]
     for stem in kit.bases:
