@@ -79,30 +79,15 @@ def _draw_body(ax: Axes, body: Body, proj, alpha: float = 1.0) -> None:
             ax.add_patch(Circle(p, r, **kw))
 
 
-def draw_view(
-    ax: Axes,
-    aircraft: Aircraft,
-    view: str,
-    strips: Strips | None = None,
-    cl: np.ndarray | None = None,
-    cl_range: tuple[float, float] | None = None,
-    cg: np.ndarray | None = None,
-    neutral_point_x: float | None = None,
-):
-    """Draw one ``view`` ("top", "side", "front") of ``aircraft`` on ``ax``.
-
-    Strips are drawn as their quarter-chord segments (coloured by ``cl`` when given) with thin
-    chordwise lines at the strip edges.  Returns the strips' ``LineCollection`` (for a colour
-    bar) or None."""
-    from matplotlib.collections import LineCollection
+def _draw_outlines(ax: Axes, aircraft: Aircraft, view: str, proj) -> None:
+    """Panels (control surfaces on top) and bodies, detached ones faint, far to near (painter's
+    order for the view direction, so near parts cover far ones)."""
     from matplotlib.patches import Polygon
 
-    proj = _PROJ[view]
     panels = [(p, 1.0) for p in aircraft.panels]
     panels += [(p, DETACHED_ALPHA) for p in getattr(aircraft, "detached_panels", ())]
     bodies = [(b, 1.0) for b in aircraft.bodies]
     bodies += [(b, DETACHED_ALPHA) for b in getattr(aircraft, "detached_bodies", ())]
-    # far-to-near painter's order for the view direction, so near parts cover far ones
     depth_axis = {"top": (2, 1.0), "side": (1, -1.0), "front": (0, -1.0)}[view]
 
     def depth(points: np.ndarray) -> float:
@@ -143,31 +128,39 @@ def draw_view(
                 )
             )
 
-    lines = None
-    if strips is not None and strips.n:
-        # strip edges as thin chordwise lines (at r_a; the last strip of each panel also at r_b)
-        c = strips.chord[:, None] * strips.chord_vec
-        edges = np.stack([strips.r_a - 0.25 * c, strips.r_a + 0.75 * c], axis=1)
-        ends = np.stack([strips.r_b - 0.25 * c, strips.r_b + 0.75 * c], axis=1)
-        last = np.r_[strips.panel[1:] != strips.panel[:-1], True]
-        chordwise = np.concatenate([edges, ends[last]])
-        ax.add_collection(
-            LineCollection(proj(chordwise), colors="#34495e", linewidths=0.2, alpha=0.35, zorder=3)
-        )
-        segs = proj(np.stack([strips.r_a, strips.r_b], axis=1))
-        if cl is not None:
-            lo, hi = cl_range or (float(np.min(cl)), float(np.max(cl)))
-            if hi - lo < 1e-6:
-                lo, hi = lo - 0.05, hi + 0.05
-            if lo < 0 < hi:  # diverging map: white at cl = 0
-                lo, hi = -max(-lo, hi), max(-lo, hi)
-            lines = LineCollection(segs, cmap=CL_CMAP, linewidths=2.2, zorder=4)
-            lines.set_array(np.asarray(cl, float))
-            lines.set_clim(lo, hi)
-        else:
-            lines = LineCollection(segs, colors="#1f4e79", linewidths=1.5, zorder=4)
-        ax.add_collection(lines)
 
+def _draw_strips(ax: Axes, strips: Strips, proj, cl, cl_range):
+    """Strip edges as thin chordwise lines (at r_a; the last strip of each panel also at r_b)
+    and the quarter-chord segments, coloured by ``cl`` when given; returns the segments'
+    ``LineCollection``."""
+    from matplotlib.collections import LineCollection
+
+    c = strips.chord[:, None] * strips.chord_vec
+    edges = np.stack([strips.r_a - 0.25 * c, strips.r_a + 0.75 * c], axis=1)
+    ends = np.stack([strips.r_b - 0.25 * c, strips.r_b + 0.75 * c], axis=1)
+    last = np.r_[strips.panel[1:] != strips.panel[:-1], True]
+    chordwise = np.concatenate([edges, ends[last]])
+    ax.add_collection(
+        LineCollection(proj(chordwise), colors="#34495e", linewidths=0.2, alpha=0.35, zorder=3)
+    )
+    segs = proj(np.stack([strips.r_a, strips.r_b], axis=1))
+    if cl is not None:
+        lo, hi = cl_range or (float(np.min(cl)), float(np.max(cl)))
+        if hi - lo < 1e-6:
+            lo, hi = lo - 0.05, hi + 0.05
+        if lo < 0 < hi:  # diverging map: white at cl = 0
+            lo, hi = -max(-lo, hi), max(-lo, hi)
+        lines = LineCollection(segs, cmap=CL_CMAP, linewidths=2.2, zorder=4)
+        lines.set_array(np.asarray(cl, float))
+        lines.set_clim(lo, hi)
+    else:
+        lines = LineCollection(segs, colors="#1f4e79", linewidths=1.5, zorder=4)
+    ax.add_collection(lines)
+    return lines
+
+
+def _draw_cg_np(ax: Axes, view: str, proj, cg, neutral_point_x) -> None:
+    """The CG (circled cross) and, in the top and side views, the neutral point (triangle)."""
     if cg is not None:
         (h, v) = proj(np.asarray(cg, float))
         ax.plot(
@@ -186,6 +179,48 @@ def draw_view(
         (h, v) = proj(np_pt)
         ax.plot([h], [v], marker="^", markersize=8, color="#c0392b", zorder=6, label="NP")
 
+
+def draw_view(
+    ax: Axes,
+    aircraft: Aircraft,
+    view: str,
+    strips: Strips | None = None,
+    cl: np.ndarray | None = None,
+    cl_range: tuple[float, float] | None = None,
+    cg: np.ndarray | None = None,
+    neutral_point_x: float | None = None,
+):
+    """Draw one view of an aircraft on a matplotlib axes.
+
+    Strips are drawn as their quarter-chord segments (coloured by ``cl`` when given) with thin
+    chordwise lines at the strip edges.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    aircraft : Aircraft
+    view : {"top", "side", "front"}
+    strips : Strips, optional
+    cl : ndarray, optional
+        (N,) section lift coefficient per strip (the colour).
+    cl_range : (float, float), optional
+        Colour limits (default the range of ``cl``; symmetric about 0 when it spans 0).
+    cg : ndarray, optional
+        (3,) CG, body axes [m].
+    neutral_point_x : float, optional
+        Neutral point, body x [m].
+
+    Returns
+    -------
+    matplotlib.collections.LineCollection or None
+        The strips coloured by ``cl`` (for a colour bar), or None without ``cl``.
+    """
+    proj = _PROJ[view]
+    _draw_outlines(ax, aircraft, view, proj)
+    lines = None
+    if strips is not None and strips.n:
+        lines = _draw_strips(ax, strips, proj, cl, cl_range)
+    _draw_cg_np(ax, view, proj, cg, neutral_point_x)
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
     ax.margins(0.04)
@@ -214,7 +249,24 @@ def views_figure(
     neutral_point_x: float | None = None,
     title: str | None = None,
 ) -> Figure:
-    """Top view across the full width, front and side views below, one ``cl`` colour bar."""
+    """Top view across the full width, front and side views below, one ``cl`` colour bar.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    strips : Strips, optional
+    cl : ndarray, optional
+        (N,) section lift coefficient per strip.
+    cg : ndarray, optional
+        (3,) CG, body axes [m].
+    neutral_point_x : float, optional
+        Body x [m].
+    title : str, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     dx, dy, dz = _extent(aircraft)
     fig = _new_figure((11.0, 8.5))
     gs = fig.add_gridspec(2, 2, height_ratios=[1.9, 1.0], width_ratios=[max(dy, 0.1), max(dx, 0.1)])
@@ -240,7 +292,16 @@ def views_figure(
 
 
 def views_figure_for(aero: AeroResult) -> Figure:
-    """:func:`views_figure` of an analysis result (strips coloured by cl at trim, CG, NP)."""
+    """:func:`views_figure` of an analysis result (strips coloured by cl at trim, CG, NP).
+
+    Parameters
+    ----------
+    aero : AeroResult
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     return views_figure(
         aero.aircraft,
         aero.strips,
@@ -259,7 +320,16 @@ def _vertical(strips: Strips) -> np.ndarray:
 
 def lift_distribution_figure(aero: AeroResult) -> Figure:
     """Spanwise lift per unit span [N/m] and local cl at trim against y, per lifting surface,
-    with the elliptic distribution carrying the same wing lift for comparison."""
+    with the elliptic distribution carrying the same wing lift for comparison.
+
+    Parameters
+    ----------
+    aero : AeroResult
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     strips, loads, ac = aero.strips, aero.strip_loads, aero.aircraft
     fig = _new_figure((9.0, 6.5))
     ax_l, ax_c = fig.subplots(2, 1, sharex=True)
@@ -308,7 +378,14 @@ def lift_distribution_figure(aero: AeroResult) -> Figure:
 
 
 def save_figure(fig: Figure, path, dpi: int = 110) -> None:
-    """Write ``fig`` as PNG atomically (temp file beside ``path``, then rename)."""
+    """Write a figure as PNG atomically (temp file beside ``path``, then rename).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or os.PathLike
+    dpi : int
+    """
     import io
 
     from app.report import write_atomic
