@@ -93,7 +93,21 @@ class Row:
 
 
 def row(key: str, ours: float, avl: float, floor: float = NEAR_ZERO) -> Row:
-    """A :class:`Row`; the % difference is left out when ``|avl| < floor``."""
+    """One compared value.
+
+    Parameters
+    ----------
+    key : str
+        The derivative or trim key.
+    ours, avl : float
+        Both values, in the key's unit (per rad, deg, ...).
+    floor : float
+        Below this ``|avl|`` the % difference is left out (only the absolute one is reported).
+
+    Returns
+    -------
+    Row
+    """
     ours, avl = float(ours), float(avl)
     pct = None if abs(avl) < floor else 100.0 * (ours - avl) / abs(avl)
     return Row(key, ours, avl, pct, ours - avl)
@@ -117,13 +131,33 @@ class Comparison:
     cross: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def get(self, key: str) -> Row:
+        """The derivative row of ``key`` (:class:`KeyError` if there is none).
+
+        Parameters
+        ----------
+        key : str
+
+        Returns
+        -------
+        Row
+        """
         for r in self.derivatives:
             if r.key == key:
                 return r
         raise KeyError(key)
 
     def worst(self, keys: tuple[str, ...] = KEY_DERIVATIVES) -> Row:
-        """The key derivative with the largest |% difference|."""
+        """The key derivative with the largest |% difference|.
+
+        Parameters
+        ----------
+        keys : tuple of str
+            The derivatives to look at (default :data:`KEY_DERIVATIVES`).
+
+        Returns
+        -------
+        Row
+        """
         rows = [self.get(k) for k in keys if self.get(k).diff_pct is not None]
         return max(rows, key=lambda r: abs(r.diff_pct))
 
@@ -151,6 +185,17 @@ class Comparison:
         }
 
     def to_markdown(self, title: bool = True) -> str:
+        """The comparison as markdown tables: derivatives, trim, gains and steps when designed.
+
+        Parameters
+        ----------
+        title : bool
+            Start with a ``###`` heading naming the aircraft and model.
+
+        Returns
+        -------
+        str
+        """
         out = [f"### {self.name} — `{self.model}` vs AVL", ""] if title else []
 
         # every "ours" here is the like-for-like run (inviscid 2D data, as AVL has): its trim
@@ -204,7 +249,19 @@ def _delta_acc(aero: AeroResult, d: dict[str, float], var: str, unit: float) -> 
 
 
 def avl_linear_model(aero: AeroResult, avl_derivatives: dict[str, float]) -> LinearModel:
-    """Our linear model with its compared aerodynamics replaced by AVL's (module docstring)."""
+    """Our linear model with its compared aerodynamics replaced by AVL's (module docstring).
+
+    Parameters
+    ----------
+    aero : AeroResult
+        Ours (its linear model, trim, mass and reference).
+    avl_derivatives : dict of str to float
+        AVL's stability derivatives (stability axes, per rad).
+
+    Returns
+    -------
+    LinearModel
+    """
     lin = aero.linear
     V, ref = aero.airspeed, aero.reference
     a0 = math.radians(aero.trim.alpha_deg)
@@ -293,10 +350,23 @@ def _synth_rows(ours_s, avl_s) -> tuple[dict, dict, list[str]]:
 
 
 def compare(aero: AeroResult, avl, *, design: dict | None = None, synth: bool = True) -> Comparison:
-    """Ours (``aero``) vs AVL (``avl``: :class:`aero.avl_run.AvlResult`).
+    """Ours against AVL: derivatives, trim and, optionally, the gains designed from each.
 
-    ``synth``: also design the rate loops from both models (``synth.design``; skipped with a
-    note when synthesis is unavailable or fails).
+    Parameters
+    ----------
+    aero : AeroResult
+        Ours (like for like: the ``--inviscid`` analysis).
+    avl : AvlResult
+        :func:`aero.avl_run.run_avl` on the same aircraft.
+    design : dict, optional
+        The ``[design]`` table for the synthesis.
+    synth : bool
+        Also design the rate loops from both models (``synth.design``; skipped with a note when
+        synthesis is unavailable or fails).
+
+    Returns
+    -------
+    Comparison
     """
     # a derivative of an absent control is 0 on both sides (our result may omit the key)
     drows = tuple(
@@ -354,8 +424,26 @@ def compare_assembly(
     avl_kw: dict | None = None,
     synth: bool = True,
 ):
-    """Analyse ``assembly`` like for like (``--inviscid``; AVL's CLAF from the same section
-    lift slopes, same trim) and compare.  Returns ``(Comparison, AeroResult, AvlResult)``."""
+    """Analyse an assembly like for like with AVL and compare.
+
+    Ours with ``--inviscid`` section data; AVL's CLAF from the same section lift slopes, the
+    same trim CL and Cm = 0.
+
+    Parameters
+    ----------
+    assembly : Assembly
+    model : {"coupled", "classic"}
+    design : dict, optional
+        The ``[design]`` table (default the assembly's).
+    avl_kw : dict, optional
+        :func:`aero.avl_run.run_avl` keywords over ``VALIDATION_LATTICE``.
+    synth : bool
+        Also compare the gains.
+
+    Returns
+    -------
+    (Comparison, AeroResult, AvlResult)
+    """
     from aero.analysis import analyze
     from aero.avl_run import VALIDATION_LATTICE, run_avl
 

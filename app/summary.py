@@ -49,7 +49,18 @@ def _table(header: list[str], rows: list[list[str]], markdown: bool) -> str:
 
 
 def aircraft_text(aero: AeroResult, markdown: bool = False) -> str:
-    """Mass, CG, inertia, references and trim."""
+    """Mass, CG, inertia, references and trim.
+
+    Parameters
+    ----------
+    aero : AeroResult
+    markdown : bool
+        A markdown table instead of aligned plain text.
+
+    Returns
+    -------
+    str
+    """
     m, ref, t = aero.mass, aero.reference, aero.trim
     cg = ", ".join(f"{v:+.4f}" for v in m.cg)
     rows = [
@@ -73,8 +84,21 @@ def derivatives_text(
     markdown: bool = False,
     reference: dict[str, tuple[float, float]] | None = None,
 ) -> str:
-    """Derivative table.  ``reference`` maps keys to (ours like for like, AVL): the AVL run is
-    inviscid, so it is compared with our inviscid values, shown beside the ones in use."""
+    """Derivative table (stability axes, per rad).
+
+    Parameters
+    ----------
+    aero : AeroResult
+    markdown : bool
+        A markdown table instead of aligned plain text.
+    reference : dict of str to (float, float), optional
+        Key -> (ours like for like, AVL): the AVL run is inviscid, so it is compared with our
+        inviscid values, shown beside the ones in use.
+
+    Returns
+    -------
+    str
+    """
     header = ["derivative", "value", "unit"]
     if reference is not None:
         header += ["inviscid", "AVL", "diff"]
@@ -96,13 +120,37 @@ def derivatives_text(
 
 
 def difference_text(ours: float, ref: float, floor: float = 0.02) -> str:
-    """Percent difference, or the absolute one when the reference is near zero."""
+    """Percent difference, or the absolute one when the reference is near zero.
+
+    Parameters
+    ----------
+    ours, ref : float
+    floor : float
+        Below this ``|ref|`` the absolute difference is given.
+
+    Returns
+    -------
+    str
+        ``"+1.2 %"`` or ``"+0.0012"``.
+    """
     if abs(ref) < floor:
         return f"{ours - ref:+.4f} abs"
     return f"{100 * (ours - ref) / abs(ref):+.1f} %"
 
 
 def modes_text(aero: AeroResult, markdown: bool = False) -> str:
+    """The airframe modes: eigenvalue [1/s], wn [rad/s], zeta, stability verdict.
+
+    Parameters
+    ----------
+    aero : AeroResult
+    markdown : bool
+        A markdown table instead of aligned plain text.
+
+    Returns
+    -------
+    str
+    """
     rows = []
     for md in aero.modes:
         ev = md.eigenvalue
@@ -120,7 +168,18 @@ def modes_text(aero: AeroResult, markdown: bool = False) -> str:
 
 
 def gains_text(synth: SynthResult, markdown: bool = False) -> str:
-    """The gains in PX4 and ArduPilot names, with the nominal and worst-corner checks."""
+    """The gains in PX4 and ArduPilot names, with the nominal and worst-corner checks.
+
+    Parameters
+    ----------
+    synth : SynthResult
+    markdown : bool
+        A markdown table instead of aligned plain text.
+
+    Returns
+    -------
+    str
+    """
     from synth.export import AP_PREFIX, PX4_PREFIX
     from synth.units import px4_to_ardupilot
 
@@ -176,8 +235,18 @@ def gains_text(synth: SynthResult, markdown: bool = False) -> str:
 
 
 def summary_text(pipe: PipelineResult, errors: bool = True) -> str:
-    """The ``stripsynth analyze`` printout; ``errors=False`` leaves the errors out (the CLI
-    prints them to stderr, once)."""
+    """The ``stripsynth analyze`` printout.
+
+    Parameters
+    ----------
+    pipe : PipelineResult
+    errors : bool
+        Include the errors (False: the CLI prints them to stderr, once).
+
+    Returns
+    -------
+    str
+    """
     out = [f"{pipe.assembly.name}"]
     if pipe.aero is not None:
         a = pipe.aero
