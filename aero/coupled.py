@@ -40,7 +40,7 @@ from aero.blas import use_blas_threads
 from aero.chordwise import N_FLAP, N_MAIN, layout
 from aero.flap3d import KAPPA_STRIPS_PER_PANEL, flap_factors
 from aero.forces import Loads, SectionArrays, cross, effective_flap, flap_deflection
-from aero.influence import normalwash, relabel, velocity_along
+from aero.influence import normalwash, velocity_along
 from aero.vortex import model_constants
 from geometry.cache import LockedCache, digest
 from geometry.strips import Strips
@@ -104,26 +104,7 @@ def geometry_key(strips: Strips, sec: SectionArrays, *extra) -> bytes:
     """Hash of everything the factored system depends on: the strips' geometry, control chord
     fractions and control gains, which strips share a panel / surface / module (cores, flap
     groups), the section lift slopes and ``tau``, and ``extra`` (element counts, constants)."""
-    gains = [strips.control_gain[k] for k in sorted(strips.control_gain)]
-    return (
-        digest(
-            strips.r_a,
-            strips.r_b,
-            strips.chord,
-            strips.chord_vec,
-            strips.normal,
-            strips.span_vec,
-            strips.width,
-            strips.control_chord_fraction,
-            *gains,
-            relabel(strips.panel),
-            relabel(strips.surface),
-            relabel(strips.module),
-            sec.cla,
-            sec.tau,
-        )
-        + repr(extra).encode()
-    )
+    return digest(*flap3d.key_arrays(strips, sec)) + repr(extra).encode()
 
 
 _CACHE = LockedCache(8, name="factored systems")

@@ -43,32 +43,33 @@ _KAPPA = LockedCache(64, name="surface kappa")
 KAPPA_STRIPS_PER_PANEL: float | None = 48.0
 
 
-def surface_key(strips: Strips, sec, n_main: int, n_flap: int) -> bytes:
-    """Hash of everything one surface's ``kappa`` depends on: its strips' geometry arrays,
-    control chord fractions and gains, which strips share a panel / surface / module, section
-    lift slopes and
-    ``tau``, the element counts and the model constants."""
+def key_arrays(strips: Strips, sec: SectionArrays) -> list[np.ndarray]:
+    """What a solved system of ``strips`` depends on, for its cache key: the strips' geometry,
+    control chord fractions and control gains, which strips share a panel / surface / module
+    (cores, flap groups), the section lift slopes and ``tau``."""
     gains = [strips.control_gain[k] for k in sorted(strips.control_gain)]
-    return (
-        digest(
-            strips.r_a,
-            strips.r_b,
-            strips.chord,
-            strips.chord_vec,
-            strips.normal,
-            strips.span_vec,
-            strips.width,
-            strips.control_chord_fraction,
-            *gains,
-            relabel(strips.panel),
-            relabel(strips.surface),
-            relabel(strips.module),
-            sec.cla,
-            sec.tau,
-            np.array([n_main, n_flap]),
-        )
-        + model_constants()
-    )
+    return [
+        strips.r_a,
+        strips.r_b,
+        strips.chord,
+        strips.chord_vec,
+        strips.normal,
+        strips.span_vec,
+        strips.width,
+        strips.control_chord_fraction,
+        *gains,
+        relabel(strips.panel),
+        relabel(strips.surface),
+        relabel(strips.module),
+        sec.cla,
+        sec.tau,
+    ]
+
+
+def surface_key(strips: Strips, sec, n_main: int, n_flap: int) -> bytes:
+    """Hash of everything one surface's ``kappa`` depends on: :func:`key_arrays` of its
+    strips, the element counts and the model constants."""
+    return digest(*key_arrays(strips, sec), np.array([n_main, n_flap])) + model_constants()
 
 
 def surface_kappa(
