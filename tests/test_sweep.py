@@ -400,20 +400,16 @@ def test_resume_recomputes_nothing(swept):
     assert (out / "results.csv").read_bytes() == csv_before
 
 
+def _sweep_cli(kit_path: Path, out: Path) -> list[str]:
+    """``stripsynth sweep`` of ``kit_path`` into ``out`` on one worker, as a subprocess runs it."""
+    args = ["sweep", str(kit_path), "-o", str(out), "--workers", "1"]
+    return [sys.executable, "-m", "app.cli", *args]
+
+
 def test_sigkill_then_rerun_leaves_one_row_per_configuration(tmp_path):
     kit_path = _kit(tmp_path, SIX)
     out = tmp_path / "out"
-    cmd = [
-        sys.executable,
-        "-m",
-        "app.cli",
-        "sweep",
-        str(kit_path),
-        "-o",
-        str(out),
-        "--workers",
-        "1",
-    ]
+    cmd = _sweep_cli(kit_path, out)
     # its own session: the kill takes the pool's worker process with it, as a crash would
     proc = subprocess.Popen(
         cmd, env=ENV, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
@@ -490,17 +486,7 @@ def test_geometry_key_groups_configurations_that_share_strips(tmp_path):
 def test_a_dead_worker_is_one_line_exit_1_and_the_rows_stay(tmp_path):
     kit_path = _kit(tmp_path, SIX)
     out = tmp_path / "out"
-    cmd = [
-        sys.executable,
-        "-m",
-        "app.cli",
-        "sweep",
-        str(kit_path),
-        "-o",
-        str(out),
-        "--workers",
-        "1",
-    ]
+    cmd = _sweep_cli(kit_path, out)
     proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and len(list((out / "rows").glob("*.json"))) < 2:
