@@ -209,11 +209,31 @@ def camera_preset(
     margin: float = 1.06,
     body_to_world: np.ndarray | None = None,
 ) -> CameraPose:
-    """Camera for ``view`` framing world-space ``points`` (N, 3) at image ``aspect`` (w/h).
+    """Camera for a preset view framing points, so the aircraft fills the picture.
 
-    The camera looks along the preset direction; its target is moved sideways until the
-    points' projection is centred, and its distance is the smallest at which every point is
-    inside the frustum (times ``margin``), so the aircraft fills the picture."""
+    The camera looks along the preset direction; its target is moved sideways until the points'
+    projection is centred, and its distance is the smallest at which every point is inside the
+    frustum (times ``margin``).
+
+    Parameters
+    ----------
+    view : {"iso", "top", "front", "side"}
+    points : ndarray
+        (N, 3) world-space points to frame [m].
+    aspect : float
+        Image width / height.
+    fov : float, optional
+        Vertical field of view [rad] (default the preset's).
+    margin : float
+        Distance factor beyond the tightest frame.
+    body_to_world : ndarray, optional
+        (3, 3) body-to-world rotation of the preset directions (default the half turn about x,
+        as ``app.scene.BODY_TO_WORLD``).
+
+    Returns
+    -------
+    CameraPose
+    """
     if view not in _VIEW_DIRS:
         raise StripsynthError(f"unknown view '{view}' (choose from {', '.join(VIEWS)})")
     fov = PRESET_FOV[view] if fov is None else fov
@@ -560,8 +580,28 @@ def render_views(
     panel: bool = False,
     browser: Browser | None = None,
 ) -> dict[str, np.ndarray]:
-    """The app's page for an assembly as (H, W, 3) arrays, one per preset in ``views``, from
-    one app and one page (see :func:`screenshot`)."""
+    """The app's page for an assembly, one image per preset, from one app and one page.
+
+    Parameters
+    ----------
+    path_or_assembly : str, os.PathLike or Assembly
+        The assembly file (or a loaded assembly).
+    views : iterable of str
+        Presets ("iso", "top", "front", "side").
+    size : (int, int)
+        (width, height) of the page [px].
+    timeout : float
+        For the app's analysis and the stable frame [s].
+    panel : bool
+        Keep the GUI panel visible (the scene is framed beside it).
+    browser : Browser, optional
+        An open :class:`Browser` to reuse (default: one started and closed here).
+
+    Returns
+    -------
+    dict of str to ndarray
+        View -> (H, W, 3) uint8 RGB (see :func:`screenshot`).
+    """
     views = tuple(views)
     for view in views:
         if view not in VIEWS:
@@ -637,7 +677,27 @@ def render(
     panel: bool = False,
     browser: Browser | None = None,
 ) -> np.ndarray:
-    """The app's page for an assembly as an (H, W, 3) array: see :func:`screenshot`."""
+    """The app's page for an assembly as one image (see :func:`screenshot`).
+
+    Parameters
+    ----------
+    path_or_assembly : str, os.PathLike or Assembly
+        The assembly file (or a loaded assembly).
+    view : {"iso", "top", "front", "side"}
+    size : (int, int)
+        (width, height) of the page [px].
+    timeout : float
+        For the app's analysis and the stable frame [s].
+    panel : bool
+        Keep the GUI panel visible (the scene is framed beside it).
+    browser : Browser, optional
+        An open :class:`Browser` to reuse (default: one started and closed here).
+
+    Returns
+    -------
+    ndarray
+        (H, W, 3) uint8 RGB.
+    """
     return render_views(path_or_assembly, (view,), size, timeout, panel, browser)[view]
 
 
@@ -650,18 +710,52 @@ def screenshot(
     panel: bool = False,
     browser: Browser | None = None,
 ) -> Path:
-    """Render the app's scene for an assembly file (or :class:`Assembly`) to ``out_png``.
+    """Render the app's scene for an assembly to a PNG file.
 
     Starts the app on a free loopback port, opens it in headless Chromium, hides the toast (and
-    the control panel unless ``panel``), frames the aircraft with the ``view`` preset
-    (iso/top/front/side), waits for a stable frame, writes the PNG atomically and shuts
-    everything down, also on error.  ``browser`` reuses an open :class:`Browser`."""
+    the control panel unless ``panel``), frames the aircraft with the ``view`` preset, waits for
+    a stable frame, writes the PNG atomically and shuts everything down, also on error.
+
+    Parameters
+    ----------
+    path_or_assembly : str, os.PathLike or Assembly
+        The assembly file (or a loaded assembly).
+    out_png : str or os.PathLike
+    view : {"iso", "top", "front", "side"}
+    size : (int, int)
+        (width, height) of the page [px].
+    timeout : float
+        For the app's analysis and the stable frame [s].
+    panel : bool
+        Keep the GUI panel visible (the scene is framed beside it).
+    browser : Browser, optional
+        An open :class:`Browser` to reuse (default: one started and closed here).
+
+    Returns
+    -------
+    Path
+        ``out_png``.
+    """
     return write_png(render(path_or_assembly, view, size, timeout, panel, browser), out_png)
 
 
 def compare_images(a: np.ndarray, b: np.ndarray, threshold: int = 48) -> tuple[float, float]:
-    """``(mean absolute difference, fraction of pixels differing by more than threshold in
-    some channel)`` of two same-sized RGB images; a size mismatch counts as totally different."""
+    """How far two same-sized RGB images differ (a size mismatch counts as totally different).
+
+    Parameters
+    ----------
+    a, b : ndarray
+        (H, W, 3) uint8.
+    threshold : int
+        A pixel differs when some channel differs by more than this.
+
+    Returns
+    -------
+    mean_abs : float
+        Mean absolute difference (0-255).
+    fraction : float
+        Fraction of the pixels that differ.
+    """
     if a.shape != b.shape:
         return 255.0, 1.0
     d = np.abs(a[..., :3].astype(np.int16) - b[..., :3].astype(np.int16))

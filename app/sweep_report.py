@@ -51,8 +51,23 @@ def _png(fig) -> bytes:
 
 
 def axis_figure(kit: Kit, table: list[dict[str, Any]], column: str):
-    """Gains (top) and phase margins (bottom: nominal filled, worst corner hollow) of every
-    configuration against the axis ``column``, one colour per base; unsafe ones marked x."""
+    """Gains and phase margins of every configuration against one axis of the kit.
+
+    Gains on top, phase margins below (nominal filled, worst corner hollow), one colour per
+    base; unsafe configurations marked x.
+
+    Parameters
+    ----------
+    kit : Kit
+    table : list of dict
+        The sweep's rows (:func:`app.sweep.read_csv` types).
+    column : str
+        The axis column on the x axis.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(10, 6.5), layout="constrained")
@@ -137,7 +152,18 @@ def _cell(v: Any) -> str:
 def write_sweep_report(
     path: str | os.PathLike, kit: Kit, table: list[dict[str, Any]], cols: list[str]
 ) -> None:
-    """Write the sweep's ``report.html`` (see the module docstring)."""
+    """Write the sweep's ``report.html`` (see the module docstring).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The HTML file.
+    kit : Kit
+    table : list of dict
+        The sweep's rows.
+    cols : list of str
+        The table's columns, in order.
+    """
     n_ok = sum(bool(r["ok"]) for r in table)
     n_safe = sum(r["safe"] is True for r in table)
     n_unsafe = sum(r["safe"] is False for r in table)

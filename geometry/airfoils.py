@@ -19,7 +19,17 @@ AIRFOIL_DIR = ASSETS / "airfoils"
 
 
 def search_dirs(base_dir: str | Path | None = None) -> tuple[Path, ...]:
-    """Directories searched for ``<name>.dat``, most specific first."""
+    """Directories searched for ``<name>.dat``, most specific first.
+
+    Parameters
+    ----------
+    base_dir : str or Path, optional
+        The assembly file's directory (its own airfoil files come first).
+
+    Returns
+    -------
+    tuple of Path
+    """
     dirs: list[Path] = []
     if base_dir is not None:
         base = Path(base_dir)
@@ -29,7 +39,24 @@ def search_dirs(base_dir: str | Path | None = None) -> tuple[Path, ...]:
 
 
 def airfoil_path(name: str, base_dir: str | Path | None = None) -> Path:
-    """Path of the coordinate file for airfoil ``name``; :class:`AssemblyError` if none."""
+    """Path of the coordinate file of an airfoil.
+
+    Parameters
+    ----------
+    name : str
+        Airfoil name: the file stem of ``<name>.dat``.
+    base_dir : str or Path, optional
+        The assembly file's directory (its own airfoil files come first).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    AssemblyError
+        No such file in the search directories.
+    """
     for d in search_dirs(base_dir):
         p = d / f"{name}.dat"
         if p.is_file():
@@ -39,7 +66,18 @@ def airfoil_path(name: str, base_dir: str | Path | None = None) -> Path:
 
 
 def available_airfoils(base_dir: str | Path | None = None) -> tuple[str, ...]:
-    """Names of every airfoil file found in the search directories."""
+    """Names of every airfoil file found in the search directories.
+
+    Parameters
+    ----------
+    base_dir : str or Path, optional
+        The assembly file's directory (its own airfoil files come first).
+
+    Returns
+    -------
+    tuple of str
+        Sorted.
+    """
     names = {p.stem for d in search_dirs(base_dir) if d.is_dir() for p in d.glob("*.dat")}
     return tuple(sorted(names))
 
@@ -73,7 +111,20 @@ def _read(path: str, mtime: float) -> tuple[str, np.ndarray]:
 
 
 def load_coordinates(name: str, base_dir: str | Path | None = None) -> np.ndarray:
-    """(M, 2) points, Selig order (TE -> upper -> LE -> lower -> TE), normalised to unit chord."""
+    """An airfoil's coordinates, normalised to unit chord.
+
+    Parameters
+    ----------
+    name : str
+        Airfoil name: the file stem of ``<name>.dat``.
+    base_dir : str or Path, optional
+        The assembly file's directory (its own airfoil files come first).
+
+    Returns
+    -------
+    ndarray
+        (M, 2) points, Selig order (TE -> upper -> LE -> lower -> TE).
+    """
     p = airfoil_path(name, base_dir)
     _, pts = _read(str(p), p.stat().st_mtime)
     x0, x1 = pts[:, 0].min(), pts[:, 0].max()
@@ -82,7 +133,20 @@ def load_coordinates(name: str, base_dir: str | Path | None = None) -> np.ndarra
 
 
 def upper_lower(name: str, base_dir: str | Path | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Upper and lower surfaces, each (K, 2) ordered from the leading edge to the trailing edge."""
+    """Upper and lower surfaces of an airfoil, each ordered from the leading to the trailing edge.
+
+    Parameters
+    ----------
+    name : str
+        Airfoil name: the file stem of ``<name>.dat``.
+    base_dir : str or Path, optional
+        The assembly file's directory (its own airfoil files come first).
+
+    Returns
+    -------
+    upper, lower : ndarray
+        (K, 2) each, unit chord.
+    """
     pts = load_coordinates(name, base_dir)
     i_le = int(np.argmin(pts[:, 0]))
     upper = pts[: i_le + 1][::-1]
@@ -95,7 +159,22 @@ def upper_lower(name: str, base_dir: str | Path | None = None) -> tuple[np.ndarr
 def camber_thickness(
     name: str, base_dir: str | Path | None = None, n: int = 201
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(x, camber, thickness) on a cosine-spaced chord grid of ``n`` points (unit chord)."""
+    """Camber and thickness of an airfoil on a cosine-spaced chord grid.
+
+    Parameters
+    ----------
+    name : str
+        Airfoil name: the file stem of ``<name>.dat``.
+    base_dir : str or Path, optional
+        The assembly file's directory (its own airfoil files come first).
+    n : int
+        Grid points.
+
+    Returns
+    -------
+    x, camber, thickness : ndarray
+        (n,) each, fractions of the chord.
+    """
     upper, lower = upper_lower(name, base_dir)
     x = 0.5 * (1.0 - np.cos(np.linspace(0.0, np.pi, n)))
     yu = np.interp(x, upper[:, 0], upper[:, 1])

@@ -76,7 +76,22 @@ class ModuleType:
         return tuple(n for n, p in self.ports.items() if p.kind != "mount")
 
     def field_spec(self, path: str) -> FieldSpec:
-        """Spec of a dotted field path ("span", "horizontal.control.type"); KeyError if none."""
+        """Spec of a dotted field path.
+
+        Parameters
+        ----------
+        path : str
+            "span", "horizontal.control.type", ...
+
+        Returns
+        -------
+        FieldSpec
+
+        Raises
+        ------
+        KeyError
+            No such field.
+        """
         specs, spec = self.fields, None
         for part in path.split("."):
             if spec is not None and spec.type != "table":
@@ -131,7 +146,22 @@ def load_catalog() -> dict[str, ModuleType]:
 
 
 def module_type(name: str) -> ModuleType:
-    """The module type ``name``; :class:`AssemblyError` listing the known types if unknown."""
+    """One module type of the catalog.
+
+    Parameters
+    ----------
+    name : str
+        "wing_segment", "tail", ...
+
+    Returns
+    -------
+    ModuleType
+
+    Raises
+    ------
+    AssemblyError
+        Unknown type (the message lists the known ones).
+    """
     cat = load_catalog()
     if name not in cat:
         known = ", ".join(cat)
@@ -166,9 +196,22 @@ def _merge(specs: dict[str, FieldSpec], overrides: dict[str, Any]) -> dict[str, 
 
 
 def resolve_params(type_name: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
-    """Every field of ``type_name``: catalog defaults deep-merged with ``overrides`` (file units,
-    floats as float).  An optional table (a segment's ``control``) is None unless overridden,
-    then filled with its defaults."""
+    """Every field of a module type: catalog defaults deep-merged with the overrides.
+
+    An optional table (a segment's ``control``) is None unless overridden, then filled with its
+    defaults.
+
+    Parameters
+    ----------
+    type_name : str
+    overrides : dict, optional
+        The module's parameters from the file.
+
+    Returns
+    -------
+    dict
+        In file units (m, kg, deg), floats as float.
+    """
     mt = module_type(type_name)
     return _merge(mt.fields, copy.deepcopy(overrides or {}))
 
@@ -228,8 +271,22 @@ def _check_table(specs, d: dict, prefix: str, type_name: str, base_dir) -> None:
 def check_params(
     type_name: str, overrides: dict[str, Any], base_dir: str | Path | None = None
 ) -> None:
-    """Raise :class:`AssemblyError` (naming the dotted field) for an unknown field, wrong type,
-    out-of-range value, disallowed choice or unknown airfoil in ``overrides``."""
+    """Check a module's parameter overrides against the catalog.
+
+    Parameters
+    ----------
+    type_name : str
+    overrides : dict
+        The module's parameters from the file.
+    base_dir : str or Path, optional
+        Where the assembly's own airfoil files live.
+
+    Raises
+    ------
+    AssemblyError
+        Naming the dotted field: unknown field, wrong type, out-of-range value, disallowed
+        choice or unknown airfoil.
+    """
     mt = module_type(type_name)
     _check_table(mt.fields, overrides, "", type_name, base_dir)
 
