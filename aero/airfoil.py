@@ -89,13 +89,24 @@ def _stall_estimate(alpha_l0: float, alpha_ideal: float, thickness: float):
 
 
 def thin_airfoil(name: str, base_dir: str | Path | None = None) -> SectionData:
-    """Inviscid thin-airfoil section data from the camber line of airfoil ``name``'s file.
+    """Inviscid thin-airfoil section data from the camber line of an airfoil file.
 
     ``cl_alpha = 2 pi`` /rad; ``cl0 = -2 pi alpha_L0`` with the Glauert zero-lift angle
     ``alpha_L0`` (rad, from the file's x axis); ``cm0 = pi/4 (A2 - A1)`` about c/4 (independent
     of alpha in this theory); ``cd0 = cd1 = cd2 = 0`` (no profile drag); ``thickness`` the
     maximum t/c; valid alpha range and ``cl_max`` from the heuristic in :func:`_stall_estimate`.
     Works for any Selig or Lednicer file, symmetric or cambered.
+
+    Parameters
+    ----------
+    name : str
+        The airfoil (file stem).
+    base_dir : str or Path, optional
+        The assembly file's directory (its own airfoil files come first).
+
+    Returns
+    -------
+    SectionData
     """
     path = airfoil_path(name, base_dir)
     return _thin_cached(name, str(path), path.stat().st_mtime)
@@ -172,7 +183,23 @@ def _load_polar(path: str, mtime: float, dat_path: str, dat_mtime: float) -> dic
 
 
 def load_polar(name: str, base_dir: str | Path | None = None) -> dict:
-    """The parsed polar document of airfoil ``name`` (:class:`MissingPolarError` if none)."""
+    """The parsed polar document of an airfoil (``<name>.polar.json``).
+
+    Parameters
+    ----------
+    name : str
+    base_dir : str or Path, optional
+        The assembly file's directory (its own airfoil files come first).
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    MissingPolarError
+        The airfoil has no polar file.
+    """
     dat = airfoil_path(name, base_dir)
     pol = polar_path(dat)
     if not pol.is_file():
@@ -189,12 +216,28 @@ def _re_text(re: float) -> str:
 
 
 def viscous(name: str, reynolds: float, base_dir: str | Path | None = None) -> SectionData:
-    """Viscous section data of airfoil ``name`` at chord Reynolds number ``reynolds``.
+    """Viscous section data of an airfoil at a chord Reynolds number.
 
     Each coefficient is interpolated linearly in ``log10(Re)`` between the stored rows (so the
     result equals a row exactly on the grid and is continuous between), and held at the end row
-    outside the grid — ``source`` then says ``clamped``.  :class:`MissingPolarError` if the
-    airfoil has no (current) polar file.
+    outside the grid; ``source`` then says ``clamped``.
+
+    Parameters
+    ----------
+    name : str
+    reynolds : float
+        Chord Reynolds number.
+    base_dir : str or Path, optional
+        The assembly file's directory (its own airfoil files come first).
+
+    Returns
+    -------
+    SectionData
+
+    Raises
+    ------
+    MissingPolarError
+        The airfoil has no (current) polar file.
     """
     doc = load_polar(name, base_dir)
     re_grid, table = doc["_re"], doc["_table"]
@@ -231,13 +274,26 @@ def section_data(
     inviscid: bool = False,
     base_dir: str | Path | None = None,
 ) -> tuple[SectionData, str | None]:
-    """Section data of airfoil ``name`` and a warning (or None).
+    """Section data of an airfoil, and a warning (or None).
 
-    ``inviscid=True`` -> :func:`thin_airfoil`.  Otherwise the stored viscous polar at
-    ``reynolds`` (rounded to 3 significant figures, so strips of nearly equal chord share one
-    cache entry); if the airfoil has no usable polar file, thin-airfoil data and a warning saying
-    so — a user-dropped coordinate file always works.  Cached by (file path, mtime, rounded Re),
-    so editing a file is picked up.
+    ``inviscid=True``: :func:`thin_airfoil`.  Otherwise the stored viscous polar at ``reynolds``
+    (rounded to 3 significant figures, so strips of nearly equal chord share one cache entry);
+    if the airfoil has no usable polar file, thin-airfoil data and a warning saying so (a
+    user-dropped coordinate file always works).  Cached by (file path, mtime, rounded Re), so
+    editing a file is picked up.
+
+    Parameters
+    ----------
+    name : str
+    reynolds : float, optional
+        Chord Reynolds number (needed unless ``inviscid``).
+    inviscid : bool
+    base_dir : str or Path, optional
+        The assembly file's directory (its own airfoil files come first).
+
+    Returns
+    -------
+    (SectionData, str or None)
     """
     dat = airfoil_path(name, base_dir)
     if inviscid:

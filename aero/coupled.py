@@ -193,7 +193,24 @@ class CoupledModel:
     def evaluate(
         self, vel: np.ndarray, omega: np.ndarray, controls: np.ndarray, detail: bool = False
     ) -> Loads:
-        """Forces and moments about the CG for B states (see :mod:`aero.forces`)."""
+        """Forces and moments about the CG for a batch of states (see :mod:`aero.forces`).
+
+        Parameters
+        ----------
+        vel : ndarray
+            (B, 3) velocity of the aircraft through the air, body axes [m/s].
+        omega : ndarray
+            (B, 3) body rates [rad/s].
+        controls : ndarray
+            (B, K) control inputs [rad], in ``self.inputs`` order.
+        detail : bool
+            Also the per-strip arrays (cl, alpha, forces, lift per span).
+
+        Returns
+        -------
+        Loads
+            Force [N] and moment about the CG [N m], body axes, (B, 3) each.
+        """
         st, sec, el, rho = self.strips, self.sec, self.el, self.density
         vel = np.atleast_2d(vel)
         omega = np.atleast_2d(omega)

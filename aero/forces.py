@@ -61,7 +61,22 @@ class SectionArrays:
 def section_arrays(
     strips: Strips, sections: list[SectionData], inviscid: bool = False
 ) -> SectionArrays:
-    """Gather ``sections[i]`` (one per strip) into arrays; flap theory from the chord fraction."""
+    """Gather per-strip section data into arrays; flap theory from the chord fraction.
+
+    Parameters
+    ----------
+    strips : Strips
+    sections : list of SectionData
+        One per strip.
+    inviscid : bool
+        No profile drag.
+
+    Returns
+    -------
+    SectionArrays
+        (N,) arrays: cl0, lift slope [1/rad], cm0, drag polar, flap effectiveness and moment
+        derivative [1/rad], valid alpha range [rad]; the (K, N) control gains.
+    """
 
     uniq: dict[int, int] = {}
     which = np.array([uniq.setdefault(id(s), len(uniq)) for s in sections], dtype=int)
