@@ -427,7 +427,7 @@ def _markdown(
     synth_pngs: dict[str, str],
     params_texts: dict[str, tuple[str, str]],
 ) -> str:
-    from app.summary import aircraft_text, derivatives_text, gains_text, modes_text
+    from app.summary import aircraft_text, derivatives_text, modes_text
 
     try:
         from importlib.metadata import version
@@ -487,25 +487,40 @@ def _markdown(
         "",
     ]
     if synth is not None:
-        md += [
-            "## Rate-loop gains",
-            "",
-            f"PX4 units, valid at the trim airspeed {synth.airspeed:.1f} m/s; actuator time "
-            f"constant {synth.actuator_tau * 1000:.0f} ms, sample time "
-            f"{synth.sample_time * 1000:.1f} ms.",
-            "",
-            gains_text(synth, markdown=True),
-            "",
-        ]
-        captions = {
-            "steps": "Step responses (rate command, response, the worst corners faint; deflection "
-            "with its limit; the 10 % moment disturbance)",
-            "tradeoff": "Peak deflection against the loop's crossover (integral gain scaled)",
-            "poles": "Closed-loop poles",
-        }
-        for key, name in synth_pngs.items():
-            md += [f"### {captions[key]}", "", f"![{captions[key]}]({name})", ""]
-    verdict = pipe.safety
+        md += _gains_section(synth, synth_pngs)
+    md += _gate_section(pipe.safety, params_texts)
+    md += ["@@FLIGHT@@", "## Run", "", "Stage times: @@TIMINGS@@.", ""]
+    return "\n".join(md)
+
+
+def _gains_section(synth, synth_pngs: dict[str, str]) -> list[str]:
+    """Markdown lines of the "Rate-loop gains" section and its figures."""
+    from app.summary import gains_text
+
+    md = [
+        "## Rate-loop gains",
+        "",
+        f"PX4 units, valid at the trim airspeed {synth.airspeed:.1f} m/s; actuator time "
+        f"constant {synth.actuator_tau * 1000:.0f} ms, sample time "
+        f"{synth.sample_time * 1000:.1f} ms.",
+        "",
+        gains_text(synth, markdown=True),
+        "",
+    ]
+    captions = {
+        "steps": "Step responses (rate command, response, the worst corners faint; deflection "
+        "with its limit; the 10 % moment disturbance)",
+        "tradeoff": "Peak deflection against the loop's crossover (integral gain scaled)",
+        "poles": "Closed-loop poles",
+    }
+    for key, name in synth_pngs.items():
+        md += [f"### {captions[key]}", "", f"![{captions[key]}]({name})", ""]
+    return md
+
+
+def _gate_section(verdict, params_texts: dict[str, tuple[str, str]]) -> list[str]:
+    """Markdown lines of the safety gate's refusal and warnings, and the parameter files."""
+    md: list[str] = []
     if not verdict.safe:
         md += ["## Export refused by the safety gate", ""]
         md += [f"- {r}" for r in verdict.reasons]
@@ -522,8 +537,7 @@ def _markdown(
         for key, (name, text) in params_texts.items():
             label = "PX4 / QGroundControl" if key == "px4" else "ArduPilot"
             md += [f"{label}: [{name}]({name})", "", "```", text.rstrip("\n"), "```", ""]
-    md += ["@@FLIGHT@@", "## Run", "", "Stage times: @@TIMINGS@@.", ""]
-    return "\n".join(md)
+    return md
 
 
 def _flight_section(pipe: PipelineResult, figure) -> str:
