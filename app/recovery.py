@@ -57,6 +57,17 @@ class RecoveryStore:
         self.dir = Path(directory) if directory is not None else default_dir()
 
     def path_for(self, original: str | os.PathLike | None) -> Path:
+        """Where the recovery of a file is written: ``<stem>-<hash of its path>.recovery.toml``.
+
+        Parameters
+        ----------
+        original : str or os.PathLike or None
+            The assembly file being edited (None: a design without a file yet).
+
+        Returns
+        -------
+        Path
+        """
         if original is None:
             return self.dir / "untitled.recovery.toml"
         p = Path(original).resolve()
@@ -64,7 +75,19 @@ class RecoveryStore:
         return self.dir / f"{p.stem}-{h}.recovery.toml"
 
     def write(self, text: str, original: str | os.PathLike | None) -> Path:
-        """Atomically write ``text`` (assembly TOML) as the recovery of ``original``."""
+        """Atomically write assembly TOML as the recovery of a file (mode 0600).
+
+        Parameters
+        ----------
+        text : str
+            The assembly TOML.
+        original : str or os.PathLike or None
+            The assembly file being edited (None: a design without a file yet).
+
+        Returns
+        -------
+        Path
+        """
         target = self.path_for(original)
         self.dir.mkdir(mode=0o700, parents=True, exist_ok=True)
         orig = str(Path(original).resolve()) if original is not None else "<untitled>"
@@ -72,13 +95,30 @@ class RecoveryStore:
         return atomic_write(target, head + text, mode=0o600)
 
     def remove(self, original: str | os.PathLike | None) -> None:
+        """Delete the recovery of a file, if there is one.
+
+        Parameters
+        ----------
+        original : str or os.PathLike or None
+            The assembly file being edited (None: a design without a file yet).
+        """
         try:
             self.path_for(original).unlink()
         except FileNotFoundError:
             pass
 
     def find(self, original: str | os.PathLike | None) -> Recovery | None:
-        """The recovery file of ``original`` if there is one."""
+        """The recovery file of a file, if there is one.
+
+        Parameters
+        ----------
+        original : str or os.PathLike or None
+            The assembly file being edited (None: a design without a file yet).
+
+        Returns
+        -------
+        Recovery or None
+        """
         p = self.path_for(original)
         if not p.is_file():
             return None

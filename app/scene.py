@@ -70,7 +70,20 @@ STRIP_FILL = 0.7
 
 
 def quat_about(axis: np.ndarray, angle: float) -> tuple[float, float, float, float]:
-    """Quaternion (w, x, y, z) of a right-hand rotation by ``angle`` [rad] about ``axis``."""
+    """Quaternion of a right-hand rotation about an axis.
+
+    Parameters
+    ----------
+    axis : ndarray
+        (3,) the axis (normalised here).
+    angle : float
+        [rad].
+
+    Returns
+    -------
+    (float, float, float, float)
+        (w, x, y, z).
+    """
     k = np.asarray(axis, float)
     k = k / np.linalg.norm(k)
     s = math.sin(angle / 2.0)
@@ -78,7 +91,20 @@ def quat_about(axis: np.ndarray, angle: float) -> tuple[float, float, float, flo
 
 
 def cl_colors(cl: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """(N, 3) uint8 colours of ``cl`` on a blue -> green -> yellow -> red ramp over lo..hi."""
+    """Colours of section lift coefficients on a blue -> green -> yellow -> red ramp.
+
+    Parameters
+    ----------
+    cl : ndarray
+        (N,) lift coefficients.
+    lo, hi : float
+        The ramp's ends.
+
+    Returns
+    -------
+    ndarray
+        (N, 3) uint8 RGB.
+    """
     stops = np.array(
         [[40, 60, 230], [0, 190, 230], [40, 200, 60], [250, 210, 0], [230, 30, 30]], float
     )
@@ -89,7 +115,19 @@ def cl_colors(cl: np.ndarray, lo: float, hi: float) -> np.ndarray:
 
 
 def legend_html(lo: float, hi: float, stale: bool) -> str:
-    """The strip colour legend (a CSS gradient with the cl range)."""
+    """The strip colour legend (a CSS gradient with the cl range).
+
+    Parameters
+    ----------
+    lo, hi : float
+        The cl range.
+    stale : bool
+        Mark it stale (the colours are of the last valid analysis).
+
+    Returns
+    -------
+    str
+    """
     ramp = "rgb(40,60,230),rgb(0,190,230),rgb(40,200,60),rgb(250,210,0),rgb(230,30,30)"
     note = " (stale)" if stale else ""
     return (
@@ -361,10 +399,31 @@ def _same(a: tuple, b: tuple) -> bool:
 
 
 def world_to_body(v) -> np.ndarray:
+    """A viser world vector in body axes (the inverse of :data:`BODY_TO_WORLD`).
+
+    Parameters
+    ----------
+    v : array_like
+        (3,).
+
+    Returns
+    -------
+    ndarray
+    """
     return BODY_TO_WORLD.T @ np.asarray(v, float)
 
 
 def aircraft_meshes(aircraft: Aircraft) -> dict[str, ModuleMesh]:
+    """The meshes the scene draws, per module (:func:`geometry.mesh.module_meshes`).
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+
+    Returns
+    -------
+    dict of str to ModuleMesh
+    """
     from geometry.mesh import module_meshes
 
     return module_meshes(aircraft, include_detached=True)

@@ -46,8 +46,18 @@ def _is_bundled(path: Path) -> bool:
 
 
 def default_workspace(opened: str | os.PathLike | None) -> Path:
-    """The directory of ``opened`` (an assembly file), or :func:`data_dir` for none or a
-    bundled example."""
+    """The directory browser saves go to by default.
+
+    Parameters
+    ----------
+    opened : str or os.PathLike or None
+        The assembly file opened.
+
+    Returns
+    -------
+    Path
+        Its directory, or :func:`data_dir` for none or a bundled example.
+    """
     if opened is None or _is_bundled(Path(opened)):
         return data_dir()
     return Path(opened).resolve().parent
@@ -61,7 +71,19 @@ class Workspace:
 
     @classmethod
     def for_file(cls, opened: str | os.PathLike | None, root: str | os.PathLike | None = None):
-        """``root`` if given (it must be an existing directory), else the default."""
+        """The workspace for an opened file.
+
+        Parameters
+        ----------
+        opened : str or os.PathLike or None
+            The assembly file opened.
+        root : str or os.PathLike, optional
+            The workspace (it must be an existing directory); default :func:`default_workspace`.
+
+        Returns
+        -------
+        Workspace
+        """
         if root is None:
             return cls(default_workspace(opened))
         p = Path(root).expanduser()
@@ -70,15 +92,38 @@ class Workspace:
         return cls(p.resolve())
 
     def contains(self, path: str | os.PathLike | None) -> bool:
-        """``path`` is a file directly in the workspace (symlinks resolved)."""
+        """Whether a path is a file directly in the workspace (symlinks resolved).
+
+        Parameters
+        ----------
+        path : str or os.PathLike or None
+
+        Returns
+        -------
+        bool
+        """
         if path is None:
             return False
         return Path(path).resolve().parent == self.root.resolve()
 
     def target(self, name: str) -> Path:
-        """The path a "Save as" of ``name`` writes: ``root/name`` (``.toml`` appended when the
-        name has no suffix). Raises :class:`WorkspaceError` for anything that is not a plain
-        file name in the workspace."""
+        """The path a "Save as" of a file name writes.
+
+        Parameters
+        ----------
+        name : str
+            A plain file name; ``.toml`` is appended when it has no suffix.
+
+        Returns
+        -------
+        Path
+            ``root / name``.
+
+        Raises
+        ------
+        WorkspaceError
+            Anything that is not a plain file name in the workspace.
+        """
         name = name.strip()
         if not name:
             raise WorkspaceError("type a file name (e.g. my_plane.toml) into 'Save as name' first")
@@ -105,7 +150,22 @@ class Workspace:
         return path
 
     def check_save(self, path: str | os.PathLike | None) -> Path:
-        """The opened file, if "Save" may overwrite it (it lies in the workspace)."""
+        """The opened file, if "Save" may overwrite it (it lies in the workspace).
+
+        Parameters
+        ----------
+        path : str or os.PathLike or None
+            The opened file.
+
+        Returns
+        -------
+        Path
+
+        Raises
+        ------
+        WorkspaceError
+            No file yet, or one outside the workspace (or a symlink): use Save as.
+        """
         if path is None:
             raise WorkspaceError("the assembly has no file yet: use Save as")
         if not self.contains(path) or Path(path).is_symlink():
