@@ -47,7 +47,6 @@ TURBULENCE = {"light": (25.0, 3), "moderate": (50.0, 4), "severe": (75.0, 6)}
 TURB_MILSPEC = 3  # FGWinds::ttMilspec
 AT_LIMIT_DEG = 0.05  # a surface within this of its travel limit counts as at the limit
 AXIS_INDEX = {"roll": 0, "pitch": 1, "yaw": 2}
-AGL_FT = 100.0 / FT  # height above the terrain of reset00.xml (aero.jsbsim_model.AGL_M)
 
 
 class FlightError(StripsynthError):
@@ -338,6 +337,8 @@ class Simulator:
             ``FGWinds::Turbulence(in.AltitudeASL)``, so at the design altitude it would see a height
             of 0 over terrain below sea level).
         """
+        from aero.jsbsim_model import AGL_M
+
         fdm = self.fdm
         fdm["atmosphere/turb-type"] = 0
         fdm["fcs/aileron-cmd-norm"] = fdm["fcs/elevator-cmd-norm"] = 0.0
@@ -346,7 +347,7 @@ class Simulator:
             fdm.reset_to_initial_conditions(0)
             h, ground = self._ic
             if raised:
-                h, ground = h + AGL_FT, h
+                h, ground = h + AGL_M / FT, h
             fdm["ic/terrain-elevation-ft"] = ground
             fdm["ic/h-sl-ft"] = h
             fdm.run_ic()
