@@ -17,7 +17,7 @@ from the strips (so it changes as modules are added):
   collocation point (the generalised 3/4-chord point, which gives thin-airfoil theory's
   pitch-rate lift), with the section moments of :mod:`aero.forces`.
 
-Known accuracy against AVL (issue 3): 50-85 % off on Cl_p and Cl_delta_a (no spanwise
+Known accuracy against AVL (docs/validation.md): 50-85 % off on Cl_p and Cl_delta_a (no spanwise
 induction) and ~70 % on a V-tail's sideslip/yaw terms; kept to compare with the source study.
 """
 
@@ -100,8 +100,18 @@ class ClassicModel:
         ``(B,6) @ (6,kN)`` products of the state ``(vel, omega)``; the totals are one
         ``(B,3N) @ (3N,6)`` product of per-strip coefficients with fixed vectors."""
         st = self.strips
-        key = digest(st.r_qc, st.normal, st.chord_vec, st.span_vec, st.chord, self.r_col,
-                      self.cg, self.sec.cla, self.in_wash, self.wing_surface)  # fmt: skip
+        key = digest(
+            st.r_qc,
+            st.normal,
+            st.chord_vec,
+            st.span_vec,
+            st.chord,
+            self.r_col,
+            self.cg,
+            self.sec.cla,
+            self.in_wash,
+            self.wing_surface,
+        )
         maps = _MAPS.get_or_compute(key, self._maps)
         for k, v in maps.items():
             setattr(self, k, v)
@@ -117,11 +127,16 @@ class ClassicModel:
         rel = st.r_qc - self.cg
         zero = np.zeros_like(t1)
         iw = np.flatnonzero(self.in_wash) if self.wing_surface >= 0 else np.zeros(0, int)
-        fm = np.concatenate([np.concatenate([t1, t2, zero]),
-                             np.concatenate([cross(rel, t1), cross(rel, t2), st.span_vec])],
-                            axis=1)  # fmt: skip
+        fm = np.concatenate(
+            [
+                np.concatenate([t1, t2, zero]),
+                np.concatenate([cross(rel, t1), cross(rel, t2), st.span_vec]),
+            ],
+            axis=1,
+        )
         return {
-            "_t1": t1, "_t2": t2,
+            "_t1": t1,
+            "_t2": t2,
             "_m_col": velocity_maps(self.r_col, self.cg, [st.normal, st.chord_vec]),
             "_m_qc": velocity_maps(st.r_qc, self.cg, [t1, t2]),
             "_fm": fm,
@@ -130,13 +145,31 @@ class ClassicModel:
             # strips in the wing's downwash, the directions it is projected on there (3, 4 nw)
             "_iw": iw,
             "_wash_dirs": np.ascontiguousarray(
-                np.concatenate([st.normal[iw], st.chord_vec[iw], t1[iw], t2[iw]]).T),
-        }  # fmt: skip
+                np.concatenate([st.normal[iw], st.chord_vec[iw], t1[iw], t2[iw]]).T
+            ),
+        }
 
     def evaluate(
         self, vel: np.ndarray, omega: np.ndarray, controls: np.ndarray, detail: bool = False
     ) -> Loads:
-        """Forces and moments about the CG for B states (see :mod:`aero.forces`)."""
+        """Forces and moments about the CG for a batch of states (see :mod:`aero.forces`).
+
+        Parameters
+        ----------
+        vel : ndarray
+            (B, 3) velocity of the aircraft through the air, body axes [m/s].
+        omega : ndarray
+            (B, 3) body rates [rad/s].
+        controls : ndarray
+            (B, K) control inputs [rad], in ``self.inputs`` order.
+        detail : bool
+            Also the per-strip arrays (cl, alpha, forces, lift per span).
+
+        Returns
+        -------
+        Loads
+            Force [N] and moment about the CG [N m], body axes, (B, 3) each.
+        """
         if not hasattr(self, "_fm"):
             use_blas_threads()  # small products: one BLAS thread (aero.blas)
             self._prepare()

@@ -40,7 +40,7 @@ from aero.blas import use_blas_threads
 from aero.chordwise import N_FLAP, N_MAIN, layout
 from aero.flap3d import KAPPA_STRIPS_PER_PANEL, flap_factors
 from aero.forces import Loads, SectionArrays, cross, effective_flap, flap_deflection
-from aero.influence import normalwash, relabel, velocity_along
+from aero.influence import normalwash, velocity_along
 from aero.vortex import model_constants
 from geometry.cache import LockedCache, digest
 from geometry.strips import Strips
@@ -89,19 +89,22 @@ def build_elements(
     kappa = flap_factors(strips, sec, n_main, n_flap)
     t1, t2 = plane_basis(strips)
     v1, v2 = velocity_along(strips, np.arange(strips.n), idx, r_a, r_b, strips.r_qc, [t1, t2])
-    return Elements(r_col=r_col, flap_weight=fw * kappa, kappa=kappa, lu=lu,
-                    vt=np.concatenate([v1, v2]), t1=t1, t2=t2)  # fmt: skip
+    return Elements(
+        r_col=r_col,
+        flap_weight=fw * kappa,
+        kappa=kappa,
+        lu=lu,
+        vt=np.concatenate([v1, v2]),
+        t1=t1,
+        t2=t2,
+    )
 
 
 def geometry_key(strips: Strips, sec: SectionArrays, *extra) -> bytes:
     """Hash of everything the factored system depends on: the strips' geometry, control chord
     fractions and control gains, which strips share a panel / surface / module (cores, flap
     groups), the section lift slopes and ``tau``, and ``extra`` (element counts, constants)."""
-    gains = [strips.control_gain[k] for k in sorted(strips.control_gain)]
-    return digest(strips.r_a, strips.r_b, strips.chord, strips.chord_vec, strips.normal,
-                  strips.span_vec, strips.width, strips.control_chord_fraction, *gains,
-                  relabel(strips.panel), relabel(strips.surface), relabel(strips.module),
-                  sec.cla, sec.tau) + repr(extra).encode()  # fmt: skip
+    return digest(*flap3d.key_arrays(strips, sec)) + repr(extra).encode()
 
 
 _CACHE = LockedCache(8, name="factored systems")
@@ -172,11 +175,15 @@ class CoupledModel:
         rel = st.r_qc - self.cg
         zero = np.zeros_like(t1)
         # rows: rho G a1, rho G a2 (Kutta-Joukowski), D a1, D a2 (profile drag), section moment
-        self._fm = np.concatenate([
-            np.concatenate([c1, c2, t1, t2, zero]),
-            np.concatenate([cross(rel, c1), cross(rel, c2), cross(rel, t1), cross(rel, t2),
-                            st.span_vec]),
-        ], axis=1)  # fmt: skip
+        self._fm = np.concatenate(
+            [
+                np.concatenate([c1, c2, t1, t2, zero]),
+                np.concatenate(
+                    [cross(rel, c1), cross(rel, c2), cross(rel, t1), cross(rel, t2), st.span_vec]
+                ),
+            ],
+            axis=1,
+        )
         self._cn = cross(st.chord_vec, st.normal).T  # omega . (c x n) = (omega x c) . n
         self._c1, self._c2 = c1, c2
         self._alpha_l0 = sec.alpha_l0
@@ -186,7 +193,24 @@ class CoupledModel:
     def evaluate(
         self, vel: np.ndarray, omega: np.ndarray, controls: np.ndarray, detail: bool = False
     ) -> Loads:
-        """Forces and moments about the CG for B states (see :mod:`aero.forces`)."""
+        """Forces and moments about the CG for a batch of states (see :mod:`aero.forces`).
+
+        Parameters
+        ----------
+        vel : ndarray
+            (B, 3) velocity of the aircraft through the air, body axes [m/s].
+        omega : ndarray
+            (B, 3) body rates [rad/s].
+        controls : ndarray
+            (B, K) control inputs [rad], in ``self.inputs`` order.
+        detail : bool
+            Also the per-strip arrays (cl, alpha, forces, lift per span).
+
+        Returns
+        -------
+        Loads
+            Force [N] and moment about the CG [N m], body axes, (B, 3) each.
+        """
         st, sec, el, rho = self.strips, self.sec, self.el, self.density
         vel = np.atleast_2d(vel)
         omega = np.atleast_2d(omega)

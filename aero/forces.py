@@ -22,7 +22,7 @@ velocity vary linearly along the chord, ``alpha(x) = alpha_0 + eps x/c`` with
 ``A1 = eps/2``, ``A2 = 0``, so ``cl = pi (2 A0 + A1) = 2 pi alpha(3c/4)`` (the lift is that of
 the 3/4-chord angle: the collocation point captures it) and ``cm_c/4 = pi/4 (A2 - A1) =
 -pi eps/8``, scaled here by ``cl_alpha / 2 pi``.  Nose-up pitch on a wing gives ``eps > 0`` and
-a nose-down section moment (pitch damping); ``tests/test_aero_forces.py`` checks the sign.
+a nose-down section moment (pitch damping); ``tests/test_aero_core.py`` checks the sign.
 """
 
 from __future__ import annotations
@@ -61,7 +61,22 @@ class SectionArrays:
 def section_arrays(
     strips: Strips, sections: list[SectionData], inviscid: bool = False
 ) -> SectionArrays:
-    """Gather ``sections[i]`` (one per strip) into arrays; flap theory from the chord fraction."""
+    """Gather per-strip section data into arrays; flap theory from the chord fraction.
+
+    Parameters
+    ----------
+    strips : Strips
+    sections : list of SectionData
+        One per strip.
+    inviscid : bool
+        No profile drag.
+
+    Returns
+    -------
+    SectionArrays
+        (N,) arrays: cl0, lift slope [1/rad], cm0, drag polar, flap effectiveness and moment
+        derivative [1/rad], valid alpha range [rad]; the (K, N) control gains.
+    """
 
     uniq: dict[int, int] = {}
     which = np.array([uniq.setdefault(id(s), len(uniq)) for s in sections], dtype=int)

@@ -62,8 +62,24 @@ class AeroTables:
     def coefficients(
         self, alpha_deg: float, beta_deg: float = 0.0, controls_deg: dict[str, float] | None = None
     ) -> dict[str, float]:
-        """The coefficients the tables give at one state without rates (bilinear, like JSBSim's
-        table lookup), for checks against the strip model."""  # fmt: skip
+        """The coefficients the tables give at one state without rates.
+
+        Bilinear interpolation, like JSBSim's table lookup, for checks against the strip model.
+
+        Parameters
+        ----------
+        alpha_deg : float
+            [deg].
+        beta_deg : float
+            [deg].
+        controls_deg : dict of str to float, optional
+            Control input -> deflection [deg].
+
+        Returns
+        -------
+        dict of str to float
+            "CX", "CY", "CZ", "Cl", "Cm", "Cn" (body axes).
+        """
         from scipy.interpolate import RegularGridInterpolator
 
         out = {}
@@ -71,22 +87,38 @@ class AeroTables:
             f = RegularGridInterpolator((self.alpha_deg, self.beta_deg), self.static[c])
             v = float(f([[alpha_deg, beta_deg]])[0])
             for k, d in (controls_deg or {}).items():
-                g = RegularGridInterpolator((self.alpha_deg, self.control_deg[k]),
-                                            self.control[k][c])  # fmt: skip
+                g = RegularGridInterpolator(
+                    (self.alpha_deg, self.control_deg[k]), self.control[k][c]
+                )
                 v += float(g([[alpha_deg, d]])[0])
             out[c] = v
         return out
 
 
 def evaluator(aero: AeroResult, altitude: float = 0.0):
-    """The 3D model ``aero`` was computed with (same strips, sections, CG and density)."""
+    """The 3D model an analysis was computed with (same strips, sections, CG and density).
+
+    Parameters
+    ----------
+    aero : AeroResult
+        The analysis (aircraft, strips, trim, mass, density, airspeed).
+    altitude : float
+        [m] (the sections' Reynolds numbers).
+
+    Returns
+    -------
+    model : CoupledModel or ClassicModel
+    per : list of SectionData
+        Section data of each strip, as the analysis used them.
+    """
     from aero.analysis import surface_sections
     from aero.classic import ClassicModel
     from aero.coupled import CoupledModel
     from aero.forces import section_arrays
 
-    per, _, _, _ = surface_sections(aero.aircraft, aero.strips, aero.airspeed, aero.density,
-                                    aero.inviscid, altitude)  # fmt: skip
+    per, _, _, _ = surface_sections(
+        aero.aircraft, aero.strips, aero.airspeed, aero.density, aero.inviscid, altitude
+    )
     sec = section_arrays(aero.strips, per, aero.inviscid)
     if aero.model == "coupled":
         model = CoupledModel(aero.strips, sec, aero.mass.cg, aero.density, *aero.extra["chordwise"])
@@ -148,7 +180,30 @@ def _stall_increments(per: list[SectionData], base_dir, a_att: np.ndarray, cl: n
 
 
 def evaluate_states(aero: AeroResult, model, per, vel, omega, controls, stall: bool = True):
-    """Body force [N] and moment about the CG [N m] (B,3) of the strip model with section stall."""
+    """Body force and moment of the strip model with section stall, for a batch of states.
+
+    Parameters
+    ----------
+    aero : AeroResult
+        The analysis (aircraft, strips, trim, mass, density, airspeed).
+    model : CoupledModel or ClassicModel
+        From :func:`evaluator`.
+    per : list of SectionData
+        From :func:`evaluator`.
+    vel : ndarray
+        (B, 3) body-axis velocities [m/s].
+    omega : ndarray
+        (B, 3) body rates [rad/s].
+    controls : ndarray
+        (B, K) inputs [rad], in ``model.inputs`` order.
+    stall : bool
+        Add the strip-wise post-stall lift and drag increments (circulation not re-solved).
+
+    Returns
+    -------
+    force, moment : ndarray
+        (B, 3) [N] and about the CG [N m], body axes.
+    """
     ld = model.evaluate(vel, omega, controls, detail=stall)
     if not stall:
         return ld.force, ld.moment
@@ -190,7 +245,23 @@ def _coefs(force, moment, aero: AeroResult) -> dict[str, np.ndarray]:
 
 
 def build_tables(aero: AeroResult, altitude: float = 0.0, stall: bool = True) -> AeroTables:
-    """Evaluate every table of :class:`AeroTables` in one batched call of the strip model."""
+    """Evaluate every table of :class:`AeroTables` in one batched call of the strip model.
+
+    Parameters
+    ----------
+    aero : AeroResult
+        The analysis (aircraft, strips, trim, mass, density, airspeed).
+    altitude : float
+        [m] (the sections' Reynolds numbers).
+    stall : bool
+        With section stall (:func:`evaluate_states`).
+
+    Returns
+    -------
+    AeroTables
+        Coefficients over alpha, beta [deg], control increments per deflection [deg], rate
+        derivatives per normalised rate.
+    """
     model, per = evaluator(aero, altitude)
     V = aero.airspeed
     inputs = model.inputs
@@ -223,8 +294,11 @@ def build_tables(aero: AeroResult, altitude: float = 0.0, stall: bool = True) ->
         c[:, inputs.index(k)] = Dd.ravel()
         ctl.append(c)
     # rate perturbations: +/- for p, q, r at each alpha
-    rscale = {"p": 2 * V / aero.reference.b, "q": 2 * V / aero.reference.c,
-              "r": 2 * V / aero.reference.b}  # fmt: skip
+    rscale = {
+        "p": 2 * V / aero.reference.b,
+        "q": 2 * V / aero.reference.c,
+        "r": 2 * V / aero.reference.b,
+    }
     for j, name in enumerate("pqr"):
         for sgn in (1.0, -1.0):
             o = np.zeros((na, 3))
@@ -232,8 +306,9 @@ def build_tables(aero: AeroResult, altitude: float = 0.0, stall: bool = True) ->
             vel.append(body_velocity(V, al))
             om.append(o)
             ctl.append(np.tile(trim_ctl, (na, 1)))
-    force, moment = evaluate_states(aero, model, per, np.vstack(vel), np.vstack(om),
-                                    np.vstack(ctl), stall)  # fmt: skip
+    force, moment = evaluate_states(
+        aero, model, per, np.vstack(vel), np.vstack(om), np.vstack(ctl), stall
+    )
     coef = _coefs(force, moment, aero)
     pos = 0
     static = {c: coef[c][pos : pos + na * nb].reshape(na, nb) for c in COEFS}

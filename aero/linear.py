@@ -32,14 +32,36 @@ from geometry.conventions import G0
 STATES = ("u", "v", "w", "p", "q", "r", "phi", "theta")
 LON = ("u", "w", "q", "theta")
 LAT = ("v", "p", "r", "phi")
-STEP = 1e-4  # relative to V for velocities, rad/s * V/b-ish scale for rates (see below)
 
 
 def linear_states(airspeed: float, alpha0: float, controls0: np.ndarray, span: float):
-    """Perturbed states for the central differences: (vel, omega, controls, steps).
+    """Perturbed states for the central differences of the linear model.
 
-    Row 0 trim; rows 1+2i / 2+2i the +/- perturbation of STATES[i] (i < 6: aerodynamic
-    states) and of each input.  phi, theta only enter gravity and kinematics (no aero call)."""
+    Row 0 the trim; rows 1+2i / 2+2i the +/- perturbation of STATES[i] (i < 6: aerodynamic
+    states) and of each input.  phi, theta only enter gravity and kinematics (no aero call).
+
+    Parameters
+    ----------
+    airspeed : float
+        [m/s].
+    alpha0 : float
+        Trim angle of attack [rad].
+    controls0 : ndarray
+        (K,) trim inputs [rad].
+    span : float
+        Reference span [m] (sizes the rate steps).
+
+    Returns
+    -------
+    vel : ndarray
+        (B, 3) body-axis velocities [m/s].
+    omega : ndarray
+        (B, 3) body rates [rad/s].
+    controls : ndarray
+        (B, K) inputs [rad].
+    steps : ndarray
+        (6 + K,) step of each variable (m/s, rad/s, rad).
+    """
     x0 = np.array([airspeed * math.cos(alpha0), 0.0, airspeed * math.sin(alpha0), 0, 0, 0])
     hv = 1e-3 * airspeed
     hw = 1e-3 * 2 * airspeed / span
@@ -74,16 +96,33 @@ def _rhs(x: np.ndarray, force: np.ndarray, moment: np.ndarray, mass, inertia, th
     return np.column_stack([du, dv, dw, dom, dphi, dth])
 
 
-def linearize(model, trim_pt, airspeed, mass, inertia, ref, input_names) -> LinearModel:
-    """The full linear model from one batched evaluation of ``model`` (see module docstring)."""
-    vel, om, ctl, steps = linear_states(airspeed, trim_pt.alpha, trim_pt.controls, ref.b)
-    ld = model.evaluate(vel, om, ctl)
-    return linear_from_loads(ld.force, ld.moment, vel, om, steps, trim_pt, airspeed, mass,
-                             inertia, input_names)  # fmt: skip
-
-
 def linear_from_loads(force, moment, vel, om, steps, trim_pt, airspeed, mass, inertia, inputs):
-    """Assemble A, B (and the dimensional derivatives) from evaluated perturbations."""
+    """Assemble the linear model from the evaluated perturbations of :func:`linear_states`.
+
+    Parameters
+    ----------
+    force, moment : ndarray
+        (B, 3) aerodynamic force [N] and moment about the CG [N m], body axes, per state.
+    vel, om : ndarray
+        (B, 3) the states' velocities [m/s] and rates [rad/s].
+    steps : ndarray
+        The perturbation steps of :func:`linear_states`.
+    trim_pt : TrimPoint
+        The trim (alpha [rad], thrust [N]).
+    airspeed : float
+        [m/s].
+    mass : float
+        [kg].
+    inertia : array_like
+        (3, 3) inertia about the CG, body axes [kg m^2].
+    inputs : tuple of str
+        The control inputs, in column order of the controls.
+
+    Returns
+    -------
+    LinearModel
+        ``lon`` / ``lat`` state spaces (SI, rad) and the dimensional derivatives.
+    """
     inertia = np.asarray(inertia, float)
     nb = force.shape[0]
     x = np.zeros((nb, 8))
@@ -133,12 +172,26 @@ def linear_from_loads(force, moment, vel, om, steps, trim_pt, airspeed, mass, in
     lat_in = tuple(n for n in ("aileron", "rudder") if n in inputs)
     bl = B[np.ix_(lon_idx, [inputs.index(n) for n in lon_in])]
     bt = B[np.ix_(lat_idx, [inputs.index(n) for n in lat_in])]
-    lon = control.ss(A[np.ix_(lon_idx, lon_idx)], bl.reshape(4, len(lon_in)), np.eye(4),
-                     np.zeros((4, len(lon_in))), states=list(LON), inputs=list(lon_in),
-                     outputs=list(LON), name="lon")  # fmt: skip
-    lat = control.ss(A[np.ix_(lat_idx, lat_idx)], bt.reshape(4, len(lat_in)), np.eye(4),
-                     np.zeros((4, len(lat_in))), states=list(LAT), inputs=list(lat_in),
-                     outputs=list(LAT), name="lat")  # fmt: skip
+    lon = control.ss(
+        A[np.ix_(lon_idx, lon_idx)],
+        bl.reshape(4, len(lon_in)),
+        np.eye(4),
+        np.zeros((4, len(lon_in))),
+        states=list(LON),
+        inputs=list(lon_in),
+        outputs=list(LON),
+        name="lon",
+    )
+    lat = control.ss(
+        A[np.ix_(lat_idx, lat_idx)],
+        bt.reshape(4, len(lat_in)),
+        np.eye(4),
+        np.zeros((4, len(lat_in))),
+        states=list(LAT),
+        inputs=list(lat_in),
+        outputs=list(LAT),
+        name="lat",
+    )
     return LinearModel(lon, lat, lon_in, lat_in, dim, float(V), trim_pt.alpha, trim_pt.alpha), A, B
 
 
@@ -159,8 +212,20 @@ def _split(eigs):
 
 
 def name_modes(lon_eigs, lat_eigs) -> tuple[Mode, ...]:
-    """Name the eigenvalues: short period / phugoid (lon), roll / spiral / dutch roll (lat).
-    One mode per complex pair (the upper eigenvalue) and per real root."""
+    """Name the eigenvalues of the longitudinal and lateral models.
+
+    Short period / phugoid (lon), roll / spiral / dutch roll (lat); one mode per complex pair
+    (the upper eigenvalue) and per real root.
+
+    Parameters
+    ----------
+    lon_eigs, lat_eigs : array_like
+        Eigenvalues [1/s] of ``lon.A`` and ``lat.A``.
+
+    Returns
+    -------
+    tuple of Mode
+    """
     modes: list[Mode] = []
     pairs, reals = _split(np.asarray(lon_eigs))
     if len(pairs) == 2:
@@ -177,8 +242,11 @@ def name_modes(lon_eigs, lat_eigs) -> tuple[Mode, ...]:
         modes += [_mode("phugoid", complex(r)) for r in reals[:2]]
     pairs, reals = _split(np.asarray(lat_eigs))
     if len(pairs) == 1 and len(reals) == 2:
-        modes += [_mode("roll", complex(reals[1])), _mode("spiral", complex(reals[0])),
-                  _mode("dutch roll", pairs[0])]  # fmt: skip
+        modes += [
+            _mode("roll", complex(reals[1])),
+            _mode("spiral", complex(reals[0])),
+            _mode("dutch roll", pairs[0]),
+        ]
     elif len(pairs) == 2:
         modes += [_mode("dutch roll", pairs[1]), _mode("roll-spiral", pairs[0])]
     else:

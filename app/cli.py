@@ -37,6 +37,18 @@ def _progress(msg: str) -> None:
 
 
 def cmd_validate(args) -> int:
+    """``stripsynth validate``: check each file, one ok/error line per file.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``validate`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 all valid, 2 any invalid.
+    """
     from geometry.layout import build_aircraft
 
     bad = 0
@@ -76,6 +88,18 @@ def _field_lines(specs, indent: str = "  ") -> list[str]:
 
 
 def cmd_modules(args) -> int:
+    """``stripsynth modules``: the module catalog with defaults, units and limits.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``modules`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0.
+    """
     from geometry.catalog import load_catalog
 
     for t in load_catalog().values():
@@ -87,13 +111,27 @@ def cmd_modules(args) -> int:
 
 
 def cmd_export(args) -> int:
+    """``stripsynth export``: meshes, autopilot parameters (through the gate), AVL, JSBSim.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``export`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input (one line on stderr).
+    """
     from app.pipeline import run_pipeline
     from geometry.layout import build_aircraft
 
     wanted = [k for k in ("stl", "glb", "px4", "ardupilot", "avl", "jsbsim") if getattr(args, k)]
     if not wanted:
-        print("error: nothing to export: give --stl, --glb, --px4, --ardupilot, --avl or --jsbsim",
-              file=sys.stderr)  # fmt: skip
+        print(
+            "error: nothing to export: give --stl, --glb, --px4, --ardupilot, --avl or --jsbsim",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     asm = _load(args.file)
     aircraft = build_aircraft(asm)
@@ -131,8 +169,9 @@ def cmd_export(args) -> int:
         from geometry.mass import mass_properties
 
         mass = mass_properties(aircraft)
-        for p in write_avl(aircraft, args.avl, mass=mass, nchord=args.avl_nchord,
-                           density=asm.density):  # fmt: skip
+        for p in write_avl(
+            aircraft, args.avl, mass=mass, nchord=args.avl_nchord, density=asm.density
+        ):
             print(f"wrote {p}")
     if args.jsbsim:
         print(f"wrote {_export_jsbsim(asm, args)}")
@@ -148,11 +187,24 @@ def _export_jsbsim(asm, args) -> Path:
     if pipe.aero is None:
         raise StripsynthError("; ".join(pipe.errors) or "no aerodynamic model")
     tau = pipe.synth.actuator_tau if pipe.synth is not None else DEFAULT_SERVO_TAU
-    return export_model(pipe, args.jsbsim, Path(args.file).stem, servo_tau=tau,
-                        rate_limit_deg_s=args.servo_rate)  # fmt: skip
+    return export_model(
+        pipe, args.jsbsim, Path(args.file).stem, servo_tau=tau, rate_limit_deg_s=args.servo_rate
+    )
 
 
 def cmd_fly(args) -> int:
+    """``stripsynth fly``: the exported gains flown in JSBSim (table or ``--json``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``fly`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input (one line on stderr).
+    """
     from app.fly import MANEUVERS, fly, write_outputs
     from app.pipeline import run_pipeline
 
@@ -162,9 +214,18 @@ def cmd_fly(args) -> int:
         raise StripsynthError("; ".join(pipe.errors) or "no gains could be designed")
     maneuvers = MANEUVERS if args.maneuver == "all" else (args.maneuver,)
     root = Path(args.out) / "jsbsim" if args.out else None
-    report = fly(pipe, maneuvers, args.turbulence, args.seconds, args.amplitude, root=root,
-                 stem=Path(args.file).stem, gyro_noise=args.gyro_noise,
-                 gyro_cutoff_hz=args.gyro_cutoff, progress=_progress)  # fmt: skip
+    report = fly(
+        pipe,
+        maneuvers,
+        args.turbulence,
+        args.seconds,
+        args.amplitude,
+        root=root,
+        stem=Path(args.file).stem,
+        gyro_noise=args.gyro_noise,
+        gyro_cutoff_hz=args.gyro_cutoff,
+        progress=_progress,
+    )
     if args.out:
         for p in write_outputs(report, args.out):
             print(f"wrote {p}", file=sys.stderr if args.json else sys.stdout)
@@ -179,6 +240,18 @@ def cmd_fly(args) -> int:
 
 
 def cmd_analyze(args) -> int:
+    """``stripsynth analyze``: trim, derivatives, modes and gains (table or ``--json``).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``analyze`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input (one line on stderr).
+    """
     from app.pipeline import run_pipeline
     from app.summary import summary_text
 
@@ -212,6 +285,18 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_serve(args) -> int:
+    """``stripsynth serve``: the browser configurator, until interrupted.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``serve`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0.
+    """
     from app.server import serve
 
     serve(args.file, host=args.host, port=args.port, token=args.token, workspace=args.workspace)
@@ -219,11 +304,24 @@ def cmd_serve(args) -> int:
 
 
 def cmd_report(args) -> int:
+    """``stripsynth report``: report.md / report.html with figures and parameter files.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``report`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input or parameters refused by the gate.
+    """
     from app.report import write_report
 
     refused: list[str] = []
-    written = write_report(args.file, args.out, progress=_progress, force=args.force,
-                           refused=refused)  # fmt: skip
+    written = write_report(
+        args.file, args.out, progress=_progress, force=args.force, refused=refused
+    )
     for p in written.values():
         print(f"wrote {p}")
     if refused:
@@ -236,11 +334,25 @@ def _print_refusal(reasons) -> None:
     """The safety gate's refusal on stderr: one line per reason, then what was not written."""
     for r in reasons:
         print(f"error: refused: {r}", file=sys.stderr)
-    print("error: no autopilot parameters written (--force writes them marked UNSAFE)",
-          file=sys.stderr)  # fmt: skip
+    print(
+        "error: no autopilot parameters written (--force writes them marked UNSAFE)",
+        file=sys.stderr,
+    )
 
 
 def cmd_screenshot(args) -> int:
+    """``stripsynth screenshot``: the configurator scene rendered to a PNG in headless Chromium.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``screenshot`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input (one line on stderr).
+    """
     from app.screenshot import screenshot
 
     try:
@@ -254,6 +366,18 @@ def cmd_screenshot(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    """``stripsynth sweep``: every configuration of a kit (``--dry-run``: the counts only).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The ``sweep`` command's arguments (:func:`build_parser`).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input, 1 a dead worker (rows kept for the resume).
+    """
     from app.sweep import dry_run_text, run_sweep
     from geometry.kit import load_kit
 
@@ -288,45 +412,87 @@ def cmd_sweep(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``stripsynth`` argument parser: one sub-command per ``cmd_*`` (``func`` default).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
     p = argparse.ArgumentParser(
         prog="stripsynth",
         description="Modular fixed-wing configurator: strip-theory aerodynamics to PX4/ArduPilot "
         "rate-loop gains. Without a command, opens the configurator with the default aircraft.",
     )
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    _add_serve(sub)
+    _add_validate(sub)
+    _add_modules(sub)
+    _add_analyze(sub)
+    _add_export(sub)
+    _add_fly(sub)
+    _add_report(sub)
+    _add_screenshot(sub)
+    _add_sweep(sub)
+    return p
 
+
+def _add_serve(sub) -> None:
+    """The ``serve`` command's arguments."""
     s = sub.add_parser("serve", help="open the browser configurator (default command)")
     s.add_argument("file", nargs="?", help="assembly file (default: the 3-segment twin-tail)")
     s.add_argument("--port", type=int, default=8080, help="port (default 8080; next free if busy)")
-    s.add_argument("--host", default="127.0.0.1",
-                   help="interface to bind (default 127.0.0.1); any other address needs the "
-                   "access token (generated and printed in the URL unless --token)")  # fmt: skip
-    s.add_argument("--token", default=None,
-                   help="access token clients must present (turns the gate on, also on "
-                   "127.0.0.1)")  # fmt: skip
-    s.add_argument("--workspace", default=None, metavar="DIR",
-                   help="the only directory the browser may save into (default: the opened "
-                   "file's directory; for a new design or a bundled example: the user data "
-                   "directory's stripsynth folder)")  # fmt: skip
+    s.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="interface to bind (default 127.0.0.1); any other address needs the "
+        "access token (generated and printed in the URL unless --token)",
+    )
+    s.add_argument(
+        "--token",
+        default=None,
+        help="access token clients must present (turns the gate on, also on 127.0.0.1)",
+    )
+    s.add_argument(
+        "--workspace",
+        default=None,
+        metavar="DIR",
+        help="the only directory the browser may save into (default: the opened "
+        "file's directory; for a new design or a bundled example: the user data "
+        "directory's stripsynth folder)",
+    )
     s.set_defaults(func=cmd_serve)
 
+
+def _add_validate(sub) -> None:
+    """The ``validate`` command's arguments."""
     s = sub.add_parser("validate", help="check assembly files")
     s.add_argument("files", nargs="+", metavar="FILE")
     s.set_defaults(func=cmd_validate)
 
+
+def _add_modules(sub) -> None:
+    """The ``modules`` command's arguments."""
     s = sub.add_parser("modules", help="list the module catalog with defaults and units")
     s.set_defaults(func=cmd_modules)
 
-    models = ("coupled", "classic")
+
+def _add_analyze(sub) -> None:
+    """The ``analyze`` command's arguments."""
     s = sub.add_parser("analyze", help="trim, derivatives, modes and gains of an assembly")
     s.add_argument("file")
     s.add_argument("--json", action="store_true", help="print the JSON document")
-    s.add_argument("--model", choices=models, default=None, help="3D model (default coupled)")
-    s.add_argument("--inviscid", action="store_true",
-                   help="2D data from thin-airfoil theory, no profile drag (like AVL)")  # fmt: skip
+    s.add_argument("--model", choices=MODELS, default=None, help="3D model (default coupled)")
+    s.add_argument(
+        "--inviscid",
+        action="store_true",
+        help="2D data from thin-airfoil theory, no profile drag (like AVL)",
+    )
     s.add_argument("--compare", choices=("avl",), help="also run AVL (needs stripsynth[avl])")
     s.set_defaults(func=cmd_analyze)
 
+
+def _add_export(sub) -> None:
+    """The ``export`` command's arguments."""
     s = sub.add_parser("export", help="write meshes, autopilot parameters or an AVL model")
     s.add_argument("file")
     s.add_argument("--stl", metavar="OUT.stl")
@@ -336,36 +502,72 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--avl", metavar="OUT.avl", help="AVL geometry (+ .mass, airfoil files)")
     s.add_argument("--avl-nchord", type=int, default=8, help="AVL chordwise panels (default 8)")
     s.add_argument("--jsbsim", metavar="DIR", help="JSBSim root: DIR/aircraft/<stem>/<stem>.xml")
-    s.add_argument("--servo-rate", type=float, default=450.0, metavar="DEG_S",
-                   help="JSBSim servo rate limit (default 450 deg/s)")  # fmt: skip
-    s.add_argument("--model", choices=models, default=None)
+    s.add_argument(
+        "--servo-rate",
+        type=float,
+        default=450.0,
+        metavar="DEG_S",
+        help="JSBSim servo rate limit (default 450 deg/s)",
+    )
+    s.add_argument("--model", choices=MODELS, default=None)
     s.add_argument("--force", action="store_true", help=FORCE_HELP)
     s.set_defaults(func=cmd_export)
 
+
+def _add_fly(sub) -> None:
+    """The ``fly`` command's arguments."""
     s = sub.add_parser("fly", help="fly the gains in JSBSim (PX4 rate loops, 250 Hz)")
     s.add_argument("file")
-    s.add_argument("--maneuver", default="all",
-                   choices=("roll_step", "pitch_step", "yaw_turn", "doublets", "all"))  # fmt: skip
+    s.add_argument(
+        "--maneuver",
+        default="all",
+        choices=("roll_step", "pitch_step", "yaw_turn", "doublets", "all"),
+    )
     s.add_argument("--turbulence", default="none", choices=("none", "light", "moderate", "severe"))
-    s.add_argument("--seconds", type=float, default=None, metavar="S",
-                   help="run length (default: the linear window; turbulence 20 s)")  # fmt: skip
-    s.add_argument("--amplitude", type=float, default=1.0,
-                   help="fraction of the synthesis' reference steps (default 1)")  # fmt: skip
-    s.add_argument("--gyro-noise", type=float, default=0.0, metavar="RAD_S",
-                   help="gyro white noise, standard deviation [rad/s] (default 0)")  # fmt: skip
-    s.add_argument("--gyro-cutoff", type=float, default=0.0, metavar="HZ",
-                   help="gyro low pass as PX4's IMU_GYRO_CUTOFF (default 0: none)")  # fmt: skip
+    s.add_argument(
+        "--seconds",
+        type=float,
+        default=None,
+        metavar="S",
+        help="run length (default: the linear window; turbulence 20 s)",
+    )
+    s.add_argument(
+        "--amplitude",
+        type=float,
+        default=1.0,
+        help="fraction of the synthesis' reference steps (default 1)",
+    )
+    s.add_argument(
+        "--gyro-noise",
+        type=float,
+        default=0.0,
+        metavar="RAD_S",
+        help="gyro white noise, standard deviation [rad/s] (default 0)",
+    )
+    s.add_argument(
+        "--gyro-cutoff",
+        type=float,
+        default=0.0,
+        metavar="HZ",
+        help="gyro low pass as PX4's IMU_GYRO_CUTOFF (default 0: none)",
+    )
     s.add_argument("-o", "--out", metavar="DIR", help="write CSV, figures, flight.json, model")
     s.add_argument("--json", action="store_true", help="print the JSON document")
-    s.add_argument("--model", choices=models, default=None)
+    s.add_argument("--model", choices=MODELS, default=None)
     s.set_defaults(func=cmd_fly)
 
+
+def _add_report(sub) -> None:
+    """The ``report`` command's arguments."""
     s = sub.add_parser("report", help="write report.md / report.html with figures and params")
     s.add_argument("file")
     s.add_argument("-o", "--out", required=True, metavar="DIR")
     s.add_argument("--force", action="store_true", help=FORCE_HELP)
     s.set_defaults(func=cmd_report)
 
+
+def _add_screenshot(sub) -> None:
+    """The ``screenshot`` command's arguments."""
     s = sub.add_parser("screenshot", help="render the configurator scene to a PNG (headless)")
     s.add_argument("file")
     s.add_argument("-o", "--out", required=True, metavar="OUT.png")
@@ -374,10 +576,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--panel", action="store_true", help="include the GUI panel (default: scene)")
     s.set_defaults(func=cmd_screenshot)
 
+
+def _add_sweep(sub) -> None:
+    """The ``sweep`` command's arguments."""
     s = sub.add_parser("sweep", help="gains for every configuration of a kit (docs/sweep.md)")
     s.add_argument("kit", metavar="KIT.toml")
-    s.add_argument("-o", "--out", metavar="DIR", help="output directory (required unless "
-                   "--dry-run); rerunning resumes")  # fmt: skip
+    s.add_argument(
+        "-o",
+        "--out",
+        metavar="DIR",
+        help="output directory (required unless --dry-run); rerunning resumes",
+    )
     s.add_argument("--workers", type=int, help="processes (default: every core)")
     s.add_argument(
         "--dask",
@@ -387,13 +596,27 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--limit", type=int, metavar="N", help="only the first N configurations")
     s.add_argument("--dry-run", action="store_true", help="print the count per base and stop")
     s.set_defaults(func=cmd_sweep)
-    return p
 
 
+#: The 3D models a command can be told to use (``--model``).
+MODELS = ("coupled", "classic")
 FORCE_HELP = "write parameters the safety gate refuses, marked '# UNSAFE: <reason>'"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``stripsynth`` command; bare ``stripsynth`` serves the default aircraft.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit code: 0 success, 2 bad input (file, module, field named in one line), 1 an
+        unexpected failure, 130 interrupted.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:

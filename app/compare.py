@@ -31,11 +31,18 @@ AXES_ = ("roll", "pitch", "yaw")
 
 #: Below these |AVL| values a derivative is "near zero": the absolute difference is reported.
 NEAR_ZERO = 0.02
-#: The derivatives the accuracy target applies to (issue 7).
+#: The derivatives the accuracy target (within 10 % of AVL, docs/validation.md) applies to.
 KEY_DERIVATIVES: tuple[str, ...] = (
-    "CL_alpha", "Cm_alpha", "Cl_p", "Cm_q", "Cn_r", "Cn_beta", "Cl_delta_a", "Cm_delta_e",
+    "CL_alpha",
+    "Cm_alpha",
+    "Cl_p",
+    "Cm_q",
+    "Cn_r",
+    "Cn_beta",
+    "Cl_delta_a",
+    "Cm_delta_e",
     "Cn_delta_r",
-)  # fmt: skip
+)
 GAIN_KEYS = ("P", "I", "FF")
 #: An integral gain below this fraction of P * wn is compared absolutely (see _synth_rows).
 I_FLOOR_FRACTION = 0.2
@@ -44,12 +51,22 @@ I_FLOOR_FRACTION = 0.2
 _COEF: dict[str, dict[str, str]] = {
     "CL": {"alpha": "CL_alpha", "q": "CL_q", "elevator": "CL_delta_e"},
     "CY": {"beta": "CY_beta", "r": "CY_r", "rudder": "CY_delta_r"},
-    "Cl": {"beta": "Cl_beta", "p": "Cl_p", "r": "Cl_r", "aileron": "Cl_delta_a",
-           "rudder": "Cl_delta_r"},
+    "Cl": {
+        "beta": "Cl_beta",
+        "p": "Cl_p",
+        "r": "Cl_r",
+        "aileron": "Cl_delta_a",
+        "rudder": "Cl_delta_r",
+    },
     "Cm": {"alpha": "Cm_alpha", "q": "Cm_q", "elevator": "Cm_delta_e"},
-    "Cn": {"beta": "Cn_beta", "p": "Cn_p", "r": "Cn_r", "aileron": "Cn_delta_a",
-           "rudder": "Cn_delta_r"},
-}  # fmt: skip
+    "Cn": {
+        "beta": "Cn_beta",
+        "p": "Cn_p",
+        "r": "Cn_r",
+        "aileron": "Cn_delta_a",
+        "rudder": "Cn_delta_r",
+    },
+}
 
 
 @dataclass(frozen=True)
@@ -76,7 +93,21 @@ class Row:
 
 
 def row(key: str, ours: float, avl: float, floor: float = NEAR_ZERO) -> Row:
-    """A :class:`Row`; the % difference is left out when ``|avl| < floor``."""
+    """One compared value.
+
+    Parameters
+    ----------
+    key : str
+        The derivative or trim key.
+    ours, avl : float
+        Both values, in the key's unit (per rad, deg, ...).
+    floor : float
+        Below this ``|avl|`` the % difference is left out (only the absolute one is reported).
+
+    Returns
+    -------
+    Row
+    """
     ours, avl = float(ours), float(avl)
     pct = None if abs(avl) < floor else 100.0 * (ours - avl) / abs(avl)
     return Row(key, ours, avl, pct, ours - avl)
@@ -100,13 +131,33 @@ class Comparison:
     cross: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def get(self, key: str) -> Row:
+        """The derivative row of ``key`` (:class:`KeyError` if there is none).
+
+        Parameters
+        ----------
+        key : str
+
+        Returns
+        -------
+        Row
+        """
         for r in self.derivatives:
             if r.key == key:
                 return r
         raise KeyError(key)
 
     def worst(self, keys: tuple[str, ...] = KEY_DERIVATIVES) -> Row:
-        """The key derivative with the largest |% difference|."""
+        """The key derivative with the largest |% difference|.
+
+        Parameters
+        ----------
+        keys : tuple of str
+            The derivatives to look at (default :data:`KEY_DERIVATIVES`).
+
+        Returns
+        -------
+        Row
+        """
         rows = [self.get(k) for k in keys if self.get(k).diff_pct is not None]
         return max(rows, key=lambda r: abs(r.diff_pct))
 
@@ -114,8 +165,7 @@ class Comparison:
     def static_margin_pct(self) -> Row:
         """The static margin in % MAC (how people read it; ``static_margin`` is a fraction)."""
         r = self.static_margin
-        return Row("static margin [% MAC]", 100 * r.ours, 100 * r.avl, r.diff_pct,
-                   100 * r.diff_abs)  # fmt: skip
+        return Row("static margin [% MAC]", 100 * r.ours, 100 * r.avl, r.diff_pct, 100 * r.diff_abs)
 
     def to_json(self) -> dict[str, Any]:
         def rj(r: Row) -> dict[str, Any]:
@@ -126,7 +176,7 @@ class Comparison:
             "model": self.model,
             "derivatives": {r.key: rj(r) for r in self.derivatives},
             "trim": {r.key: rj(r) for r in self.trim},
-            "static_margin": rj(self.static_margin),  # fraction of c (kept: the v1 key)
+            "static_margin": rj(self.static_margin),  # fraction of c (kept for existing readers)
             "static_margin_pct_mac": rj(self.static_margin_pct),
             "gains": {a: {r.key: rj(r) for r in rows} for a, rows in self.gains.items()},
             "step": {a: {r.key: rj(r) for r in rows} for a, rows in self.step.items()},
@@ -135,6 +185,17 @@ class Comparison:
         }
 
     def to_markdown(self, title: bool = True) -> str:
+        """The comparison as markdown tables: derivatives, trim, gains and steps when designed.
+
+        Parameters
+        ----------
+        title : bool
+            Start with a ``###`` heading naming the aircraft and model.
+
+        Returns
+        -------
+        str
+        """
         out = [f"### {self.name} — `{self.model}` vs AVL", ""] if title else []
 
         # every "ours" here is the like-for-like run (inviscid 2D data, as AVL has): its trim
@@ -149,12 +210,18 @@ class Comparison:
         out += table("derivative (per rad)", self.derivatives)
         out += table("trim (inviscid, like for like)", (*self.trim, self.static_margin_pct))
         if self.gains:
-            rows = [Row(f"{a} {r.key}", r.ours, r.avl, r.diff_pct, r.diff_abs)
-                    for a, rs in self.gains.items() for r in rs]  # fmt: skip
+            rows = [
+                Row(f"{a} {r.key}", r.ours, r.avl, r.diff_pct, r.diff_abs)
+                for a, rs in self.gains.items()
+                for r in rs
+            ]
             out += table("gain (PX4 units)", rows)
         if self.step:
-            rows = [Row(f"{a} {r.key}", r.ours, r.avl, r.diff_pct, r.diff_abs)
-                    for a, rs in self.step.items() for r in rs]  # fmt: skip
+            rows = [
+                Row(f"{a} {r.key}", r.ours, r.avl, r.diff_pct, r.diff_abs)
+                for a, rs in self.step.items()
+                for r in rs
+            ]
             out += table("step (full model)", rows)
         out += [f"- {n}" for n in self.notes]
         return "\n".join(out).rstrip() + "\n"
@@ -182,7 +249,19 @@ def _delta_acc(aero: AeroResult, d: dict[str, float], var: str, unit: float) -> 
 
 
 def avl_linear_model(aero: AeroResult, avl_derivatives: dict[str, float]) -> LinearModel:
-    """Our linear model with its compared aerodynamics replaced by AVL's (module docstring)."""
+    """Our linear model with its compared aerodynamics replaced by AVL's (module docstring).
+
+    Parameters
+    ----------
+    aero : AeroResult
+        Ours (its linear model, trim, mass and reference).
+    avl_derivatives : dict of str to float
+        AVL's stability derivatives (stability axes, per rad).
+
+    Returns
+    -------
+    LinearModel
+    """
     lin = aero.linear
     V, ref = aero.airspeed, aero.reference
     a0 = math.radians(aero.trim.alpha_deg)
@@ -218,8 +297,16 @@ def avl_linear_model(aero: AeroResult, avl_derivatives: dict[str, float]) -> Lin
                 if si in rows:
                     B[i, j] += acc[rows[si]]
         outputs = [str(o) for o in sys.output_labels]
-        return control.ss(A, B, sys.C, sys.D, states=states, inputs=list(inputs),
-                          outputs=outputs, name=f"{sys.name}_avl")  # fmt: skip
+        return control.ss(
+            A,
+            B,
+            sys.C,
+            sys.D,
+            states=states,
+            inputs=list(inputs),
+            outputs=outputs,
+            name=f"{sys.name}_avl",
+        )
 
     return LinearModel(
         lon=patch(lin.lon, tuple(lin.lon_inputs)),
@@ -263,10 +350,23 @@ def _synth_rows(ours_s, avl_s) -> tuple[dict, dict, list[str]]:
 
 
 def compare(aero: AeroResult, avl, *, design: dict | None = None, synth: bool = True) -> Comparison:
-    """Ours (``aero``) vs AVL (``avl``: :class:`aero.avl_run.AvlResult`).
+    """Ours against AVL: derivatives, trim and, optionally, the gains designed from each.
 
-    ``synth``: also design the rate loops from both models (``synth.design``; skipped with a
-    note when synthesis is unavailable or fails).
+    Parameters
+    ----------
+    aero : AeroResult
+        Ours (like for like: the ``--inviscid`` analysis).
+    avl : AvlResult
+        :func:`aero.avl_run.run_avl` on the same aircraft.
+    design : dict, optional
+        The ``[design]`` table for the synthesis.
+    synth : bool
+        Also design the rate loops from both models (``synth.design``; skipped with a note when
+        synthesis is unavailable or fails).
+
+    Returns
+    -------
+    Comparison
     """
     # a derivative of an absent control is 0 on both sides (our result may omit the key)
     drows = tuple(
@@ -295,26 +395,55 @@ def compare(aero: AeroResult, avl, *, design: dict | None = None, synth: bool = 
             # optimum is flat, so two near-equal models may pick gains some % apart that fly
             # the same; what must hold is that either model's gains meet the other's targets
             given = {k: (a.kp_rad, a.ki_rad, a.ff_rad) for k, a in avl_s.axes.items()}
-            flown = synthesize(aero.linear, dict(aero.max_deflection_deg), design,
-                               aero.airspeed, given=given)  # fmt: skip
+            flown = synthesize(
+                aero.linear, dict(aero.max_deflection_deg), design, aero.airspeed, given=given
+            )
             for axis in ("roll", "pitch", "yaw"):
                 a = flown.axes.get(axis)
-                cross[axis] = {"targets_met": a is not None and a.targets_met,
-                               "notes": list(a.target_notes) if a is not None else
-                               [flown.errors.get(axis, "not designed")]}  # fmt: skip
+                cross[axis] = {
+                    "targets_met": a is not None and a.targets_met,
+                    "notes": list(a.target_notes)
+                    if a is not None
+                    else [flown.errors.get(axis, "not designed")],
+                }
             avl_json["cross"] = cross
         except StripsynthError as e:  # the project's own errors; the derivatives still stand
             notes.append(f"gains not compared: {e}")
             cross = {axis: {"targets_met": False, "notes": [str(e)]} for axis in AXES_}
     name = getattr(aero.aircraft, "name", "") or "aircraft"
-    return Comparison(name, aero.model, drows, trows, sm, gains, step, avl_json, tuple(notes),
-                      cross)  # fmt: skip
+    return Comparison(
+        name, aero.model, drows, trows, sm, gains, step, avl_json, tuple(notes), cross
+    )
 
 
-def compare_assembly(assembly, *, model: str = "coupled", design: dict | None = None,
-                     avl_kw: dict | None = None, synth: bool = True):  # fmt: skip
-    """Analyse ``assembly`` like for like (``--inviscid``; AVL's CLAF from the same section
-    lift slopes, same trim) and compare.  Returns ``(Comparison, AeroResult, AvlResult)``."""
+def compare_assembly(
+    assembly,
+    *,
+    model: str = "coupled",
+    design: dict | None = None,
+    avl_kw: dict | None = None,
+    synth: bool = True,
+):
+    """Analyse an assembly like for like with AVL and compare.
+
+    Ours with ``--inviscid`` section data; AVL's CLAF from the same section lift slopes, the
+    same trim CL and Cm = 0.
+
+    Parameters
+    ----------
+    assembly : Assembly
+    model : {"coupled", "classic"}
+    design : dict, optional
+        The ``[design]`` table (default the assembly's).
+    avl_kw : dict, optional
+        :func:`aero.avl_run.run_avl` keywords over ``VALIDATION_LATTICE``.
+    synth : bool
+        Also compare the gains.
+
+    Returns
+    -------
+    (Comparison, AeroResult, AvlResult)
+    """
     from aero.analysis import analyze
     from aero.avl_run import VALIDATION_LATTICE, run_avl
 

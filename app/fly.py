@@ -47,7 +47,6 @@ TURBULENCE = {"light": (25.0, 3), "moderate": (50.0, 4), "severe": (75.0, 6)}
 TURB_MILSPEC = 3  # FGWinds::ttMilspec
 AT_LIMIT_DEG = 0.05  # a surface within this of its travel limit counts as at the limit
 AXIS_INDEX = {"roll": 0, "pitch": 1, "yaw": 2}
-AGL_FT = 100.0 / FT  # height above the terrain of reset00.xml (aero.jsbsim_model.AGL_M)
 
 
 class FlightError(StripsynthError):
@@ -138,19 +137,30 @@ class History:
         return float(at.sum() * DT)
 
     def max_deflection_deg(self) -> float:
-        return max((float(np.degrees(np.abs(v)).max()) for v in self.surfaces.values()),
-                   default=0.0)  # fmt: skip
+        return max(
+            (float(np.degrees(np.abs(v)).max()) for v in self.surfaces.values()), default=0.0
+        )
 
     def csv_text(self) -> str:
-        cols = ["t_s", "p_deg_s", "q_deg_s", "r_deg_s", "p_sp_deg_s", "q_sp_deg_s", "r_sp_deg_s",
-                "phi_deg", "theta_deg", "psi_deg", "airspeed_m_s", "altitude_m", "alpha_deg",
-                "beta_deg", "u_roll", "u_pitch", "u_yaw"]  # fmt: skip
+        cols = (
+            "t_s p_deg_s q_deg_s r_deg_s p_sp_deg_s q_sp_deg_s r_sp_deg_s phi_deg theta_deg "
+            "psi_deg airspeed_m_s altitude_m alpha_deg beta_deg u_roll u_pitch u_yaw"
+        ).split()
         cols += [f"{k}_deg" for k in self.surfaces]
         data = np.column_stack(
-            [self.t, np.degrees(self.rate), np.degrees(self.rate_sp), np.degrees(self.attitude),
-             self.airspeed, self.altitude, np.degrees(self.alpha), np.degrees(self.beta),
-             self.torque] + [np.degrees(v) for v in self.surfaces.values()]
-        )  # fmt: skip
+            [
+                self.t,
+                np.degrees(self.rate),
+                np.degrees(self.rate_sp),
+                np.degrees(self.attitude),
+                self.airspeed,
+                self.altitude,
+                np.degrees(self.alpha),
+                np.degrees(self.beta),
+                self.torque,
+            ]
+            + [np.degrees(v) for v in self.surfaces.values()]
+        )
         lines = [",".join(cols)] + [",".join(f"{x:.6g}" for x in row) for row in data]
         return "\n".join(lines) + "\n"
 
@@ -209,7 +219,18 @@ class FlightReport:
 
 
 def px4_params(pipe) -> dict[str, float]:
-    """The PX4 parameters exactly as ``stripsynth export --px4`` prints them, parsed back."""
+    """The PX4 parameters exactly as ``stripsynth export --px4`` prints them, parsed back.
+
+    Parameters
+    ----------
+    pipe : PipelineResult
+        A pipeline result with aero and gains (:func:`app.pipeline.run_pipeline`).
+
+    Returns
+    -------
+    dict of str to float
+        PX4 parameter name -> value (PX4's units).
+    """
     from synth.export import Provenance, parse_px4, px4_params_text
 
     prov = Provenance.from_aero(pipe.aero, pipe.assembly.name, b"")
@@ -219,8 +240,16 @@ def px4_params(pipe) -> dict[str, float]:
 class Simulator:
     """One JSBSim instance of an exported model, trimmed, with PX4's controllers."""
 
-    def __init__(self, root: str | Path, stem: str, params: dict[str, float], aero,
-                 gyro_noise: float = 0.0, gyro_cutoff_hz: float = 0.0, seed: int = 0):  # fmt: skip
+    def __init__(
+        self,
+        root: str | Path,
+        stem: str,
+        params: dict[str, float],
+        aero,
+        gyro_noise: float = 0.0,
+        gyro_cutoff_hz: float = 0.0,
+        seed: int = 0,
+    ):
         import jsbsim
 
         from aero.jsbsim_model import surfaces
@@ -234,20 +263,25 @@ class Simulator:
             try:
                 ok = fdm.load_model(stem)
             except Exception as e:  # JSBSim's own exception types (LogExceptionError, ...)
-                raise FlightError(f"{self.root}: JSBSim rejected model '{stem}': "
-                                  f"{_first_line(str(e))}") from e  # fmt: skip
+                raise FlightError(
+                    f"{self.root}: JSBSim rejected model '{stem}': {_first_line(str(e))}"
+                ) from e
             if not ok:
-                raise FlightError(f"{self.root}: JSBSim could not load model '{stem}': "
-                                  f"{_first_line(out())}")  # fmt: skip
+                raise FlightError(
+                    f"{self.root}: JSBSim could not load model '{stem}': {_first_line(out())}"
+                )
             try:
                 if not fdm.load_ic("reset00", True):
-                    raise FlightError(f"{self.root}: JSBSim could not read reset00.xml of "
-                                      f"'{stem}': {_first_line(out())}")  # fmt: skip
+                    raise FlightError(
+                        f"{self.root}: JSBSim could not read reset00.xml of "
+                        f"'{stem}': {_first_line(out())}"
+                    )
             except FlightError:
                 raise
             except Exception as e:
-                raise FlightError(f"{self.root}: JSBSim rejected reset00.xml of '{stem}': "
-                                  f"{_first_line(str(e))}") from e  # fmt: skip
+                raise FlightError(
+                    f"{self.root}: JSBSim rejected reset00.xml of '{stem}': {_first_line(str(e))}"
+                ) from e
         self.fdm = fdm
         self.params = params
         self.rate = PX4RateController(params, DT)
@@ -269,16 +303,14 @@ class Simulator:
                 fdm["simulation/do_simple_trim"] = 1
             except Exception as e:
                 why = [ln.strip() for ln in out().splitlines() if "trimmable" in ln]
-                raise FlightError(f"{self.root}: JSBSim's trim of '{self.stem}' failed at "
-                                  f"{self.aero.airspeed:g} m/s: {_first_line(str(e))}"
-                                  + (f" ({why[0]})" if why else "")) from e  # fmt: skip
+                raise FlightError(
+                    f"{self.root}: JSBSim's trim of '{self.stem}' failed at "
+                    f"{self.aero.airspeed:g} m/s: {_first_line(str(e))}"
+                    + (f" ({why[0]})" if why else "")
+                ) from e
         k = 1.35594  # JSBSim's slug ft^2 -> kg m^2
-        i = np.array([[fdm["inertia/ixx-slugs_ft2"], fdm["inertia/ixy-slugs_ft2"],
-                       fdm["inertia/ixz-slugs_ft2"]],
-                      [fdm["inertia/ixy-slugs_ft2"], fdm["inertia/iyy-slugs_ft2"],
-                       fdm["inertia/iyz-slugs_ft2"]],
-                      [fdm["inertia/ixz-slugs_ft2"], fdm["inertia/iyz-slugs_ft2"],
-                       fdm["inertia/izz-slugs_ft2"]]]) * k  # fmt: skip
+        rows = (("xx", "xy", "xz"), ("xy", "yy", "yz"), ("xz", "yz", "zz"))
+        i = np.array([[fdm[f"inertia/i{c}-slugs_ft2"] for c in row] for row in rows]) * k
         # GetIxy/Ixz/Iyz return the tensor entries (FGMassBalance.h)
         return JSBSimTrim(
             alpha_deg=fdm["aero/alpha-deg"],
@@ -295,10 +327,18 @@ class Simulator:
 
     def reset(self, raised: bool = False) -> None:
         """Back to the trimmed initial state of ``reset00.xml`` (re-trimmed: JSBSim's trim is
-        deterministic).  ``raised``: the same, ``AGL_M`` higher, above terrain at the design
-        altitude (for the turbulence runs: JSBSim's MIL-spec model takes its height from the
-        altitude above sea level, ``FGWinds::Turbulence(in.AltitudeASL)``, so at the design
-        altitude it would see a height of 0 over terrain below sea level)."""
+        deterministic).
+
+        Parameters
+        ----------
+        raised : bool
+            The same, ``AGL_M`` higher, above terrain at the design altitude (for the turbulence
+            runs: JSBSim's MIL-spec model takes its height from the altitude above sea level,
+            ``FGWinds::Turbulence(in.AltitudeASL)``, so at the design altitude it would see a height
+            of 0 over terrain below sea level).
+        """
+        from aero.jsbsim_model import AGL_M
+
         fdm = self.fdm
         fdm["atmosphere/turb-type"] = 0
         fdm["fcs/aileron-cmd-norm"] = fdm["fcs/elevator-cmd-norm"] = 0.0
@@ -307,7 +347,7 @@ class Simulator:
             fdm.reset_to_initial_conditions(0)
             h, ground = self._ic
             if raised:
-                h, ground = h + AGL_FT, h
+                h, ground = h + AGL_M / FT, h
             fdm["ic/terrain-elevation-ft"] = ground
             fdm["ic/h-sl-ft"] = h
             fdm.run_ic()
@@ -321,10 +361,10 @@ class Simulator:
         return {
             "rate": np.array(
                 [f["velocities/p-rad_sec"], f["velocities/q-rad_sec"], f["velocities/r-rad_sec"]]
-            ),  # fmt: skip
+            ),
             "att": np.array(
                 [f["attitude/phi-rad"], f["attitude/theta-rad"], f["attitude/psi-rad"]]
-            ),  # fmt: skip
+            ),
             "V": f["velocities/vt-fps"] * FT,
         }
 
@@ -333,21 +373,35 @@ class Simulator:
         from aero.jsbsim_model import COMMANDS
 
         self.alloc_inputs = [k for k in COMMANDS if k in self.aero.max_deflection_deg]
-        self.alloc_G = np.array([[s.gains.get(k, 0.0) for k in self.alloc_inputs]
-                                 for s in self.surfs]).reshape(len(self.surfs), -1)  # fmt: skip
+        self.alloc_G = np.array(
+            [[s.gains.get(k, 0.0) for k in self.alloc_inputs] for s in self.surfs]
+        ).reshape(len(self.surfs), -1)
         self.alloc_pinv = np.linalg.pinv(self.alloc_G) if self.alloc_G.size else self.alloc_G.T
         self.alloc_lim = np.radians([s.max_deflection_deg for s in self.surfs])
         self.alloc_max = np.radians([self.aero.max_deflection_deg[k] for k in self.alloc_inputs])
         axis = {"aileron": 0, "elevator": 1, "rudder": 2}
         self.alloc_axis = np.array([axis[k] for k in self.alloc_inputs], int)
         # our input [rad] = sign x torque-convention command x max_deflection (aero.jsbsim_model)
-        self.alloc_sign = np.array([{"aileron": -1.0, "elevator": -1.0, "rudder": 1.0}[k]
-                                    for k in self.alloc_inputs])  # fmt: skip
+        self.alloc_sign = np.array(
+            [{"aileron": -1.0, "elevator": -1.0, "rudder": 1.0}[k] for k in self.alloc_inputs]
+        )
 
     def unallocated(self, u: np.ndarray) -> np.ndarray:
-        """PX4's ``unallocated_torque`` (3,): the torque set-point ``u`` (trim included) minus
-        what the surfaces deliver once each is clipped to its travel (elevons, ruddervators:
-        one saturated surface limits two axes)."""
+        """PX4's ``unallocated_torque``: what the surfaces cannot deliver of a torque set-point.
+
+        The set-point minus what the surfaces deliver once each is clipped to its travel (elevons,
+        ruddervators: one saturated surface limits two axes).
+
+        Parameters
+        ----------
+        u : ndarray
+            (3,) torque set-point, trim included, normalised [-1, 1].
+
+        Returns
+        -------
+        ndarray
+            (3,) in the same units.
+        """
         out = np.zeros(3)
         if not self.alloc_inputs:
             return out
@@ -370,10 +424,29 @@ class Simulator:
         self._trim_moved = True
 
     def fly(self, name: str, seconds: float, setpoint) -> History:
-        """Run ``seconds`` from the current state; ``setpoint(t, state) -> (rate_sp (3,), mask
-        (3,) bool)``: axes with mask False get their trim only."""
+        """Run from the current state under PX4's rate controller.
+
+        Parameters
+        ----------
+        name : str
+            The run's name (in the History).
+        seconds : float
+            [s].
+        setpoint : callable
+            ``setpoint(t, state) -> (rate_sp, mask)``: rate set-point (3,) [rad/s] and a (3,) bool
+            mask; axes with mask False get their trim only.
+
+        Returns
+        -------
+        History
+            The run at 250 Hz (rates, set-points, attitude, airspeed, altitude, deflections).
+        """
+        from aero.jsbsim_model import TORQUE_TO_COMMAND
+
         f = self.fdm
         self._move_trim()
+        # torque convention -> JSBSim's commands (pitch: nose-down positive)
+        commands = [(prop, sign, AXIS_INDEX[ax]) for ax, (prop, sign) in TORQUE_TO_COMMAND.items()]
         n = int(round(seconds / DT))
         rec = {k: np.zeros((n, 3)) for k in ("rate", "sp", "att", "u")}
         sc = {k: np.zeros(n) for k in ("V", "h", "alpha", "beta")}
@@ -386,11 +459,11 @@ class Simulator:
             u = self.rate.update(meas, sp, st["V"])
             u = np.where(mask, u, self.rate.trim)
             un = self.unallocated(u)  # the allocator's saturation flags, next sample
-            self.rate.set_saturation(self.rate.sat_pos | (un > 1e-9),
-                                     self.rate.sat_neg | (un < -1e-9))  # fmt: skip
-            f["fcs/aileron-cmd-norm"] = u[0]
-            f["fcs/elevator-cmd-norm"] = -u[1]  # torque convention -> nose-down positive
-            f["fcs/rudder-cmd-norm"] = u[2]
+            self.rate.set_saturation(
+                self.rate.sat_pos | (un > 1e-9), self.rate.sat_neg | (un < -1e-9)
+            )
+            for prop, sign, k in commands:
+                f[prop] = sign * u[k]
             rec["rate"][i], rec["sp"][i], rec["att"][i], rec["u"][i] = st["rate"], sp, st["att"], u
             sc["V"][i] = st["V"]
             sc["h"][i] = f["position/h-sl-ft"] * FT
@@ -400,13 +473,30 @@ class Simulator:
                 surf[s.name][i] = f[p]
             f.run()
         rec["att"][:, 2] = np.unwrap(rec["att"][:, 2])  # heading without the 360-deg jumps
-        return History(name, np.arange(n) * DT, rec["rate"], rec["sp"], rec["att"], sc["V"],
-                       sc["h"], sc["alpha"], sc["beta"], rec["u"], surf,
-                       {s.name: s.max_deflection_deg for s in self.surfs})  # fmt: skip
+        return History(
+            name,
+            np.arange(n) * DT,
+            rec["rate"],
+            rec["sp"],
+            rec["att"],
+            sc["V"],
+            sc["h"],
+            sc["alpha"],
+            sc["beta"],
+            rec["u"],
+            surf,
+            {s.name: s.max_deflection_deg for s in self.surfs},
+        )
 
     def turbulence(self, level: str, seed: int | None = None) -> None:
-        """Reset to the raised trim (:meth:`reset`) and switch JSBSim's MIL-F-8785C turbulence
-        on at ``level``."""
+        """Reset to the raised trim (:meth:`reset`) and switch JSBSim's MIL-F-8785C turbulence on.
+
+        Parameters
+        ----------
+        level : {"light", "moderate", "severe"}
+        seed : int, optional
+            The turbulence seed (default the simulator's).
+        """
         w20, sev = TURBULENCE[level]
         self.reset(raised=True)
         f = self.fdm
@@ -427,12 +517,36 @@ def _crossing(t: np.ndarray, y: np.ndarray, level: float) -> float:
     return float(t[k - 1] + (level - y[k - 1]) / (y[k] - y[k - 1]) * (t[k] - t[k - 1]))
 
 
-def step_metrics(t: np.ndarray, y: np.ndarray, target: float) -> tuple[float, float, float]:
-    """(peak, rise 10-90 % [s], overshoot [%]) of ``y`` tracking ``target`` > 0.
+def interpolated_step_metrics(
+    t: np.ndarray, y: np.ndarray, target: float
+) -> tuple[float, float, float]:
+    """Peak, 10-90 % rise time and overshoot of one response, crossings interpolated.
 
-    The same definitions as ``control.step_info`` with ``yfinal = target``, but the crossings are
-    interpolated between samples: the 250 Hz histories and the synthesis' 1000-point grids then
-    measure the same rise time (sample-quantised rise times differ by up to 4 ms)."""
+    The same definitions as ``control.step_info`` with ``yfinal = target``, but the 10 % and
+    90 % crossings are interpolated between samples.  That is why this is not
+    ``synth.scenario.step_metrics``: that one takes the first sample at or above each level,
+    which is right on the synthesis' own grid but would make the 250 Hz JSBSim histories and
+    the 1000-point linear responses differ by up to 4 ms of sample quantisation; here both are
+    measured the same way.  It also returns the peak, which the flight tables print.
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times [s], increasing.
+    y : ndarray
+        The response at ``t`` (rate [rad/s], from its initial value).
+    target : float
+        The commanded step (> 0, same unit as ``y``).
+
+    Returns
+    -------
+    peak : float
+        Largest ``y`` (nan for an empty response).
+    rise : float
+        10-90 % rise time [s] (inf if ``y`` never reaches 90 % of ``target``).
+    overshoot : float
+        ``max(0, 100 (peak / target - 1))`` [%].
+    """
     peak = float(np.max(y)) if y.size else math.nan
     rise = _crossing(t, y, 0.9 * target) - _crossing(t, y, 0.1 * target)
     over = max(0.0, 100.0 * (peak / target - 1.0))
@@ -449,9 +563,9 @@ def _compare(axis: str, hist: History, full, amplitude: float, target: float) ->
     t_end = min(float(full.t[-1]), float(hist.t[-1]))
     m = hist.t <= t_end + 1e-9
     y = hist.rate[m, i] - hist.rate[0, i]
-    peak, rise, over = step_metrics(hist.t[m], y, target)
+    peak, rise, over = interpolated_step_metrics(hist.t[m], y, target)
     ml = full.t <= t_end + 1e-9
-    lpeak, lrise, lover = step_metrics(full.t[ml], full.rate[ml] * amplitude, target)
+    lpeak, lrise, lover = interpolated_step_metrics(full.t[ml], full.rate[ml] * amplitude, target)
     return StepMetrics(
         axis=axis,
         command=float(target),
@@ -466,7 +580,23 @@ def _compare(axis: str, hist: History, full, amplitude: float, target: float) ->
 
 
 def rate_step(sim: Simulator, axis: str, command: float, seconds: float) -> History:
-    """PX4 acro: a ``command`` [rad/s] step on ``axis``, the other of roll/pitch held at 0."""
+    """PX4 acro: a rate step on one axis, the other of roll/pitch held at 0.
+
+    Parameters
+    ----------
+    sim : Simulator
+        A trimmed simulator (reset before each maneuver).
+    axis : {"roll", "pitch", "yaw"}
+    command : float
+        [rad/s].
+    seconds : float
+        [s].
+
+    Returns
+    -------
+    History
+        The run at 250 Hz (rates, set-points, attitude, airspeed, altitude, deflections).
+    """
     i = AXIS_INDEX[axis]
     sp = np.zeros(3)
     sp[i] = command
@@ -475,8 +605,26 @@ def rate_step(sim: Simulator, axis: str, command: float, seconds: float) -> Hist
 
 
 def yaw_turn(sim: Simulator, roll_rate: float, bank: float, seconds: float) -> History:
-    """The coordinated turn entry: ``roll_rate`` [rad/s] until ``bank`` [rad], then hold p = 0;
-    pitch and yaw set-points from PX4's attitude loop (turn coordination, trim pitch)."""
+    """The coordinated turn entry: a roll rate until the bank, then p = 0.
+
+    Pitch and yaw set-points come from PX4's attitude loop (turn coordination, trim pitch).
+
+    Parameters
+    ----------
+    sim : Simulator
+        A trimmed simulator (reset before each maneuver).
+    roll_rate : float
+        [rad/s].
+    bank : float
+        [rad].
+    seconds : float
+        [s].
+
+    Returns
+    -------
+    History
+        The run at 250 Hz (rates, set-points, attitude, airspeed, altitude, deflections).
+    """
     pulse = bank / roll_rate
     theta0 = math.radians(sim.trim.theta_deg)
     mask = np.ones(3, bool)
@@ -491,8 +639,24 @@ def yaw_turn(sim: Simulator, roll_rate: float, bank: float, seconds: float) -> H
 
 
 def doublets(sim: Simulator, commands: dict[str, float], seconds_each: float = 1.0) -> History:
-    """Rate doublets (+c for ``seconds_each``, -c as long, then 0 as long) on each axis in turn,
-    all three rate loops closed."""
+    """Rate doublets on each axis in turn, all three rate loops closed.
+
+    +c for ``seconds_each``, -c as long, then 0 as long.
+
+    Parameters
+    ----------
+    sim : Simulator
+        A trimmed simulator (reset before each maneuver).
+    commands : dict of str to float
+        Axis -> doublet amplitude [rad/s].
+    seconds_each : float
+        [s].
+
+    Returns
+    -------
+    History
+        The run at 250 Hz (rates, set-points, attitude, airspeed, altitude, deflections).
+    """
     order = [a for a in ("roll", "pitch", "yaw") if a in commands]
     span = 3 * seconds_each
     mask = np.ones(3, bool)
@@ -503,15 +667,29 @@ def doublets(sim: Simulator, commands: dict[str, float], seconds_each: float = 1
         if k < len(order):
             tau = t - k * span
             c = commands[order[k]]
-            out[AXIS_INDEX[order[k]]] = c if tau < seconds_each else (
-                -c if tau < 2 * seconds_each else 0.0)  # fmt: skip
+            out[AXIS_INDEX[order[k]]] = (
+                c if tau < seconds_each else (-c if tau < 2 * seconds_each else 0.0)
+            )
         return out, mask
 
     return sim.fly("doublets", span * len(order), sp)
 
 
 def wings_level(sim: Simulator, seconds: float) -> History:
-    """The attitude loop holding wings level at the trim pitch (all three rate loops)."""
+    """The attitude loop holding wings level at the trim pitch (all three rate loops).
+
+    Parameters
+    ----------
+    sim : Simulator
+        A trimmed simulator (reset before each maneuver).
+    seconds : float
+        [s].
+
+    Returns
+    -------
+    History
+        The run at 250 Hz (rates, set-points, attitude, airspeed, altitude, deflections).
+    """
     theta0 = math.radians(sim.trim.theta_deg)
     mask = np.ones(3, bool)
 
@@ -523,6 +701,21 @@ def wings_level(sim: Simulator, seconds: float) -> History:
 
 
 def turbulence_metrics(sim: Simulator, hist: History) -> dict[str, Any]:
+    """The turbulence run's numbers.
+
+    Parameters
+    ----------
+    sim : Simulator
+        Its trim pitch is the reference.
+    hist : History
+        The wings-level run.
+
+    Returns
+    -------
+    dict
+        ``max_bank_deg``, ``max_pitch_deg`` (from the trim pitch), ``rms_rate_deg_s`` (of
+        ``|(p, q, r)|``), ``saturated_s`` (a surface at its limit), ``seconds``, ``units``.
+    """
     theta0 = math.radians(sim.trim.theta_deg)
     return {
         "max_bank_deg": float(np.degrees(np.abs(hist.attitude[:, 0]).max())),
@@ -535,28 +728,39 @@ def turbulence_metrics(sim: Simulator, hist: History) -> dict[str, Any]:
 
 
 def export_model(pipe, root: str | Path, stem: str, **kw) -> Path:
-    """Write the JSBSim root for a pipeline result (its aero must exist)."""
+    """Write the JSBSim root for a pipeline result (its aero must exist).
+
+    Parameters
+    ----------
+    pipe : PipelineResult
+        A pipeline result with aero and gains (:func:`app.pipeline.run_pipeline`).
+    root : str or Path
+        The JSBSim root directory.
+    stem : str
+        The model name.
+    **kw
+        :func:`aero.jsbsim_model.write_jsbsim` keywords (``servo_tau``, ...).
+
+    Returns
+    -------
+    Path
+        The aircraft XML.
+    """
     from aero.jsbsim_model import write_jsbsim
 
     if pipe.aero is None:
         raise StripsynthError("; ".join(pipe.errors) or "no aerodynamic model")
-    return write_jsbsim(pipe.aero, root, stem, altitude=pipe.assembly.altitude
-                        if "density" not in pipe.assembly.flight else None, **kw)  # fmt: skip
+    return write_jsbsim(
+        pipe.aero,
+        root,
+        stem,
+        altitude=pipe.assembly.altitude if "density" not in pipe.assembly.flight else None,
+        **kw,
+    )
 
 
-def fly(pipe, maneuvers=MANEUVERS, turbulence: str = "none", seconds: float | None = None,
-        amplitude: float = 1.0, root: str | Path | None = None, stem: str = "aircraft",
-        gyro_noise: float = 0.0, gyro_cutoff_hz: float = 0.0, seed: int = 1,
-        progress=None, param_overrides: dict | None = None) -> FlightReport:  # fmt: skip
-    """Export (into ``root`` or a temporary directory), trim and fly (module docstring).
-
-    ``seconds`` overrides each step maneuver's length (default :data:`STEP_SECONDS`, the rate
-    loop's own time scale: a held 30 deg/s pitch step flown for the linear check's 5 s is a
-    loop through the stall at fixed throttle) and the turbulence run's (default 20 s);
-    ``amplitude`` scales the reference steps; ``progress(msg)`` is called before each run;
-    ``param_overrides`` replace PX4 parameters of the exported file (what-if runs)."""
-    import time
-
+def _check_fly_args(pipe, maneuvers, turbulence: str, amplitude: float, seconds) -> None:
+    """:class:`StripsynthError` (one line) for what :func:`fly` cannot fly."""
     if pipe.synth is None or pipe.aero is None:
         raise StripsynthError("; ".join(pipe.errors) or "no gains to fly")
     bad = [m for m in maneuvers if m not in MANEUVERS]
@@ -568,6 +772,82 @@ def fly(pipe, maneuvers=MANEUVERS, turbulence: str = "none", seconds: float | No
         raise StripsynthError(f"amplitude must be > 0, got {amplitude!r}")
     if seconds is not None and not (seconds > 0 and math.isfinite(seconds)):
         raise StripsynthError(f"seconds must be > 0, got {seconds!r}")
+
+
+def _doublet_metrics(h: History, axes) -> dict[str, float]:
+    """The doublets run's numbers: max deflection [deg], time at a limit [s], peak rate per
+    designed axis [deg/s], max bank [deg]."""
+    return {
+        "max_deflection_deg": h.max_deflection_deg(),
+        "saturated_s": h.saturated_time(),
+        **{
+            f"peak_{a}_deg_s": float(np.degrees(np.abs(h.rate[:, AXIS_INDEX[a]]).max()))
+            for a in axes
+        },
+        "max_bank_deg": float(np.degrees(np.abs(h.attitude[:, 0]).max())),
+    }
+
+
+def fly(
+    pipe,
+    maneuvers=MANEUVERS,
+    turbulence: str = "none",
+    seconds: float | None = None,
+    amplitude: float = 1.0,
+    root: str | Path | None = None,
+    stem: str = "aircraft",
+    gyro_noise: float = 0.0,
+    gyro_cutoff_hz: float = 0.0,
+    seed: int = 1,
+    progress=None,
+    param_overrides: dict | None = None,
+) -> FlightReport:
+    """Export (into ``root`` or a temporary directory), trim and fly (module docstring).
+
+    Parameters
+    ----------
+    pipe : PipelineResult
+        A pipeline result with aero and gains (:func:`app.pipeline.run_pipeline`).
+    maneuvers : sequence of str
+        Of :data:`MANEUVERS`.
+    turbulence : {"none", "light", "moderate", "severe"}
+        A wings-level run in that turbulence after the maneuvers.
+    seconds : float, optional
+        Each step maneuver's length [s] (default :data:`STEP_SECONDS`, the rate loop's own time
+        scale: a held 30 deg/s pitch step flown for 5 s is a loop through the stall at fixed
+        throttle) and the turbulence run's (default 20 s).
+    amplitude : float
+        Scales the synthesis' reference steps.
+    root : str or Path, optional
+        Keep the JSBSim model there.
+    stem : str
+        The model name.
+    gyro_noise : float
+        Gyro white noise, standard deviation [rad/s].
+    gyro_cutoff_hz : float
+        Gyro low pass as PX4's IMU_GYRO_CUTOFF [Hz] (0: none).
+    seed : int
+        Noise and turbulence seed.
+    progress : callable, optional
+        ``progress(msg)`` before each run.
+    param_overrides : dict, optional
+        PX4 parameters replacing those of the exported file (what-if runs).
+
+    Returns
+    -------
+    FlightReport
+        JSBSim's trim, step metrics against the linear full model, doublet and turbulence
+        numbers, the histories and wall times [s].
+
+    Raises
+    ------
+    StripsynthError
+        No gains, an unknown maneuver or turbulence level, a bad amplitude or length, or a
+        model JSBSim rejects or cannot trim (:class:`FlightError`).
+    """
+    import time
+
+    _check_fly_args(pipe, maneuvers, turbulence, amplitude, seconds)
     axes = pipe.synth.axes
     say = progress or (lambda msg: None)
     with contextlib.ExitStack() as stack:
@@ -606,13 +886,7 @@ def fly(pipe, maneuvers=MANEUVERS, turbulence: str = "none", seconds: float | No
             else:
                 sim.reset()
                 h = doublets(sim, {a: amplitude * d.command for a, d in axes.items()})
-                dbl = {
-                    "max_deflection_deg": h.max_deflection_deg(),
-                    "saturated_s": h.saturated_time(),
-                    **{f"peak_{a}_deg_s": float(np.degrees(np.abs(h.rate[:, AXIS_INDEX[a]]).max()))
-                       for a in axes},
-                    "max_bank_deg": float(np.degrees(np.abs(h.attitude[:, 0]).max())),
-                }  # fmt: skip
+                dbl = _doublet_metrics(h, axes)
             hists[m] = h
             walls[m] = time.perf_counter() - t0
         if turbulence != "none":
@@ -628,8 +902,19 @@ def fly(pipe, maneuvers=MANEUVERS, turbulence: str = "none", seconds: float | No
 
 
 def write_outputs(report: FlightReport, out_dir: str | Path) -> list[Path]:
-    """CSV per run, one figure per run (rates, attitude, deflections, airspeed / altitude) and
-    ``flight.json``; every file through ``atomic_write``."""
+    """CSV per run, one figure per run and ``flight.json``; every file through ``atomic_write``.
+
+    Parameters
+    ----------
+    report : FlightReport
+    out_dir : str or Path
+        Created if needed.
+
+    Returns
+    -------
+    list of Path
+        The written files.
+    """
     import json
 
     from geometry.fileio import atomic_write
@@ -653,8 +938,16 @@ def write_outputs(report: FlightReport, out_dir: str | Path) -> list[Path]:
 
 
 def history_figure(h: History):
-    """Four panels: rates with set-points, attitude, deflections with limits, airspeed and
-    altitude."""
+    """Four panels: rates with set-points, attitude, deflections with limits, airspeed and altitude.
+
+    Parameters
+    ----------
+    h : History
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -687,8 +980,39 @@ def history_figure(h: History):
     return fig
 
 
+def _step_cells(m: StepMetrics, width: str = "") -> list[str]:
+    """One step maneuver's numbers as table cells, ``width`` characters each (e.g. "9").
+
+    Command, peak JSBSim / linear [deg/s], rise JSBSim / linear [s], overshoot JSBSim / linear
+    [%], max deflection [deg]; a measure that is not finite (never reached) is "-".
+    """
+
+    def num(x: float, fmt: str) -> str:
+        return format(x, width + fmt) if np.isfinite(x) else "-"
+
+    return [
+        format(math.degrees(m.command), width + ".1f"),
+        num(math.degrees(m.peak_nonlinear), ".1f"),
+        num(math.degrees(m.peak_linear), ".1f"),
+        num(m.rise_nonlinear, ".3f"),
+        num(m.rise_linear, ".3f"),
+        num(m.overshoot_nonlinear, ".0f"),
+        num(m.overshoot_linear, ".0f"),
+        format(m.max_deflection_deg, width + ".1f"),
+    ]
+
+
 def summary_text(report: FlightReport) -> str:
-    """Plain-text table of a :class:`FlightReport` (CLI and report)."""
+    """Plain-text table of a flight (CLI).
+
+    Parameters
+    ----------
+    report : FlightReport
+
+    Returns
+    -------
+    str
+    """
     tr = report.trim
     lines = [
         f"JSBSim trim: alpha {tr.alpha_deg:.2f} deg (ours {tr.ours_alpha_deg:.2f}), elevator "
@@ -698,21 +1022,14 @@ def summary_text(report: FlightReport) -> str:
         f"{'over NL':>9}{'over lin':>9}{'max defl':>9}",
         f"{'':<11}{'deg/s':>9}{'deg/s':>9}{'deg/s':>9}{'s':>9}{'s':>9}{'%':>9}{'%':>9}{'deg':>9}",
     ]
-
-    def f(x, fmt):
-        return format(x, fmt) if np.isfinite(x) else "-"
-
     for name, m in report.steps.items():
-        lines.append(
-            f"{name:<11}{math.degrees(m.command):>9.1f}{f(math.degrees(m.peak_nonlinear), '9.1f')}"
-            f"{f(math.degrees(m.peak_linear), '9.1f')}{f(m.rise_nonlinear, '9.3f')}"
-            f"{f(m.rise_linear, '9.3f')}{f(m.overshoot_nonlinear, '9.0f')}"
-            f"{f(m.overshoot_linear, '9.0f')}{m.max_deflection_deg:>9.1f}"
-        )
+        lines.append(f"{name:<11}" + "".join(_step_cells(m, width="9")))
     if report.doublets:
         d = report.doublets
-        lines.append(f"doublets: max deflection {d['max_deflection_deg']:.1f} deg, at a limit "
-                     f"{d['saturated_s']:.2f} s, max bank {d['max_bank_deg']:.1f} deg")  # fmt: skip
+        lines.append(
+            f"doublets: max deflection {d['max_deflection_deg']:.1f} deg, at a limit "
+            f"{d['saturated_s']:.2f} s, max bank {d['max_bank_deg']:.1f} deg"
+        )
     if report.turbulence:
         t = report.turbulence
         lines.append(
@@ -724,8 +1041,19 @@ def summary_text(report: FlightReport) -> str:
 
 
 def flight_figure(report: FlightReport, synth):
-    """The report's figure: each step maneuver's rate in JSBSim against the linear full model
-    (same gains, same step), and the turbulence run's bank and pitch."""
+    """The report's figure: each step maneuver in JSBSim against the linear full model, and the
+    turbulence run's bank and pitch.
+
+    Parameters
+    ----------
+    report : FlightReport
+    synth : SynthResult
+        The gains flown (their linear full-model steps are drawn).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -749,12 +1077,12 @@ def flight_figure(report: FlightReport, synth):
             m = report.steps[key]
             i = AXIS_INDEX[m.axis]
             full = synth.axes[m.axis].full
-            amp = m.command / float(synth.axes[m.axis].command if key != "yaw_turn"
-                                    else full.rate_cmd[-1])  # fmt: skip
+            amp = m.command / float(
+                synth.axes[m.axis].command if key != "yaw_turn" else full.rate_cmd[-1]
+            )
             ax.plot(h.t, np.degrees(h.rate[:, i] - h.rate[0, i]), label="JSBSim")
             ax.plot(full.t, np.degrees(full.rate * amp), ls="--", label="linear (full model)")
-            ax.plot(full.t, np.degrees(full.rate_cmd * amp), color="gray", lw=0.8,
-                    label="command")  # fmt: skip
+            ax.plot(full.t, np.degrees(full.rate_cmd * amp), color="gray", lw=0.8, label="command")
             ax.set_xlim(0, float(full.t[-1]))
             ax.set_title(key.replace("_", " "))
             ax.set_ylabel(f"{'pqr'[i]} [deg/s]")
@@ -764,19 +1092,24 @@ def flight_figure(report: FlightReport, synth):
 
 
 def markdown_table(report: FlightReport) -> str:
-    """The report's "Flight (JSBSim)" table."""
-    rows = ["| maneuver | step [deg/s] | peak JSBSim / linear [deg/s] | rise JSBSim / linear [s] "
-            "| overshoot JSBSim / linear [%] | max deflection [deg] |",
-            "|---|---|---|---|---|---|"]  # fmt: skip
+    """The report's "Flight (JSBSim)" table.
 
-    def f(x, fmt):
-        return format(x, fmt) if np.isfinite(x) else "-"
+    Parameters
+    ----------
+    report : FlightReport
 
+    Returns
+    -------
+    str
+    """
+    rows = [
+        "| maneuver | step [deg/s] | peak JSBSim / linear [deg/s] | rise JSBSim / linear [s] "
+        "| overshoot JSBSim / linear [%] | max deflection [deg] |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, m in report.steps.items():
+        c = _step_cells(m)
         rows.append(
-            f"| {name} | {math.degrees(m.command):.1f} | {f(math.degrees(m.peak_nonlinear), '.1f')}"
-            f" / {f(math.degrees(m.peak_linear), '.1f')} | {f(m.rise_nonlinear, '.3f')} / "
-            f"{f(m.rise_linear, '.3f')} | {f(m.overshoot_nonlinear, '.0f')} / "
-            f"{f(m.overshoot_linear, '.0f')} | {m.max_deflection_deg:.1f} |"
+            f"| {name} | {c[0]} | {c[1]} / {c[2]} | {c[3]} / {c[4]} | {c[5]} / {c[6]} | {c[7]} |"
         )
     return "\n".join(rows)

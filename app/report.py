@@ -34,7 +34,17 @@ Progress = Callable[[str], Any]
 
 
 def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
-    """:func:`geometry.fileio.atomic_write` into a directory created if needed."""
+    """:func:`geometry.fileio.atomic_write` into a directory created if needed.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    data : bytes or str
+
+    Returns
+    -------
+    Path
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     return atomic_write(path, data)
@@ -91,9 +101,21 @@ def _li_class(item: str) -> str:
 
 
 def markdown_to_html(md: str, title: str, images: dict[str, bytes]) -> str:
-    """Render the markdown subset :func:`write_report` produces (headings, paragraphs, bullet
-    lists, GFM tables, fenced code, images) to one HTML page; images whose source is a key of
-    ``images`` are embedded as base64 data URIs so the page is self-contained."""
+    """A self-contained HTML page of the report's markdown subset (headings, tables, lists, code).
+
+    Parameters
+    ----------
+    md : str
+        The markdown text.
+    title : str
+        The page title.
+    images : dict of str to bytes
+        PNG file name -> contents: images the markdown names are inlined as data URLs.
+
+    Returns
+    -------
+    str
+    """
     lines = md.splitlines()
     out: list[str] = []
     i = 0
@@ -202,7 +224,18 @@ def _param_text(type_name: str, params: dict[str, Any]) -> str:
 
 
 def modules_table(assembly: Assembly, aircraft: Aircraft | None) -> str:
-    """Markdown table of the modules: id, type, where attached, every resolved field."""
+    """Markdown table of the modules: id, type, where attached, every resolved field.
+
+    Parameters
+    ----------
+    assembly : Assembly
+    aircraft : Aircraft or None
+        Its resolved parameters fill the fields column (None: no fields).
+
+    Returns
+    -------
+    str
+    """
     rows = ["| module | type | attached to | fields |", "|---|---|---|---|"]
     unattached = set(aircraft.unattached) if aircraft is not None else set()
     for m in assembly.modules:
@@ -251,6 +284,27 @@ def _synth_figures(synth, modes=()) -> dict[str, Any]:
     }
 
 
+def _write_params(
+    pipe: PipelineResult, content: bytes, stem: Path, written: dict[str, Path]
+) -> dict[str, tuple[str, str]]:
+    """Write ``<stem>.params`` (PX4) and ``<stem>.parm`` (ArduPilot), marked ``# UNSAFE`` with
+    the gate's reasons unless it passed; record them in ``written`` (keys ``px4``,
+    ``ardupilot``).  Returns key -> (file name, text) for the report's listing."""
+    from synth.export import Provenance, ardupilot_parm_text, px4_params_text
+
+    prov = Provenance.from_aero(pipe.aero, pipe.assembly.name, content)
+    verdict = pipe.safety
+    unsafe = () if verdict.safe else verdict.reasons
+    texts = {}
+    for key, suffix, text in (
+        ("px4", ".params", px4_params_text(pipe.synth, prov, unsafe)),
+        ("ardupilot", ".parm", ardupilot_parm_text(pipe.synth, prov, unsafe)),
+    ):
+        written[key] = write_atomic(stem.with_name(stem.name + suffix), text)
+        texts[key] = (written[key].name, text)
+    return texts
+
+
 def write_report(
     assembly_path: str | os.PathLike,
     out_dir: str | os.PathLike,
@@ -259,16 +313,36 @@ def write_report(
     flight: bool = True,
     refused: list[str] | None = None,
 ) -> dict[str, Path]:
-    """Analyse ``assembly_path`` and write the report into ``out_dir`` (created if needed).
+    """Analyse an assembly file and write the report.
 
-    Returns the written files by role: ``md``, ``html``, ``views``, ``lift``, ``steps``,
-    ``tradeoff``, ``poles``, ``px4``, ``ardupilot``, ``flight`` (the last six only when gains
-    could be designed; the parameter files only when the safety gate passes, or with
-    ``force``, then marked ``# UNSAFE``: :mod:`synth.safety`; ``flight``, the JSBSim section of
-    :mod:`app.fly`, unless ``flight`` is False; ``refused``, if given, receives the gate's
-    reasons when it kept the parameter files back).  ``progress`` gets one line per stage.  Raises
-    :class:`StripsynthError` when the
-    file is invalid or the aircraft cannot be analysed (no trim)."""
+    Parameters
+    ----------
+    assembly_path : str or os.PathLike
+        The assembly file.
+    out_dir : str or os.PathLike
+        The output directory (created if needed).
+    progress : callable
+        Gets one line per stage.
+    force : bool
+        Write the parameter files even when the safety gate refuses them, marked
+        ``# UNSAFE`` (:mod:`synth.safety`).
+    flight : bool
+        Include the JSBSim section (:mod:`app.fly`).
+    refused : list of str, optional
+        Receives the gate's reasons when it kept the parameter files back.
+
+    Returns
+    -------
+    dict of str to Path
+        The written files by role: ``md``, ``html``, ``views``, ``lift``, and when gains could
+        be designed ``steps``, ``tradeoff``, ``poles``, ``flight``, plus ``px4``, ``ardupilot``
+        when the gate passes (or with ``force``).
+
+    Raises
+    ------
+    StripsynthError
+        The file is invalid or the aircraft cannot be analysed (no trim).
+    """
     import matplotlib
 
     matplotlib.use("Agg", force=False)  # headless; a no-op if a backend is already chosen
@@ -322,18 +396,8 @@ def write_report(
         extra_t["synth figures"] = time.perf_counter() - t0
 
         progress("report: PX4 .params and ArduPilot .parm")
-        from synth.export import Provenance, ardupilot_parm_text, px4_params_text
-
-        prov = Provenance.from_aero(pipe.aero, pipe.assembly.name, content)
-        stem = src.stem
         if verdict.safe or force:
-            unsafe = () if verdict.safe else verdict.reasons
-            for key, suffix, text in (
-                ("px4", ".params", px4_params_text(synth, prov, unsafe)),
-                ("ardupilot", ".parm", ardupilot_parm_text(synth, prov, unsafe)),
-            ):
-                written[key] = write_atomic(out / f"{stem}{suffix}", text)
-                params_texts[key] = (written[key].name, text)
+            params_texts = _write_params(pipe, content, out / src.stem, written)
 
     flight_md = ""
     if flight and synth is not None and synth.axes:
@@ -363,7 +427,7 @@ def _markdown(
     synth_pngs: dict[str, str],
     params_texts: dict[str, tuple[str, str]],
 ) -> str:
-    from app.summary import aircraft_text, derivatives_text, gains_text, modes_text
+    from app.summary import aircraft_text, derivatives_text, modes_text
 
     try:
         from importlib.metadata import version
@@ -423,30 +487,49 @@ def _markdown(
         "",
     ]
     if synth is not None:
-        md += [
-            "## Rate-loop gains",
-            "",
-            f"PX4 units, valid at the trim airspeed {synth.airspeed:.1f} m/s; actuator time "
-            f"constant {synth.actuator_tau * 1000:.0f} ms, sample time "
-            f"{synth.sample_time * 1000:.1f} ms.",
-            "",
-            gains_text(synth, markdown=True),
-            "",
-        ]
-        captions = {
-            "steps": "Step responses (rate command, response, the worst corners faint; deflection "
-            "with its limit; the 10 % moment disturbance)",
-            "tradeoff": "Peak deflection against the loop's crossover (integral gain scaled)",
-            "poles": "Closed-loop poles",
-        }
-        for key, name in synth_pngs.items():
-            md += [f"### {captions[key]}", "", f"![{captions[key]}]({name})", ""]
-    verdict = pipe.safety
+        md += _gains_section(synth, synth_pngs)
+    md += _gate_section(pipe.safety, params_texts)
+    md += ["@@FLIGHT@@", "## Run", "", "Stage times: @@TIMINGS@@.", ""]
+    return "\n".join(md)
+
+
+def _gains_section(synth, synth_pngs: dict[str, str]) -> list[str]:
+    """Markdown lines of the "Rate-loop gains" section and its figures."""
+    from app.summary import gains_text
+
+    md = [
+        "## Rate-loop gains",
+        "",
+        f"PX4 units, valid at the trim airspeed {synth.airspeed:.1f} m/s; actuator time "
+        f"constant {synth.actuator_tau * 1000:.0f} ms, sample time "
+        f"{synth.sample_time * 1000:.1f} ms.",
+        "",
+        gains_text(synth, markdown=True),
+        "",
+    ]
+    captions = {
+        "steps": "Step responses (rate command, response, the worst corners faint; deflection "
+        "with its limit; the 10 % moment disturbance)",
+        "tradeoff": "Peak deflection against the loop's crossover (integral gain scaled)",
+        "poles": "Closed-loop poles",
+    }
+    for key, name in synth_pngs.items():
+        md += [f"### {captions[key]}", "", f"![{captions[key]}]({name})", ""]
+    return md
+
+
+def _gate_section(verdict, params_texts: dict[str, tuple[str, str]]) -> list[str]:
+    """Markdown lines of the safety gate's refusal and warnings, and the parameter files."""
+    md: list[str] = []
     if not verdict.safe:
         md += ["## Export refused by the safety gate", ""]
         md += [f"- {r}" for r in verdict.reasons]
-        md += ["", "No autopilot parameters are written unless forced (`--force`; the files "
-               "then start with one `# UNSAFE: <reason>` line per reason).", ""]  # fmt: skip
+        md += [
+            "",
+            "No autopilot parameters are written unless forced (`--force`; the files "
+            "then start with one `# UNSAFE: <reason>` line per reason).",
+            "",
+        ]
     if verdict.warnings:
         md += ["## Safety warnings", ""] + [f"- {w}" for w in verdict.warnings] + [""]
     if params_texts:
@@ -454,8 +537,7 @@ def _markdown(
         for key, (name, text) in params_texts.items():
             label = "PX4 / QGroundControl" if key == "px4" else "ArduPilot"
             md += [f"{label}: [{name}]({name})", "", "```", text.rstrip("\n"), "```", ""]
-    md += ["@@FLIGHT@@", "## Run", "", "Stage times: @@TIMINGS@@.", ""]
-    return "\n".join(md)
+    return md
 
 
 def _flight_section(pipe: PipelineResult, figure) -> str:
@@ -468,23 +550,19 @@ def _flight_section(pipe: PipelineResult, figure) -> str:
         return f"## Flight (JSBSim)\n\nnot flown: {e}\n\n"
     png = figure("flight", flight_figure(rep, pipe.synth), "flight")
     t, tr = rep.turbulence, rep.trim
-    return "\n".join([
-        "## Flight (JSBSim)",
-        "",
+    intro = (
         "The exported model (`stripsynth export --jsbsim`) flown in JSBSim at 250 Hz with PX4's "
         "rate controller on the parameters above (acro steps of the reference sizes; the "
         "coordinated turn entry; `stripsynth fly`, docs/jsbsim.md).  JSBSim's own trim: alpha "
         f"{tr.alpha_deg:.2f} deg (ours {tr.ours_alpha_deg:.2f}), elevator "
         f"{tr.elevator_deg:.2f} deg (ours {tr.ours_elevator_deg:.2f}), throttle "
-        f"{tr.throttle:.2f}.",
-        "",
-        markdown_table(rep),
-        "",
+        f"{tr.throttle:.2f}."
+    )
+    gusts = (
         f"Moderate MIL-F-8785C turbulence, {t['seconds']:.0f} s wings level: max bank "
         f"{t['max_bank_deg']:.1f} deg, max pitch {t['max_pitch_deg']:.1f} deg from trim, rms "
         f"body rate {t['rms_rate_deg_s']:.0f} deg/s, a surface at its limit for "
-        f"{t['saturated_s']:.2f} s.",
-        "",
-        f"![JSBSim flight]({png})",
-        "",
-    ]) + "\n"  # fmt: skip
+        f"{t['saturated_s']:.2f} s."
+    )
+    parts = ["## Flight (JSBSim)", intro, markdown_table(rep), gusts, f"![JSBSim flight]({png})"]
+    return "\n\n".join(parts) + "\n\n"

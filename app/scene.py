@@ -70,7 +70,20 @@ STRIP_FILL = 0.7
 
 
 def quat_about(axis: np.ndarray, angle: float) -> tuple[float, float, float, float]:
-    """Quaternion (w, x, y, z) of a right-hand rotation by ``angle`` [rad] about ``axis``."""
+    """Quaternion of a right-hand rotation about an axis.
+
+    Parameters
+    ----------
+    axis : ndarray
+        (3,) the axis (normalised here).
+    angle : float
+        [rad].
+
+    Returns
+    -------
+    (float, float, float, float)
+        (w, x, y, z).
+    """
     k = np.asarray(axis, float)
     k = k / np.linalg.norm(k)
     s = math.sin(angle / 2.0)
@@ -78,7 +91,20 @@ def quat_about(axis: np.ndarray, angle: float) -> tuple[float, float, float, flo
 
 
 def cl_colors(cl: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """(N, 3) uint8 colours of ``cl`` on a blue -> green -> yellow -> red ramp over lo..hi."""
+    """Colours of section lift coefficients on a blue -> green -> yellow -> red ramp.
+
+    Parameters
+    ----------
+    cl : ndarray
+        (N,) lift coefficients.
+    lo, hi : float
+        The ramp's ends.
+
+    Returns
+    -------
+    ndarray
+        (N, 3) uint8 RGB.
+    """
     stops = np.array(
         [[40, 60, 230], [0, 190, 230], [40, 200, 60], [250, 210, 0], [230, 30, 30]], float
     )
@@ -89,7 +115,19 @@ def cl_colors(cl: np.ndarray, lo: float, hi: float) -> np.ndarray:
 
 
 def legend_html(lo: float, hi: float, stale: bool) -> str:
-    """The strip colour legend (a CSS gradient with the cl range)."""
+    """The strip colour legend (a CSS gradient with the cl range).
+
+    Parameters
+    ----------
+    lo, hi : float
+        The cl range.
+    stale : bool
+        Mark it stale (the colours are of the last valid analysis).
+
+    Returns
+    -------
+    str
+    """
     ramp = "rgb(40,60,230),rgb(0,190,230),rgb(40,200,60),rgb(250,210,0),rgb(230,30,30)"
     note = " (stale)" if stale else ""
     return (
@@ -125,23 +163,31 @@ class SceneView:
         sc = self.server.scene
         sc.configure_environment_map(None)  # cheap headless rendering (notes/viser.md)
         sc.world_axes.visible = False
-        sc.add_grid("/grid", width=4.0, height=4.0, cell_size=0.25, section_size=1.0,
-                    position=(0.0, 0.0, -0.45))  # fmt: skip
+        sc.add_grid(
+            "/grid",
+            width=4.0,
+            height=4.0,
+            cell_size=0.25,
+            section_size=1.0,
+            position=(0.0, 0.0, -0.45),
+        )
         self.root = sc.add_frame("/aircraft", show_axes=False, wxyz=AIRCRAFT_WXYZ)
         self.axes = sc.add_frame("/aircraft/axes", axes_length=0.25, axes_radius=0.006)
         self.strips = None
         self.cg = sc.add_icosphere("/aircraft/cg", radius=0.022, color=COLOR_CG, visible=False)
         # CG and NP lie a few cm apart: CG's text above its marker, NP's below its own (screen
         # space), so the two stay readable from every view
-        self.cg_label = sc.add_label("/aircraft/cg_label", "CG", anchor="bottom-center",
-                                     visible=False)  # fmt: skip
-        self.np_marker = sc.add_icosphere("/aircraft/np", radius=0.018, color=COLOR_NP,
-                                          visible=False)  # fmt: skip
-        self.np_label = sc.add_label("/aircraft/np_label", "NP", anchor="top-center",
-                                     visible=False)  # fmt: skip
+        self.cg_label = sc.add_label(
+            "/aircraft/cg_label", "CG", anchor="bottom-center", visible=False
+        )
+        self.np_marker = sc.add_icosphere(
+            "/aircraft/np", radius=0.018, color=COLOR_NP, visible=False
+        )
+        self.np_label = sc.add_label("/aircraft/np_label", "NP", anchor="top-center", visible=False)
         self.ports = None
-        self.candidate = sc.add_icosphere("/aircraft/candidate", radius=0.035,
-                                          color=COLOR_CANDIDATE, visible=False)  # fmt: skip
+        self.candidate = sc.add_icosphere(
+            "/aircraft/candidate", radius=0.035, color=COLOR_CANDIDATE, visible=False
+        )
         self.server.initial_camera.position = (-1.6, -2.2, 1.5)
         self.server.initial_camera.look_at = (-0.25, 0.0, 0.0)
 
@@ -171,26 +217,40 @@ class SceneView:
             frame = sc.add_frame(base, show_axes=False)
         fixed = None
         if len(mm.fixed.faces):
-            fixed = sc.add_mesh_simple(f"{base}/fixed", np.asarray(mm.fixed.vertices, np.float32),
-                                       np.asarray(mm.fixed.faces, np.uint32), color=surf,
-                                       opacity=opacity, receive_shadow=False)  # fmt: skip
+            fixed = sc.add_mesh_simple(
+                f"{base}/fixed",
+                np.asarray(mm.fixed.vertices, np.float32),
+                np.asarray(mm.fixed.faces, np.uint32),
+                color=surf,
+                opacity=opacity,
+                receive_shadow=False,
+            )
             self._bind(fixed, mid)
         controls = []
         for k, cm in enumerate(mm.controls):
             a = np.asarray(cm.hinge_a, float)
             hinge = sc.add_frame(f"{base}/c{k}", show_axes=False, position=a)
             color = COLOR_UNATTACHED if not mm.attached else COLOR_CONTROL
-            h = sc.add_mesh_simple(f"{base}/c{k}/mesh",
-                                   np.asarray(cm.mesh.vertices - a, np.float32),
-                                   np.asarray(cm.mesh.faces, np.uint32), color=color,
-                                   opacity=opacity, receive_shadow=False)  # fmt: skip
+            h = sc.add_mesh_simple(
+                f"{base}/c{k}/mesh",
+                np.asarray(cm.mesh.vertices - a, np.float32),
+                np.asarray(cm.mesh.faces, np.uint32),
+                color=color,
+                opacity=opacity,
+                receive_shadow=False,
+            )
             self._bind(h, mid)
             controls.append((hinge, h, cm))
         bodies = []
         for k, b in enumerate(mm.bodies):
-            h = sc.add_mesh_simple(f"{base}/b{k}", np.asarray(b.vertices, np.float32),
-                                   np.asarray(b.faces, np.uint32), color=body,
-                                   opacity=opacity, receive_shadow=False)  # fmt: skip
+            h = sc.add_mesh_simple(
+                f"{base}/b{k}",
+                np.asarray(b.vertices, np.float32),
+                np.asarray(b.faces, np.uint32),
+                color=body,
+                opacity=opacity,
+                receive_shadow=False,
+            )
             self._bind(h, mid)
             bodies.append(h)
         nodes = _ModuleNodes(_mesh_key(mm), frame, fixed, controls, bodies, mm.attached)
@@ -279,9 +339,9 @@ class SceneView:
         # world-unit thickness just under the strip width: the ticks read as one band per strip
         # (a cl map over the front half) at any zoom, with hairline gaps between strips
         width = float(np.median(s.width)) if len(s.width) else 0.01
-        self.strips = sc.add_line_segments("/aircraft/strips", pts, cols,
-                                           thickness=STRIP_FILL * width,
-                                           thickness_units="world")  # fmt: skip
+        self.strips = sc.add_line_segments(
+            "/aircraft/strips", pts, cols, thickness=STRIP_FILL * width, thickness_units="world"
+        )
         cg = np.asarray(aero.mass.cg, float)
         npt = np.array([aero.neutral_point_x, 0.0, cg[2]])
         self.cg.position, self.cg_label.position = cg, cg + [0, 0, -0.03]
@@ -299,9 +359,13 @@ class SceneView:
             if self.ports is not None:
                 self.ports.visible = False
             return
-        self.ports = sc.add_point_cloud("/aircraft/ports", np.asarray(points, np.float32),
-                                        colors=COLOR_PORT, point_size=0.03,
-                                        point_shape="circle")  # fmt: skip
+        self.ports = sc.add_point_cloud(
+            "/aircraft/ports",
+            np.asarray(points, np.float32),
+            colors=COLOR_PORT,
+            point_size=0.03,
+            point_shape="circle",
+        )
 
     def show_candidate(self, position: np.ndarray | None) -> None:
         if position is None:
@@ -335,10 +399,31 @@ def _same(a: tuple, b: tuple) -> bool:
 
 
 def world_to_body(v) -> np.ndarray:
+    """A viser world vector in body axes (the inverse of :data:`BODY_TO_WORLD`).
+
+    Parameters
+    ----------
+    v : array_like
+        (3,).
+
+    Returns
+    -------
+    ndarray
+    """
     return BODY_TO_WORLD.T @ np.asarray(v, float)
 
 
 def aircraft_meshes(aircraft: Aircraft) -> dict[str, ModuleMesh]:
+    """The meshes the scene draws, per module (:func:`geometry.mesh.module_meshes`).
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+
+    Returns
+    -------
+    dict of str to ModuleMesh
+    """
     from geometry.mesh import module_meshes
 
     return module_meshes(aircraft, include_detached=True)

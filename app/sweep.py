@@ -63,8 +63,10 @@ class WorkerLost(RuntimeError):
     """A worker process died mid-sweep (killed, out of memory); the rows written are kept."""
 
     def __init__(self, cause: BaseException):
-        super().__init__(f"a worker process died ({type(cause).__name__}: {cause}); the rows "
-                         "written so far are kept: rerun the same command to resume")  # fmt: skip
+        super().__init__(
+            f"a worker process died ({type(cause).__name__}: {cause}); the rows "
+            "written so far are kept: rerun the same command to resume"
+        )
 
 
 # ------------------------------------------------------------------------------------------------
@@ -82,8 +84,20 @@ def result_columns() -> list[str]:
     from app.compare import KEY_DERIVATIVES
     from synth.export import AP_PREFIX, PX4_PREFIX
 
-    cols = ["ok", "error", "safe", "unsafe_reasons", "mass", "cg_x", "cg_y", "cg_z",
-            "static_margin", "trim_alpha_deg", "trim_elevator_deg", *KEY_DERIVATIVES]  # fmt: skip
+    cols = [
+        "ok",
+        "error",
+        "safe",
+        "unsafe_reasons",
+        "mass",
+        "cg_x",
+        "cg_y",
+        "cg_z",
+        "static_margin",
+        "trim_alpha_deg",
+        "trim_elevator_deg",
+        *KEY_DERIVATIVES,
+    ]
     for m in MODES:
         cols += [f"{_mode_key(m)}_wn", f"{_mode_key(m)}_zeta"]
     for axis in _axes_names():
@@ -99,20 +113,44 @@ def result_columns() -> list[str]:
 
 
 #: Per-axis margin columns: nominal (full model) and the worst corner of the robust check.
-MARGIN_KEYS = ("gm_db", "pm_deg", "overshoot", "worst_gm_db", "worst_pm_deg", "worst_overshoot",
-               "worst_corner")  # fmt: skip
+MARGIN_KEYS = (
+    "gm_db",
+    "pm_deg",
+    "overshoot",
+    "worst_gm_db",
+    "worst_pm_deg",
+    "worst_overshoot",
+    "worst_corner",
+)
 _STRING_COLUMNS = {"config", "base", "error", "unsafe_reasons", "warnings", "code_version"}
 _BOOL_COLUMNS = {"ok", "safe"}
 
 
 def columns(kit: Kit) -> list[str]:
-    """Every column of the results table, in order."""
+    """Every column of the results table, in order.
+
+    Parameters
+    ----------
+    kit : Kit
+
+    Returns
+    -------
+    list of str
+        ``config``, ``base``, the kit's axis columns, then :func:`result_columns`.
+
+    Raises
+    ------
+    SweepError
+        An axis column would shadow a result column.
+    """
     cols = ["config", "base", *kit.columns]
     res = result_columns()
     for a in kit.axes:
         if a.column in res or a.column in ("config", "base"):
-            raise SweepError(f"{kit.source}: {a.label}: column '{a.column}' is also a result "
-                             "column; give the axis name = \"...\"")  # fmt: skip
+            raise SweepError(
+                f"{kit.source}: {a.label}: column '{a.column}' is also a result "
+                'column; give the axis name = "..."'
+            )
     return cols + res
 
 
@@ -167,9 +205,21 @@ def _num(x: Any) -> float | None:
 
 
 def row_of(pipe) -> dict[str, Any]:
-    """The result columns of one pipeline run, read from its ``analyze --json`` document (so
-    ``stripsynth analyze configs/<id>.toml --json`` holds the same numbers), plus the safety
-    verdict and the gain names of the export files."""
+    """The result columns of one pipeline run.
+
+    Read from its ``analyze --json`` document (so ``stripsynth analyze configs/<id>.toml
+    --json`` holds the same numbers), plus the safety verdict and the gain names of the export
+    files.
+
+    Parameters
+    ----------
+    pipe : PipelineResult
+
+    Returns
+    -------
+    dict
+        Column -> value (SI units and degrees as the column names say; None where undefined).
+    """
     from app.compare import KEY_DERIVATIVES
     from synth.export import AP_PREFIX, PX4_PREFIX
     from synth.units import px4_to_ardupilot
@@ -221,8 +271,9 @@ def row_of(pipe) -> dict[str, Any]:
 def _corner_text(corner: Any) -> str:
     """The robust check's worst corner as one cell (a dict as ``k=v`` pairs)."""
     if isinstance(corner, dict):
-        return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                         for k, v in corner.items())  # fmt: skip
+        return ", ".join(
+            f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in corner.items()
+        )
     return str(corner)
 
 
@@ -239,8 +290,18 @@ class Task:
 
 
 def run_one(task: Task) -> dict[str, Any]:
-    """Run the pipeline on one configuration: ``{"row", "px4", "parm", "timings"}`` (the export
-    texts for a safe configuration, else None).  Never raises: a failure is a row."""
+    """Run the pipeline on one configuration.  Never raises: a failure is a row.
+
+    Parameters
+    ----------
+    task : Task
+
+    Returns
+    -------
+    dict
+        ``{"row", "px4", "parm", "timings"}``: the row, the export texts of a safe
+        configuration (else None), stage times [s].
+    """
     from app.pipeline import run_pipeline
     from geometry.assembly import parse_assembly
 
@@ -265,8 +326,14 @@ def run_one(task: Task) -> dict[str, Any]:
     except Exception as e:  # noqa: BLE001 - a failing configuration is a row, not the end
         row = dict.fromkeys(result_columns())
         err = _one_line(e)
-        row.update(ok=False, error=err, safe=False, unsafe_reasons=f"analysis failed: {err}",
-                   warnings="", code_version=code_version())  # fmt: skip
+        row.update(
+            ok=False,
+            error=err,
+            safe=False,
+            unsafe_reasons=f"analysis failed: {err}",
+            warnings="",
+            code_version=code_version(),
+        )
     timings["total"] = time.perf_counter() - t0
     row["config"] = task.id
     return {"row": row, "px4": px4, "parm": parm, "timings": timings}
@@ -278,10 +345,21 @@ def _one_line(e: BaseException) -> str:
 
 
 def run_batch(tasks: list[Task], out: str | None = None) -> list[dict[str, Any]]:
-    """:func:`run_one` over a batch (the unit an engine schedules).  ``out``: the sweep
-    directory, when the worker shares the client's filesystem; each result's files are then
-    written the moment it is computed (its ``configs/`` file, then :func:`write_result`) and
-    the result says so."""
+    """:func:`run_one` over a batch (the unit an engine schedules).
+
+    Parameters
+    ----------
+    tasks : list of Task
+    out : str, optional
+        The sweep directory, when the worker shares the client's filesystem: each result's files
+        are then written the moment it is computed (its ``configs/`` file, then
+        :func:`write_result`) and the result says so.
+
+    Returns
+    -------
+    list of dict
+        :func:`run_one`'s results, in ``tasks`` order.
+    """
     results = []
     for t in tasks:
         if out is not None:  # the configuration's file first: a row implies its files exist
@@ -295,14 +373,23 @@ def run_batch(tasks: list[Task], out: str | None = None) -> list[dict[str, Any]]
 
 
 def write_result(out: Path, res: dict[str, Any]) -> None:
-    """The parameter files (if any), then the row file, each atomically: a row on disk means
-    its configuration's files are complete."""
+    """The parameter files (if any), then the row file, each atomically: a row on disk means its
+    configuration's files are complete.
+
+    Parameters
+    ----------
+    out : Path
+        The sweep directory.
+    res : dict
+        A :func:`run_one` result.
+    """
     cid = res["row"]["config"]
     if res["px4"] is not None:
         atomic_write(out / "params" / f"{cid}.params", res["px4"])
         atomic_write(out / "params" / f"{cid}.parm", res["parm"])
-    atomic_write(out / "rows" / f"{cid}.json",
-                 json.dumps({"row": res["row"], "timings": res["timings"]}))  # fmt: skip
+    atomic_write(
+        out / "rows" / f"{cid}.json", json.dumps({"row": res["row"], "timings": res["timings"]})
+    )
 
 
 # ------------------------------------------------------------------------------------------------
@@ -310,11 +397,28 @@ def write_result(out: Path, res: dict[str, Any]) -> None:
 
 
 def batch_size(n: int, workers: int, *, distributed: bool, cost_s: float = CONFIG_COST_S) -> int:
-    """Items per task, for ``n`` items of ``cost_s`` each on ``workers`` workers.  The client
-    (local pool) or the scheduler (Dask) handles tasks one at a time, so its share of the wall
-    time is ``workers * TASK_OVERHEAD_S / (batch * cost_s)``: the batch keeps that below
-    MAX_OVERHEAD, but small enough to leave 4 tasks per worker for load balance.  Configurations
-    on the local pool come out in batches of one: each row is written when it is computed."""
+    """Items per task.
+
+    The client (local pool) or the scheduler (Dask) handles tasks one at a time, so its share of
+    the wall time is ``workers * TASK_OVERHEAD_S / (batch * cost_s)``: the batch keeps that
+    below MAX_OVERHEAD, but small enough to leave 4 tasks per worker for load balance.
+    Configurations on the local pool come out in batches of one: each row is written when it is
+    computed.
+
+    Parameters
+    ----------
+    n : int
+        Items to run.
+    workers : int
+    distributed : bool
+        Dask (True) or the local pool.
+    cost_s : float
+        Cost of one item [s].
+
+    Returns
+    -------
+    int
+    """
     overhead = TASK_OVERHEAD_S["dask" if distributed else "local"]
     need = math.ceil(workers * overhead / (MAX_OVERHEAD * cost_s))
     return max(1, min(need, n // (4 * workers) or 1))
@@ -352,8 +456,7 @@ class Engine:
 
             # spawn: the workers start clean (no copied threads or locks of the parent)
             ctx = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx,
-                                             initializer=_init_worker)  # fmt: skip
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker)
             return self
         import logging
 
@@ -362,9 +465,13 @@ class Engine:
         if self.dask == "local":
             # one single-threaded worker process per core, like the local pool; the workers'
             # shutdown chatter (heartbeats to a closed scheduler) is not the user's concern
-            self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                         processes=True, dashboard_address=None,
-                                         silence_logs=logging.CRITICAL)  # fmt: skip
+            self._cluster = LocalCluster(
+                n_workers=self.workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.CRITICAL,
+            )
             self._client = Client(self._cluster)
         else:
             try:
@@ -383,7 +490,19 @@ class Engine:
             self._cluster.close()
 
     def map(self, fn: Callable[[list], Any], batches: Iterable[list]) -> Iterator[Any]:
-        """``fn(batch)`` of every batch, in the order they finish."""
+        """``fn(batch)`` of every batch, in the order they finish.
+
+        Parameters
+        ----------
+        fn : callable
+            Run on the engine's workers (picklable).
+        batches : iterable of list
+
+        Returns
+        -------
+        iterator
+            ``fn``'s results.
+        """
         batches = iter(batches)
         window = 4 * self.workers
         if self._pool is not None:
@@ -404,8 +523,9 @@ class Engine:
             return
         from dask.distributed import as_completed
 
-        ac = as_completed([self._client.submit(fn, b, pure=False)
-                           for b in itertools.islice(batches, window)])  # fmt: skip
+        ac = as_completed(
+            [self._client.submit(fn, b, pure=False) for b in itertools.islice(batches, window)]
+        )
         for fut in ac:
             result = fut.result()
             fut.release()
@@ -416,7 +536,18 @@ class Engine:
 
 
 def check_batch(items: list[tuple[int, Assembly]]) -> list[tuple[int, str]]:
-    """(index, why) of every invalid assembly of a batch (``geometry.kit.check_configuration``)."""
+    """Which assemblies of a batch are invalid (``geometry.kit.check_configuration``).
+
+    Parameters
+    ----------
+    items : list of (int, Assembly)
+        Index and assembly.
+
+    Returns
+    -------
+    list of (int, str)
+        Index and why, of every invalid one.
+    """
     from geometry.kit import check_configuration
 
     out = []
@@ -473,8 +604,9 @@ def _read_row(path: Path) -> dict[str, Any] | None:
     return row if isinstance(row, dict) and "row" in row else None
 
 
-def _table_rows(configs: list[Configuration], rows: dict[str, dict[str, Any]],
-                cols: list[str]) -> list[dict[str, Any]]:  # fmt: skip
+def _table_rows(
+    configs: list[Configuration], rows: dict[str, dict[str, Any]], cols: list[str]
+) -> list[dict[str, Any]]:
     out = []
     for c in configs:
         r = rows.get(c.id)
@@ -496,7 +628,17 @@ def _csv_cell(v: Any) -> str:
 
 
 def write_table(out: Path, table: list[dict[str, Any]], cols: list[str]) -> None:
-    """``results.csv`` and ``results.parquet`` (both atomic)."""
+    """``results.csv`` and ``results.parquet`` (both atomic).
+
+    Parameters
+    ----------
+    out : Path
+        The sweep directory.
+    table : list of dict
+        The rows.
+    cols : list of str
+        The columns, in order (:func:`columns`).
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -535,8 +677,17 @@ def _arrow_value(v: Any, t) -> Any:
 
 
 def read_csv(path: str | os.PathLike) -> list[dict[str, Any]]:
-    """The rows of a ``results.csv`` with their types back (floats exact, booleans, None for an
-    empty cell).  For tests and scripts that read a sweep."""
+    """The rows of a ``results.csv`` with their types back (for tests and scripts).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    list of dict
+        Floats exact, booleans, None for an empty cell.
+    """
     out = []
     with open(path, newline="", encoding="utf-8") as f:
         for r in csv.DictReader(f):
@@ -599,13 +750,39 @@ def run_sweep(
     progress: bool = True,
     log: Callable[[str], Any] | None = None,
 ) -> SweepSummary:
-    """Run (or resume) the sweep of ``kit`` into ``out``; see the module docstring.
+    """Run (or resume) the sweep of a kit; see the module docstring.
 
-    ``workers``: processes of the local pool or of ``dask="local"`` (default: every core).
-    ``limit``: only the first ``limit`` configurations (in the kit's order).  Every
-    configuration still to run is validated (on the engine, in parallel) before any is
-    analysed and before anything is written: the first invalid one raises
-    :class:`~geometry.kit.KitError`."""
+    Every configuration still to run is validated (on the engine, in parallel) before any is
+    analysed and before anything is written.
+
+    Parameters
+    ----------
+    kit : Kit
+    out : str or os.PathLike
+        The output directory; rerunning resumes (rows of the same code version are kept).
+    workers : int, optional
+        Processes of the local pool or of ``dask="local"`` (default: every core).
+    dask : str, optional
+        "local" (a LocalCluster) or a scheduler address ``tcp://host:8786``; default the local
+        pool.
+    limit : int, optional
+        Only the first ``limit`` configurations (in the kit's order).
+    progress : bool
+        Log progress lines.
+    log : callable, optional
+        Where they go (default stderr).
+
+    Returns
+    -------
+    SweepSummary
+
+    Raises
+    ------
+    KitError
+        The first invalid configuration.
+    WorkerLost
+        A worker process died (rows written so far are kept for the resume).
+    """
     import contextlib
 
     t_start = time.perf_counter()
@@ -638,8 +815,10 @@ def run_sweep(
         skipped = len(rows)
         stages["prepare"] = time.perf_counter() - t0
         n_workers = engine.workers if todo else workers
-        log(f"{kit.name}: {len(configs)} configurations, {skipped} done already, "
-            f"{len(todo)} to run on the {engine.name} ({n_workers} workers)")  # fmt: skip
+        log(
+            f"{kit.name}: {len(configs)} configurations, {skipped} done already, "
+            f"{len(todo)} to run on the {engine.name} ({n_workers} workers)"
+        )
         t0 = time.perf_counter()
         timings = _run(configs, todo, engine, out, rows, cols, progress) if todo else []
         stages["run"] = time.perf_counter() - t0
@@ -651,11 +830,17 @@ def run_sweep(
         write_sweep_report(out / "report.html", kit, table, cols)
         stages["table"] = time.perf_counter() - t0
     return SweepSummary(
-        out=out, total=len(configs), skipped=skipped, computed=len(todo),
-        ok=sum(bool(r["ok"]) for r in table), safe=sum(r["safe"] is True for r in table),
-        engine=engine.name, seconds=time.perf_counter() - t_start, timings=timings,
+        out=out,
+        total=len(configs),
+        skipped=skipped,
+        computed=len(todo),
+        ok=sum(bool(r["ok"]) for r in table),
+        safe=sum(r["safe"] is True for r in table),
+        engine=engine.name,
+        seconds=time.perf_counter() - t_start,
+        timings=timings,
         stages=stages,
-    )  # fmt: skip
+    )
 
 
 def _todo(
@@ -678,13 +863,15 @@ def _todo(
     return rows, todo
 
 
-def _check(kit: Kit, configs: list[Configuration], todo: list[Configuration],
-           engine: Engine) -> None:  # fmt: skip
+def _check(
+    kit: Kit, configs: list[Configuration], todo: list[Configuration], engine: Engine
+) -> None:
     """Validate ``todo`` on the engine; raise the kit error of the first invalid one (in kit
     order)."""
     items = list(enumerate(c.assembly for c in todo))
-    size = batch_size(len(items), engine.workers, distributed=engine.distributed,
-                      cost_s=CHECK_COST_S)  # fmt: skip
+    size = batch_size(
+        len(items), engine.workers, distributed=engine.distributed, cost_s=CHECK_COST_S
+    )
     bad = [e for errs in engine.map(check_batch, _batches(items, size)) for e in errs]
     if bad:
         i, why = min(bad)
@@ -701,8 +888,10 @@ def _write_configs(
         for f in c.airfoil_files:
             prev = airfoils.setdefault(f.name, f)
             if prev != f and prev.read_bytes() != f.read_bytes():
-                raise SweepError(f"{kit.source}: two bases use different airfoil files named "
-                                 f"{f.name} ({prev}, {f}); rename one")  # fmt: skip
+                raise SweepError(
+                    f"{kit.source}: two bases use different airfoil files named "
+                    f"{f.name} ({prev}, {f}); rename one"
+                )
         if c.id not in skip:
             _write_if_changed(out / "configs" / f"{c.id}.toml", c.toml())
     for name, f in airfoils.items():
@@ -716,8 +905,7 @@ def _run(configs, todo, engine, out, rows, cols, progress) -> list[dict[str, flo
 
     from tqdm import tqdm
 
-    tasks = [Task(c.id, c.toml(), str(out / "configs" / f"{c.id}.toml"), c.assembly)
-             for c in todo]  # fmt: skip
+    tasks = [Task(c.id, c.toml(), str(out / "configs" / f"{c.id}.toml"), c.assembly) for c in todo]
     size = batch_size(len(tasks), engine.workers, distributed=engine.distributed)
     cap = max(size, len(tasks) // (4 * engine.workers))  # still 4 batches per worker
     batches = geometry_batches(tasks, [geometry_key(c.assembly) for c in todo], size, cap)
@@ -725,8 +913,9 @@ def _run(configs, todo, engine, out, rows, cols, progress) -> list[dict[str, flo
     fn = functools.partial(run_batch, out=str(out) if shared_fs else None)
     timings: list[dict[str, float]] = []
     last_table = time.perf_counter()
-    with tqdm(total=len(tasks), unit="config", file=sys.stderr, disable=not progress,
-              dynamic_ncols=True) as bar:  # fmt: skip
+    with tqdm(
+        total=len(tasks), unit="config", file=sys.stderr, disable=not progress, dynamic_ncols=True
+    ) as bar:
         for batch in engine.map(fn, batches):
             for res in batch:
                 if not res.get("written"):
@@ -741,9 +930,25 @@ def _run(configs, todo, engine, out, rows, cols, progress) -> list[dict[str, flo
 
 
 def geometry_batches(items: list, keys: list[str], size: int, cap: int) -> list[list]:
-    """Batches of at least ``size`` items (the overhead rule) that keep configurations of one
-    lifting geometry (:func:`geometry.kit.geometry_key`) together, up to ``cap`` per batch: one
-    worker then computes the geometry's influence matrices once and reuses them."""
+    """Batches that keep configurations of one lifting geometry together.
+
+    One worker then computes the geometry's influence matrices once and reuses them
+    (:func:`geometry.kit.geometry_key`).
+
+    Parameters
+    ----------
+    items : list
+    keys : list of str
+        The geometry key of each item.
+    size : int
+        At least this many items per batch (the overhead rule, :func:`batch_size`).
+    cap : int
+        At most this many per batch.
+
+    Returns
+    -------
+    list of list
+    """
     groups: dict[str, list] = {}
     for item, k in zip(items, keys, strict=True):
         groups.setdefault(k, []).append(item)
@@ -759,7 +964,18 @@ def geometry_batches(items: list, keys: list[str], size: int, cap: int) -> list[
 
 
 def dry_run_text(kit: Kit, limit: int | None = None) -> str:
-    """The configuration count per base (after validating every configuration)."""
+    """The configuration count per base (after validating every configuration).
+
+    Parameters
+    ----------
+    kit : Kit
+    limit : int, optional
+        Only the first ``limit`` configurations.
+
+    Returns
+    -------
+    str
+    """
     configs = kit.configurations(limit)
     lines = [f"{kit.name}: {len(configs)} configurations"]
     for stem in kit.bases:

@@ -21,7 +21,7 @@ import tomli_w
 from geometry.catalog import check_params, load_catalog, module_type
 from geometry.conventions import isa_density
 from geometry.errors import AssemblyError
-from geometry.fileio import atomic_write
+from geometry.fileio import atomic_write, read_text
 from geometry.strips import DEFAULT_DENSITY
 
 FORMAT = 1
@@ -167,7 +167,22 @@ class Assembly:
         return tuple(m.id for m in self.modules)
 
     def module(self, module_id: str) -> ModuleSpec:
-        """The module ``module_id``; :class:`AssemblyError` if there is none."""
+        """The module spec of one module.
+
+        Parameters
+        ----------
+        module_id : str
+            The module's id.
+
+        Returns
+        -------
+        ModuleSpec
+
+        Raises
+        ------
+        AssemblyError
+            There is no module ``module_id`` (the message lists the ids).
+        """
         for m in self.modules:
             if m.id == module_id:
                 return m
@@ -251,8 +266,10 @@ def _from_doc(doc: dict[str, Any], source: str) -> Assembly:
         label = f"mass '{m['name']}'" if isinstance(m.get("name"), str) else f"mass #{i + 1}"
         for k in m:
             if k not in ("name", "mass", "position"):
-                raise _err(f"unknown field of [[mass]] {label}; allowed: name, mass, position",
-                           field=f"mass.{k}")  # fmt: skip
+                raise _err(
+                    f"unknown field of [[mass]] {label}; allowed: name, mass, position",
+                    field=f"mass.{k}",
+                )
         if not isinstance(m.get("name"), str):
             raise _err(f"{label}: missing or non-string 'name'", field="mass.name")
         mv = m.get("mass")
@@ -272,7 +289,25 @@ def _from_doc(doc: dict[str, Any], source: str) -> Assembly:
 
 
 def parse_assembly(text: str, source: str = "<string>") -> Assembly:
-    """Parse and validate assembly TOML ``text``; errors name ``source``."""
+    """Parse and validate assembly TOML text.
+
+    Parameters
+    ----------
+    text : str
+        The TOML document (``docs/format.md``).
+    source : str
+        The name errors give for the file.
+
+    Returns
+    -------
+    Assembly
+        The validated assembly (its ``source`` is ``source``).
+
+    Raises
+    ------
+    AssemblyError
+        A TOML syntax error or an invalid assembly (one line naming ``source``).
+    """
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
@@ -285,15 +320,24 @@ def parse_assembly(text: str, source: str = "<string>") -> Assembly:
 
 
 def load_assembly(path: str | Path) -> Assembly:
-    """Read and validate the assembly file ``path`` (never modifies it)."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise AssemblyError(f"cannot read: {e.strerror}", file=str(path)) from None
-    except UnicodeDecodeError:
-        raise AssemblyError("not a UTF-8 text file", file=str(path)) from None
-    return parse_assembly(text, str(path))
+    """Read and validate an assembly file (never modifies it).
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.toml`` assembly file.
+
+    Returns
+    -------
+    Assembly
+        The validated assembly.
+
+    Raises
+    ------
+    AssemblyError
+        The file cannot be read, is not UTF-8 text, or is not a valid assembly.
+    """
+    return parse_assembly(read_text(path, AssemblyError), str(path))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -310,7 +354,17 @@ def _literal(v: Any) -> str:
 
 
 def dumps_assembly(asm: Assembly) -> str:
-    """The assembly as TOML text (deterministic; only overrides are written)."""
+    """The assembly as TOML text (deterministic; only overrides of catalog defaults are written).
+
+    Parameters
+    ----------
+    asm : Assembly
+
+    Returns
+    -------
+    str
+        What :func:`load_assembly` reads back as the same assembly.
+    """
     head: dict[str, Any] = {"format": FORMAT, "name": asm.name}
     out = [tomli_w.dumps(head)]
     for key in ("flight", "design", "analysis"):
@@ -333,7 +387,15 @@ def dumps_assembly(asm: Assembly) -> str:
 
 
 def save_assembly(asm: Assembly, path: str | Path) -> None:
-    """Write ``asm`` to ``path`` atomically (temp file in the same directory, then os.replace)."""
+    """Write an assembly file atomically (temp file in the same directory, then ``os.replace``).
+
+    Parameters
+    ----------
+    asm : Assembly
+        The assembly to write (:func:`dumps_assembly`).
+    path : str or Path
+        The file; an existing one keeps its permission bits.
+    """
     atomic_write(path, dumps_assembly(asm))
 
 
@@ -352,8 +414,9 @@ def _check_number(v: Any, lo: float, hi: float, unit: str, lo_excl: bool, field_
 def _validate_flight(flight: dict[str, Any]) -> None:
     for k, v in flight.items():
         if k not in FLIGHT_LIMITS:
-            raise _err(f"unknown [flight] key; allowed: {', '.join(FLIGHT_LIMITS)}", None,
-                       f"flight.{k}")  # fmt: skip
+            raise _err(
+                f"unknown [flight] key; allowed: {', '.join(FLIGHT_LIMITS)}", None, f"flight.{k}"
+            )
         lo, hi, excl = FLIGHT_LIMITS[k]
         unit = {"airspeed": "m/s", "altitude": "m", "density": "kg/m^3"}[k]
         _check_number(v, lo, hi, unit, excl, f"flight.{k}")
@@ -379,8 +442,9 @@ def _validate_design(design: dict[str, Any]) -> None:
                 if kk == "wn" and vv == "auto":
                     continue
                 if kk == "wn" and isinstance(vv, str):
-                    raise _err(f"must be \"auto\" or a number in (0, 200] rad/s, got '{vv}'",
-                               field=ff)  # fmt: skip
+                    raise _err(
+                        f"must be \"auto\" or a number in (0, 200] rad/s, got '{vv}'", field=ff
+                    )
                 lo, hi, unit = DESIGN_LIMITS[kk]
                 _check_number(vv, lo, hi, unit, True, ff)
         elif k == "law":
@@ -415,26 +479,28 @@ def _validate_analysis(analysis: dict[str, Any]) -> None:
         f = f"analysis.{k}"
         if k in ANALYSIS_CHOICES:
             if v not in ANALYSIS_CHOICES[k]:
-                raise _err(f"{v!r} is not allowed; allowed: {', '.join(ANALYSIS_CHOICES[k])}",
-                           field=f)  # fmt: skip
+                raise _err(
+                    f"{v!r} is not allowed; allowed: {', '.join(ANALYSIS_CHOICES[k])}", field=f
+                )
         elif k == "strip_density":
             _check_number(v, 0.0, 2000.0, "strips/m", True, f)
         else:
-            raise _err(f"unknown [analysis] key; allowed: {', '.join(ANALYSIS_DEFAULTS)}",
-                       field=f)  # fmt: skip
+            raise _err(f"unknown [analysis] key; allowed: {', '.join(ANALYSIS_DEFAULTS)}", field=f)
 
 
 def _validate_modules(asm: Assembly) -> None:
     if not asm.modules:
-        raise _err("no modules: the first [[module]] (the root) must be a wing_segment", None,
-                   "module")  # fmt: skip
+        raise _err(
+            "no modules: the first [[module]] (the root) must be a wing_segment", None, "module"
+        )
     seen: set[str] = set()
     for m in asm.modules:
         if not isinstance(m.id, str) or not ID_RE.match(m.id):
             raise _err(
                 f"invalid id {m.id!r}: use letters, digits, _ or -, starting with a letter",
-                str(m.id), "id",
-            )  # fmt: skip
+                str(m.id),
+                "id",
+            )
         if m.id in seen:
             raise _err("duplicate id; every module needs its own", m.id, "id")
         seen.add(m.id)
@@ -445,16 +511,32 @@ def _validate_modules(asm: Assembly) -> None:
             raise _err(e.message, m.id, e.field) from None
     root = asm.modules[0]
     if root.type != "wing_segment":
-        raise _err(f"the first module is the root and must be a wing_segment, not a {root.type}",
-                   root.id, "type")  # fmt: skip
+        raise _err(
+            f"the first module is the root and must be a wing_segment, not a {root.type}",
+            root.id,
+            "type",
+        )
     if root.attach is not None:
         raise _err("the first module is the root: it cannot attach to anything", root.id, "attach")
     _validate_attach(asm)
 
 
 def own_join_port(module_type_name: str, host_port: str) -> str:
-    """The module's own port that joins ``host_port``: a segment on ``right`` joins with its
-    ``left`` and vice versa; other modules join with their single "mount" port."""
+    """The module's own port that joins a host port.
+
+    Parameters
+    ----------
+    module_type_name : str
+        The catalog type of the attaching module.
+    host_port : str
+        The host's port name ("left", "right", ...).
+
+    Returns
+    -------
+    str
+        A wing segment on ``right`` joins with its ``left`` and vice versa; other modules join
+        with their single "mount" port.
+    """
     if module_type_name == "wing_segment":
         return {"right": "left", "left": "right"}[host_port]
     mt = load_catalog()[module_type_name]
@@ -475,8 +557,9 @@ def _validate_attach(asm: Assembly) -> None:
         if host_id == m.id:
             raise _err("a module cannot attach to itself", m.id, "attach")
         if host_id not in by_id:
-            raise _err(f"no module '{host_id}' to attach to (modules: {', '.join(by_id)})",
-                       m.id, "attach")  # fmt: skip
+            raise _err(
+                f"no module '{host_id}' to attach to (modules: {', '.join(by_id)})", m.id, "attach"
+            )
         host_t = cat[by_id[host_id].type]
         want = cat[m.type].attaches_to
         okp = [p for p, s in host_t.ports.items() if s.kind == want]
@@ -484,16 +567,18 @@ def _validate_attach(asm: Assembly) -> None:
             raise _err(
                 f"a {host_t.name} has no port '{port}'; its ports: {', '.join(host_t.ports)}"
                 + (f" ({m.type} attaches to: {', '.join(okp)})" if okp else ""),
-                m.id, "attach",
-            )  # fmt: skip
+                m.id,
+                "attach",
+            )
         kind = host_t.ports[port].kind
         if kind != want:
             allowed = f"one of {', '.join(okp)}" if okp else f"no port of a {host_t.name}"
             raise _err(
                 f"a {m.type} cannot attach to '{m.attach}' (a {kind} port); it attaches to a "
                 f"{want} port: {allowed}",
-                m.id, "attach",
-            )  # fmt: skip
+                m.id,
+                "attach",
+            )
         if m.type == "wing_segment":
             taken[(m.id, own_join_port(m.type, port))] = f"'{m.id}' joins '{host_id}' there"
     for m in asm.modules:  # occupancy (own joins claimed first, so the message names the join)
@@ -516,7 +601,22 @@ def _validate_attach(asm: Assembly) -> None:
 
 
 def validate(asm: Assembly) -> Assembly:
-    """Check everything (tables, modules, ports, geometry); return ``asm`` or raise."""
+    """Check everything: tables, modules, ports, geometry (layout and intersections).
+
+    Parameters
+    ----------
+    asm : Assembly
+
+    Returns
+    -------
+    Assembly
+        ``asm`` itself, when it is valid.
+
+    Raises
+    ------
+    AssemblyError
+        The first problem found, naming the file (``asm.source``), module and field.
+    """
     from geometry.layout import build_aircraft, check_intersections
 
     try:
@@ -572,7 +672,32 @@ def add_module(
     params: dict[str, Any] | None = None,
     position: tuple[float, float, float] | None = None,
 ) -> Assembly:
-    """Append a module (id like "wing_segment3" when ``module_id`` is None)."""
+    """Append a module.
+
+    Parameters
+    ----------
+    asm : Assembly
+    type : str
+        Catalog module type ("wing_segment", "tail", ...).
+    attach : str, optional
+        "host.port" to attach to; None leaves the module unattached at ``position``.
+    module_id : str, optional
+        Its id; default: the type and the first free number ("wing_segment3").
+    params : dict, optional
+        Overrides of the catalog defaults (catalog units: m, kg, deg).
+    position : (float, float, float), optional
+        Where an unattached module lies, body axes [m].
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     mid = module_id if module_id is not None else _new_id(asm, type)
     pos = None if position is None else tuple(float(x) for x in position)
     spec = ModuleSpec(mid, type, attach, _plain(params or {}), pos)
@@ -581,13 +706,31 @@ def add_module(
 
 def remove_module(asm: Assembly, module_id: str) -> Assembly:
     """Remove a module; modules attached to it become unattached where they lie (their
-    ``position`` set to their current place), keeping their params.  The root cannot go."""
+    ``position`` set to their current place), keeping their params.  The root cannot go.
+
+    Parameters
+    ----------
+    asm : Assembly
+    module_id : str
+        The module to remove (not the first, root module).
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     target = asm.module(module_id)
     if target is asm.modules[0]:
         raise AssemblyError(
             "the root (first) module cannot be removed; remove the others first",
-            file=asm.source, module=module_id,
-        )  # fmt: skip
+            file=asm.source,
+            module=module_id,
+        )
     from geometry.layout import build_aircraft, placement
 
     ac = build_aircraft(asm)
@@ -622,14 +765,37 @@ def _set_path(d: dict[str, Any], parts: list[str], value: Any) -> None:
 
 
 def set_field(asm: Assembly, module_id: str, field: str, value: Any) -> Assembly:
-    """Override the dotted ``field`` ("span", "horizontal.span", "control.max_deflection") of a
-    module; ``value`` None removes the override (back to the catalog default)."""
+    """Override one parameter of a module, or remove the override.
+
+    Parameters
+    ----------
+    asm : Assembly
+    module_id : str
+    field : str
+        Dotted parameter path ("span", "horizontal.span", "control.max_deflection"); not one of
+        the module keys (``id``, ``type``, ``attach``, ``position``).
+    value : any
+        The new value in the catalog's unit (m, kg, deg); None removes the override (back to the
+        catalog default).
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     m = asm.module(module_id)
     if field in MODULE_KEYS:
         raise AssemblyError(
             f"'{field}' is not a parameter; use set_attach / the module list",
-            file=asm.source, module=module_id, field=field,
-        )  # fmt: skip
+            file=asm.source,
+            module=module_id,
+            field=field,
+        )
     params = copy.deepcopy(m.params)
     _set_path(params, field.split("."), _plain(value))
     return validate(replace(asm, modules=_replace_module(asm, replace(m, params=params))))
@@ -641,8 +807,27 @@ def set_attach(
     attach: str | None,
     position: tuple[float, float, float] | None = None,
 ) -> Assembly:
-    """Attach a module to "host.port", or detach it (``attach`` None) to lie at ``position``
-    (default: where it is now)."""
+    """Attach a module to a port, or detach it.
+
+    Parameters
+    ----------
+    asm : Assembly
+    module_id : str
+    attach : str or None
+        "host.port", or None to detach the module.
+    position : (float, float, float), optional
+        Where a detached module lies, body axes [m]; default: where it is now.
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     m = asm.module(module_id)
     pos = None if position is None else tuple(float(x) for x in position)
     if attach is None and pos is None:
@@ -654,7 +839,26 @@ def set_attach(
 
 
 def set_flight(asm: Assembly, key: str, value: Any) -> Assembly:
-    """Set ``[flight]`` ``key`` (None removes it); setting altitude drops density and vice versa."""
+    """Set one ``[flight]`` value; setting altitude drops density and vice versa.
+
+    Parameters
+    ----------
+    asm : Assembly
+    key : str
+        "airspeed" [m/s], "altitude" [m] or "density" [kg/m^3].
+    value : any
+        The value; None removes the key.
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     flight, value = dict(asm.flight), _plain(value)
     if value is None:
         flight.pop(key, None)
@@ -667,28 +871,83 @@ def set_flight(asm: Assembly, key: str, value: Any) -> Assembly:
 
 
 def set_design(asm: Assembly, path: str, value: Any) -> Assembly:
-    """Set a ``[design]`` value by dotted path ("actuator_tau", "roll.wn"); None removes it."""
+    """Set one ``[design]`` value by dotted path.
+
+    Parameters
+    ----------
+    asm : Assembly
+    path : str
+        "actuator_tau" [s], "sample_time" [s], "law", "roll.wn" [rad/s], "yaw.step_deg_s"
+        [deg/s], ... (``docs/format.md``).
+    value : any
+        The value in the unit the format gives; None removes it.
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     design = copy.deepcopy(asm.design)
     _set_path(design, path.split("."), _plain(value))
     return validate(replace(asm, design=design))
 
 
 def set_analysis(asm: Assembly, key: str, value: Any) -> Assembly:
-    """Set an ``[analysis]`` value ("model", "strip_density", "spacing"); None removes it."""
+    """Set one ``[analysis]`` value.
+
+    Parameters
+    ----------
+    asm : Assembly
+    key : str
+        "model", "strip_density" [strips/m] or "spacing".
+    value : any
+        The value; None removes it.
+
+        Returns
+        -------
+        Assembly
+            A new, validated assembly (``asm`` is unchanged).
+
+        Raises
+        ------
+        AssemblyError
+            The result would be invalid (one line: file, module, field).
+    """
     analysis = dict(asm.analysis)
     _set_path(analysis, [key], _plain(value))
     return validate(replace(asm, analysis=analysis))
 
 
 def free_ports(asm_or_aircraft, module_type_name: str, exclude: str | None = None) -> list[str]:
-    """ "host.port" strings a ``module_type_name`` can attach to now (right kind, not occupied),
-    attached modules first.  ``exclude`` drops the ports of that module and everything hanging
-    on it (so moving a module never offers a cycle)."""
+    """The ports a module type can attach to now (right kind, not occupied).
+
+    Parameters
+    ----------
+    asm_or_aircraft : Assembly or Aircraft
+        The design (an Aircraft saves laying it out again).
+    module_type_name : str
+        The catalog type that would attach.
+    exclude : str, optional
+        A module id: its ports and those of everything hanging on it are left out (so moving
+        a module never offers a cycle).
+
+    Returns
+    -------
+    list of str
+        "host.port" strings, attached modules first.
+    """
     from geometry.layout import build_aircraft
 
-    ac = build_aircraft(asm_or_aircraft) if isinstance(asm_or_aircraft, Assembly) else (
-        asm_or_aircraft
-    )  # fmt: skip
+    ac = (
+        build_aircraft(asm_or_aircraft)
+        if isinstance(asm_or_aircraft, Assembly)
+        else (asm_or_aircraft)
+    )
     cat = load_catalog()
     want = module_type(module_type_name).attaches_to
     skip: set[str] = set()

@@ -5,7 +5,37 @@ from __future__ import annotations
 
 import os
 import secrets
+from collections.abc import Callable
 from pathlib import Path
+
+
+def read_text(path: str | os.PathLike, error: Callable[..., Exception]) -> str:
+    """Read the UTF-8 text file ``path`` (an assembly, a kit).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to read.
+    error : callable
+        The exception class to raise, called as ``error(message, file=str(path))`` (e.g.
+        ``AssemblyError``, ``KitError``), so a read failure is a one-line error naming the file.
+
+    Returns
+    -------
+    str
+        The file's text.
+
+    Raises
+    ------
+    error
+        The file cannot be read (``cannot read: <reason>``) or is not UTF-8 text.
+    """
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except OSError as e:
+        raise error(f"cannot read: {e.strerror}", file=str(path)) from None
+    except UnicodeDecodeError:
+        raise error("not a UTF-8 text file", file=str(path)) from None
 
 
 def _create_temp(path: Path) -> tuple[int, Path]:
@@ -25,12 +55,27 @@ def _create_temp(path: Path) -> tuple[int, Path]:
 
 
 def atomic_write(path: str | os.PathLike, data: str | bytes, mode: int | None = None) -> Path:
-    """Write ``data`` to a temporary file beside ``path``, fsync it, then ``os.replace`` it over
-    ``path``.  Text is written as UTF-8 with ``\\n`` line ends.  On any failure the old file is
-    untouched and no temporary file is left behind.  An existing file's permission bits are kept;
-    a new file gets ``0666 & ~umask``.  Returns ``Path(path)``.
+    """Write a file so that a crash or a full disk never leaves it half-written.
 
-    ``mode``: the permission bits of the result instead (e.g. ``0o600`` for a private file)."""
+    ``data`` goes to a temporary file beside ``path``, is fsynced, then moved over ``path``
+    (``os.replace``).  On any failure the old file is untouched and no temporary file is left
+    behind.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write.
+    data : str or bytes
+        Text is written as UTF-8 with ``\\n`` line ends.
+    mode : int, optional
+        The permission bits of the result (e.g. ``0o600`` for a private file).  Default: an
+        existing file's bits are kept; a new file gets ``0666 & ~umask``.
+
+    Returns
+    -------
+    Path
+        ``Path(path)``.
+    """
     path = Path(path)
     raw = data.encode("utf-8") if isinstance(data, str) else data
     if mode is None:

@@ -43,6 +43,7 @@ from geometry.assembly import (
     validate,
 )
 from geometry.errors import AssemblyError, StripsynthError
+from geometry.fileio import read_text
 
 FORMAT = 1
 TOP_KEYS = ("format", "name", "bases", "vary")
@@ -56,9 +57,13 @@ class KitError(StripsynthError, ValueError):
     """Invalid kit file: ``kit.toml: vary #2 'boom_length': field 'values': message``."""
 
     def __init__(
-        self, message: str, *, file: str | None = None, axis: str | None = None,
+        self,
+        message: str,
+        *,
+        file: str | None = None,
+        axis: str | None = None,
         field: str | None = None,
-    ):  # fmt: skip
+    ):
         self.message, self.file, self.axis, self.field = message, file, axis, field
         super().__init__(str(self))
 
@@ -89,11 +94,34 @@ class Axis:
         return f"vary #{self.index} '{self.column}'"
 
     def applies(self, asm: Assembly) -> bool:
-        """Whether the axis varies anything in ``asm``."""
+        """Whether the axis varies anything in an assembly.
+
+        Parameters
+        ----------
+        asm : Assembly
+
+        Returns
+        -------
+        bool
+            False only for a module axis none of whose modules ``asm`` has.
+        """
         return self.kind != "modules" or any(m in asm.ids for m in self.modules)
 
     def apply(self, asm: Assembly, value: Any) -> Assembly:
-        """``asm`` with this axis at ``value`` (not validated)."""
+        """An assembly with this axis at one value (not validated).
+
+        Parameters
+        ----------
+        asm : Assembly
+        value : any
+            One of the axis' values, in the unit of the field it varies.
+
+        Returns
+        -------
+        Assembly
+            A new assembly; as :func:`~geometry.assembly.set_flight`, setting altitude drops
+            density and vice versa.
+        """
         parts = self.field.split(".")
         if self.kind == "modules":
             mods = []
@@ -149,11 +177,33 @@ class Kit:
         return tuple(a.column for a in self.axes)
 
     def applicable(self, base: str) -> tuple[Axis, ...]:
-        """The axes that vary something in ``base``."""
+        """The axes that vary something in one base.
+
+        Parameters
+        ----------
+        base : str
+            The base's file stem.
+
+        Returns
+        -------
+        tuple of Axis
+            In file order.
+        """
         return tuple(a for a in self.axes if a.applies(self.bases[base]))
 
     def count(self, base: str | None = None) -> int:
-        """Number of configurations of ``base`` (all bases when None), without building them."""
+        """Number of configurations, without building them.
+
+        Parameters
+        ----------
+        base : str, optional
+            A base's file stem; None: all bases.
+
+        Returns
+        -------
+        int
+            The product of the applicable axes' value counts (summed over the bases).
+        """
         if base is None:
             return sum(self.count(b) for b in self.bases)
         return math.prod(len(a.values) for a in self.applicable(base))
@@ -161,11 +211,29 @@ class Kit:
     def configurations(
         self, limit: int | None = None, *, validate: bool = True
     ) -> list[Configuration]:
-        """Every configuration (``limit``: the first ``limit`` only) in a fixed order: bases in
-        file order, then the product of the applicable axes in file order (the last axis varying
-        fastest).  ``validate``: check each one (:func:`check_configuration`, the first invalid
-        one raises :class:`KitError`); ``False`` leaves that to the caller (a sweep checks them
-        in parallel), except when an axis varies an airfoil (the id needs the resolved files)."""
+        """Every configuration, in a fixed order.
+
+        Bases in file order, then the product of the applicable axes in file order (the last axis
+        varying fastest).
+
+        Parameters
+        ----------
+        limit : int, optional
+            Only the first ``limit`` configurations.
+        validate : bool
+            Check each one (:func:`check_configuration`; the first invalid one raises).  False
+            leaves that to the caller (a sweep checks them in parallel), except when an axis varies
+            an airfoil (the id needs the resolved files).
+
+        Returns
+        -------
+        list of Configuration
+
+        Raises
+        ------
+        KitError
+            With ``validate``: the first invalid configuration, named by base and values.
+        """
         validate = validate or any(a.field.split(".")[-1] == "airfoil" for a in self.axes)
         base_files = {stem: user_airfoil_files(b) for stem, b in self.bases.items()}
         out: list[Configuration] = []
@@ -189,18 +257,42 @@ class Kit:
         return out
 
     def error(self, base: str, values: dict[str, Any], message: str) -> KitError:
-        """The one-line error of an invalid configuration (``message`` from
-        :func:`check_configuration`)."""
+        """The one-line error of an invalid configuration.
+
+        Parameters
+        ----------
+        base : str
+            The base's file stem.
+        values : dict
+            Axis column -> value of the configuration.
+        message : str
+            Why it is invalid (from :func:`check_configuration`).
+
+        Returns
+        -------
+        KitError
+        """
         return KitError(f"base '{base}' [{_tag(values)}]: {message}", file=self.source)
 
 
 def _tag(values: dict[str, Any]) -> str:
-    return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                     for k, v in values.items())  # fmt: skip
+    return ", ".join(
+        f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in values.items()
+    )
 
 
 def check_configuration(asm: Assembly) -> str | None:
-    """None if ``asm`` is a valid assembly, else why (module and field named, no file)."""
+    """Whether an assembly is valid, and if not why.
+
+    Parameters
+    ----------
+    asm : Assembly
+
+    Returns
+    -------
+    str or None
+        None when valid; else the reason, module and field named, without the file.
+    """
     try:
         validate(asm)
     except AssemblyError as e:
@@ -209,8 +301,18 @@ def check_configuration(asm: Assembly) -> str | None:
 
 
 def user_airfoil_files(asm: Assembly) -> tuple[Path, ...]:
-    """The airfoil files (``<name>.dat`` and its ``<name>.polar.json`` if any) a validated
-    assembly takes from beside its file rather than from the shipped ``assets/airfoils``."""
+    """The airfoil files a validated assembly takes from beside its file.
+
+    Parameters
+    ----------
+    asm : Assembly
+
+    Returns
+    -------
+    tuple of Path
+        ``<name>.dat`` and its ``<name>.polar.json`` if any, for every airfoil not from the shipped
+        ``assets/airfoils``; sorted by airfoil name.
+    """
     from geometry.airfoils import AIRFOIL_DIR, airfoil_path
     from geometry.layout import build_aircraft
 
@@ -227,20 +329,45 @@ def user_airfoil_files(asm: Assembly) -> tuple[Path, ...]:
 
 
 def geometry_key(asm: Assembly) -> str:
-    """A hash shared by configurations with the same lifting geometry: the assembly without its
-    flight point, design settings, point masses and module ``mass`` values, none of which moves
-    a strip.  Such configurations reuse each other's cached aerodynamic influence matrices, so
-    a sweep runs them one after the other in one process."""
-    mods = tuple(replace(m, params={k: v for k, v in m.params.items() if k != "mass"})
-                 for m in asm.modules)  # fmt: skip
+    """A hash shared by configurations with the same lifting geometry.
+
+    The assembly without its flight point, design settings, point masses and module ``mass``
+    values, none of which moves a strip.  Such configurations reuse each other's cached
+    aerodynamic influence matrices, so a sweep runs them one after the other in one process.
+
+    Parameters
+    ----------
+    asm : Assembly
+
+    Returns
+    -------
+    str
+        :data:`ID_LENGTH` hex digits of sha256.
+    """
+    mods = tuple(
+        replace(m, params={k: v for k, v in m.params.items() if k != "mass"}) for m in asm.modules
+    )
     bare = replace(asm, name="", flight={}, design={}, masses=(), modules=mods, source=None)
     return hashlib.sha256(dumps_assembly(bare).encode("utf-8")).hexdigest()[:ID_LENGTH]
 
 
 def config_id(asm: Assembly, airfoil_files: tuple[Path, ...] = ()) -> str:
-    """Content hash of an assembly: sha256 of its file text without the name (and of the bytes
-    of the user airfoil files it uses), shortened.  Two assemblies that analyse the same (same
-    modules, values, flight, design, analysis, airfoils) share it."""
+    """Content hash of an assembly: two assemblies that analyse the same share it.
+
+    The sha256 of its file text without the name (same modules, values, flight, design,
+    analysis), and of the bytes of the user airfoil files it uses.
+
+    Parameters
+    ----------
+    asm : Assembly
+    airfoil_files : tuple of Path
+        Its user airfoil files (:func:`user_airfoil_files`).
+
+    Returns
+    -------
+    str
+        :data:`ID_LENGTH` hex digits.
+    """
     h = hashlib.sha256(dumps_assembly(replace(asm, name="", source=None)).encode("utf-8"))
     for f in airfoil_files:
         h.update(b"\0" + f.name.encode() + b"\0" + f.read_bytes())
@@ -273,41 +400,58 @@ def _axis(i: int, t: Any, source: str) -> Axis:
         raise KitError("must be a [[vary]] table", file=source, axis=label)
     for k in t:
         if k not in VARY_KEYS:
-            raise KitError(f"unknown key; allowed: {', '.join(VARY_KEYS)}", file=source,
-                           axis=label, field=k)  # fmt: skip
+            raise KitError(
+                f"unknown key; allowed: {', '.join(VARY_KEYS)}", file=source, axis=label, field=k
+            )
     kinds = [k for k in AXIS_KINDS if k in t]
     if len(kinds) != 1:
-        raise KitError("give exactly one of modules = [...] (with field), flight = \"key\", "
-                       "design = \"key\", analysis = \"key\"", file=source, axis=label)  # fmt: skip
+        raise KitError(
+            'give exactly one of modules = [...] (with field), flight = "key", '
+            'design = "key", analysis = "key"',
+            file=source,
+            axis=label,
+        )
     kind = kinds[0]
     modules: tuple[str, ...] = ()
     if kind == "modules":
         mods = t["modules"]
         if not isinstance(mods, list) or not mods or not all(isinstance(m, str) for m in mods):
-            raise KitError("must be a non-empty list of module ids", file=source, axis=label,
-                           field="modules")  # fmt: skip
+            raise KitError(
+                "must be a non-empty list of module ids", file=source, axis=label, field="modules"
+            )
         modules = tuple(mods)
         fld = t.get("field")
         if not isinstance(fld, str) or not fld:
-            raise KitError('missing or non-string (the module parameter, e.g. "boom_length")',
-                           file=source, axis=label, field="field")  # fmt: skip
+            raise KitError(
+                'missing or non-string (the module parameter, e.g. "boom_length")',
+                file=source,
+                axis=label,
+                field="field",
+            )
         if fld.split(".")[0] in MODULE_KEYS:
-            raise KitError(f"'{fld}' is not a module parameter", file=source, axis=label,
-                           field="field")  # fmt: skip
+            raise KitError(
+                f"'{fld}' is not a module parameter", file=source, axis=label, field="field"
+            )
         column = f"{modules[0]}.{fld}" if len(modules) == 1 else fld
     else:
         if "field" in t:
-            raise KitError(f"a {kind} axis names its key in '{kind}', not in 'field'",
-                           file=source, axis=label, field="field")  # fmt: skip
+            raise KitError(
+                f"a {kind} axis names its key in '{kind}', not in 'field'",
+                file=source,
+                axis=label,
+                field="field",
+            )
         fld = t[kind]
         if not isinstance(fld, str) or not fld:
-            raise KitError(f'must be a string (e.g. {kind} = "airspeed")', file=source,
-                           axis=label, field=kind)  # fmt: skip
+            raise KitError(
+                f'must be a string (e.g. {kind} = "airspeed")', file=source, axis=label, field=kind
+            )
         column = f"{kind}.{fld}"
     name = t.get("name", column)
     if not isinstance(name, str) or not name:
-        raise KitError("must be a non-empty string (the result column)", file=source,
-                       axis=label, field="name")  # fmt: skip
+        raise KitError(
+            "must be a non-empty string (the result column)", file=source, axis=label, field="name"
+        )
     label = f"vary #{i} '{name}'"
     vals = t.get("values")
     if not isinstance(vals, list) or not vals:
@@ -320,20 +464,43 @@ def _axis(i: int, t: Any, source: str) -> Axis:
 
 
 def parse_kit(text: str, source: str = "<kit>") -> Kit:
-    """Parse and validate kit TOML ``text`` (base paths relative to ``source``'s directory):
-    the file, every base assembly, every axis value on every base it applies to."""
+    """Parse and validate kit TOML text.
+
+    The file, every base assembly, every axis value on every base it applies to
+    (``docs/sweep.md``).
+
+    Parameters
+    ----------
+    text : str
+        The kit document.
+    source : str
+        The kit file's path: errors name it, and base paths are relative to its directory.
+
+    Returns
+    -------
+    Kit
+
+    Raises
+    ------
+    KitError
+        One line: file, axis, field.
+    """
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise KitError(f"TOML syntax error: {e}", file=source) from None
     for k in doc:
         if k not in TOP_KEYS:
-            raise KitError(f"unknown top-level key; allowed: {', '.join(TOP_KEYS)}", file=source,
-                           field=k)  # fmt: skip
+            raise KitError(
+                f"unknown top-level key; allowed: {', '.join(TOP_KEYS)}", file=source, field=k
+            )
     fmt = doc.get("format")
     if isinstance(fmt, bool) or fmt != FORMAT:
-        raise KitError(f"missing or unsupported format {fmt!r}; this version reads "
-                       f"format = {FORMAT}", file=source, field="format")  # fmt: skip
+        raise KitError(
+            f"missing or unsupported format {fmt!r}; this version reads format = {FORMAT}",
+            file=source,
+            field="format",
+        )
     name = doc.get("name", Path(source).stem)
     if not isinstance(name, str):
         raise KitError(f"must be a string, got {name!r}", file=source, field="name")
@@ -343,16 +510,20 @@ def parse_kit(text: str, source: str = "<kit>") -> Kit:
         or not raw_bases
         or not all(isinstance(b, str) for b in raw_bases)
     ):
-        raise KitError("must be a non-empty list of assembly file paths", file=source,
-                       field="bases")  # fmt: skip
+        raise KitError(
+            "must be a non-empty list of assembly file paths", file=source, field="bases"
+        )
     here = Path(source).parent if not source.startswith("<") else Path.cwd()
     bases: dict[str, Assembly] = {}
     for b in raw_bases:
         path = Path(b) if Path(b).is_absolute() else here / b
         stem = path.stem
         if stem in bases:
-            raise KitError(f"two bases named '{stem}': give the files distinct names",
-                           file=source, field="bases")  # fmt: skip
+            raise KitError(
+                f"two bases named '{stem}': give the files distinct names",
+                file=source,
+                field="bases",
+            )
         try:
             bases[stem] = load_assembly(path)
         except AssemblyError as e:
@@ -364,12 +535,19 @@ def parse_kit(text: str, source: str = "<kit>") -> Kit:
     seen: dict[str, Axis] = {}
     for a in axes:
         if a.column in seen:
-            raise KitError(f"same column as {seen[a.column].label}; give one of them "
-                           "name = \"...\"", file=source, axis=a.label)  # fmt: skip
+            raise KitError(
+                f'same column as {seen[a.column].label}; give one of them name = "..."',
+                file=source,
+                axis=a.label,
+            )
         seen[a.column] = a
         if a.kind == "modules" and not any(a.applies(base) for base in bases.values()):
-            raise KitError(f"none of the modules {', '.join(a.modules)} is in any base",
-                           file=source, axis=a.label, field="modules")  # fmt: skip
+            raise KitError(
+                f"none of the modules {', '.join(a.modules)} is in any base",
+                file=source,
+                axis=a.label,
+                field="modules",
+            )
     kit = Kit(name, source, bases, axes)
     _check_axis_values(kit)
     return kit
@@ -384,17 +562,26 @@ def _check_axis_values(kit: Kit) -> None:
                 try:
                     validate(a.apply(base, v))
                 except AssemblyError as e:
-                    raise KitError(f"{v!r} on base '{stem}': {_strip_file(e)}",
-                                   file=kit.source, axis=a.label) from None  # fmt: skip
+                    raise KitError(
+                        f"{v!r} on base '{stem}': {_strip_file(e)}", file=kit.source, axis=a.label
+                    ) from None
 
 
 def load_kit(path: str | Path) -> Kit:
-    """Read and validate the kit file ``path`` (never modifies it or its bases)."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as e:
-        raise KitError(f"cannot read: {e.strerror}", file=str(path)) from None
-    except UnicodeDecodeError:
-        raise KitError("not a UTF-8 text file", file=str(path)) from None
-    return parse_kit(text, str(path))
+    """Read and validate a kit file (never modifies it or its bases).
+
+    Parameters
+    ----------
+    path : str or Path
+        The kit ``.toml`` file.
+
+    Returns
+    -------
+    Kit
+
+    Raises
+    ------
+    KitError
+        The file cannot be read, is not UTF-8 text, or is not a valid kit.
+    """
+    return parse_kit(read_text(path, KitError), str(path))

@@ -71,8 +71,9 @@ def _segment(mid: str, p: dict, anchor: np.ndarray, mode: str, out: _Out, analys
             raise AssemblyError(
                 f"an {ctrl['type']} needs a side, but the root segment straddles the symmetry "
                 "plane; use a flap here or put the control on an outer segment",
-                module=mid, field="control.type",
-            )  # fmt: skip
+                module=mid,
+                field="control.type",
+            )
     elif mode == "right":
         left, right = anchor, anchor + span * _outboard(1, dih)
         mid_le, pieces = 0.5 * (left + right), [(anchor, right)]
@@ -95,20 +96,22 @@ def _segment(mid: str, p: dict, anchor: np.ndarray, mode: str, out: _Out, analys
                 p["incidence"],
                 p["airfoil"],
                 _control(ctrl, gains),
-            )  # fmt: skip
+            )
         )
     out.panels += new
     cv = [q.chord_vec for q in new]
     cv_mid = cv[0] + cv[-1]
     cv_mid /= np.linalg.norm(cv_mid)
-    out.ports.update({
-        (mid, "left"): left,
-        (mid, "right"): right,
-        (mid, "nose"): mid_le,
-        (mid, "boom_left"): left + chord * cv[0],
-        (mid, "boom_center"): mid_le + chord * cv_mid,
-        (mid, "boom_right"): right + chord * cv[-1],
-    })  # fmt: skip
+    out.ports.update(
+        {
+            (mid, "left"): left,
+            (mid, "right"): right,
+            (mid, "nose"): mid_le,
+            (mid, "boom_left"): left + chord * cv[0],
+            (mid, "boom_center"): mid_le + chord * cv_mid,
+            (mid, "boom_right"): right + chord * cv[-1],
+        }
+    )
 
 
 def _boom(mid: str, p: dict, P: np.ndarray, out: _Out) -> np.ndarray:
@@ -136,7 +139,7 @@ def _tail(mid: str, p: dict, P: np.ndarray, out: _Out) -> None:
             hz["incidence"],
             hz["airfoil"],
             _control(hz["control"], {"elevator": 1.0}),
-        )  # fmt: skip
+        )
     )
     top = root + np.array([0.0, 0.0, -vt["height"]])
     out.panels.append(
@@ -151,7 +154,7 @@ def _tail(mid: str, p: dict, P: np.ndarray, out: _Out) -> None:
             0.0,
             vt["airfoil"],
             _control(vt["control"], {"rudder": 1.0}),
-        )  # fmt: skip
+        )
     )
 
 
@@ -203,9 +206,21 @@ def _reference(panels: list[Panel]) -> Reference:
 
 
 def build_aircraft(asm) -> Aircraft:
-    """Resolve an (already validated) :class:`~geometry.assembly.Assembly` into body axes.
+    """Resolve an (already validated) assembly into panels and bodies in body axes.
 
-    Results are cached per Assembly object (assemblies are immutable; edits make new ones)."""
+    Results are cached per Assembly object (assemblies are immutable; edits make new ones).
+
+    Parameters
+    ----------
+    asm : Assembly
+        A validated :class:`~geometry.assembly.Assembly`.
+
+    Returns
+    -------
+    Aircraft
+        Panels, control surfaces, bodies, ports and the reference S/b/c [m^2, m, m], body axes
+        (``geometry.conventions``); the same object for the same assembly.
+    """
     key = id(asm)  # safe: the cache holds the assembly, so its id cannot be reused meanwhile
     hit = _CACHE.get(key)
     if hit is not None and hit[0] is asm:
@@ -289,8 +304,20 @@ def _build(asm) -> Aircraft:
 
 
 def placement(aircraft: Aircraft, module_id: str) -> tuple[float, float, float]:
-    """Where ``module_id`` lies now, as its ``position``: the LE mid-span of a segment, the boom
-    front of a tail / vtail, the rear end of a pod."""
+    """Where a module lies now, as its ``position``.
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+    module_id : str
+        An attached or unattached module.
+
+    Returns
+    -------
+    (float, float, float)
+        Body axes [m]: the LE mid-span of a segment, the boom front of a tail / vtail, the rear
+        end of a pod.
+    """
     t = aircraft.module_types.get(module_id) or aircraft.detached_types[module_id]
     p = aircraft.ports[(module_id, REFERENCE_PORT[t])]
     return (float(p[0]), float(p[1]), float(p[2]))
@@ -411,9 +438,20 @@ def _box(quads, bodies) -> tuple[np.ndarray, np.ndarray]:
 
 
 def check_intersections(aircraft: Aircraft) -> None:
-    """Raise :class:`AssemblyError` if two attached modules not joined at a port cross each
-    other: panel quadrilaterals (LE/TE corners) against each other and against body axes, and
-    bodies against bodies (axis distance < mean diameter)."""
+    """Check that no two attached modules not joined at a port cross each other.
+
+    Panel quadrilaterals (LE/TE corners) are tested against each other and against body axes,
+    and bodies against bodies (axis distance < mean diameter).
+
+    Parameters
+    ----------
+    aircraft : Aircraft
+
+    Raises
+    ------
+    AssemblyError
+        Naming the two modules that cross.
+    """
     joined = {frozenset((c, h)) for c, (h, _) in aircraft.attachments.items()}
     parts = _parts(aircraft)
     ids = [i for i in aircraft.module_types if parts[i][0] or parts[i][1]]
@@ -435,8 +473,9 @@ def check_intersections(aircraft: Aircraft) -> None:
             raise AssemblyError(
                 f"intersects module '{a_id}' (its {hit[1]} crosses the {hit[0]} of "
                 f"'{a_id}'); move or resize one of them",
-                module=b_id, field="attach",
-            )  # fmt: skip
+                module=b_id,
+                field="attach",
+            )
 
 
 def _first_hit(pa, pb) -> tuple[str, str] | None:

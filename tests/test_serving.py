@@ -1,4 +1,4 @@
-"""Serving security (issue 16): saves confined to a workspace, remote access gated by a token.
+"""Serving security: saves confined to a workspace, remote access gated by a token.
 
 The gate is tested with real connections: HTTP (urllib), a websocket client speaking viser's
 subprotocol, and headless Chromium (the page a user opens)."""
@@ -176,9 +176,12 @@ def _ws(port: int, headers: dict[str, str]) -> str:
 
     async def go() -> str:
         try:
-            async with connect(f"ws://127.0.0.1:{port}/", additional_headers=headers,
-                               subprotocols=[f"viser-v{viser.__version__}"],
-                               max_size=None) as c:  # fmt: skip
+            async with connect(
+                f"ws://127.0.0.1:{port}/",
+                additional_headers=headers,
+                subprotocols=[f"viser-v{viser.__version__}"],
+                max_size=None,
+            ) as c:
                 first = await asyncio.wait_for(c.recv(), 20)
                 return f"ok {len(first)}"
         except InvalidStatus as e:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import mean_seconds
 
 from geometry.assembly import ASSETS, load_assembly, parse_assembly
 from geometry.conventions import CONTROL_INPUTS
@@ -143,13 +144,8 @@ def test_cosine_spacing_bunches_at_ends(asm3):
 
 
 def test_strips_fast():
-    import time
-
     ac = build_aircraft(load_assembly(AIRCRAFT_DIR / "5seg_twin.toml"))
-    t0 = time.perf_counter()
-    for _ in range(20):
-        make_strips(ac)
-    assert (time.perf_counter() - t0) / 20 < 0.01
+    assert mean_seconds(lambda: make_strips(ac), 20) < 0.01
 
 
 def test_mirror_image_aircraft_gives_mirrored_strips():
@@ -183,13 +179,17 @@ def test_junction_test_closed_form():
     from geometry.junctions import over_chord
 
     cv, nv, c = np.array([-1.0, 0.0, 0.0]), np.array([0.0, 0.0, -1.0]), 0.2
-    pts = np.array([[-0.1, 0.3, 0.0],  # mid-chord, in plane, anywhere along the span
-                    [-0.1, 0.0, 0.0039],  # 1.95 % of the chord off the plane
-                    [-0.1, 0.0, -0.0041],  # 2.05 % off
-                    [0.0019, 0.0, 0.0],  # 0.95 % ahead of the leading edge
-                    [0.0021, 0.0, 0.0],  # 1.05 % ahead
-                    [-0.2019, 0.0, 0.0],  # 100.95 % along
-                    [-0.2021, 0.0, 0.0]])  # fmt: skip
+    pts = np.array(
+        [
+            [-0.1, 0.3, 0.0],  # mid-chord, in plane, anywhere along the span
+            [-0.1, 0.0, 0.0039],  # 1.95 % of the chord off the plane
+            [-0.1, 0.0, -0.0041],  # 2.05 % off
+            [0.0019, 0.0, 0.0],  # 0.95 % ahead of the leading edge
+            [0.0021, 0.0, 0.0],  # 1.05 % ahead
+            [-0.2019, 0.0, 0.0],  # 100.95 % along
+            [-0.2021, 0.0, 0.0],
+        ]
+    )
     assert over_chord(pts, cv, nv, c).tolist() == [True, True, False, True, False, True, False]
 
 
