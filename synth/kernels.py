@@ -14,7 +14,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["propagate", "margin_rows", "hessenberg", "hessenberg_responses"]
+__all__ = ["propagate", "margin_rows", "pi_margin_rows", "hessenberg", "hessenberg_responses"]
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
@@ -27,24 +27,84 @@ def propagate(As: np.ndarray, SB: np.ndarray, rows: np.ndarray, n: int) -> np.nd
     q = SB.shape[2]
     R = rows.size
     out = np.empty((nc, n, q, R))
-    Z = np.zeros((N, q))
-    Zn = np.zeros((N, q))
+    Z = np.zeros((q, N))
+    Zn = np.zeros((q, N))
+    At = np.empty((N, N))
     for c in range(nc):
+        # column-major copy: the update below runs along contiguous columns (vectorisable),
+        # each entry summed in the same order as a row-by-column dot product
+        for i in range(N):
+            for j in range(N):
+                At[j, i] = As[c, i, j]
         Z[:] = 0.0
         for k in range(n):
             for a in range(q):
                 for r in range(R):
-                    out[c, k, a, r] = Z[rows[r], a]
+                    out[c, k, a, r] = Z[a, rows[r]]
             if k == n - 1:
                 break
-            for i in range(N):
-                for a in range(q):
-                    s = 0.0
-                    for j in range(N):
-                        s += As[c, i, j] * Z[j, a]
-                    Zn[i, a] = s + SB[c, i, a]
+            for a in range(q):
+                for i in range(N):
+                    Zn[a, i] = 0.0
+                for j in range(N):
+                    zj = Z[a, j]
+                    for i in range(N):
+                        Zn[a, i] += At[j, i] * zj
+                for i in range(N):
+                    Zn[a, i] += SB[c, i, a]
             Z, Zn = Zn, Z
     return out
+
+
+@numba.njit(**_JIT)
+def _row_margins(omega, lw, loop, w_min, lm, ph, raw, out):
+    """The margins of one loop frequency response ``loop`` (W,) into ``out`` (5,) (columns of
+    :func:`margin_rows`); ``lm``, ``ph``, ``raw``: work arrays (W,)."""
+    W = loop.size
+    ln10 = math.log(10.0)
+    for i in range(W):
+        z = loop[i]
+        lm[i] = math.log(max(abs(z), 1e-300))
+        raw[i] = math.atan2(z.imag, z.real)
+    # np.unwrap (period 2 pi), then degrees
+    cum = 0.0
+    ph[0] = raw[0] * (180.0 / math.pi)
+    for i in range(1, W):
+        d = raw[i] - raw[i - 1]
+        dm = (d + math.pi) % (2.0 * math.pi) - math.pi
+        if dm == -math.pi and d > 0:
+            dm = math.pi
+        corr = dm - d
+        if abs(d) < math.pi:
+            corr = 0.0
+        cum += corr
+        ph[i] = (raw[i] + cum) * (180.0 / math.pi)
+    pm, wgc, best = math.inf, math.nan, math.inf
+    gm, wpc, red = math.inf, math.nan, -math.inf
+    for i in range(W - 1):
+        if omega[i] < w_min:
+            continue
+        if (math.copysign(1.0, lm[i]) < 0) != (math.copysign(1.0, lm[i + 1]) < 0):
+            f = lm[i] / (lm[i] - lm[i + 1])
+            p = ph[i] + f * (ph[i + 1] - ph[i])
+            pmv = (p + 360.0) % 360.0 - 180.0
+            if abs(pmv) < best:
+                best = abs(pmv)
+                pm = pmv
+                wgc = math.exp(lw[i] + f * (lw[i + 1] - lw[i]))
+        k0 = math.floor((ph[i] + 180.0) / 360.0)
+        k1 = math.floor((ph[i + 1] + 180.0) / 360.0)
+        if k0 != k1:
+            target = 360.0 * max(k0, k1) - 180.0
+            f = (target - ph[i]) / (ph[i + 1] - ph[i])
+            g = -20.0 * (lm[i] + f * (lm[i + 1] - lm[i])) / ln10
+            if g >= 0.0:
+                if g < gm:
+                    gm = g
+                    wpc = math.exp(lw[i] + f * (lw[i + 1] - lw[i]))
+            elif g > red:
+                red = g
+    out[0], out[1], out[2], out[3], out[4] = gm, pm, wpc, wgc, red
 
 
 @numba.njit(**_JIT)
@@ -55,54 +115,30 @@ def margin_rows(omega: np.ndarray, loops: np.ndarray, w_min: float) -> np.ndarra
     K, W = loops.shape
     out = np.empty((K, 5))
     lw = np.log(omega)
-    lm = np.empty(W)
-    ph = np.empty(W)
-    raw = np.empty(W)
-    ln10 = math.log(10.0)
+    lm, ph, raw = np.empty(W), np.empty(W), np.empty(W)
     for r in range(K):
-        for i in range(W):
-            z = loops[r, i]
-            lm[i] = math.log(max(abs(z), 1e-300))
-            raw[i] = math.atan2(z.imag, z.real)
-        # np.unwrap (period 2 pi), then degrees
-        cum = 0.0
-        ph[0] = raw[0] * (180.0 / math.pi)
-        for i in range(1, W):
-            d = raw[i] - raw[i - 1]
-            dm = (d + math.pi) % (2.0 * math.pi) - math.pi
-            if dm == -math.pi and d > 0:
-                dm = math.pi
-            corr = dm - d
-            if abs(d) < math.pi:
-                corr = 0.0
-            cum += corr
-            ph[i] = (raw[i] + cum) * (180.0 / math.pi)
-        pm, wgc, best = math.inf, math.nan, math.inf
-        gm, wpc, red = math.inf, math.nan, -math.inf
-        for i in range(W - 1):
-            if omega[i] < w_min:
-                continue
-            if (math.copysign(1.0, lm[i]) < 0) != (math.copysign(1.0, lm[i + 1]) < 0):
-                f = lm[i] / (lm[i] - lm[i + 1])
-                p = ph[i] + f * (ph[i + 1] - ph[i])
-                pmv = (p + 360.0) % 360.0 - 180.0
-                if abs(pmv) < best:
-                    best = abs(pmv)
-                    pm = pmv
-                    wgc = math.exp(lw[i] + f * (lw[i + 1] - lw[i]))
-            k0 = math.floor((ph[i] + 180.0) / 360.0)
-            k1 = math.floor((ph[i + 1] + 180.0) / 360.0)
-            if k0 != k1:
-                target = 360.0 * max(k0, k1) - 180.0
-                f = (target - ph[i]) / (ph[i + 1] - ph[i])
-                g = -20.0 * (lm[i] + f * (lm[i + 1] - lm[i])) / ln10
-                if g >= 0.0:
-                    if g < gm:
-                        gm = g
-                        wpc = math.exp(lw[i] + f * (lw[i + 1] - lw[i]))
-                elif g > red:
-                    red = g
-        out[r, 0], out[r, 1], out[r, 2], out[r, 3], out[r, 4] = gm, pm, wpc, wgc, red
+        _row_margins(omega, lw, loops[r], w_min, lm, ph, raw, out[r])
+    return out
+
+
+@numba.njit(**_JIT)
+def pi_margin_rows(omega, R, Y, ff, kp, ki, sample_time, w_min) -> np.ndarray:
+    """:func:`margin_rows` of the PI + FF loop transfers
+    ``L = -(ff R + (kp + ki Ts / (z - 1)) (R - Y))`` (:func:`synth.loops.loop_transfer`) of
+    candidates ``ff, kp, ki`` (K,), without forming them all."""
+    K, W = kp.size, omega.size
+    out = np.empty((K, 5))
+    lw = np.log(omega)
+    lm, ph, raw = np.empty(W), np.empty(W), np.empty(W)
+    zm1 = np.empty(W, dtype=np.complex128)
+    for i in range(W):
+        zm1[i] = np.exp(1j * omega[i] * sample_time) - 1.0
+    loop = np.empty(W, dtype=np.complex128)
+    for r in range(K):
+        kt = ki[r] * sample_time
+        for i in range(W):  # the order of loop_transfer's NumPy expression
+            loop[i] = -(ff[r] * R[i] + (kp[r] + kt / zm1[i]) * (R[i] - Y[i]))
+        _row_margins(omega, lw, loop, w_min, lm, ph, raw, out[r])
     return out
 
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from geometry.conventions import G0
 from synth import loops as _loops
-from synth.kernels import propagate
+from synth.kernels import pi_margin_rows, propagate
 from synth.plants import _control_sign
 from synth.uncertainty import Variant
 
@@ -151,8 +151,23 @@ class Scenario:
         R, Y = RY
         ff = float(self.ff[self.loop]) if ff_loop is None else ff_loop
         ff = np.broadcast_to(np.asarray(ff, float), (len(kp),))
-        L = _loops.loop_transfer(R, Y, ff, kp, ki, omega, self.sample_time)
-        return _loops.margins(omega, L, self.slow_crossing)
+        m = pi_margin_rows(
+            np.asarray(omega, float),
+            R,
+            Y,
+            np.ascontiguousarray(ff, float),
+            np.ascontiguousarray(kp, float),
+            np.ascontiguousarray(ki, float),
+            self.sample_time,
+            self.slow_crossing,
+        )
+        return {
+            "gm_db": m[:, 0],
+            "pm_deg": m[:, 1],
+            "w_pc": m[:, 2],
+            "w_gc": m[:, 3],
+            "gr_db": m[:, 4],
+        }
 
     def closed(self, v: Variant, kp, ki, ff_loop=None) -> _loops.ClosedLoop:
         p = self.plant(v)

@@ -12,7 +12,13 @@ from test_synth_support import synthetic_linear
 
 from synth import loops as L
 from synth import scenario as S
-from synth.kernels import hessenberg, hessenberg_responses, margin_rows, propagate
+from synth.kernels import (
+    hessenberg,
+    hessenberg_responses,
+    margin_rows,
+    pi_margin_rows,
+    propagate,
+)
 from synth.uncertainty import Uncertainty
 
 TS = 0.004
@@ -150,3 +156,21 @@ def test_hessenberg_reduction_and_its_frequency_responses():
     )
     ref = np.array([C @ np.linalg.solve(zz * np.eye(11) - A, b) for zz in z])
     np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-12)
+
+
+def test_fused_pi_margins_equal_margins_of_the_loop_transfers():
+    lin = synthetic_linear()
+    scn = S.turn_entry(
+        lin, (0.05, 0.05, 0.5), 0.1, math.radians(20), math.radians(60), math.radians(25), TS
+    )
+    omega = np.asarray(L.frequency_grid(TS))
+    v = Uncertainty().corners()[-1]
+    p = scn.plant(v)
+    R, Y = L.broken_loop_response(p, 1, omega, (scn.ff, scn.kp, scn.ki), scn._Rx(p))
+    kp, ki = np.geomspace(0.01, 1.0, 60), np.geomspace(0.01, 3.0, 60)[::-1].copy()
+    ff = np.linspace(0.0, 0.2, 60)
+    got = pi_margin_rows(omega, R, Y, ff, kp, ki, TS, 1.0)
+    ref = reference_margins(omega, L.loop_transfer(R, Y, ff, kp, ki, omega, TS), 1.0)
+    for i, key in enumerate(("gm_db", "pm_deg", "w_pc", "w_gc", "gr_db")):
+        np.testing.assert_allclose(got[:, i], ref[key], rtol=1e-9, atol=1e-9, err_msg=key)
+    assert np.isfinite(got[:, 1]).sum() > 10
