@@ -23,7 +23,6 @@ undo step.
 
 from __future__ import annotations
 
-import copy
 import logging
 import os
 import tempfile
@@ -38,7 +37,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from app.recovery import Recovery, RecoveryStore
-from geometry.errors import AssemblyError, StripsynthError
+from geometry import edits
+from geometry.edits import SNAP_RADIUS, EditError, PortCandidate, mirror_id, mirror_port
+from geometry.errors import AssemblyError
 
 if TYPE_CHECKING:
     from app.pipeline import PipelineResult
@@ -49,8 +50,6 @@ log = logging.getLogger(__name__)
 
 #: Undo steps kept (the issue asks for at least 50).
 HISTORY_LIMIT = 200
-#: A dragged module snaps to a free compatible port when its join point is this close [m].
-SNAP_RADIUS = 0.12
 #: Largest assembly file accepted from an upload [bytes].
 MAX_UPLOAD_BYTES = 1_000_000
 #: Export kinds of :meth:`Session.export` -> file suffix.
@@ -65,17 +64,12 @@ EXPORT_KINDS = {
 }
 
 
-class SessionError(StripsynthError):
+class SessionError(EditError):
     """A session operation that cannot be done now (nothing to save to, no gains yet...)."""
 
 
-@dataclass(frozen=True)
-class PortCandidate:
-    """A free compatible port a dragged module would snap to."""
-
-    attach: str  # "host.port"
-    position: np.ndarray  # (3,) body axes [m], where the host port is
-    distance: float  # m, from the dragged module's join point
+__all__ = ["SNAP_RADIUS", "PortCandidate", "Session", "SessionError", "SessionState",
+           "mirror_id", "mirror_port"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -106,27 +100,6 @@ class SessionState:
 
 def _is_valid(result: PipelineResult) -> bool:
     return result.aero is not None and result.synth is not None
-
-
-def mirror_id(module_id: str) -> str | None:
-    """The naming partner of ``module_id`` (left <-> right, ``_l`` <-> ``_r``), else None."""
-    if "left" in module_id:
-        return module_id.replace("left", "right")
-    if "right" in module_id:
-        return module_id.replace("right", "left")
-    for a, b in (("_l", "_r"), ("_r", "_l"), ("_L", "_R"), ("_R", "_L")):
-        if module_id.endswith(a):
-            return module_id[: -len(a)] + b
-    return None
-
-
-def mirror_port(port: str) -> str:
-    """``right`` <-> ``left`` in a port name (``boom_left`` -> ``boom_right``)."""
-    if "left" in port:
-        return port.replace("left", "right")
-    if "right" in port:
-        return port.replace("right", "left")
-    return port
 
 
 def default_compute(assembly: Assembly) -> PipelineResult:
@@ -377,10 +350,13 @@ class Session:
         return True
 
     def _edit(self, fn: Callable[[Assembly], Assembly], selection: Any = ...) -> Assembly:
-        """Apply a pure edit op; AssemblyError propagates and nothing changes."""
+        """Apply a pure edit op; AssemblyError propagates and nothing changes. ``selection``:
+        the new selection (default: unchanged), or a callable giving it after ``fn`` ran."""
         with self._lock:
             new = fn(self._assembly)
             sel = self._selection if selection is ... else selection
+            if callable(sel):
+                sel = sel()
             changed = self._set(new, sel)
         if changed:
             self._emit("edit")
@@ -397,6 +373,14 @@ class Session:
         ac = build_aircraft(asm)
         self._aircraft_cache = (asm, ac)
         return ac
+
+    def _aircraft_of(self, asm: Assembly) -> Aircraft:
+        """The aircraft of ``asm`` (the session's cache when it is the current assembly)."""
+        if asm is self._assembly:
+            return self.aircraft()
+        from geometry.layout import build_aircraft
+
+        return build_aircraft(asm)
 
     def _module(self, module_id: str):
         return self._assembly.module(module_id)
@@ -418,32 +402,11 @@ class Session:
     # ------------------------------------------------------------------ mirror pairs
     def partner(self, module_id: str) -> str | None:
         """The mirrored partner of ``module_id`` if it exists in the assembly."""
-        ids = self._assembly.ids
-        p = self._pairs.get(module_id) or mirror_id(module_id)
-        return p if p in ids and p != module_id else None
-
-    def _side(self, module_id: str) -> str | None:
-        from geometry.layout import placement
-
-        y = float(placement(self.aircraft(), module_id)[1])
-        return "right" if y > 1e-6 else "left" if y < -1e-6 else None
-
-    def _new_id(self, type_name: str, side: str | None) -> str:
-        ids = set(self._assembly.ids)
-        stem = {"wing_segment": ""}.get(type_name, f"{type_name}_")
-        if side is None:
-            stem = type_name
-        n = 1
-        while f"{stem}{side or ''}{n}" in ids or (side and f"{stem}{_other(side)}{n}" in ids):
-            n += 1
-        return f"{stem}{side or ''}{n}"
-
-    def _mirrored_attach(self, asm: Assembly, attach: str) -> str:
-        host, port = attach.split(".", 1)
-        mhost = self.partner(host) or host
-        return f"{mhost}.{mirror_port(port)}"
+        return edits.partner(self._assembly, module_id, self._pairs)
 
     # ------------------------------------------------------------------ edit operations
+    # (the rules are pure functions of geometry.edits; the session adds lock, history, ids
+    # of explicit pairs and selection)
     def add_module(self, type_name: str, near: str | None = None) -> str:
         """Add a ``type_name`` module at the free compatible port of ``near`` (default: the
         selection) nearest to it, else of the root, else the nearest free one anywhere (ports
@@ -451,62 +414,20 @@ class Session:
         With ``mirror_edits`` on, a module added off the symmetry plane comes with its mirrored
         partner on the mirrored port (one undo step; :attr:`last_added` lists both), so the
         aircraft stays symmetric. Selects the (first) new module and returns its id."""
-        from geometry.layout import placement
+        near = near or self._selection or self._root_id()
+        chosen: list[edits.AddPlan] = []
 
-        with self._lock:
-            ac = self.aircraft()
-            asm = self._assembly
-            near = near or self._selection or self._root_id()
-            asm.module(near)
-            free = self._ops.free_ports(ac, type_name)
-            ref = np.asarray(placement(ac, near), float)
+        def op(a: Assembly) -> Assembly:
+            plans = edits.add_plans(a, self._aircraft_of(a), type_name, near,
+                                    mirrored=self.mirror_edits, pairs=self._pairs)  # fmt: skip
+            new, plan = edits.add_first_fit(a, type_name, plans)
+            chosen.append(plan)
+            return new
 
-            def dist(a: str) -> float:
-                h, p = a.split(".", 1)
-                return float(np.linalg.norm(np.asarray(ac.ports[(h, p)]) - ref))
-
-            def owner(a: str) -> str:
-                return a.split(".", 1)[0]
-
-            root = self._root_id()
-            # preference order: the selection's ports, the root's, then any, nearest first
-            order = sorted(free, key=lambda a: (owner(a) != near, owner(a) != root, dist(a)))
-            pts = np.array(list(ac.ports.values()) or [[0.0, 0.0, 0.0]])
-            beside = (float(pts[:, 0].mean()), float(pts[:, 1].max()) + 0.8, 0.0)
-            Try = tuple[str | None, tuple | None, str, tuple[str, str] | None]
-            tries: list[Try] = []
-            for a in order:
-                h, p = a.split(".", 1)
-                y = float(np.asarray(ac.ports[(h, p)])[1])
-                side = "right" if y > 1e-6 else "left" if y < -1e-6 else None
-                mid = self._new_id(type_name, side)
-                pair = None
-                if self.mirror_edits and side is not None:
-                    m_at, m_id = self._mirrored_attach(asm, a), mirror_id(mid)
-                    if m_at in free and m_at != a and m_id is not None and m_id not in asm.ids:
-                        pair = (m_id, m_at)
-                if pair is not None:  # the pair first; the single module if the pair fails
-                    tries.append((a, None, mid, pair))
-                tries.append((a, None, mid, None))
-            tries.append((None, beside, self._new_id(type_name, None), None))
-        first: AssemblyError | None = None
-        for attach, position, mid, pair in tries:
-
-            def op(a: Assembly, at=attach, pos=position, i=mid, pr=pair) -> Assembly:
-                a = self._ops.add_module(a, type_name, attach=at, module_id=i, position=pos)
-                if pr is not None:
-                    a = self._ops.add_module(a, type_name, attach=pr[1], module_id=pr[0])
-                return a
-
-            try:
-                # outside the lock-held block above, so listeners never run under it
-                self._edit(op, selection=mid)
-                self.last_added = (mid,) if pair is None else (mid, pair[0])
-                return mid
-            except AssemblyError as e:
-                first = first or e
-        assert first is not None
-        raise first
+        self._edit(op, selection=lambda: chosen[-1].module_id)
+        plan = chosen[-1]
+        self.last_added = (plan.module_id, *((plan.pair[0],) if plan.pair else ()))
+        return plan.module_id
 
     def asymmetry(self) -> float:
         """Lateral CG offset of the current aircraft [m] (body y; 0 for a mirror-symmetric
@@ -516,11 +437,7 @@ class Session:
         return float(mass_properties(self.aircraft()).cg[1])
 
     def _subtree(self, module_id: str) -> list[str]:
-        kids = [module_id]
-        for m in self._assembly.modules:
-            if m.host is not None and m.host[0] in kids and m.id not in kids:
-                kids.append(m.id)
-        return kids
+        return edits.subtree(self._assembly, module_id)
 
     def delete(self, module_id: str | None = None) -> None:
         """Remove a module (default: the selection); what hung on it becomes unattached."""
@@ -536,76 +453,27 @@ class Session:
         module_id = module_id or self._selection
         if module_id is None:
             raise SessionError("select a module to mirror")
-        with self._lock:
-            asm = self._assembly
-            m = asm.module(module_id)
-            if module_id == self._root_id():
-                raise SessionError(f"'{module_id}' is the root (on the symmetry plane)")
-            side = self._side(module_id)
-            existing = self.partner(module_id)
-            if existing is None and side is None:
-                raise SessionError(f"'{module_id}' lies on the symmetry plane: nothing to mirror")
-            pid = existing or mirror_id(module_id) or f"{module_id}_mirror"
-            attach = self._mirrored_attach(asm, m.attach) if m.attach else None
-            pos = None
-            if m.attach is None and m.position is not None:
-                pos = (m.position[0], -m.position[1], m.position[2])
+        got: list[str] = []
 
         def op(a: Assembly) -> Assembly:
-            if existing is not None:
-                p = a.module(existing)
-                mods = tuple(
-                    replace(p, params=copy.deepcopy(m.params)) if x.id == existing else x
-                    for x in a.modules
-                )
-                return self._ops.validate(replace(a, modules=mods))
-            return self._ops.add_module(
-                a, m.type, attach=attach, module_id=pid, params=m.params, position=pos
-            )
+            try:
+                new, pid = edits.mirror_module(a, self._aircraft_of(a), module_id, self._pairs)
+            except EditError as e:
+                raise SessionError(str(e)) from None
+            got.append(pid)
+            return new
 
         self._edit(op)
+        pid = got[-1]
         self._pairs[module_id], self._pairs[pid] = pid, module_id
         return pid
-
-    def _coerce(self, module_id: str, field_path: str, value: Any) -> Any:
-        """Text from a GUI field -> the catalog type (numbers for float fields)."""
-        from geometry.catalog import module_type
-
-        spec = module_type(self._module(module_id).type).field_spec(field_path)
-        if spec.type == "float" and isinstance(value, str):
-            try:
-                return float(value.strip())
-            except ValueError:
-                raise AssemblyError(
-                    f"must be a number in {spec.range_text()}, got '{value}'",
-                    module=module_id,
-                    field=field_path,
-                ) from None
-        if spec.type == "float" and isinstance(value, int | float) and not isinstance(value, bool):
-            return float(value)
-        return value
 
     def set_field(self, module_id: str, field_path: str, value: Any) -> None:
         """Set a module field (dotted path, file units); the mirrored partner too (one undo
         step). A bad value raises AssemblyError and nothing changes. ``None`` resets the field
         to the catalog default (or removes an optional table)."""
-        try:
-            from geometry.catalog import module_type
-
-            module_type(self._module(module_id).type).field_spec(field_path)
-        except KeyError:
-            raise AssemblyError("no such field", module=module_id, field=field_path) from None
-        if value is not None:
-            value = self._coerce(module_id, field_path, value)
         partner = self.partner(module_id) if self.mirror_edits else None
-
-        def op(a: Assembly) -> Assembly:
-            a = self._ops.set_field(a, module_id, field_path, value)
-            if partner is not None:
-                a = self._ops.set_field(a, partner, field_path, value)
-            return a
-
-        self._edit(op)
+        self._edit(lambda a: edits.set_field_pair(a, module_id, field_path, value, partner))
 
     def set_flight(self, key: str, value: Any) -> None:
         self._edit(lambda a: self._ops.set_flight(a, key, value))
@@ -624,47 +492,27 @@ class Session:
     def candidate_port(self, module_id: str, position) -> PortCandidate | None:
         """The free compatible port the module would snap to if dropped with its join point at
         ``position`` (body axes), or None. Its own current port counts as free."""
-        from geometry.assembly import own_join_port
-
         with self._lock:
-            ac = self.aircraft()
-            m = self._module(module_id)
-            if module_id == self._root_id():
-                return None
-            delta = np.asarray(position, float) - self.join_point(module_id)
-            cands = self._ops.free_ports(ac, m.type, exclude=module_id)
-            if m.attach is not None and m.attach not in cands:
-                cands.append(m.attach)
-            best, best_rank = None, 0.0
-            for a in cands:
-                host, port = a.split(".", 1)
-                hp = ac.ports.get((host, port))
-                own = ac.ports.get((module_id, own_join_port(m.type, port)))
-                if hp is None:
-                    continue
-                # the port the module would join with, moved by the drag
-                mine = (np.asarray(own) if own is not None else self.join_point(module_id)) + delta
-                d = float(np.linalg.norm(np.asarray(hp) - mine))
-                # coincident ports (center.boom_left = left1.boom_right): keep the current one
-                rank = d - (1e-3 if a == m.attach else 0.0)
-                if d <= SNAP_RADIUS and (best is None or rank < best_rank):
-                    best, best_rank = PortCandidate(a, np.asarray(hp, float), d), rank
-            return best
+            return edits.snap_candidate(self._assembly, self.aircraft(), module_id, position)
 
     def drag_release(self, module_id: str, position) -> str | None:
         """Drop a dragged module with its join point at ``position``: attach it to the
         candidate port (returned), or detach it to lie there (returns None)."""
-        cand = self.candidate_port(module_id, position)
-        if cand is not None:
-            if cand.attach != self._module(module_id).attach:
-                self._edit(lambda a: self._ops.set_attach(a, module_id, cand.attach))
+        got: list[str | None] = []
+
+        def op(a: Assembly) -> Assembly:
+            try:
+                new, attach = edits.drop(a, self._aircraft_of(a), module_id, position)
+            except EditError as e:
+                raise SessionError(str(e)) from None
+            got.append(attach)
+            return new
+
+        # detached: selected with the edit; attached: selected after it (as a click would)
+        self._edit(op, selection=lambda: self._selection if got[-1] else module_id)
+        if got[-1] is not None:
             self.select(module_id)
-            return cand.attach
-        if module_id == self._root_id():
-            raise SessionError(f"'{module_id}' is the root: it cannot be detached")
-        pos = tuple(float(v) for v in position)
-        self._edit(lambda a: self._ops.set_attach(a, module_id, None, position=pos), module_id)
-        return None
+        return got[-1]
 
     # ------------------------------------------------------------------ history
     def undo(self) -> bool:
@@ -841,7 +689,3 @@ class Session:
                 src.write_text(self._ops.dumps_assembly(asm), encoding="utf-8")
             files = write_report(src, Path(d) / "report", progress=lambda _m: None)
             return Path(files["html"]).read_bytes()
-
-
-def _other(side: str) -> str:
-    return "left" if side == "right" else "right"
