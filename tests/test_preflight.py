@@ -13,7 +13,7 @@ from aero.analysis import analyze
 from aero.errors import AeroError
 from aero.preflight import MAX_MASS_KG, MAX_SPAN_M, MAX_STRIPS
 from app.pipeline import run_pipeline
-from geometry.assembly import load_assembly, parse_assembly, set_field
+from geometry.assembly import load_assembly, parse_assembly, set_field, set_flight
 from geometry.layout import build_aircraft
 from geometry.strips import (
     DEFAULT_DENSITY,
@@ -114,3 +114,69 @@ def test_slender_resolution_keeps_the_derivatives(monkeypatch):
     for k in KEY_DERIVATIVES:
         if k in full.derivatives:
             assert half.derivatives[k] == pytest.approx(full.derivatives[k], rel=0.01), k
+
+
+# --------------------------------------------------------------- symmetry and plausibility
+REFERENCE_AND_VALIDATION = sorted(AIRCRAFT_DIR.glob("*.toml")) + sorted(
+    VALIDATION_DIR.glob("*.toml")
+)
+
+
+def test_every_reference_and_validation_aircraft_is_symmetric_and_plausible():
+    from aero.preflight import plausibility_warnings, symmetry_warning
+    from geometry.mass import mass_properties
+
+    for path in REFERENCE_AND_VALIDATION:
+        ac = build_aircraft(load_assembly(path))
+        assert symmetry_warning(ac) is None, path.name
+        assert plausibility_warnings(ac, mass_properties(ac).mass) == [], path.name
+
+
+def test_asymmetric_aircraft_is_warned_naming_modules_and_still_analysed():
+    from synth.safety import assess
+
+    asm = load_assembly(AIRCRAFT_DIR.parent.parent / "tests/data/unsafe/asymmetric.toml")
+    res = analyze(asm)  # analysable: the export gate refuses it afterwards
+    sym = [w for w in res.warnings if w.startswith("asymmetric:")]
+    assert len(sym) == 1 and "left2" in sym[0] and "right1" not in sym[0]
+    assert "Cl_p" in res.derivatives
+    assert any(r.startswith("asymmetric") for r in assess(res, None).reasons)
+
+
+def test_one_sided_edits_name_both_sides():
+    from aero.preflight import asymmetric_modules
+
+    asm = load_assembly(AIRCRAFT_DIR / "5seg_vtail.toml")
+    assert asymmetric_modules(build_aircraft(asm)) == []
+    for field, value in (("span", 0.6), ("mass", 0.2), ("incidence", 1.0)):
+        edited = set_field(asm, "right2", field, value)
+        assert asymmetric_modules(build_aircraft(edited)) == ["left2", "right2"], field
+    both = set_field(set_field(asm, "right2", "span", 0.6), "left2", "span", 0.6)
+    assert asymmetric_modules(build_aircraft(both)) == []  # a mirrored edit stays symmetric
+    aileron = set_field(asm, "right2", "control.max_deflection", 15.0)
+    assert "right2" in asymmetric_modules(build_aircraft(aileron))
+    # within the tolerance (0.5 mm of span) counts as symmetric
+    assert asymmetric_modules(build_aircraft(set_field(asm, "right2", "span", 0.5005))) == []
+
+
+def test_wing_loading_and_mass_per_span_outside_the_kit_are_warned():
+    from aero.preflight import (
+        MAX_MASS_PER_SPAN,
+        MAX_WING_LOADING,
+        MIN_WING_LOADING,
+        plausibility_warnings,
+    )
+
+    ac = build_aircraft(load_assembly(AIRCRAFT_DIR / "3seg_twin.toml"))  # S 0.375, b 1.5
+    assert plausibility_warnings(ac, 1.5) == []
+    heavy = plausibility_warnings(ac, 1.01 * MAX_WING_LOADING * ac.reference.S)
+    assert len(heavy) == 1 and "wing loading" in heavy[0] and "above" in heavy[0]
+    both = plausibility_warnings(ac, 1.01 * MAX_MASS_PER_SPAN * ac.reference.b)
+    assert [w.split(":")[1].split()[0:2] for w in both] == [["wing", "loading"], ["mass", "per"]]
+    light = plausibility_warnings(ac, 0.9 * MIN_WING_LOADING * ac.reference.S)
+    assert len(light) == 1 and "below" in light[0] and "missing" in light[0]
+    # warned, not refused: an aircraft this heavy is still analysed
+    asm = load_assembly(AIRCRAFT_DIR / "3seg_twin.toml")
+    heavy_asm = set_flight(set_field(asm, "pod", "mass", 6.0), "airspeed", 35.0)
+    res = analyze(heavy_asm)  # 6.7 kg on 0.375 m^2: 18 kg/m^2, trimmed at 35 m/s
+    assert any(w.startswith("implausible for this kit: wing loading") for w in res.warnings)
