@@ -9,6 +9,9 @@ re-analysing after an edit that leaves the geometry alone (mass, CG, airspeed) s
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import numpy as np
 
 from aero.airfoil import section_data
@@ -101,6 +104,12 @@ def pitch_control(aircraft: Aircraft) -> tuple[str, tuple[str, str]]:
     )
 
 
+#: Stages :func:`analyze` reports through its ``progress`` callback, in order.
+STAGES = ("strips", "influence solve", "trim", "derivatives")
+
+Progress = Callable[[str, int], None]  # (stage, strip count)
+
+
 def analyze(
     source,
     *,
@@ -113,6 +122,7 @@ def analyze(
     mass: MassProperties | None = None,
     strips: Strips | None = None,
     chordwise: tuple[int, int] = (N_MAIN, N_FLAP),
+    progress: Progress | None = None,
 ) -> AeroResult:
     """Analyse an :class:`~geometry.assembly.Assembly` or an :class:`Aircraft`.
 
@@ -123,36 +133,53 @@ def analyze(
     the assembly's flight point (required for a bare Aircraft); ``mass`` overrides
     :func:`mass_properties`; ``strips`` bypasses :func:`make_strips`; ``chordwise`` the
     (ahead, behind hinge) element counts of control strips in the coupled model ((1, 0): plain).
+    ``progress(stage, n_strips)`` is called as each of :data:`STAGES` starts (after the
+    preflight checks; the caller decides what is worth showing).
     Raises :class:`AeroError` when the aircraft cannot be trimmed.
     """
     use_blas_threads()  # one BLAS thread count for every analysis: reproducible numbers
     return _analyze(source, model=model, inviscid=inviscid, density=density,
                     spacing=spacing, airspeed=airspeed, air_density=air_density, mass=mass,
-                    strips=strips, chordwise=chordwise)  # fmt: skip
+                    strips=strips, chordwise=chordwise, progress=progress)  # fmt: skip
 
 
-def _analyze(source, *, model, inviscid, density, spacing, airspeed, air_density, mass, strips,
-             chordwise) -> AeroResult:  # fmt: skip
-    altitude = 0.0
+@dataclass(frozen=True)
+class _Point:
+    """The aircraft and its flight point, resolved from the source and the overrides."""
+
+    aircraft: Aircraft
+    params: dict
+    airspeed: float
+    rho: float
+    altitude: float
+
+
+def _flight_point(source, airspeed, air_density) -> _Point:
     if isinstance(source, Aircraft):
-        aircraft = source
-        params: dict = {}
         if airspeed is None:
             raise AeroError("analyze(aircraft) needs airspeed=")
         rho = air_density if air_density is not None else 1.225
-    else:
-        from geometry.layout import build_aircraft
+        return _Point(source, {}, airspeed, rho, 0.0)
+    from geometry.layout import build_aircraft
 
-        aircraft = build_aircraft(source)
-        params = source.analysis_params
-        airspeed = source.airspeed if airspeed is None else airspeed
-        rho = source.density if air_density is None else air_density
-        altitude = source.altitude
-    model = model or params.get("model", "coupled")
+    return _Point(
+        build_aircraft(source),
+        source.analysis_params,
+        source.airspeed if airspeed is None else airspeed,
+        source.density if air_density is None else air_density,
+        source.altitude,
+    )
+
+
+def _analyze(source, *, model, inviscid, density, spacing, airspeed, air_density, mass, strips,
+             chordwise, progress=None) -> AeroResult:  # fmt: skip
+    pt = _flight_point(source, airspeed, air_density)
+    aircraft, airspeed, rho = pt.aircraft, pt.airspeed, pt.rho
+    model = model or pt.params.get("model", "coupled")
     if model not in MODELS:
         raise AeroError(f"unknown aero model {model!r} (choose {', '.join(MODELS)})")
-    density = density or params.get("strip_density", DEFAULT_DENSITY)
-    spacing = spacing or params.get("spacing", "uniform")
+    density = density or pt.params.get("strip_density", DEFAULT_DENSITY)
+    spacing = spacing or pt.params.get("spacing", "uniform")
     if not aircraft.panels:
         raise AeroError("no lifting surface attached")
     mps: list[MassProperties] = [] if mass is None else [mass]
@@ -162,35 +189,61 @@ def _analyze(source, *, model, inviscid, density, spacing, airspeed, air_density
             mps.append(mass_properties(aircraft))
         return mps[0].mass
 
+    counted: list[int] = []
+
     def n_strips() -> int:
-        return strips.n if strips is not None else int(strip_counts(aircraft, density).sum())
+        if not counted:
+            n = strips.n if strips is not None else int(strip_counts(aircraft, density).sum())
+            counted.append(n)
+        return counted[0]
 
     pre = preflight(aircraft, mass_kg, n_strips)  # milliseconds: before any aerodynamics
     mp = mps[0]
+
+    def stage(name: str) -> None:
+        if progress is not None:
+            progress(name, n_strips())
+
+    stage("strips")
     if strips is None:
         strips = _strips_of(aircraft, density, spacing)
-    ref = aircraft.reference
     per, by_name, by_surf, warns = surface_sections(
-        aircraft, strips, airspeed, rho, inviscid, altitude
+        aircraft, strips, airspeed, rho, inviscid, pt.altitude
     )
     warns = [*pre.warnings, *warns]
     sec = section_arrays(strips, per, inviscid)
+    stage("influence solve")
     if model == "coupled":
         ev = CoupledModel(strips, sec, mp.cg, rho, *chordwise)
     else:
         ev = ClassicModel(aircraft, strips, sec, mp.cg, rho)
+    stage("trim")
+    tp, det = _trim(ev, aircraft, strips, sec, airspeed, mp, warns)
+    stage("derivatives")
+    st = _stability(ev, aircraft.reference, airspeed, rho, mp, tp)
+    if st.static_margin < 0:
+        warns.append(f"statically unstable: static margin {100 * st.static_margin:.1f} % of c")
+    return _result(model, inviscid, aircraft, strips, mp, airspeed, rho, by_name, by_surf,
+                   density, spacing, chordwise, ev.inputs, tp, det, st, warns)  # fmt: skip
+
+
+def _trim(ev, aircraft: Aircraft, strips: Strips, sec, airspeed: float, mp: MassProperties,
+          warns: list[str]):  # fmt: skip
+    """Trim, and the strip loads at trim with the airfoil range check: a wing strip beyond
+    its airfoil's valid alpha range is an error (too slow or too heavy), a tail strip a
+    warning (appended to ``warns``). Returns (trim point, detailed loads)."""
     inputs = ev.inputs
     maxdef = {k: aircraft.max_deflection_deg(k) for k in inputs}
     lim = np.radians(maxdef[PITCH_INPUT]) if PITCH_INPUT in maxdef else None
     control, remedies = pitch_control(aircraft)
-    tp = trim(ev, airspeed, mp.mass, ref.c, lim, control=control, remedies=remedies)
-    # strip loads at trim and the airfoil range check
+    tp = trim(ev, airspeed, mp.mass, aircraft.reference.c, lim, control=control,
+              remedies=remedies)  # fmt: skip
     det = ev.evaluate(body_velocity(airspeed, tp.alpha), np.zeros((1, 3)), tp.controls[None],
                       detail=True)  # fmt: skip
     a_loc = det.alpha[0]
     over = (a_loc > sec.alpha_max) | (a_loc < sec.alpha_min)
-    kinds = np.array([aircraft.panels[p].kind for p in strips.panel])
     if np.any(over):
+        kinds = np.array([aircraft.panels[p].kind for p in strips.panel])
         worst = int(np.argmax(np.maximum(a_loc - sec.alpha_max, sec.alpha_min - a_loc)))
         sname = strips.surface_names[strips.surface[worst]]
         msg = (f"at trim, surface '{sname}' reaches a local alpha of "
@@ -201,14 +254,29 @@ def _analyze(source, *, model, inviscid, density, spacing, airspeed, air_density
             raise AeroError(msg + f" (trim alpha {np.degrees(tp.alpha):.1f} deg at "
                             f"{airspeed:.1f} m/s: too slow or too heavy)")  # fmt: skip
         warns.append(msg)
-    # one batched evaluation: derivative perturbations + 6-DOF perturbations
+    return tp, det
+
+
+@dataclass(frozen=True)
+class _Stability:
+    derivatives: dict
+    neutral_point_x: float
+    static_margin: float
+    linear: object
+    modes: object
+
+
+def _stability(ev, ref, airspeed: float, rho: float, mp: MassProperties, tp) -> _Stability:
+    """One batched evaluation of every derivative and 6-DOF perturbation about the trim:
+    the stability derivatives, neutral point, static margin, linear model and modes."""
+    from aero.forces import Loads
+
+    inputs = ev.inputs
     db = derivative_states(airspeed, tp.alpha, tp.controls, inputs, ref)
     lv, lo, lc, lsteps = linear_states(airspeed, tp.alpha, tp.controls, ref.b)
     nd = db.vel.shape[0]
     ld = ev.evaluate(np.vstack([db.vel, lv]), np.vstack([db.omega, lo]),
                      np.vstack([db.controls, lc]))  # fmt: skip
-    from aero.forces import Loads
-
     dl = Loads(ld.force[:nd], ld.moment[:nd])
     der = derivatives_from(coefficients(dl, db.vel, rho, ref), db)
     cla, cma = der["CL_alpha"], der["Cm_alpha"]
@@ -217,6 +285,13 @@ def _analyze(source, *, model, inviscid, density, spacing, airspeed, air_density
     lin, _, _ = linear_from_loads(ld.force[nd:], ld.moment[nd:], lv, lo, lsteps, tp, airspeed,
                                   mp.mass, mp.inertia, inputs)  # fmt: skip
     modes = name_modes(np.linalg.eigvals(lin.lon.A), np.linalg.eigvals(lin.lat.A))
+    return _Stability(der, x_np, sm, lin, modes)
+
+
+def _result(model, inviscid, aircraft, strips, mp, airspeed, rho, by_name, by_surf, density,
+            spacing, chordwise, inputs, tp, det, st: _Stability, warns) -> AeroResult:  # fmt: skip
+    ref = aircraft.reference
+    der = st.derivatives
     q = 0.5 * rho * airspeed**2
     ctl_deg = {k: float(np.degrees(tp.controls[i])) for i, k in enumerate(inputs)}
     tr = Trim(
@@ -229,12 +304,10 @@ def _analyze(source, *, model, inviscid, density, spacing, airspeed, air_density
     )
     loads = StripLoads(
         cl=det.cl[0],
-        alpha_deg=np.degrees(a_loc),
+        alpha_deg=np.degrees(det.alpha[0]),
         lift_per_span=det.lift_per_span[0],
         force=det.strip_force[0],
     )
-    if sm < 0:
-        warns.append(f"statically unstable: static margin {100 * sm:.1f} % of c")
     return AeroResult(
         model=model,
         inviscid=inviscid,
@@ -247,12 +320,12 @@ def _analyze(source, *, model, inviscid, density, spacing, airspeed, air_density
         airfoils=by_name,
         trim=tr,
         derivatives=der,
-        neutral_point_x=x_np,
-        static_margin=sm,
-        linear=lin,
-        modes=modes,
+        neutral_point_x=st.neutral_point_x,
+        static_margin=st.static_margin,
+        linear=st.linear,
+        modes=st.modes,
         strip_loads=loads,
-        max_deflection_deg=maxdef,
+        max_deflection_deg={k: aircraft.max_deflection_deg(k) for k in inputs},
         warnings=tuple(warns),
         extra={
             "thrust": tp.thrust,
