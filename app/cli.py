@@ -33,6 +33,13 @@ def _progress(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
+def _stages():
+    """The pipeline's stage progress on stderr, for long analyses only (app.pipeline)."""
+    from app.pipeline import StageReporter
+
+    return StageReporter(lambda m: _progress(f"analysis: {m} ..."))
+
+
 # --- subcommands -------------------------------------------------------------------------------
 
 
@@ -106,7 +113,7 @@ def cmd_export(args) -> int:
                 print(f"wrote {out}")
     refused = False
     if args.px4 or args.ardupilot:
-        pipe = run_pipeline(asm, model=args.model)
+        pipe = run_pipeline(asm, model=args.model, progress=_stages())
         verdict = pipe.safety
         for w in verdict.warnings:
             print(f"warning: {w}", file=sys.stderr)
@@ -183,7 +190,7 @@ def cmd_analyze(args) -> int:
     from app.summary import summary_text
 
     asm = _load(args.file)
-    pipe = run_pipeline(asm, model=args.model, inviscid=args.inviscid)
+    pipe = run_pipeline(asm, model=args.model, inviscid=args.inviscid, progress=_stages())
     doc = pipe.to_json() if args.json else None
     comparison = None
     if args.compare == "avl" and pipe.aero is not None:

@@ -474,22 +474,47 @@ class Panels:
             self._updating.on = False
 
     def _render_results(self, state: SessionState) -> None:
-        from app import summary
 
+        if state.synth_pending:  # the current aerodynamics; its gains are being designed
+            self._render_pending(state)
+            return
         shown = state.valid or state.result
         aero = shown.aero if shown is not None else None
         synth = shown.synth if shown is not None else None
         stale = "\n\n_⚠ stale: showing the last valid analysis._" if state.stale else ""
         if aero is not None:
-            ref = self.app.avl_reference(shown)
-            self.deriv.content = (
-                "#### Trim and stability\n" + summary.aircraft_text(aero, markdown=True)
-                + "\n\n#### Derivatives (stability axes)\n"
-                + summary.derivatives_text(aero, markdown=True, reference=ref)
-                + "\n\n#### Modes\n" + summary.modes_text(aero, markdown=True) + stale
-            )  # fmt: skip
+            self._render_derivatives(shown, stale)
         else:
             self.deriv.content = "_no analysis_" + _errors_md(state)
+        self._render_gains(state, shown, synth, stale)
+
+    def _render_derivatives(self, shown, stale: str) -> None:
+        from app import summary
+
+        aero = shown.aero
+        ref = self.app.avl_reference(shown)
+        self.deriv.content = (
+            "#### Trim and stability\n" + summary.aircraft_text(aero, markdown=True)
+            + "\n\n#### Derivatives (stability axes)\n"
+            + summary.derivatives_text(aero, markdown=True, reference=ref)
+            + "\n\n#### Modes\n" + summary.modes_text(aero, markdown=True) + stale
+        )  # fmt: skip
+
+    def _render_pending(self, state: SessionState) -> None:
+        """Progressive push, phase 2: the current derivatives and modes; the Gains tab says
+        "updating…" (never an older geometry's gains as current); the parameter downloads
+        wait for the gains and the gate."""
+        self._render_derivatives(state.result, "")
+        self.gains.content = UPDATING
+        self._render_gate(None, stale=False, pending=True)
+        for _rate, _defl, note in self.steps.values():
+            note.content = UPDATING + " (the plots still show the previous design)"
+        lo, hi = self.app.scene.cl_range
+        self.legend.content = legend_html(lo, hi, False)
+
+    def _render_gains(self, state: SessionState, shown, synth, stale: str) -> None:
+        from app import summary
+
         verdict = shown.safety if shown is not None else None
         if synth is not None:
             warn = [f"- {w}" for w in synth.warnings]  # every axis' warnings, once each
@@ -509,7 +534,7 @@ class Panels:
         lo, hi = self.app.scene.cl_range
         self.legend.content = legend_html(lo, hi, state.stale)
 
-    def _render_gate(self, verdict, stale: bool) -> None:
+    def _render_gate(self, verdict, stale: bool, pending: bool = False) -> None:
         """Autopilot-parameter downloads only for a design the safety gate passes."""
         refused = verdict is None or not verdict.safe or stale
         for kind in ("params", "parm"):
@@ -518,6 +543,8 @@ class Panels:
         if verdict is not None and not verdict.safe:
             lines = "\n".join(f"- {r}" for r in verdict.reasons)
             self.download_gate.content = f"**.params / .parm refused**\n{lines}"
+        elif pending:
+            self.download_gate.content = "_.params / .parm: gains updating…_"
         elif stale:
             self.download_gate.content = "_.params / .parm: the current assembly failed_"
         else:
@@ -567,10 +594,11 @@ def status_text(state: SessionState) -> str:
     dirty = " •" if state.dirty else ""
     head = f"**{state.assembly.name}** — `{name}`{dirty}"
     r = state.result
-    if r is None:
-        line = "computing…"
-    elif not state.current:
-        line = "computing…"
+    if r is None or not state.current:
+        line = "computing…" + (f" ({state.stage})" if state.stage else "")
+    elif state.synth_pending:
+        t = sum(r.timings.values()) * 1000 if r.timings else 0.0
+        line = f"✓ aerodynamics up to date ({t:.0f} ms) · gains updating…"
     elif state.stale:
         line = "⚠ **stale**: the current assembly failed; showing the last valid analysis"
     elif r.errors:
@@ -582,8 +610,12 @@ def status_text(state: SessionState) -> str:
         y = float(np.asarray(r.aero.mass.cg, float)[1])
         if abs(y) > 1e-3:  # ASYMMETRY_TOL of app.server
             line += f"\n\n⚠ **asymmetric**: CG y = {y:+.3f} m (the aircraft rolls at trim)"
+    if state.synth_pending and state.stage:  # a long synthesis says so
+        line += f" ({state.stage})"
     errs = "".join(f"\n- ⚠ {e}" for e in (r.errors if r is not None else ()))
     return f"{head}\n\n{line}{errs}"
 
 
 Callback = Callable[..., Any]
+#: What the Gains tab says while the current geometry's gains are being designed.
+UPDATING = "_updating… (designing the gains of the current geometry)_"

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -79,31 +80,75 @@ def json_numbers(obj: Any, digits: int = JSON_DIGITS) -> Any:
     return obj
 
 
+#: Stage progress is worth showing for an analysis of at least this many strips (the dense
+#: influence solve grows as N^3: ~0.2 s at 1,500 strips, seconds at the 4,000 limit) ...
+PROGRESS_MIN_STRIPS = 1500
+#: ... or once this long has passed since the run started [s] (the normal case, ~500 strips,
+#: finishes its aerodynamics in tens of ms and says nothing).
+PROGRESS_AFTER_S = 1.0
+
+#: ``progress(stage, n_strips)``: the stages of :data:`aero.analysis.STAGES`, then "synthesis".
+Progress = Callable[[str, int], None]
+
+
+class StageReporter:
+    """A ``progress`` callback that passes ``"<stage> (<N> strips)"`` on to ``report`` only for
+    long work: :data:`PROGRESS_MIN_STRIPS` strips or more, or :data:`PROGRESS_AFTER_S` after it
+    was created (restart it with :meth:`restart` for a new run)."""
+
+    def __init__(self, report: Callable[[str], None], min_strips: int | None = None,
+                 after_s: float | None = None):  # fmt: skip
+        self.report = report
+        self.min_strips = PROGRESS_MIN_STRIPS if min_strips is None else min_strips
+        self.after_s = PROGRESS_AFTER_S if after_s is None else after_s
+        self.t0 = time.perf_counter()
+        self.shown: list[str] = []  # stages reported (tests)
+
+    def restart(self) -> None:
+        self.t0 = time.perf_counter()
+
+    def __call__(self, stage: str, n_strips: int) -> None:
+        if n_strips >= self.min_strips or time.perf_counter() - self.t0 >= self.after_s:
+            self.shown.append(stage)
+            self.report(f"{stage} ({n_strips} strips)")
+
+
 def run_pipeline(
     assembly: Assembly,
     *,
     model: str | None = None,
     inviscid: bool = False,
     synthesize: bool = True,
+    progress: Progress | None = None,
 ) -> PipelineResult:
     """Run every stage that can run. ``model`` defaults to the file's ``[analysis] model``,
     then "coupled".  Thread-safe; every stage runs under one BLAS thread count
-    (:func:`aero.blas.use_blas_threads`), so results do not depend on what other threads run."""
+    (:func:`aero.blas.use_blas_threads`), so results do not depend on what other threads run.
+    ``progress(stage, n_strips)`` is called as each stage starts (see :class:`StageReporter`
+    for a callback that stays quiet on fast runs)."""
+    result = run_aero_stage(assembly, model=model, inviscid=inviscid, progress=progress)
+    if synthesize:
+        result = run_synth_stage(result, progress=progress)
+    return result
+
+
+def run_aero_stage(
+    assembly: Assembly,
+    *,
+    model: str | None = None,
+    inviscid: bool = False,
+    progress: Progress | None = None,
+) -> PipelineResult:
+    """Geometry and aerodynamics only (``synth`` None): what the configurator shows first."""
+    from aero.analysis import analyze
     from aero.blas import use_blas_threads
+    from geometry.layout import build_aircraft
 
     use_blas_threads()
-    return _run(assembly, model=model, inviscid=inviscid, synthesize=synthesize)
-
-
-def _run(assembly: Assembly, *, model: str | None, inviscid: bool, synthesize: bool):
-    from aero.analysis import analyze
-    from geometry.layout import build_aircraft
-    from synth.design import synthesize_result
-
     errors: list[str] = []
     warnings: list[str] = []
     timings: dict[str, float] = {}
-    aircraft = aero = synth = None
+    aircraft = aero = None
     analysis = getattr(assembly, "analysis", {}) or {}
     model = model or analysis.get("model", "coupled")
 
@@ -117,28 +162,42 @@ def _run(assembly: Assembly, *, model: str | None, inviscid: bool, synthesize: b
     if aircraft is not None:
         t0 = time.perf_counter()
         try:
-            aero = analyze(assembly, model=model, inviscid=inviscid)
+            aero = analyze(assembly, model=model, inviscid=inviscid, progress=progress)
             warnings += list(aero.warnings)
         except StripsynthError as e:
             errors.append(str(e))
         timings["aero"] = time.perf_counter() - t0
 
-    if aero is not None and synthesize:
-        t0 = time.perf_counter()
-        try:
-            synth = synthesize_result(aero, getattr(assembly, "design", None))
-            errors += [f"{axis}: {msg}" for axis, msg in synth.errors.items()]
-            warnings += list(synth.warnings)
-        except StripsynthError as e:
-            errors.append(str(e))
-        timings["synth"] = time.perf_counter() - t0
-
     return PipelineResult(
         assembly=assembly,
         aircraft=aircraft,
         aero=aero,
-        synth=synth,
+        synth=None,
         errors=tuple(errors),
         warnings=tuple(warnings),
         timings=timings,
     )
+
+
+def run_synth_stage(result: PipelineResult, *, progress: Progress | None = None) -> PipelineResult:
+    """The gains for an aero stage's result (returned unchanged when it has no aero)."""
+    if result.aero is None:
+        return result
+    from aero.blas import use_blas_threads
+    from synth.design import synthesize_result
+
+    use_blas_threads()
+    errors, warnings = list(result.errors), list(result.warnings)
+    synth = None
+    if progress is not None:
+        progress("synthesis", int(result.aero.strips.n))
+    t0 = time.perf_counter()
+    try:
+        synth = synthesize_result(result.aero, getattr(result.assembly, "design", None))
+        errors += [f"{axis}: {msg}" for axis, msg in synth.errors.items()]
+        warnings += list(synth.warnings)
+    except StripsynthError as e:
+        errors.append(str(e))
+    timings = {**result.timings, "synth": time.perf_counter() - t0}
+    return replace(result, synth=synth, errors=tuple(errors), warnings=tuple(warnings),
+                   timings=timings)  # fmt: skip

@@ -96,6 +96,9 @@ class StripsynthApp:
         self.last_message: str = ""
         self.pushes = 0  # full renders done (benchmark / tests)
         self.geometry_pushed: tuple[int, float] = (-1, 0.0)  # (version, perf_counter) phase 1
+        self.aero_pushed: tuple[int, float] = (-1, 0.0)  # phase 2: aero shown, gains updating
+        self._drawn_aero: tuple[int, bool] = (0, False)  # (id, stale) of the strips drawn
+        self._drawn_aero_ref: Any = None  # keeps that result alive (its id stays unique)
         with self._ui:
             self.scene = SceneView(self.server, on_click=self._on_click, on_drag=self._on_drag)
             self.panels = Panels(self.server, self, tuple(load_catalog()))
@@ -123,10 +126,13 @@ class StripsynthApp:
 
     # ------------------------------------------------------------------ rendering
     def _on_session(self, event: str, state: SessionState) -> None:
-        if event == "result":
+        if event in ("result", "aero"):  # "aero": derivatives and modes, gains updating
             self._render(state)
         elif event == "geometry":
             self._render_geometry(state)
+        elif event == "progress":  # a long stage started (worker thread): the status only
+            with self._ui:
+                self.panels.status.content = status_text(self.session.state())
         else:  # edit / selection / file: quick feedback before the analysis arrives
             with self._ui, self.server.atomic():
                 self.scene.set_selection(state.selection)
@@ -144,11 +150,16 @@ class StripsynthApp:
         with self._ui, self.server.atomic():
             self.scene.set_selection(state.selection)
             self.scene.set_modules(meshes)
-            aero = valid.aero if valid is not None else None
-            self.scene.set_analysis(aero, state.stale)
+            aero = state.shown_aero
+            drawn = (id(aero), bool(state.stale))
+            if drawn != self._drawn_aero or aero is None:  # the gains' push redraws no strips
+                self.scene.set_analysis(aero, state.stale)
+                self._drawn_aero, self._drawn_aero_ref = drawn, aero
             # panels show the newest assembly (the user may have typed on meanwhile)
             self.panels.render(self.session.state())
             self.pushes += 1
+            if state.synth_pending:
+                self.aero_pushed = (state.computed_version, time.perf_counter())
         log.debug("render %.1f ms", 1000 * (time.perf_counter() - t0))
 
     def _render_geometry(self, state: SessionState) -> None:

@@ -5,11 +5,18 @@ The GUI (``app.server``), the tests and the benchmark drive this object; it neve
 Threading model
 ---------------
 Edits run in the caller's thread (a viser callback, a test): they apply a pure edit op of
-``geometry.assembly`` under a short lock, bump ``version`` and wake the worker. The single worker
-thread always computes the *newest* assembly (bursts of slider events coalesce into one run),
-then calls the result listeners with a :class:`SessionState` snapshot *from the worker thread*
-(the GUI renders there, so the viser event loop never waits on analysis), then autosaves.
-:meth:`wait_idle` returns once the newest version has been computed and published.
+``geometry.assembly`` / ``geometry.edits`` under a short lock, bump ``version`` and wake the
+worker. The worker thread always computes the *newest* assembly (bursts of slider events
+coalesce into one run) and calls the listeners with a :class:`SessionState` snapshot *from
+its thread* (the GUI renders there, so the viser event loop never waits on analysis), then
+autosaves. With the default pipeline a run is pushed in three phases: "geometry" (meshes,
+before any analysis), "aero" (strips, derivatives, modes; ``synth_pending``: the gains are
+"updating"), then "result" from the synthesis thread, which designs the gains of the newest aero
+result and publishes them only while that result is still the newest assembly's (an edit
+meanwhile drops them; its own aero result follows). A ``compute`` given to the session runs in
+one phase ("geometry", "result"). Long stages are announced as "progress" events
+(``state.stage``). :meth:`wait_idle` returns once the newest version has been computed and
+published with its gains.
 
 Mirrored pairs
 --------------
@@ -86,11 +93,23 @@ class SessionState:
     can_undo: bool
     can_redo: bool
     computed_version: int = -1  # version ``result`` belongs to
+    # ``result`` has its aerodynamics; its gains are being designed (progressive push): show
+    # them as "updating", never an older design's gains as current
+    synth_pending: bool = False
+    stage: str | None = None  # the long stage running now ("influence solve (3000 strips)")
 
     @property
     def stale(self) -> bool:
         """The newest computed assembly failed: ``valid`` is an older analysis."""
-        return self.valid is not None and self.valid is not self.result
+        return self.valid is not None and self.valid is not self.result and not self.synth_pending
+
+    @property
+    def shown_aero(self):
+        """The aerodynamics to draw: the current result's while its gains are designed, else
+        the newest valid analysis' (stale or not)."""
+        if self.synth_pending and self.result is not None:
+            return self.result.aero
+        return self.valid.aero if self.valid is not None else None
 
     @property
     def current(self) -> bool:
@@ -102,10 +121,10 @@ def _is_valid(result: PipelineResult) -> bool:
     return result.aero is not None and result.synth is not None
 
 
-def default_compute(assembly: Assembly) -> PipelineResult:
+def default_compute(assembly: Assembly, progress=None) -> PipelineResult:
     from app.pipeline import run_pipeline
 
-    return run_pipeline(assembly)
+    return run_pipeline(assembly, progress=progress)
 
 
 def _failed(assembly: Assembly, message: str) -> PipelineResult:
@@ -120,9 +139,12 @@ Listener = Callable[[str, SessionState], None]
 @dataclass
 class _Worker:
     thread: threading.Thread | None = None
+    synth_thread: threading.Thread | None = None  # staged (default) pipeline only
     stop: bool = False
     busy: bool = False
-    computed: int = -1  # version of the newest computed result
+    synth_busy: bool = False
+    synth_job: tuple[int, PipelineResult, float] | None = None  # (version, aero result, t0)
+    computed: int = -1  # version of the newest computed result (aero stage when staged)
     published: int = -1  # version of the newest published result
     autosaved: int = 0  # version last autosaved (0: the loaded file needs no recovery)
     owns_recovery: bool = False  # this session wrote the recovery file (so it may remove it)
@@ -172,6 +194,11 @@ class Session:
         self.last_added: tuple[str, ...] = ()  # ids the newest add_module created
         self.mirror_edits = mirror_edits
         self._compute = compute or default_compute
+        # the default pipeline runs in two stages on two threads (progressive push): the
+        # worker publishes geometry + aerodynamics, the synthesis thread then adds the gains
+        self._staged = compute is None
+        self._publish_lock = threading.Lock()  # worker-thread emits, in version order
+        self._stage: str | None = None
         self._listeners: list[Listener] = []
         self._w = _Worker()
         self._aircraft_cache: tuple[Assembly, Aircraft] | None = None
@@ -228,7 +255,19 @@ class Session:
                 can_undo=bool(self._undo),
                 can_redo=bool(self._redo),
                 computed_version=self._w.computed,
+                synth_pending=self._synth_pending(),
+                stage=self._stage,
             )
+
+    def _synth_pending(self) -> bool:
+        r = self._result
+        return (
+            self._staged
+            and r is not None
+            and r.aero is not None
+            and r.synth is None
+            and (self._w.synth_busy or self._w.synth_job is not None)
+        )
 
     def subscribe(self, listener: Listener) -> Callable[[], None]:
         """Call ``listener(event, state)`` on "edit" / "selection" / "file" (caller's thread),
@@ -247,7 +286,7 @@ class Session:
 
     # ------------------------------------------------------------------ worker
     def start(self) -> None:
-        """Start the worker (idempotent)."""
+        """Start the worker (and, for the default pipeline, the synthesis thread; idempotent)."""
         with self._lock:
             if self._w.thread is not None:
                 return
@@ -256,30 +295,52 @@ class Session:
                 target=self._run, name="stripsynth-session", daemon=True
             )
             self._w.thread.start()
+            if self._staged:
+                self._w.synth_thread = threading.Thread(
+                    target=self._run_synth, name="stripsynth-synthesis", daemon=True
+                )
+                self._w.synth_thread.start()
 
     def close(self, timeout: float = 10.0) -> None:
         """Stop and join the worker; remove the recovery file unless there are unsaved edits."""
         with self._cond:
             self._w.stop = True
             self._cond.notify_all()
-            t = self._w.thread
-        if t is not None and t is not threading.current_thread():
-            t.join(timeout)
+            threads = (self._w.thread, self._w.synth_thread)
+        for t in threads:
+            if t is not None and t is not threading.current_thread():
+                t.join(timeout)
         with self._lock:
-            self._w.thread = None
+            self._w.thread = self._w.synth_thread = None
         if self.recovery is not None and self._w.owns_recovery and not self.dirty:
             self.recovery.remove(self._path)
 
     def wait_idle(self, timeout: float = 30.0) -> bool:
-        """Block until the newest assembly has been computed and published (True), or timeout."""
+        """Block until the newest assembly has been computed and published (True), or timeout.
+        With the default pipeline "published" means with its gains (both stages)."""
         with self._cond:
             if self._w.thread is None:
                 return self._w.published == self._version
             return self._cond.wait_for(
-                lambda: self._w.published == self._version and not self._w.busy, timeout
+                lambda: (
+                    self._w.published == self._version
+                    and not self._w.busy
+                    and not self._w.synth_busy
+                ),
+                timeout,
             )
 
+    def _on_progress(self, message: str) -> None:
+        """A long stage started (``app.pipeline.StageReporter`` decides what is long): the
+        "progress" event (worker thread) shows it in the status line."""
+        with self._lock:
+            self._stage = message
+        self._emit("progress")
+
     def _run(self) -> None:
+        from app.pipeline import StageReporter
+
+        reporter = StageReporter(self._on_progress)
         while True:
             with self._cond:
                 self._cond.wait_for(lambda: self._w.stop or self._w.computed != self._version)
@@ -290,25 +351,86 @@ class Session:
                 state = self.state()
             t0 = time.perf_counter()
             # phase 1: the new geometry (cheap) goes out before the analysis (slow) runs
-            self._emit("geometry", state)
-            try:
-                result = self._compute(asm)
-            except Exception as e:  # the pipeline collects user errors; this is a bug
-                log.error("pipeline crashed:\n%s", traceback.format_exc())
-                result = _failed(asm, f"internal error: {type(e).__name__}: {e}")
-            with self._cond:
-                self._result = result
-                if _is_valid(result):
-                    self._valid = result
-                self._w.computed = version
-                state = self.state()
-            self._emit("result", state)
+            with self._publish_lock:
+                self._emit("geometry", state)
+            reporter.restart()
+            result = self._compute_safely(asm, reporter)
+            staged = self._staged and result.aero is not None and result.synth is None
+            with self._publish_lock:
+                with self._cond:
+                    self._result = result
+                    self._stage = None
+                    if _is_valid(result):
+                        self._valid = result
+                    self._w.computed = version
+                    if staged:  # phase 3 (the gains) on the synthesis thread
+                        self._w.synth_job = (version, result, t0)
+                    state = self.state()
+                    self._cond.notify_all()
+                # phase 2: strips, derivatives, modes (gains "updating" when staged)
+                self._emit("aero" if staged else "result", state)
             self._autosave()  # before "published", so an idle session has its recovery on disk
             with self._cond:
-                self._w.published = version
+                if not staged:
+                    self._published(version, t0)
                 self._w.busy = False
-                self._w.timings.append(time.perf_counter() - t0)
-                del self._w.timings[:-1000]
+                self._cond.notify_all()
+
+    def _compute_safely(self, asm: Assembly, reporter) -> PipelineResult:
+        """The (first stage of the) pipeline; an exception is a bug, shown as a message."""
+        try:
+            if self._staged:
+                from app.pipeline import run_aero_stage
+
+                return run_aero_stage(asm, progress=reporter)
+            return self._compute(asm)
+        except Exception as e:  # the pipeline collects user errors; this is a bug
+            log.error("pipeline crashed:\n%s", traceback.format_exc())
+            return _failed(asm, f"internal error: {type(e).__name__}: {e}")
+
+    def _published(self, version: int, t0: float) -> None:
+        """Lock held: ``version`` is on screen with everything computed for it."""
+        self._w.published = version
+        self._w.timings.append(time.perf_counter() - t0)
+        del self._w.timings[:-1000]
+
+    def _run_synth(self) -> None:
+        """The synthesis thread: gains for the newest aero result; published only while that
+        result is still the newest assembly's (an edit meanwhile drops them: its own aero
+        result follows and gets its own gains)."""
+        from app.pipeline import StageReporter, run_synth_stage
+
+        reporter = StageReporter(self._on_progress)
+        while True:
+            with self._cond:
+                self._cond.wait_for(lambda: self._w.stop or self._w.synth_job is not None)
+                if self._w.stop:
+                    return
+                version, partial, t0 = self._w.synth_job
+                self._w.synth_job = None
+                self._w.synth_busy = True
+            reporter.t0 = t0  # "long" counts from the edit's run, not from this stage
+            try:
+                result = run_synth_stage(partial, progress=reporter)
+            except Exception as e:  # a bug: say so, keep the aerodynamics
+                log.error("synthesis crashed:\n%s", traceback.format_exc())
+                result = replace(partial, errors=(*partial.errors, f"internal error: "
+                                                  f"{type(e).__name__}: {e}"))  # fmt: skip
+            with self._publish_lock:
+                with self._cond:
+                    current = version == self._version and self._w.synth_job is None
+                    if current:
+                        self._result = result
+                        self._stage = None
+                        if _is_valid(result):
+                            self._valid = result
+                    state = self.state()
+                if current:
+                    self._emit("result", state)
+            with self._cond:
+                if current:
+                    self._published(version, t0)
+                self._w.synth_busy = False
                 self._cond.notify_all()
 
     def _autosave(self) -> None:
