@@ -56,6 +56,40 @@ HINT = (
 )
 
 
+def _share_icon_zip() -> None:
+    """Start-up cost: viser 1.1.1 opens its icon archive (1.9 MB, 5,000 entries) anew for every
+    distinct icon (``viser._icons.svg_from_icon``), 30-130 ms each on a loaded 2-core machine,
+    and the panels use 16: most of the GUI build. Read them from one archive opened once (the
+    same SVG text; idempotent; viser's own function stays the fallback)."""
+    import zipfile
+    from functools import lru_cache
+
+    import viser._gui_api as gui_api
+    import viser._gui_handles as gui_handles
+    import viser._icons as icons
+
+    original = icons.svg_from_icon
+    if getattr(original, "_stripsynth_shared", False):
+        return
+    lock = threading.Lock()
+    archive: list[zipfile.ZipFile] = []
+
+    @lru_cache(maxsize=256)
+    def svg_from_icon(icon_name: str) -> str:
+        try:
+            with lock:
+                if not archive:
+                    archive.append(zipfile.ZipFile(icons.ICONS_DIR / "tabler-icons.zip"))
+                return archive[0].read(f"{icon_name}.svg").decode("utf-8")
+        except (OSError, KeyError, zipfile.BadZipFile):
+            return original(icon_name)
+
+    svg_from_icon._stripsynth_shared = True  # type: ignore[attr-defined]
+    for mod in (icons, gui_api, gui_handles):
+        if getattr(mod, "svg_from_icon", None) is original:
+            mod.svg_from_icon = svg_from_icon
+
+
 def field_label(path: str, spec: FieldSpec) -> str:
     """``"span [m]"``, ``"horizontal.chord [m]"``, ``"control.chord_fraction"``."""
     return f"{path} [{spec.unit}]" if spec.unit else path
@@ -100,6 +134,7 @@ class Panels:
     _lock: threading.RLock = field(default_factory=threading.RLock)
 
     def __post_init__(self) -> None:
+        _share_icon_zip()
         gui = self.server.gui
         gui.configure_theme(show_logo=False, show_share_button=False, control_width="large",
                             dark_mode=False)  # fmt: skip

@@ -59,13 +59,31 @@ class StripsynthApp:
     def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 0,
                  verbose: bool = False, *, token: str | None = None,
                  workspace: Workspace | None = None):  # fmt: skip
-        from geometry.catalog import load_catalog
-
         if not is_loopback(host) and not token:
             raise GateError(f"serving on {host} (beyond this machine) needs an access token")
         if token:
             require_aiohttp()  # before anything listens
         self.session = session
+        # the first analysis (imports, compiled kernels: seconds) starts now and overlaps the
+        # server and GUI start; its pushes wait until the GUI exists (_ready), then catch up
+        self._ui = threading.RLock()  # every GUI / scene mutation from our threads
+        self._ready = False
+        self._unsubscribe = session.subscribe(self._on_session)
+        session.start()
+        try:
+            self._start(session, host, port, verbose, token, workspace)
+        except BaseException:
+            self._unsubscribe()
+            session.close()
+            raise
+        with self._ui:
+            self._ready = True
+            self._catch_up()
+
+    def _start(self, session: Session, host: str, port: int, verbose: bool, token: str | None,
+               workspace: Workspace | None) -> None:  # fmt: skip
+        from geometry.catalog import load_catalog
+
         self.workspace = workspace or Workspace.for_file(session.path)
         self.token = token or None
         self.gate: TokenGate | None = None
@@ -86,7 +104,6 @@ class StripsynthApp:
         shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
         shown = f"[{shown}]" if ":" in shown else shown
         self.url = f"http://{shown}:{self.port}/" + (f"?token={token}" if token else "")
-        self._ui = threading.RLock()  # every GUI / scene mutation from our threads
         self._drag: dict[str, dict[str, Any]] = {}
         self._avl: dict[int, Any] = {}  # id(result.assembly) -> (assembly, comparison)
         self._avl_busy = False
@@ -103,9 +120,16 @@ class StripsynthApp:
             self.scene = SceneView(self.server, on_click=self._on_click, on_drag=self._on_drag)
             self.panels = Panels(self.server, self, tuple(load_catalog()))
         self.server.on_client_connect(self._on_connect)
-        self._unsubscribe = session.subscribe(self._on_session)
         self._frame_initial()
-        session.start()
+
+    def _catch_up(self) -> None:
+        """Lock held, GUI just built: show what the worker pushed meanwhile (the meshes at
+        least; the analysis if it is done)."""
+        state = self.session.state()
+        if state.result is None:
+            self._render_geometry(state)
+        else:
+            self._render(state)
 
     # ------------------------------------------------------------------ lifecycle
     def wait_idle(self, timeout: float = 30.0) -> bool:
@@ -126,6 +150,9 @@ class StripsynthApp:
 
     # ------------------------------------------------------------------ rendering
     def _on_session(self, event: str, state: SessionState) -> None:
+        with self._ui:
+            if not self._ready:  # GUI not built yet: _catch_up shows the state once it is
+                return
         if event in ("result", "aero"):  # "aero": derivatives and modes, gains updating
             self._render(state)
         elif event == "geometry":
