@@ -13,8 +13,9 @@ For each aircraft (default: 3seg_twin and 5seg_vtail), all in one process run:
   and the wall time with export and subprocess; the ratios OptVL / cold pipeline.
 
 With ``--session`` it then runs ``benchmarks/bench_session.py`` (the configurator's edit ->
-browser push latencies) on the last aircraft.  Run it alone on the machine: medians, not means,
-but a loaded machine still slows everything.
+geometry / aero / full push latencies) on the same aircraft, with ``--startup``
+``benchmarks/bench_startup.py`` (process start -> first analysis shown); ``--all`` both.
+Run it alone on the machine: medians, not means, but a loaded machine still slows everything.
 """
 
 from __future__ import annotations
@@ -60,6 +61,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--no-avl", action="store_true")
     ap.add_argument("--session", action="store_true", help="also run bench_session.py")
+    ap.add_argument("--startup", action="store_true", help="also run bench_startup.py")
+    ap.add_argument("--all", action="store_true", help="--session and --startup")
     args = ap.parse_args(argv)
     med = statistics.median
     t0 = time.perf_counter()
@@ -95,10 +98,15 @@ def main(argv=None) -> int:
         print(f"  ratio OptVL / cold pipeline: {r.solve_seconds / med(cw):.1f}x (solve), "
               f"{r.seconds / med(cw):.1f}x (wall); OptVL solve / cold aero: "
               f"{r.solve_seconds / med(cs['aero']):.1f}x")  # fmt: skip
-    if args.session:
+    files = [str(ROOT / "assets/aircraft" / f"{n}.toml") for n in args.names]
+    if args.session or args.all:
         import bench_session
 
-        bench_session.main([str(ROOT / "assets/aircraft" / f"{args.names[-1]}.toml")])
+        bench_session.main([*files, "-n", str(args.repeats)])
+    if args.startup or args.all:
+        import bench_startup
+
+        bench_startup.main([files[0]])
     return 0
 
 
