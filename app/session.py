@@ -144,6 +144,7 @@ class _Worker:
     busy: bool = False
     synth_busy: bool = False
     synth_job: tuple[int, PipelineResult, float] | None = None  # (version, aero result, t0)
+    awaiting_gains: int = -1  # version whose aero result is shown and whose gains are awaited
     computed: int = -1  # version of the newest computed result (aero stage when staged)
     published: int = -1  # version of the newest published result
     autosaved: int = 0  # version last autosaved (0: the loaded file needs no recovery)
@@ -260,13 +261,13 @@ class Session:
             )
 
     def _synth_pending(self) -> bool:
+        """Lock held: the shown result has its aerodynamics and its gains are being designed."""
         r = self._result
         return (
-            self._staged
-            and r is not None
-            and r.aero is not None
+            r is not None
             and r.synth is None
-            and (self._w.synth_busy or self._w.synth_job is not None)
+            and self._w.awaiting_gains >= 0
+            and self._w.awaiting_gains == self._w.computed
         )
 
     def subscribe(self, listener: Listener) -> Callable[[], None]:
@@ -363,6 +364,7 @@ class Session:
                     if _is_valid(result):
                         self._valid = result
                     self._w.computed = version
+                    self._w.awaiting_gains = version if staged else -1
                     if staged:  # phase 3 (the gains) on the synthesis thread
                         self._w.synth_job = (version, result, t0)
                     state = self.state()
@@ -421,6 +423,7 @@ class Session:
                     current = version == self._version and self._w.synth_job is None
                     if current:
                         self._result = result
+                        self._w.awaiting_gains = -1
                         self._stage = None
                         if _is_valid(result):
                             self._valid = result

@@ -124,3 +124,24 @@ def test_fast_edits_coalesce_and_old_gains_are_never_current(monkeypatch, tmp_pa
         assert [e for e, *_ in seen][-1] == "result"
     finally:
         app.stop()
+
+
+def test_a_crashing_synthesis_is_a_message_not_updating_forever(monkeypatch, tmp_path):
+    from app.panels import UPDATING
+    from app.server import create_app
+
+    def broken(partial, **kw):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(pipeline, "run_synth_stage", broken)
+    app = create_app(TWIN, recovery=RecoveryStore(tmp_path))
+    try:
+        assert app.wait_idle(120)
+        st = app.session.state()
+        assert not st.synth_pending and st.result.aero is not None and st.result.synth is None
+        assert any("internal error: RuntimeError: boom" in e for e in st.result.errors)
+        assert app.panels.gains.content != UPDATING
+        assert "internal error" in app.panels.status.content
+        assert app.panels.download_buttons["params"].disabled
+    finally:
+        app.stop()
