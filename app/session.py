@@ -57,6 +57,12 @@ log = logging.getLogger(__name__)
 
 #: Undo steps kept (the issue asks for at least 50).
 HISTORY_LIMIT = 200
+#: A synthesis starts only once no newer aero result has come for this fraction of the last
+#: synthesis' duration, at most :data:`SYNTH_SETTLE_MAX_S`: while a slider is dragged (20 Hz)
+#: a 1.5 s synthesis does not start for every step only to be dropped (the CPU goes to the
+#: aerodynamics of the newest step), and a fast one (tens of ms) waits a few ms at most.
+SYNTH_SETTLE_FRACTION = 0.1
+SYNTH_SETTLE_MAX_S = 0.1
 #: Largest assembly file accepted from an upload [bytes].
 MAX_UPLOAD_BYTES = 1_000_000
 #: Export kinds of :meth:`Session.export` -> file suffix.
@@ -145,6 +151,8 @@ class _Worker:
     synth_busy: bool = False
     synth_job: tuple[int, PipelineResult, float] | None = None  # (version, aero result, t0)
     awaiting_gains: int = -1  # version whose aero result is shown and whose gains are awaited
+    job_posted: float = 0.0  # perf_counter when ``synth_job`` was posted
+    last_synth_s: float = 0.0  # how long the last synthesis took
     computed: int = -1  # version of the newest computed result (aero stage when staged)
     published: int = -1  # version of the newest published result
     autosaved: int = 0  # version last autosaved (0: the loaded file needs no recovery)
@@ -367,6 +375,7 @@ class Session:
                     self._w.awaiting_gains = version if staged else -1
                     if staged:  # phase 3 (the gains) on the synthesis thread
                         self._w.synth_job = (version, result, t0)
+                        self._w.job_posted = time.perf_counter()
                     state = self.state()
                     self._cond.notify_all()
                 # phase 2: strips, derivatives, modes (gains "updating" when staged)
@@ -396,6 +405,19 @@ class Session:
         self._w.timings.append(time.perf_counter() - t0)
         del self._w.timings[:-1000]
 
+    def _wait_for_settled_job(self) -> bool:
+        """Lock held: wait until a synthesis job has had no newer one for the settle time
+        (see :data:`SYNTH_SETTLE_FRACTION`); False when the session stops."""
+        while True:
+            self._cond.wait_for(lambda: self._w.stop or self._w.synth_job is not None)
+            if self._w.stop:
+                return False
+            settle = min(SYNTH_SETTLE_MAX_S, SYNTH_SETTLE_FRACTION * self._w.last_synth_s)
+            left = self._w.job_posted + settle - time.perf_counter()
+            if left <= 0:
+                return True
+            self._cond.wait(left)  # a newer job (or any edit) wakes us: look again
+
     def _run_synth(self) -> None:
         """The synthesis thread: gains for the newest aero result; published only while that
         result is still the newest assembly's (an edit meanwhile drops them: its own aero
@@ -405,19 +427,20 @@ class Session:
         reporter = StageReporter(self._on_progress)
         while True:
             with self._cond:
-                self._cond.wait_for(lambda: self._w.stop or self._w.synth_job is not None)
-                if self._w.stop:
+                if not self._wait_for_settled_job():
                     return
                 version, partial, t0 = self._w.synth_job
                 self._w.synth_job = None
                 self._w.synth_busy = True
             reporter.t0 = t0  # "long" counts from the edit's run, not from this stage
+            ts = time.perf_counter()
             try:
                 result = run_synth_stage(partial, progress=reporter)
             except Exception as e:  # a bug: say so, keep the aerodynamics
                 log.error("synthesis crashed:\n%s", traceback.format_exc())
                 result = replace(partial, errors=(*partial.errors, f"internal error: "
                                                   f"{type(e).__name__}: {e}"))  # fmt: skip
+            self._w.last_synth_s = time.perf_counter() - ts
             with self._publish_lock:
                 with self._cond:
                     current = version == self._version and self._w.synth_job is None

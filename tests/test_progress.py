@@ -145,3 +145,25 @@ def test_a_crashing_synthesis_is_a_message_not_updating_forever(monkeypatch, tmp
         assert app.panels.download_buttons["params"].disabled
     finally:
         app.stop()
+
+
+def test_gui_status_shows_the_long_stages(monkeypatch, tmp_path):
+    from app.server import create_app
+
+    monkeypatch.setattr(pipeline, "PROGRESS_MIN_STRIPS", 1)  # every analysis counts as long
+    app = create_app(TWIN, recovery=RecoveryStore(tmp_path))
+    shown: list[str] = []
+    app.session.subscribe(lambda e, st: shown.append(app.panels.status.content) if e == "progress"
+                          else None)  # fmt: skip
+    try:
+        assert app.wait_idle(120)
+        shown.clear()
+        app.session.set_field("right1", "span", 0.62)
+        assert app.wait_idle(120)
+        n = app.session.result.aero.strips.n
+        for stage in STAGES:
+            assert any(f"computing… ({stage} ({n} strips))" in s for s in shown), stage
+        assert any(f"gains updating… (synthesis ({n} strips))" in s for s in shown)
+        assert "strips))" not in app.panels.status.content  # done: no stage left on show
+    finally:
+        app.stop()
