@@ -171,12 +171,30 @@ def set_field_pair(
     asm: Assembly, module_id: str, field_path: str, value: Any, partner_id: str | None = None
 ) -> Assembly:
     """Set a field (coerced) on ``module_id`` and, when given, on its partner: one new
-    Assembly (one undo step). ``None`` resets the field to the catalog default."""
+    Assembly (one undo step). ``None`` resets the field to the catalog default. A pair is
+    validated once, as a whole (the geometry check is most of an edit's cost, and the
+    half-edited aircraft in between is no state anyone sees); a bad value is still refused
+    naming ``module_id``."""
     value = coerce_field(asm, module_id, field_path, value)
-    asm = ops.set_field(asm, module_id, field_path, value)
-    if partner_id is not None:
-        asm = ops.set_field(asm, partner_id, field_path, value)
-    return asm
+    if partner_id is None:
+        return ops.set_field(asm, module_id, field_path, value)
+    from geometry.catalog import check_params
+
+    if field_path in ops.MODULE_KEYS:  # (set_field's own refusal)
+        return ops.set_field(asm, module_id, field_path, value)
+    mods = {m.id: m for m in asm.modules}
+    for mid in (module_id, partner_id):
+        m = asm.module(mid)
+        params = copy.deepcopy(m.params)
+        ops._set_path(params, field_path.split("."), ops._plain(value))
+        if mid == module_id:  # the edited module's refusal, as validate words it
+            try:
+                check_params(m.type, params, asm.base_dir)
+            except AssemblyError as e:
+                raise AssemblyError(e.message, file=asm.source or "<assembly>", module=mid,
+                                    field=e.field) from None  # fmt: skip
+        mods[mid] = replace(m, params=params)
+    return ops.validate(replace(asm, modules=tuple(mods[m.id] for m in asm.modules)))
 
 
 # --------------------------------------------------------------------------- add and mirror

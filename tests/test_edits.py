@@ -116,3 +116,15 @@ def test_snap_and_drop(twin):
     assert edits.snap_candidate(twin, ac, "center", (0.0, 0.0, 0.0)) is None
     with pytest.raises(edits.EditError, match="cannot be detached"):
         edits.drop(twin, ac, "center", (3.0, 3.0, 0.0))
+
+
+def test_a_pair_edit_is_validated_once_and_refused_naming_the_edited_module(monkeypatch, twin):
+    from geometry import assembly as ops
+
+    calls = []
+    real = ops.validate
+    monkeypatch.setattr(ops, "validate", lambda a: calls.append(a) or real(a))
+    both = edits.set_field_pair(twin, "right1", "span", 0.6, "left1")
+    assert len(calls) == 1 and calls[0] is both  # the geometry check runs on the whole pair
+    with pytest.raises(AssemblyError, match=r"module 'right1': field 'span'"):
+        edits.set_field_pair(twin, "right1", "span", 99.0, "left1")
