@@ -7,9 +7,12 @@ browser tab shows the same assembly and edits from any tab reach all of them; on
 
 Threads: viser calls our ``def`` callbacks on its thread pool; they only call session methods
 (short, locked edits) and small GUI updates. The session's worker thread computes and then calls
-:meth:`StripsynthApp._on_session` with the result, which renders scene + panels inside one
-``server.atomic()`` block. Scene drags are ``async`` callbacks (ordered on the event loop) that
-only move nodes; the drop itself runs on a pool thread.
+:meth:`StripsynthApp._on_session`, which renders scene + panels inside one ``server.atomic()``
+block: the meshes first ("geometry"), then strips, derivatives and modes with the Gains tab
+"updating…" ("aero"), then the gains from the session's synthesis thread ("result"). The session
+starts before the GUI is built (the first analysis overlaps the start-up); pushes before the GUI
+exists are caught up once it does. Scene drags are ``async`` callbacks (ordered on the event
+loop) that only move nodes; the drop itself runs on a pool thread.
 """
 
 from __future__ import annotations
