@@ -57,12 +57,15 @@ log = logging.getLogger(__name__)
 
 #: Undo steps kept (the issue asks for at least 50).
 HISTORY_LIMIT = 200
-#: A synthesis starts only once no newer aero result has come for this fraction of the last
-#: synthesis' duration, at most :data:`SYNTH_SETTLE_MAX_S`: while a slider is dragged (20 Hz)
-#: a 1.5 s synthesis does not start for every step only to be dropped (the CPU goes to the
-#: aerodynamics of the newest step), and a fast one (tens of ms) waits a few ms at most.
+#: While edits stream in (an aero result within :data:`STREAM_GAP_S` of the previous one: a
+#: dragged slider sends 20 per second), a synthesis starts only once no newer aero result has
+#: come for this fraction of the last synthesis' duration, at most :data:`SYNTH_SETTLE_MAX_S`:
+#: a 1.5 s synthesis is not started for every step only to be dropped (the CPU goes to the
+#: aerodynamics of the newest step), a fast one (tens of ms) waits a few ms. A single edit's
+#: synthesis starts at once.
 SYNTH_SETTLE_FRACTION = 0.1
 SYNTH_SETTLE_MAX_S = 0.1
+STREAM_GAP_S = 0.3
 #: Largest assembly file accepted from an upload [bytes].
 MAX_UPLOAD_BYTES = 1_000_000
 #: Export kinds of :meth:`Session.export` -> file suffix.
@@ -152,6 +155,7 @@ class _Worker:
     synth_job: tuple[int, PipelineResult, float] | None = None  # (version, aero result, t0)
     awaiting_gains: int = -1  # version whose aero result is shown and whose gains are awaited
     job_posted: float = 0.0  # perf_counter when ``synth_job`` was posted
+    streaming: bool = False  # that job followed the previous one within STREAM_GAP_S
     last_synth_s: float = 0.0  # how long the last synthesis took
     computed: int = -1  # version of the newest computed result (aero stage when staged)
     published: int = -1  # version of the newest published result
@@ -375,7 +379,9 @@ class Session:
                     self._w.awaiting_gains = version if staged else -1
                     if staged:  # phase 3 (the gains) on the synthesis thread
                         self._w.synth_job = (version, result, t0)
-                        self._w.job_posted = time.perf_counter()
+                        now = time.perf_counter()
+                        self._w.streaming = now - self._w.job_posted < STREAM_GAP_S
+                        self._w.job_posted = now
                     state = self.state()
                     self._cond.notify_all()
                 # phase 2: strips, derivatives, modes (gains "updating" when staged)
@@ -406,12 +412,14 @@ class Session:
         del self._w.timings[:-1000]
 
     def _wait_for_settled_job(self) -> bool:
-        """Lock held: wait until a synthesis job has had no newer one for the settle time
-        (see :data:`SYNTH_SETTLE_FRACTION`); False when the session stops."""
+        """Lock held: wait for a synthesis job; while edits stream in, until it has had no newer
+        one for the settle time (see :data:`SYNTH_SETTLE_FRACTION`). False: the session stops."""
         while True:
             self._cond.wait_for(lambda: self._w.stop or self._w.synth_job is not None)
             if self._w.stop:
                 return False
+            if not self._w.streaming:
+                return True
             settle = min(SYNTH_SETTLE_MAX_S, SYNTH_SETTLE_FRACTION * self._w.last_synth_s)
             left = self._w.job_posted + settle - time.perf_counter()
             if left <= 0:
