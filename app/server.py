@@ -9,10 +9,9 @@ Threads: viser calls our ``def`` callbacks on its thread pool; they only call se
 (short, locked edits) and small GUI updates. The session's worker thread computes and then calls
 :meth:`StripsynthApp._on_session`, which renders scene + panels inside one ``server.atomic()``
 block: the meshes first ("geometry"), then strips, derivatives and modes with the Gains tab
-"updating…" ("aero"), then the gains from the session's synthesis thread ("result"). The session
-starts before the GUI is built (the first analysis overlaps the start-up); pushes before the GUI
-exists are caught up once it does. Scene drags are ``async`` callbacks (ordered on the event
-loop) that only move nodes; the drop itself runs on a pool thread.
+"updating…" ("aero"), then the gains from the session's synthesis thread ("result"). Scene drags
+are ``async`` callbacks (ordered on the event loop) that only move nodes; the drop itself runs
+on a pool thread.
 """
 
 from __future__ import annotations
@@ -67,21 +66,13 @@ class StripsynthApp:
         if token:
             require_aiohttp()  # before anything listens
         self.session = session
-        # the first analysis (imports, compiled kernels: seconds) starts now and overlaps the
-        # server and GUI start; its pushes wait until the GUI exists (_ready), then catch up
         self._ui = threading.RLock()  # every GUI / scene mutation from our threads
-        self._ready = False
+        self._start(session, host, port, verbose, token, workspace)
         self._unsubscribe = session.subscribe(self._on_session)
+        self._frame_initial()
+        # not earlier: started beside the GUI build, the first analysis' imports (seconds of
+        # GIL-bound work) delayed the server's start by 1-3 s and showed the analysis no sooner
         session.start()
-        try:
-            self._start(session, host, port, verbose, token, workspace)
-        except BaseException:
-            self._unsubscribe()
-            session.close()
-            raise
-        with self._ui:
-            self._ready = True
-            self._catch_up()
 
     def _start(self, session: Session, host: str, port: int, verbose: bool, token: str | None,
                workspace: Workspace | None) -> None:  # fmt: skip
@@ -123,16 +114,6 @@ class StripsynthApp:
             self.scene = SceneView(self.server, on_click=self._on_click, on_drag=self._on_drag)
             self.panels = Panels(self.server, self, tuple(load_catalog()))
         self.server.on_client_connect(self._on_connect)
-        self._frame_initial()
-
-    def _catch_up(self) -> None:
-        """Lock held, GUI just built: show what the worker pushed meanwhile (the meshes at
-        least; the analysis if it is done)."""
-        state = self.session.state()
-        if state.result is None:
-            self._render_geometry(state)
-        else:
-            self._render(state)
 
     # ------------------------------------------------------------------ lifecycle
     def wait_idle(self, timeout: float = 30.0) -> bool:
@@ -153,9 +134,6 @@ class StripsynthApp:
 
     # ------------------------------------------------------------------ rendering
     def _on_session(self, event: str, state: SessionState) -> None:
-        with self._ui:
-            if not self._ready:  # GUI not built yet: _catch_up shows the state once it is
-                return
         if event in ("result", "aero"):  # "aero": derivatives and modes, gains updating
             self._render(state)
         elif event == "geometry":

@@ -1,5 +1,5 @@
-"""Start-up: the first analysis overlaps the GUI build and is shown once the GUI exists; the
-panels read viser's icons from one opened archive (the same SVG text)."""
+"""Start-up: a first analysis that is done at once is shown in full; the panels read viser's
+icons from one opened archive (the same SVG text)."""
 
 from __future__ import annotations
 
@@ -13,12 +13,12 @@ from app.session import Session
 from geometry.assembly import load_assembly
 
 
-def test_results_computed_before_the_gui_exists_are_shown_once_it_does():
+def test_a_first_analysis_done_at_once_is_shown_in_full():
     asm = load_assembly(AIRCRAFT_DIR / "3seg_twin.toml")
     full = run_pipeline(asm)
     calls = []
 
-    def instant(a):  # done long before the GUI is built: only the catch-up can show it
+    def instant(a):  # the worker's first run returns at once
         calls.append(a)
         return full if a == asm else run_pipeline(a)
 
