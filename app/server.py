@@ -7,9 +7,11 @@ browser tab shows the same assembly and edits from any tab reach all of them; on
 
 Threads: viser calls our ``def`` callbacks on its thread pool; they only call session methods
 (short, locked edits) and small GUI updates. The session's worker thread computes and then calls
-:meth:`StripsynthApp._on_session` with the result, which renders scene + panels inside one
-``server.atomic()`` block. Scene drags are ``async`` callbacks (ordered on the event loop) that
-only move nodes; the drop itself runs on a pool thread.
+:meth:`StripsynthApp._on_session`, which renders scene + panels inside one ``server.atomic()``
+block: the meshes first ("geometry"), then strips, derivatives and modes with the Gains tab
+"updating…" ("aero"), then the gains from the session's synthesis thread ("result"). Scene drags
+are ``async`` callbacks (ordered on the event loop) that only move nodes; the drop itself runs
+on a pool thread.
 """
 
 from __future__ import annotations
@@ -59,13 +61,23 @@ class StripsynthApp:
     def __init__(self, session: Session, host: str = "127.0.0.1", port: int = 0,
                  verbose: bool = False, *, token: str | None = None,
                  workspace: Workspace | None = None):  # fmt: skip
-        from geometry.catalog import load_catalog
-
         if not is_loopback(host) and not token:
             raise GateError(f"serving on {host} (beyond this machine) needs an access token")
         if token:
             require_aiohttp()  # before anything listens
         self.session = session
+        self._ui = threading.RLock()  # every GUI / scene mutation from our threads
+        self._start(session, host, port, verbose, token, workspace)
+        self._unsubscribe = session.subscribe(self._on_session)
+        self._frame_initial()
+        # not earlier: started beside the GUI build, the first analysis' imports (seconds of
+        # GIL-bound work) delayed the server's start by 1-3 s and showed the analysis no sooner
+        session.start()
+
+    def _start(self, session: Session, host: str, port: int, verbose: bool, token: str | None,
+               workspace: Workspace | None) -> None:  # fmt: skip
+        from geometry.catalog import load_catalog
+
         self.workspace = workspace or Workspace.for_file(session.path)
         self.token = token or None
         self.gate: TokenGate | None = None
@@ -86,7 +98,6 @@ class StripsynthApp:
         shown = "127.0.0.1" if host in ("0.0.0.0", "::", "") else host
         shown = f"[{shown}]" if ":" in shown else shown
         self.url = f"http://{shown}:{self.port}/" + (f"?token={token}" if token else "")
-        self._ui = threading.RLock()  # every GUI / scene mutation from our threads
         self._drag: dict[str, dict[str, Any]] = {}
         self._avl: dict[int, Any] = {}  # id(result.assembly) -> (assembly, comparison)
         self._avl_busy = False
@@ -96,13 +107,13 @@ class StripsynthApp:
         self.last_message: str = ""
         self.pushes = 0  # full renders done (benchmark / tests)
         self.geometry_pushed: tuple[int, float] = (-1, 0.0)  # (version, perf_counter) phase 1
+        self.aero_pushed: tuple[int, float] = (-1, 0.0)  # phase 2: aero shown, gains updating
+        self._drawn_aero: tuple[int, bool] = (0, False)  # (id, stale) of the strips drawn
+        self._drawn_aero_ref: Any = None  # keeps that result alive (its id stays unique)
         with self._ui:
             self.scene = SceneView(self.server, on_click=self._on_click, on_drag=self._on_drag)
             self.panels = Panels(self.server, self, tuple(load_catalog()))
         self.server.on_client_connect(self._on_connect)
-        self._unsubscribe = session.subscribe(self._on_session)
-        self._frame_initial()
-        session.start()
 
     # ------------------------------------------------------------------ lifecycle
     def wait_idle(self, timeout: float = 30.0) -> bool:
@@ -123,10 +134,13 @@ class StripsynthApp:
 
     # ------------------------------------------------------------------ rendering
     def _on_session(self, event: str, state: SessionState) -> None:
-        if event == "result":
+        if event in ("result", "aero"):  # "aero": derivatives and modes, gains updating
             self._render(state)
         elif event == "geometry":
             self._render_geometry(state)
+        elif event == "progress":  # a long stage started (worker thread): the status only
+            with self._ui:
+                self.panels.status.content = status_text(self.session.state())
         else:  # edit / selection / file: quick feedback before the analysis arrives
             with self._ui, self.server.atomic():
                 self.scene.set_selection(state.selection)
@@ -144,11 +158,16 @@ class StripsynthApp:
         with self._ui, self.server.atomic():
             self.scene.set_selection(state.selection)
             self.scene.set_modules(meshes)
-            aero = valid.aero if valid is not None else None
-            self.scene.set_analysis(aero, state.stale)
+            aero = state.shown_aero
+            drawn = (id(aero), bool(state.stale))
+            if drawn != self._drawn_aero or aero is None:  # the gains' push redraws no strips
+                self.scene.set_analysis(aero, state.stale)
+                self._drawn_aero, self._drawn_aero_ref = drawn, aero
             # panels show the newest assembly (the user may have typed on meanwhile)
             self.panels.render(self.session.state())
             self.pushes += 1
+            if state.synth_pending:
+                self.aero_pushed = (state.computed_version, time.perf_counter())
         log.debug("render %.1f ms", 1000 * (time.perf_counter() - t0))
 
     def _render_geometry(self, state: SessionState) -> None:

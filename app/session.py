@@ -5,11 +5,18 @@ The GUI (``app.server``), the tests and the benchmark drive this object; it neve
 Threading model
 ---------------
 Edits run in the caller's thread (a viser callback, a test): they apply a pure edit op of
-``geometry.assembly`` under a short lock, bump ``version`` and wake the worker. The single worker
-thread always computes the *newest* assembly (bursts of slider events coalesce into one run),
-then calls the result listeners with a :class:`SessionState` snapshot *from the worker thread*
-(the GUI renders there, so the viser event loop never waits on analysis), then autosaves.
-:meth:`wait_idle` returns once the newest version has been computed and published.
+``geometry.assembly`` / ``geometry.edits`` under a short lock, bump ``version`` and wake the
+worker. The worker thread always computes the *newest* assembly (bursts of slider events
+coalesce into one run) and calls the listeners with a :class:`SessionState` snapshot *from
+its thread* (the GUI renders there, so the viser event loop never waits on analysis), then
+autosaves. With the default pipeline a run is pushed in three phases: "geometry" (meshes,
+before any analysis), "aero" (strips, derivatives, modes; ``synth_pending``: the gains are
+"updating"), then "result" from the synthesis thread, which designs the gains of the newest aero
+result and publishes them only while that result is still the newest assembly's (an edit
+meanwhile drops them; its own aero result follows). A ``compute`` given to the session runs in
+one phase ("geometry", "result"). Long stages are announced as "progress" events
+(``state.stage``). :meth:`wait_idle` returns once the newest version has been computed and
+published with its gains.
 
 Mirrored pairs
 --------------
@@ -23,7 +30,6 @@ undo step.
 
 from __future__ import annotations
 
-import copy
 import logging
 import os
 import tempfile
@@ -38,7 +44,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from app.recovery import Recovery, RecoveryStore
-from geometry.errors import AssemblyError, StripsynthError
+from geometry import edits
+from geometry.edits import SNAP_RADIUS, EditError, PortCandidate, mirror_id, mirror_port
+from geometry.errors import AssemblyError
 
 if TYPE_CHECKING:
     from app.pipeline import PipelineResult
@@ -49,8 +57,15 @@ log = logging.getLogger(__name__)
 
 #: Undo steps kept (the issue asks for at least 50).
 HISTORY_LIMIT = 200
-#: A dragged module snaps to a free compatible port when its join point is this close [m].
-SNAP_RADIUS = 0.12
+#: While edits stream in (an aero result within :data:`STREAM_GAP_S` of the previous one: a
+#: dragged slider sends 20 per second), a synthesis starts only once no newer aero result has
+#: come for this fraction of the last synthesis' duration, at most :data:`SYNTH_SETTLE_MAX_S`:
+#: a 1.5 s synthesis is not started for every step only to be dropped (the CPU goes to the
+#: aerodynamics of the newest step), a fast one (tens of ms) waits a few ms. A single edit's
+#: synthesis starts at once.
+SYNTH_SETTLE_FRACTION = 0.1
+SYNTH_SETTLE_MAX_S = 0.1
+STREAM_GAP_S = 0.3
 #: Largest assembly file accepted from an upload [bytes].
 MAX_UPLOAD_BYTES = 1_000_000
 #: Export kinds of :meth:`Session.export` -> file suffix.
@@ -65,17 +80,12 @@ EXPORT_KINDS = {
 }
 
 
-class SessionError(StripsynthError):
+class SessionError(EditError):
     """A session operation that cannot be done now (nothing to save to, no gains yet...)."""
 
 
-@dataclass(frozen=True)
-class PortCandidate:
-    """A free compatible port a dragged module would snap to."""
-
-    attach: str  # "host.port"
-    position: np.ndarray  # (3,) body axes [m], where the host port is
-    distance: float  # m, from the dragged module's join point
+__all__ = ["SNAP_RADIUS", "PortCandidate", "Session", "SessionError", "SessionState",
+           "mirror_id", "mirror_port"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -92,11 +102,23 @@ class SessionState:
     can_undo: bool
     can_redo: bool
     computed_version: int = -1  # version ``result`` belongs to
+    # ``result`` has its aerodynamics; its gains are being designed (progressive push): show
+    # them as "updating", never an older design's gains as current
+    synth_pending: bool = False
+    stage: str | None = None  # the long stage running now ("influence solve (3000 strips)")
 
     @property
     def stale(self) -> bool:
         """The newest computed assembly failed: ``valid`` is an older analysis."""
-        return self.valid is not None and self.valid is not self.result
+        return self.valid is not None and self.valid is not self.result and not self.synth_pending
+
+    @property
+    def shown_aero(self):
+        """The aerodynamics to draw: the current result's while its gains are designed, else
+        the newest valid analysis' (stale or not)."""
+        if self.synth_pending and self.result is not None:
+            return self.result.aero
+        return self.valid.aero if self.valid is not None else None
 
     @property
     def current(self) -> bool:
@@ -108,31 +130,10 @@ def _is_valid(result: PipelineResult) -> bool:
     return result.aero is not None and result.synth is not None
 
 
-def mirror_id(module_id: str) -> str | None:
-    """The naming partner of ``module_id`` (left <-> right, ``_l`` <-> ``_r``), else None."""
-    if "left" in module_id:
-        return module_id.replace("left", "right")
-    if "right" in module_id:
-        return module_id.replace("right", "left")
-    for a, b in (("_l", "_r"), ("_r", "_l"), ("_L", "_R"), ("_R", "_L")):
-        if module_id.endswith(a):
-            return module_id[: -len(a)] + b
-    return None
-
-
-def mirror_port(port: str) -> str:
-    """``right`` <-> ``left`` in a port name (``boom_left`` -> ``boom_right``)."""
-    if "left" in port:
-        return port.replace("left", "right")
-    if "right" in port:
-        return port.replace("right", "left")
-    return port
-
-
-def default_compute(assembly: Assembly) -> PipelineResult:
+def default_compute(assembly: Assembly, progress=None) -> PipelineResult:
     from app.pipeline import run_pipeline
 
-    return run_pipeline(assembly)
+    return run_pipeline(assembly, progress=progress)
 
 
 def _failed(assembly: Assembly, message: str) -> PipelineResult:
@@ -147,9 +148,16 @@ Listener = Callable[[str, SessionState], None]
 @dataclass
 class _Worker:
     thread: threading.Thread | None = None
+    synth_thread: threading.Thread | None = None  # staged (default) pipeline only
     stop: bool = False
     busy: bool = False
-    computed: int = -1  # version of the newest computed result
+    synth_busy: bool = False
+    synth_job: tuple[int, PipelineResult, float] | None = None  # (version, aero result, t0)
+    awaiting_gains: int = -1  # version whose aero result is shown and whose gains are awaited
+    job_posted: float = 0.0  # perf_counter when ``synth_job`` was posted
+    streaming: bool = False  # that job followed the previous one within STREAM_GAP_S
+    last_synth_s: float = 0.0  # how long the last synthesis took
+    computed: int = -1  # version of the newest computed result (aero stage when staged)
     published: int = -1  # version of the newest published result
     autosaved: int = 0  # version last autosaved (0: the loaded file needs no recovery)
     owns_recovery: bool = False  # this session wrote the recovery file (so it may remove it)
@@ -199,6 +207,11 @@ class Session:
         self.last_added: tuple[str, ...] = ()  # ids the newest add_module created
         self.mirror_edits = mirror_edits
         self._compute = compute or default_compute
+        # the default pipeline runs in two stages on two threads (progressive push): the
+        # worker publishes geometry + aerodynamics, the synthesis thread then adds the gains
+        self._staged = compute is None
+        self._publish_lock = threading.Lock()  # worker-thread emits, in version order
+        self._stage: str | None = None
         self._listeners: list[Listener] = []
         self._w = _Worker()
         self._aircraft_cache: tuple[Assembly, Aircraft] | None = None
@@ -255,7 +268,19 @@ class Session:
                 can_undo=bool(self._undo),
                 can_redo=bool(self._redo),
                 computed_version=self._w.computed,
+                synth_pending=self._synth_pending(),
+                stage=self._stage,
             )
+
+    def _synth_pending(self) -> bool:
+        """Lock held: the shown result has its aerodynamics and its gains are being designed."""
+        r = self._result
+        return (
+            r is not None
+            and r.synth is None
+            and self._w.awaiting_gains >= 0
+            and self._w.awaiting_gains == self._w.computed
+        )
 
     def subscribe(self, listener: Listener) -> Callable[[], None]:
         """Call ``listener(event, state)`` on "edit" / "selection" / "file" (caller's thread),
@@ -274,7 +299,7 @@ class Session:
 
     # ------------------------------------------------------------------ worker
     def start(self) -> None:
-        """Start the worker (idempotent)."""
+        """Start the worker (and, for the default pipeline, the synthesis thread; idempotent)."""
         with self._lock:
             if self._w.thread is not None:
                 return
@@ -283,30 +308,52 @@ class Session:
                 target=self._run, name="stripsynth-session", daemon=True
             )
             self._w.thread.start()
+            if self._staged:
+                self._w.synth_thread = threading.Thread(
+                    target=self._run_synth, name="stripsynth-synthesis", daemon=True
+                )
+                self._w.synth_thread.start()
 
     def close(self, timeout: float = 10.0) -> None:
         """Stop and join the worker; remove the recovery file unless there are unsaved edits."""
         with self._cond:
             self._w.stop = True
             self._cond.notify_all()
-            t = self._w.thread
-        if t is not None and t is not threading.current_thread():
-            t.join(timeout)
+            threads = (self._w.thread, self._w.synth_thread)
+        for t in threads:
+            if t is not None and t is not threading.current_thread():
+                t.join(timeout)
         with self._lock:
-            self._w.thread = None
+            self._w.thread = self._w.synth_thread = None
         if self.recovery is not None and self._w.owns_recovery and not self.dirty:
             self.recovery.remove(self._path)
 
     def wait_idle(self, timeout: float = 30.0) -> bool:
-        """Block until the newest assembly has been computed and published (True), or timeout."""
+        """Block until the newest assembly has been computed and published (True), or timeout.
+        With the default pipeline "published" means with its gains (both stages)."""
         with self._cond:
             if self._w.thread is None:
                 return self._w.published == self._version
             return self._cond.wait_for(
-                lambda: self._w.published == self._version and not self._w.busy, timeout
+                lambda: (
+                    self._w.published == self._version
+                    and not self._w.busy
+                    and not self._w.synth_busy
+                ),
+                timeout,
             )
 
+    def _on_progress(self, message: str) -> None:
+        """A long stage started (``app.pipeline.StageReporter`` decides what is long): the
+        "progress" event (worker thread) shows it in the status line."""
+        with self._lock:
+            self._stage = message
+        self._emit("progress")
+
     def _run(self) -> None:
+        from app.pipeline import StageReporter
+
+        reporter = StageReporter(self._on_progress)
         while True:
             with self._cond:
                 self._cond.wait_for(lambda: self._w.stop or self._w.computed != self._version)
@@ -317,25 +364,107 @@ class Session:
                 state = self.state()
             t0 = time.perf_counter()
             # phase 1: the new geometry (cheap) goes out before the analysis (slow) runs
-            self._emit("geometry", state)
-            try:
-                result = self._compute(asm)
-            except Exception as e:  # the pipeline collects user errors; this is a bug
-                log.error("pipeline crashed:\n%s", traceback.format_exc())
-                result = _failed(asm, f"internal error: {type(e).__name__}: {e}")
-            with self._cond:
-                self._result = result
-                if _is_valid(result):
-                    self._valid = result
-                self._w.computed = version
-                state = self.state()
-            self._emit("result", state)
+            with self._publish_lock:
+                self._emit("geometry", state)
+            reporter.restart()
+            result = self._compute_safely(asm, reporter)
+            staged = self._staged and result.aero is not None and result.synth is None
+            with self._publish_lock:
+                with self._cond:
+                    self._result = result
+                    self._stage = None
+                    if _is_valid(result):
+                        self._valid = result
+                    self._w.computed = version
+                    self._w.awaiting_gains = version if staged else -1
+                    if staged:  # phase 3 (the gains) on the synthesis thread
+                        self._w.synth_job = (version, result, t0)
+                        now = time.perf_counter()
+                        self._w.streaming = now - self._w.job_posted < STREAM_GAP_S
+                        self._w.job_posted = now
+                    state = self.state()
+                    self._cond.notify_all()
+                # phase 2: strips, derivatives, modes (gains "updating" when staged)
+                self._emit("aero" if staged else "result", state)
             self._autosave()  # before "published", so an idle session has its recovery on disk
             with self._cond:
-                self._w.published = version
+                if not staged:
+                    self._published(version, t0)
                 self._w.busy = False
-                self._w.timings.append(time.perf_counter() - t0)
-                del self._w.timings[:-1000]
+                self._cond.notify_all()
+
+    def _compute_safely(self, asm: Assembly, reporter) -> PipelineResult:
+        """The (first stage of the) pipeline; an exception is a bug, shown as a message."""
+        try:
+            if self._staged:
+                from app.pipeline import run_aero_stage
+
+                return run_aero_stage(asm, progress=reporter)
+            return self._compute(asm)
+        except Exception as e:  # the pipeline collects user errors; this is a bug
+            log.error("pipeline crashed:\n%s", traceback.format_exc())
+            return _failed(asm, f"internal error: {type(e).__name__}: {e}")
+
+    def _published(self, version: int, t0: float) -> None:
+        """Lock held: ``version`` is on screen with everything computed for it."""
+        self._w.published = version
+        self._w.timings.append(time.perf_counter() - t0)
+        del self._w.timings[:-1000]
+
+    def _wait_for_settled_job(self) -> bool:
+        """Lock held: wait for a synthesis job; while edits stream in, until it has had no newer
+        one for the settle time (see :data:`SYNTH_SETTLE_FRACTION`). False: the session stops."""
+        while True:
+            self._cond.wait_for(lambda: self._w.stop or self._w.synth_job is not None)
+            if self._w.stop:
+                return False
+            if not self._w.streaming:
+                return True
+            settle = min(SYNTH_SETTLE_MAX_S, SYNTH_SETTLE_FRACTION * self._w.last_synth_s)
+            left = self._w.job_posted + settle - time.perf_counter()
+            if left <= 0:
+                return True
+            self._cond.wait(left)  # a newer job (or any edit) wakes us: look again
+
+    def _run_synth(self) -> None:
+        """The synthesis thread: gains for the newest aero result; published only while that
+        result is still the newest assembly's (an edit meanwhile drops them: its own aero
+        result follows and gets its own gains)."""
+        from app.pipeline import StageReporter, run_synth_stage
+
+        reporter = StageReporter(self._on_progress)
+        while True:
+            with self._cond:
+                if not self._wait_for_settled_job():
+                    return
+                version, partial, t0 = self._w.synth_job
+                self._w.synth_job = None
+                self._w.synth_busy = True
+            reporter.t0 = t0  # "long" counts from the edit's run, not from this stage
+            ts = time.perf_counter()
+            try:
+                result = run_synth_stage(partial, progress=reporter)
+            except Exception as e:  # a bug: say so, keep the aerodynamics
+                log.error("synthesis crashed:\n%s", traceback.format_exc())
+                result = replace(partial, errors=(*partial.errors, f"internal error: "
+                                                  f"{type(e).__name__}: {e}"))  # fmt: skip
+            self._w.last_synth_s = time.perf_counter() - ts
+            with self._publish_lock:
+                with self._cond:
+                    current = version == self._version and self._w.synth_job is None
+                    if current:
+                        self._result = result
+                        self._w.awaiting_gains = -1
+                        self._stage = None
+                        if _is_valid(result):
+                            self._valid = result
+                    state = self.state()
+                if current:
+                    self._emit("result", state)
+            with self._cond:
+                if current:
+                    self._published(version, t0)
+                self._w.synth_busy = False
                 self._cond.notify_all()
 
     def _autosave(self) -> None:
@@ -377,10 +506,13 @@ class Session:
         return True
 
     def _edit(self, fn: Callable[[Assembly], Assembly], selection: Any = ...) -> Assembly:
-        """Apply a pure edit op; AssemblyError propagates and nothing changes."""
+        """Apply a pure edit op; AssemblyError propagates and nothing changes. ``selection``:
+        the new selection (default: unchanged), or a callable giving it after ``fn`` ran."""
         with self._lock:
             new = fn(self._assembly)
             sel = self._selection if selection is ... else selection
+            if callable(sel):
+                sel = sel()
             changed = self._set(new, sel)
         if changed:
             self._emit("edit")
@@ -397,6 +529,14 @@ class Session:
         ac = build_aircraft(asm)
         self._aircraft_cache = (asm, ac)
         return ac
+
+    def _aircraft_of(self, asm: Assembly) -> Aircraft:
+        """The aircraft of ``asm`` (the session's cache when it is the current assembly)."""
+        if asm is self._assembly:
+            return self.aircraft()
+        from geometry.layout import build_aircraft
+
+        return build_aircraft(asm)
 
     def _module(self, module_id: str):
         return self._assembly.module(module_id)
@@ -418,32 +558,11 @@ class Session:
     # ------------------------------------------------------------------ mirror pairs
     def partner(self, module_id: str) -> str | None:
         """The mirrored partner of ``module_id`` if it exists in the assembly."""
-        ids = self._assembly.ids
-        p = self._pairs.get(module_id) or mirror_id(module_id)
-        return p if p in ids and p != module_id else None
-
-    def _side(self, module_id: str) -> str | None:
-        from geometry.layout import placement
-
-        y = float(placement(self.aircraft(), module_id)[1])
-        return "right" if y > 1e-6 else "left" if y < -1e-6 else None
-
-    def _new_id(self, type_name: str, side: str | None) -> str:
-        ids = set(self._assembly.ids)
-        stem = {"wing_segment": ""}.get(type_name, f"{type_name}_")
-        if side is None:
-            stem = type_name
-        n = 1
-        while f"{stem}{side or ''}{n}" in ids or (side and f"{stem}{_other(side)}{n}" in ids):
-            n += 1
-        return f"{stem}{side or ''}{n}"
-
-    def _mirrored_attach(self, asm: Assembly, attach: str) -> str:
-        host, port = attach.split(".", 1)
-        mhost = self.partner(host) or host
-        return f"{mhost}.{mirror_port(port)}"
+        return edits.partner(self._assembly, module_id, self._pairs)
 
     # ------------------------------------------------------------------ edit operations
+    # (the rules are pure functions of geometry.edits; the session adds lock, history, ids
+    # of explicit pairs and selection)
     def add_module(self, type_name: str, near: str | None = None) -> str:
         """Add a ``type_name`` module at the free compatible port of ``near`` (default: the
         selection) nearest to it, else of the root, else the nearest free one anywhere (ports
@@ -451,62 +570,20 @@ class Session:
         With ``mirror_edits`` on, a module added off the symmetry plane comes with its mirrored
         partner on the mirrored port (one undo step; :attr:`last_added` lists both), so the
         aircraft stays symmetric. Selects the (first) new module and returns its id."""
-        from geometry.layout import placement
+        near = near or self._selection or self._root_id()
+        chosen: list[edits.AddPlan] = []
 
-        with self._lock:
-            ac = self.aircraft()
-            asm = self._assembly
-            near = near or self._selection or self._root_id()
-            asm.module(near)
-            free = self._ops.free_ports(ac, type_name)
-            ref = np.asarray(placement(ac, near), float)
+        def op(a: Assembly) -> Assembly:
+            plans = edits.add_plans(a, self._aircraft_of(a), type_name, near,
+                                    mirrored=self.mirror_edits, pairs=self._pairs)  # fmt: skip
+            new, plan = edits.add_first_fit(a, type_name, plans)
+            chosen.append(plan)
+            return new
 
-            def dist(a: str) -> float:
-                h, p = a.split(".", 1)
-                return float(np.linalg.norm(np.asarray(ac.ports[(h, p)]) - ref))
-
-            def owner(a: str) -> str:
-                return a.split(".", 1)[0]
-
-            root = self._root_id()
-            # preference order: the selection's ports, the root's, then any, nearest first
-            order = sorted(free, key=lambda a: (owner(a) != near, owner(a) != root, dist(a)))
-            pts = np.array(list(ac.ports.values()) or [[0.0, 0.0, 0.0]])
-            beside = (float(pts[:, 0].mean()), float(pts[:, 1].max()) + 0.8, 0.0)
-            Try = tuple[str | None, tuple | None, str, tuple[str, str] | None]
-            tries: list[Try] = []
-            for a in order:
-                h, p = a.split(".", 1)
-                y = float(np.asarray(ac.ports[(h, p)])[1])
-                side = "right" if y > 1e-6 else "left" if y < -1e-6 else None
-                mid = self._new_id(type_name, side)
-                pair = None
-                if self.mirror_edits and side is not None:
-                    m_at, m_id = self._mirrored_attach(asm, a), mirror_id(mid)
-                    if m_at in free and m_at != a and m_id is not None and m_id not in asm.ids:
-                        pair = (m_id, m_at)
-                if pair is not None:  # the pair first; the single module if the pair fails
-                    tries.append((a, None, mid, pair))
-                tries.append((a, None, mid, None))
-            tries.append((None, beside, self._new_id(type_name, None), None))
-        first: AssemblyError | None = None
-        for attach, position, mid, pair in tries:
-
-            def op(a: Assembly, at=attach, pos=position, i=mid, pr=pair) -> Assembly:
-                a = self._ops.add_module(a, type_name, attach=at, module_id=i, position=pos)
-                if pr is not None:
-                    a = self._ops.add_module(a, type_name, attach=pr[1], module_id=pr[0])
-                return a
-
-            try:
-                # outside the lock-held block above, so listeners never run under it
-                self._edit(op, selection=mid)
-                self.last_added = (mid,) if pair is None else (mid, pair[0])
-                return mid
-            except AssemblyError as e:
-                first = first or e
-        assert first is not None
-        raise first
+        self._edit(op, selection=lambda: chosen[-1].module_id)
+        plan = chosen[-1]
+        self.last_added = (plan.module_id, *((plan.pair[0],) if plan.pair else ()))
+        return plan.module_id
 
     def asymmetry(self) -> float:
         """Lateral CG offset of the current aircraft [m] (body y; 0 for a mirror-symmetric
@@ -516,11 +593,7 @@ class Session:
         return float(mass_properties(self.aircraft()).cg[1])
 
     def _subtree(self, module_id: str) -> list[str]:
-        kids = [module_id]
-        for m in self._assembly.modules:
-            if m.host is not None and m.host[0] in kids and m.id not in kids:
-                kids.append(m.id)
-        return kids
+        return edits.subtree(self._assembly, module_id)
 
     def delete(self, module_id: str | None = None) -> None:
         """Remove a module (default: the selection); what hung on it becomes unattached."""
@@ -536,76 +609,27 @@ class Session:
         module_id = module_id or self._selection
         if module_id is None:
             raise SessionError("select a module to mirror")
-        with self._lock:
-            asm = self._assembly
-            m = asm.module(module_id)
-            if module_id == self._root_id():
-                raise SessionError(f"'{module_id}' is the root (on the symmetry plane)")
-            side = self._side(module_id)
-            existing = self.partner(module_id)
-            if existing is None and side is None:
-                raise SessionError(f"'{module_id}' lies on the symmetry plane: nothing to mirror")
-            pid = existing or mirror_id(module_id) or f"{module_id}_mirror"
-            attach = self._mirrored_attach(asm, m.attach) if m.attach else None
-            pos = None
-            if m.attach is None and m.position is not None:
-                pos = (m.position[0], -m.position[1], m.position[2])
+        got: list[str] = []
 
         def op(a: Assembly) -> Assembly:
-            if existing is not None:
-                p = a.module(existing)
-                mods = tuple(
-                    replace(p, params=copy.deepcopy(m.params)) if x.id == existing else x
-                    for x in a.modules
-                )
-                return self._ops.validate(replace(a, modules=mods))
-            return self._ops.add_module(
-                a, m.type, attach=attach, module_id=pid, params=m.params, position=pos
-            )
+            try:
+                new, pid = edits.mirror_module(a, self._aircraft_of(a), module_id, self._pairs)
+            except EditError as e:
+                raise SessionError(str(e)) from None
+            got.append(pid)
+            return new
 
         self._edit(op)
+        pid = got[-1]
         self._pairs[module_id], self._pairs[pid] = pid, module_id
         return pid
-
-    def _coerce(self, module_id: str, field_path: str, value: Any) -> Any:
-        """Text from a GUI field -> the catalog type (numbers for float fields)."""
-        from geometry.catalog import module_type
-
-        spec = module_type(self._module(module_id).type).field_spec(field_path)
-        if spec.type == "float" and isinstance(value, str):
-            try:
-                return float(value.strip())
-            except ValueError:
-                raise AssemblyError(
-                    f"must be a number in {spec.range_text()}, got '{value}'",
-                    module=module_id,
-                    field=field_path,
-                ) from None
-        if spec.type == "float" and isinstance(value, int | float) and not isinstance(value, bool):
-            return float(value)
-        return value
 
     def set_field(self, module_id: str, field_path: str, value: Any) -> None:
         """Set a module field (dotted path, file units); the mirrored partner too (one undo
         step). A bad value raises AssemblyError and nothing changes. ``None`` resets the field
         to the catalog default (or removes an optional table)."""
-        try:
-            from geometry.catalog import module_type
-
-            module_type(self._module(module_id).type).field_spec(field_path)
-        except KeyError:
-            raise AssemblyError("no such field", module=module_id, field=field_path) from None
-        if value is not None:
-            value = self._coerce(module_id, field_path, value)
         partner = self.partner(module_id) if self.mirror_edits else None
-
-        def op(a: Assembly) -> Assembly:
-            a = self._ops.set_field(a, module_id, field_path, value)
-            if partner is not None:
-                a = self._ops.set_field(a, partner, field_path, value)
-            return a
-
-        self._edit(op)
+        self._edit(lambda a: edits.set_field_pair(a, module_id, field_path, value, partner))
 
     def set_flight(self, key: str, value: Any) -> None:
         self._edit(lambda a: self._ops.set_flight(a, key, value))
@@ -624,47 +648,27 @@ class Session:
     def candidate_port(self, module_id: str, position) -> PortCandidate | None:
         """The free compatible port the module would snap to if dropped with its join point at
         ``position`` (body axes), or None. Its own current port counts as free."""
-        from geometry.assembly import own_join_port
-
         with self._lock:
-            ac = self.aircraft()
-            m = self._module(module_id)
-            if module_id == self._root_id():
-                return None
-            delta = np.asarray(position, float) - self.join_point(module_id)
-            cands = self._ops.free_ports(ac, m.type, exclude=module_id)
-            if m.attach is not None and m.attach not in cands:
-                cands.append(m.attach)
-            best, best_rank = None, 0.0
-            for a in cands:
-                host, port = a.split(".", 1)
-                hp = ac.ports.get((host, port))
-                own = ac.ports.get((module_id, own_join_port(m.type, port)))
-                if hp is None:
-                    continue
-                # the port the module would join with, moved by the drag
-                mine = (np.asarray(own) if own is not None else self.join_point(module_id)) + delta
-                d = float(np.linalg.norm(np.asarray(hp) - mine))
-                # coincident ports (center.boom_left = left1.boom_right): keep the current one
-                rank = d - (1e-3 if a == m.attach else 0.0)
-                if d <= SNAP_RADIUS and (best is None or rank < best_rank):
-                    best, best_rank = PortCandidate(a, np.asarray(hp, float), d), rank
-            return best
+            return edits.snap_candidate(self._assembly, self.aircraft(), module_id, position)
 
     def drag_release(self, module_id: str, position) -> str | None:
         """Drop a dragged module with its join point at ``position``: attach it to the
         candidate port (returned), or detach it to lie there (returns None)."""
-        cand = self.candidate_port(module_id, position)
-        if cand is not None:
-            if cand.attach != self._module(module_id).attach:
-                self._edit(lambda a: self._ops.set_attach(a, module_id, cand.attach))
+        got: list[str | None] = []
+
+        def op(a: Assembly) -> Assembly:
+            try:
+                new, attach = edits.drop(a, self._aircraft_of(a), module_id, position)
+            except EditError as e:
+                raise SessionError(str(e)) from None
+            got.append(attach)
+            return new
+
+        # detached: selected with the edit; attached: selected after it (as a click would)
+        self._edit(op, selection=lambda: self._selection if got[-1] else module_id)
+        if got[-1] is not None:
             self.select(module_id)
-            return cand.attach
-        if module_id == self._root_id():
-            raise SessionError(f"'{module_id}' is the root: it cannot be detached")
-        pos = tuple(float(v) for v in position)
-        self._edit(lambda a: self._ops.set_attach(a, module_id, None, position=pos), module_id)
-        return None
+        return got[-1]
 
     # ------------------------------------------------------------------ history
     def undo(self) -> bool:
@@ -841,7 +845,3 @@ class Session:
                 src.write_text(self._ops.dumps_assembly(asm), encoding="utf-8")
             files = write_report(src, Path(d) / "report", progress=lambda _m: None)
             return Path(files["html"]).read_bytes()
-
-
-def _other(side: str) -> str:
-    return "left" if side == "right" else "right"
