@@ -105,94 +105,9 @@ class SynthResult:
 
     def to_json(self) -> dict[str, Any]:
         """The ``gains``, ``step`` and ``margins`` blocks of ``analyze --json``."""
-        gains, step, margins = {}, {}, {}
-
-        def num(x):  # JSON has no inf / nan
-            return float(x) if x is not None and np.isfinite(x) else None
-
-        for name, a in self.axes.items():
-            gains[name] = {
-                "wn": a.wn,
-                "zeta": a.zeta,
-                "P": a.P,
-                "I": a.I,
-                "FF": a.FF,
-                "kp_rad": a.kp_rad,
-                "ki_rad": a.ki_rad,
-                "ff_rad": a.ff_rad,
-                "limited_by": a.limited_by,
-                "wn_mode": a.wn_mode,
-                "control_input": a.control_input,
-                "max_deflection_deg": a.max_deflection_deg,
-                "step_deg_s": float(np.degrees(a.command)),
-                "targets_met": a.targets_met,
-            }
-            step[name] = {
-                m.model: {
-                    "rise_time": num(m.rise_time),
-                    "overshoot": num(m.overshoot),
-                    "settling_time": num(m.settling_time),
-                    "peak_deflection_deg": num(m.peak_deflection_deg),
-                    "model": m.model,
-                }
-                for m in (a.reduced, a.full)
-            }
-            # the contract's flat keys report the full model
-            step[name].update({k: v for k, v in step[name]["full"].items()})
-            margins[name] = {  # full model; inf (never crossed) -> None
-                "gain_margin_db": num(a.gain_margin_db),
-                "phase_margin_deg": num(a.phase_margin_deg),
-                "reduced": {
-                    "gain_margin_db": num(a.gain_margin_reduced_db),
-                    "phase_margin_deg": num(a.phase_margin_reduced_deg),
-                },
-                "gain_reduction_margin_db": num(a.gain_reduction_margin_db),
-                "stable": a.stable_full,
-            }
-            gains[name].update({"law": a.law, "beta": a.beta, "IMAX": a.imax})
-            rb = a.robust
-            margins[name]["robust"] = {
-                k: (num(rb[k]) if isinstance(rb[k], float) else rb[k])
-                for k in (
-                    "corners",
-                    "worst_pm_deg",
-                    "worst_gm_db",
-                    "worst_overshoot",
-                    "worst_corner",
-                    "worst_corner_factors",
-                    "all_stable",
-                    "met",
-                    "failing_corners",
-                )
-                if k in rb
-            }
-            margins[name]["targets_met"] = a.targets_met
-            margins[name]["target_notes"] = list(a.target_notes)
-            dist = a.disturbance
-            step[name]["disturbance"] = {
-                k: num(dist[k])
-                for k in ("moment_fraction", "peak_rate_deg_s", "recovery_s", "peak_deflection_deg")
-                if k in dist
-            }
-            c = a.coordinated
-            if c:  # yaw in the coordinated turn entry (roll loop closed; synth.scenario)
-                gains[name]["design_model"] = a.trade_model
-                step[name]["scenario"] = "coordinated_turn_entry"
-                step[name]["coordinated_turn"] = {
-                    k: num(v)
-                    for k, v in c.items()
-                    if isinstance(v, float) and not k.startswith(("single_loop", "dutch_roll"))
-                }
-                margins[name]["single_loop"] = {  # yaw loop alone, aileron fixed
-                    "gain_margin_db": num(c["single_loop_gain_margin_db"]),
-                    "phase_margin_deg": num(c["single_loop_phase_margin_deg"]),
-                }
-                margins[name]["dutch_roll"] = {
-                    "zeta_open": num(c["dutch_roll_zeta_open"]),
-                    "zeta_closed": num(c["dutch_roll_zeta_closed"]),
-                    "wn_open": num(c["dutch_roll_wn_open"]),
-                    "wn_closed": num(c["dutch_roll_wn_closed"]),
-                }
+        gains = {name: _gains_json(a) for name, a in self.axes.items()}
+        step = {name: _step_json(a) for name, a in self.axes.items()}
+        margins = {name: _margins_json(a) for name, a in self.axes.items()}
         design = {
             "law": self.law,
             "actuator_tau": self.actuator_tau,
@@ -207,6 +122,111 @@ class SynthResult:
             "synth_errors": self.errors,
             "design": design,
         }
+
+
+def _num(x) -> float | None:
+    """A JSON number: inf / nan (never crossed, undefined) -> None."""
+    return float(x) if x is not None and np.isfinite(x) else None
+
+
+def _gains_json(a: AxisDesign) -> dict[str, Any]:
+    """One axis' ``gains`` block."""
+    out = {
+        "wn": a.wn,
+        "zeta": a.zeta,
+        "P": a.P,
+        "I": a.I,
+        "FF": a.FF,
+        "kp_rad": a.kp_rad,
+        "ki_rad": a.ki_rad,
+        "ff_rad": a.ff_rad,
+        "limited_by": a.limited_by,
+        "wn_mode": a.wn_mode,
+        "control_input": a.control_input,
+        "max_deflection_deg": a.max_deflection_deg,
+        "step_deg_s": float(np.degrees(a.command)),
+        "targets_met": a.targets_met,
+        "law": a.law,
+        "beta": a.beta,
+        "IMAX": a.imax,
+    }
+    if a.coordinated:  # yaw in the coordinated turn entry (roll loop closed; synth.scenario)
+        out["design_model"] = a.trade_model
+    return out
+
+
+def _step_json(a: AxisDesign) -> dict[str, Any]:
+    """One axis' ``step`` block: per model, the contract's flat keys (the full model), the
+    disturbance and, for yaw in the turn entry, the turn's numbers."""
+    out: dict[str, Any] = {
+        m.model: {
+            "rise_time": _num(m.rise_time),
+            "overshoot": _num(m.overshoot),
+            "settling_time": _num(m.settling_time),
+            "peak_deflection_deg": _num(m.peak_deflection_deg),
+            "model": m.model,
+        }
+        for m in (a.reduced, a.full)
+    }
+    out.update(dict(out["full"].items()))
+    keys = ("moment_fraction", "peak_rate_deg_s", "recovery_s", "peak_deflection_deg")
+    out["disturbance"] = {k: _num(a.disturbance[k]) for k in keys if k in a.disturbance}
+    c = a.coordinated
+    if c:
+        out["scenario"] = "coordinated_turn_entry"
+        out["coordinated_turn"] = {
+            k: _num(v)
+            for k, v in c.items()
+            if isinstance(v, float) and not k.startswith(("single_loop", "dutch_roll"))
+        }
+    return out
+
+
+_ROBUST_KEYS = (
+    "corners",
+    "worst_pm_deg",
+    "worst_gm_db",
+    "worst_overshoot",
+    "worst_corner",
+    "worst_corner_factors",
+    "all_stable",
+    "met",
+    "failing_corners",
+)
+
+
+def _margins_json(a: AxisDesign) -> dict[str, Any]:
+    """One axis' ``margins`` block (full model; the robust block; yaw's single-loop margins
+    and Dutch roll)."""
+    rb = a.robust
+    out: dict[str, Any] = {
+        "gain_margin_db": _num(a.gain_margin_db),
+        "phase_margin_deg": _num(a.phase_margin_deg),
+        "reduced": {
+            "gain_margin_db": _num(a.gain_margin_reduced_db),
+            "phase_margin_deg": _num(a.phase_margin_reduced_deg),
+        },
+        "gain_reduction_margin_db": _num(a.gain_reduction_margin_db),
+        "stable": a.stable_full,
+        "robust": {
+            k: (_num(rb[k]) if isinstance(rb[k], float) else rb[k]) for k in _ROBUST_KEYS if k in rb
+        },
+        "targets_met": a.targets_met,
+        "target_notes": list(a.target_notes),
+    }
+    c = a.coordinated
+    if c:
+        out["single_loop"] = {  # yaw loop alone, aileron fixed
+            "gain_margin_db": _num(c["single_loop_gain_margin_db"]),
+            "phase_margin_deg": _num(c["single_loop_phase_margin_deg"]),
+        }
+        out["dutch_roll"] = {
+            "zeta_open": _num(c["dutch_roll_zeta_open"]),
+            "zeta_closed": _num(c["dutch_roll_zeta_closed"]),
+            "wn_open": _num(c["dutch_roll_wn_open"]),
+            "wn_closed": _num(c["dutch_roll_wn_closed"]),
+        }
+    return out
 
 
 def flatten(x: Any, prefix: str = "", out: dict | None = None) -> dict[str, Any]:
