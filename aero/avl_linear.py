@@ -1,12 +1,13 @@
 """Our linear model with its compared aerodynamics replaced by AVL's (the model the AVL gains
 of ``analyze --compare avl`` and docs/validation.md are designed on).
 
-AVL gives non-dimensional derivatives, not a state space.  We take *our* linear model and replace its aerodynamics by AVL's where they
-are compared: for every state / input the acceleration change implied by ``AVL - ours`` in each
-of :data:`aero.result.DERIVATIVE_KEYS` (stability axes -> body axes, ``q S`` and ``b``/``c``,
-divided by mass and inertia) is added to the columns of ``A`` and ``B``.  Everything not in the
-key set (u-derivatives, drag, gravity, thrust, kinematics, small cross terms) stays ours, so a
-gain difference is caused by the derivative differences alone.
+AVL gives non-dimensional derivatives, not a state space. We take *our* linear model and replace
+its aerodynamics by AVL's where they are compared: for every state / input the acceleration
+change implied by ``AVL - ours`` in each of :data:`aero.result.DERIVATIVE_KEYS` (stability axes
+-> body axes, ``q S`` and ``b``/``c``, divided by mass and inertia) is added to the columns of
+``A`` and ``B``. Everything not in the key set (u-derivatives, drag, gravity, thrust,
+kinematics, small cross terms) stays ours, so a gain difference is caused by the derivative
+differences alone.
 """
 
 from __future__ import annotations
