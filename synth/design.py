@@ -66,7 +66,7 @@ class AxisSpec:
 
     wn: float | None = None
     zeta: float = DEFAULT_ZETA
-    step_deg_s: float = 60.0
+    step_deg_s: float = DEFAULT_STEP_DEG_S["roll"]  # each axis gets its own (DesignSpec)
 
 
 @dataclass(frozen=True)
