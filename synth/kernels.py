@@ -14,7 +14,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["propagate", "margin_rows", "pi_margin_rows", "hessenberg", "hessenberg_responses"]
+__all__ = ["propagate", "pi_margin_rows", "hessenberg", "hessenberg_responses"]
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
@@ -58,8 +58,9 @@ def propagate(As: np.ndarray, SB: np.ndarray, rows: np.ndarray, n: int) -> np.nd
 
 @numba.njit(**_JIT)
 def _row_margins(omega, lw, loop, w_min, lm, ph, raw, out):
-    """The margins of one loop frequency response ``loop`` (W,) into ``out`` (5,) (columns of
-    :func:`margin_rows`); ``lm``, ``ph``, ``raw``: work arrays (W,)."""
+    """The margins of one loop frequency response ``loop`` (W,) into ``out`` (5,): gain margin
+    [dB], phase margin [deg], phase crossover [rad/s], gain crossover [rad/s], gain-reduction
+    margin [dB] (:func:`synth.loops.margins`); ``lm``, ``ph``, ``raw``: work arrays (W,)."""
     W = loop.size
     ln10 = math.log(10.0)
     for i in range(W):
@@ -108,24 +109,10 @@ def _row_margins(omega, lw, loop, w_min, lm, ph, raw, out):
 
 
 @numba.njit(**_JIT)
-def margin_rows(omega: np.ndarray, loops: np.ndarray, w_min: float) -> np.ndarray:
-    """Margins of each row of ``loops`` (K, W) (:func:`synth.loops.margins`): (K, 5) columns
-    gain margin [dB], phase margin [deg], phase crossover [rad/s], gain crossover [rad/s],
-    gain-reduction margin [dB]."""
-    K, W = loops.shape
-    out = np.empty((K, 5))
-    lw = np.log(omega)
-    lm, ph, raw = np.empty(W), np.empty(W), np.empty(W)
-    for r in range(K):
-        _row_margins(omega, lw, loops[r], w_min, lm, ph, raw, out[r])
-    return out
-
-
-@numba.njit(**_JIT)
 def pi_margin_rows(omega, R, Y, ff, kp, ki, sample_time, w_min) -> np.ndarray:
-    """:func:`margin_rows` of the PI + FF loop transfers
-    ``L = -(ff R + (kp + ki Ts / (z - 1)) (R - Y))`` (:func:`synth.loops.loop_transfer`) of
-    candidates ``ff, kp, ki`` (K,), without forming them all."""
+    """The margins (K, 5) (:func:`_row_margins`) of the PI + FF loop transfers
+    ``L = -(ff R + (kp + ki Ts / (z - 1)) (R - Y))`` of candidates ``ff, kp, ki`` (K,), each
+    formed only while its row is measured (:func:`synth.loops.margins`)."""
     K, W = kp.size, omega.size
     out = np.empty((K, 5))
     lw = np.log(omega)
@@ -136,7 +123,7 @@ def pi_margin_rows(omega, R, Y, ff, kp, ki, sample_time, w_min) -> np.ndarray:
     loop = np.empty(W, dtype=np.complex128)
     for r in range(K):
         kt = ki[r] * sample_time
-        for i in range(W):  # the order of loop_transfer's NumPy expression
+        for i in range(W):
             loop[i] = -(ff[r] * R[i] + (kp[r] + kt / zm1[i]) * (R[i] - Y[i]))
         _row_margins(omega, lw, loop, w_min, lm, ph, raw, out[r])
     return out

@@ -31,12 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from synth.kernels import hessenberg, hessenberg_responses, margin_rows
+from synth.kernels import hessenberg, hessenberg_responses, pi_margin_rows
 
 __all__ = [
     "Airframe",
     "DiscretePlant",
-    "Margins",
     "discretize",
     "closed_loop",
     "broken_loop_response",
@@ -217,7 +216,7 @@ def broken_loop_response(
     loops closed with ``others = (ff, kp, ki)`` (each (m,); loop ``j``'s entries unused).
 
     Loop ``j``'s own controller is ``c_j = FF r_j + (kp + ki Ts / (z - 1)) (r_j - y_j)``, so its
-    loop transfer is ``L = -(FF R + (kp + ki Ts/(z-1)) (R - Y))`` (:func:`loop_transfer`); ``R``
+    loop transfer is ``L = -(FF R + (kp + ki Ts/(z-1)) (R - Y))`` (:func:`margins`); ``R``
     and ``Y`` do not depend on loop ``j``'s gains, so the design evaluates them once per plant.
     """
     m = plant.n_inputs
@@ -248,41 +247,35 @@ def broken_loop_response(
     return out[:, 0], out[:, 1]
 
 
-def loop_transfer(
-    R: np.ndarray, Y: np.ndarray, ff, kp, ki, omega: np.ndarray, sample_time: float
-) -> np.ndarray:
-    """``L(e^{j w Ts})`` (nc, len(omega)) of candidate gains (nc,), from the responses of
-    :func:`broken_loop_response`."""
-    z = np.exp(1j * omega * sample_time)
-    ff, kp, ki = (np.asarray(a, float)[:, None] for a in (ff, kp, ki))
-    return -(ff * R[None] + (kp + ki * sample_time / (z[None] - 1.0)) * (R - Y)[None])
+def margins(
+    omega: np.ndarray, R, Y, ff, kp, ki, sample_time: float, w_min: float = 0.0
+) -> dict[str, np.ndarray]:
+    """Gain and phase margins of the PI + FF loop of each candidate ``(ff, kp, ki)`` (K,),
+    broken at its controller output: ``L = -(FF R + (kp + ki Ts/(z-1)) (R - Y))`` from the
+    responses ``R, Y`` of :func:`broken_loop_response` on ``omega`` [rad/s].
 
+    Log-linear interpolation between grid points, crossings below ``w_min`` [rad/s] ignored
+    (they belong to the outer loops: the phugoid, the spiral).  Phase margin: at the gain
+    crossover of smallest |margin| (as ``control.stability_margins``); gain margin: the smallest
+    gain *increase* (>= 0 dB) that destabilises the loop, over the -180 deg crossings of the
+    unwrapped phase; a loop around an open-loop unstable plant (a divergent spiral) also has a
+    gain *reduction* margin (a crossing with ``|L| > 1``, < 0 dB; -inf when there is none).
+    Arrays of shape (K,): ``gm_db``, ``pm_deg``, ``w_pc`` [rad/s] (of the gain margin),
+    ``w_gc`` [rad/s] (of the phase margin), ``gr_db``; inf where never crossed (compiled:
+    :func:`synth.kernels.pi_margin_rows`)."""
+    shape = np.shape(kp)
 
-@dataclass(frozen=True)
-class Margins:
-    """Loop margins broken at the controller output (inf when never crossed).
+    def gains(a):
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), shape))
 
-    ``gain_margin_db``: the smallest gain *increase* that destabilises the loop (a -180 deg
-    crossing with ``|L| < 1``).  A loop around an open-loop unstable plant (a divergent spiral)
-    also has a gain *reduction* margin (a crossing with ``|L| > 1``): ``gain_reduction_db``
-    (negative; -inf when there is none).
-    """
-
-    gain_margin_db: float
-    phase_margin_deg: float
-    phase_crossover: float  # rad/s, of gain_margin_db
-    gain_crossover: float  # rad/s, of phase_margin_deg
-    gain_reduction_db: float = -math.inf
-
-
-def margins(omega: np.ndarray, loops: np.ndarray, w_min: float = 0.0) -> dict[str, np.ndarray]:
-    """Gain and phase margins of each row of ``loops`` (K, len(omega)), log-linear interpolation
-    between grid points, crossings below ``w_min`` [rad/s] ignored (they belong to the outer
-    loops: the phugoid, the spiral).  Phase margin: at the gain crossover of smallest |margin| (as
-    ``control.stability_margins``); gain margin: the smallest increase (>= 0 dB) and the largest
-    reduction (< 0 dB) over the -180 deg crossings (the phase unwrapped along the grid).  Arrays
-    of shape (K,): ``gm_db``, ``pm_deg``, ``w_pc``, ``w_gc``, ``gr_db`` (compiled:
-    :func:`synth.kernels.margin_rows`)."""
-    loops = np.ascontiguousarray(np.atleast_2d(loops), dtype=complex)
-    m = margin_rows(np.asarray(omega, float), loops, float(w_min))
-    return {"gm_db": m[:, 0], "pm_deg": m[:, 1], "w_pc": m[:, 2], "w_gc": m[:, 3], "gr_db": m[:, 4]}
+    m = pi_margin_rows(
+        np.asarray(omega, float),
+        np.asarray(R, complex),
+        np.asarray(Y, complex),
+        gains(ff),
+        gains(kp),
+        gains(ki),
+        float(sample_time),
+        float(w_min),
+    )
+    return dict(zip(("gm_db", "pm_deg", "w_pc", "w_gc", "gr_db"), m.T, strict=True))

@@ -27,7 +27,7 @@ import numpy as np
 
 from geometry.conventions import G0
 from synth import loops as _loops
-from synth.kernels import pi_margin_rows, propagate
+from synth.kernels import propagate
 from synth.plants import _control_sign
 from synth.uncertainty import Variant
 
@@ -150,24 +150,7 @@ class Scenario:
             self._broken[key] = RY
         R, Y = RY
         ff = float(self.ff[self.loop]) if ff_loop is None else ff_loop
-        ff = np.broadcast_to(np.asarray(ff, float), (len(kp),))
-        m = pi_margin_rows(
-            np.asarray(omega, float),
-            R,
-            Y,
-            np.ascontiguousarray(ff, float),
-            np.ascontiguousarray(kp, float),
-            np.ascontiguousarray(ki, float),
-            self.sample_time,
-            self.slow_crossing,
-        )
-        return {
-            "gm_db": m[:, 0],
-            "pm_deg": m[:, 1],
-            "w_pc": m[:, 2],
-            "w_gc": m[:, 3],
-            "gr_db": m[:, 4],
-        }
+        return _loops.margins(omega, R, Y, ff, kp, ki, self.sample_time, self.slow_crossing)
 
     def closed(self, v: Variant, kp, ki, ff_loop=None) -> _loops.ClosedLoop:
         p = self.plant(v)

@@ -1,6 +1,7 @@
 """The compiled kernels (synth.kernels) against their plain NumPy algorithms, kept here as the
-reference: the loop margins of random and of real loop frequency responses, and the batched
-time propagation of closed loops.  Equal to rounding (1e-9 relative)."""
+reference: the loop margins (synth.loops.margins) of random and of real loop frequency
+responses, the batched time propagation of closed loops, the Hessenberg frequency responses.
+Equal to rounding (1e-9 relative)."""
 
 from __future__ import annotations
 
@@ -12,16 +13,19 @@ from test_synth_support import synthetic_linear
 
 from synth import loops as L
 from synth import scenario as S
-from synth.kernels import (
-    hessenberg,
-    hessenberg_responses,
-    margin_rows,
-    pi_margin_rows,
-    propagate,
-)
+from synth.kernels import hessenberg, hessenberg_responses, propagate
 from synth.uncertainty import Uncertainty
 
 TS = 0.004
+
+
+def loop_transfer(R, Y, ff, kp, ki, omega, sample_time):
+    """``L(e^{j w Ts})`` (nc, len(omega)) of PI + FF candidates (nc,) broken at the controller
+    output, from the responses of synth.loops.broken_loop_response (the reference of the fused
+    kernel)."""
+    z = np.exp(1j * omega * sample_time)
+    ff, kp, ki = (np.asarray(a, float)[:, None] for a in (ff, kp, ki))
+    return -(ff * R[None] + (kp + ki * sample_time / (z[None] - 1.0)) * (R - Y)[None])
 
 
 def _first_min(rows: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -88,9 +92,10 @@ def test_margins_of_real_loops_equal_the_numpy_algorithm():
             R, Y = L.broken_loop_response(
                 scn.plant(v), scn.loop, omega, (scn.ff, scn.kp, scn.ki), scn._Rx(scn.plant(v))
             )
-            loops = L.loop_transfer(R, Y, np.full(kp.size, 0.03), kp, ki, omega, TS)
+            ff = np.full(kp.size, 0.03)
+            loops = loop_transfer(R, Y, ff, kp, ki, omega, TS)
             for w_min in (0.0, 1.2):
-                got = L.margins(omega, loops, w_min)
+                got = L.margins(omega, R, Y, ff, kp, ki, TS, w_min)
                 _same(got, reference_margins(omega, loops, w_min))
                 n_gm += int(np.isfinite(got["gm_db"]).sum())
     assert n_gm > 50  # the comparison covered finite gain margins, not only "never crossed"
@@ -102,9 +107,15 @@ def test_margins_of_random_responses_equal_the_numpy_algorithm():
     phase = np.cumsum(rng.normal(-0.05, 0.3, (200, omega.size)), axis=1)
     mag = np.exp(np.cumsum(rng.normal(-0.02, 0.4, (200, omega.size)), axis=1) + 1.0)
     loops = mag * np.exp(1j * phase)
-    _same(L.margins(omega, loops), reference_margins(omega, loops))
-    m = margin_rows(omega, np.ascontiguousarray(loops), 0.0)
-    assert np.isfinite(m[:, 1]).any() and np.isfinite(m[:, 0]).any()
+    # each row measured on its own: ff = 1, kp = ki = 0 makes the loop transfer -R = loops
+    got = {k: [] for k in ("gm_db", "pm_deg", "w_pc", "w_gc", "gr_db")}
+    for row in loops:
+        m = L.margins(omega, -row, np.zeros_like(row), [1.0], [0.0], [0.0], TS)
+        for k in got:
+            got[k].append(m[k][0])
+    got = {k: np.array(v) for k, v in got.items()}
+    _same(got, reference_margins(omega, loops))
+    assert np.isfinite(got["pm_deg"]).any() and np.isfinite(got["gm_db"]).any()
 
 
 def test_propagate_equals_the_matrix_recursion():
@@ -169,8 +180,6 @@ def test_fused_pi_margins_equal_margins_of_the_loop_transfers():
     R, Y = L.broken_loop_response(p, 1, omega, (scn.ff, scn.kp, scn.ki), scn._Rx(p))
     kp, ki = np.geomspace(0.01, 1.0, 60), np.geomspace(0.01, 3.0, 60)[::-1].copy()
     ff = np.linspace(0.0, 0.2, 60)
-    got = pi_margin_rows(omega, R, Y, ff, kp, ki, TS, 1.0)
-    ref = reference_margins(omega, L.loop_transfer(R, Y, ff, kp, ki, omega, TS), 1.0)
-    for i, key in enumerate(("gm_db", "pm_deg", "w_pc", "w_gc", "gr_db")):
-        np.testing.assert_allclose(got[:, i], ref[key], rtol=1e-9, atol=1e-9, err_msg=key)
-    assert np.isfinite(got[:, 1]).sum() > 10
+    got = L.margins(omega, R, Y, ff, kp, ki, TS, 1.0)
+    _same(got, reference_margins(omega, loop_transfer(R, Y, ff, kp, ki, omega, TS), 1.0))
+    assert np.isfinite(got["pm_deg"]).sum() > 10
