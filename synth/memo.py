@@ -24,7 +24,8 @@ from synth.scenario import (
     DESIGN_WINDOW_S,
     Evaluation,
     Scenario,
-    rate_loop_stable,
+    stable_loops,
+    unstable_as_failed,
 )
 from synth.uncertainty import Variant
 
@@ -48,26 +49,27 @@ class Memo:
         self._responses: dict[tuple, np.ndarray] = {}
         self._loops: dict[tuple, np.ndarray] = {}  # closed-loop matrices of the simulated
         self._stable: dict[tuple, bool] = {}
-        self._variants: dict[Variant, int] = {}
+        self._variants: dict[Variant, int] = {}  # variant -> its number in the keys
+        self._numbered: list[Variant] = []
         self.simulated = 0
         #: per variant, how many pairs have failed a robust target there (the search checks
         #: the corner most likely to fail first)
         self.failures: dict[Variant, int] = defaultdict(int)
         #: samples of one design response (:meth:`Scenario.simulate`'s window and stride)
-        self.n = int(round(DESIGN_WINDOW_S / (scn.sample_time * DESIGN_STRIDE))) + 1
+        self.n = scn.samples(DESIGN_WINDOW_S, DESIGN_STRIDE)
 
     def _keys(self, v: Variant, kp, ki, betas, ib, ic) -> list[tuple]:
         """One key per pair: (variant number, kp, ki[, beta]) (numbers hash faster than
         variants)."""
-        vi = self._variants.setdefault(v, len(self._variants))
+        vi = self._variants.get(v)
+        if vi is None:
+            vi = self._variants[v] = len(self._numbered)
+            self._numbered.append(v)
         kp, ki, betas = kp.tolist(), ki.tolist(), np.asarray(betas, float).tolist()
         if self.turn:
             pairs = zip(ib.tolist(), ic.tolist(), strict=True)
             return [(vi, kp[c], ki[c], betas[b]) for b, c in pairs]
         return [(vi, kp[c], ki[c]) for c in ic.tolist()]
-
-    def _variant(self, vi: int) -> Variant:
-        return next(v for v, i in self._variants.items() if i == vi)
 
     def _missing(self, keys: list[tuple], store: dict):
         """The keys not yet in ``store``, without repeats, grouped by variant: ``[(variant,
@@ -82,7 +84,7 @@ class Memo:
             ks = list(ks)
             g = np.array(ks)[:, 1:]
             ff = g[:, 2] * self.F if self.turn else None
-            out.append((self._variant(vi), ks, g[:, 0].copy(), g[:, 1].copy(), ff))
+            out.append((self._numbered[vi], ks, g[:, 0].copy(), g[:, 1].copy(), ff))
         return out
 
     def margins(self, v: Variant, kp, ki, betas, ib, ic) -> dict[str, np.ndarray]:
@@ -129,11 +131,7 @@ class Memo:
         (from the simulated loops' matrices where the pair was simulated)."""
         keys = self._keys(v, kp, ki, betas, ib, ic)
         new = [k for k in dict.fromkeys(keys) if k not in self._stable]
-        have = [k for k in new if k in self._loops]
-        if have:
-            A = np.array([self._loops[k] for k in have])
-            st = rate_loop_stable(np.linalg.eigvals(A), self.scn.sample_time)
-            self._stable.update(zip(have, st.tolist(), strict=True))
+        self._stable_from_loops([k for k in new if k in self._loops])
         for var, ks, a, b, ff in self._missing(new, self._stable):
             st = self.scn.stable(var, a, b, ff)
             self._stable.update(zip(ks, st.tolist(), strict=True))
@@ -148,23 +146,24 @@ class Memo:
         i0 = np.zeros(1, int)
         qs = self.quantities([(v, i0, i0) for v in variants], a, b, bb)
         keys = [self._keys(v, a, b, bb, i0, i0)[0] for v in variants]
-        new = [k for k in dict.fromkeys(keys) if k not in self._stable]
-        by_size: dict[int, list[tuple]] = defaultdict(list)
-        for k in new:
-            by_size[self._loops[k].shape[0]].append(k)
-        for ks in by_size.values():
-            lam = np.linalg.eigvals(np.array([self._loops[k] for k in ks]))
-            st = rate_loop_stable(lam, self.scn.sample_time)
-            self._stable.update(zip(ks, st.tolist(), strict=True))
+        self._stable_from_loops([k for k in dict.fromkeys(keys) if k not in self._stable])
         out = []
         nan = np.full((1, 1), np.nan)
         for v, q, k in zip(variants, qs, keys, strict=True):
             mg = self.margins(v, a, b, bb, i0, i0)
             stable = np.array([[self._stable[k]]])
-            bad = ~stable | ~np.isfinite(q["peak"]).reshape(1, 1)
-            os_ = np.where(bad, np.inf, q["overshoot"].reshape(1, 1))
-            peak = np.where(bad, np.inf, q["peak"].reshape(1, 1))
+            q = {n: x.reshape(1, 1) for n, x in q.items()}
+            os_, peak = unstable_as_failed(stable, q)
             margins = [mg[n][None] for n in _MARGIN_KEYS]
-            rise, iae = q["rise"].reshape(1, 1), q["iae"].reshape(1, 1)
-            out.append(Evaluation(*margins, stable, os_, peak, rise, iae, nan, nan))
+            out.append(Evaluation(*margins, stable, os_, peak, q["rise"], q["iae"], nan, nan))
         return out
+
+    def _stable_from_loops(self, keys: list[tuple]) -> None:
+        """Stability of simulated keys from their stored closed-loop matrices, one eigenvalue
+        call per state size (the corners' delays give different sizes)."""
+        by_size: dict[int, list[tuple]] = defaultdict(list)
+        for k in keys:
+            by_size[self._loops[k].shape[0]].append(k)
+        for ks in by_size.values():
+            st = stable_loops(np.array([self._loops[k] for k in ks]), self.scn.sample_time)
+            self._stable.update(zip(ks, st.tolist(), strict=True))

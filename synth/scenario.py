@@ -196,14 +196,13 @@ class Scenario:
         betas = np.atleast_1d(np.asarray(betas, float))
         if self.ff_in_loop:
             return self._evaluate_turn(variants, kp, ki, betas, window, stride, mask)
-        ys = self.simulate([(v, kp, ki, None) for v in variants], window, stride)
+        ys, loops = self.simulate_loops([(v, kp, ki, None) for v in variants], window, stride)
         out = []
-        for v, y in zip(variants, ys, strict=True):
+        for v, y, A in zip(variants, ys, loops, strict=True):
             mg = self.loop_margins(v, kp, ki)
-            stable = self.stable(v, kp, ki)
+            stable = stable_loops(A, self.sample_time)
             q = self.step_quantities(y, betas[:, None], stride)
-            bad = ~stable[None] | ~np.isfinite(q["peak"])
-            os_, peak = np.where(bad, np.inf, q["overshoot"]), np.where(bad, np.inf, q["peak"])
+            os_, peak = unstable_as_failed(stable[None], q)
             dpk, drec = self.disturbance_quantities(y, stride)
             out.append(
                 Evaluation(
@@ -234,7 +233,8 @@ class Scenario:
             for b, s in zip(betas, sels, strict=True)
             if s.size
         ]
-        ys = iter(self.simulate(reqs, window, stride))
+        ys, loops = self.simulate_loops(reqs, window, stride)
+        ys, loops = iter(ys), iter(loops)
         out = []
         for v in variants:
             gm, pm, gr, wgc, os_, peak, rise, iae = (
@@ -250,12 +250,10 @@ class Scenario:
                 mg = self.loop_margins(v, kp[sel], ki[sel], b * F)
                 gm[ib, sel], pm[ib, sel] = mg["gm_db"], mg["pm_deg"]
                 gr[ib, sel], wgc[ib, sel] = mg["gr_db"], mg["w_gc"]
-                st = self.stable(v, kp[sel], ki[sel], b * F)
+                st = stable_loops(next(loops), self.sample_time)
                 q = self.turn_quantities(y, stride)
-                bad = ~st | ~np.isfinite(q["peak"])
                 stable[ib, sel] = st
-                os_[ib, sel] = np.where(bad, np.inf, q["overshoot"])
-                peak[ib, sel] = np.where(bad, np.inf, q["peak"])
+                os_[ib, sel], peak[ib, sel] = unstable_as_failed(st, q)
                 rise[ib, sel], iae[ib, sel] = q["rise"], q["iae"]
                 first = ~np.isfinite(dpk[sel])  # the disturbance of the first beta evaluated
                 dp, dr = self.disturbance_quantities(y, stride)
@@ -308,7 +306,7 @@ class Scenario:
     ) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """:meth:`simulate`, and each request's closed-loop matrices (nc, N, N) (for their
         eigenvalues later)."""
-        n = int(round(window / (self.sample_time * stride))) + 1
+        n = self.samples(window, stride)
         built = [
             self._build(v, np.asarray(a, float), np.asarray(b, float), f, disturbance)
             for v, a, b, f in requests
@@ -316,9 +314,13 @@ class Scenario:
         ys = _stacked_columns(built, n, stride) if built else []
         return ys, [cl.A for cl, _, _ in built]
 
+    def samples(self, window: float, stride: int) -> int:
+        """Samples of a response over ``window`` [s], one every ``stride`` controller samples."""
+        return int(round(window / (self.sample_time * stride))) + 1
+
     def stable(self, v: Variant, kp, ki, ff_loop=None) -> np.ndarray:
-        """(nc,) bool: the candidates' closed loops stable (:func:`rate_loop_stable`)."""
-        return rate_loop_stable(self.closed(v, kp, ki, ff_loop).poles, self.sample_time)
+        """(nc,) bool: the candidates' closed loops stable (:func:`stable_loops`)."""
+        return stable_loops(self.closed(v, kp, ki, ff_loop).A, self.sample_time)
 
     def _t(self, y: np.ndarray, stride: int) -> np.ndarray:
         """Sample times [s] of raw responses ``y`` (nc, n, ...)."""
@@ -379,13 +381,14 @@ class Scenario:
         cl = self.closed(v, [kp], [ki], ff_loop)
         p = cl.plant
         j, m = self.loop, p.n_inputs
-        n = int(round(window / (self.sample_time * REPORT_STRIDE))) + 1
+        n = self.samples(window, REPORT_STRIDE)
         t = np.arange(n) * self.sample_time * REPORT_STRIDE
+        pulse_on = t < self.pulse - 1e-12  # the roll pulse's samples (all for roll and pitch)
         rows = np.array([p.rate_index[j], p.surface_index(j)] + list(range(p.n_states)))
         w = np.zeros(2 * m)
         if self.ff_in_loop:  # the turn entry: a roll-rate pulse
             w[0] = self.roll_command
-            held = int(np.count_nonzero(t < self.pulse - 1e-12))
+            held = int(np.count_nonzero(pulse_on))
         else:
             w[j] = self.command
             held = n
@@ -397,7 +400,7 @@ class Scenario:
         if held < n:
             step[held:] -= y[: n - held, 0]
         Rx = self._Rx(p)[j]
-        set_point = step[:, 2:] @ Rx + np.where(t < self.pulse - 1e-12, w[j], 0.0)
+        set_point = step[:, 2:] @ Rx + np.where(pulse_on, w[j], 0.0)
         return (
             t,
             step[:, 0],
@@ -456,6 +459,19 @@ def simulate_columns(A: np.ndarray, B: np.ndarray, n: int, rows: np.ndarray, str
     return propagate(
         np.ascontiguousarray(As), np.ascontiguousarray(SB), np.asarray(rows, np.int64), int(n)
     )
+
+
+def stable_loops(A: np.ndarray, sample_time: float) -> np.ndarray:
+    """(nc,) bool: :func:`rate_loop_stable` of closed-loop matrices ``A`` (nc, N, N)."""
+    return rate_loop_stable(np.linalg.eigvals(A), sample_time)
+
+
+def unstable_as_failed(stable: np.ndarray, q: dict) -> tuple[np.ndarray, np.ndarray]:
+    """``(overshoot, peak deflection)`` of quantities ``q`` (:meth:`Scenario.step_quantities`)
+    with an unstable design, or one whose deflection is not finite, made infinite: it then
+    fails every overshoot and deflection target.  ``stable`` broadcasts against them."""
+    bad = ~np.asarray(stable, bool) | ~np.isfinite(q["peak"])
+    return np.where(bad, np.inf, q["overshoot"]), np.where(bad, np.inf, q["peak"])
 
 
 def rate_loop_stable(poles: np.ndarray, sample_time: float) -> np.ndarray:
