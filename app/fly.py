@@ -180,18 +180,17 @@ class StepMetrics:
     max_deflection_deg: float  # largest surface deflection from zero during the run
 
     def to_json(self) -> dict[str, Any]:
-        def num(x):
-            return float(x) if np.isfinite(x) else None
+        from synth.result import json_float
 
         return {
             "axis": self.axis,
             "command_deg_s": math.degrees(self.command),
-            "peak_nonlinear": num(math.degrees(self.peak_nonlinear)),
-            "peak_linear": num(math.degrees(self.peak_linear)),
-            "rise_nonlinear": num(self.rise_nonlinear),
-            "rise_linear": num(self.rise_linear),
-            "overshoot_nonlinear": num(self.overshoot_nonlinear),
-            "overshoot_linear": num(self.overshoot_linear),
+            "peak_nonlinear": json_float(math.degrees(self.peak_nonlinear)),
+            "peak_linear": json_float(math.degrees(self.peak_linear)),
+            "rise_nonlinear": json_float(self.rise_nonlinear),
+            "rise_linear": json_float(self.rise_linear),
+            "overshoot_nonlinear": json_float(self.overshoot_nonlinear),
+            "overshoot_linear": json_float(self.overshoot_linear),
             "max_deflection_deg": self.max_deflection_deg,
             "units": "peaks deg/s, rise s, overshoot %",
         }

@@ -197,13 +197,6 @@ def _init_worker() -> None:
         _WORKER_READY = True
 
 
-def _num(x: Any) -> float | None:
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
 def row_of(pipe) -> dict[str, Any]:
     """The result columns of one pipeline run.
 
@@ -222,6 +215,7 @@ def row_of(pipe) -> dict[str, Any]:
     """
     from app.compare import KEY_DERIVATIVES
     from synth.export import AP_PREFIX, PX4_PREFIX
+    from synth.result import json_float
     from synth.units import px4_to_ardupilot
 
     doc = pipe.to_json()
@@ -258,7 +252,7 @@ def row_of(pipe) -> dict[str, Any]:
         row[f"{axis}_overshoot"] = step[axis]["overshoot"]
         robust = m.get("robust") or {}
         for k in ("worst_gm_db", "worst_pm_deg", "worst_overshoot"):
-            row[f"{axis}_{k}"] = _num(robust.get(k))
+            row[f"{axis}_{k}"] = json_float(robust.get(k))
         corner = robust.get("worst_corner")
         row[f"{axis}_worst_corner"] = None if corner is None else _corner_text(corner)
     if pipe.synth is not None:  # the gains' trim airspeed (the design point)

@@ -124,8 +124,8 @@ class SynthResult:
         }
 
 
-def _num(x) -> float | None:
-    """A JSON number: inf / nan (never crossed, undefined) -> None."""
+def json_float(x) -> float | None:
+    """A JSON number: inf / nan (never crossed, undefined) and None -> None."""
     return float(x) if x is not None and np.isfinite(x) else None
 
 
@@ -160,22 +160,22 @@ def _step_json(a: AxisDesign) -> dict[str, Any]:
     disturbance and, for yaw in the turn entry, the turn's numbers."""
     out: dict[str, Any] = {
         m.model: {
-            "rise_time": _num(m.rise_time),
-            "overshoot": _num(m.overshoot),
-            "settling_time": _num(m.settling_time),
-            "peak_deflection_deg": _num(m.peak_deflection_deg),
+            "rise_time": json_float(m.rise_time),
+            "overshoot": json_float(m.overshoot),
+            "settling_time": json_float(m.settling_time),
+            "peak_deflection_deg": json_float(m.peak_deflection_deg),
             "model": m.model,
         }
         for m in (a.reduced, a.full)
     }
     out.update(dict(out["full"].items()))
     keys = ("moment_fraction", "peak_rate_deg_s", "recovery_s", "peak_deflection_deg")
-    out["disturbance"] = {k: _num(a.disturbance[k]) for k in keys if k in a.disturbance}
+    out["disturbance"] = {k: json_float(a.disturbance[k]) for k in keys if k in a.disturbance}
     c = a.coordinated
     if c:
         out["scenario"] = "coordinated_turn_entry"
         out["coordinated_turn"] = {
-            k: _num(v)
+            k: json_float(v)
             for k, v in c.items()
             if isinstance(v, float) and not k.startswith(("single_loop", "dutch_roll"))
         }
@@ -200,16 +200,18 @@ def _margins_json(a: AxisDesign) -> dict[str, Any]:
     and Dutch roll)."""
     rb = a.robust
     out: dict[str, Any] = {
-        "gain_margin_db": _num(a.gain_margin_db),
-        "phase_margin_deg": _num(a.phase_margin_deg),
+        "gain_margin_db": json_float(a.gain_margin_db),
+        "phase_margin_deg": json_float(a.phase_margin_deg),
         "reduced": {
-            "gain_margin_db": _num(a.gain_margin_reduced_db),
-            "phase_margin_deg": _num(a.phase_margin_reduced_deg),
+            "gain_margin_db": json_float(a.gain_margin_reduced_db),
+            "phase_margin_deg": json_float(a.phase_margin_reduced_deg),
         },
-        "gain_reduction_margin_db": _num(a.gain_reduction_margin_db),
+        "gain_reduction_margin_db": json_float(a.gain_reduction_margin_db),
         "stable": a.stable_full,
         "robust": {
-            k: (_num(rb[k]) if isinstance(rb[k], float) else rb[k]) for k in _ROBUST_KEYS if k in rb
+            k: (json_float(rb[k]) if isinstance(rb[k], float) else rb[k])
+            for k in _ROBUST_KEYS
+            if k in rb
         },
         "targets_met": a.targets_met,
         "target_notes": list(a.target_notes),
@@ -217,14 +219,14 @@ def _margins_json(a: AxisDesign) -> dict[str, Any]:
     c = a.coordinated
     if c:
         out["single_loop"] = {  # yaw loop alone, aileron fixed
-            "gain_margin_db": _num(c["single_loop_gain_margin_db"]),
-            "phase_margin_deg": _num(c["single_loop_phase_margin_deg"]),
+            "gain_margin_db": json_float(c["single_loop_gain_margin_db"]),
+            "phase_margin_deg": json_float(c["single_loop_phase_margin_deg"]),
         }
         out["dutch_roll"] = {
-            "zeta_open": _num(c["dutch_roll_zeta_open"]),
-            "zeta_closed": _num(c["dutch_roll_zeta_closed"]),
-            "wn_open": _num(c["dutch_roll_wn_open"]),
-            "wn_closed": _num(c["dutch_roll_wn_closed"]),
+            "zeta_open": json_float(c["dutch_roll_zeta_open"]),
+            "zeta_closed": json_float(c["dutch_roll_zeta_closed"]),
+            "wn_open": json_float(c["dutch_roll_wn_open"]),
+            "wn_closed": json_float(c["dutch_roll_wn_closed"]),
         }
     return out
 
