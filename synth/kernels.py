@@ -109,10 +109,11 @@ def _row_margins(omega, lw, loop, w_min, lm, ph, raw, out):
 
 
 @numba.njit(**_JIT)
-def pi_margin_rows(omega, R, Y, ff, kp, ki, sample_time, w_min) -> np.ndarray:
+def pi_margin_rows(omega, R, Y, which, ff, kp, ki, sample_time, w_min) -> np.ndarray:
     """The margins (K, 5) (:func:`_row_margins`) of the PI + FF loop transfers
-    ``L = -(ff R + (kp + ki Ts / (z - 1)) (R - Y))`` of candidates ``ff, kp, ki`` (K,), each
-    formed only while its row is measured (:func:`synth.loops.margins`)."""
+    ``L = -(ff R + (kp + ki Ts / (z - 1)) (R - Y))`` of candidates ``ff, kp, ki`` (K,) on the
+    broken-loop responses ``R[which], Y[which]`` (``R``, ``Y`` (V, W): one row per variant),
+    each formed only while its row is measured (:func:`synth.loops.margins`)."""
     K, W = kp.size, omega.size
     out = np.empty((K, 5))
     lw = np.log(omega)
@@ -123,8 +124,9 @@ def pi_margin_rows(omega, R, Y, ff, kp, ki, sample_time, w_min) -> np.ndarray:
     loop = np.empty(W, dtype=np.complex128)
     for r in range(K):
         kt = ki[r] * sample_time
+        v = which[r]
         for i in range(W):
-            loop[i] = -(ff[r] * R[i] + (kp[r] + kt / zm1[i]) * (R[i] - Y[i]))
+            loop[i] = -(ff[r] * R[v, i] + (kp[r] + kt / zm1[i]) * (R[v, i] - Y[v, i]))
         _row_margins(omega, lw, loop, w_min, lm, ph, raw, out[r])
     return out
 

@@ -301,8 +301,7 @@ def _search(memo: Memo, nominal, active, kp, ki, betas, targets: Targets):
         if iae[order[start]] > best * (1.0 + RISE_TIE):
             break
         sel = order[start : start + CHUNK]
-        sel = sel[memo.stable(nominal, kp, ki, betas, ib[sel], ic[sel])]
-        met = _robust_pairs(memo, active, kp, ki, betas, ib[sel], ic[sel], targets)
+        met = _robust_pairs(memo, nominal, active, kp, ki, betas, ib[sel], ic[sel], targets)
         ok[ib[sel][met], ic[sel][met]] = True
         if met.any():
             best = min(best, float(iae[sel][met].min()))
@@ -314,10 +313,14 @@ def _margins_ok(mg: dict, pm_deg: float, gm_db: float) -> np.ndarray:
     return (mg["pm_deg"] >= pm_deg) & (mg["gm_db"] >= gm_db) & (mg["gr_db"] <= -gm_db)
 
 
-def _robust_pairs(memo: Memo, active, kp, ki, betas, ib, ic, targets: Targets) -> np.ndarray:
-    """Bool over the pairs: the robust targets met on every active corner.  Corner by corner,
-    the corner that has failed most pairs so far first, and on each the margins first, then the
-    manoeuvre, then stability: a pair is dropped at its first miss."""
+def _robust_pairs(
+    memo: Memo, nominal, active, kp, ki, betas, ib, ic, targets: Targets
+) -> np.ndarray:
+    """Bool over the pairs (which meet the nominal margins and manoeuvre): the robust targets
+    met on every active corner and the loop stable on the nominal model and every active
+    corner.  Corner by corner, the corner that has failed most pairs so far first, the margins
+    then the manoeuvre: a pair is dropped at its first miss; the eigenvalues (the dearest
+    test) only of the pairs left, nominal model first."""
     met = np.ones(ib.size, bool)
     for v in sorted(active, key=lambda c: -memo.failures[c]):
         idx = np.flatnonzero(met)
@@ -327,10 +330,15 @@ def _robust_pairs(memo: Memo, active, kp, ki, betas, ib, ic, targets: Targets) -
         (q,) = memo.quantities([(v, ib[idx], ic[idx])], kp, ki, betas)
         good = (q["overshoot"] <= targets.robust_overshoot) & np.isfinite(q["peak"])
         idx = idx[good]
-        idx = idx[memo.stable(v, kp, ki, betas, ib[idx], ic[idx])]
         memo.failures[v] += int(met.sum()) - idx.size
         met[:] = False
         met[idx] = True
+        if not met.any():
+            return met
+    for v in [nominal, *active]:
+        idx = np.flatnonzero(met)
+        stable = memo.stable(v, kp, ki, betas, ib[idx], ic[idx])
+        met[idx[~stable]] = False
         if not met.any():
             break
     return met

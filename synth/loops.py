@@ -248,11 +248,12 @@ def broken_loop_response(
 
 
 def margins(
-    omega: np.ndarray, R, Y, ff, kp, ki, sample_time: float, w_min: float = 0.0
+    omega: np.ndarray, R, Y, ff, kp, ki, sample_time: float, w_min: float = 0.0, which=None
 ) -> dict[str, np.ndarray]:
     """Gain and phase margins of the PI + FF loop of each candidate ``(ff, kp, ki)`` (K,),
     broken at its controller output: ``L = -(FF R + (kp + ki Ts/(z-1)) (R - Y))`` from the
-    responses ``R, Y`` of :func:`broken_loop_response` on ``omega`` [rad/s].
+    responses ``R, Y`` of :func:`broken_loop_response` on ``omega`` [rad/s]: (W,), or (V, W)
+    (one row per variant) with ``which`` (K,) the row of each candidate.
 
     Log-linear interpolation between grid points, crossings below ``w_min`` [rad/s] ignored
     (they belong to the outer loops: the phugoid, the spiral).  Phase margin: at the gain
@@ -268,10 +269,13 @@ def margins(
     def gains(a):
         return np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), shape))
 
+    R2, Y2 = (np.atleast_2d(np.asarray(a, complex)) for a in (R, Y))
+    rows = np.zeros(shape, np.int64) if which is None else gains(which).astype(np.int64)
     m = pi_margin_rows(
         np.asarray(omega, float),
-        np.asarray(R, complex),
-        np.asarray(Y, complex),
+        np.ascontiguousarray(R2),
+        np.ascontiguousarray(Y2),
+        rows,
         gains(ff),
         gains(kp),
         gains(ki),

@@ -89,13 +89,22 @@ class Memo:
 
     def margins(self, v: Variant, kp, ki, betas, ib, ic) -> dict[str, np.ndarray]:
         """Loop margins (:meth:`Scenario.loop_margins`) of the pairs, arrays over the pairs."""
-        keys = self._keys(v, kp, ki, betas, ib, ic)
-        for var, ks, a, b, ff in self._missing(keys, self._margins):
-            mg = self.scn.loop_margins(var, a, b, ff)
+        return self.margins_many([(v, ib, ic)], kp, ki, betas)[0]
+
+    def margins_many(self, requests, kp, ki, betas) -> list[dict[str, np.ndarray]]:
+        """:meth:`margins` of pairs ``(variant, ib, ic)`` of several requests, every missing
+        one in one compiled call."""
+        keys = [self._keys(v, kp, ki, betas, ib, ic) for v, ib, ic in requests]
+        groups = self._missing([k for ks in keys for k in ks], self._margins)
+        if groups:
+            mg = self.scn.loop_margins_many([(var, a, b, ff) for var, _, a, b, ff in groups])
             vals = np.column_stack([mg[n] for n in _MARGIN_KEYS]).tolist()
-            self._margins.update(zip(ks, vals, strict=True))
-        vals = np.array([self._margins[k] for k in keys]).reshape(len(keys), 4)
-        return {n: vals[:, i] for i, n in enumerate(_MARGIN_KEYS)}
+            self._margins.update(zip([k for g in groups for k in g[1]], vals, strict=True))
+        out = []
+        for ks in keys:
+            vals = np.array([self._margins[k] for k in ks]).reshape(len(ks), 4)
+            out.append({n: vals[:, i] for i, n in enumerate(_MARGIN_KEYS)})
+        return out
 
     def quantities(
         self, requests: list[tuple[Variant, np.ndarray, np.ndarray]], kp, ki, betas
@@ -112,14 +121,17 @@ class Memo:
             self.simulated += len(ks)
             self._responses.update(zip(ks, y, strict=True))
             self._loops.update(zip(ks, A, strict=True))
-        out = []
-        for (_, ib, _), ks in zip(requests, keys, strict=True):
-            y = np.array([self._responses[k] for k in ks]).reshape(len(ks), self.n, *self._shape)
-            if self.turn:
-                out.append(self.scn.turn_quantities(y))
-            else:
-                out.append(self.scn.step_quantities(y, np.asarray(betas, float)[ib]))
-        return out
+        # every request's quantities in one vectorised call, then split
+        flat = [k for ks in keys for k in ks]
+        y = np.array([self._responses[k] for k in flat]).reshape(len(flat), self.n, *self._shape)
+        if self.turn:
+            q = self.scn.turn_quantities(y)
+        else:
+            ib = np.concatenate([np.asarray(r[1], int) for r in requests])
+            q = self.scn.step_quantities(y, np.asarray(betas, float)[ib])
+        ends = np.cumsum([len(ks) for ks in keys])[:-1]
+        parts = {n: np.split(x, ends) for n, x in q.items()}
+        return [{n: parts[n][i] for n in q} for i in range(len(keys))]
 
     @property
     def _shape(self) -> tuple[int, int]:
@@ -149,8 +161,8 @@ class Memo:
         self._stable_from_loops([k for k in dict.fromkeys(keys) if k not in self._stable])
         out = []
         nan = np.full((1, 1), np.nan)
-        for v, q, k in zip(variants, qs, keys, strict=True):
-            mg = self.margins(v, a, b, bb, i0, i0)
+        mgs = self.margins_many([(v, i0, i0) for v in variants], a, b, bb)
+        for q, k, mg in zip(qs, keys, mgs, strict=True):
             stable = np.array([[self._stable[k]]])
             q = {n: x.reshape(1, 1) for n, x in q.items()}
             os_, peak = unstable_as_failed(stable, q)

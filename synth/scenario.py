@@ -121,36 +121,61 @@ class Scenario:
         KP[:, self.loop], KI[:, self.loop] = kp, ki
         return ff, KP, KI
 
-    def loop_margins(self, v: Variant, kp, ki, ff_loop=None, omega=None):
-        """Margins of the designed loop broken at its controller output, per candidate
-        (:func:`synth.loops.margins`); ``ff_loop``: the loop's feed-forward, one value or one
-        per candidate (default :attr:`ff`)."""
+    def broken(self, v: Variant, omega=None) -> tuple[np.ndarray, np.ndarray]:
+        """The designed loop broken at its controller output on ``v``: the responses ``(R, Y)``
+        on ``omega`` [rad/s] (default :func:`synth.loops.frequency_grid`) of
+        :func:`synth.loops.broken_loop_response`, independent of the designed loop's gains
+        (cached per variant and grid)."""
         omega = _loops.frequency_grid(self.sample_time) if omega is None else omega
         key = (v, omega.size, float(omega[0]), float(omega[-1]))
         RY = self._broken.get(key)
-        if RY is None:  # independent of the designed loop's gains: once per variant
+        if RY is None:
             p = self.plant(v)
-            if len(self.ff) == 1:
+            if len(self.ff) == 1 and p.delay:
                 # a single loop's broken response is the plant's behind the loop's own delay
                 # line, z^-(1 + d): computed once without the transport delay
-                key0 = (dataclasses.replace(v, delay=0.0), *key[1:])
-                RY0 = self._broken.get(key0)
-                if RY0 is None:
-                    p0 = self.plant(key0[0])
-                    RY0 = _loops.broken_loop_response(
-                        p0, self.loop, omega, (self.ff, self.kp, self.ki), self._Rx(p0)
-                    )
-                    self._broken[key0] = RY0
+                R0, Y0 = self.broken(dataclasses.replace(v, delay=0.0), omega)
                 shift = np.exp(-1j * omega * self.sample_time * p.delay)
-                RY = (RY0[0] * shift, RY0[1] * shift)
+                RY = (R0 * shift, Y0 * shift)
             else:
                 RY = _loops.broken_loop_response(
                     p, self.loop, omega, (self.ff, self.kp, self.ki), self._Rx(p)
                 )
             self._broken[key] = RY
-        R, Y = RY
+        return RY
+
+    def loop_margins(self, v: Variant, kp, ki, ff_loop=None, omega=None):
+        """Margins of the designed loop broken at its controller output, per candidate
+        (:func:`synth.loops.margins`); ``ff_loop``: the loop's feed-forward, one value or one
+        per candidate (default :attr:`ff`)."""
+        omega = _loops.frequency_grid(self.sample_time) if omega is None else omega
+        R, Y = self.broken(v, omega)
         ff = float(self.ff[self.loop]) if ff_loop is None else ff_loop
         return _loops.margins(omega, R, Y, ff, kp, ki, self.sample_time, self.slow_crossing)
+
+    def loop_margins_many(self, requests) -> dict[str, np.ndarray]:
+        """:meth:`loop_margins` of several variants' candidates ``[(variant, kp, ki, ff_loop),
+        ...]`` in one compiled call: arrays over the requests' candidates, concatenated."""
+        omega = _loops.frequency_grid(self.sample_time)
+        RY = [self.broken(v, omega) for v, *_ in requests]
+        F = float(self.ff[self.loop])
+        n = [len(a) for _, a, _, _ in requests]
+        which = np.repeat(np.arange(len(requests)), n)
+        ff = [
+            np.broadcast_to(F if f is None else f, (k,))
+            for (*_, f), k in zip(requests, n, strict=True)
+        ]
+        return _loops.margins(
+            omega,
+            np.array([r for r, _ in RY]),
+            np.array([y for _, y in RY]),
+            np.concatenate(ff),
+            np.concatenate([a for _, a, _, _ in requests]),
+            np.concatenate([b for _, _, b, _ in requests]),
+            self.sample_time,
+            self.slow_crossing,
+            which,
+        )
 
     def closed(self, v: Variant, kp, ki, ff_loop=None) -> _loops.ClosedLoop:
         p = self.plant(v)
