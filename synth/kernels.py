@@ -57,48 +57,59 @@ def propagate(As: np.ndarray, SB: np.ndarray, rows: np.ndarray, n: int) -> np.nd
 
 
 @numba.njit(**_JIT)
-def _row_margins(omega, lw, loop, w_min, lm, ph, raw, out):
+def _row_margins(omega, lw, loop, w_min, mag, out):
     """The margins of one loop frequency response ``loop`` (W,) into ``out`` (5,): gain margin
     [dB], phase margin [deg], phase crossover [rad/s], gain crossover [rad/s], gain-reduction
-    margin [dB] (:func:`synth.loops.margins`); ``lm``, ``ph``, ``raw``: work arrays (W,)."""
+    margin [dB] (:func:`synth.loops.margins`); ``mag``: a work array (W,) (``|L|^2``).
+
+    The algorithm of the NumPy reference (unwrapped phase, crossings by sign changes, log-linear
+    interpolation), with the logarithms and phases taken only at the intervals that can hold a
+    crossing: a gain crossing changes the side of ``|L| = 1``; a -180 deg crossing of the
+    unwrapped phase needs ``Im L`` to change sign (or vanish), since two samples in the same open
+    half-plane are joined by an arc of it.  The phase of an interval is measured from its first
+    sample (the unwrapped phase less whole turns, which the crossings do not see)."""
     W = loop.size
+    for i in range(W):  # squared: the side of |L| = 1 without a square root
+        mag[i] = loop[i].real * loop[i].real + loop[i].imag * loop[i].imag
     ln10 = math.log(10.0)
-    for i in range(W):
-        z = loop[i]
-        lm[i] = math.log(max(abs(z), 1e-300))
-        raw[i] = math.atan2(z.imag, z.real)
-    # np.unwrap (period 2 pi), then degrees
-    cum = 0.0
-    ph[0] = raw[0] * (180.0 / math.pi)
-    for i in range(1, W):
-        d = raw[i] - raw[i - 1]
-        dm = (d + math.pi) % (2.0 * math.pi) - math.pi
-        if dm == -math.pi and d > 0:
-            dm = math.pi
-        corr = dm - d
-        if abs(d) < math.pi:
-            corr = 0.0
-        cum += corr
-        ph[i] = (raw[i] + cum) * (180.0 / math.pi)
+    deg = 180.0 / math.pi
     pm, wgc, best = math.inf, math.nan, math.inf
     gm, wpc, red = math.inf, math.nan, -math.inf
     for i in range(W - 1):
         if omega[i] < w_min:
             continue
-        if (math.copysign(1.0, lm[i]) < 0) != (math.copysign(1.0, lm[i + 1]) < 0):
-            f = lm[i] / (lm[i] - lm[i + 1])
-            p = ph[i] + f * (ph[i + 1] - ph[i])
+        z0, z1 = loop[i], loop[i + 1]
+        gain_x = (mag[i] < 1.0) != (mag[i + 1] < 1.0)
+        same_half = (z0.imag > 0.0 and z1.imag > 0.0) or (z0.imag < 0.0 and z1.imag < 0.0)
+        if not gain_x and same_half:
+            continue
+        r0 = math.atan2(z0.imag, z0.real)
+        r1 = math.atan2(z1.imag, z1.real)
+        d = r1 - r0
+        corr = 0.0  # np.unwrap's correction of this interval (period 2 pi)
+        if not abs(d) < math.pi:
+            dm = (d + math.pi) % (2.0 * math.pi) - math.pi
+            if dm == -math.pi and d > 0:
+                dm = math.pi
+            corr = dm - d
+        p0 = r0 * deg
+        p1 = (r1 + corr) * deg
+        l0 = math.log(max(abs(z0), 1e-300))
+        l1 = math.log(max(abs(z1), 1e-300))
+        if gain_x:
+            f = l0 / (l0 - l1)
+            p = p0 + f * (p1 - p0)
             pmv = (p + 360.0) % 360.0 - 180.0
             if abs(pmv) < best:
                 best = abs(pmv)
                 pm = pmv
                 wgc = math.exp(lw[i] + f * (lw[i + 1] - lw[i]))
-        k0 = math.floor((ph[i] + 180.0) / 360.0)
-        k1 = math.floor((ph[i + 1] + 180.0) / 360.0)
+        k0 = math.floor((p0 + 180.0) / 360.0)
+        k1 = math.floor((p1 + 180.0) / 360.0)
         if k0 != k1:
             target = 360.0 * max(k0, k1) - 180.0
-            f = (target - ph[i]) / (ph[i + 1] - ph[i])
-            g = -20.0 * (lm[i] + f * (lm[i + 1] - lm[i])) / ln10
+            f = (target - p0) / (p1 - p0)
+            g = -20.0 * (l0 + f * (l1 - l0)) / ln10
             if g >= 0.0:
                 if g < gm:
                     gm = g
@@ -117,17 +128,24 @@ def pi_margin_rows(omega, R, Y, which, ff, kp, ki, sample_time, w_min) -> np.nda
     K, W = kp.size, omega.size
     out = np.empty((K, 5))
     lw = np.log(omega)
-    lm, ph, raw = np.empty(W), np.empty(W), np.empty(W)
-    zm1 = np.empty(W, dtype=np.complex128)
+    mag = np.empty(W)
+    # per variant row: the error response D = R - Y and D / (z - 1) (the integrator's), so
+    # that a candidate's loop transfer is three complex multiply-adds per frequency
+    V = R.shape[0]
+    D = np.empty((V, W), dtype=np.complex128)
+    E = np.empty((V, W), dtype=np.complex128)
     for i in range(W):
-        zm1[i] = np.exp(1j * omega[i] * sample_time) - 1.0
+        zm1 = np.exp(1j * omega[i] * sample_time) - 1.0
+        for v in range(V):
+            D[v, i] = R[v, i] - Y[v, i]
+            E[v, i] = D[v, i] / zm1
     loop = np.empty(W, dtype=np.complex128)
     for r in range(K):
         kt = ki[r] * sample_time
         v = which[r]
         for i in range(W):
-            loop[i] = -(ff[r] * R[v, i] + (kp[r] + kt / zm1[i]) * (R[v, i] - Y[v, i]))
-        _row_margins(omega, lw, loop, w_min, lm, ph, raw, out[r])
+            loop[i] = -(ff[r] * R[v, i] + kp[r] * D[v, i] + kt * E[v, i])
+        _row_margins(omega, lw, loop, w_min, mag, out[r])
     return out
 
 

@@ -318,29 +318,26 @@ def _robust_pairs(
 ) -> np.ndarray:
     """Bool over the pairs (which meet the nominal margins and manoeuvre): the robust targets
     met on every active corner and the loop stable on the nominal model and every active
-    corner.  Corner by corner, the corner that has failed most pairs so far first, the margins
-    then the manoeuvre: a pair is dropped at its first miss; the eigenvalues (the dearest
-    test) only of the pairs left, nominal model first."""
+    corner.  Cheapest test first, each over every active corner in one batch: the margins,
+    then the manoeuvre of the pairs with every margin met, then the eigenvalues (the dearest
+    test) of the pairs left."""
     met = np.ones(ib.size, bool)
-    for v in sorted(active, key=lambda c: -memo.failures[c]):
+    if active:
+        mgs = memo.margins_many([(v, ib, ic) for v in active], kp, ki, betas)
+        for mg in mgs:
+            met &= _margins_ok(mg, targets.robust_pm_deg, targets.robust_gm_db)
         idx = np.flatnonzero(met)
-        mg = memo.margins(v, kp, ki, betas, ib[idx], ic[idx])
-        good = _margins_ok(mg, targets.robust_pm_deg, targets.robust_gm_db)
-        idx = idx[good]
-        (q,) = memo.quantities([(v, ib[idx], ic[idx])], kp, ki, betas)
-        good = (q["overshoot"] <= targets.robust_overshoot) & np.isfinite(q["peak"])
-        idx = idx[good]
-        memo.failures[v] += int(met.sum()) - idx.size
-        met[:] = False
-        met[idx] = True
-        if not met.any():
-            return met
-    for v in [nominal, *active]:
-        idx = np.flatnonzero(met)
-        stable = memo.stable(v, kp, ki, betas, ib[idx], ic[idx])
-        met[idx[~stable]] = False
-        if not met.any():
-            break
+        if idx.size:
+            qs = memo.quantities([(v, ib[idx], ic[idx]) for v in active], kp, ki, betas)
+            for q in qs:
+                good = (q["overshoot"] <= targets.robust_overshoot) & np.isfinite(q["peak"])
+                met[idx[~good]] = False
+    idx = np.flatnonzero(met)
+    if idx.size:
+        for st in memo.stable_many(
+            [(v, ib[idx], ic[idx]) for v in [nominal, *active]], kp, ki, betas
+        ):
+            met[idx[~st]] = False
     return met
 
 

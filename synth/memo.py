@@ -141,13 +141,18 @@ class Memo:
     def stable(self, v: Variant, kp, ki, betas, ib, ic) -> np.ndarray:
         """Closed-loop stability (:meth:`Scenario.stable`) of the pairs, bool over the pairs
         (from the simulated loops' matrices where the pair was simulated)."""
-        keys = self._keys(v, kp, ki, betas, ib, ic)
-        new = [k for k in dict.fromkeys(keys) if k not in self._stable]
+        return self.stable_many([(v, ib, ic)], kp, ki, betas)[0]
+
+    def stable_many(self, requests, kp, ki, betas) -> list[np.ndarray]:
+        """:meth:`stable` of pairs ``(variant, ib, ic)`` of several requests, the simulated
+        ones' eigenvalues in one call per state size."""
+        keys = [self._keys(v, kp, ki, betas, ib, ic) for v, ib, ic in requests]
+        new = [k for k in dict.fromkeys(k for ks in keys for k in ks) if k not in self._stable]
         self._stable_from_loops([k for k in new if k in self._loops])
         for var, ks, a, b, ff in self._missing(new, self._stable):
             st = self.scn.stable(var, a, b, ff)
             self._stable.update(zip(ks, st.tolist(), strict=True))
-        return np.array([self._stable[k] for k in keys], bool)
+        return [np.array([self._stable[k] for k in ks], bool) for ks in keys]
 
     def evaluations(self, variants: list[Variant], kp: float, ki: float, beta: float):
         """One design on each of ``variants`` as :class:`synth.scenario.Evaluation` s of shape
