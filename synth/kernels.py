@@ -14,7 +14,13 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["propagate", "pi_margin_rows", "hessenberg", "hessenberg_responses"]
+__all__ = [
+    "propagate",
+    "pi_margin_rows",
+    "hessenberg",
+    "hessenberg_responses",
+    "hessenberg_responses_stack",
+]
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
 
@@ -246,3 +252,18 @@ def hessenberg(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         for i in range(c + 2, k):
             H[i, c] = 0.0
     return H, Q
+
+
+@numba.njit(**_JIT)
+def hessenberg_responses_stack(A: np.ndarray, g: np.ndarray, C: np.ndarray, z: np.ndarray):
+    """``C (z I - A_v)^-1 g_v`` of each of a stack ``A`` (V, k, k), ``g`` (V, k): (V, len(z),
+    len(C)) complex; per matrix its Hessenberg form ``A = Q H Q^T`` (:func:`hessenberg`) and
+    :func:`hessenberg_responses` of ``(H, Q^T g, C Q)``."""
+    V = A.shape[0]
+    out = np.empty((V, z.size, C.shape[0]), dtype=np.complex128)
+    for v in range(V):
+        H, Q = hessenberg(np.ascontiguousarray(A[v]))
+        b = (Q.T @ np.ascontiguousarray(g[v])).astype(np.complex128)
+        CQ = (C @ Q).astype(np.complex128)
+        out[v] = hessenberg_responses(H.astype(np.complex128), b, CQ, z)
+    return out

@@ -183,6 +183,7 @@ def design(
     steady-state gain ``ff``.  The search asks ``targets.tightened()`` first; where nothing
     meets those, the checked targets themselves (no headroom), and only then the least-bad."""
     memo = Memo(scn)  # the responses do not depend on the targets: both searches share them
+    scn.prepare([nominal, *corners])
     d = _design(memo, nominal, corners, targets.tightened(), betas, kp_grid, ki_grid)
     if not d.met:
         d = _design(memo, nominal, corners, targets, betas, kp_grid, ki_grid)
@@ -267,6 +268,9 @@ _FIELDS = ("control_power", "damping", "static_stability", "servo_tau", "delay")
 
 #: Candidate pairs checked on the active corners per batch, in order of nominal tracking IAE.
 CHUNK = 24
+#: ... and, of those meeting every other target, checked for stability per batch until the
+#: first stable one (then exactly the pairs within :data:`RISE_TIE` of it).
+STABLE_CHUNK = 4
 
 
 def _search(memo: Memo, nominal, active, kp, ki, betas, targets: Targets):
@@ -274,9 +278,10 @@ def _search(memo: Memo, nominal, active, kp, ki, betas, targets: Targets):
     nominal targets and the robust ones on every active corner, or None.
 
     Lazily, cheapest test first: nominal margins, then the nominal manoeuvre; the survivors
-    in order of their tracking IAE are then checked for nominal stability and on the active
-    corners (margins, manoeuvre, stability), a batch at a time, until the first that meets
-    every target is found and every pair within :data:`RISE_TIE` of its IAE has been checked.
+    in order of their tracking IAE are then checked on the active corners (margins, then
+    manoeuvre), a batch at a time, and those left for stability (nominal and active corners'
+    eigenvalues) in IAE order, until the first that meets every target is found and every pair
+    within :data:`RISE_TIE` of its IAE has been checked.
     Pairs beyond that can neither be the pick nor tie with it, so the pick equals that of
     checking every pair."""
     scn = memo.scn
@@ -301,10 +306,24 @@ def _search(memo: Memo, nominal, active, kp, ki, betas, targets: Targets):
         if iae[order[start]] > best * (1.0 + RISE_TIE):
             break
         sel = order[start : start + CHUNK]
-        met = _robust_pairs(memo, nominal, active, kp, ki, betas, ib[sel], ic[sel], targets)
-        ok[ib[sel][met], ic[sel][met]] = True
-        if met.any():
-            best = min(best, float(iae[sel][met].min()))
+        sel = sel[_robust_pairs(memo, active, kp, ki, betas, ib[sel], ic[sel], targets)]
+        # stability, the dearest test, in IAE order and only as far as the pick and its ties
+        variants, i = [nominal, *active], 0
+        while i < sel.size:
+            if math.isfinite(best):
+                end = int(np.searchsorted(iae[sel], best * (1.0 + RISE_TIE), side="right"))
+                if end <= i:
+                    break
+            else:
+                end = i + STABLE_CHUNK
+            part = sel[i:end]
+            st = np.logical_and.reduce(
+                memo.stable_many([(v, ib[part], ic[part]) for v in variants], kp, ki, betas)
+            )
+            ok[ib[part][st], ic[part][st]] = True
+            if st.any():
+                best = min(best, float(iae[part][st].min()))
+            i += part.size
     return _pick(ok, rise, ki)
 
 
@@ -313,14 +332,11 @@ def _margins_ok(mg: dict, pm_deg: float, gm_db: float) -> np.ndarray:
     return (mg["pm_deg"] >= pm_deg) & (mg["gm_db"] >= gm_db) & (mg["gr_db"] <= -gm_db)
 
 
-def _robust_pairs(
-    memo: Memo, nominal, active, kp, ki, betas, ib, ic, targets: Targets
-) -> np.ndarray:
-    """Bool over the pairs (which meet the nominal margins and manoeuvre): the robust targets
-    met on every active corner and the loop stable on the nominal model and every active
-    corner.  Cheapest test first, each over every active corner in one batch: the margins,
-    then the manoeuvre of the pairs with every margin met, then the eigenvalues (the dearest
-    test) of the pairs left."""
+def _robust_pairs(memo: Memo, active, kp, ki, betas, ib, ic, targets: Targets) -> np.ndarray:
+    """Bool over the pairs (which meet the nominal margins and manoeuvre): the robust margins
+    and manoeuvre targets met on every active corner (stability is the caller's).  Cheapest
+    test first, each over every active corner in one batch: the margins, then the manoeuvre of
+    the pairs with every margin met."""
     met = np.ones(ib.size, bool)
     if active:
         mgs = memo.margins_many([(v, ib, ic) for v in active], kp, ki, betas)
@@ -332,12 +348,6 @@ def _robust_pairs(
             for q in qs:
                 good = (q["overshoot"] <= targets.robust_overshoot) & np.isfinite(q["peak"])
                 met[idx[~good]] = False
-    idx = np.flatnonzero(met)
-    if idx.size:
-        for st in memo.stable_many(
-            [(v, ib[idx], ic[idx]) for v in [nominal, *active]], kp, ki, betas
-        ):
-            met[idx[~st]] = False
     return met
 
 

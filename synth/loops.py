@@ -31,14 +31,17 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from synth.kernels import hessenberg, hessenberg_responses, pi_margin_rows
+from synth.kernels import hessenberg_responses_stack, pi_margin_rows
 
 __all__ = [
     "Airframe",
     "DiscretePlant",
     "discretize",
+    "discretize_many",
     "closed_loop",
+    "closed_loop_stack",
     "broken_loop_response",
+    "broken_loop_responses",
     "margins",
     "frequency_grid",
     "delay_samples",
@@ -119,25 +122,35 @@ def discretize(airframe: Airframe, tau: float, sample_time: float, delay: float)
     ``tau = 0`` is an ideal servo (the surface follows the command within the sample).
     """
     A, B = np.asarray(airframe.A, float), np.asarray(airframe.B, float)
-    n, m = B.shape
-    if tau > 0:
-        Aa = np.zeros((n + m, n + m))
-        Aa[:n, :n], Aa[:n, n:], Aa[n:, n:] = A, B, -np.eye(m) / tau
-        Ba = np.vstack([np.zeros((n, m)), np.eye(m) / tau])
-    else:  # surface = command: keep a servo "state" that equals the held command
-        Aa = np.zeros((n + m, n + m))
-        Aa[:n, :n], Aa[:n, n:] = A, B
-        Ba = np.zeros((n + m, m))
-    M = np.zeros((n + 2 * m, n + 2 * m))
-    M[: n + m, : n + m], M[: n + m, n + m :] = Aa * sample_time, Ba * sample_time
-    E = scipy.linalg.expm(M)
-    Phi, Gamma = E[: n + m, : n + m], E[: n + m, n + m :]
-    if tau <= 0:  # servo state = last applied command
-        Phi[n:, n:] = 0.0
-        Gamma[n:, :] = np.eye(m)
-    return DiscretePlant(
-        Phi, Gamma, n, tuple(airframe.rate_index), sample_time, delay_samples(delay, sample_time)
-    )
+    (p,) = discretize_many(A[None], B[None], [tau], airframe.rate_index, sample_time, [delay])
+    return p
+
+
+def discretize_many(
+    A: np.ndarray, B: np.ndarray, taus, rate_index, sample_time: float, delays
+) -> list[DiscretePlant]:
+    """:func:`discretize` of a stack of airframes ``A`` (V, n, n), ``B`` (V, n, m) behind servos
+    of ``taus`` [s] with transport delays ``delays`` [s] (each (V,)): one batched matrix
+    exponential (SciPy's, slice by slice, so equal to :func:`discretize` of each)."""
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    V, n, m = B.shape
+    M = np.zeros((V, n + 2 * m, n + 2 * m))
+    for i, tau in enumerate(taus):
+        M[i, :n, :n], M[i, :n, n : n + m] = A[i], B[i]
+        if tau > 0:
+            M[i, n : n + m, n : n + m] = -np.eye(m) / tau
+            M[i, n : n + m, n + m :] = np.eye(m) / tau
+        # else: surface = command: keep a servo "state" that equals the held command
+    E = scipy.linalg.expm(M * sample_time)
+    out = []
+    for i, tau in enumerate(taus):
+        Phi, Gamma = E[i, : n + m, : n + m].copy(), E[i, : n + m, n + m :].copy()
+        if tau <= 0:  # servo state = last applied command
+            Phi[n:, n:] = 0.0
+            Gamma[n:, :] = np.eye(m)
+        d = delay_samples(delays[i], sample_time)
+        out.append(DiscretePlant(Phi, Gamma, n, tuple(rate_index), sample_time, d))
+    return out
 
 
 @dataclass(frozen=True)
@@ -176,15 +189,37 @@ def closed_loop(
     ``Rx`` (m, n_states): the set-point's dependence on the plant state (None: set-points are the
     external commands only).  Loop ``j`` drives input ``j`` from the rate ``rate_index[j]``.
     """
+    kp = np.atleast_2d(np.asarray(kp, float))
+    A, B = closed_loop_stack([plant], np.zeros(kp.shape[0], np.int64), ff, kp, ki, Rx)
+    return ClosedLoop(A, B, plant)
+
+
+def closed_loop_stack(
+    plants: list[DiscretePlant],
+    which: np.ndarray,
+    ff: np.ndarray,
+    kp: np.ndarray,
+    ki: np.ndarray,
+    Rx: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`closed_loop` of candidates on several plants of one layout (same states, inputs,
+    delay): candidate ``c`` (gains rows of (nc, m)) on ``plants[which[c]]``; the matrices
+    ``(A, B)`` (nc, N, N), (nc, N, 2 m)."""
     ff, kp, ki = (np.atleast_2d(np.asarray(a, float)) for a in (ff, kp, ki))
     nc, m = kp.shape
+    plant = plants[0]
     ns, L, N = _layout(plant)
     Rx = np.zeros((m, ns)) if Rx is None else np.asarray(Rx, float)
-    A0, B0, Cy = plant.open_structure
-    A = np.empty((nc, N, N))
-    A[:] = A0
-    B = np.empty((nc, N, 2 * m))
-    B[:] = B0
+    _, _, Cy = plant.open_structure
+    if len(plants) == 1:
+        A0, B0 = plant.open_structure[:2]
+        A = np.empty((nc, N, N))
+        A[:] = A0
+        B = np.empty((nc, N, 2 * m))
+        B[:] = B0
+    else:
+        A = np.stack([p.open_structure[0] for p in plants])[which]
+        B = np.stack([p.open_structure[1] for p in plants])[which]
     for j in range(m):
         d0, integ = ns + j * L, ns + m * L + j
         # c_j = FF r + kp (r - y) + ki I,  r = Rx x + w
@@ -192,7 +227,7 @@ def closed_loop(
         A[:, d0, integ] = ki[:, j]
         B[:, d0, j] = ff[:, j] + kp[:, j]
         A[:, integ, :ns] = plant.sample_time * (Rx[j] - Cy[j])
-    return ClosedLoop(A, B, plant)
+    return A, B
 
 
 @functools.lru_cache(maxsize=16)
@@ -219,11 +254,26 @@ def broken_loop_response(
     loop transfer is ``L = -(FF R + (kp + ki Ts/(z-1)) (R - Y))`` (:func:`margins`); ``R``
     and ``Y`` do not depend on loop ``j``'s gains, so the design evaluates them once per plant.
     """
+    R, Y = broken_loop_responses([plant], j, omega, others, Rx)
+    return R[0], Y[0]
+
+
+def broken_loop_responses(
+    plants: list[DiscretePlant],
+    j: int,
+    omega: np.ndarray,
+    others: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    Rx: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`broken_loop_response` of several plants of one layout: ``(R, Y)`` (V, len(omega)),
+    one compiled call for all (:func:`synth.kernels.hessenberg_responses_stack`)."""
+    plant = plants[0]
     m = plant.n_inputs
     ff, kp, ki = (np.zeros(m) if others is None else np.asarray(o, float) for o in others)
     ff, kp, ki = ff.copy(), kp.copy(), ki.copy()
     ff[j] = kp[j] = ki[j] = 0.0
-    cl = closed_loop(plant, ff[None], kp[None], ki[None], Rx)
+    V = len(plants)
+    A, _ = closed_loop_stack(plants, np.arange(V), ff[None], kp[None], ki[None], Rx)
     ns, L, N = _layout(plant)
     d0 = ns + j * L
     # Broken, loop j's delay line is a pure delay z^-L from the break to its servo input (its
@@ -231,20 +281,17 @@ def broken_loop_response(
     # (plant and the other loops), driven through the oldest slot's column.
     own = set(range(d0, d0 + L)) | {ns + m * L + j}
     rest = np.array([i for i in range(N) if i not in own])
-    A = cl.A[0][np.ix_(rest, rest)]
-    g = cl.A[0][rest, d0 + L - 1]
+    Ar = np.ascontiguousarray(A[:, rest[:, None], rest[None, :]])
+    g = np.ascontiguousarray(A[:, rest, d0 + L - 1])
     Rx_ = np.zeros((m, ns)) if Rx is None else np.asarray(Rx, float)
     C = np.zeros((2, rest.size))  # outputs: the set-point and the rate (plant states first)
     C[0, :ns] = Rx_[j]
     C[1, plant.rate_index[j]] = 1.0
-    # Hessenberg form once, then O(k^2) per frequency (synth.kernels.hessenberg_responses)
-    H, Q = hessenberg(np.ascontiguousarray(A))
+    # Hessenberg form once per plant, then O(k^2) per frequency
     z = np.exp(1j * omega * plant.sample_time)
-    out = hessenberg_responses(
-        H.astype(complex), (Q.T @ g).astype(complex), (C @ Q).astype(complex), z
-    )
-    out = out * (z**-L)[:, None]
-    return out[:, 0], out[:, 1]
+    out = hessenberg_responses_stack(Ar, g, C, z)  # (V, len(z), 2)
+    out = out * (z**-L)[None, :, None]
+    return out[:, :, 0], out[:, :, 1]
 
 
 def margins(

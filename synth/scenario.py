@@ -105,6 +105,44 @@ class Scenario:
             self._plants[v] = p
         return p
 
+    def prepare(self, variants) -> None:
+        """Sample every variant's plant (one batched matrix exponential) and find its broken-loop
+        response (one compiled call per state size) ahead of the search, which then asks for
+        them one variant at a time."""
+        new = list(dict.fromkeys(dataclasses.replace(v, delay=0.0) for v in variants))
+        new = [v for v in new if v not in self._plants]
+        if new:
+            AB = [v.apply(self.A, self.B, self.model) for v in new]
+            plants = _loops.discretize_many(
+                np.array([a for a, _ in AB]),
+                np.array([b for _, b in AB]),
+                [v.servo_tau for v in new],
+                self.rate_index,
+                self.sample_time,
+                [0.0] * len(new),
+            )
+            self._plants.update(zip(new, plants, strict=True))
+        omega = _loops.frequency_grid(self.sample_time)
+        key = (omega.size, float(omega[0]), float(omega[-1]))
+        # a single loop's delay corners come from the undelayed response (broken())
+        need = [
+            v
+            for v in dict.fromkeys(
+                dataclasses.replace(v, delay=0.0) if len(self.ff) == 1 else v for v in variants
+            )
+            if (v, *key) not in self._broken
+        ]
+        by_delay: dict[int, list[Variant]] = {}
+        for v in need:
+            by_delay.setdefault(self.plant(v).delay, []).append(v)
+        for vs in by_delay.values():
+            plants = [self.plant(v) for v in vs]
+            R, Y = _loops.broken_loop_responses(
+                plants, self.loop, omega, (self.ff, self.kp, self.ki), self._Rx(plants[0])
+            )
+            for i, v in enumerate(vs):
+                self._broken[(v, *key)] = (R[i], Y[i])
+
     def _Rx(self, p: _loops.DiscretePlant) -> np.ndarray:
         R = np.zeros((p.n_inputs, p.n_states))
         R[:, : self.A.shape[0]] = self.Rx
@@ -219,6 +257,7 @@ class Scenario:
         peak deflection."""
         kp, ki = np.atleast_1d(np.asarray(kp, float)), np.atleast_1d(np.asarray(ki, float))
         betas = np.atleast_1d(np.asarray(betas, float))
+        self.prepare(variants)
         if self.ff_in_loop:
             return self._evaluate_turn(variants, kp, ki, betas, window, stride, mask)
         ys, loops = self.simulate_loops([(v, kp, ki, None) for v in variants], window, stride)
@@ -288,32 +327,34 @@ class Scenario:
 
     # -- the pieces of an evaluation, for the search to compute only what it needs ----------
 
-    def _build(self, v: Variant, kp, ki, ff_loop, disturbance: bool = True):
-        """The design simulation of candidates on ``v``: ``(closed loop, input columns (nc, N,
-        q), output rows)``.  Roll and pitch (``ff_loop`` None): columns FF part, feedback part,
+    def _build(self, plants, which, kp, ki, ff_loop, disturbance: bool = True):
+        """The design simulation of candidates on plants of one layout (candidate ``c`` on
+        ``plants[which[c]]``): ``(closed-loop matrices (nc, N, N), input columns (nc, N, q),
+        output rows)``.  Roll and pitch (``ff_loop`` None): columns FF part, feedback part,
         disturbance -- the command enters as ``(FF + kp)`` at the command slot and ``Ts`` at the
         integrator, so the response to any FF is one linear combination of the first two;
         rows: rate, surface.  Yaw: the roll-rate command column and the disturbance; rows:
         yaw rate, rudder, bank.  ``disturbance=False``: without the disturbance column (the
         search does not use it)."""
         j = self.loop
+        p = plants[0]
+        A, B = _loops.closed_loop_stack(
+            plants, which, *self.gains(kp, ki, ff_loop if self.ff_in_loop else None), self._Rx(p)
+        )
         if self.ff_in_loop:
-            cl = self.closed(v, kp, ki, ff_loop)
-            p = cl.plant
-            dist = DISTURBANCE_FRACTION * self.limit * cl.B[:, :, p.n_inputs + j]
+            dist = DISTURBANCE_FRACTION * self.limit * B[:, :, p.n_inputs + j]
             rows = np.array([p.rate_index[j], p.surface_index(j), 3])
-            cols = [cl.B[:, :, 0], dist] if disturbance else [cl.B[:, :, 0]]
-            return cl, np.stack(cols, axis=-1), rows
-        cl = self.closed(v, kp, ki)
-        p = cl.plant
+            cols = [B[:, :, 0], dist] if disturbance else [B[:, :, 0]]
+            return A, np.stack(cols, axis=-1), rows
         ns, L, N = _loops._layout(p)
         d0, integ = ns + j * L, ns + p.n_inputs * L + j
         Bu = np.zeros((len(kp), N, 3 if disturbance else 2))
         Bu[:, d0, 0] = 1.0
         Bu[:, d0, 1], Bu[:, integ, 1] = kp, self.sample_time
         if disturbance:
-            Bu[:, :ns, 2] = DISTURBANCE_FRACTION * self.limit * p.Gamma[:, j]
-        return cl, Bu, np.array([p.rate_index[j], p.surface_index(j)])
+            Gamma = np.stack([q.Gamma[:, j] for q in plants])[which]
+            Bu[:, :ns, 2] = DISTURBANCE_FRACTION * self.limit * Gamma
+        return A, Bu, np.array([p.rate_index[j], p.surface_index(j)])
 
     def simulate(
         self, requests, window: float = DESIGN_WINDOW_S, stride: int = DESIGN_STRIDE
@@ -330,14 +371,35 @@ class Scenario:
         disturbance: bool = True,
     ) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """:meth:`simulate`, and each request's closed-loop matrices (nc, N, N) (for their
-        eigenvalues later)."""
+        eigenvalues later).  Requests whose plants share a layout (the delay sets the state
+        count) are built and simulated as one stack."""
         n = self.samples(window, stride)
-        built = [
-            self._build(v, np.asarray(a, float), np.asarray(b, float), f, disturbance)
-            for v, a, b, f in requests
-        ]
-        ys = _stacked_columns(built, n, stride) if built else []
-        return ys, [cl.A for cl, _, _ in built]
+        ys: list = [None] * len(requests)
+        loops: list = [None] * len(requests)
+        groups: dict[int, list[int]] = {}
+        for i, (v, *_) in enumerate(requests):
+            groups.setdefault(self.plant(v).delay, []).append(i)
+        for idx in groups.values():
+            plants = [self.plant(requests[i][0]) for i in idx]
+            sizes = [len(requests[i][1]) for i in idx]
+            which = np.repeat(np.arange(len(idx)), sizes)
+            kp = np.concatenate([np.asarray(requests[i][1], float) for i in idx])
+            ki = np.concatenate([np.asarray(requests[i][2], float) for i in idx])
+            ff = None
+            if self.ff_in_loop:
+                F = float(self.ff[self.loop])
+                ff = np.concatenate(
+                    [
+                        np.broadcast_to(F if requests[i][3] is None else requests[i][3], (k,))
+                        for i, k in zip(idx, sizes, strict=True)
+                    ]
+                )
+            A, Bu, rows = self._build(plants, which, kp, ki, ff, disturbance)
+            y = simulate_columns(A, Bu, n, rows, stride)
+            ends = np.cumsum(sizes)[:-1]
+            for i, yi, Ai in zip(idx, np.split(y, ends), np.split(A, ends), strict=True):
+                ys[i], loops[i] = yi, Ai
+        return ys, loops
 
     def samples(self, window: float, stride: int) -> int:
         """Samples of a response over ``window`` [s], one every ``stride`` controller samples."""
@@ -448,31 +510,6 @@ def _strided(A: np.ndarray, stride: int) -> tuple[np.ndarray, np.ndarray]:
         S = S + As
         As = As @ A
     return As, S
-
-
-def _stacked_columns(built, n: int, stride: int) -> list[np.ndarray]:
-    """:func:`simulate_columns` of several closed loops ``(cl, B, rows)``: loops with the same
-    state size are stacked into one batch (one time loop for many variants)."""
-    out: list[np.ndarray | None] = [None] * len(built)
-    groups: dict[tuple[int, int], list[int]] = {}
-    for i, (cl, _, rows) in enumerate(built):
-        groups.setdefault((cl.A.shape[1], len(rows)), []).append(i)
-    for idx in groups.values():
-        A = np.concatenate([built[i][0].A for i in idx])
-        B = np.concatenate([built[i][1] for i in idx])
-        rows = built[idx[0]][2]
-        same = all(np.array_equal(built[i][2], rows) for i in idx)
-        if not same:  # different output rows: simulate separately
-            for i in idx:
-                out[i] = simulate_columns(built[i][0].A, built[i][1], n, built[i][2], stride)
-            continue
-        y = simulate_columns(A, B, n, rows, stride)
-        k = 0
-        for i in idx:
-            c = built[i][0].A.shape[0]
-            out[i] = y[k : k + c]
-            k += c
-    return out  # type: ignore[return-value]
 
 
 def simulate_columns(A: np.ndarray, B: np.ndarray, n: int, rows: np.ndarray, stride: int = 1):
