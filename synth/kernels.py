@@ -20,6 +20,8 @@ __all__ = [
     "hessenberg",
     "hessenberg_responses",
     "hessenberg_responses_stack",
+    "step_quantity_rows",
+    "turn_quantity_rows",
 ]
 
 _JIT = {"cache": True, "nogil": True, "fastmath": False, "error_model": "numpy"}
@@ -266,4 +268,95 @@ def hessenberg_responses_stack(A: np.ndarray, g: np.ndarray, C: np.ndarray, z: n
         b = (Q.T @ np.ascontiguousarray(g[v])).astype(np.complex128)
         CQ = (C @ Q).astype(np.complex128)
         out[v] = hessenberg_responses(H.astype(np.complex128), b, CQ, z)
+    return out
+
+
+@numba.njit(**_JIT)
+def _rise(t, rel) -> float:
+    """10-90 % rise time [s] of a response relative to its target (first samples at or above
+    each level; inf if 90 % is never reached)."""
+    i10, i90 = -1, -1
+    for k in range(rel.size):
+        if i10 < 0 and rel[k] >= 0.1:
+            i10 = k
+        if rel[k] >= 0.9:
+            i90 = k
+            break
+    if i90 < 0:
+        return math.inf
+    return t[i90] - t[max(i10, 0)]
+
+
+@numba.njit(**_JIT)
+def step_quantity_rows(y, which, bF, cmd, t) -> np.ndarray:
+    """Rate-step quantities (K, 4) -- overshoot [%], peak deflection [rad], 10-90 % rise [s],
+    IAE [s] -- of pairs ``k``: response ``y[which[k]]`` ((nc, n, 2, 2): columns FF part and
+    feedback part, rows rate and surface) with the feed-forward ``bF[k]`` [rad per rad/s]
+    (:meth:`synth.scenario.Scenario.step_quantities`; NaN as NumPy's: the overshoot ignores
+    NaN samples, the peak and the IAE do not)."""
+    K, n = which.size, t.size
+    out = np.empty((K, 4))
+    rate = np.empty(n)
+    rel = np.empty(n)
+    dt = t[1] - t[0]
+    for r in range(K):
+        c, b = which[r], bF[r]
+        top, have, peak, err = -math.inf, False, 0.0, 0.0
+        for k in range(n):
+            rate[k] = (b * y[c, k, 0, 0] + y[c, k, 1, 0]) * cmd
+            surf = abs((b * y[c, k, 0, 1] + y[c, k, 1, 1]) * cmd)
+            rel[k] = rate[k] / cmd if cmd != 0 else math.nan
+            if rel[k] == rel[k]:
+                have = True
+                top = max(top, rel[k])
+            peak = surf if surf != surf or surf > peak or k == 0 else peak
+            err += abs(cmd - rate[k])
+        out[r, 0] = max(top - 1.0, 0.0) * 100.0 if have else math.nan
+        out[r, 1] = peak
+        out[r, 2] = _rise(t, rel)
+        out[r, 3] = err * dt / abs(cmd)
+    return out
+
+
+@numba.njit(**_JIT)
+def turn_quantity_rows(y3, roll_command, shift, turn_gain, t) -> np.ndarray:
+    """Turn-entry quantities (K, 4) as :func:`step_quantity_rows` of raw responses ``y3`` (K,
+    n, 1, 3) (rows yaw rate, rudder, bank) to a roll-rate step: the pulse's response is the
+    step's less the step's ``shift`` samples later; the target the final turn rate
+    ``turn_gain * phi[-1]``, the overshoot above the highest set-point given
+    (:func:`synth.scenario.turn_overshoot`) (:meth:`synth.scenario.Scenario.turn_quantities`)."""
+    K, n = y3.shape[0], t.size
+    out = np.empty((K, 4))
+    r = np.empty(n)
+    sp = np.empty(n)
+    rel = np.empty(n)
+    dt = t[1] - t[0]
+    for c in range(K):
+        peak = 0.0
+        for k in range(n):
+            a = y3[c, k, 0, 0] * roll_command
+            u = y3[c, k, 0, 1] * roll_command
+            f = y3[c, k, 0, 2] * roll_command
+            if k >= shift:
+                a -= y3[c, k - shift, 0, 0] * roll_command
+                u -= y3[c, k - shift, 0, 1] * roll_command
+                f -= y3[c, k - shift, 0, 2] * roll_command
+            r[k] = a
+            sp[k] = turn_gain * f
+            u = abs(u)
+            peak = u if u != u or u > peak or k == 0 else peak
+        target = sp[n - 1]
+        tgt = target if target != 0 else math.nan
+        rmax, spmax, err = r[0], sp[0], 0.0
+        for k in range(n):
+            rel[k] = r[k] / tgt
+            rmax = r[k] if r[k] != r[k] or r[k] > rmax else rmax
+            spmax = sp[k] if sp[k] != sp[k] or sp[k] > spmax else spmax
+            err += abs(sp[k] - r[k])
+        out[c, 0] = max(0.0, (rmax - spmax) / abs(tgt)) * 100.0
+        if (rmax - spmax) / abs(tgt) != (rmax - spmax) / abs(tgt):
+            out[c, 0] = math.nan
+        out[c, 1] = peak
+        out[c, 2] = _rise(t, rel)
+        out[c, 3] = err * dt / abs(tgt)
     return out

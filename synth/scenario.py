@@ -27,7 +27,7 @@ import numpy as np
 
 from geometry.conventions import G0
 from synth import loops as _loops
-from synth.kernels import propagate
+from synth.kernels import propagate, step_quantity_rows, turn_quantity_rows
 from synth.plants import _control_sign
 from synth.uncertainty import Variant
 
@@ -39,6 +39,8 @@ SLOW_DOUBLING_S = 5.0
 #: Loop crossings below this multiple of the phugoid frequency estimate ``sqrt(2) g / V`` are not
 #: rate-loop margins: the pitch-attitude / TECS loops hold the phugoid and the spiral.
 SLOW_CROSSING_FACTOR = 1.5
+#: The manoeuvre quantities of a response, in the kernels' column order.
+_QUANTITIES = ("overshoot", "peak", "rise", "iae")
 #: Step and disturbance windows [s] for the design search and for the reported responses.
 DESIGN_WINDOW_S = 2.0
 REPORT_WINDOW_S = 5.0
@@ -419,32 +421,33 @@ class Scenario:
         """Step quantities (roll, pitch) of raw responses ``y`` (nc, n, 3, 2) for feed-forward
         fractions ``betas`` broadcasting against (nc,) (e.g. (nb, 1): (nb, nc) results):
         ``overshoot`` [%], ``peak`` deflection [rad], ``rise`` [s], ``iae`` [s]; stability not
-        applied."""
-        t = self._t(y, stride)
-        cmd, F = self.command, float(self.ff[self.loop])
-        bF = np.asarray(betas, float)[..., None] * F
-        step_rate = (bF * y[..., 0, 0] + y[..., 1, 0]) * cmd
-        step_surf = (bF * y[..., 0, 1] + y[..., 1, 1]) * cmd
-        os_, rise = step_metrics(t, step_rate, np.full(step_rate.shape[:-1], cmd))
-        iae = np.abs(cmd - step_rate).sum(axis=-1) * (t[1] - t[0]) / abs(cmd)
-        peak = np.abs(step_surf).max(axis=-1)
-        return {"overshoot": os_, "peak": peak, "rise": rise, "iae": iae}
+        applied (compiled: :func:`synth.kernels.step_quantity_rows`)."""
+        shape = np.broadcast_shapes(np.shape(betas), (y.shape[0],))
+        which = np.ascontiguousarray(np.broadcast_to(np.arange(y.shape[0]), shape).ravel())
+        bF = np.broadcast_to(np.asarray(betas, float), shape).ravel() * float(self.ff[self.loop])
+        q = step_quantity_rows(
+            np.ascontiguousarray(y),
+            which,
+            np.ascontiguousarray(bF),
+            self.command,
+            self._t(y, stride),
+        )
+        return {k: q[:, i].reshape(shape) for i, k in enumerate(_QUANTITIES)}
 
     def turn_quantities(self, y3: np.ndarray, stride: int = DESIGN_STRIDE) -> dict[str, np.ndarray]:
         """Turn-entry quantities (yaw) of raw responses ``y3`` (nc, n, 2, 3), as
         :meth:`step_quantities`: the roll pulse is a step minus the same step delayed by the
-        pulse (linear, time invariant), the pulse rounded to the stride."""
-        t = self._t(y3, stride)
+        pulse (linear, time invariant), the pulse rounded to the stride (compiled:
+        :func:`synth.kernels.turn_quantity_rows`)."""
         shift = max(1, int(round(self.pulse / (self.sample_time * stride))))
-        y = y3[:, :, 0, :] * self.roll_command  # roll-rate step response
-        y = y - np.concatenate([np.zeros((y.shape[0], shift, 3)), y[:, :-shift]], axis=1)
-        target = self.turn_gain * y[:, -1, 2]
-        _, rise = step_metrics(t, y[:, :, 0], target)
-        os_ = turn_overshoot(y[:, :, 0], self.turn_gain * y[:, :, 2], target)
-        err = np.abs(self.turn_gain * y[:, :, 2] - y[:, :, 0]).sum(axis=-1)
-        iae = err * (t[1] - t[0]) / np.abs(np.where(target == 0, np.nan, target))
-        peak = np.abs(y[:, :, 1]).max(axis=1)
-        return {"overshoot": os_, "peak": peak, "rise": rise, "iae": iae}
+        q = turn_quantity_rows(
+            np.ascontiguousarray(y3),
+            self.roll_command,
+            shift,
+            self.turn_gain,
+            self._t(y3, stride),
+        )
+        return {k: q[:, i].copy() for i, k in enumerate(_QUANTITIES)}
 
     def disturbance_quantities(
         self, y: np.ndarray, stride: int = DESIGN_STRIDE

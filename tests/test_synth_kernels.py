@@ -139,14 +139,16 @@ def test_strided_columns_equal_sample_by_sample_simulation(stride):
     lin = synthetic_linear()
     scn = S.single_loop(lin, "pitch", 0.05, 0.5, math.radians(20), TS)
     v = Uncertainty().corners()[-1]
-    cl, Bu, rows = scn._build(v, np.array([0.02, 0.05]), np.array([0.3, 0.9]), None)
+    A, Bu, rows = scn._build(
+        [scn.plant(v)], np.zeros(2, np.int64), np.array([0.02, 0.05]), np.array([0.3, 0.9]), None
+    )
     n = 30
-    got = S.simulate_columns(cl.A, Bu, n, rows, stride)
+    got = S.simulate_columns(A, Bu, n, rows, stride)
     Z = np.zeros_like(Bu)
     ref = []
     for _ in range(n * stride):
         ref.append(np.swapaxes(Z[:, rows, :], 1, 2))
-        Z = cl.A @ Z + Bu
+        Z = A @ Z + Bu
     ref = np.stack(ref[::stride], axis=1)
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
 
@@ -183,3 +185,68 @@ def test_fused_pi_margins_equal_margins_of_the_loop_transfers():
     got = L.margins(omega, R, Y, ff, kp, ki, TS, 1.0)
     _same(got, reference_margins(omega, loop_transfer(R, Y, ff, kp, ki, omega, TS), 1.0))
     assert np.isfinite(got["pm_deg"]).sum() > 10
+
+
+def reference_step_quantities(scn, y, betas, stride=S.DESIGN_STRIDE):
+    """The rate-step quantities in NumPy (the algorithm of Scenario.step_quantities)."""
+    t = np.arange(y.shape[1]) * scn.sample_time * stride
+    cmd, F = scn.command, float(scn.ff[scn.loop])
+    bF = np.asarray(betas, float)[..., None] * F
+    step_rate = (bF * y[..., 0, 0] + y[..., 1, 0]) * cmd
+    step_surf = (bF * y[..., 0, 1] + y[..., 1, 1]) * cmd
+    os_, rise = S.step_metrics(t, step_rate, np.full(step_rate.shape[:-1], cmd))
+    iae = np.abs(cmd - step_rate).sum(axis=-1) * (t[1] - t[0]) / abs(cmd)
+    peak = np.abs(step_surf).max(axis=-1)
+    return {"overshoot": os_, "peak": peak, "rise": rise, "iae": iae}
+
+
+def reference_turn_quantities(scn, y3, stride=S.DESIGN_STRIDE):
+    """The turn-entry quantities in NumPy (the algorithm of Scenario.turn_quantities)."""
+    t = np.arange(y3.shape[1]) * scn.sample_time * stride
+    shift = max(1, int(round(scn.pulse / (scn.sample_time * stride))))
+    y = y3[:, :, 0, :] * scn.roll_command
+    y = y - np.concatenate([np.zeros((y.shape[0], shift, 3)), y[:, :-shift]], axis=1)
+    target = scn.turn_gain * y[:, -1, 2]
+    _, rise = S.step_metrics(t, y[:, :, 0], target)
+    os_ = S.turn_overshoot(y[:, :, 0], scn.turn_gain * y[:, :, 2], target)
+    err = np.abs(scn.turn_gain * y[:, :, 2] - y[:, :, 0]).sum(axis=-1)
+    iae = err * (t[1] - t[0]) / np.abs(np.where(target == 0, np.nan, target))
+    peak = np.abs(y[:, :, 1]).max(axis=1)
+    return {"overshoot": os_, "peak": peak, "rise": rise, "iae": iae}
+
+
+def _same_quantities(got, ref):
+    for key in ("overshoot", "peak", "rise", "iae"):
+        np.testing.assert_allclose(got[key], ref[key], rtol=1e-9, atol=1e-12, err_msg=key)
+
+
+def test_step_and_turn_quantities_equal_the_numpy_algorithm():
+    """Simulated responses of a grid of gains (well damped to unstable) on several corners,
+    betas broadcast to (nb, nc), and rows holding NaN and inf samples."""
+    lin = synthetic_linear()
+    kp = np.geomspace(0.002, 5.0, 30)
+    ki = np.geomspace(0.01, 80.0, 30)[::-1].copy()
+    roll = S.single_loop(lin, "roll", 0.05, 0.5, math.radians(20), TS)
+    yaw = S.turn_entry(
+        lin, (0.05, 0.05, 0.5), 0.1, math.radians(20), math.radians(60), math.radians(25), TS
+    )
+    betas = np.array([[1.0], [0.55], [0.2]])
+    n_over = 0
+    for v in Uncertainty().corners()[::7]:
+        (y,) = roll.simulate([(v, kp, ki, None)])
+        got = roll.step_quantities(y, betas)
+        _same_quantities(got, reference_step_quantities(roll, y, betas))
+        assert got["overshoot"].shape == (3, kp.size)
+        n_over += int((got["overshoot"] > 30).sum())
+        (y3,) = yaw.simulate([(v, kp, ki, 0.1 * yaw.ff[1])])
+        _same_quantities(yaw.turn_quantities(y3), reference_turn_quantities(yaw, y3))
+    assert n_over > 0  # the grid reached overshooting designs, not only sluggish ones
+    y = roll.simulate([(Uncertainty().corners()[0], kp[:4], ki[:4], None)])[0].copy()
+    y[0, 5:, 1, 0] = np.nan
+    y[1, 7, :, 1] = np.nan
+    y[2, 9:, 0, 0] = np.inf
+    with np.errstate(invalid="ignore"):
+        _same_quantities(
+            roll.step_quantities(y, np.full(4, 0.7)),
+            reference_step_quantities(roll, y, np.full(4, 0.7)),
+        )
