@@ -16,6 +16,7 @@ import numpy as np
 
 __all__ = [
     "propagate",
+    "strided_propagate",
     "pi_margin_rows",
     "hessenberg",
     "hessenberg_responses",
@@ -62,6 +63,30 @@ def propagate(As: np.ndarray, SB: np.ndarray, rows: np.ndarray, n: int) -> np.nd
                     Zn[a, i] += SB[c, i, a]
             Z, Zn = Zn, Z
     return out
+
+
+@numba.njit(**_JIT)
+def strided_propagate(A: np.ndarray, B: np.ndarray, rows: np.ndarray, n: int, stride: int):
+    """Step responses from rest of every column of ``B`` (nc, N, q) through ``A`` (nc, N, N),
+    one sample every ``stride`` steps: :func:`propagate` of ``A^s`` and ``(I + A + ... +
+    A^(s-1)) B`` (a constant input held over the ``s`` steps), formed here per candidate."""
+    nc, N, _ = A.shape
+    q = B.shape[2]
+    As = np.empty((nc, N, N))
+    SB = np.empty((nc, N, q))
+    P = np.empty((N, N))
+    S = np.empty((N, N))
+    for c in range(nc):
+        P[:] = 0.0
+        S[:] = 0.0
+        for i in range(N):
+            P[i, i] = 1.0
+        for _ in range(stride):
+            S += P
+            P = P @ np.ascontiguousarray(A[c])
+        As[c] = P
+        SB[c] = S @ np.ascontiguousarray(B[c])
+    return propagate(As, SB, rows, n)
 
 
 @numba.njit(**_JIT)

@@ -27,7 +27,7 @@ import numpy as np
 
 from geometry.conventions import G0
 from synth import loops as _loops
-from synth.kernels import propagate, step_quantity_rows, turn_quantity_rows
+from synth.kernels import step_quantity_rows, strided_propagate, turn_quantity_rows
 from synth.plants import _control_sign
 from synth.uncertainty import Variant
 
@@ -503,26 +503,16 @@ class Scenario:
         )
 
 
-def _strided(A: np.ndarray, stride: int) -> tuple[np.ndarray, np.ndarray]:
-    """``A^s`` and ``I + A + ... + A^(s-1)`` (batched): ``stride`` samples in one step for a
-    constant input."""
-    N = A.shape[-1]
-    As = np.broadcast_to(np.eye(N), A.shape).copy()
-    S = np.zeros_like(A)
-    for _ in range(stride):
-        S = S + As
-        As = As @ A
-    return As, S
-
-
 def simulate_columns(A: np.ndarray, B: np.ndarray, n: int, rows: np.ndarray, stride: int = 1):
     """Step responses of every column of ``B`` (nc, N, q) from rest through ``A`` (nc, N, N):
     array (nc, n, q, len(rows)), one sample per ``stride`` (compiled:
-    :func:`synth.kernels.propagate`)."""
-    As, S = _strided(A, stride)
-    SB = S @ B  # (nc, N, q)
-    return propagate(
-        np.ascontiguousarray(As), np.ascontiguousarray(SB), np.asarray(rows, np.int64), int(n)
+    :func:`synth.kernels.strided_propagate`)."""
+    return strided_propagate(
+        np.ascontiguousarray(A, float),
+        np.ascontiguousarray(B, float),
+        np.asarray(rows, np.int64),
+        int(n),
+        int(stride),
     )
 
 
