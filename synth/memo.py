@@ -52,9 +52,6 @@ class Memo:
         self._variants: dict[Variant, int] = {}  # variant -> its number in the keys
         self._numbered: list[Variant] = []
         self.simulated = 0
-        #: per variant, how many pairs have failed a robust target there (the search checks
-        #: the corner most likely to fail first)
-        self.failures: dict[Variant, int] = defaultdict(int)
         #: samples of one design response (:meth:`Scenario.simulate`'s window and stride)
         self.n = scn.samples(DESIGN_WINDOW_S, DESIGN_STRIDE)
 
