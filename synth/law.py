@@ -41,7 +41,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from synth.memo import Memo
-from synth.scenario import Evaluation, Scenario
+from synth.scenario import Evaluation, Scenario, unstable_as_failed
 from synth.uncertainty import Variant
 
 #: Relative tolerance on the tracking IAE within which the larger integral gain wins.
@@ -391,28 +391,78 @@ def _limited_by(scn, nominal, active, cand, targets: Targets) -> str:
     return "tracking"  # more integral gain meets every target but does not track better
 
 
+def _pairs_evaluation(memo: Memo, v, kp, ki, betas, ib, ic, stable=None) -> Evaluation:
+    """Pairs ``(ib, ic)`` on ``v`` as an :class:`Evaluation` of shape (1, K) from the memo
+    (margins, manoeuvre; ``stable`` given or, None, found; no disturbance: NaN)."""
+    mg = memo.margins(v, kp, ki, betas, ib, ic)
+    (q,) = memo.quantities([(v, ib, ic)], kp, ki, betas)
+    st = memo.stable(v, kp, ki, betas, ib, ic) if stable is None else stable
+    os_, peak = unstable_as_failed(st, q)
+    nan = np.full((1, ib.size), np.nan)
+    return Evaluation(
+        *(mg[n][None] for n in ("gm_db", "pm_deg", "gr_db", "w_gc")),
+        st[None],
+        os_[None],
+        peak[None],
+        q["rise"][None],
+        q["iae"][None],
+        nan,
+        nan,
+    )
+
+
 def _least_bad(memo: Memo, nominal, corners, kp, ki, betas, targets, active) -> Design:
-    """No design meets every target: the grid point with the smallest shortfall over the
-    nominal model and the active corners, then its misses over every corner."""
+    """No design meets every target: the grid point with the smallest shortfall
+    (:func:`_shortfall`) over the nominal model and the active corners (ties to the first in
+    grid order), then its misses over every corner.
+
+    Lazily: the nominal margins and manoeuvre of every pair give a lower bound of its shortfall
+    (the nominal terms without the stability term; the corners only add to it), and pairs are
+    completed (stability, the active corners) in order of that bound until the next bound is
+    above the best shortfall found: the pick of a complete evaluation of every pair."""
     scn = memo.scn
-    e, *robust = scn.evaluate_many([nominal, *active], kp, ki, betas)
-    memo.simulated += e.overshoot.size * (1 + len(active))
-    s = _shortfall(e, robust, scn.limit, targets)
-    s = np.where((kp > 0)[None], s, np.inf)
-    ib, ic = np.unravel_index(np.argmin(s), s.shape)
+    nb, nc = len(betas), len(kp)
+    ib, ic = np.divmod(np.arange(nb * nc), nc)
+    keep = kp[ic] > 0
+    ib, ic = ib[keep], ic[keep]
+    fake = np.ones(ib.size, bool)  # stability left out of the bound
+    e0 = _pairs_evaluation(memo, nominal, kp, ki, betas, ib, ic, stable=fake)
+    with np.errstate(invalid="ignore"):
+        bound = _shortfall(e0, [], scn.limit, targets)[0]
+    bound = np.minimum(bound, 1e9)  # what _shortfall makes of a non-finite shortfall
+    order = np.argsort(bound, kind="stable")
+    best, pick = math.inf, -1
+    start, size = 0, CHUNK
+    while start < order.size:
+        sel = order[start : start + size]
+        if bound[sel[0]] > best:
+            break
+        start, size = start + sel.size, 2 * size  # doubling: few batches where bounds tie
+        e = _pairs_evaluation(memo, nominal, kp, ki, betas, ib[sel], ic[sel])
+        robust = [_pairs_evaluation(memo, v, kp, ki, betas, ib[sel], ic[sel]) for v in active]
+        with np.errstate(invalid="ignore"):
+            s = _shortfall(e, robust, scn.limit, targets)[0]
+        flat = ib[sel] * nc + ic[sel]
+        for k in np.lexsort((flat, s)):  # smallest shortfall, then grid order
+            if s[k] < best or (s[k] == best and flat[k] < ib[pick] * nc + ic[pick]):
+                best, pick = float(s[k]), int(sel[k])
+            break
+    jb, jc = int(ib[pick]), int(ic[pick])
+    cand = (float(kp[jc]), float(ki[jc]), float(betas[jb]))
+    (e,) = memo.evaluations([nominal], *cand)
     misses = []
     _, masks = _nominal_ok(e, scn.limit, targets)
-    misses += [k for k, m in masks.items() if not m[ib, ic]]
-    evals = scn.evaluate_many(corners, kp[ic : ic + 1], ki[ic : ic + 1], betas[ib : ib + 1])
+    misses += [k for k, m in masks.items() if not m[0, 0]]
+    evals = memo.evaluations(corners, *cand)
     for r in evals:
         _, rm = _robust_ok(r, targets)
         misses += [k for k, m in rm.items() if not m[0, 0] and k not in misses]
     F = float(scn.ff[scn.loop])
     return Design(
-        float(kp[ic]),
-        float(ki[ic]),
-        float(betas[ib]),
-        float(betas[ib]) * F,
+        cand[0],
+        cand[1],
+        cand[2],
+        cand[2] * F,
         False,
         misses[0] if misses else "grid",
         tuple(misses),

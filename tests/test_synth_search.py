@@ -72,3 +72,45 @@ def test_lazy_search_picks_what_the_exhaustive_check_picks(axis, tight):
     # and it did less work than the exhaustive check's one simulation per pair and variant
     pairs = len(kp) * (len(betas) if axis == "yaw" else 1) * (1 + len(active))
     assert memo.simulated < pairs
+
+
+def _exhaustive_least_bad(scn, nominal, active, kp, ki, betas, targets):
+    """The least-bad pick by evaluating every pair on the nominal model and every active
+    corner: the smallest shortfall, first in grid order."""
+    e, *robust = scn.evaluate_many([nominal, *active], kp, ki, betas)
+    with np.errstate(invalid="ignore"):
+        s = law._shortfall(e, robust, scn.limit, targets)
+    s = np.where((kp > 0)[None], s, np.inf)
+    ib, ic = np.unravel_index(np.argmin(s), s.shape)
+    return (float(kp[ic]), float(ki[ic]), float(betas[ib])), float(s.min())
+
+
+@pytest.mark.parametrize(
+    ("axis", "targets"),
+    [
+        # out of reach in every way (no overshoot is below -1 %): shortfalls in every term
+        ("roll", law.Targets(pm_deg=88.0, gm_db=40.0, overshoot=-1.0, robust_pm_deg=85.0)),
+        # margins out of reach on the corners too: the corners' terms decide among pairs
+        # whose nominal bound is close, so the bound must not cut them off
+        ("pitch", law.Targets(overshoot=-1.0, robust_gm_db=25.0)),
+        ("yaw", law.Targets(gm_db=50.0, robust_gm_db=25.0, robust_overshoot=1.0)),
+    ],
+)
+def test_lazy_least_bad_picks_what_the_exhaustive_shortfall_picks(axis, targets):
+    scn = _scenarios()[axis]
+    spec = DesignSpec.from_dict(None)
+    corners = spec.uncertainty.corners()
+    active = tuple(law.seed_corners(corners))
+    F = float(scn.ff[scn.loop])
+    grids = (
+        (law.YAW_KP_GRID, law.YAW_KI_GRID, law.YAW_BETA_GRID)
+        if axis == "yaw"
+        else (law.KP_GRID, law.KI_GRID, law.BETA_GRID)
+    )
+    KP, KI = np.meshgrid(grids[0] * F, grids[1] * F, indexing="ij")
+    kp, ki, betas = KP.ravel(), KI.ravel(), grids[2]
+    ref, s_min = _exhaustive_least_bad(scn, spec.nominal, active, kp, ki, betas, targets)
+    assert 0.0 < s_min < 1e9  # a real shortfall, not every pair unstable
+    d = law._least_bad(Memo(scn), spec.nominal, corners, kp, ki, betas, targets, active)
+    assert (d.kp, d.ki, d.beta) == ref
+    assert not d.met and d.misses
