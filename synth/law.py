@@ -184,14 +184,18 @@ def design(
     meets those, the checked targets themselves (no headroom), and only then the least-bad."""
     memo = Memo(scn)  # the responses do not depend on the targets: both searches share them
     scn.prepare([nominal, *corners])
-    d = _design(memo, nominal, corners, targets.tightened(), betas, kp_grid, ki_grid)
-    if not d.met:
-        d = _design(memo, nominal, corners, targets, betas, kp_grid, ki_grid)
+    grids = (betas, kp_grid, ki_grid)
+    d = _design(memo, nominal, corners, targets.tightened(), *grids, least_bad=False)
+    if d is None:
+        d = _design(memo, nominal, corners, targets, *grids)
     return replace(d, evaluated=memo.simulated)
 
 
-def _design(memo: Memo, nominal, corners, targets, betas, kp_grid, ki_grid) -> Design:
-    """One search of :func:`design` for ``targets`` as given."""
+def _design(
+    memo: Memo, nominal, corners, targets, betas, kp_grid, ki_grid, least_bad: bool = True
+) -> Design | None:
+    """One search of :func:`design` for ``targets`` as given; when nothing meets them, the
+    least-bad design (``least_bad``) or None (the tightened search: the plain one follows)."""
     scn = memo.scn
     F = float(scn.ff[scn.loop])
     KP, KI = np.meshgrid(kp_grid * F, ki_grid * F, indexing="ij")
@@ -231,6 +235,8 @@ def _design(memo: Memo, nominal, corners, targets, betas, kp_grid, ki_grid) -> D
         if worst in active:
             break
         active.append(worst)
+    if not least_bad:
+        return None
     # nothing meets every target: the design that misses them least, on every corner
     return _least_bad(memo, nominal, corners, kp, ki, betas, targets, tuple(active))
 
