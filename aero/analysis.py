@@ -284,7 +284,7 @@ def _stability(ev, ref, airspeed: float, rho: float, mp: MassProperties, tp) -> 
     sm = float((mp.cg[0] - x_np) / ref.c)
     lin, _, _ = linear_from_loads(ld.force[nd:], ld.moment[nd:], lv, lo, lsteps, tp, airspeed,
                                   mp.mass, mp.inertia, inputs)  # fmt: skip
-    modes = name_modes(np.linalg.eigvals(lin.lon.A), np.linalg.eigvals(lin.lat.A))
+    modes = name_modes(np.linalg.eigvals(lin.lon_arrays.A), np.linalg.eigvals(lin.lat_arrays.A))
     return _Stability(der, x_np, sm, lin, modes)
 
 

@@ -14,10 +14,9 @@ from __future__ import annotations
 
 import math
 
-import control
 import numpy as np
 
-from aero.result import DERIVATIVE_KEYS, AeroResult, LinearModel
+from aero.result import DERIVATIVE_KEYS, AeroResult, LinearModel, StateArrays
 from geometry.conventions import body_to_stability
 
 __all__ = ["avl_linear_model"]
@@ -93,8 +92,9 @@ def avl_linear_model(aero: AeroResult, avl_derivatives: dict[str, float]) -> Lin
     }
     rows = {"u": 0, "v": 1, "w": 2, "p": 3, "q": 4, "r": 5}  # acceleration row per state name
 
-    def patch(sys: control.StateSpace, inputs: tuple[str, ...]) -> control.StateSpace:
-        states = [str(s) for s in sys.state_labels]
+    def patch(sys: StateArrays, inputs: tuple[str, ...]) -> StateArrays:
+        # on the plain arrays (no python-control import; LinearModel builds .lon / .lat lazily)
+        states = list(sys.states)
         A, B = np.array(sys.A, float), np.array(sys.B, float)
         for j, s in enumerate(states):
             for var, unit in per_state.get(s, []):
@@ -107,21 +107,20 @@ def avl_linear_model(aero: AeroResult, avl_derivatives: dict[str, float]) -> Lin
             for i, si in enumerate(states):
                 if si in rows:
                     B[i, j] += acc[rows[si]]
-        outputs = [str(o) for o in sys.output_labels]
-        return control.ss(
+        return StateArrays(
             A,
             B,
-            sys.C,
-            sys.D,
-            states=states,
-            inputs=list(inputs),
-            outputs=outputs,
+            np.array(sys.C, float),
+            np.array(sys.D, float),
+            states=tuple(states),
+            inputs=tuple(inputs),
+            outputs=tuple(sys.outputs),
             name=f"{sys.name}_avl",
         )
 
     return LinearModel(
-        lon=patch(lin.lon, tuple(lin.lon_inputs)),
-        lat=patch(lin.lat, tuple(lin.lat_inputs)),
+        lon=patch(lin.lon_arrays, tuple(lin.lon_inputs)),
+        lat=patch(lin.lat_arrays, tuple(lin.lat_inputs)),
         lon_inputs=lin.lon_inputs,
         lat_inputs=lin.lat_inputs,
         dimensional=dict(lin.dimensional),  # ours: not used by synthesis

@@ -23,10 +23,9 @@ from __future__ import annotations
 
 import math
 
-import control
 import numpy as np
 
-from aero.result import LinearModel, Mode
+from aero.result import LinearModel, Mode, StateArrays
 from geometry.conventions import G0
 
 STATES = ("u", "v", "w", "p", "q", "r", "phi", "theta")
@@ -172,24 +171,26 @@ def linear_from_loads(force, moment, vel, om, steps, trim_pt, airspeed, mass, in
     lat_in = tuple(n for n in ("aileron", "rudder") if n in inputs)
     bl = B[np.ix_(lon_idx, [inputs.index(n) for n in lon_in])]
     bt = B[np.ix_(lat_idx, [inputs.index(n) for n in lat_in])]
-    lon = control.ss(
+    # plain arrays, not control.ss: the analysis must not import python-control
+    # (LinearModel.lon / .lat build the StateSpaces on first access, with these labels)
+    lon = StateArrays(
         A[np.ix_(lon_idx, lon_idx)],
         bl.reshape(4, len(lon_in)),
         np.eye(4),
         np.zeros((4, len(lon_in))),
-        states=list(LON),
-        inputs=list(lon_in),
-        outputs=list(LON),
+        states=LON,
+        inputs=lon_in,
+        outputs=LON,
         name="lon",
     )
-    lat = control.ss(
+    lat = StateArrays(
         A[np.ix_(lat_idx, lat_idx)],
         bt.reshape(4, len(lat_in)),
         np.eye(4),
         np.zeros((4, len(lat_in))),
-        states=list(LAT),
-        inputs=list(lat_in),
-        outputs=list(LAT),
+        states=LAT,
+        inputs=lat_in,
+        outputs=LAT,
         name="lat",
     )
     return LinearModel(lon, lat, lon_in, lat_in, dim, float(V), trim_pt.alpha, trim_pt.alpha), A, B

@@ -6,15 +6,18 @@ documented ``stripsynth analyze --json`` keys.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 
 from geometry.aircraft import Aircraft, Reference
 from geometry.mass import MassProperties
 from geometry.strips import Strips
+
+if TYPE_CHECKING:
+    import control
 
 #: Keys of ``AeroResult.derivatives`` that the JSON contract requires (stability axes, per rad,
 #: rates normalised p b/2V, q c/2V, r b/2V; control derivatives per rad of the input).
@@ -105,7 +108,84 @@ class Mode:
     stable: bool
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
+class StateArrays:
+    """A linear state space as plain numpy arrays, with its labels.
+
+    ``x' = A x + B u``, ``y = C x + D u``: ``A`` (n, n), ``B`` (n, m), ``C`` (p, n), ``D``
+    (p, m), in the units of the states / inputs named by ``states``, ``inputs``, ``outputs``
+    (for :class:`LinearModel`: SI, rad).  What the analysis and the synthesis read: building a
+    ``control.StateSpace`` would import python-control (scipy.signal, scipy.stats, matplotlib:
+    over a second at start-up), which only API users asking for ``linear.lon`` / ``.lat`` pay.
+    Compared by identity (``eq=False``: array fields have no truth value).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    name: str = ""
+
+    @classmethod
+    def from_statespace(cls, sys: control.StateSpace) -> StateArrays:
+        """The arrays and labels of a python-control ``StateSpace`` (copied, float)."""
+        return cls(
+            A=np.array(sys.A, float),
+            B=np.array(sys.B, float),
+            C=np.array(sys.C, float),
+            D=np.array(sys.D, float),
+            states=tuple(str(s) for s in sys.state_labels),
+            inputs=tuple(str(s) for s in sys.input_labels),
+            outputs=tuple(str(s) for s in sys.output_labels),
+            name=str(sys.name),
+        )
+
+    def to_statespace(self) -> control.StateSpace:
+        """The same system as a python-control ``StateSpace`` (imports python-control)."""
+        import control  # here, not at module level: see the class docstring
+
+        return control.ss(
+            self.A,
+            self.B,
+            self.C,
+            self.D,
+            states=list(self.states),
+            inputs=list(self.inputs),
+            outputs=list(self.outputs),
+            name=self.name or None,
+        )
+
+
+class _LazyStateSpace:
+    """``LinearModel.lon`` / ``.lat``: the ``control.StateSpace`` of ``<name>_arrays``, built on
+    first access and then kept in the instance (a non-data descriptor: later reads find the
+    instance's ``__dict__`` entry and never come here).  One lock for every model, so two
+    threads asking at once get the same object (python-control's import inside it is slow but
+    happens once per process)."""
+
+    _lock = threading.Lock()
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj: Any, owner: type | None = None) -> Any:
+        if obj is None:
+            return self
+        cache = obj.__dict__  # a frozen dataclass: write the instance dict directly
+        try:
+            return cache[self.name]
+        except KeyError:
+            pass
+        with self._lock:
+            if self.name not in cache:
+                cache[self.name] = getattr(obj, f"{self.name}_arrays").to_statespace()
+            return cache[self.name]
+
+
+@dataclass(frozen=True, eq=False, init=False)
 class LinearModel:
     """Small-perturbation model about trim, body axes at the trim attitude, SI units.
 
@@ -115,16 +195,54 @@ class LinearModel:
     dimensional derivatives (per unit mass or inertia, e.g. ``L_p`` [1/s], ``L_delta_a``
     [1/s^2], ``M_alpha`` [1/s^2], ``Z_w`` [1/s], ``N_r``, ``N_beta``, ``N_delta_r``, ``Y_v``...),
     already with the inertia coupling (primed L', N') folded in where it applies.
+
+    ``lon`` / ``lat`` are python-control ``StateSpace`` objects, built on first access from
+    ``lon_arrays`` / ``lat_arrays`` (:class:`StateArrays`, what stripsynth itself reads), so an
+    analysis never imports python-control.  The constructor takes either form for ``lon`` /
+    ``lat``; a ``StateSpace`` given is the one ``.lon`` / ``.lat`` return.
     """
 
-    lon: control.StateSpace
-    lat: control.StateSpace
+    lon_arrays: StateArrays
+    lat_arrays: StateArrays
     lon_inputs: tuple[str, ...]
     lat_inputs: tuple[str, ...]
     dimensional: dict[str, float]
     airspeed: float  # m/s
     alpha0: float  # rad, trim angle of attack
     theta0: float  # rad, trim pitch attitude (= alpha0 in level flight)
+
+    lon = _LazyStateSpace()
+    lat = _LazyStateSpace()
+
+    def __init__(
+        self,
+        lon: StateArrays | control.StateSpace,
+        lat: StateArrays | control.StateSpace,
+        lon_inputs: tuple[str, ...],
+        lat_inputs: tuple[str, ...],
+        dimensional: dict[str, float],
+        airspeed: float,
+        alpha0: float,
+        theta0: float,
+    ) -> None:
+        set_ = object.__setattr__  # frozen
+        for name, sys in (("lon", lon), ("lat", lat)):
+            if isinstance(sys, StateArrays):
+                set_(self, f"{name}_arrays", sys)
+            else:  # a python-control StateSpace (API users, tests): kept as the one returned
+                set_(self, f"{name}_arrays", StateArrays.from_statespace(sys))
+                self.__dict__[name] = sys
+        set_(self, "lon_inputs", tuple(lon_inputs))
+        set_(self, "lat_inputs", tuple(lat_inputs))
+        set_(self, "dimensional", dimensional)
+        set_(self, "airspeed", airspeed)
+        set_(self, "alpha0", alpha0)
+        set_(self, "theta0", theta0)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # the StateSpaces stay out of a pickle (a sweep worker's result): the unpickling process
+        # rebuilds them from the arrays if it ever asks, instead of importing python-control
+        return {k: v for k, v in self.__dict__.items() if k not in ("lon", "lat")}
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,6 @@ import warnings as _warnings
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-import control
 import numpy as np
 
 from aero.blas import use_blas_threads
@@ -131,6 +130,8 @@ def _step(t, rate, cmd, surf, model: str, target: float, limit_sign: float) -> S
     reached = bool(np.any(rate * np.sign(target) >= 0.9 * abs(target))) and target != 0
     info = {"RiseTime": math.inf, "Overshoot": 0.0, "SettlingTime": math.inf}
     if reached:  # python-control's metrics need the 10-90 % levels crossed
+        import control  # here: slow to import (scipy.signal, matplotlib), not on the aero path
+
         with _warnings.catch_warnings():
             _warnings.simplefilter("ignore")
             info = control.step_info(rate, T=t, yfinal=target, SettlingTimeThreshold=SETTLING_BAND)
@@ -514,7 +515,7 @@ def _turn_extra(scn, nominal, kp, ki, beta, states, sp, rate, surf, poles_z, spe
         linear, "yaw", float(scn.ff[1]), scn.command, scn.limit, spec.sample_time
     )
     m1 = single.loop_margins(nominal, np.array([kp]), np.array([ki]))
-    lat = np.linalg.eigvals(np.asarray(linear.lat.A, float))
+    lat = np.linalg.eigvals(np.asarray(linear.lat_arrays.A, float))
     osc = lat[np.abs(lat.imag) > 1e-6]
     dr_open = osc[np.argmax(np.abs(osc))] if osc.size else None
     dr_closed = _dutch_roll_closed(scn, nominal, kp, ki, beta, spec.sample_time)

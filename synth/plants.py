@@ -35,12 +35,16 @@ The servo, the delay and the sample time are added by :mod:`synth.loops` (discre
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
-import control
 import numpy as np
 
 from geometry.errors import StripsynthError
+
+if TYPE_CHECKING:
+    import control
+
+    from aero.result import StateArrays
 
 #: The control input each rate loop drives.
 AXIS_INPUT: dict[str, str] = {"roll": "aileron", "pitch": "elevator", "yaw": "rudder"}
@@ -96,12 +100,12 @@ class RatePlant:
         return self.steady_gain if np.isfinite(self.steady_gain) else self.static_gain
 
 
-def _model_and_input(linear, axis: str) -> tuple[control.StateSpace, int]:
-    """The lon/lat StateSpace of ``axis`` and the column of its control input."""
+def _model_and_input(linear, axis: str) -> tuple[StateArrays, int]:
+    """The lon/lat arrays of ``axis`` and the column of its control input."""
     if axis not in AXIS_INPUT:
         raise SynthError(f"unknown axis '{axis}' (roll, pitch or yaw)")
     which, _ = AXIS_MODEL[axis]
-    sys = linear.lon if which == "lon" else linear.lat
+    sys = linear.lon_arrays if which == "lon" else linear.lat_arrays  # not .lon: no control import
     inputs = tuple(linear.lon_inputs if which == "lon" else linear.lat_inputs)
     name = AXIS_INPUT[axis]
     if name not in inputs:
@@ -128,6 +132,8 @@ def reduced_plant(linear, axis: str) -> RatePlant:
     positive steady-state rate per positive moment (``n0 <= 0``, a loop with positive gains
     could not track).
     """
+    import control  # here: the aero path imports this module without python-control
+
     sys, col = _model_and_input(linear, axis)
     A, B = np.asarray(sys.A, float), np.asarray(sys.B, float)[:, col]
     _, k = AXIS_MODEL[axis]

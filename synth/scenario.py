@@ -564,7 +564,7 @@ def turn_entry(
     Ts: float,
 ) -> Scenario:
     """Yaw in the coordinated turn entry, the roll loop closed with ``roll_gains`` (ff, kp, ki)."""
-    lat = linear.lat
+    lat = linear.lat_arrays
     inputs = tuple(linear.lat_inputs)
     A = np.asarray(lat.A, float)
     Bl = np.asarray(lat.B, float)
