@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aero.airfoil import section_data
+from aero.allocator import keep_freed_memory
 from aero.blas import use_blas_threads
 from aero.classic import ClassicModel
 from aero.coupled import N_FLAP, N_MAIN, CoupledModel
@@ -138,6 +139,7 @@ def analyze(
     Raises :class:`AeroError` when the aircraft cannot be trimmed.
     """
     use_blas_threads()  # one BLAS thread count for every analysis: reproducible numbers
+    keep_freed_memory()  # freed arrays reused, not faulted in again (aero.allocator)
     return _analyze(source, model=model, inviscid=inviscid, density=density,
                     spacing=spacing, airspeed=airspeed, air_density=air_density, mass=mass,
                     strips=strips, chordwise=chordwise, progress=progress)  # fmt: skip

@@ -33,14 +33,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lu_factor, lu_solve
 
 from aero import flap3d
+from aero.allocator import keep_freed_memory
 from aero.blas import use_blas_threads
 from aero.chordwise import N_FLAP, N_MAIN, layout
 from aero.flap3d import KAPPA_STRIPS_PER_PANEL, flap_factors
 from aero.forces import Loads, SectionArrays, cross, effective_flap, flap_deflection
-from aero.influence import normalwash, velocity_along
+from aero.influence import system_with_plane_velocity
+from aero.mirror import DenseSystem, PairedSystem, strip_pairs
 from aero.vortex import model_constants
 from geometry.cache import LockedCache, digest
 from geometry.strips import Strips
@@ -72,8 +73,10 @@ class Elements:
     r_col: np.ndarray  # (N,3) collocation points
     flap_weight: np.ndarray  # (N,) tau * kappa: multiplies eta delta_f |V_perp| in the RHS
     kappa: np.ndarray  # (N,) 3D flap-effectiveness factor
-    lu: tuple  # LU factors of the normalwash matrix A (N,N)
-    vt: np.ndarray  # (2N,N) induced velocity along (t1; t2) at the bound midpoints per Gamma
+    # solve(rhs (N,B)) -> Gamma (N,B): the normalwash matrix A factored; apply(Gamma) -> (2N,B):
+    # B_t, the induced velocity along (t1; t2) at the bound midpoints per Gamma
+    # (aero.mirror: two half systems for a symmetric aircraft, else one LU and the full B_t)
+    system: DenseSystem | PairedSystem
     t1: np.ndarray  # (N,3) see plane_basis
     t2: np.ndarray
 
@@ -84,20 +87,11 @@ def build_elements(
     """Influence matrices and LU factors of the one-horseshoe-per-strip system, with flap
     factors from a chordwise-resolved solve (``n_main + n_flap > 1``)."""
     idx, r_a, r_b, r_col, fw = layout(strips, sec, 1, 0)
-    an = normalwash(strips, idx, r_a, r_b, r_col)
-    lu = lu_factor(an, overwrite_a=True, check_finite=False)
-    kappa = flap_factors(strips, sec, n_main, n_flap)
     t1, t2 = plane_basis(strips)
-    v1, v2 = velocity_along(strips, np.arange(strips.n), idx, r_a, r_b, strips.r_qc, [t1, t2])
-    return Elements(
-        r_col=r_col,
-        flap_weight=fw * kappa,
-        kappa=kappa,
-        lu=lu,
-        vt=np.concatenate([v1, v2]),
-        t1=t1,
-        t2=t2,
-    )
+    pairs = strip_pairs(strips, sec.cla, sec.tau)
+    system = system_with_plane_velocity(strips, r_a, r_b, r_col, t1, t2, pairs)
+    kappa = flap_factors(strips, sec, n_main, n_flap)
+    return Elements(r_col=r_col, flap_weight=fw * kappa, kappa=kappa, system=system, t1=t1, t2=t2)
 
 
 def geometry_key(strips: Strips, sec: SectionArrays, *extra) -> bytes:
@@ -118,17 +112,6 @@ def cached_elements(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int
     if el is None:
         el = _CACHE.put(key, build_elements(strips, sec, n_main, n_flap))
     return el
-
-
-def solve_factored(lu: tuple[np.ndarray, np.ndarray], rhs: np.ndarray) -> np.ndarray:
-    """``A x = rhs`` from the LU factors ``(lu, piv)`` of :func:`scipy.linalg.lu_factor`, safe
-    to call from several threads on one (cached) factorisation.
-
-    SciPy's LAPACK wrapper of ``getrs`` (1.17) turns the 0-based pivots into 1-based ones *in
-    place* around the call and back afterwards, so concurrent solves with one shared ``piv``
-    corrupt it (wrong solutions, heap corruption: 4 threads gave Cl_p 3 % off and crashes);
-    each call gets its own copy of the pivots (N integers)."""
-    return lu_solve((lu[0], lu[1].copy()), rhs, check_finite=False)
 
 
 def velocity_maps(points: np.ndarray, cg: np.ndarray, dirs) -> np.ndarray:
@@ -163,6 +146,7 @@ class CoupledModel:
         self.strips, self.sec, self.cg, self.density = strips, sec, np.asarray(cg, float), density
         self.inputs = sec.inputs
         use_blas_threads()
+        keep_freed_memory()
         self.el = el = cached_elements(strips, sec, n_main, n_flap)
         st = strips
         dl = st.r_b - st.r_a
@@ -224,8 +208,8 @@ class CoupledModel:
         vn, c1, c2 = vc[:, :n], vc[:, n : 2 * n], vc[:, 2 * n :]
         vpm = np.sqrt(c1 * c1 + c2 * c2)
         rhs = -(vn + vpm * (-self._alpha_l0 + el.flap_weight * d_eff))
-        g = solve_factored(el.lu, np.ascontiguousarray(rhs.T))  # (N,B)
-        vind = el.vt @ g  # (2N,B): induced flow along t1, t2 at the bound midpoints
+        g = el.system.solve(rhs.T)  # (N,B); rhs.T is Fortran-ordered, as LAPACK wants it
+        vind = el.system.apply(g)  # (2N,B): induced flow along t1, t2 at the bound midpoints
         g = g.T
         vm = x @ self._m_mid
         a1 = vm[:, :n] + vind[:n].T

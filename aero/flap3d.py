@@ -21,13 +21,13 @@ panel joints and disturbs the wing loading there.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import lu_factor, lu_solve
 
 from aero.chordwise import Sections, layout
 from aero.coarsen import coarsen
 from aero.forces import SectionArrays
 from aero.grouping import subset, surface_groups
-from aero.influence import normalwash, relabel
+from aero.influence import relabel, system
+from aero.mirror import strip_pairs
 from aero.vortex import model_constants
 from geometry.cache import LockedCache, digest
 from geometry.strips import Strips
@@ -86,14 +86,14 @@ def surface_kappa(
     flapped = (cf > 0.0) & (cf < 1.0)
     panels = np.unique(sub.panel[flapped])
     sums = []
+    pairs = strip_pairs(sub, sec.cla, sec.tau)  # a symmetric group: two half systems each
     for lay in (layout(sub, sec, 1, 0), layout(sub, sec, n_main, n_flap)):
         idx, fw = lay[0], lay[4]
         rhs = np.zeros((len(idx), len(panels)))
         for j, p in enumerate(panels):
             on = sub.panel[idx] == p
             rhs[on, j] = -fw[on]  # unit free stream: the RHS scale cancels in the ratio
-        lu = lu_factor(normalwash(sub, *lay[:4]), overwrite_a=True, check_finite=False)
-        gam = lu_solve(lu, rhs, check_finite=False)
+        gam = system(sub, *lay[:4], pairs=pairs).solve(rhs)
         g_strip = np.zeros((sub.n, len(panels)))
         np.add.at(g_strip, idx, gam)
         gw = g_strip * sub.width[:, None]

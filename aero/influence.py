@@ -13,8 +13,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from aero.mirror import DenseSystem, PairedSystem, Pairs, element_pairs, mirrored_elements
 from aero.vortex import core_arrays, core_radius, induced_along, trailing_cores
 from geometry.strips import Strips
+
+#: Relative mismatch allowed between mirrored trailing cores (widths agree to rounding, not
+#: bitwise).
+CORE_RTOL = 1e-12
 
 
 def relabel(*ids: np.ndarray) -> np.ndarray:
@@ -25,7 +30,7 @@ def relabel(*ids: np.ndarray) -> np.ndarray:
     return np.argsort(np.argsort(first))[inv]
 
 
-def velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs) -> list[np.ndarray]:
+def velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs) -> np.ndarray:
     """Induced velocity components along ``dirs``.
 
     Parameters
@@ -45,7 +50,7 @@ def velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs) -> list[np
 
     Returns
     -------
-    list of (P, E) arrays
+    (len(dirs), P, E) array
         Velocity per unit circulation [1/m] along each direction; trailing cores shared along
         coincident lines (:func:`aero.vortex.trailing_cores`, over the whole element set) and
         cross-surface bound cores (:func:`aero.vortex.cross_surface_bound_core`).
@@ -58,3 +63,55 @@ def normalwash(strips: Strips, idx, r_a, r_b, r_col) -> np.ndarray:
     """Normalwash matrix (E,E): induced velocity along each element's strip normal at its
     collocation point per unit circulation of every element."""
     return velocity_along(strips, idx, idx, r_a, r_b, r_col, [strips.normal[idx]])[0]
+
+
+def _paired_blocks(strips: Strips, pairs: Pairs, recv, idx, r_a, r_b, points, dirs, scale=1.0):
+    """Sums and differences (d, h, h) of the representative rows' own and partner columns of
+    :func:`velocity_along` (see :mod:`aero.mirror`), times ``scale``, or None when the
+    elements or their trailing cores are not mirror images.  Only the rows of the
+    representatives are computed: half the Biot-Savart pairs."""
+    h, hp, s = pairs.h, pairs.hp, pairs.sign
+    if not mirrored_elements(pairs, r_a, r_b, points):
+        return None
+    ta, tb = trailing_cores(core_radius(strips)[idx], r_a, r_b)
+    rev = s > 0  # a partner running the other way has its legs swapped
+    if not (
+        np.allclose(np.where(rev, tb[h], ta[h]), ta[hp], rtol=CORE_RTOL, atol=0.0)
+        and np.allclose(np.where(rev, ta[h], tb[h]), tb[hp], rtol=CORE_RTOL, atol=0.0)
+    ):
+        return None
+    cols = np.concatenate([h, hp])
+    r_e, e = core_arrays(strips, recv[h], idx[cols])
+    pts, dh = points[h], [d[h] for d in dirs]
+    ta4, tb4 = ta[cols] ** 4, tb[cols] ** 4
+    return induced_along(pts, dh, r_a[cols], r_b[cols], ta4, tb4, r_e, e, s, scale)
+
+
+def system(strips: Strips, idx, r_a, r_b, r_col, pairs: Pairs | None = None):
+    """The factored normalwash system of the elements (:func:`normalwash`): two half-size LUs
+    when ``pairs`` (of the strips) are given and the elements are mirror images
+    (:class:`aero.mirror.PairedSystem`), else one LU (:class:`aero.mirror.DenseSystem`)."""
+    if pairs is not None:
+        ep = element_pairs(pairs, idx)
+        got = _paired_blocks(strips, ep, idx, idx, r_a, r_b, r_col, [strips.normal[idx]])
+        if got is not None:
+            return PairedSystem(ep, got[0][0], got[1][0])
+    return DenseSystem(normalwash(strips, idx, r_a, r_b, r_col))
+
+
+def system_with_plane_velocity(strips: Strips, r_a, r_b, r_col, t1, t2, pairs: Pairs | None):
+    """The main one-element-per-strip system: the factored normalwash and the operator ``B_t``
+    (2N,N) of the induced velocity along ``t1``, ``t2`` at the bound midpoints (the partner
+    rows of ``t1`` mirror with the pair's sign, those of ``t2`` without: :mod:`aero.mirror`)."""
+    idx = np.arange(strips.n)
+    if pairs is not None:
+        a = _paired_blocks(strips, pairs, idx, idx, r_a, r_b, r_col, [strips.normal])
+        b = None
+        if a is not None:  # B_t's halves with the 1/2 of PairedSystem.apply folded in
+            b = _paired_blocks(strips, pairs, idx, idx, r_a, r_b, strips.r_qc, [t1, t2], 0.5)
+        if b is not None:
+            rows = [pairs.sign, np.ones(len(pairs.h))]
+            return PairedSystem(pairs, a[0][0], a[1][0], b[0], b[1], rows)
+    an = normalwash(strips, idx, r_a, r_b, r_col)
+    v = velocity_along(strips, idx, idx, r_a, r_b, strips.r_qc, [t1, t2])
+    return DenseSystem(an, v.reshape(2 * strips.n, strips.n))  # (2,N,N) -> (2N,N): no copy

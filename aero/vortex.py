@@ -154,7 +154,7 @@ def horseshoe_velocity(
     return out
 
 
-def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind) -> list[np.ndarray]:
+def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind, pair_sign=None, scale=1.0):
     """Components (P,E) of the induced velocity along ``dirs`` (list of (P,3)) at points ``p``
     (P,3) of the horseshoes ``a -> b`` (E), with this model's cores: the same Vatistas-core
     Biot-Savart sum as :func:`horseshoe_velocity` with the bound-leg cores of
@@ -179,10 +179,20 @@ def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind) -> list[np.ndarray]:
         Of the inducing elements' strips: own core radii^4 (E,) [m^4], surface ids, panel ids,
         span vectors and chords.
 
+    pair_sign : (E/2,) array, optional
+        Mirror pairs (:mod:`aero.mirror`): the elements are the representatives then their
+        partners in the same order, and the kernel returns, instead of the (P,E) blocks, the
+        sum and difference ``scale (V[:, k] +- pair_sign[k] V[:, E/2 + k])`` (P,E/2) of each
+        (written as the pairs are computed: no (P,E) temporary, whose fresh pages cost about
+        as much as the arithmetic).
+    scale : float
+        Multiplies the sums and differences (a power of two keeps them exact).
+
     Returns
     -------
-    list of (P, E) arrays
-        Velocity per unit circulation [1/m] along each direction.
+    (len(dirs), P, E) array, or two (len(dirs), P, E/2) arrays with ``pair_sign``
+        Velocity per unit circulation [1/m] along each direction (one array, so that stacked
+        directions need no copy).
     """
     surf_r, pan_r, sv_r, c_r = recv
     rc4, surf_e, pan_e, sv_e, c_e = ind
@@ -193,9 +203,23 @@ def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind) -> list[np.ndarray]:
         cc4 = (c_r[:, None] * (BOUND_CORE_CHORD**2 * c_e)[None, :]) ** 2
         rb = np.where(other, np.maximum(rc4[None, :], cc4), rc4[None, :]) ** 0.25
         v = horseshoe_velocity(p, a, b, rb, rc_trail=(rt4a**0.25, rt4b**0.25))
-        return [np.einsum("pek,pk->pe", v, d) for d in dirs]
+        full = np.stack([np.einsum("pek,pk->pe", v, d) for d in dirs])
+        if pair_sign is None:
+            return full
+        m = len(pair_sign)
+        own, other = full[:, :, :m], full[:, :, m:] * pair_sign
+        return scale * (own + other), scale * (own - other)
     f64 = np.float64
-    out = np.empty((len(dirs), p.shape[0], a.shape[0]))
+    if pair_sign is None:
+        sign = np.zeros(0)
+        out = np.empty((len(dirs), p.shape[0], a.shape[0]))
+        out2 = np.empty((0, 0, 0))
+    else:
+        sign = np.ascontiguousarray(pair_sign, f64)
+        if 2 * len(sign) != a.shape[0]:
+            raise ValueError("pair_sign needs representatives then partners (E = 2 E/2)")
+        out = np.empty((len(dirs), p.shape[0], len(sign)))
+        out2 = np.empty_like(out)
     _induced_kernel(
         np.ascontiguousarray(p, f64),
         np.ascontiguousarray(np.stack(dirs), f64),
@@ -212,16 +236,37 @@ def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind) -> list[np.ndarray]:
         np.ascontiguousarray(pan_e, np.int64),
         np.ascontiguousarray(sv_e, f64),
         np.ascontiguousarray(BOUND_CORE_CHORD**2 * np.asarray(c_e, f64)),
+        sign,
+        float(scale),
         out,
+        out2,
     )
-    return list(out)
+    return out if pair_sign is None else (out, out2)
 
 
 # error_model="numpy": IEEE division (inf/nan, as numpy) instead of Python's ZeroDivisionError
 # checks, which kept LLVM from vectorising the loop (6x slower)
 @numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 def _induced_kernel(
-    p, dirs, a, b, rt4a, rt4b, surf_r, pan_r, sv_r, c_r, rc4, surf_e, pan_e, sv_e, cc2_e, out
+    p,
+    dirs,
+    a,
+    b,
+    rt4a,
+    rt4b,
+    surf_r,
+    pan_r,
+    sv_r,
+    c_r,
+    rc4,
+    surf_e,
+    pan_e,
+    sv_e,
+    cc2_e,
+    sign,
+    scale,
+    out,
+    out2,
 ):
     # IEEE arithmetic (no fastmath) over contiguous element arrays, vectorised by LLVM;
     # divisions and square roots dominate, so each distance's reciprocal is formed once
@@ -276,10 +321,18 @@ def _induced_kernel(
             vx[j] = wx
             vy[j] = wy + z1 * k
             vz[j] = wz - k * y1
+        m = sign.shape[0]
         for d in range(dirs.shape[0]):
             dx, dy, dz = dirs[d, i, 0], dirs[d, i, 1], dirs[d, i, 2]
-            for j in range(ne):
-                out[d, i, j] = vx[j] * dx + vy[j] * dy + vz[j] * dz
+            if m == 0:
+                for j in range(ne):
+                    out[d, i, j] = vx[j] * dx + vy[j] * dy + vz[j] * dz
+            else:  # mirror pairs: sum and difference of each element and its partner
+                for k in range(m):
+                    own = vx[k] * dx + vy[k] * dy + vz[k] * dz
+                    other = (vx[m + k] * dx + vy[m + k] * dy + vz[m + k] * dz) * sign[k]
+                    out[d, i, k] = scale * (own + other)
+                    out2[d, i, k] = scale * (own - other)
 
 
 def core_arrays(strips: Strips, recv: np.ndarray, ind: np.ndarray) -> tuple[tuple, tuple]:

@@ -9,7 +9,6 @@ from functools import cache
 
 import numpy as np
 import pytest
-from scipy.linalg import lu_solve
 
 from aero import chordwise, coarsen, coupled, flap3d, grouping, influence, vortex
 from aero.analysis import surface_sections
@@ -76,7 +75,7 @@ def test_evaluate_matches_reference(name):
     vp = in_plane(vcol, st.span_vec)
     vpm = np.sqrt(np.einsum("bnk,bnk->bn", vp, vp))
     rhs = -(vn + vpm * (-sec.alpha_l0 + el.flap_weight * d_eff))
-    g = lu_solve(el.lu, rhs.T).T
+    g = el.system.solve(rhs.T).T
     vmid = point_velocity(st.r_qc, cg, vel, om) + np.einsum("pek,be->bpk", vm, g)
     f_kj = rho * g[..., None] * cross(vmid, (st.r_b - st.r_a)[None])
     vsp = in_plane(vmid, st.span_vec)

@@ -1,0 +1,233 @@
+"""Mirror symmetry of the ``coupled`` model's vortex systems: a symmetric aircraft solves two
+half-size systems instead of one full one (the same solution, to rounding).
+
+Reflection in the symmetry plane (``y -> -y``, body axes of :mod:`geometry.conventions`) maps
+each strip ``i`` of a symmetric aircraft onto a partner ``i'``: either running the other way
+(``r_a' = M r_b``, ``sign = +1``: horizontal surfaces, ordered left -> right) or the same way
+(``r_a' = M r_a``, ``sign = -1``: fins, ordered bottom -> top).  The reflected field of a
+horseshoe is ``-M v(x)`` and a strip's normal is ``chord_vec x span_vec``, so with ``s`` the
+pair's sign (``n' = s M n``, the plane basis ``t1' = s M t1``, ``t2' = M t2``)::
+
+    A[i', j'] = s_i s_j A[i, j]        A[i', j] = s_i s_j A[i, j']
+
+for the normalwash (and ``t1`` rows; ``t2`` rows carry ``s_j`` only).  With the representatives
+``H`` (one strip of each pair) first and the partners' unknowns scaled by ``s``, the system is
+``[[P, Q], [Q, P]]`` (``P = A[H, H]``, ``Q = A[H, H'] diag(s)``): the sum and difference of the
+two halves obey ``(P + Q) sigma = r_H + s r_H'`` and ``(P - Q) delta = r_H - s r_H'``.  Only the
+rows of ``H`` are computed (half the Biot-Savart pairs) and factored as two half-size LUs (a
+quarter of the work); ``B_t`` likewise.  :func:`strip_pairs` finds the pairs and checks every
+quantity the influence matrices depend on; an aircraft that is not symmetric to ``TOL`` gets
+the full system (:class:`DenseSystem`).  ``tests/test_aero_mirror.py`` checks both against the
+full matrices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import lu_factor, lu_solve
+
+from geometry.strips import Strips
+
+#: The reflection in the symmetry plane (x-z plane of the body axes).
+MIRROR = np.array([1.0, -1.0, 1.0])
+#: Largest mismatch [m, or unit vectors / relative] of a mirror pair: the half-system solves the
+#: representatives' geometry on both sides, so a mismatch this small moves nothing measurable
+#: (the example aircraft are mirrored to ~1e-16 m, their unit vectors to ~2e-14).
+TOL = 1e-11
+
+
+@dataclass(frozen=True, eq=False)
+class Pairs:
+    """Mirror pairs of strips or elements: representatives ``h`` (n/2,), their partners ``hp``
+    and each pair's sign (+1: the partner runs the other way, -1: the same way)."""
+
+    h: np.ndarray
+    hp: np.ndarray
+    sign: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return 2 * len(self.h)
+
+
+def _close(a: np.ndarray, b: np.ndarray, tol: float = TOL) -> bool:
+    return bool(np.all(np.abs(a - b) <= tol))
+
+
+def _bijective(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether ``a[i] -> b[i]`` is a well-defined one-to-one map of ids (so that "same surface"
+    and "same panel", which set the vortex cores, are mirror-invariant)."""
+    pairs = np.unique(np.stack([a, b], axis=1), axis=0)
+    return len(np.unique(pairs[:, 0])) == len(pairs) == len(np.unique(pairs[:, 1]))
+
+
+def strip_pairs(strips: Strips, cla: np.ndarray, tau: np.ndarray, tol: float = TOL) -> Pairs | None:
+    """The mirror pairs of ``strips``, or None unless every strip has a distinct mirror image
+    with the same chord, width, lift slope, ``tau`` and control chord fraction, mirrored chord
+    vector, normal and span vector, and the surface and panel ids map one-to-one.
+
+    Parameters
+    ----------
+    strips : Strips
+    cla, tau : (N,) arrays
+        Section lift slope [1/rad] and flap effectiveness (the collocation points and the
+        chordwise elements depend on them).
+    tol : float
+        Largest mismatch [m; unit vectors and relative for the scalars].
+    """
+    n = strips.n
+    if n == 0 or n % 2:
+        return None
+    from scipy.spatial import cKDTree
+
+    ab = np.concatenate([strips.r_a, strips.r_b], axis=1)
+    tree = cKDTree(ab)
+    ma, mb = strips.r_a * MIRROR, strips.r_b * MIRROR
+    d_rev, j_rev = tree.query(np.concatenate([mb, ma], axis=1))  # partner runs the other way
+    d_same, j_same = tree.query(np.concatenate([ma, mb], axis=1))
+    rev = d_rev <= tol
+    j = np.where(rev, j_rev, j_same)
+    if not np.all(rev | (d_same <= tol)):
+        return None
+    i = np.arange(n)
+    if np.any(j == i) or np.any(j[j] != i):
+        return None
+    s = np.where(rev, 1.0, -1.0)
+    if np.any(s[j] != s):
+        return None
+    cf = np.asarray(strips.control_chord_fraction, float)
+    scale = np.maximum(np.abs(strips.chord), 1.0)
+    ok = (
+        _close(strips.chord[j], strips.chord, tol * scale.max())
+        and _close(strips.width[j], strips.width, tol)
+        and _close(strips.chord_vec[j], strips.chord_vec * MIRROR, tol)
+        and _close(strips.normal[j], s[:, None] * strips.normal * MIRROR, tol)
+        and _close(strips.span_vec[j], -s[:, None] * strips.span_vec * MIRROR, tol)
+        and _close(cla[j], cla, tol * np.abs(cla).max())
+        and bool(np.all(tau[j] == tau))
+        and bool(np.all(cf[j] == cf))
+        and _bijective(strips.surface, strips.surface[j])
+        and _bijective(strips.panel, strips.panel[j])
+    )
+    if not ok:
+        return None
+    h = np.flatnonzero(i < j)
+    return Pairs(h=h, hp=j[h], sign=s[h])
+
+
+def element_pairs(pairs: Pairs, idx: np.ndarray) -> Pairs:
+    """The pairs of horseshoe elements of a layout (:func:`aero.chordwise.layout`: strip
+    ``idx`` (E,) of each element, a strip's elements consecutive, chordwise in the same order on
+    both sides)."""
+    n_strips = int(idx.max()) + 1 if len(idx) else 0
+    partner = np.empty(n_strips, dtype=int)
+    partner[pairs.h], partner[pairs.hp] = pairs.hp, pairs.h
+    sign = np.empty(n_strips)
+    sign[pairs.h] = sign[pairs.hp] = pairs.sign
+    first = np.searchsorted(idx, np.arange(n_strips))
+    k = np.arange(len(idx)) - first[idx]  # chordwise position on its strip
+    mate = first[partner[idx]] + k
+    rep = np.zeros(n_strips, dtype=bool)
+    rep[pairs.h] = True
+    h = np.flatnonzero(rep[idx])
+    return Pairs(h=h, hp=mate[h], sign=sign[idx[h]])
+
+
+def mirrored_elements(pairs: Pairs, r_a: np.ndarray, r_b: np.ndarray, *points) -> bool:
+    """Whether the elements' bound legs ``r_a -> r_b`` (E,3) and the receiving ``points`` (E,3)
+    each of them, of the partners are the representatives' mirror images (to :data:`TOL`)."""
+    h, hp, rev = pairs.h, pairs.hp, pairs.sign[:, None] > 0
+    ok = _close(np.where(rev, r_b[h], r_a[h]) * MIRROR, r_a[hp])
+    ok = ok and _close(np.where(rev, r_a[h], r_b[h]) * MIRROR, r_b[hp])
+    return ok and all(_close(p[h] * MIRROR, p[hp]) for p in points)
+
+
+class DenseLU:
+    """LU factors of a square matrix, solved from several threads at once.
+
+    The matrix's transpose is factored: a C-ordered matrix's transpose is Fortran-ordered,
+    which LAPACK factors in place (``lu_factor`` of the C-ordered matrix copies it first: an
+    extra N^2 array and its page faults), and ``A x = b`` is then the transposed solve."""
+
+    def __init__(self, a: np.ndarray) -> None:
+        """``a`` (n,n) C-ordered, overwritten by the factors."""
+        self._lu, self._piv = lu_factor(a.T, overwrite_a=True, check_finite=False)
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """``A x = rhs`` (n,) or (n,B).
+
+        SciPy's LAPACK wrapper of ``getrs`` (1.17) turns the 0-based pivots into 1-based ones
+        *in place* around the call and back afterwards, so concurrent solves with one shared
+        ``piv`` corrupt it (wrong solutions, heap corruption: 4 threads gave Cl_p 3 % off and
+        crashes); each call gets its own copy of the pivots (N integers)."""
+        return lu_solve((self._lu, self._piv.copy()), rhs, trans=1, check_finite=False)
+
+
+class DenseSystem:
+    """The full system: LU of ``A`` and, optionally, the full operator ``B`` (m,n)."""
+
+    def __init__(self, a: np.ndarray, b: np.ndarray | None = None) -> None:
+        self._lu = DenseLU(a)
+        self._b = b
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """``A^-1 rhs`` (n,B)."""
+        return self._lu.solve(rhs)
+
+    def apply(self, g: np.ndarray) -> np.ndarray:
+        """``B g`` (m,B)."""
+        return self._b @ g
+
+
+class PairedSystem:
+    """A mirror-symmetric system (see module docstring) as two half-size LUs, and optionally an
+    operator ``B`` (d blocks of n rows, one per direction) as its halves' sums and differences.
+
+    Parameters
+    ----------
+    pairs : Pairs
+        Of the n unknowns.
+    a_sum, a_diff : (n/2, n/2) C-ordered arrays
+        ``P + Q`` and ``P - Q`` of the matrix (overwritten by their factors).
+    b_sum, b_diff : (d, n/2, n/2) C-ordered arrays, optional
+        ``(P + Q)/2`` and ``(P - Q)/2`` of each block of the operator (the 1/2 of
+        ``x = (sigma + delta)/2``; kept, not copied).
+    b_rows : list of (n/2,) arrays
+        The sign of each block's partner rows relative to its representative rows.
+    """
+
+    def __init__(self, pairs: Pairs, a_sum, a_diff, b_sum=None, b_diff=None, b_rows=()):
+        self.pairs = pairs
+        self._sum, self._diff = DenseLU(a_sum), DenseLU(a_diff)
+        if b_sum is not None:
+            d, m, _ = b_sum.shape
+            self._bs = b_sum.reshape(d * m, m)
+            self._bd = b_diff.reshape(d * m, m)
+            self._rows = [np.asarray(r, float)[:, None] for r in b_rows]
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        """``A^-1 rhs`` (n,B) from the two half solves."""
+        h, hp, s = self.pairs.h, self.pairs.hp, self.pairs.sign[:, None]
+        rh, rp = rhs[h], rhs[hp] * s
+        sig = self._sum.solve(rh + rp)
+        dlt = self._diff.solve(rh - rp)
+        out = np.empty(rhs.shape, order="F")  # as LAPACK's: the caller works on out.T (B,n)
+        out[h] = 0.5 * (sig + dlt)
+        out[hp] = 0.5 * (sig - dlt) * s
+        return out
+
+    def apply(self, g: np.ndarray) -> np.ndarray:
+        """``B g`` (d n, B) from the half blocks."""
+        h, hp, s = self.pairs.h, self.pairs.hp, self.pairs.sign[:, None]
+        x, y = g[h], g[hp] * s
+        ps = self._bs @ (x + y)
+        pd = self._bd @ (x - y)
+        n, m = self.pairs.n, len(h)
+        out = np.empty((len(self._rows) * n, g.shape[1]))
+        for d, rs in enumerate(self._rows):
+            a, b = ps[d * m : (d + 1) * m], pd[d * m : (d + 1) * m]
+            out[d * n + h] = a + b
+            out[d * n + hp] = (a - b) * rs
+        return out

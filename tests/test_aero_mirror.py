@@ -1,0 +1,127 @@
+"""Mirror-paired vortex systems (:mod:`aero.mirror`): the two half-size systems of a symmetric
+aircraft against the full matrices they stand for, the paired kernel against the NumPy
+reference, and the full system for an aircraft that is not symmetric."""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import pytest
+
+from aero import chordwise, coupled, influence, mirror, vortex
+from aero.analysis import surface_sections
+from aero.forces import section_arrays
+from geometry.assembly import load_assembly, set_field
+from geometry.layout import build_aircraft
+from geometry.strips import make_strips
+
+NAMES = ["3seg_twin", "5seg_twin", "5seg_vtail"]
+
+
+@cache
+def _case(name: str, density: float = 24.0, edit: tuple | None = None):
+    asm = load_assembly(f"assets/aircraft/{name}.toml")
+    if edit is not None:
+        asm = set_field(asm, *edit)
+    ac = build_aircraft(asm)
+    st = make_strips(ac, density)
+    per, *_ = surface_sections(ac, st, asm.airspeed, asm.density, False)
+    return st, section_arrays(st, per, False)
+
+
+def _full(st, idx, r_a, r_b, points, dirs):
+    return influence.velocity_along(st, idx, idx, r_a, r_b, points, dirs)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_pairs_of_the_reference_aircraft(name):
+    st, sec = _case(name)
+    pairs = mirror.strip_pairs(st, sec.cla, sec.tau)
+    assert pairs is not None and pairs.n == st.n
+    assert sorted(np.concatenate([pairs.h, pairs.hp]).tolist()) == list(range(st.n))
+    assert np.allclose(st.r_qc[pairs.hp], st.r_qc[pairs.h] * mirror.MIRROR, atol=1e-12)
+    fins = np.abs(st.normal[pairs.h, 1]) > 0.99  # vertical fins run bottom -> top on both sides
+    assert np.all(pairs.sign[fins] == -1) and np.all(pairs.sign[~fins] == 1)
+    assert fins.any() == name.endswith("twin")
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("layout", [(1, 0), (2, 2)])
+def test_paired_kernel_matches_numpy_reference(name, layout):
+    """Sums and differences from the compiled kernel's paired mode against the (P,E,3) NumPy
+    Biot-Savart reference (``vortex.horseshoe_velocity``), to 1e-12 of the largest entry."""
+    st, sec = _case(name)
+    idx, r_a, r_b, r_col, _ = chordwise.layout(st, sec, *layout)
+    pairs = mirror.element_pairs(mirror.strip_pairs(st, sec.cla, sec.tau), idx)
+    h, hp, s = pairs.h, pairs.hp, pairs.sign
+    cols = np.concatenate([h, hp])
+    rc = vortex.cross_surface_bound_core(st, idx[h], idx[cols])
+    trail = vortex.trailing_cores(vortex.core_radius(st)[idx], r_a, r_b)
+    v = vortex.horseshoe_velocity(
+        r_col[h], r_a[cols], r_b[cols], rc, rc_trail=(trail[0][cols], trail[1][cols])
+    )
+    full = np.einsum("pek,pk->pe", v, st.normal[idx][h])
+    m = len(h)
+    ref_sum, ref_diff = full[:, :m] + full[:, m:] * s, full[:, :m] - full[:, m:] * s
+    got = influence._paired_blocks(st, pairs, idx, idx, r_a, r_b, r_col, [st.normal[idx]], 0.5)
+    scale = np.abs(full).max()
+    assert np.abs(got[0][0] - 0.5 * ref_sum).max() <= 1e-12 * scale
+    assert np.abs(got[1][0] - 0.5 * ref_diff).max() <= 1e-12 * scale
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_paired_main_system_equals_the_full_one(name):
+    """Solutions and induced velocities of the paired system equal those of the full normalwash
+    LU and the full B_t (2N,N) to 1e-12, for any right-hand sides (asymmetric ones included)."""
+    st, sec = _case(name)
+    idx, r_a, r_b, r_col, _ = chordwise.layout(st, sec, 1, 0)
+    t1, t2 = coupled.plane_basis(st)
+    pairs = mirror.strip_pairs(st, sec.cla, sec.tau)
+    paired = influence.system_with_plane_velocity(st, r_a, r_b, r_col, t1, t2, pairs)
+    assert isinstance(paired, mirror.PairedSystem)
+    a = _full(st, idx, r_a, r_b, r_col, [st.normal])[0]
+    bt = _full(st, idx, r_a, r_b, st.r_qc, [t1, t2]).reshape(2 * st.n, st.n)
+    rhs = np.random.default_rng(3).standard_normal((st.n, 5))
+    g = paired.solve(rhs)
+    ref = np.linalg.solve(a, rhs)
+    assert np.abs(g - ref).max() <= 1e-12 * np.abs(ref).max()
+    assert np.abs(a @ g - rhs).max() <= 1e-12 * np.abs(rhs).max() * np.abs(a).max()
+    v, vref = paired.apply(g), bt @ g
+    assert np.abs(v - vref).max() <= 1e-12 * np.abs(vref).max()
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_paired_kappa_system_equals_the_full_one(name):
+    """The chordwise-resolved (kappa) layout's paired system solves like the full LU."""
+    st, sec = _case(name)
+    lay = chordwise.layout(st, sec, 2, 2)
+    pairs = mirror.strip_pairs(st, sec.cla, sec.tau)
+    paired = influence.system(st, *lay[:4], pairs=pairs)
+    assert isinstance(paired, mirror.PairedSystem)
+    a = influence.normalwash(st, *lay[:4])
+    rhs = np.random.default_rng(4).standard_normal((len(lay[0]), 3))
+    ref = np.linalg.solve(a, rhs)
+    assert np.abs(paired.solve(rhs) - ref).max() <= 1e-12 * np.abs(ref).max()
+
+
+def test_asymmetric_aircraft_gets_the_full_system():
+    """One wing panel's span changed: no mirror pairs, one LU, the full B_t."""
+    st, sec = _case("5seg_vtail", edit=("right2", "span", 0.52))
+    assert mirror.strip_pairs(st, sec.cla, sec.tau) is None
+    el = coupled.build_elements(st, sec)
+    assert isinstance(el.system, mirror.DenseSystem)
+
+
+def test_pairs_need_every_core_input_mirrored():
+    """A mismatch in anything the matrices depend on (a chord, a lift slope) drops the pairs."""
+    st, sec = _case("3seg_twin")
+    assert mirror.strip_pairs(st, sec.cla, sec.tau) is not None
+    cla = sec.cla.copy()
+    cla[3] *= 1.001
+    assert mirror.strip_pairs(st, cla, sec.tau) is None
+    from dataclasses import replace
+
+    chord = st.chord.copy()
+    chord[5] += 1e-6
+    assert mirror.strip_pairs(replace(st, chord=chord), sec.cla, sec.tau) is None
