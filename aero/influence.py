@@ -30,7 +30,7 @@ def relabel(*ids: np.ndarray) -> np.ndarray:
     return np.argsort(np.argsort(first))[inv]
 
 
-def velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs) -> np.ndarray:
+def velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs, cores=None) -> np.ndarray:
     """Induced velocity components along ``dirs``.
 
     Parameters
@@ -47,6 +47,8 @@ def velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs) -> np.ndar
         Receiving points [m].
     dirs : list of (P, 3) arrays
         Unit directions.
+    cores : ((E,), (E,)) arrays, optional
+        :func:`aero.vortex.trailing_cores` of these elements, when already at hand.
 
     Returns
     -------
@@ -55,7 +57,7 @@ def velocity_along(strips: Strips, recv, idx, r_a, r_b, points, dirs) -> np.ndar
         coincident lines (:func:`aero.vortex.trailing_cores`, over the whole element set) and
         cross-surface bound cores (:func:`aero.vortex.cross_surface_bound_core`).
     """
-    ta, tb = trailing_cores(core_radius(strips)[idx], r_a, r_b)
+    ta, tb = trailing_cores(core_radius(strips)[idx], r_a, r_b) if cores is None else cores
     return induced_along(points, dirs, r_a, r_b, ta**4, tb**4, *core_arrays(strips, recv, idx))
 
 
@@ -65,23 +67,31 @@ def normalwash(strips: Strips, idx, r_a, r_b, r_col) -> np.ndarray:
     return velocity_along(strips, idx, idx, r_a, r_b, r_col, [strips.normal[idx]])[0]
 
 
-def _paired_blocks(strips: Strips, pairs: Pairs, recv, idx, r_a, r_b, points, dirs, scale=1.0):
-    """Sums and differences (d, h, h) of the representative rows' own and partner columns of
-    :func:`velocity_along` (see :mod:`aero.mirror`), times ``scale``, or None when the
-    elements or their trailing cores are not mirror images.  Only the rows of the
-    representatives are computed: half the Biot-Savart pairs."""
-    h, hp, s = pairs.h, pairs.hp, pairs.sign
-    if not mirrored_elements(pairs, r_a, r_b, points):
+def _paired_cores(strips: Strips, pairs: Pairs, idx, r_a, r_b, *points):
+    """Trailing cores (E,), (E,) of the elements (:func:`aero.vortex.trailing_cores`), or None
+    unless the elements, the receiving ``points`` and the cores are mirror images."""
+    if not mirrored_elements(pairs, r_a, r_b, *points):
         return None
+    h, hp = pairs.h, pairs.hp
     ta, tb = trailing_cores(core_radius(strips)[idx], r_a, r_b)
-    rev = s > 0  # a partner running the other way has its legs swapped
+    rev = pairs.sign > 0  # a partner running the other way has its legs swapped
     if not (
         np.allclose(np.where(rev, tb[h], ta[h]), ta[hp], rtol=CORE_RTOL, atol=0.0)
         and np.allclose(np.where(rev, ta[h], tb[h]), tb[hp], rtol=CORE_RTOL, atol=0.0)
     ):
         return None
+    return ta, tb
+
+
+def _paired_blocks(strips: Strips, pairs: Pairs, idx, r_a, r_b, cores, points, dirs, scale=1.0):
+    """Sums and differences (d, h, h) of the representative rows' own and partner columns of
+    :func:`velocity_along` (see :mod:`aero.mirror`), times ``scale``, for elements checked by
+    :func:`_paired_cores` (its ``cores``).  Only the rows of the representatives are computed:
+    half the Biot-Savart pairs."""
+    h, hp, s = pairs.h, pairs.hp, pairs.sign
+    ta, tb = cores
     cols = np.concatenate([h, hp])
-    r_e, e = core_arrays(strips, recv[h], idx[cols])
+    r_e, e = core_arrays(strips, idx[h], idx[cols])
     pts, dh = points[h], [d[h] for d in dirs]
     ta4, tb4 = ta[cols] ** 4, tb[cols] ** 4
     return induced_along(pts, dh, r_a[cols], r_b[cols], ta4, tb4, r_e, e, s, scale)
@@ -93,9 +103,10 @@ def system(strips: Strips, idx, r_a, r_b, r_col, pairs: Pairs | None = None):
     (:class:`aero.mirror.PairedSystem`), else one LU (:class:`aero.mirror.DenseSystem`)."""
     if pairs is not None:
         ep = element_pairs(pairs, idx)
-        got = _paired_blocks(strips, ep, idx, idx, r_a, r_b, r_col, [strips.normal[idx]])
-        if got is not None:
-            return PairedSystem(ep, got[0][0], got[1][0])
+        cores = _paired_cores(strips, ep, idx, r_a, r_b, r_col)
+        if cores is not None:
+            a = _paired_blocks(strips, ep, idx, r_a, r_b, cores, r_col, [strips.normal[idx]])
+            return PairedSystem(ep, a[0][0], a[1][0])
     return DenseSystem(normalwash(strips, idx, r_a, r_b, r_col))
 
 
@@ -104,14 +115,16 @@ def system_with_plane_velocity(strips: Strips, r_a, r_b, r_col, t1, t2, pairs: P
     (2N,N) of the induced velocity along ``t1``, ``t2`` at the bound midpoints (the partner
     rows of ``t1`` mirror with the pair's sign, those of ``t2`` without: :mod:`aero.mirror`)."""
     idx = np.arange(strips.n)
+    cores = None
     if pairs is not None:
-        a = _paired_blocks(strips, pairs, idx, idx, r_a, r_b, r_col, [strips.normal])
-        b = None
-        if a is not None:  # B_t's halves with the 1/2 of PairedSystem.apply folded in
-            b = _paired_blocks(strips, pairs, idx, idx, r_a, r_b, strips.r_qc, [t1, t2], 0.5)
-        if b is not None:
-            rows = [pairs.sign, np.ones(len(pairs.h))]
-            return PairedSystem(pairs, a[0][0], a[1][0], b[0], b[1], rows)
-    an = normalwash(strips, idx, r_a, r_b, r_col)
-    v = velocity_along(strips, idx, idx, r_a, r_b, strips.r_qc, [t1, t2])
+        cores = _paired_cores(strips, pairs, idx, r_a, r_b, r_col, strips.r_qc)
+    if cores is not None:
+        a = _paired_blocks(strips, pairs, idx, r_a, r_b, cores, r_col, [strips.normal])
+        # B_t's halves with the 1/2 of PairedSystem.apply folded in
+        b = _paired_blocks(strips, pairs, idx, r_a, r_b, cores, strips.r_qc, [t1, t2], 0.5)
+        rows = [pairs.sign, np.ones(len(pairs.h))]
+        return PairedSystem(pairs, a[0][0], a[1][0], b[0], b[1], rows)
+    cores = trailing_cores(core_radius(strips), r_a, r_b)  # once for both matrices
+    an = velocity_along(strips, idx, idx, r_a, r_b, r_col, [strips.normal], cores)[0]
+    v = velocity_along(strips, idx, idx, r_a, r_b, strips.r_qc, [t1, t2], cores)
     return DenseSystem(an, v.reshape(2 * strips.n, strips.n))  # (2,N,N) -> (2N,N): no copy

@@ -57,16 +57,20 @@ def _close(a: np.ndarray, b: np.ndarray, tol: float = TOL) -> bool:
 
 
 def _bijective(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether ``a[i] -> b[i]`` is a well-defined one-to-one map of ids (so that "same surface"
-    and "same panel", which set the vortex cores, are mirror-invariant)."""
-    pairs = np.unique(np.stack([a, b], axis=1), axis=0)
-    return len(np.unique(pairs[:, 0])) == len(pairs) == len(np.unique(pairs[:, 1]))
+    """Whether ``a[i] -> b[i]`` (non-negative int ids) is a well-defined one-to-one map (so that
+    "same surface" and "same panel", which set the vortex cores, are mirror-invariant)."""
+    to = np.full(int(max(a.max(), b.max())) + 1, -1)
+    to[a] = b
+    if np.any(to[a] != b):  # one id sent to two
+        return False
+    used = to[to >= 0]
+    return len(np.unique(used)) == len(used)
 
 
 def strip_pairs(strips: Strips, cla: np.ndarray, tau: np.ndarray, tol: float = TOL) -> Pairs | None:
     """The mirror pairs of ``strips``, or None unless every strip has a distinct mirror image
-    with the same chord, width, lift slope, ``tau`` and control chord fraction, mirrored chord
-    vector, normal and span vector, and the surface and panel ids map one-to-one.
+    with the same chord, width, lift slope, ``tau`` and control chord fraction, mirrored bound
+    leg, chord vector, normal and span vector, and the surface and panel ids map one-to-one.
 
     Parameters
     ----------
@@ -82,30 +86,28 @@ def strip_pairs(strips: Strips, cla: np.ndarray, tau: np.ndarray, tol: float = T
         return None
     from scipy.spatial import cKDTree
 
-    ab = np.concatenate([strips.r_a, strips.r_b], axis=1)
-    tree = cKDTree(ab)
-    ma, mb = strips.r_a * MIRROR, strips.r_b * MIRROR
-    d_rev, j_rev = tree.query(np.concatenate([mb, ma], axis=1))  # partner runs the other way
-    d_same, j_same = tree.query(np.concatenate([ma, mb], axis=1))
-    rev = d_rev <= tol
-    j = np.where(rev, j_rev, j_same)
-    if not np.all(rev | (d_same <= tol)):
-        return None
+    # the mirror image of a strip's midpoint is its partner's midpoint, whichever way it runs
+    dist, j = cKDTree(strips.r_qc).query(strips.r_qc * MIRROR)
     i = np.arange(n)
-    if np.any(j == i) or np.any(j[j] != i):
+    if np.any(dist > tol) or np.any(j == i) or np.any(j[j] != i):
+        return None
+    ma, mb = strips.r_a * MIRROR, strips.r_b * MIRROR
+    rev = np.all(np.abs(strips.r_a[j] - mb) <= tol, axis=1)
+    if not np.all(rev | np.all(np.abs(strips.r_a[j] - ma) <= tol, axis=1)):
         return None
     s = np.where(rev, 1.0, -1.0)
     if np.any(s[j] != s):
         return None
+    sc = s[:, None]
     cf = np.asarray(strips.control_chord_fraction, float)
-    scale = np.maximum(np.abs(strips.chord), 1.0)
     ok = (
-        _close(strips.chord[j], strips.chord, tol * scale.max())
+        _close(strips.r_b[j], np.where(rev[:, None], ma, mb), tol)
+        and _close(strips.chord[j], strips.chord, tol * max(1.0, float(strips.chord.max())))
         and _close(strips.width[j], strips.width, tol)
         and _close(strips.chord_vec[j], strips.chord_vec * MIRROR, tol)
-        and _close(strips.normal[j], s[:, None] * strips.normal * MIRROR, tol)
-        and _close(strips.span_vec[j], -s[:, None] * strips.span_vec * MIRROR, tol)
-        and _close(cla[j], cla, tol * np.abs(cla).max())
+        and _close(strips.normal[j], sc * strips.normal * MIRROR, tol)
+        and _close(strips.span_vec[j], -sc * strips.span_vec * MIRROR, tol)
+        and _close(cla[j], cla, tol * float(np.abs(cla).max()))
         and bool(np.all(tau[j] == tau))
         and bool(np.all(cf[j] == cf))
         and _bijective(strips.surface, strips.surface[j])

@@ -45,19 +45,59 @@ def trailing_cores(rc: np.ndarray, r_a: np.ndarray, r_b: np.ndarray, tol: float 
     tailplane edge): a spurious concentrated vortex that dented the loading around the junction
     and did not shrink with refinement (isolated tailplane, one strip split: CL_alpha -0.5 % at
     every strip count)."""
-    from scipy.spatial import cKDTree
-
     u = np.asarray(AFT, float)
     pts = np.concatenate([r_a, r_b])
     pts = pts - (pts @ u)[:, None] * u[None, :]  # the line, not the starting point
     rc = np.concatenate([rc, rc])
-    pairs = cKDTree(pts).query_pairs(tol, output_type="ndarray")
+    pairs = coincident_pairs(pts, tol)
     if len(pairs):
         for _ in range(3):  # chains of near-coincident points
             m = np.minimum(rc[pairs[:, 0]], rc[pairs[:, 1]])
             np.minimum.at(rc, pairs[:, 0], m)
             np.minimum.at(rc, pairs[:, 1], m)
     return rc[: len(r_a)], rc[len(r_a) :]
+
+
+def coincident_pairs(pts: np.ndarray, tol: float) -> np.ndarray:
+    """Index pairs (K,2), ``i < j``, of points (M,3) at most ``tol`` [m] apart: the set of
+    ``scipy.spatial.cKDTree(pts).query_pairs(tol)`` (the reference in the tests), found by a
+    compiled sweep along one axis (points on the lines of trailing legs along ``AFT = -x`` all
+    have x = 0: a few hundred points, ~20x faster than building the tree)."""
+    if tuple(float(v) for v in AFT) != (-1.0, 0.0, 0.0) or len(pts) < 2:  # pragma: no cover
+        from scipy.spatial import cKDTree
+
+        return cKDTree(pts).query_pairs(tol, output_type="ndarray")
+    p = np.ascontiguousarray(pts, np.float64)
+    order = np.argsort(p[:, 1], kind="stable")
+    return _sweep_pairs(p, order, float(tol))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _sweep_pairs(p, order, tol):
+    # points sorted by y: only those within tol in y can be within tol; squared distances
+    # against tol^2 (as the tree compares them)
+    n = order.shape[0]
+    tol2 = tol * tol
+    count = 0
+    for pass_ in range(2):
+        if pass_ == 1:
+            out = np.empty((count, 2), dtype=np.int64)
+            count = 0
+        for a in range(n):
+            i = order[a]
+            for b in range(a + 1, n):
+                j = order[b]
+                dy = p[j, 1] - p[i, 1]
+                if dy > tol:
+                    break
+                dx = p[j, 0] - p[i, 0]
+                dz = p[j, 2] - p[i, 2]
+                if dx * dx + dy * dy + dz * dz <= tol2:
+                    if pass_ == 1:
+                        out[count, 0] = min(i, j)
+                        out[count, 1] = max(i, j)
+                    count += 1
+    return out
 
 
 def cross_surface_bound_core(strips: Strips, recv: np.ndarray, ind: np.ndarray) -> np.ndarray:

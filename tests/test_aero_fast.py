@@ -186,3 +186,24 @@ def test_result_independent_of_edit_history():
     cached = analyze(asm, **kw).derivatives
     assert again == fresh
     assert cached == fresh
+
+
+def test_coincident_pairs_match_the_kd_tree():
+    """The compiled sweep finds exactly ``cKDTree.query_pairs``' pairs (the reference), on the
+    trailing-leg lines of the reference aircraft and on random clustered points."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(5)
+    cases = []
+    for name in ("3seg_twin", "5seg_vtail"):
+        _, st, sec, _ = _case(name, 96.0)
+        for lay in ((1, 0), (2, 2)):
+            _, r_a, r_b, _, _ = chordwise.layout(st, sec, *lay)
+            pts = np.concatenate([r_a, r_b])
+            cases.append(pts - pts[:, :1] * np.array([1.0, 0.0, 0.0]))  # x = 0, as projected
+    base = rng.uniform(-1, 1, (60, 3))
+    cases.append(base[rng.integers(0, 60, 400)] + rng.normal(0, 1e-7, (400, 3)))
+    for pts in cases:
+        got = {tuple(p) for p in vortex.coincident_pairs(pts, 1e-7).tolist()}
+        ref = {tuple(p) for p in cKDTree(pts).query_pairs(1e-7, output_type="ndarray").tolist()}
+        assert got == ref and len(ref) > 0

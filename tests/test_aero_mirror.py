@@ -64,7 +64,8 @@ def test_paired_kernel_matches_numpy_reference(name, layout):
     full = np.einsum("pek,pk->pe", v, st.normal[idx][h])
     m = len(h)
     ref_sum, ref_diff = full[:, :m] + full[:, m:] * s, full[:, :m] - full[:, m:] * s
-    got = influence._paired_blocks(st, pairs, idx, idx, r_a, r_b, r_col, [st.normal[idx]], 0.5)
+    cores = influence._paired_cores(st, pairs, idx, r_a, r_b, r_col)
+    got = influence._paired_blocks(st, pairs, idx, r_a, r_b, cores, r_col, [st.normal[idx]], 0.5)
     scale = np.abs(full).max()
     assert np.abs(got[0][0] - 0.5 * ref_sum).max() <= 1e-12 * scale
     assert np.abs(got[1][0] - 0.5 * ref_diff).max() <= 1e-12 * scale
