@@ -25,7 +25,7 @@ from aero.forces import section_arrays
 from aero.linear import linear_from_loads, linear_states, name_modes
 from aero.preflight import preflight
 from aero.result import AeroResult, SectionData, StripLoads, Trim
-from aero.trim import PITCH_INPUT, body_velocity, trim
+from aero.trim import PITCH_INPUT, trim
 from geometry.aircraft import Aircraft
 from geometry.cache import LockedCache
 from geometry.conventions import reynolds
@@ -238,10 +238,10 @@ def _trim(ev, aircraft: Aircraft, strips: Strips, sec, airspeed: float, mp: Mass
     maxdef = {k: aircraft.max_deflection_deg(k) for k in inputs}
     lim = np.radians(maxdef[PITCH_INPUT]) if PITCH_INPUT in maxdef else None
     control, remedies = pitch_control(aircraft)
+    # the strip loads at trim come from trim's own final evaluation (the same state)
     tp = trim(ev, airspeed, mp.mass, aircraft.reference.c, lim, control=control,
-              remedies=remedies)  # fmt: skip
-    det = ev.evaluate(body_velocity(airspeed, tp.alpha), np.zeros((1, 3)), tp.controls[None],
-                      detail=True)  # fmt: skip
+              remedies=remedies, detail=True)  # fmt: skip
+    det = tp.loads
     a_loc = det.alpha[0]
     over = (a_loc > sec.alpha_max) | (a_loc < sec.alpha_min)
     if np.any(over):

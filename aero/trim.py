@@ -36,6 +36,9 @@ class TrimPoint:
     moment: np.ndarray  # (3,) [N m]
     iterations: int
     residual: np.ndarray  # (2,) [N, N m]
+    # the evaluation at trim (Loads; per-strip arrays with trim(detail=True)): the analysis
+    # needs the strip loads there and the state is the same, so it is not evaluated twice
+    loads: object = None
 
 
 def body_velocity(airspeed: float, alpha, beta=0.0) -> np.ndarray:
@@ -71,6 +74,7 @@ def trim(
     max_iter: int = 25,
     control: str = "elevator",
     remedies: tuple[str, str] = ("", ""),
+    detail: bool = False,
 ) -> TrimPoint:
     """Solve level-flight trim: lift equals weight and the pitching moment is zero.
 
@@ -99,6 +103,8 @@ def trim(
     remedies : (str, str)
         Appended to the message when the trim needs trailing edges up (index 0) or down
         (index 1).
+    detail : bool
+        The final evaluation (kept as ``TrimPoint.loads``) with the per-strip arrays.
 
     Returns
     -------
@@ -140,7 +146,7 @@ def trim(
             break
     ctl = np.zeros((1, nk))
     ctl[0, k] = x[1]
-    ld = model.evaluate(body_velocity(airspeed, x[0]), np.zeros((1, 3)), ctl)
+    ld = model.evaluate(body_velocity(airspeed, x[0]), np.zeros((1, 3)), ctl, detail=detail)
     res = np.array([ld.force[0, 2] + w * np.cos(x[0]), ld.moment[0, 1]])
     if not np.all(np.abs(res / scale) < 1e-6):
         raise AeroError(
@@ -157,4 +163,4 @@ def trim(
             f"can give)" + (f"; usual remedies: {fix}" if fix else "")
         )
     thrust = w * np.sin(x[0]) - ld.force[0, 0]
-    return TrimPoint(float(x[0]), ctl[0], float(thrust), ld.force[0], ld.moment[0], it, res)
+    return TrimPoint(float(x[0]), ctl[0], float(thrust), ld.force[0], ld.moment[0], it, res, ld)
