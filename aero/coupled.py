@@ -41,7 +41,7 @@ from aero.chordwise import N_FLAP, N_MAIN, layout
 from aero.flap3d import KAPPA_STRIPS_PER_PANEL, flap_factors
 from aero.forces import Loads, SectionArrays, cross, effective_flap, flap_deflection
 from aero.influence import system_with_plane_velocity
-from aero.mirror import DenseSystem, PairedSystem, strip_pairs
+from aero.mirror import DenseSystem, PairedSystem, strip_pairs, symmetric_inputs
 from aero.vortex import model_constants
 from geometry.cache import LockedCache, digest
 from geometry.strips import Strips
@@ -171,8 +171,24 @@ class CoupledModel:
         self._cn = cross(st.chord_vec, st.normal).T  # omega . (c x n) = (omega x c) . n
         self._c1, self._c2 = c1, c2
         self._alpha_l0 = sec.alpha_l0
+        # inputs that keep a state mirror-symmetric (None: not a symmetric aircraft); such
+        # states (trim, u, alpha, q, pitch-input perturbations) need only the sum half of a
+        # paired system (aero.mirror)
+        self._sym_inputs = None
+        if isinstance(el.system, PairedSystem):
+            self._sym_inputs = symmetric_inputs(el.system.pairs, sec, el.flap_weight)
         self._qa = 0.5 * density * st.area
         self._qac = self._qa * st.chord
+
+    def _symmetric_states(self, vel, omega, controls) -> np.ndarray | None:
+        """(B,) bool: states without sideslip, roll and yaw rate that move only mirror-symmetric
+        inputs, on a mirror-symmetric aircraft (else None)."""
+        if self._sym_inputs is None:
+            return None
+        sym = (vel[:, 1] == 0.0) & (omega[:, 0] == 0.0) & (omega[:, 2] == 0.0)
+        if not self._sym_inputs.all():
+            sym &= np.all(controls[:, ~self._sym_inputs] == 0.0, axis=1)
+        return sym
 
     def evaluate(
         self, vel: np.ndarray, omega: np.ndarray, controls: np.ndarray, detail: bool = False
@@ -208,8 +224,9 @@ class CoupledModel:
         vn, c1, c2 = vc[:, :n], vc[:, n : 2 * n], vc[:, 2 * n :]
         vpm = np.sqrt(c1 * c1 + c2 * c2)
         rhs = -(vn + vpm * (-self._alpha_l0 + el.flap_weight * d_eff))
-        g = el.system.solve(rhs.T)  # (N,B); rhs.T is Fortran-ordered, as LAPACK wants it
-        vind = el.system.apply(g)  # (2N,B): induced flow along t1, t2 at the bound midpoints
+        sym = self._symmetric_states(vel, omega, controls)
+        g = el.system.solve(rhs.T, sym)  # (N,B); rhs.T is Fortran-ordered, as LAPACK wants it
+        vind = el.system.apply(g, sym)  # (2N,B): induced flow along t1, t2 at the bound midpoints
         g = g.T
         vm = x @ self._m_mid
         a1 = vm[:, :n] + vind[:n].T

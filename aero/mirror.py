@@ -174,11 +174,11 @@ class DenseSystem:
         self._lu = DenseLU(a)
         self._b = b
 
-    def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """``A^-1 rhs`` (n,B)."""
+    def solve(self, rhs: np.ndarray, symmetric=None) -> np.ndarray:
+        """``A^-1 rhs`` (n,B) (``symmetric`` is for :class:`PairedSystem`: ignored)."""
         return self._lu.solve(rhs)
 
-    def apply(self, g: np.ndarray) -> np.ndarray:
+    def apply(self, g: np.ndarray, symmetric=None) -> np.ndarray:
         """``B g`` (m,B)."""
         return self._b @ g
 
@@ -209,23 +209,40 @@ class PairedSystem:
             self._bd = b_diff.reshape(d * m, m)
             self._rows = [np.asarray(r, float)[:, None] for r in b_rows]
 
-    def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """``A^-1 rhs`` (n,B) from the two half solves."""
+    def solve(self, rhs: np.ndarray, symmetric: np.ndarray | None = None) -> np.ndarray:
+        """``A^-1 rhs`` (n,B) from the two half solves.
+
+        ``symmetric`` (B,) bool marks columns known to be mirror-symmetric (``rhs[hp] = s
+        rhs[h]`` in exact arithmetic: a symmetric flight state of a symmetric aircraft); their
+        difference half is rounding noise and is taken as zero (only the sum is solved)."""
         h, hp, s = self.pairs.h, self.pairs.hp, self.pairs.sign[:, None]
         rh, rp = rhs[h], rhs[hp] * s
         sig = self._sum.solve(rh + rp)
-        dlt = self._diff.solve(rh - rp)
+        if symmetric is None or not symmetric.any():
+            dlt = self._diff.solve(rh - rp)
+        else:
+            dlt = np.zeros(sig.shape)
+            asym = ~symmetric
+            if asym.any():
+                dlt[:, asym] = self._diff.solve(rh[:, asym] - rp[:, asym])
         out = np.empty(rhs.shape, order="F")  # as LAPACK's: the caller works on out.T (B,n)
         out[h] = 0.5 * (sig + dlt)
         out[hp] = 0.5 * (sig - dlt) * s
         return out
 
-    def apply(self, g: np.ndarray) -> np.ndarray:
-        """``B g`` (d n, B) from the half blocks."""
+    def apply(self, g: np.ndarray, symmetric: np.ndarray | None = None) -> np.ndarray:
+        """``B g`` (d n, B) from the half blocks; ``symmetric`` columns (as :meth:`solve`
+        returns them: an exactly zero difference half) skip the difference block."""
         h, hp, s = self.pairs.h, self.pairs.hp, self.pairs.sign[:, None]
         x, y = g[h], g[hp] * s
         ps = self._bs @ (x + y)
-        pd = self._bd @ (x - y)
+        if symmetric is None or not symmetric.any():
+            pd = self._bd @ (x - y)
+        else:
+            pd = np.zeros(ps.shape)
+            asym = ~symmetric
+            if asym.any():
+                pd[:, asym] = self._bd @ (x[:, asym] - y[:, asym])
         n, m = self.pairs.n, len(h)
         out = np.empty((len(self._rows) * n, g.shape[1]))
         for d, rs in enumerate(self._rows):
@@ -233,3 +250,16 @@ class PairedSystem:
             out[d * n + h] = a + b
             out[d * n + hp] = (a - b) * rs
         return out
+
+
+def symmetric_inputs(pairs: Pairs, sec, flap_weight: np.ndarray, tol: float = TOL):
+    """Which control inputs deflect the strips mirror-symmetrically (``gain[hp] = s gain[h]``:
+    an elevator, a V-tail's pitch input), or None unless the boundary condition's other strip
+    data are mirror-symmetric too (``alpha_L0[hp] = s alpha_L0[h]``, equal flap weights
+    ``tau kappa``).  A state without sideslip, roll or yaw rate and with only these inputs is
+    then mirror-symmetric, and so is its right-hand side (:meth:`PairedSystem.solve`)."""
+    h, hp, s = pairs.h, pairs.hp, pairs.sign
+    a0 = sec.alpha_l0
+    if not (_close(a0[hp], s * a0[h], tol) and _close(flap_weight[hp], flap_weight[h], tol)):
+        return None
+    return np.array([_close(g[hp], s * g[h], 0.0) for g in sec.gains], dtype=bool)

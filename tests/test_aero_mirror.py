@@ -126,3 +126,37 @@ def test_pairs_need_every_core_input_mirrored():
     chord = st.chord.copy()
     chord[5] += 1e-6
     assert mirror.strip_pairs(replace(st, chord=chord), sec.cla, sec.tau) is None
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_symmetric_states_solve_the_sum_half_only(name):
+    """States without sideslip, roll or yaw rate that move only mirror-symmetric inputs are
+    recognised; their loads equal the full paired solve's to 1e-12 (the dropped difference half
+    is rounding noise), and asymmetric states are solved through both halves."""
+    asm = load_assembly(f"assets/aircraft/{name}.toml")
+    st, sec = _case(name)
+    from geometry.mass import mass_properties
+
+    ac = build_aircraft(asm)
+    cg, c_ref = mass_properties(ac).cg, ac.reference.c
+    model = coupled.CoupledModel(st, sec, cg, asm.density)
+    assert isinstance(model.el.system, mirror.PairedSystem)
+    sym_in = dict(zip(model.inputs, model._sym_inputs, strict=True))
+    assert sym_in["elevator"] and not sym_in.get("aileron", False)
+    assert not sym_in.get("rudder", False)
+    nb, k = 6, len(model.inputs)
+    vel = np.tile([asm.airspeed, 0.0, 0.05 * asm.airspeed], (nb, 1))
+    om = np.zeros((nb, 3))
+    om[:, 1] = np.linspace(-0.3, 0.3, nb)
+    ctl = np.zeros((nb, k))
+    ctl[:, model.inputs.index("elevator")] = np.linspace(-0.1, 0.1, nb)
+    vel[4, 1] = 0.3  # sideslip
+    om[5, 0] = 0.2  # roll rate
+    assert model._symmetric_states(vel, om, ctl).tolist() == [True] * 4 + [False] * 2
+    fast = model.evaluate(vel, om, ctl)
+    model._sym_inputs = None  # every state through both halves
+    full = model.evaluate(vel, om, ctl)
+    scale = np.abs(full.force).max()
+    assert np.abs(fast.force - full.force).max() <= 1e-12 * scale
+    assert np.abs(fast.moment - full.moment).max() <= 1e-12 * scale * c_ref
+    assert np.abs(fast.force[4:, 1]).min() > 1e-6 * scale  # the asymmetric states' side force
