@@ -82,15 +82,24 @@ def layout(strips: Strips, sec: Sections | SectionArrays, n_main: int, n_flap: i
     fw = np.repeat(np.asarray(sec.tau, dtype=float), ne)
     if np.any(resolved):
         first = np.concatenate([[0], np.cumsum(ne)[:-1]])
-        keys = np.stack([np.round(cf, 6), sec.cla, sec.tau], axis=1)[resolved]
-        uniq, which = np.unique(keys, axis=0, return_inverse=True)
-        rows = first[resolved][:, None] + np.arange(n_main + n_flap)[None, :]  # (R, n)
-        for u, (cfu, cla, tau) in enumerate(uniq):
-            s, k = calibrate(float(cfu), float(cla), float(tau), n_main, n_flap)
-            edges = _element_fractions(float(cfu), n_main, n_flap)
+        # resolved strips grouped by (cf, cla, tau), each group calibrated once (a dict of a few
+        # dozen tuples: numpy's unique over rows cost more than the rest of the layout)
+        which = np.flatnonzero(resolved)
+        keys = zip(
+            np.round(cf, 6)[which].tolist(),
+            np.asarray(sec.cla, float)[which].tolist(),
+            np.asarray(sec.tau, float)[which].tolist(),
+            strict=True,
+        )
+        groups: dict[tuple[float, float, float], list[int]] = {}
+        for i, key in zip(which.tolist(), keys, strict=True):
+            groups.setdefault(key, []).append(i)
+        for (cfu, cla, tau), members in groups.items():
+            s, k = calibrate(cfu, cla, tau, n_main, n_flap)
+            edges = _element_fractions(cfu, n_main, n_flap)
             dx = np.diff(edges)
             xv = edges[:-1] + 0.25 * dx
-            r = rows[which.ravel() == u]
+            r = first[members][:, None] + np.arange(n_main + n_flap)[None, :]
             shift[r] = xv - 0.25
             col[r] = (0.5 * s * dx)[None, :] * strips.chord[idx[r]]
             fw[r] = np.where(np.arange(len(dx)) >= n_main, k, 0.0)[None, :]

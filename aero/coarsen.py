@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import fields, replace
 
 import numpy as np
@@ -40,22 +41,24 @@ def coarsen(strips: Strips, sec, per_panel: float) -> tuple[Strips, Sections]:
     brk |= junction_edges(strips)
     starts = np.concatenate([[0], np.flatnonzero(brk) + 1])
     stops = np.concatenate([starts[1:], [n]])
-    groups = []
-    for a, b in zip(starts, stops, strict=True):
+    first_l: list[int] = []  # first and last fine strip of each merged one
+    last_l: list[int] = []
+    # plain ints: a handful of runs, each a few numbers (numpy's per-call cost dominated here)
+    for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
         length = strips.width[a:b].sum()
         dens = max(per_panel, DENSITY_FRACTION * (b - a) / length)
-        m = int(min(b - a, max(MIN_RUN, np.ceil(dens * length - 1e-9))))
+        m = int(min(b - a, max(MIN_RUN, math.ceil(dens * length - 1e-9))))
         # palindromic group sizes: a mirrored panel (strips in the other order) gets the mirror
         # image of the lattice, so symmetric aircraft keep symmetric kappa
-        k = np.arange(m // 2 + 1)
-        lo = np.floor(k * (b - a) / m + 0.5).astype(int)
-        edges = np.unique(np.concatenate([lo, (b - a) - lo]))
-        pairs = zip(edges[:-1], edges[1:], strict=True)
-        groups.extend(np.arange(a + e0, a + e1) for e0, e1 in pairs)
-    if len(groups) == n:
+        lo = [math.floor(k * (b - a) / m + 0.5) for k in range(m // 2 + 1)]
+        edges = sorted(set(lo) | {(b - a) - x for x in lo})
+        for e0, e1 in zip(edges[:-1], edges[1:], strict=True):
+            first_l.append(a + e0)
+            last_l.append(a + e1 - 1)
+    if len(first_l) == n:
         return strips, Sections(cla=sec.cla, tau=sec.tau)
-    first = np.array([g[0] for g in groups])
-    lastg = np.array([g[-1] for g in groups])
+    first = np.array(first_l)
+    lastg = np.array(last_l)
     w = strips.width
     wsum = np.add.reduceat(w, first)
 

@@ -75,10 +75,9 @@ def _paired_cores(strips: Strips, pairs: Pairs, idx, r_a, r_b, *points):
     h, hp = pairs.h, pairs.hp
     ta, tb = trailing_cores(core_radius(strips)[idx], r_a, r_b)
     rev = pairs.sign > 0  # a partner running the other way has its legs swapped
-    if not (
-        np.allclose(np.where(rev, tb[h], ta[h]), ta[hp], rtol=CORE_RTOL, atol=0.0)
-        and np.allclose(np.where(rev, ta[h], tb[h]), tb[hp], rtol=CORE_RTOL, atol=0.0)
-    ):
+    own = np.concatenate([np.where(rev, tb[h], ta[h]), np.where(rev, ta[h], tb[h])])
+    mate = np.concatenate([ta[hp], tb[hp]])
+    if np.any(np.abs(own - mate) > CORE_RTOL * np.abs(mate)):
         return None
     return ta, tb
 

@@ -84,12 +84,18 @@ def strip_pairs(strips: Strips, cla: np.ndarray, tau: np.ndarray, tol: float = T
     n = strips.n
     if n == 0 or n % 2:
         return None
-    from scipy.spatial import cKDTree
+    from aero.vortex import coincident_pairs
 
-    # the mirror image of a strip's midpoint is its partner's midpoint, whichever way it runs
-    dist, j = cKDTree(strips.r_qc).query(strips.r_qc * MIRROR)
+    # the mirror image of a strip's midpoint is its partner's midpoint, whichever way it runs:
+    # pairs (own midpoint, mirrored midpoint) within tol, exactly one for every strip
+    close = coincident_pairs(np.concatenate([strips.r_qc, strips.r_qc * MIRROR]), tol)
+    close = close[(close[:, 0] < n) & (close[:, 1] >= n)]
+    if len(close) != n:
+        return None
+    j = np.full(n, -1)
+    j[close[:, 0]] = close[:, 1] - n
     i = np.arange(n)
-    if np.any(dist > tol) or np.any(j == i) or np.any(j[j] != i):
+    if np.any(j < 0) or np.any(j == i) or np.any(j[j] != i):
         return None
     ma, mb = strips.r_a * MIRROR, strips.r_b * MIRROR
     rev = np.all(np.abs(strips.r_a[j] - mb) <= tol, axis=1)
@@ -99,14 +105,24 @@ def strip_pairs(strips: Strips, cla: np.ndarray, tau: np.ndarray, tol: float = T
     if np.any(s[j] != s):
         return None
     sc = s[:, None]
+    # the partner's vectors against the mirrored own ones, all in one comparison
+    own = np.concatenate(
+        [
+            np.where(rev[:, None], ma, mb),
+            strips.chord_vec * MIRROR,
+            sc * strips.normal * MIRROR,
+            -sc * strips.span_vec * MIRROR,
+        ],
+        axis=1,
+    )
+    mate = np.concatenate(
+        [strips.r_b[j], strips.chord_vec[j], strips.normal[j], strips.span_vec[j]], axis=1
+    )
     cf = np.asarray(strips.control_chord_fraction, float)
     ok = (
-        _close(strips.r_b[j], np.where(rev[:, None], ma, mb), tol)
+        _close(mate, own, tol)
         and _close(strips.chord[j], strips.chord, tol * max(1.0, float(strips.chord.max())))
         and _close(strips.width[j], strips.width, tol)
-        and _close(strips.chord_vec[j], strips.chord_vec * MIRROR, tol)
-        and _close(strips.normal[j], sc * strips.normal * MIRROR, tol)
-        and _close(strips.span_vec[j], -sc * strips.span_vec * MIRROR, tol)
         and _close(cla[j], cla, tol * float(np.abs(cla).max()))
         and bool(np.all(tau[j] == tau))
         and bool(np.all(cf[j] == cf))
