@@ -38,6 +38,7 @@ from aero import flap3d
 from aero.allocator import keep_freed_memory
 from aero.blas import use_blas_threads
 from aero.chordwise import N_FLAP, N_MAIN, layout
+from aero.coupled_kernels import boundary_rhs, strip_coefficients
 from aero.flap3d import KAPPA_STRIPS_PER_PANEL, flap_factors
 from aero.forces import Loads, SectionArrays, cross, effective_flap, flap_deflection
 from aero.influence import system_with_plane_velocity
@@ -219,22 +220,25 @@ class CoupledModel:
         n = st.n
         x = np.concatenate([vel, omega], axis=1)  # (B,6)
         d_eff = effective_flap(flap_deflection(controls, sec))  # (B,N)
-        # boundary condition at the collocation points
-        vc = x @ self._m_col  # (B,3N)
-        vn, c1, c2 = vc[:, :n], vc[:, n : 2 * n], vc[:, 2 * n :]
-        vpm = np.sqrt(c1 * c1 + c2 * c2)
-        rhs = -(vn + vpm * (-self._alpha_l0 + el.flap_weight * d_eff))
+        # boundary condition at the collocation points (V.n, V.t1, V.t2 there: (B,3N))
+        rhs = boundary_rhs(x @ self._m_col, self._alpha_l0, el.flap_weight, d_eff)
         sym = self._symmetric_states(vel, omega, controls)
         g = el.system.solve(rhs.T, sym)  # (N,B); rhs.T is Fortran-ordered, as LAPACK wants it
         vind = el.system.apply(g, sym)  # (2N,B): induced flow along t1, t2 at the bound midpoints
         g = g.T
         vm = x @ self._m_mid
+        ocn = omega @ self._cn
+        if not detail:  # the per-strip factors of the totals in one compiled pass
+            coef = strip_coefficients(g, vind, vm, ocn, d_eff, sec, st.chord, self._qa,
+                                      self._qac, rho)  # fmt: skip
+            fm = coef @ self._fm  # (B,6)
+            return Loads(fm[:, :3], fm[:, 3:])
         a1 = vm[:, :n] + vind[:n].T
         a2 = vm[:, n:] + vind[n:].T
         vsm2 = a1 * a1 + a2 * a2
         vsm = np.sqrt(vsm2)
         cl = 2.0 * g / (vsm * st.chord)
-        dcm_q = -sec.cla / 16.0 * (-st.chord * (omega @ self._cn) / vsm)
+        dcm_q = -sec.cla / 16.0 * (-st.chord * ocn / vsm)
         # profile drag along the in-plane flow and the section moment about span_vec
         cd = sec.cd0 + sec.cd1 * cl + sec.cd2 * cl * cl
         q = self._qa * vsm2
@@ -244,8 +248,6 @@ class CoupledModel:
         coef = np.concatenate([rg * a1, rg * a2, dr * a1, dr * a2, self._qac * vsm2 * cm], axis=1)
         fm = coef @ self._fm  # (B,6)
         force, moment = fm[:, :3], fm[:, 3:]
-        if not detail:
-            return Loads(force, moment)
         t1, t2 = el.t1, el.t2
         f_kj = (rg * a1)[..., None] * self._c1 + (rg * a2)[..., None] * self._c2
         vsp = a1[..., None] * t1 + a2[..., None] * t2

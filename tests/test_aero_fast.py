@@ -207,3 +207,34 @@ def test_coincident_pairs_match_the_kd_tree():
         got = {tuple(p) for p in vortex.coincident_pairs(pts, 1e-7).tolist()}
         ref = {tuple(p) for p in cKDTree(pts).query_pairs(1e-7, output_type="ndarray").tolist()}
         assert got == ref and len(ref) > 0
+
+
+@pytest.mark.parametrize("name", ["3seg_twin", "5seg_vtail"])
+def test_strip_kernels_match_numpy(name):
+    """The compiled boundary-condition and per-strip coefficient passes against their NumPy
+    formulas (aero.coupled_kernels): the same operations in the same order, so equal to
+    1e-15 of the largest value (bitwise on this machine)."""
+    from aero import coupled_kernels as ck
+
+    asm, st, sec, mp = _case(name)
+    model = coupled.CoupledModel(st, sec, mp.cg, asm.density)
+    rng = np.random.default_rng(2)
+    nb, n = 9, st.n
+    vc = rng.standard_normal((nb, 3 * n)) * asm.airspeed
+    d_eff = 0.1 * rng.standard_normal((nb, n))
+    args = (vc, sec.alpha_l0, model.el.flap_weight, d_eff)
+    ref, got = ck.boundary_rhs_numpy(*args), ck.boundary_rhs(*args)
+    assert np.abs(got - ref).max() <= 1e-15 * np.abs(ref).max()
+    g = rng.standard_normal((nb, n))
+    vind = rng.standard_normal((2 * n, nb))
+    vm = asm.airspeed * (1.0 + rng.random((nb, 2 * n)))
+    ocn = rng.standard_normal((nb, n))
+    args = (g, vind, vm, ocn, d_eff, sec, st.chord, model._qa, model._qac, asm.density)
+    ref, got = ck.strip_coefficients_numpy(*args), ck.strip_coefficients(*args)
+    assert np.abs(got - ref).max() <= 1e-15 * np.abs(ref).max()
+    # and the evaluation's totals through the kernels equal the detailed (NumPy) path's
+    vel = np.tile([asm.airspeed, 0.5, 1.0], (nb, 1))
+    om = 0.2 * rng.standard_normal((nb, 3))
+    ctl = 0.05 * rng.standard_normal((nb, len(model.inputs)))
+    fast, det = model.evaluate(vel, om, ctl), model.evaluate(vel, om, ctl, detail=True)
+    assert np.abs(fast.force - det.force).max() <= 1e-14 * np.abs(det.force).max()
