@@ -7,6 +7,12 @@ OptVL (AVL) run of the same aircraft at 8 chordwise / ~1,000 vortices in the sam
 (its solve time inside the worker and the wall time with export + subprocess) and the ratio;
 then the coupled model's cost against strip count up to ~3,000 strips (cold = no cache, warm =
 cached); cold after a one-module edit and fully cold at the default density.
+
+First, per aircraft (``--aircraft``, default the four of ``assets/aircraft``): the **cold** and
+**warm** medians of ``analyze(assembly)`` as the pipeline's aero stage times it -- cold after
+``geometry.cache.clear_all()`` (every module-level cache: aircraft, strips, flap factors,
+factored systems; a newly opened design) with the aircraft rebuilt outside the timing (the
+pipeline's geometry stage), warm with everything cached.  ``--cold-warm`` stops there.
 """
 
 from __future__ import annotations
@@ -40,11 +46,38 @@ def timed(fn, repeats: int, best: bool = False) -> float:
     return min(ts) if best else statistics.median(ts)
 
 
+def cold_warm(names: list[str], repeats: int) -> None:
+    """Print the cold / warm ``analyze`` medians of each aircraft (see module docstring)."""
+    from geometry.cache import clear_all
+
+    print(f"analyze(assembly), medians of {repeats} (load {os.getloadavg()[0]:.2f}):")
+    for name in names:
+        asm = load_assembly(ROOT / "assets/aircraft" / f"{name}.toml")
+        analyze(asm)  # imports, compiled kernels, airfoil polars
+
+        def cold(asm=asm):
+            clear_all()
+            build_aircraft(asm)  # the pipeline's geometry stage, not timed as aero
+            t = time.perf_counter()
+            analyze(asm)
+            return time.perf_counter() - t
+
+        c = statistics.median(cold() for _ in range(repeats))
+        w = timed(lambda asm=asm: analyze(asm), repeats)
+        print(f"  {name:12s} cold {1e3 * c:6.2f} ms   warm {1e3 * w:6.2f} ms")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=30)
     ap.add_argument("--no-avl", action="store_true")
+    ap.add_argument("--aircraft", nargs="*", default=None, help="file stems (assets/aircraft)")
+    ap.add_argument("--cold-warm", action="store_true", help="only the cold / warm medians")
     args = ap.parse_args()
+    names = args.aircraft or sorted(p.stem for p in (ROOT / "assets/aircraft").glob("*.toml"))
+    cold_warm(names, args.repeats)
+    if args.cold_warm:
+        return
     asm = load_assembly(ROOT / "assets/aircraft/5seg_vtail.toml")
     ac = build_aircraft(asm)
     mp = mass_properties(ac)
