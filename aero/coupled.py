@@ -91,7 +91,7 @@ def build_elements(
     t1, t2 = plane_basis(strips)
     pairs = strip_pairs(strips, sec.cla, sec.tau)
     system = system_with_plane_velocity(strips, r_a, r_b, r_col, t1, t2, pairs)
-    kappa = flap_factors(strips, sec, n_main, n_flap)
+    kappa = flap_factors(strips, sec, n_main, n_flap, pairs)
     return Elements(r_col=r_col, flap_weight=fw * kappa, kappa=kappa, system=system, t1=t1, t2=t2)
 
 

@@ -27,7 +27,7 @@ from aero.coarsen import coarsen
 from aero.forces import SectionArrays
 from aero.grouping import subset, surface_groups
 from aero.influence import relabel, system
-from aero.mirror import strip_pairs
+from aero.mirror import Pairs, strip_pairs
 from aero.vortex import model_constants
 from geometry.cache import LockedCache, digest
 from geometry.strips import Strips
@@ -103,7 +103,9 @@ def surface_kappa(
     return kappa
 
 
-def flap_factors(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int) -> np.ndarray:
+def flap_factors(
+    strips: Strips, sec: SectionArrays, n_main: int, n_flap: int, pairs: Pairs | None = None
+) -> np.ndarray:
     """3D flap-effectiveness factor ``kappa`` per strip (1 where no flap).
 
     Per lifting surface that carries a flapped control (``0 < cf < 1``; a tail's horizontal, a
@@ -112,16 +114,31 @@ def flap_factors(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int) -
     chordwise-resolved control strips (``n_main + n_flap`` elements, see module docstring) to
     what the surface's one-point strips give with the 2D ``tau``.  Each surface's result is
     cached under :func:`surface_key`, so an edit elsewhere reuses it, and cached or not the
-    numbers are the same (a pure function of the surface)."""
+    numbers are the same (a pure function of the surface).
+
+    With the aircraft's mirror ``pairs`` (:func:`aero.mirror.strip_pairs`), a group whose
+    strips are the mirror images of a group done before (a twin-boom aircraft's right tail) takes
+    its partners' ``kappa`` (equal to rounding: mirrored lattices); it is then always the
+    partner's, never its own cached value, so the numbers still do not depend on what was
+    analysed before."""
     kappa = np.ones(strips.n)
     cf = np.asarray(strips.control_chord_fraction, dtype=float)
     flapped = (cf > 0.0) & (cf < 1.0)
     if n_main + n_flap <= 1 or not np.any(flapped):
         return kappa
+    partner = None
+    if pairs is not None:
+        partner = np.empty(strips.n, dtype=int)
+        partner[pairs.h], partner[pairs.hp] = pairs.hp, pairs.h
+    done = np.zeros(strips.n, dtype=bool)
     for group in surface_groups(strips):
         m = np.isin(strips.surface, group)
         if not np.any(flapped[m]):
             continue
+        if partner is not None and np.all(done[partner[m]]):
+            kappa[m] = kappa[partner[m]]  # the mirror image of a group already solved
+            continue
+        done |= m
         sub = subset(strips, m)
         ssec = Sections(cla=sec.cla[m], tau=sec.tau[m])
         per_panel = KAPPA_STRIPS_PER_PANEL

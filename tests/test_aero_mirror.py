@@ -160,3 +160,27 @@ def test_symmetric_states_solve_the_sum_half_only(name):
     assert np.abs(fast.force - full.force).max() <= 1e-12 * scale
     assert np.abs(fast.moment - full.moment).max() <= 1e-12 * scale * c_ref
     assert np.abs(fast.force[4:, 1]).min() > 1e-6 * scale  # the asymmetric states' side force
+
+
+@pytest.mark.parametrize("name", ["3seg_twin", "5seg_twin"])
+def test_mirrored_tail_takes_its_partners_kappa(name):
+    """A twin-boom aircraft's right tail (the mirror image of the left one) takes the left
+    tail's kappa: equal to what its own solve gives, to 1e-12."""
+    from aero import flap3d
+
+    st, sec = _case(name, 96.0)
+    pairs = mirror.strip_pairs(st, sec.cla, sec.tau)
+    flap3d._KAPPA.clear()
+    own = flap3d.flap_factors(st, sec, 2, 2)
+    flap3d._KAPPA.clear()
+    calls = []
+    real = flap3d.surface_kappa
+    flap3d.surface_kappa = lambda *a, **k: calls.append(1) or real(*a, **k)
+    try:
+        via = flap3d.flap_factors(st, sec, 2, 2, pairs)
+    finally:
+        flap3d.surface_kappa = real
+    assert len(calls) == 2  # the wing and one tail; the other tail is mirrored
+    assert np.abs(via - own).max() <= 1e-12
+    tails = np.array(["tail" in st.surface_names[k] for k in st.surface[pairs.h]])
+    assert np.array_equal(via[pairs.hp[tails]], via[pairs.h[tails]])  # copied
