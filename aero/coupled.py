@@ -42,7 +42,8 @@ from aero.coupled_kernels import boundary_rhs, strip_coefficients
 from aero.flap3d import KAPPA_STRIPS_PER_PANEL, flap_factors
 from aero.forces import Loads, SectionArrays, cross, effective_flap, flap_deflection
 from aero.influence import system_with_plane_velocity
-from aero.mirror import DenseSystem, PairedSystem, strip_pairs, symmetric_inputs
+from aero.mirror import strip_pairs, symmetric_inputs
+from aero.systems import DenseSystem, PairedSystem
 from aero.vortex import model_constants
 from geometry.cache import LockedCache, digest
 from geometry.strips import Strips

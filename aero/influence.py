@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from aero.mirror import DenseSystem, PairedSystem, Pairs, element_pairs, mirrored_elements
+from aero.mirror import Pairs, element_pairs, mirrored_elements
+from aero.systems import DenseSystem, PairedSystem
 from aero.vortex import core_arrays, core_radius, induced_along, trailing_cores
 from geometry.strips import Strips
 

@@ -17,8 +17,8 @@ two halves obey ``(P + Q) sigma = r_H + s r_H'`` and ``(P - Q) delta = r_H - s r
 rows of ``H`` are computed (half the Biot-Savart pairs) and factored as two half-size LUs (a
 quarter of the work); ``B_t`` likewise.  :func:`strip_pairs` finds the pairs and checks every
 quantity the influence matrices depend on; an aircraft that is not symmetric to ``TOL`` gets
-the full system (:class:`DenseSystem`).  ``tests/test_aero_mirror.py`` checks both against the
-full matrices.
+the full system.  The factored systems are :mod:`aero.systems`; ``tests/test_aero_mirror.py``
+checks both against the full matrices.
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lu_factor, lu_solve
 
 from geometry.strips import Strips
 
@@ -160,112 +159,6 @@ def mirrored_elements(pairs: Pairs, r_a: np.ndarray, r_b: np.ndarray, *points) -
     ok = _close(np.where(rev, r_b[h], r_a[h]) * MIRROR, r_a[hp])
     ok = ok and _close(np.where(rev, r_a[h], r_b[h]) * MIRROR, r_b[hp])
     return ok and all(_close(p[h] * MIRROR, p[hp]) for p in points)
-
-
-class DenseLU:
-    """LU factors of a square matrix, solved from several threads at once.
-
-    The matrix's transpose is factored: a C-ordered matrix's transpose is Fortran-ordered,
-    which LAPACK factors in place (``lu_factor`` of the C-ordered matrix copies it first: an
-    extra N^2 array and its page faults), and ``A x = b`` is then the transposed solve."""
-
-    def __init__(self, a: np.ndarray) -> None:
-        """``a`` (n,n) C-ordered, overwritten by the factors."""
-        self._lu, self._piv = lu_factor(a.T, overwrite_a=True, check_finite=False)
-
-    def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """``A x = rhs`` (n,) or (n,B).
-
-        SciPy's LAPACK wrapper of ``getrs`` (1.17) turns the 0-based pivots into 1-based ones
-        *in place* around the call and back afterwards, so concurrent solves with one shared
-        ``piv`` corrupt it (wrong solutions, heap corruption: 4 threads gave Cl_p 3 % off and
-        crashes); each call gets its own copy of the pivots (N integers)."""
-        return lu_solve((self._lu, self._piv.copy()), rhs, trans=1, check_finite=False)
-
-
-class DenseSystem:
-    """The full system: LU of ``A`` and, optionally, the full operator ``B`` (m,n)."""
-
-    def __init__(self, a: np.ndarray, b: np.ndarray | None = None) -> None:
-        self._lu = DenseLU(a)
-        self._b = b
-
-    def solve(self, rhs: np.ndarray, symmetric=None) -> np.ndarray:
-        """``A^-1 rhs`` (n,B) (``symmetric`` is for :class:`PairedSystem`: ignored)."""
-        return self._lu.solve(rhs)
-
-    def apply(self, g: np.ndarray, symmetric=None) -> np.ndarray:
-        """``B g`` (m,B)."""
-        return self._b @ g
-
-
-class PairedSystem:
-    """A mirror-symmetric system (see module docstring) as two half-size LUs, and optionally an
-    operator ``B`` (d blocks of n rows, one per direction) as its halves' sums and differences.
-
-    Parameters
-    ----------
-    pairs : Pairs
-        Of the n unknowns.
-    a_sum, a_diff : (n/2, n/2) C-ordered arrays
-        ``P + Q`` and ``P - Q`` of the matrix (overwritten by their factors).
-    b_sum, b_diff : (d, n/2, n/2) C-ordered arrays, optional
-        ``(P + Q)/2`` and ``(P - Q)/2`` of each block of the operator (the 1/2 of
-        ``x = (sigma + delta)/2``; kept, not copied).
-    b_rows : list of (n/2,) arrays
-        The sign of each block's partner rows relative to its representative rows.
-    """
-
-    def __init__(self, pairs: Pairs, a_sum, a_diff, b_sum=None, b_diff=None, b_rows=()):
-        self.pairs = pairs
-        self._sum, self._diff = DenseLU(a_sum), DenseLU(a_diff)
-        if b_sum is not None:
-            d, m, _ = b_sum.shape
-            self._bs = b_sum.reshape(d * m, m)
-            self._bd = b_diff.reshape(d * m, m)
-            self._rows = [np.asarray(r, float)[:, None] for r in b_rows]
-
-    def solve(self, rhs: np.ndarray, symmetric: np.ndarray | None = None) -> np.ndarray:
-        """``A^-1 rhs`` (n,B) from the two half solves.
-
-        ``symmetric`` (B,) bool marks columns known to be mirror-symmetric (``rhs[hp] = s
-        rhs[h]`` in exact arithmetic: a symmetric flight state of a symmetric aircraft); their
-        difference half is rounding noise and is taken as zero (only the sum is solved)."""
-        h, hp, s = self.pairs.h, self.pairs.hp, self.pairs.sign[:, None]
-        rh, rp = rhs[h], rhs[hp] * s
-        sig = self._sum.solve(rh + rp)
-        if symmetric is None or not symmetric.any():
-            dlt = self._diff.solve(rh - rp)
-        else:
-            dlt = np.zeros(sig.shape)
-            asym = ~symmetric
-            if asym.any():
-                dlt[:, asym] = self._diff.solve(rh[:, asym] - rp[:, asym])
-        out = np.empty(rhs.shape, order="F")  # as LAPACK's: the caller works on out.T (B,n)
-        out[h] = 0.5 * (sig + dlt)
-        out[hp] = 0.5 * (sig - dlt) * s
-        return out
-
-    def apply(self, g: np.ndarray, symmetric: np.ndarray | None = None) -> np.ndarray:
-        """``B g`` (d n, B) from the half blocks; ``symmetric`` columns (as :meth:`solve`
-        returns them: an exactly zero difference half) skip the difference block."""
-        h, hp, s = self.pairs.h, self.pairs.hp, self.pairs.sign[:, None]
-        x, y = g[h], g[hp] * s
-        ps = self._bs @ (x + y)
-        if symmetric is None or not symmetric.any():
-            pd = self._bd @ (x - y)
-        else:
-            pd = np.zeros(ps.shape)
-            asym = ~symmetric
-            if asym.any():
-                pd[:, asym] = self._bd @ (x[:, asym] - y[:, asym])
-        n, m = self.pairs.n, len(h)
-        out = np.empty((len(self._rows) * n, g.shape[1]))
-        for d, rs in enumerate(self._rows):
-            a, b = ps[d * m : (d + 1) * m], pd[d * m : (d + 1) * m]
-            out[d * n + h] = a + b
-            out[d * n + hp] = (a - b) * rs
-        return out
 
 
 def symmetric_inputs(pairs: Pairs, sec, flap_weight: np.ndarray, tol: float = TOL):

@@ -9,7 +9,7 @@ from functools import cache
 import numpy as np
 import pytest
 
-from aero import chordwise, coupled, influence, mirror, vortex
+from aero import chordwise, coupled, influence, mirror, systems, vortex
 from aero.analysis import surface_sections
 from aero.forces import section_arrays
 from geometry.assembly import load_assembly, set_field
@@ -80,7 +80,7 @@ def test_paired_main_system_equals_the_full_one(name):
     t1, t2 = coupled.plane_basis(st)
     pairs = mirror.strip_pairs(st, sec.cla, sec.tau)
     paired = influence.system_with_plane_velocity(st, r_a, r_b, r_col, t1, t2, pairs)
-    assert isinstance(paired, mirror.PairedSystem)
+    assert isinstance(paired, systems.PairedSystem)
     a = _full(st, idx, r_a, r_b, r_col, [st.normal])[0]
     bt = _full(st, idx, r_a, r_b, st.r_qc, [t1, t2]).reshape(2 * st.n, st.n)
     rhs = np.random.default_rng(3).standard_normal((st.n, 5))
@@ -99,7 +99,7 @@ def test_paired_kappa_system_equals_the_full_one(name):
     lay = chordwise.layout(st, sec, 2, 2)
     pairs = mirror.strip_pairs(st, sec.cla, sec.tau)
     paired = influence.system(st, *lay[:4], pairs=pairs)
-    assert isinstance(paired, mirror.PairedSystem)
+    assert isinstance(paired, systems.PairedSystem)
     a = influence.normalwash(st, *lay[:4])
     rhs = np.random.default_rng(4).standard_normal((len(lay[0]), 3))
     ref = np.linalg.solve(a, rhs)
@@ -111,7 +111,7 @@ def test_asymmetric_aircraft_gets_the_full_system():
     st, sec = _case("5seg_vtail", edit=("right2", "span", 0.52))
     assert mirror.strip_pairs(st, sec.cla, sec.tau) is None
     el = coupled.build_elements(st, sec)
-    assert isinstance(el.system, mirror.DenseSystem)
+    assert isinstance(el.system, systems.DenseSystem)
 
 
 def test_pairs_need_every_core_input_mirrored():
@@ -140,7 +140,7 @@ def test_symmetric_states_solve_the_sum_half_only(name):
     ac = build_aircraft(asm)
     cg, c_ref = mass_properties(ac).cg, ac.reference.c
     model = coupled.CoupledModel(st, sec, cg, asm.density)
-    assert isinstance(model.el.system, mirror.PairedSystem)
+    assert isinstance(model.el.system, systems.PairedSystem)
     sym_in = dict(zip(model.inputs, model._sym_inputs, strict=True))
     assert sym_in["elevator"] and not sym_in.get("aileron", False)
     assert not sym_in.get("rudder", False)
@@ -184,3 +184,23 @@ def test_mirrored_tail_takes_its_partners_kappa(name):
     assert np.abs(via - own).max() <= 1e-12
     tails = np.array(["tail" in st.surface_names[k] for k in st.surface[pairs.h]])
     assert np.array_equal(via[pairs.hp[tails]], via[pairs.h[tails]])  # copied
+
+
+def test_fold_kernels_match_numpy():
+    """The compiled gathers / scatters of the paired system against their NumPy formulas
+    (aero.systems): the same operations, bitwise the same results."""
+    rng = np.random.default_rng(7)
+    m, nb = 37, 5
+    perm = rng.permutation(2 * m)
+    h, hp = perm[:m], perm[m:]
+    s = rng.choice([-1.0, 1.0], m)
+    r = np.asfortranarray(rng.standard_normal((2 * m, nb)))
+    for got, ref in zip(systems._fold(r, h, hp, s), systems.fold_numpy(r, h, hp, s), strict=True):
+        assert np.array_equal(got, ref) and got.flags.f_contiguous
+    sig, dlt = rng.standard_normal((m, nb)), rng.standard_normal((m, nb))
+    got = systems._unfold(sig, dlt, h, hp, s)
+    assert np.array_equal(got, systems.unfold_numpy(sig, dlt, h, hp, s)) and got.flags.f_contiguous
+    rows = np.stack([s, np.ones(m)])
+    ps, pd = rng.standard_normal((2 * m, nb)), rng.standard_normal((2 * m, nb))
+    ref = systems.unfold_blocks_numpy(ps, pd, h, hp, rows)
+    assert np.array_equal(systems._unfold_blocks(ps, pd, h, hp, rows), ref)
