@@ -52,8 +52,8 @@ __all__ = ["N_FLAP", "N_MAIN", "CoupledModel", "Elements", "cached_elements", "c
 
 
 def clear_caches() -> None:
-    """Forget every cached surface ``kappa`` and factored system."""
-    for c in (flap3d._KAPPA, _CACHE):
+    """Forget every cached surface ``kappa``, factored system, strips digest and model map."""
+    for c in (flap3d._KAPPA, _CACHE, _STRIP_DIGESTS, _MAPS):
         c.clear()
 
 
@@ -100,7 +100,23 @@ def geometry_key(strips: Strips, sec: SectionArrays, *extra) -> bytes:
     """Hash of everything the factored system depends on: the strips' geometry, control chord
     fractions and control gains, which strips share a panel / surface / module (cores, flap
     groups), the section lift slopes and ``tau``, and ``extra`` (element counts, constants)."""
-    return digest(*flap3d.key_arrays(strips, sec)) + repr(extra).encode()
+    return _strips_digest(strips) + digest(sec.cla, sec.tau) + repr(extra).encode()
+
+
+# The strips' part of the key per Strips object: the analysis caches strips per aircraft, so a
+# re-analysis (mass, CG, airspeed edits, GUI re-renders) would hash the same ~100 kB again.
+# Keyed by identity (Strips holds arrays: no hash); the entry keeps the object alive so an id is
+# never reused while cached.
+_STRIP_DIGESTS = LockedCache(16, name="strip digests")
+
+
+def _strips_digest(strips: Strips) -> bytes:
+    hit = _STRIP_DIGESTS.get(id(strips))
+    if hit is not None and hit[0] is strips:
+        return hit[1]
+    d = digest(*flap3d.strip_key_arrays(strips))
+    got = _STRIP_DIGESTS.put(id(strips), (strips, d))
+    return got[1] if got[0] is strips else d
 
 
 _CACHE = LockedCache(8, name="factored systems")
@@ -122,6 +138,49 @@ def velocity_maps(points: np.ndarray, cg: np.ndarray, dirs) -> np.ndarray:
     ``V . d = -vel . d - omega . ((r - cg) x d)``, linear for a fixed geometry."""
     rel = points - cg
     return np.concatenate([-np.concatenate([d.T, cross(rel, d).T]) for d in dirs], axis=1)
+
+
+# The state-linear maps and force vectors of a CoupledModel per (factored system, CG, density):
+# a re-analysis after a mass or airspeed edit, or a GUI re-render, reuses them.  Keyed by the
+# system's identity (the entry keeps it alive) and the CG's and density's bits.
+_MAPS = LockedCache(8, name="coupled model maps")
+
+
+def _model_maps(el: Elements, st: Strips, cg: np.ndarray, density: float) -> tuple:
+    key = (id(el), np.asarray(cg, float).tobytes(), float(density))
+    hit = _MAPS.get(key)
+    if hit is not None and hit[0] is el:
+        return hit[1]
+    maps = _build_maps(el, st, cg, density)
+    for a in maps:
+        a.setflags(write=False)
+    got = _MAPS.put(key, (el, maps))
+    return got[1] if got[0] is el else maps
+
+
+def _build_maps(el: Elements, st: Strips, cg: np.ndarray, density: float) -> tuple:
+    """(m_col, m_mid, fm, cn, c1, c2, qa, qac) of :class:`CoupledModel` (see there)."""
+    dl = st.r_b - st.r_a
+    t1, t2 = el.t1, el.t2
+    # (6, 3N): V.normal, V.t1, V.t2 at the collocation points; (6, 2N): V.t1, V.t2 at r_qc
+    m_col = velocity_maps(el.r_col, cg, [st.normal, t1, t2])
+    m_mid = velocity_maps(st.r_qc, cg, [t1, t2])
+    c1, c2 = cross(t1, dl), cross(t2, dl)  # (v along t1 / t2) x dl; span_vec x dl = 0
+    rel = st.r_qc - cg
+    zero = np.zeros_like(t1)
+    # rows: rho G a1, rho G a2 (Kutta-Joukowski), D a1, D a2 (profile drag), section moment
+    fm = np.concatenate(
+        [
+            np.concatenate([c1, c2, t1, t2, zero]),
+            np.concatenate(
+                [cross(rel, c1), cross(rel, c2), cross(rel, t1), cross(rel, t2), st.span_vec]
+            ),
+        ],
+        axis=1,
+    )
+    cn = cross(st.chord_vec, st.normal).T  # omega . (c x n) = (omega x c) . n
+    qa = 0.5 * density * st.area
+    return m_col, m_mid, fm, cn, c1, c2, qa, qa * st.chord
 
 
 class CoupledModel:
@@ -150,28 +209,8 @@ class CoupledModel:
         use_blas_threads()
         keep_freed_memory()
         self.el = el = cached_elements(strips, sec, n_main, n_flap)
-        st = strips
-        dl = st.r_b - st.r_a
-        self._dl = dl
-        t1, t2 = el.t1, el.t2
-        # (6, 3N): V.normal, V.t1, V.t2 at the collocation points; (6, 2N): V.t1, V.t2 at r_qc
-        self._m_col = velocity_maps(el.r_col, self.cg, [st.normal, t1, t2])
-        self._m_mid = velocity_maps(st.r_qc, self.cg, [t1, t2])
-        c1, c2 = cross(t1, dl), cross(t2, dl)  # (v along t1 / t2) x dl; span_vec x dl = 0
-        rel = st.r_qc - self.cg
-        zero = np.zeros_like(t1)
-        # rows: rho G a1, rho G a2 (Kutta-Joukowski), D a1, D a2 (profile drag), section moment
-        self._fm = np.concatenate(
-            [
-                np.concatenate([c1, c2, t1, t2, zero]),
-                np.concatenate(
-                    [cross(rel, c1), cross(rel, c2), cross(rel, t1), cross(rel, t2), st.span_vec]
-                ),
-            ],
-            axis=1,
-        )
-        self._cn = cross(st.chord_vec, st.normal).T  # omega . (c x n) = (omega x c) . n
-        self._c1, self._c2 = c1, c2
+        maps = _model_maps(el, strips, self.cg, density)
+        self._m_col, self._m_mid, self._fm, self._cn, self._c1, self._c2, self._qa, self._qac = maps
         self._alpha_l0 = sec.alpha_l0
         # inputs that keep a state mirror-symmetric (None: not a symmetric aircraft); such
         # states (trim, u, alpha, q, pitch-input perturbations) need only the sum half of a
@@ -179,8 +218,6 @@ class CoupledModel:
         self._sym_inputs = None
         if isinstance(el.system, PairedSystem):
             self._sym_inputs = symmetric_inputs(el.system.pairs, sec, el.flap_weight)
-        self._qa = 0.5 * density * st.area
-        self._qac = self._qa * st.chord
 
     def _symmetric_states(self, vel, omega, controls) -> np.ndarray | None:
         """(B,) bool: states without sideslip, roll and yaw rate that move only mirror-symmetric

@@ -46,7 +46,12 @@ KAPPA_STRIPS_PER_PANEL: float | None = 48.0
 def key_arrays(strips: Strips, sec: SectionArrays) -> list[np.ndarray]:
     """What a solved system of ``strips`` depends on, for its cache key: the strips' geometry,
     control chord fractions and control gains, which strips share a panel / surface / module
-    (cores, flap groups), the section lift slopes and ``tau``."""
+    (cores, flap groups) (:func:`strip_key_arrays`), the section lift slopes and ``tau``."""
+    return [*strip_key_arrays(strips), sec.cla, sec.tau]
+
+
+def strip_key_arrays(strips: Strips) -> list[np.ndarray]:
+    """The strips' part of :func:`key_arrays`."""
     gains = [strips.control_gain[k] for k in sorted(strips.control_gain)]
     return [
         strips.r_a,
@@ -61,8 +66,6 @@ def key_arrays(strips: Strips, sec: SectionArrays) -> list[np.ndarray]:
         relabel(strips.panel),
         relabel(strips.surface),
         relabel(strips.module),
-        sec.cla,
-        sec.tau,
     ]
 
 
