@@ -277,8 +277,8 @@ def _stability(ev, ref, airspeed: float, rho: float, mp: MassProperties, tp) -> 
     db = derivative_states(airspeed, tp.alpha, tp.controls, inputs, ref)
     lv, lo, lc, lsteps = linear_states(airspeed, tp.alpha, tp.controls, ref.b)
     nd = db.vel.shape[0]
-    ld = ev.evaluate(np.vstack([db.vel, lv]), np.vstack([db.omega, lo]),
-                     np.vstack([db.controls, lc]))  # fmt: skip
+    ld = _evaluate_distinct(ev, np.vstack([db.vel, lv]), np.vstack([db.omega, lo]),
+                            np.vstack([db.controls, lc]))  # fmt: skip
     dl = Loads(ld.force[:nd], ld.moment[:nd])
     der = derivatives_from(coefficients(dl, db.vel, rho, ref), db)
     cla, cma = der["CL_alpha"], der["Cm_alpha"]
@@ -288,6 +288,22 @@ def _stability(ev, ref, airspeed: float, rho: float, mp: MassProperties, tp) -> 
                                   mp.mass, mp.inertia, inputs)  # fmt: skip
     modes = name_modes(np.linalg.eigvals(lin.lon.A), np.linalg.eigvals(lin.lat.A))
     return _Stability(der, x_np, sm, lin, modes)
+
+
+def _evaluate_distinct(ev, vel: np.ndarray, omega: np.ndarray, controls: np.ndarray):
+    """``ev.evaluate`` of a batch, each distinct state once: the derivative and linear-model
+    batches share the trim and every control perturbation (7 of 39 rows of 5seg_vtail,
+    bitwise equal states).  Rows in the batch's order; force and moment only."""
+    from aero.forces import Loads
+
+    rows = np.concatenate([vel, omega, controls], axis=1)
+    first: dict[bytes, int] = {}
+    which = np.array([first.setdefault(r.tobytes(), len(first)) for r in rows])
+    if len(first) == len(rows):
+        return ev.evaluate(vel, omega, controls)
+    keep = np.unique(which, return_index=True)[1]  # the first row of each distinct state
+    ld = ev.evaluate(vel[keep], omega[keep], controls[keep])
+    return Loads(ld.force[which], ld.moment[which])
 
 
 def _result(model, inviscid, aircraft, strips, mp, airspeed, rho, by_name, by_surf, density,

@@ -238,3 +238,25 @@ def test_strip_kernels_match_numpy(name):
     ctl = 0.05 * rng.standard_normal((nb, len(model.inputs)))
     fast, det = model.evaluate(vel, om, ctl), model.evaluate(vel, om, ctl, detail=True)
     assert np.abs(fast.force - det.force).max() <= 1e-14 * np.abs(det.force).max()
+
+
+def test_batch_evaluates_each_distinct_state_once():
+    """The analysis' stability batch evaluates repeated states once (aero.analysis): the same
+    loads as evaluating every row, to rounding."""
+    from aero.analysis import _evaluate_distinct
+
+    asm, st, sec, mp = _case("5seg_vtail")
+    model = coupled.CoupledModel(st, sec, mp.cg, asm.density)
+    rng = np.random.default_rng(4)
+    vel = asm.airspeed * np.column_stack([np.ones(6), 0.05 * rng.standard_normal((6, 2))])
+    om = 0.1 * rng.standard_normal((6, 3))
+    ctl = 0.05 * rng.standard_normal((6, len(model.inputs)))
+    rep = [0, 1, 2, 0, 3, 4, 1, 5, 5]
+    calls = []
+    real = model.evaluate
+    model.evaluate = lambda v, *a: calls.append(len(v)) or real(v, *a)
+    got = _evaluate_distinct(model, vel[rep], om[rep], ctl[rep])
+    assert calls == [6]
+    ref = real(vel[rep], om[rep], ctl[rep])
+    assert np.abs(got.force - ref.force).max() <= 1e-13 * np.abs(ref.force).max()
+    assert np.abs(got.moment - ref.moment).max() <= 1e-13 * np.abs(ref.force).max()
