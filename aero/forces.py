@@ -78,11 +78,13 @@ def section_arrays(
         derivative [1/rad], valid alpha range [rad]; the (K, N) control gains.
     """
 
-    uniq: dict[int, int] = {}
-    which = np.array([uniq.setdefault(id(s), len(uniq)) for s in sections], dtype=int)
-    table = list({id(s): s for s in sections}.values())
+    # per unique section object, then gathered (sections repeat per surface): the ids of a
+    # few hundred strips deduplicated by numpy, not a Python dict per strip
+    ids = np.fromiter(map(id, sections), dtype=np.int64, count=len(sections))
+    _, first, which = np.unique(ids, return_index=True, return_inverse=True)
+    table = [sections[i] for i in first.tolist()]
 
-    def col(attr):  # per unique section, then gathered (sections repeat per surface)
+    def col(attr):
         return np.array([getattr(s, attr) for s in table], dtype=float)[which]
 
     cf = np.asarray(strips.control_chord_fraction, dtype=float)
