@@ -51,11 +51,36 @@ def trailing_cores(rc: np.ndarray, r_a: np.ndarray, r_b: np.ndarray, tol: float 
     rc = np.concatenate([rc, rc])
     pairs = coincident_pairs(pts, tol)
     if len(pairs):
-        for _ in range(3):  # chains of near-coincident points
-            m = np.minimum(rc[pairs[:, 0]], rc[pairs[:, 1]])
-            np.minimum.at(rc, pairs[:, 0], m)
-            np.minimum.at(rc, pairs[:, 1], m)
+        rc = _spread_min(rc, pairs, 3)  # chains of near-coincident points
     return rc[: len(r_a)], rc[len(r_a) :]
+
+
+def spread_min_numpy(rc: np.ndarray, pairs: np.ndarray, rounds: int) -> np.ndarray:
+    """Reference of ``_spread_min``: each round, both points of every pair take the smaller of
+    their two values (as they were at the start of the round)."""
+    rc = rc.copy()
+    for _ in range(rounds):
+        m = np.minimum(rc[pairs[:, 0]], rc[pairs[:, 1]])
+        np.minimum.at(rc, pairs[:, 0], m)
+        np.minimum.at(rc, pairs[:, 1], m)
+    return rc
+
+
+@numba.njit(cache=True, nogil=True)
+def _spread_min(rc, pairs, rounds):
+    # min is order-independent, so the sequential update equals numpy's minimum.at (which cost
+    # ~10 us a call, six calls per matrix)
+    rc = rc.copy()
+    k = pairs.shape[0]
+    m = np.empty(k)
+    for _ in range(rounds):
+        for q in range(k):
+            m[q] = min(rc[pairs[q, 0]], rc[pairs[q, 1]])
+        for q in range(k):
+            a, b = pairs[q, 0], pairs[q, 1]
+            rc[a] = min(rc[a], m[q])
+            rc[b] = min(rc[b], m[q])
+    return rc
 
 
 def coincident_pairs(pts: np.ndarray, tol: float) -> np.ndarray:

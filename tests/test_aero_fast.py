@@ -260,3 +260,13 @@ def test_batch_evaluates_each_distinct_state_once():
     ref = real(vel[rep], om[rep], ctl[rep])
     assert np.abs(got.force - ref.force).max() <= 1e-13 * np.abs(ref.force).max()
     assert np.abs(got.moment - ref.moment).max() <= 1e-13 * np.abs(ref.force).max()
+
+
+def test_spread_min_matches_numpy():
+    """The compiled min-propagation of the trailing cores against numpy's minimum.at rounds."""
+    rng = np.random.default_rng(9)
+    rc = rng.random(300)
+    pairs = np.sort(rng.integers(0, 300, (400, 2)), axis=1)
+    for rounds in (1, 3):
+        got = vortex._spread_min(rc, pairs, rounds)
+        assert np.array_equal(got, vortex.spread_min_numpy(rc, pairs, rounds))
