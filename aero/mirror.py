@@ -156,9 +156,11 @@ def mirrored_elements(pairs: Pairs, r_a: np.ndarray, r_b: np.ndarray, *points) -
     """Whether the elements' bound legs ``r_a -> r_b`` (E,3) and the receiving ``points`` (E,3)
     each of them, of the partners are the representatives' mirror images (to :data:`TOL`)."""
     h, hp, rev = pairs.h, pairs.hp, pairs.sign[:, None] > 0
-    ok = _close(np.where(rev, r_b[h], r_a[h]) * MIRROR, r_a[hp])
-    ok = ok and _close(np.where(rev, r_a[h], r_b[h]) * MIRROR, r_b[hp])
-    return ok and all(_close(p[h] * MIRROR, p[hp]) for p in points)
+    own = [np.where(rev, r_b[h], r_a[h]), np.where(rev, r_a[h], r_b[h]), *(p[h] for p in points)]
+    mate = [r_a[hp], r_b[hp], *(p[hp] for p in points)]
+    return _close(
+        np.concatenate(own, axis=1) * np.tile(MIRROR, len(own)), np.concatenate(mate, axis=1)
+    )
 
 
 def symmetric_inputs(pairs: Pairs, sec, flap_weight: np.ndarray, tol: float = TOL):

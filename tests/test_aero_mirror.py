@@ -204,3 +204,16 @@ def test_fold_kernels_match_numpy():
     ps, pd = rng.standard_normal((2 * m, nb)), rng.standard_normal((2 * m, nb))
     ref = systems.unfold_blocks_numpy(ps, pd, h, hp, rows)
     assert np.array_equal(systems._unfold_blocks(ps, pd, h, hp, rows), ref)
+
+
+def test_mirrored_elements_checks_every_point():
+    st, sec = _case("5seg_vtail")
+    idx, r_a, r_b, r_col, _ = chordwise.layout(st, sec, 2, 2)
+    ep = mirror.element_pairs(mirror.strip_pairs(st, sec.cla, sec.tau), idx)
+    assert mirror.mirrored_elements(ep, r_a, r_b, r_col)
+    moved = r_col.copy()
+    moved[ep.hp[3], 2] += 1e-9
+    assert not mirror.mirrored_elements(ep, r_a, r_b, moved)
+    moved = r_b.copy()
+    moved[ep.h[5], 0] += 1e-9
+    assert not mirror.mirrored_elements(ep, r_a, moved, r_col)
