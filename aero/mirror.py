@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from geometry.strips import Strips
@@ -96,30 +97,15 @@ def strip_pairs(strips: Strips, cla: np.ndarray, tau: np.ndarray, tol: float = T
     i = np.arange(n)
     if np.any(j < 0) or np.any(j == i) or np.any(j[j] != i):
         return None
-    ma, mb = strips.r_a * MIRROR, strips.r_b * MIRROR
-    rev = np.all(np.abs(strips.r_a[j] - mb) <= tol, axis=1)
-    if not np.all(rev | np.all(np.abs(strips.r_a[j] - ma) <= tol, axis=1)):
+    cf = np.asarray(strips.control_chord_fraction, float)
+    rev = _partner_runs_back(strips.r_a, strips.r_b, j, tol)
+    if rev is None:
         return None
     s = np.where(rev, 1.0, -1.0)
-    if np.any(s[j] != s):
-        return None
-    sc = s[:, None]
-    # the partner's vectors against the mirrored own ones, all in one comparison
-    own = np.concatenate(
-        [
-            np.where(rev[:, None], ma, mb),
-            strips.chord_vec * MIRROR,
-            sc * strips.normal * MIRROR,
-            -sc * strips.span_vec * MIRROR,
-        ],
-        axis=1,
-    )
-    mate = np.concatenate(
-        [strips.r_b[j], strips.chord_vec[j], strips.normal[j], strips.span_vec[j]], axis=1
-    )
-    cf = np.asarray(strips.control_chord_fraction, float)
     ok = (
-        _close(mate, own, tol)
+        _mirrored_vectors(
+            strips.r_a, strips.r_b, strips.chord_vec, strips.normal, strips.span_vec, j, s, tol
+        )  # fmt: skip
         and _close(strips.chord[j], strips.chord, tol * max(1.0, float(strips.chord.max())))
         and _close(strips.width[j], strips.width, tol)
         and _close(cla[j], cla, tol * float(np.abs(cla).max()))
@@ -132,6 +118,55 @@ def strip_pairs(strips: Strips, cla: np.ndarray, tau: np.ndarray, tol: float = T
         return None
     h = np.flatnonzero(i < j)
     return Pairs(h=h, hp=j[h], sign=s[h])
+
+
+# The per-pair geometry checks of strip_pairs in one compiled pass each (a dozen (N,3) numpy
+# expressions cost more than the rest of the pairing); reflection M = diag(1, -1, 1) written
+# out, so the comparisons are the ones of |partner - M own| <= tol.
+@numba.njit(cache=True, nogil=True)
+def _partner_runs_back(r_a, r_b, j, tol):
+    """(N,) bool: partner ``j`` runs the other way (``r_a' = M r_b``); None when a partner's
+    ``r_a`` is the mirror image of neither end (or the two sides disagree)."""
+    n = j.shape[0]
+    rev = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        k = j[i]
+        back = (
+            abs(r_a[k, 0] - r_b[i, 0]) <= tol
+            and abs(r_a[k, 1] + r_b[i, 1]) <= tol
+            and abs(r_a[k, 2] - r_b[i, 2]) <= tol
+        )
+        same = (
+            abs(r_a[k, 0] - r_a[i, 0]) <= tol
+            and abs(r_a[k, 1] + r_a[i, 1]) <= tol
+            and abs(r_a[k, 2] - r_a[i, 2]) <= tol
+        )
+        if not (back or same):
+            return None
+        rev[i] = back
+    for i in range(n):
+        if rev[j[i]] != rev[i]:
+            return None
+    return rev
+
+
+@numba.njit(cache=True, nogil=True)
+def _mirrored_vectors(r_a, r_b, cv, nv, sv, j, s, tol):
+    """Partner ``j`` has the mirrored other end (``r_b' = M r_a`` or ``M r_b``), chord vector
+    ``M c``, normal ``s M n`` and span vector ``-s M s_vec``, each to ``tol``."""
+    for i in range(j.shape[0]):
+        k = j[i]
+        end = r_a if s[i] > 0 else r_b
+        for c in range(3):
+            m = -1.0 if c == 1 else 1.0
+            if not (  # written as "<= tol" so that a NaN fails, as in numpy's comparison
+                abs(r_b[k, c] - m * end[i, c]) <= tol
+                and abs(cv[k, c] - m * cv[i, c]) <= tol
+                and abs(nv[k, c] - s[i] * m * nv[i, c]) <= tol
+                and abs(sv[k, c] + s[i] * m * sv[i, c]) <= tol
+            ):
+                return False
+    return True
 
 
 def element_pairs(pairs: Pairs, idx: np.ndarray) -> Pairs:

@@ -126,6 +126,12 @@ def test_pairs_need_every_core_input_mirrored():
     chord = st.chord.copy()
     chord[5] += 1e-6
     assert mirror.strip_pairs(replace(st, chord=chord), sec.cla, sec.tau) is None
+    for field in ("normal", "chord_vec", "span_vec", "r_b"):
+        v = getattr(st, field).copy()
+        v[7, 2] += 1e-9
+        assert mirror.strip_pairs(replace(st, **{field: v}), sec.cla, sec.tau) is None, field
+        v[7, 2] = np.nan
+        assert mirror.strip_pairs(replace(st, **{field: v}), sec.cla, sec.tau) is None, field
 
 
 @pytest.mark.parametrize("name", NAMES)
