@@ -38,7 +38,10 @@ def coarsen(strips: Strips, sec, per_panel: float) -> tuple[Strips, Sections]:
         *strips.control_gain.values(),
     ):
         brk |= a[1:] != a[:-1]
-    brk |= junction_edges(strips)
+    if np.any(strips.surface != strips.surface[0]):
+        # a junction edge is where *another* surface's panel ends: none on a single surface
+        # (a wing, a V-tail), whose junction test (~0.4 ms) is skipped
+        brk |= junction_edges(strips)
     starts = np.concatenate([[0], np.flatnonzero(brk) + 1])
     stops = np.concatenate([starts[1:], [n]])
     first_l: list[int] = []  # first and last fine strip of each merged one

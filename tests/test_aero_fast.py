@@ -270,3 +270,16 @@ def test_spread_min_matches_numpy():
     for rounds in (1, 3):
         got = vortex._spread_min(rc, pairs, rounds)
         assert np.array_equal(got, vortex.spread_min_numpy(rc, pairs, rounds))
+
+
+def test_single_surface_groups_have_no_junction_edges():
+    """coarsen skips the junction test on a single surface: a junction edge is where another
+    surface's panel ends, so there is none (checked on every group of one surface here)."""
+    from geometry.junctions import junction_edges
+
+    for name in ("3seg_twin", "5seg_twin", "5seg_vtail"):
+        _, st, _, _ = _case(name, 96.0)
+        for group in grouping.surface_groups(st):
+            sub = grouping.subset(st, np.isin(st.surface, group))
+            if len(np.unique(sub.surface)) == 1:
+                assert not junction_edges(sub).any()
