@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from aero.airfoil import section_data
+from aero.allocator import keep_freed_memory
 from aero.blas import use_blas_threads
 from aero.classic import ClassicModel
 from aero.coupled import N_FLAP, N_MAIN, CoupledModel
@@ -24,7 +25,7 @@ from aero.forces import section_arrays
 from aero.linear import linear_from_loads, linear_states, name_modes
 from aero.preflight import preflight
 from aero.result import AeroResult, SectionData, StripLoads, Trim
-from aero.trim import PITCH_INPUT, body_velocity, trim
+from aero.trim import PITCH_INPUT, trim
 from geometry.aircraft import Aircraft
 from geometry.cache import LockedCache
 from geometry.conventions import reynolds
@@ -138,6 +139,7 @@ def analyze(
     Raises :class:`AeroError` when the aircraft cannot be trimmed.
     """
     use_blas_threads()  # one BLAS thread count for every analysis: reproducible numbers
+    keep_freed_memory()  # freed arrays reused, not faulted in again (aero.allocator)
     return _analyze(source, model=model, inviscid=inviscid, density=density,
                     spacing=spacing, airspeed=airspeed, air_density=air_density, mass=mass,
                     strips=strips, chordwise=chordwise, progress=progress)  # fmt: skip
@@ -236,10 +238,10 @@ def _trim(ev, aircraft: Aircraft, strips: Strips, sec, airspeed: float, mp: Mass
     maxdef = {k: aircraft.max_deflection_deg(k) for k in inputs}
     lim = np.radians(maxdef[PITCH_INPUT]) if PITCH_INPUT in maxdef else None
     control, remedies = pitch_control(aircraft)
+    # the strip loads at trim come from trim's own final evaluation (the same state)
     tp = trim(ev, airspeed, mp.mass, aircraft.reference.c, lim, control=control,
-              remedies=remedies)  # fmt: skip
-    det = ev.evaluate(body_velocity(airspeed, tp.alpha), np.zeros((1, 3)), tp.controls[None],
-                      detail=True)  # fmt: skip
+              remedies=remedies, detail=True)  # fmt: skip
+    det = tp.loads
     a_loc = det.alpha[0]
     over = (a_loc > sec.alpha_max) | (a_loc < sec.alpha_min)
     if np.any(over):
@@ -275,8 +277,8 @@ def _stability(ev, ref, airspeed: float, rho: float, mp: MassProperties, tp) -> 
     db = derivative_states(airspeed, tp.alpha, tp.controls, inputs, ref)
     lv, lo, lc, lsteps = linear_states(airspeed, tp.alpha, tp.controls, ref.b)
     nd = db.vel.shape[0]
-    ld = ev.evaluate(np.vstack([db.vel, lv]), np.vstack([db.omega, lo]),
-                     np.vstack([db.controls, lc]))  # fmt: skip
+    ld = _evaluate_distinct(ev, np.vstack([db.vel, lv]), np.vstack([db.omega, lo]),
+                            np.vstack([db.controls, lc]))  # fmt: skip
     dl = Loads(ld.force[:nd], ld.moment[:nd])
     der = derivatives_from(coefficients(dl, db.vel, rho, ref), db)
     cla, cma = der["CL_alpha"], der["Cm_alpha"]
@@ -286,6 +288,22 @@ def _stability(ev, ref, airspeed: float, rho: float, mp: MassProperties, tp) -> 
                                   mp.mass, mp.inertia, inputs)  # fmt: skip
     modes = name_modes(np.linalg.eigvals(lin.lon_arrays.A), np.linalg.eigvals(lin.lat_arrays.A))
     return _Stability(der, x_np, sm, lin, modes)
+
+
+def _evaluate_distinct(ev, vel: np.ndarray, omega: np.ndarray, controls: np.ndarray):
+    """``ev.evaluate`` of a batch, each distinct state once: the derivative and linear-model
+    batches share the trim and every control perturbation (7 of 39 rows of 5seg_vtail,
+    bitwise equal states).  Rows in the batch's order; force and moment only."""
+    from aero.forces import Loads
+
+    rows = np.concatenate([vel, omega, controls], axis=1)
+    first: dict[bytes, int] = {}
+    which = np.array([first.setdefault(r.tobytes(), len(first)) for r in rows])
+    if len(first) == len(rows):
+        return ev.evaluate(vel, omega, controls)
+    keep = np.unique(which, return_index=True)[1]  # the first row of each distinct state
+    ld = ev.evaluate(vel[keep], omega[keep], controls[keep])
+    return Loads(ld.force[which], ld.moment[which])
 
 
 def _result(model, inviscid, aircraft, strips, mp, airspeed, rho, by_name, by_surf, density,

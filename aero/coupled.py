@@ -33,14 +33,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lu_factor, lu_solve
 
 from aero import flap3d
+from aero.allocator import keep_freed_memory
 from aero.blas import use_blas_threads
 from aero.chordwise import N_FLAP, N_MAIN, layout
+from aero.coupled_kernels import boundary_rhs, strip_coefficients
 from aero.flap3d import KAPPA_STRIPS_PER_PANEL, flap_factors
 from aero.forces import Loads, SectionArrays, cross, effective_flap, flap_deflection
-from aero.influence import normalwash, velocity_along
+from aero.influence import system_with_plane_velocity
+from aero.mirror import strip_pairs, symmetric_inputs
+from aero.systems import DenseSystem, PairedSystem
 from aero.vortex import model_constants
 from geometry.cache import LockedCache, digest
 from geometry.strips import Strips
@@ -49,8 +52,8 @@ __all__ = ["N_FLAP", "N_MAIN", "CoupledModel", "Elements", "cached_elements", "c
 
 
 def clear_caches() -> None:
-    """Forget every cached surface ``kappa`` and factored system."""
-    for c in (flap3d._KAPPA, _CACHE):
+    """Forget every cached surface ``kappa``, factored system, strips digest and model map."""
+    for c in (flap3d._KAPPA, _CACHE, _STRIP_DIGESTS, _MAPS):
         c.clear()
 
 
@@ -72,8 +75,10 @@ class Elements:
     r_col: np.ndarray  # (N,3) collocation points
     flap_weight: np.ndarray  # (N,) tau * kappa: multiplies eta delta_f |V_perp| in the RHS
     kappa: np.ndarray  # (N,) 3D flap-effectiveness factor
-    lu: tuple  # LU factors of the normalwash matrix A (N,N)
-    vt: np.ndarray  # (2N,N) induced velocity along (t1; t2) at the bound midpoints per Gamma
+    # solve(rhs (N,B)) -> Gamma (N,B): the normalwash matrix A factored; apply(Gamma) -> (2N,B):
+    # B_t, the induced velocity along (t1; t2) at the bound midpoints per Gamma
+    # (aero.mirror: two half systems for a symmetric aircraft, else one LU and the full B_t)
+    system: DenseSystem | PairedSystem
     t1: np.ndarray  # (N,3) see plane_basis
     t2: np.ndarray
 
@@ -84,27 +89,34 @@ def build_elements(
     """Influence matrices and LU factors of the one-horseshoe-per-strip system, with flap
     factors from a chordwise-resolved solve (``n_main + n_flap > 1``)."""
     idx, r_a, r_b, r_col, fw = layout(strips, sec, 1, 0)
-    an = normalwash(strips, idx, r_a, r_b, r_col)
-    lu = lu_factor(an, overwrite_a=True, check_finite=False)
-    kappa = flap_factors(strips, sec, n_main, n_flap)
     t1, t2 = plane_basis(strips)
-    v1, v2 = velocity_along(strips, np.arange(strips.n), idx, r_a, r_b, strips.r_qc, [t1, t2])
-    return Elements(
-        r_col=r_col,
-        flap_weight=fw * kappa,
-        kappa=kappa,
-        lu=lu,
-        vt=np.concatenate([v1, v2]),
-        t1=t1,
-        t2=t2,
-    )
+    pairs = strip_pairs(strips, sec.cla, sec.tau)
+    system = system_with_plane_velocity(strips, r_a, r_b, r_col, t1, t2, pairs)
+    kappa = flap_factors(strips, sec, n_main, n_flap, pairs)
+    return Elements(r_col=r_col, flap_weight=fw * kappa, kappa=kappa, system=system, t1=t1, t2=t2)
 
 
 def geometry_key(strips: Strips, sec: SectionArrays, *extra) -> bytes:
     """Hash of everything the factored system depends on: the strips' geometry, control chord
     fractions and control gains, which strips share a panel / surface / module (cores, flap
     groups), the section lift slopes and ``tau``, and ``extra`` (element counts, constants)."""
-    return digest(*flap3d.key_arrays(strips, sec)) + repr(extra).encode()
+    return _strips_digest(strips) + digest(sec.cla, sec.tau) + repr(extra).encode()
+
+
+# The strips' part of the key per Strips object: the analysis caches strips per aircraft, so a
+# re-analysis (mass, CG, airspeed edits, GUI re-renders) would hash the same ~100 kB again.
+# Keyed by identity (Strips holds arrays: no hash); the entry keeps the object alive so an id is
+# never reused while cached.
+_STRIP_DIGESTS = LockedCache(16, name="strip digests")
+
+
+def _strips_digest(strips: Strips) -> bytes:
+    hit = _STRIP_DIGESTS.get(id(strips))
+    if hit is not None and hit[0] is strips:
+        return hit[1]
+    d = digest(*flap3d.strip_key_arrays(strips))
+    got = _STRIP_DIGESTS.put(id(strips), (strips, d))
+    return got[1] if got[0] is strips else d
 
 
 _CACHE = LockedCache(8, name="factored systems")
@@ -120,23 +132,55 @@ def cached_elements(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int
     return el
 
 
-def solve_factored(lu: tuple[np.ndarray, np.ndarray], rhs: np.ndarray) -> np.ndarray:
-    """``A x = rhs`` from the LU factors ``(lu, piv)`` of :func:`scipy.linalg.lu_factor`, safe
-    to call from several threads on one (cached) factorisation.
-
-    SciPy's LAPACK wrapper of ``getrs`` (1.17) turns the 0-based pivots into 1-based ones *in
-    place* around the call and back afterwards, so concurrent solves with one shared ``piv``
-    corrupt it (wrong solutions, heap corruption: 4 threads gave Cl_p 3 % off and crashes);
-    each call gets its own copy of the pivots (N integers)."""
-    return lu_solve((lu[0], lu[1].copy()), rhs, check_finite=False)
-
-
 def velocity_maps(points: np.ndarray, cg: np.ndarray, dirs) -> np.ndarray:
     """(6, len(dirs) N) maps from a state ``(vel, omega)`` (B,6) to the components of
     ``V_rel = -(vel + omega x (r - cg))`` along ``dirs`` (list of (N,3)) at ``points`` (N,3):
     ``V . d = -vel . d - omega . ((r - cg) x d)``, linear for a fixed geometry."""
     rel = points - cg
     return np.concatenate([-np.concatenate([d.T, cross(rel, d).T]) for d in dirs], axis=1)
+
+
+# The state-linear maps and force vectors of a CoupledModel per (factored system, CG, density):
+# a re-analysis after a mass or airspeed edit, or a GUI re-render, reuses them.  Keyed by the
+# system's identity (the entry keeps it alive) and the CG's and density's bits.
+_MAPS = LockedCache(8, name="coupled model maps")
+
+
+def _model_maps(el: Elements, st: Strips, cg: np.ndarray, density: float) -> tuple:
+    key = (id(el), np.asarray(cg, float).tobytes(), float(density))
+    hit = _MAPS.get(key)
+    if hit is not None and hit[0] is el:
+        return hit[1]
+    maps = _build_maps(el, st, cg, density)
+    for a in maps:
+        a.setflags(write=False)
+    got = _MAPS.put(key, (el, maps))
+    return got[1] if got[0] is el else maps
+
+
+def _build_maps(el: Elements, st: Strips, cg: np.ndarray, density: float) -> tuple:
+    """(m_col, m_mid, fm, cn, c1, c2, qa, qac) of :class:`CoupledModel` (see there)."""
+    dl = st.r_b - st.r_a
+    t1, t2 = el.t1, el.t2
+    # (6, 3N): V.normal, V.t1, V.t2 at the collocation points; (6, 2N): V.t1, V.t2 at r_qc
+    m_col = velocity_maps(el.r_col, cg, [st.normal, t1, t2])
+    m_mid = velocity_maps(st.r_qc, cg, [t1, t2])
+    c1, c2 = cross(t1, dl), cross(t2, dl)  # (v along t1 / t2) x dl; span_vec x dl = 0
+    rel = st.r_qc - cg
+    zero = np.zeros_like(t1)
+    # rows: rho G a1, rho G a2 (Kutta-Joukowski), D a1, D a2 (profile drag), section moment
+    fm = np.concatenate(
+        [
+            np.concatenate([c1, c2, t1, t2, zero]),
+            np.concatenate(
+                [cross(rel, c1), cross(rel, c2), cross(rel, t1), cross(rel, t2), st.span_vec]
+            ),
+        ],
+        axis=1,
+    )
+    cn = cross(st.chord_vec, st.normal).T  # omega . (c x n) = (omega x c) . n
+    qa = 0.5 * density * st.area
+    return m_col, m_mid, fm, cn, c1, c2, qa, qa * st.chord
 
 
 class CoupledModel:
@@ -163,32 +207,27 @@ class CoupledModel:
         self.strips, self.sec, self.cg, self.density = strips, sec, np.asarray(cg, float), density
         self.inputs = sec.inputs
         use_blas_threads()
+        keep_freed_memory()
         self.el = el = cached_elements(strips, sec, n_main, n_flap)
-        st = strips
-        dl = st.r_b - st.r_a
-        self._dl = dl
-        t1, t2 = el.t1, el.t2
-        # (6, 3N): V.normal, V.t1, V.t2 at the collocation points; (6, 2N): V.t1, V.t2 at r_qc
-        self._m_col = velocity_maps(el.r_col, self.cg, [st.normal, t1, t2])
-        self._m_mid = velocity_maps(st.r_qc, self.cg, [t1, t2])
-        c1, c2 = cross(t1, dl), cross(t2, dl)  # (v along t1 / t2) x dl; span_vec x dl = 0
-        rel = st.r_qc - self.cg
-        zero = np.zeros_like(t1)
-        # rows: rho G a1, rho G a2 (Kutta-Joukowski), D a1, D a2 (profile drag), section moment
-        self._fm = np.concatenate(
-            [
-                np.concatenate([c1, c2, t1, t2, zero]),
-                np.concatenate(
-                    [cross(rel, c1), cross(rel, c2), cross(rel, t1), cross(rel, t2), st.span_vec]
-                ),
-            ],
-            axis=1,
-        )
-        self._cn = cross(st.chord_vec, st.normal).T  # omega . (c x n) = (omega x c) . n
-        self._c1, self._c2 = c1, c2
+        maps = _model_maps(el, strips, self.cg, density)
+        self._m_col, self._m_mid, self._fm, self._cn, self._c1, self._c2, self._qa, self._qac = maps
         self._alpha_l0 = sec.alpha_l0
-        self._qa = 0.5 * density * st.area
-        self._qac = self._qa * st.chord
+        # inputs that keep a state mirror-symmetric (None: not a symmetric aircraft); such
+        # states (trim, u, alpha, q, pitch-input perturbations) need only the sum half of a
+        # paired system (aero.mirror)
+        self._sym_inputs = None
+        if isinstance(el.system, PairedSystem):
+            self._sym_inputs = symmetric_inputs(el.system.pairs, sec, el.flap_weight)
+
+    def _symmetric_states(self, vel, omega, controls) -> np.ndarray | None:
+        """(B,) bool: states without sideslip, roll and yaw rate that move only mirror-symmetric
+        inputs, on a mirror-symmetric aircraft (else None)."""
+        if self._sym_inputs is None:
+            return None
+        sym = (vel[:, 1] == 0.0) & (omega[:, 0] == 0.0) & (omega[:, 2] == 0.0)
+        if not self._sym_inputs.all():
+            sym &= np.all(controls[:, ~self._sym_inputs] == 0.0, axis=1)
+        return sym
 
     def evaluate(
         self, vel: np.ndarray, omega: np.ndarray, controls: np.ndarray, detail: bool = False
@@ -219,21 +258,25 @@ class CoupledModel:
         n = st.n
         x = np.concatenate([vel, omega], axis=1)  # (B,6)
         d_eff = effective_flap(flap_deflection(controls, sec))  # (B,N)
-        # boundary condition at the collocation points
-        vc = x @ self._m_col  # (B,3N)
-        vn, c1, c2 = vc[:, :n], vc[:, n : 2 * n], vc[:, 2 * n :]
-        vpm = np.sqrt(c1 * c1 + c2 * c2)
-        rhs = -(vn + vpm * (-self._alpha_l0 + el.flap_weight * d_eff))
-        g = solve_factored(el.lu, np.ascontiguousarray(rhs.T))  # (N,B)
-        vind = el.vt @ g  # (2N,B): induced flow along t1, t2 at the bound midpoints
+        # boundary condition at the collocation points (V.n, V.t1, V.t2 there: (B,3N))
+        rhs = boundary_rhs(x @ self._m_col, self._alpha_l0, el.flap_weight, d_eff)
+        sym = self._symmetric_states(vel, omega, controls)
+        g = el.system.solve(rhs.T, sym)  # (N,B); rhs.T is Fortran-ordered, as LAPACK wants it
+        vind = el.system.apply(g, sym)  # (2N,B): induced flow along t1, t2 at the bound midpoints
         g = g.T
         vm = x @ self._m_mid
+        ocn = omega @ self._cn
+        if not detail:  # the per-strip factors of the totals in one compiled pass
+            coef = strip_coefficients(g, vind, vm, ocn, d_eff, sec, st.chord, self._qa,
+                                      self._qac, rho)  # fmt: skip
+            fm = coef @ self._fm  # (B,6)
+            return Loads(fm[:, :3], fm[:, 3:])
         a1 = vm[:, :n] + vind[:n].T
         a2 = vm[:, n:] + vind[n:].T
         vsm2 = a1 * a1 + a2 * a2
         vsm = np.sqrt(vsm2)
         cl = 2.0 * g / (vsm * st.chord)
-        dcm_q = -sec.cla / 16.0 * (-st.chord * (omega @ self._cn) / vsm)
+        dcm_q = -sec.cla / 16.0 * (-st.chord * ocn / vsm)
         # profile drag along the in-plane flow and the section moment about span_vec
         cd = sec.cd0 + sec.cd1 * cl + sec.cd2 * cl * cl
         q = self._qa * vsm2
@@ -243,8 +286,6 @@ class CoupledModel:
         coef = np.concatenate([rg * a1, rg * a2, dr * a1, dr * a2, self._qac * vsm2 * cm], axis=1)
         fm = coef @ self._fm  # (B,6)
         force, moment = fm[:, :3], fm[:, 3:]
-        if not detail:
-            return Loads(force, moment)
         t1, t2 = el.t1, el.t2
         f_kj = (rg * a1)[..., None] * self._c1 + (rg * a2)[..., None] * self._c2
         vsp = a1[..., None] * t1 + a2[..., None] * t2

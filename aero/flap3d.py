@@ -21,13 +21,13 @@ panel joints and disturbs the wing loading there.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import lu_factor, lu_solve
 
 from aero.chordwise import Sections, layout
 from aero.coarsen import coarsen
 from aero.forces import SectionArrays
 from aero.grouping import subset, surface_groups
-from aero.influence import normalwash, relabel
+from aero.influence import relabel, system
+from aero.mirror import Pairs, strip_pairs
 from aero.vortex import model_constants
 from geometry.cache import LockedCache, digest
 from geometry.strips import Strips
@@ -46,7 +46,12 @@ KAPPA_STRIPS_PER_PANEL: float | None = 48.0
 def key_arrays(strips: Strips, sec: SectionArrays) -> list[np.ndarray]:
     """What a solved system of ``strips`` depends on, for its cache key: the strips' geometry,
     control chord fractions and control gains, which strips share a panel / surface / module
-    (cores, flap groups), the section lift slopes and ``tau``."""
+    (cores, flap groups) (:func:`strip_key_arrays`), the section lift slopes and ``tau``."""
+    return [*strip_key_arrays(strips), sec.cla, sec.tau]
+
+
+def strip_key_arrays(strips: Strips) -> list[np.ndarray]:
+    """The strips' part of :func:`key_arrays`."""
     gains = [strips.control_gain[k] for k in sorted(strips.control_gain)]
     return [
         strips.r_a,
@@ -61,8 +66,6 @@ def key_arrays(strips: Strips, sec: SectionArrays) -> list[np.ndarray]:
         relabel(strips.panel),
         relabel(strips.surface),
         relabel(strips.module),
-        sec.cla,
-        sec.tau,
     ]
 
 
@@ -86,14 +89,14 @@ def surface_kappa(
     flapped = (cf > 0.0) & (cf < 1.0)
     panels = np.unique(sub.panel[flapped])
     sums = []
+    pairs = strip_pairs(sub, sec.cla, sec.tau)  # a symmetric group: two half systems each
     for lay in (layout(sub, sec, 1, 0), layout(sub, sec, n_main, n_flap)):
         idx, fw = lay[0], lay[4]
         rhs = np.zeros((len(idx), len(panels)))
         for j, p in enumerate(panels):
             on = sub.panel[idx] == p
             rhs[on, j] = -fw[on]  # unit free stream: the RHS scale cancels in the ratio
-        lu = lu_factor(normalwash(sub, *lay[:4]), overwrite_a=True, check_finite=False)
-        gam = lu_solve(lu, rhs, check_finite=False)
+        gam = system(sub, *lay[:4], pairs=pairs).solve(rhs)
         g_strip = np.zeros((sub.n, len(panels)))
         np.add.at(g_strip, idx, gam)
         gw = g_strip * sub.width[:, None]
@@ -103,7 +106,9 @@ def surface_kappa(
     return kappa
 
 
-def flap_factors(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int) -> np.ndarray:
+def flap_factors(
+    strips: Strips, sec: SectionArrays, n_main: int, n_flap: int, pairs: Pairs | None = None
+) -> np.ndarray:
     """3D flap-effectiveness factor ``kappa`` per strip (1 where no flap).
 
     Per lifting surface that carries a flapped control (``0 < cf < 1``; a tail's horizontal, a
@@ -112,16 +117,31 @@ def flap_factors(strips: Strips, sec: SectionArrays, n_main: int, n_flap: int) -
     chordwise-resolved control strips (``n_main + n_flap`` elements, see module docstring) to
     what the surface's one-point strips give with the 2D ``tau``.  Each surface's result is
     cached under :func:`surface_key`, so an edit elsewhere reuses it, and cached or not the
-    numbers are the same (a pure function of the surface)."""
+    numbers are the same (a pure function of the surface).
+
+    With the aircraft's mirror ``pairs`` (:func:`aero.mirror.strip_pairs`), a group whose
+    strips are the mirror images of a group done before (a twin-boom aircraft's right tail) takes
+    its partners' ``kappa`` (equal to rounding: mirrored lattices); it is then always the
+    partner's, never its own cached value, so the numbers still do not depend on what was
+    analysed before."""
     kappa = np.ones(strips.n)
     cf = np.asarray(strips.control_chord_fraction, dtype=float)
     flapped = (cf > 0.0) & (cf < 1.0)
     if n_main + n_flap <= 1 or not np.any(flapped):
         return kappa
+    partner = None
+    if pairs is not None:
+        partner = np.empty(strips.n, dtype=int)
+        partner[pairs.h], partner[pairs.hp] = pairs.hp, pairs.h
+    done = np.zeros(strips.n, dtype=bool)
     for group in surface_groups(strips):
         m = np.isin(strips.surface, group)
         if not np.any(flapped[m]):
             continue
+        if partner is not None and np.all(done[partner[m]]):
+            kappa[m] = kappa[partner[m]]  # the mirror image of a group already solved
+            continue
+        done |= m
         sub = subset(strips, m)
         ssec = Sections(cla=sec.cla[m], tau=sec.tau[m])
         per_panel = KAPPA_STRIPS_PER_PANEL

@@ -45,19 +45,84 @@ def trailing_cores(rc: np.ndarray, r_a: np.ndarray, r_b: np.ndarray, tol: float 
     tailplane edge): a spurious concentrated vortex that dented the loading around the junction
     and did not shrink with refinement (isolated tailplane, one strip split: CL_alpha -0.5 % at
     every strip count)."""
-    from scipy.spatial import cKDTree
-
     u = np.asarray(AFT, float)
     pts = np.concatenate([r_a, r_b])
     pts = pts - (pts @ u)[:, None] * u[None, :]  # the line, not the starting point
     rc = np.concatenate([rc, rc])
-    pairs = cKDTree(pts).query_pairs(tol, output_type="ndarray")
+    pairs = coincident_pairs(pts, tol)
     if len(pairs):
-        for _ in range(3):  # chains of near-coincident points
-            m = np.minimum(rc[pairs[:, 0]], rc[pairs[:, 1]])
-            np.minimum.at(rc, pairs[:, 0], m)
-            np.minimum.at(rc, pairs[:, 1], m)
+        rc = _spread_min(rc, pairs, 3)  # chains of near-coincident points
     return rc[: len(r_a)], rc[len(r_a) :]
+
+
+def spread_min_numpy(rc: np.ndarray, pairs: np.ndarray, rounds: int) -> np.ndarray:
+    """Reference of ``_spread_min``: each round, both points of every pair take the smaller of
+    their two values (as they were at the start of the round)."""
+    rc = rc.copy()
+    for _ in range(rounds):
+        m = np.minimum(rc[pairs[:, 0]], rc[pairs[:, 1]])
+        np.minimum.at(rc, pairs[:, 0], m)
+        np.minimum.at(rc, pairs[:, 1], m)
+    return rc
+
+
+@numba.njit(cache=True, nogil=True)
+def _spread_min(rc, pairs, rounds):
+    # min is order-independent, so the sequential update equals numpy's minimum.at (which cost
+    # ~10 us a call, six calls per matrix)
+    rc = rc.copy()
+    k = pairs.shape[0]
+    m = np.empty(k)
+    for _ in range(rounds):
+        for q in range(k):
+            m[q] = min(rc[pairs[q, 0]], rc[pairs[q, 1]])
+        for q in range(k):
+            a, b = pairs[q, 0], pairs[q, 1]
+            rc[a] = min(rc[a], m[q])
+            rc[b] = min(rc[b], m[q])
+    return rc
+
+
+def coincident_pairs(pts: np.ndarray, tol: float) -> np.ndarray:
+    """Index pairs (K,2), ``i < j``, of points (M,3) at most ``tol`` [m] apart: the set of
+    ``scipy.spatial.cKDTree(pts).query_pairs(tol)`` (the reference in the tests), found by a
+    compiled sweep along one axis (points on the lines of trailing legs along ``AFT = -x`` all
+    have x = 0: a few hundred points, ~20x faster than building the tree)."""
+    if tuple(float(v) for v in AFT) != (-1.0, 0.0, 0.0) or len(pts) < 2:  # pragma: no cover
+        from scipy.spatial import cKDTree
+
+        return cKDTree(pts).query_pairs(tol, output_type="ndarray")
+    p = np.ascontiguousarray(pts, np.float64)
+    order = np.argsort(p[:, 1], kind="stable")
+    return _sweep_pairs(p, order, float(tol))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _sweep_pairs(p, order, tol):
+    # points sorted by y: only those within tol in y can be within tol; squared distances
+    # against tol^2 (as the tree compares them)
+    n = order.shape[0]
+    tol2 = tol * tol
+    count = 0
+    for pass_ in range(2):
+        if pass_ == 1:
+            out = np.empty((count, 2), dtype=np.int64)
+            count = 0
+        for a in range(n):
+            i = order[a]
+            for b in range(a + 1, n):
+                j = order[b]
+                dy = p[j, 1] - p[i, 1]
+                if dy > tol:
+                    break
+                dx = p[j, 0] - p[i, 0]
+                dz = p[j, 2] - p[i, 2]
+                if dx * dx + dy * dy + dz * dz <= tol2:
+                    if pass_ == 1:
+                        out[count, 0] = min(i, j)
+                        out[count, 1] = max(i, j)
+                    count += 1
+    return out
 
 
 def cross_surface_bound_core(strips: Strips, recv: np.ndarray, ind: np.ndarray) -> np.ndarray:
@@ -154,7 +219,7 @@ def horseshoe_velocity(
     return out
 
 
-def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind) -> list[np.ndarray]:
+def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind, pair_sign=None, scale=1.0):
     """Components (P,E) of the induced velocity along ``dirs`` (list of (P,3)) at points ``p``
     (P,3) of the horseshoes ``a -> b`` (E), with this model's cores: the same Vatistas-core
     Biot-Savart sum as :func:`horseshoe_velocity` with the bound-leg cores of
@@ -179,10 +244,20 @@ def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind) -> list[np.ndarray]:
         Of the inducing elements' strips: own core radii^4 (E,) [m^4], surface ids, panel ids,
         span vectors and chords.
 
+    pair_sign : (E/2,) array, optional
+        Mirror pairs (:mod:`aero.mirror`): the elements are the representatives then their
+        partners in the same order, and the kernel returns, instead of the (P,E) blocks, the
+        sum and difference ``scale (V[:, k] +- pair_sign[k] V[:, E/2 + k])`` (P,E/2) of each
+        (written as the pairs are computed: no (P,E) temporary, whose fresh pages cost about
+        as much as the arithmetic).
+    scale : float
+        Multiplies the sums and differences (a power of two keeps them exact).
+
     Returns
     -------
-    list of (P, E) arrays
-        Velocity per unit circulation [1/m] along each direction.
+    (len(dirs), P, E) array, or two (len(dirs), P, E/2) arrays with ``pair_sign``
+        Velocity per unit circulation [1/m] along each direction (one array, so that stacked
+        directions need no copy).
     """
     surf_r, pan_r, sv_r, c_r = recv
     rc4, surf_e, pan_e, sv_e, c_e = ind
@@ -193,9 +268,23 @@ def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind) -> list[np.ndarray]:
         cc4 = (c_r[:, None] * (BOUND_CORE_CHORD**2 * c_e)[None, :]) ** 2
         rb = np.where(other, np.maximum(rc4[None, :], cc4), rc4[None, :]) ** 0.25
         v = horseshoe_velocity(p, a, b, rb, rc_trail=(rt4a**0.25, rt4b**0.25))
-        return [np.einsum("pek,pk->pe", v, d) for d in dirs]
+        full = np.stack([np.einsum("pek,pk->pe", v, d) for d in dirs])
+        if pair_sign is None:
+            return full
+        m = len(pair_sign)
+        own, other = full[:, :, :m], full[:, :, m:] * pair_sign
+        return scale * (own + other), scale * (own - other)
     f64 = np.float64
-    out = np.empty((len(dirs), p.shape[0], a.shape[0]))
+    if pair_sign is None:
+        sign = np.zeros(0)
+        out = np.empty((len(dirs), p.shape[0], a.shape[0]))
+        out2 = np.empty((0, 0, 0))
+    else:
+        sign = np.ascontiguousarray(pair_sign, f64)
+        if 2 * len(sign) != a.shape[0]:
+            raise ValueError("pair_sign needs representatives then partners (E = 2 E/2)")
+        out = np.empty((len(dirs), p.shape[0], len(sign)))
+        out2 = np.empty_like(out)
     _induced_kernel(
         np.ascontiguousarray(p, f64),
         np.ascontiguousarray(np.stack(dirs), f64),
@@ -212,16 +301,37 @@ def induced_along(p, dirs, a, b, rt4a, rt4b, recv, ind) -> list[np.ndarray]:
         np.ascontiguousarray(pan_e, np.int64),
         np.ascontiguousarray(sv_e, f64),
         np.ascontiguousarray(BOUND_CORE_CHORD**2 * np.asarray(c_e, f64)),
+        sign,
+        float(scale),
         out,
+        out2,
     )
-    return list(out)
+    return out if pair_sign is None else (out, out2)
 
 
 # error_model="numpy": IEEE division (inf/nan, as numpy) instead of Python's ZeroDivisionError
 # checks, which kept LLVM from vectorising the loop (6x slower)
 @numba.njit(cache=True, nogil=True, fastmath=False, error_model="numpy")
 def _induced_kernel(
-    p, dirs, a, b, rt4a, rt4b, surf_r, pan_r, sv_r, c_r, rc4, surf_e, pan_e, sv_e, cc2_e, out
+    p,
+    dirs,
+    a,
+    b,
+    rt4a,
+    rt4b,
+    surf_r,
+    pan_r,
+    sv_r,
+    c_r,
+    rc4,
+    surf_e,
+    pan_e,
+    sv_e,
+    cc2_e,
+    sign,
+    scale,
+    out,
+    out2,
 ):
     # IEEE arithmetic (no fastmath) over contiguous element arrays, vectorised by LLVM;
     # divisions and square roots dominate, so each distance's reciprocal is formed once
@@ -276,10 +386,18 @@ def _induced_kernel(
             vx[j] = wx
             vy[j] = wy + z1 * k
             vz[j] = wz - k * y1
+        m = sign.shape[0]
         for d in range(dirs.shape[0]):
             dx, dy, dz = dirs[d, i, 0], dirs[d, i, 1], dirs[d, i, 2]
-            for j in range(ne):
-                out[d, i, j] = vx[j] * dx + vy[j] * dy + vz[j] * dz
+            if m == 0:
+                for j in range(ne):
+                    out[d, i, j] = vx[j] * dx + vy[j] * dy + vz[j] * dz
+            else:  # mirror pairs: sum and difference of each element and its partner
+                for k in range(m):
+                    own = vx[k] * dx + vy[k] * dy + vz[k] * dz
+                    other = (vx[m + k] * dx + vy[m + k] * dy + vz[m + k] * dz) * sign[k]
+                    out[d, i, k] = scale * (own + other)
+                    out2[d, i, k] = scale * (own - other)
 
 
 def core_arrays(strips: Strips, recv: np.ndarray, ind: np.ndarray) -> tuple[tuple, tuple]:

@@ -9,7 +9,6 @@ from functools import cache
 
 import numpy as np
 import pytest
-from scipy.linalg import lu_solve
 
 from aero import chordwise, coarsen, coupled, flap3d, grouping, influence, vortex
 from aero.analysis import surface_sections
@@ -76,7 +75,7 @@ def test_evaluate_matches_reference(name):
     vp = in_plane(vcol, st.span_vec)
     vpm = np.sqrt(np.einsum("bnk,bnk->bn", vp, vp))
     rhs = -(vn + vpm * (-sec.alpha_l0 + el.flap_weight * d_eff))
-    g = lu_solve(el.lu, rhs.T).T
+    g = el.system.solve(rhs.T).T
     vmid = point_velocity(st.r_qc, cg, vel, om) + np.einsum("pek,be->bpk", vm, g)
     f_kj = rho * g[..., None] * cross(vmid, (st.r_b - st.r_a)[None])
     vsp = in_plane(vmid, st.span_vec)
@@ -187,3 +186,100 @@ def test_result_independent_of_edit_history():
     cached = analyze(asm, **kw).derivatives
     assert again == fresh
     assert cached == fresh
+
+
+def test_coincident_pairs_match_the_kd_tree():
+    """The compiled sweep finds exactly ``cKDTree.query_pairs``' pairs (the reference), on the
+    trailing-leg lines of the reference aircraft and on random clustered points."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(5)
+    cases = []
+    for name in ("3seg_twin", "5seg_vtail"):
+        _, st, sec, _ = _case(name, 96.0)
+        for lay in ((1, 0), (2, 2)):
+            _, r_a, r_b, _, _ = chordwise.layout(st, sec, *lay)
+            pts = np.concatenate([r_a, r_b])
+            cases.append(pts - pts[:, :1] * np.array([1.0, 0.0, 0.0]))  # x = 0, as projected
+    base = rng.uniform(-1, 1, (60, 3))
+    cases.append(base[rng.integers(0, 60, 400)] + rng.normal(0, 1e-7, (400, 3)))
+    for pts in cases:
+        got = {tuple(p) for p in vortex.coincident_pairs(pts, 1e-7).tolist()}
+        ref = {tuple(p) for p in cKDTree(pts).query_pairs(1e-7, output_type="ndarray").tolist()}
+        assert got == ref and len(ref) > 0
+
+
+@pytest.mark.parametrize("name", ["3seg_twin", "5seg_vtail"])
+def test_strip_kernels_match_numpy(name):
+    """The compiled boundary-condition and per-strip coefficient passes against their NumPy
+    formulas (aero.coupled_kernels): the same operations in the same order, so equal to
+    1e-15 of the largest value (bitwise on this machine)."""
+    from aero import coupled_kernels as ck
+
+    asm, st, sec, mp = _case(name)
+    model = coupled.CoupledModel(st, sec, mp.cg, asm.density)
+    rng = np.random.default_rng(2)
+    nb, n = 9, st.n
+    vc = rng.standard_normal((nb, 3 * n)) * asm.airspeed
+    d_eff = 0.1 * rng.standard_normal((nb, n))
+    args = (vc, sec.alpha_l0, model.el.flap_weight, d_eff)
+    ref, got = ck.boundary_rhs_numpy(*args), ck.boundary_rhs(*args)
+    assert np.abs(got - ref).max() <= 1e-15 * np.abs(ref).max()
+    g = rng.standard_normal((nb, n))
+    vind = rng.standard_normal((2 * n, nb))
+    vm = asm.airspeed * (1.0 + rng.random((nb, 2 * n)))
+    ocn = rng.standard_normal((nb, n))
+    args = (g, vind, vm, ocn, d_eff, sec, st.chord, model._qa, model._qac, asm.density)
+    ref, got = ck.strip_coefficients_numpy(*args), ck.strip_coefficients(*args)
+    assert np.abs(got - ref).max() <= 1e-15 * np.abs(ref).max()
+    # and the evaluation's totals through the kernels equal the detailed (NumPy) path's
+    vel = np.tile([asm.airspeed, 0.5, 1.0], (nb, 1))
+    om = 0.2 * rng.standard_normal((nb, 3))
+    ctl = 0.05 * rng.standard_normal((nb, len(model.inputs)))
+    fast, det = model.evaluate(vel, om, ctl), model.evaluate(vel, om, ctl, detail=True)
+    assert np.abs(fast.force - det.force).max() <= 1e-14 * np.abs(det.force).max()
+
+
+def test_batch_evaluates_each_distinct_state_once():
+    """The analysis' stability batch evaluates repeated states once (aero.analysis): the same
+    loads as evaluating every row, to rounding."""
+    from aero.analysis import _evaluate_distinct
+
+    asm, st, sec, mp = _case("5seg_vtail")
+    model = coupled.CoupledModel(st, sec, mp.cg, asm.density)
+    rng = np.random.default_rng(4)
+    vel = asm.airspeed * np.column_stack([np.ones(6), 0.05 * rng.standard_normal((6, 2))])
+    om = 0.1 * rng.standard_normal((6, 3))
+    ctl = 0.05 * rng.standard_normal((6, len(model.inputs)))
+    rep = [0, 1, 2, 0, 3, 4, 1, 5, 5]
+    calls = []
+    real = model.evaluate
+    model.evaluate = lambda v, *a: calls.append(len(v)) or real(v, *a)
+    got = _evaluate_distinct(model, vel[rep], om[rep], ctl[rep])
+    assert calls == [6]
+    ref = real(vel[rep], om[rep], ctl[rep])
+    assert np.abs(got.force - ref.force).max() <= 1e-13 * np.abs(ref.force).max()
+    assert np.abs(got.moment - ref.moment).max() <= 1e-13 * np.abs(ref.force).max()
+
+
+def test_spread_min_matches_numpy():
+    """The compiled min-propagation of the trailing cores against numpy's minimum.at rounds."""
+    rng = np.random.default_rng(9)
+    rc = rng.random(300)
+    pairs = np.sort(rng.integers(0, 300, (400, 2)), axis=1)
+    for rounds in (1, 3):
+        got = vortex._spread_min(rc, pairs, rounds)
+        assert np.array_equal(got, vortex.spread_min_numpy(rc, pairs, rounds))
+
+
+def test_single_surface_groups_have_no_junction_edges():
+    """coarsen skips the junction test on a single surface: a junction edge is where another
+    surface's panel ends, so there is none (checked on every group of one surface here)."""
+    from geometry.junctions import junction_edges
+
+    for name in ("3seg_twin", "5seg_twin", "5seg_vtail"):
+        _, st, _, _ = _case(name, 96.0)
+        for group in grouping.surface_groups(st):
+            sub = grouping.subset(st, np.isin(st.surface, group))
+            if len(np.unique(sub.surface)) == 1:
+                assert not junction_edges(sub).any()
