@@ -52,15 +52,30 @@ def propagate(As: np.ndarray, SB: np.ndarray, rows: np.ndarray, n: int) -> np.nd
                     out[c, k, a, r] = Z[a, rows[r]]
             if k == n - 1:
                 break
-            for a in range(q):
+            if q == 2:  # the search's two columns (roll, pitch) in one pass over the matrix
                 for i in range(N):
-                    Zn[a, i] = 0.0
+                    Zn[0, i] = 0.0
+                    Zn[1, i] = 0.0
                 for j in range(N):
-                    zj = Z[a, j]
+                    z0 = Z[0, j]
+                    z1 = Z[1, j]
                     for i in range(N):
-                        Zn[a, i] += At[j, i] * zj
+                        t = At[j, i]
+                        Zn[0, i] += t * z0
+                        Zn[1, i] += t * z1
                 for i in range(N):
-                    Zn[a, i] += SB[c, i, a]
+                    Zn[0, i] += SB[c, i, 0]
+                    Zn[1, i] += SB[c, i, 1]
+            else:
+                for a in range(q):
+                    for i in range(N):
+                        Zn[a, i] = 0.0
+                    for j in range(N):
+                        zj = Z[a, j]
+                        for i in range(N):
+                            Zn[a, i] += At[j, i] * zj
+                    for i in range(N):
+                        Zn[a, i] += SB[c, i, a]
             Z, Zn = Zn, Z
     return out
 

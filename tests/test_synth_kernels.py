@@ -118,9 +118,10 @@ def test_margins_of_random_responses_equal_the_numpy_algorithm():
     assert np.isfinite(got["pm_deg"]).any() and np.isfinite(got["gm_db"]).any()
 
 
-def test_propagate_equals_the_matrix_recursion():
+@pytest.mark.parametrize("q", [1, 2, 3])
+def test_propagate_equals_the_matrix_recursion(q):
     rng = np.random.default_rng(3)
-    nc, N, q, n = 5, 9, 3, 40
+    nc, N, n = 5, 9, 40
     A = rng.normal(0, 0.3, (nc, N, N))
     SB = rng.normal(0, 1.0, (nc, N, q))
     rows = np.array([0, 4, 8])
