@@ -90,6 +90,7 @@ class Scenario:
     slow_crossing: float = 0.0  # rad/s, loop crossings below it are the outer loops' (margins)
     _plants: dict = field(default_factory=dict, repr=False)
     _broken: dict = field(default_factory=dict, repr=False)
+    _prepared: set = field(default_factory=set, repr=False)
 
     def plant(self, v: Variant) -> _loops.DiscretePlant:
         """The variant's sampled airframe (cached per variant; the transport delay does not
@@ -111,6 +112,8 @@ class Scenario:
         """Sample every variant's plant (one batched matrix exponential) and find its broken-loop
         response (one compiled call per state size) ahead of the search, which then asks for
         them one variant at a time."""
+        if self._prepared.issuperset(variants):
+            return
         new = list(dict.fromkeys(dataclasses.replace(v, delay=0.0) for v in variants))
         new = [v for v in new if v not in self._plants]
         if new:
@@ -144,6 +147,7 @@ class Scenario:
             )
             for i, v in enumerate(vs):
                 self._broken[(v, *key)] = (R[i], Y[i])
+        self._prepared.update(variants)
 
     def _Rx(self, p: _loops.DiscretePlant) -> np.ndarray:
         R = np.zeros((p.n_inputs, p.n_states))
