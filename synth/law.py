@@ -36,7 +36,7 @@ When nothing meets every target, the design that misses them least is returned w
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -359,15 +359,22 @@ def _robust_pairs(memo: Memo, active, kp, ki, betas, ib, ic, targets: Targets) -
 
 def _failing_corner(memo: Memo, corners, cand, targets: Targets):
     """``(corner, evaluations)``: the corner where ``cand`` misses a robust target by most
-    (None: it meets them all), and ``cand`` evaluated on every corner."""
-    worst, worst_s = None, 0.0
+    (the first such; None: it meets them all), and ``cand`` evaluated on every corner."""
     evals = memo.evaluations(corners, *cand)
-    for v, e in zip(corners, evals, strict=True):
-        ok, _ = _robust_ok(e, targets)
-        if not ok[0, 0]:
-            s = float(_robust_excess(e, targets)[0, 0])
-            if worst is None or s > worst_s:
-                worst, worst_s = v, s
+    if not evals:
+        return None, evals
+    # the corners side by side as one (1, V) evaluation: the rules applied once
+    stacked = Evaluation(
+        *(np.concatenate([getattr(e, f.name) for e in evals], axis=-1) for f in fields(Evaluation))
+    )
+    ok, _ = _robust_ok(stacked, targets)
+    if ok.all():
+        return None, evals
+    excess = _robust_excess(stacked, targets)[0]
+    worst, worst_s = None, 0.0
+    for i in np.flatnonzero(~ok[0]):
+        if worst is None or excess[i] > worst_s:
+            worst, worst_s = corners[i], float(excess[i])
     return worst, evals
 
 
