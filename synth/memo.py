@@ -15,6 +15,7 @@ arrays ``(ib, ic)`` into ``betas`` and ``(kp, ki)``; results are arrays over the
 
 from __future__ import annotations
 
+import itertools
 from collections import defaultdict
 
 import numpy as np
@@ -110,6 +111,8 @@ class Memo:
         (:meth:`Scenario.step_quantities`; stability not applied), every missing response of
         every request simulated in one stack (without the disturbance, which the search does
         not use)."""
+        if not requests:
+            return []
         keys = [self._keys(v, kp, ki, betas, ib, ic) for v, ib, ic in requests]
         groups = self._missing([k for ks in keys for k in ks], self._responses)
         reqs = [(var, a, b, ff) for var, _, a, b, ff in groups]
@@ -126,9 +129,9 @@ class Memo:
         else:
             ib = np.concatenate([np.asarray(r[1], int) for r in requests])
             q = self.scn.step_quantities(y, np.asarray(betas, float)[ib])
-        ends = np.cumsum([len(ks) for ks in keys])[:-1]
-        parts = {n: np.split(x, ends) for n, x in q.items()}
-        return [{n: parts[n][i] for n in q} for i in range(len(keys))]
+        ends = list(itertools.accumulate(len(ks) for ks in keys))
+        starts = [0, *ends[:-1]] if ends else []
+        return [{n: x[a:b] for n, x in q.items()} for a, b in zip(starts, ends, strict=True)]
 
     @property
     def _shape(self) -> tuple[int, int]:

@@ -402,9 +402,10 @@ class Scenario:
                 )
             A, Bu, rows = self._build(plants, which, kp, ki, ff, disturbance)
             y = simulate_columns(A, Bu, n, rows, stride)
-            ends = np.cumsum(sizes)[:-1]
-            for i, yi, Ai in zip(idx, np.split(y, ends), np.split(A, ends), strict=True):
-                ys[i], loops[i] = yi, Ai
+            a = 0
+            for i, k in zip(idx, sizes, strict=True):
+                ys[i], loops[i] = y[a : a + k], A[a : a + k]
+                a += k
         return ys, loops
 
     def samples(self, window: float, stride: int) -> int:
