@@ -274,8 +274,7 @@ _FIELDS = ("control_power", "damping", "static_stability", "servo_tau", "delay")
 
 #: Candidate pairs checked on the active corners per batch, in order of nominal tracking IAE.
 CHUNK = 24
-#: ... and, of those meeting every other target, checked for stability per batch until the
-#: first stable one (then exactly the pairs within :data:`RISE_TIE` of it).
+#: Pairs checked for stability (and, for the tie, on the active corners) per batch.
 STABLE_CHUNK = 4
 
 
@@ -283,13 +282,14 @@ def _search(memo: Memo, nominal, active, kp, ki, betas, targets: Targets):
     """The pick ``(beta index, candidate index)`` of :func:`_pick` over the pairs meeting the
     nominal targets and the robust ones on every active corner, or None.
 
-    Lazily, cheapest test first: nominal margins, then the nominal manoeuvre; the survivors
-    in order of their tracking IAE are then checked on the active corners (margins, then
-    manoeuvre), a batch at a time, and those left for stability (nominal and active corners'
-    eigenvalues) in IAE order, until the first that meets every target is found and every pair
-    within :data:`RISE_TIE` of its IAE has been checked.
-    Pairs beyond that can neither be the pick nor tie with it, so the pick equals that of
-    checking every pair."""
+    Lazily, cheapest test first: nominal margins, then the nominal manoeuvre.  Then, in order
+    of tracking IAE, the survivors are checked on the active corners (margins, then manoeuvre;
+    a batch at a time) and those left for stability (nominal and active corners'
+    eigenvalues), until the first that meets every target: the smallest IAE.  The pick is the
+    largest integral gain within :data:`RISE_TIE` of it (the first in grid order on equal
+    gains), so the pairs of that window are then taken in that order and only until the first
+    that meets every target: a pair later in that order can no longer be the pick.  The pick
+    equals that of checking every pair."""
     scn = memo.scn
     nb, nc = len(betas), len(kp)
     ib, ic = np.divmod(np.arange(nb * nc), nc)
@@ -302,35 +302,66 @@ def _search(memo: Memo, nominal, active, kp, ki, betas, targets: Targets):
     keep = (q["overshoot"] <= targets.overshoot) & (q["peak"] <= scn.limit * (1.0 + 1e-9))
     ib, ic, iae = ib[keep], ic[keep], q["iae"][keep]
     keep = np.isfinite(iae)
-    ib, ic, iae = ib[keep], ic[keep], iae[keep]
-    order = np.argsort(iae, kind="stable")
-    ok = np.zeros((nb, nc), bool)
-    rise = np.full((nb, nc), np.inf)
-    rise[ib, ic] = iae
-    best = np.inf
-    for start in range(0, order.size, CHUNK):
-        if iae[order[start]] > best * (1.0 + RISE_TIE):
-            break
-        sel = order[start : start + CHUNK]
-        sel = sel[_robust_pairs(memo, active, kp, ki, betas, ib[sel], ic[sel], targets)]
-        # stability, the dearest test, in IAE order and only as far as the pick and its ties
-        variants, i = [nominal, *active], 0
-        while i < sel.size:
-            if math.isfinite(best):
-                end = int(np.searchsorted(iae[sel], best * (1.0 + RISE_TIE), side="right"))
-                if end <= i:
-                    break
-            else:
-                end = i + STABLE_CHUNK
-            part = sel[i:end]
+    order = np.argsort(iae[keep], kind="stable")
+    ib, ic, iae = ib[keep][order], ic[keep][order], iae[keep][order]  # in IAE order from here
+    variants = [nominal, *active]
+
+    def meets(sel: np.ndarray) -> np.ndarray:
+        """Bool over pairs ``sel`` that meet the nominal targets: every robust target and
+        stability (the eigenvalues only of the pairs that meet the rest)."""
+        met = _robust_pairs(memo, active, kp, ki, betas, ib[sel], ic[sel], targets)
+        idx = np.flatnonzero(met)
+        if idx.size:
+            st = memo.stable_many(
+                [(v, ib[sel[idx]], ic[sel[idx]]) for v in variants], kp, ki, betas
+            )
+            met[idx[~np.logical_and.reduce(st)]] = False
+        return met
+
+    # the smallest IAE that meets every target: pairs in IAE order, the active corners a chunk
+    # at a time, then stability a few at a time
+    first, checked, end = None, np.zeros(iae.size, bool), 0
+    while first is None and end < iae.size:
+        sel = np.arange(end, min(end + CHUNK, iae.size))
+        end = sel[-1] + 1
+        robust = sel[_robust_pairs(memo, active, kp, ki, betas, ib[sel], ic[sel], targets)]
+        checked[sel] = True
+        checked[robust] = False  # met the active corners: stability still to see
+        for i in range(0, robust.size, STABLE_CHUNK):
+            part = robust[i : i + STABLE_CHUNK]
             st = np.logical_and.reduce(
                 memo.stable_many([(v, ib[part], ic[part]) for v in variants], kp, ki, betas)
             )
-            ok[ib[part][st], ic[part][st]] = True
+            checked[part] = True
             if st.any():
-                best = min(best, float(iae[part][st].min()))
-            i += part.size
-    return _pick(ok, rise, ki)
+                first = part[st]  # every pair of the batch known to meet every target
+                break
+    if first is None:
+        return None
+    # the tie: within RISE_TIE of the smallest IAE, the largest ki, then the first in grid order
+    window = np.flatnonzero(iae <= iae[first[0]] * (1.0 + RISE_TIE))
+
+    def rank(j: np.ndarray) -> np.ndarray:
+        """Position in the pick's order (larger ki first, then grid order)."""
+        return np.lexsort((ib[j] * nc + ic[j], -ki[ic[j]]))
+
+    met = first[iae[first] <= iae[first[0]] * (1.0 + RISE_TIE)]
+    pick = met[rank(met)[0]]
+    # unsettled pairs of the window that would come before the pick: in the pick's order,
+    # only until one meets every target
+    todo = window[~checked[window]]
+    todo = todo[rank(todo)]
+    key_pick = (-ki[ic[pick]], ib[pick] * nc + ic[pick])
+    todo = np.array(
+        [j for j in todo if (-ki[ic[j]], ib[j] * nc + ic[j]) < key_pick], dtype=np.int64
+    )
+    for i in range(0, todo.size, STABLE_CHUNK):
+        part = todo[i : i + STABLE_CHUNK]
+        ok = meets(part)
+        if ok.any():
+            pick = part[np.flatnonzero(ok)[0]]
+            break
+    return int(ib[pick]), int(ic[pick])
 
 
 def _margins_ok(mg: dict, pm_deg: float, gm_db: float) -> np.ndarray:
