@@ -273,9 +273,9 @@ _FIELDS = ("control_power", "damping", "static_stability", "servo_tau", "delay")
 
 
 #: Candidate pairs checked on the active corners per batch, in order of nominal tracking IAE.
-CHUNK = 24
+CHUNK = 16
 #: Pairs checked for stability (and, for the tie, on the active corners) per batch.
-STABLE_CHUNK = 4
+STABLE_CHUNK = 2
 
 
 def _search(memo: Memo, nominal, active, kp, ki, betas, targets: Targets):
