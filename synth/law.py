@@ -221,7 +221,7 @@ def _design(
                 cand = (float(kp2[jc]), float(ki2[jc]), float(b2[jb]))
         worst, evals = _failing_corner(memo, corners, cand, targets)
         if worst is None:
-            why = _limited_by(scn, nominal, active, cand, targets)
+            why = _limited_by(memo, nominal, active, cand, targets)
             return Design(
                 cand[0],
                 cand[1],
@@ -419,12 +419,12 @@ def _robust_excess(e: Evaluation, t: Targets) -> np.ndarray:
     return over + _b(under, over) + _b(np.where(e.stable, 0.0, 10.0), over)
 
 
-def _limited_by(scn, nominal, active, cand, targets: Targets) -> str:
+def _limited_by(memo: Memo, nominal, active, cand, targets: Targets) -> str:
     """Which target a faster design would miss: the first target that the chosen design with
     a third more integral gain misses (nominal model, then the active corners)."""
     kp, ki, beta = cand
-    evals = scn.evaluate_many([nominal, *active], [kp], [ki * 1.33], [beta])
-    _, masks = _nominal_ok(evals[0], scn.limit, targets)
+    evals = memo.evaluations([nominal, *active], kp, ki * 1.33, beta)
+    _, masks = _nominal_ok(evals[0], memo.scn.limit, targets)
     masks = dict(masks)
     for ev in evals[1:]:
         for k, m in _robust_ok(ev, targets)[1].items():
