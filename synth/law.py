@@ -138,21 +138,6 @@ def _robust_ok(e: Evaluation, t: Targets) -> tuple[np.ndarray, dict]:
     return np.logical_and.reduce(list(masks.values())), masks
 
 
-def _pick(ok: np.ndarray, rise: np.ndarray, ki: np.ndarray) -> tuple[int, int] | None:
-    """(beta index, candidate index) of the smallest feasible tracking IAE, ties to the largest
-    ki."""
-    if not ok.any():
-        return None
-    r = np.where(ok, rise, np.inf)
-    best = r.min()
-    if not math.isfinite(best):
-        return None
-    near = ok & (r <= best * (1.0 + RISE_TIE))
-    score = np.where(near, ki[None, :], -np.inf)
-    ib, ic = np.unravel_index(np.argmax(score), score.shape)
-    return int(ib), int(ic)
-
-
 def _shortfall(e_nom: Evaluation, robust: list[Evaluation], limit: float, t: Targets):
     """A scalar per (beta, candidate): how far the worst target is missed (0 = all met)."""
 
@@ -279,8 +264,9 @@ STABLE_CHUNK = 2
 
 
 def _search(memo: Memo, nominal, active, kp, ki, betas, targets: Targets):
-    """The pick ``(beta index, candidate index)`` of :func:`_pick` over the pairs meeting the
-    nominal targets and the robust ones on every active corner, or None.
+    """The pick ``(beta index, candidate index)`` among the pairs meeting the nominal targets
+    and the robust ones on every active corner (the smallest tracking IAE; within
+    :data:`RISE_TIE` of it the largest ki, then the first in grid order), or None.
 
     Lazily, cheapest test first: nominal margins, then the nominal manoeuvre.  Then, in order
     of tracking IAE, the survivors are checked on the active corners (margins, then manoeuvre;

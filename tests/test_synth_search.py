@@ -39,6 +39,21 @@ def _scenarios():
     return out
 
 
+def _pick(ok: np.ndarray, rise: np.ndarray, ki: np.ndarray) -> tuple[int, int] | None:
+    """The law's pick rule over a full mask (the reference of synth.law._search): the smallest
+    feasible tracking IAE, within law.RISE_TIE of it the largest ki, the first in grid order."""
+    if not ok.any():
+        return None
+    r = np.where(ok, rise, np.inf)
+    best = r.min()
+    if not math.isfinite(best):
+        return None
+    near = ok & (r <= best * (1.0 + law.RISE_TIE))
+    score = np.where(near, ki[None, :], -np.inf)
+    ib, ic = np.unravel_index(np.argmax(score), score.shape)
+    return int(ib), int(ic)
+
+
 def _exhaustive(scn, nominal, active, kp, ki, betas, targets):
     e, *robust = scn.evaluate_many([nominal, *active], kp, ki, betas)
     ok, _ = law._nominal_ok(e, scn.limit, targets)
@@ -46,7 +61,7 @@ def _exhaustive(scn, nominal, active, kp, ki, betas, targets):
         ok &= law._robust_ok(r, targets)[0]
     ok &= (kp > 0)[None]
     rise = np.where(np.isfinite(e.iae), e.iae, np.inf)
-    return law._pick(ok, rise, ki), int(ok.sum())
+    return _pick(ok, rise, ki), int(ok.sum())
 
 
 @pytest.mark.parametrize(("axis", "tight"), [("roll", True), ("pitch", False), ("yaw", True)])
