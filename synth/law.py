@@ -41,7 +41,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from synth.memo import Memo
-from synth.scenario import Evaluation, Scenario, unstable_as_failed
+from synth.scenario import Evaluation, Scenario
 from synth.uncertainty import Variant
 
 #: Relative tolerance on the tracking IAE within which the larger integral gain wins.
@@ -421,26 +421,6 @@ def _limited_by(memo: Memo, nominal, active, cand, targets: Targets) -> str:
     return "tracking"  # more integral gain meets every target but does not track better
 
 
-def _pairs_evaluation(memo: Memo, v, kp, ki, betas, ib, ic, stable=None) -> Evaluation:
-    """Pairs ``(ib, ic)`` on ``v`` as an :class:`Evaluation` of shape (1, K) from the memo
-    (margins, manoeuvre; ``stable`` given or, None, found; no disturbance: NaN)."""
-    mg = memo.margins(v, kp, ki, betas, ib, ic)
-    (q,) = memo.quantities([(v, ib, ic)], kp, ki, betas)
-    st = memo.stable(v, kp, ki, betas, ib, ic) if stable is None else stable
-    os_, peak = unstable_as_failed(st, q)
-    nan = np.full((1, ib.size), np.nan)
-    return Evaluation(
-        *(mg[n][None] for n in ("gm_db", "pm_deg", "gr_db", "w_gc")),
-        st[None],
-        os_[None],
-        peak[None],
-        q["rise"][None],
-        q["iae"][None],
-        nan,
-        nan,
-    )
-
-
 def _least_bad(memo: Memo, nominal, corners, kp, ki, betas, targets, active) -> Design:
     """No design meets every target: the grid point with the smallest shortfall
     (:func:`_shortfall`) over the nominal model and the active corners (ties to the first in
@@ -455,35 +435,32 @@ def _least_bad(memo: Memo, nominal, corners, kp, ki, betas, targets, active) -> 
     ib, ic = np.divmod(np.arange(nb * nc), nc)
     keep = kp[ic] > 0
     ib, ic = ib[keep], ic[keep]
-    fake = np.ones(ib.size, bool)  # stability left out of the bound
-    e0 = _pairs_evaluation(memo, nominal, kp, ki, betas, ib, ic, stable=fake)
+    (e0,) = memo.evaluations_many([(nominal, ib, ic)], kp, ki, betas, stability=False)
     with np.errstate(invalid="ignore"):
         bound = _shortfall(e0, [], scn.limit, targets)[0]
     bound = np.minimum(bound, 1e9)  # what _shortfall makes of a non-finite shortfall
     order = np.argsort(bound, kind="stable")
-    best, pick = math.inf, -1
+    best, pick = (math.inf, math.inf), -1  # (shortfall, grid position) of the pick
     start, size = 0, CHUNK
     while start < order.size:
         sel = order[start : start + size]
-        if bound[sel[0]] > best:
+        if bound[sel[0]] > best[0]:
             break
         start, size = start + sel.size, 2 * size  # doubling: few batches where bounds tie
-        e = _pairs_evaluation(memo, nominal, kp, ki, betas, ib[sel], ic[sel])
-        robust = [_pairs_evaluation(memo, v, kp, ki, betas, ib[sel], ic[sel]) for v in active]
+        reqs = [(v, ib[sel], ic[sel]) for v in [nominal, *active]]
+        e, *robust = memo.evaluations_many(reqs, kp, ki, betas)
         with np.errstate(invalid="ignore"):
             s = _shortfall(e, robust, scn.limit, targets)[0]
         flat = ib[sel] * nc + ic[sel]
-        for k in np.lexsort((flat, s)):  # smallest shortfall, then grid order
-            if s[k] < best or (s[k] == best and flat[k] < ib[pick] * nc + ic[pick]):
-                best, pick = float(s[k]), int(sel[k])
-            break
+        k = np.lexsort((flat, s))[0]  # smallest shortfall, then grid order
+        if (s[k], flat[k]) < best:
+            best, pick = (float(s[k]), int(flat[k])), int(sel[k])
     jb, jc = int(ib[pick]), int(ic[pick])
     cand = (float(kp[jc]), float(ki[jc]), float(betas[jb]))
-    (e,) = memo.evaluations([nominal], *cand)
+    e, *evals = memo.evaluations([nominal, *corners], *cand)
     misses = []
     _, masks = _nominal_ok(e, scn.limit, targets)
     misses += [k for k, m in masks.items() if not m[0, 0]]
-    evals = memo.evaluations(corners, *cand)
     for r in evals:
         _, rm = _robust_ok(r, targets)
         misses += [k for k, m in rm.items() if not m[0, 0] and k not in misses]

@@ -154,26 +154,33 @@ class Memo:
             self._stable.update(zip(ks, st.tolist(), strict=True))
         return [np.array([self._stable[k] for k in ks], bool) for ks in keys]
 
-    def evaluations(self, variants: list[Variant], kp: float, ki: float, beta: float):
-        """One design on each of ``variants`` as :class:`synth.scenario.Evaluation` s of shape
-        (1, 1), as the robust checks read them (margins, stability, the manoeuvre; the
-        disturbance is not evaluated here: NaN).  The variants' responses are simulated in one
-        stack and their eigenvalues found in one call per state size."""
-        a, b, bb = np.array([kp]), np.array([ki]), np.array([beta])
-        i0 = np.zeros(1, int)
-        qs = self.quantities([(v, i0, i0) for v in variants], a, b, bb)
-        keys = [self._keys(v, a, b, bb, i0, i0)[0] for v in variants]
-        self._stable_from_loops([k for k in dict.fromkeys(keys) if k not in self._stable])
+    def evaluations_many(self, requests, kp, ki, betas, stability: bool = True):
+        """The pairs ``(variant, ib, ic)`` of each request as one :class:`synth.scenario.
+        Evaluation` of shape (1, K), as the robust checks read them (margins, stability, the
+        manoeuvre; the disturbance is not evaluated here: NaN), every request's responses
+        simulated in one stack and their eigenvalues found in one call per state size.
+        ``stability=False``: every pair taken as stable (no eigenvalues; a lower bound of the
+        shortfall, :func:`synth.law._least_bad`)."""
+        qs = self.quantities(requests, kp, ki, betas)
+        mgs = self.margins_many(requests, kp, ki, betas)
+        if stability:
+            sts = self.stable_many(requests, kp, ki, betas)
+        else:
+            sts = [np.ones(len(r[1]), bool) for r in requests]
         out = []
-        nan = np.full((1, 1), np.nan)
-        mgs = self.margins_many([(v, i0, i0) for v in variants], a, b, bb)
-        for q, k, mg in zip(qs, keys, mgs, strict=True):
-            stable = np.array([[self._stable[k]]])
-            q = {n: x.reshape(1, 1) for n, x in q.items()}
-            os_, peak = unstable_as_failed(stable, q)
+        for q, mg, st in zip(qs, mgs, sts, strict=True):
+            os_, peak = unstable_as_failed(st, q)
+            nan = np.full((1, st.size), np.nan)
             margins = [mg[n][None] for n in _MARGIN_KEYS]
-            out.append(Evaluation(*margins, stable, os_, peak, q["rise"], q["iae"], nan, nan))
+            rows = (st[None], os_[None], peak[None], q["rise"][None], q["iae"][None])
+            out.append(Evaluation(*margins, *rows, nan, nan))
         return out
+
+    def evaluations(self, variants: list[Variant], kp: float, ki: float, beta: float):
+        """One design on each of ``variants`` (:meth:`evaluations_many`, shape (1, 1))."""
+        i0 = np.zeros(1, int)
+        reqs = [(v, i0, i0) for v in variants]
+        return self.evaluations_many(reqs, np.array([kp]), np.array([ki]), np.array([beta]))
 
     def _stable_from_loops(self, keys: list[tuple]) -> None:
         """Stability of simulated keys from their stored closed-loop matrices, one eigenvalue
