@@ -206,20 +206,13 @@ def closed_loop_stack(
     delay): candidate ``c`` (gains rows of (nc, m)) on ``plants[which[c]]``; the matrices
     ``(A, B)`` (nc, N, N), (nc, N, 2 m)."""
     ff, kp, ki = (np.atleast_2d(np.asarray(a, float)) for a in (ff, kp, ki))
-    nc, m = kp.shape
+    m = kp.shape[1]
     plant = plants[0]
-    ns, L, N = _layout(plant)
+    ns, L, _ = _layout(plant)
     Rx = np.zeros((m, ns)) if Rx is None else np.asarray(Rx, float)
     _, _, Cy = plant.open_structure
-    if len(plants) == 1:
-        A0, B0 = plant.open_structure[:2]
-        A = np.empty((nc, N, N))
-        A[:] = A0
-        B = np.empty((nc, N, 2 * m))
-        B[:] = B0
-    else:
-        A = np.stack([p.open_structure[0] for p in plants])[which]
-        B = np.stack([p.open_structure[1] for p in plants])[which]
+    A = np.stack([p.open_structure[0] for p in plants])[which]
+    B = np.stack([p.open_structure[1] for p in plants])[which]
     for j in range(m):
         d0, integ = ns + j * L, ns + m * L + j
         # c_j = FF r + kp (r - y) + ki I,  r = Rx x + w
@@ -317,7 +310,8 @@ def margins(
         return np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), shape))
 
     R2, Y2 = (np.atleast_2d(np.asarray(a, complex)) for a in (R, Y))
-    rows = np.zeros(shape, np.int64) if which is None else gains(which).astype(np.int64)
+    which = np.zeros(shape, np.int64) if which is None else np.broadcast_to(which, shape)
+    rows = np.ascontiguousarray(which, np.int64)
     m = pi_margin_rows(
         np.asarray(omega, float),
         np.ascontiguousarray(R2),

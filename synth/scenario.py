@@ -202,23 +202,25 @@ class Scenario:
         ...]`` in one compiled call: arrays over the requests' candidates, concatenated."""
         omega = _loops.frequency_grid(self.sample_time)
         RY = [self.broken(v, omega) for v, *_ in requests]
-        F = float(self.ff[self.loop])
         n = [len(a) for _, a, _, _ in requests]
-        which = np.repeat(np.arange(len(requests)), n)
-        ff = [
-            np.broadcast_to(F if f is None else f, (k,))
-            for (*_, f), k in zip(requests, n, strict=True)
-        ]
         return _loops.margins(
             omega,
             np.array([r for r, _ in RY]),
             np.array([y for _, y in RY]),
-            np.concatenate(ff),
+            self._loop_ff(requests),
             np.concatenate([a for _, a, _, _ in requests]),
             np.concatenate([b for _, _, b, _ in requests]),
             self.sample_time,
             self.slow_crossing,
-            which,
+            np.repeat(np.arange(len(requests)), n),
+        )
+
+    def _loop_ff(self, requests) -> np.ndarray:
+        """The designed loop's feed-forward of every candidate of ``requests`` ``[(variant, kp,
+        ki, ff_loop), ...]``, concatenated (``ff_loop`` None: :attr:`ff`'s)."""
+        F = float(self.ff[self.loop])
+        return np.concatenate(
+            [np.broadcast_to(F if f is None else f, (len(a),)) for _, a, _, f in requests]
         )
 
     def closed(self, v: Variant, kp, ki, ff_loop=None) -> _loops.ClosedLoop:
@@ -391,15 +393,7 @@ class Scenario:
             which = np.repeat(np.arange(len(idx)), sizes)
             kp = np.concatenate([np.asarray(requests[i][1], float) for i in idx])
             ki = np.concatenate([np.asarray(requests[i][2], float) for i in idx])
-            ff = None
-            if self.ff_in_loop:
-                F = float(self.ff[self.loop])
-                ff = np.concatenate(
-                    [
-                        np.broadcast_to(F if requests[i][3] is None else requests[i][3], (k,))
-                        for i, k in zip(idx, sizes, strict=True)
-                    ]
-                )
+            ff = self._loop_ff([requests[i] for i in idx]) if self.ff_in_loop else None
             A, Bu, rows = self._build(plants, which, kp, ki, ff, disturbance)
             y = simulate_columns(A, Bu, n, rows, stride)
             a = 0
