@@ -522,11 +522,12 @@ def interpolated_step_metrics(
     """Peak, 10-90 % rise time and overshoot of one response, crossings interpolated.
 
     The same definitions as ``control.step_info`` with ``yfinal = target``, but the 10 % and
-    90 % crossings are interpolated between samples.  That is why this is not
-    ``synth.scenario.step_metrics``: that one takes the first sample at or above each level,
-    which is right on the synthesis' own grid but would make the 250 Hz JSBSim histories and
-    the 1000-point linear responses differ by up to 4 ms of sample quantisation; here both are
-    measured the same way.  It also returns the peak, which the flight tables print.
+    90 % crossings are interpolated between samples.  That is why this is not the synthesis'
+    rule (``synth.kernels.step_quantity_rows``): that one takes the first sample at or above
+    each level, which is right on the synthesis' own grid but would make the 250 Hz JSBSim
+    histories and the 1000-point linear responses differ by up to 4 ms of sample quantisation;
+    here both are measured the same way.  It also returns the peak, which the flight tables
+    print.
 
     Parameters
     ----------

@@ -536,19 +536,6 @@ def rate_loop_stable(poles: np.ndarray, sample_time: float) -> np.ndarray:
     return np.all((mag < 1.0) | ((mag < bound) & (np.abs(np.angle(poles)) < 0.1)), axis=-1)
 
 
-def step_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Overshoot [% of target] and 10-90 % rise time [s] of responses ``y`` (..., n) sampled at
-    ``t``, ``target`` of shape ``y.shape[:-1]``."""
-    tgt = np.asarray(target, float)[..., None]
-    rel = y / np.where(tgt == 0, np.nan, tgt)
-    os_ = np.maximum(np.nanmax(rel, axis=-1) - 1.0, 0.0) * 100.0
-    i10 = np.argmax(rel >= 0.1, axis=-1)
-    i90 = np.argmax(rel >= 0.9, axis=-1)
-    reached = (rel >= 0.9).any(axis=-1)
-    rise = np.where(reached, t[i90] - t[i10], np.inf)
-    return os_, rise
-
-
 def turn_overshoot(r: np.ndarray, r_sp: np.ndarray, r_final: np.ndarray) -> np.ndarray:
     """Yaw-rate overshoot in the turn entry [% of the final turn rate]: how far the yaw rate
     rises above the highest set-point it was given, ``(max r - max r_sp) / r_final``.  The

@@ -188,6 +188,19 @@ def test_fused_pi_margins_equal_margins_of_the_loop_transfers():
     assert np.isfinite(got["pm_deg"]).sum() > 10
 
 
+def step_metrics(t: np.ndarray, y: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Overshoot [% of target] and 10-90 % rise time [s] of responses ``y`` (..., n) sampled at
+    ``t``, ``target`` of shape ``y.shape[:-1]`` (the NumPy rule of the compiled quantities)."""
+    tgt = np.asarray(target, float)[..., None]
+    rel = y / np.where(tgt == 0, np.nan, tgt)
+    os_ = np.maximum(np.nanmax(rel, axis=-1) - 1.0, 0.0) * 100.0
+    i10 = np.argmax(rel >= 0.1, axis=-1)
+    i90 = np.argmax(rel >= 0.9, axis=-1)
+    reached = (rel >= 0.9).any(axis=-1)
+    rise = np.where(reached, t[i90] - t[i10], np.inf)
+    return os_, rise
+
+
 def reference_step_quantities(scn, y, betas, stride=S.DESIGN_STRIDE):
     """The rate-step quantities in NumPy (the algorithm of Scenario.step_quantities)."""
     t = np.arange(y.shape[1]) * scn.sample_time * stride
@@ -195,7 +208,7 @@ def reference_step_quantities(scn, y, betas, stride=S.DESIGN_STRIDE):
     bF = np.asarray(betas, float)[..., None] * F
     step_rate = (bF * y[..., 0, 0] + y[..., 1, 0]) * cmd
     step_surf = (bF * y[..., 0, 1] + y[..., 1, 1]) * cmd
-    os_, rise = S.step_metrics(t, step_rate, np.full(step_rate.shape[:-1], cmd))
+    os_, rise = step_metrics(t, step_rate, np.full(step_rate.shape[:-1], cmd))
     iae = np.abs(cmd - step_rate).sum(axis=-1) * (t[1] - t[0]) / abs(cmd)
     peak = np.abs(step_surf).max(axis=-1)
     return {"overshoot": os_, "peak": peak, "rise": rise, "iae": iae}
@@ -208,7 +221,7 @@ def reference_turn_quantities(scn, y3, stride=S.DESIGN_STRIDE):
     y = y3[:, :, 0, :] * scn.roll_command
     y = y - np.concatenate([np.zeros((y.shape[0], shift, 3)), y[:, :-shift]], axis=1)
     target = scn.turn_gain * y[:, -1, 2]
-    _, rise = S.step_metrics(t, y[:, :, 0], target)
+    _, rise = step_metrics(t, y[:, :, 0], target)
     os_ = S.turn_overshoot(y[:, :, 0], scn.turn_gain * y[:, :, 2], target)
     err = np.abs(scn.turn_gain * y[:, :, 2] - y[:, :, 0]).sum(axis=-1)
     iae = err * (t[1] - t[0]) / np.abs(np.where(target == 0, np.nan, target))
