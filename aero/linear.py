@@ -165,34 +165,26 @@ def linear_from_loads(force, moment, vel, om, steps, trim_pt, airspeed, mass, in
                 name, "delta_f"
             )
             dim[f"{rn}_{suf}"] = float(Daero[ri, 6 + j])
-    lon_idx = [ix[s] for s in LON]
-    lat_idx = [ix[s] for s in LAT]
     lon_in = tuple(n for n in ("elevator",) if n in inputs)
     lat_in = tuple(n for n in ("aileron", "rudder") if n in inputs)
-    bl = B[np.ix_(lon_idx, [inputs.index(n) for n in lon_in])]
-    bt = B[np.ix_(lat_idx, [inputs.index(n) for n in lat_in])]
-    # plain arrays, not control.ss: the analysis must not import python-control
-    # (LinearModel.lon / .lat build the StateSpaces on first access, with these labels)
-    lon = StateArrays(
-        A[np.ix_(lon_idx, lon_idx)],
-        bl.reshape(4, len(lon_in)),
-        np.eye(4),
-        np.zeros((4, len(lon_in))),
-        states=LON,
-        inputs=lon_in,
-        outputs=LON,
-        name="lon",
-    )
-    lat = StateArrays(
-        A[np.ix_(lat_idx, lat_idx)],
-        bt.reshape(4, len(lat_in)),
-        np.eye(4),
-        np.zeros((4, len(lat_in))),
-        states=LAT,
-        inputs=lat_in,
-        outputs=LAT,
-        name="lat",
-    )
+
+    def block(states: tuple[str, ...], ins: tuple[str, ...], name: str) -> StateArrays:
+        # plain arrays, not control.ss: the analysis must not import python-control
+        # (LinearModel.lon / .lat build the StateSpaces on first access, with these labels)
+        idx = [ix[s] for s in states]
+        n, cols = len(idx), [inputs.index(c) for c in ins]
+        return StateArrays(
+            A[np.ix_(idx, idx)],
+            B[np.ix_(idx, cols)].reshape(n, len(ins)),
+            np.eye(n),
+            np.zeros((n, len(ins))),
+            states=states,
+            inputs=ins,
+            outputs=states,
+            name=name,
+        )
+
+    lon, lat = block(LON, lon_in, "lon"), block(LAT, lat_in, "lat")
     return LinearModel(lon, lat, lon_in, lat_in, dim, float(V), trim_pt.alpha, trim_pt.alpha), A, B
 
 
