@@ -688,15 +688,15 @@ def add_module(
     position : (float, float, float), optional
         Where an unattached module lies, body axes [m].
 
-        Returns
-        -------
-        Assembly
-            A new, validated assembly (``asm`` is unchanged).
+    Returns
+    -------
+    Assembly
+        A new, validated assembly (``asm`` is unchanged).
 
-        Raises
-        ------
-        AssemblyError
-            The result would be invalid (one line: file, module, field).
+    Raises
+    ------
+    AssemblyError
+        The result would be invalid (one line: file, module, field).
     """
     mid = module_id if module_id is not None else _new_id(asm, type)
     pos = None if position is None else tuple(float(x) for x in position)
@@ -714,15 +714,15 @@ def remove_module(asm: Assembly, module_id: str) -> Assembly:
     module_id : str
         The module to remove (not the first, root module).
 
-        Returns
-        -------
-        Assembly
-            A new, validated assembly (``asm`` is unchanged).
+    Returns
+    -------
+    Assembly
+        A new, validated assembly (``asm`` is unchanged).
 
-        Raises
-        ------
-        AssemblyError
-            The result would be invalid (one line: file, module, field).
+    Raises
+    ------
+    AssemblyError
+        The result would be invalid (one line: file, module, field).
     """
     target = asm.module(module_id)
     if target is asm.modules[0]:
@@ -778,15 +778,15 @@ def set_field(asm: Assembly, module_id: str, field: str, value: Any) -> Assembly
         The new value in the catalog's unit (m, kg, deg); None removes the override (back to the
         catalog default).
 
-        Returns
-        -------
-        Assembly
-            A new, validated assembly (``asm`` is unchanged).
+    Returns
+    -------
+    Assembly
+        A new, validated assembly (``asm`` is unchanged).
 
-        Raises
-        ------
-        AssemblyError
-            The result would be invalid (one line: file, module, field).
+    Raises
+    ------
+    AssemblyError
+        The result would be invalid (one line: file, module, field).
     """
     m = asm.module(module_id)
     if field in MODULE_KEYS:
@@ -818,15 +818,15 @@ def set_attach(
     position : (float, float, float), optional
         Where a detached module lies, body axes [m]; default: where it is now.
 
-        Returns
-        -------
-        Assembly
-            A new, validated assembly (``asm`` is unchanged).
+    Returns
+    -------
+    Assembly
+        A new, validated assembly (``asm`` is unchanged).
 
-        Raises
-        ------
-        AssemblyError
-            The result would be invalid (one line: file, module, field).
+    Raises
+    ------
+    AssemblyError
+        The result would be invalid (one line: file, module, field).
     """
     m = asm.module(module_id)
     pos = None if position is None else tuple(float(x) for x in position)
@@ -849,15 +849,15 @@ def set_flight(asm: Assembly, key: str, value: Any) -> Assembly:
     value : any
         The value; None removes the key.
 
-        Returns
-        -------
-        Assembly
-            A new, validated assembly (``asm`` is unchanged).
+    Returns
+    -------
+    Assembly
+        A new, validated assembly (``asm`` is unchanged).
 
-        Raises
-        ------
-        AssemblyError
-            The result would be invalid (one line: file, module, field).
+    Raises
+    ------
+    AssemblyError
+        The result would be invalid (one line: file, module, field).
     """
     flight, value = dict(asm.flight), _plain(value)
     if value is None:
@@ -882,15 +882,15 @@ def set_design(asm: Assembly, path: str, value: Any) -> Assembly:
     value : any
         The value in the unit the format gives; None removes it.
 
-        Returns
-        -------
-        Assembly
-            A new, validated assembly (``asm`` is unchanged).
+    Returns
+    -------
+    Assembly
+        A new, validated assembly (``asm`` is unchanged).
 
-        Raises
-        ------
-        AssemblyError
-            The result would be invalid (one line: file, module, field).
+    Raises
+    ------
+    AssemblyError
+        The result would be invalid (one line: file, module, field).
     """
     design = copy.deepcopy(asm.design)
     _set_path(design, path.split("."), _plain(value))
@@ -908,15 +908,15 @@ def set_analysis(asm: Assembly, key: str, value: Any) -> Assembly:
     value : any
         The value; None removes it.
 
-        Returns
-        -------
-        Assembly
-            A new, validated assembly (``asm`` is unchanged).
+    Returns
+    -------
+    Assembly
+        A new, validated assembly (``asm`` is unchanged).
 
-        Raises
-        ------
-        AssemblyError
-            The result would be invalid (one line: file, module, field).
+    Raises
+    ------
+    AssemblyError
+        The result would be invalid (one line: file, module, field).
     """
     analysis = dict(asm.analysis)
     _set_path(analysis, [key], _plain(value))
