@@ -36,11 +36,11 @@ When nothing meets every target, the design that misses them least is returned w
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from synth.memo import Memo
+from synth.memo import Memo, split_across
 from synth.scenario import Evaluation, Scenario
 from synth.uncertainty import Variant
 
@@ -204,7 +204,7 @@ def _design(
             if choice2 is not None:
                 jb, jc = choice2
                 cand = (float(kp2[jc]), float(ki2[jc]), float(b2[jb]))
-        worst, evals = _failing_corner(memo, corners, cand, targets)
+        worst, stacked = _failing_corner(memo, corners, cand, targets)
         if worst is None:
             why = _limited_by(memo, nominal, active, cand, targets)
             return Design(
@@ -215,7 +215,7 @@ def _design(
                 True,
                 why,
                 active=tuple(active),
-                corner_evaluations=tuple(evals),
+                corner_evaluations=tuple(split_across(stacked)) if corners else (),
             )
         if worst in active:
             break
@@ -375,24 +375,22 @@ def _robust_pairs(memo: Memo, active, kp, ki, betas, ib, ic, targets: Targets) -
 
 
 def _failing_corner(memo: Memo, corners, cand, targets: Targets):
-    """``(corner, evaluations)``: the corner where ``cand`` misses a robust target by most
-    (the first such; None: it meets them all), and ``cand`` evaluated on every corner."""
-    evals = memo.evaluations(corners, *cand)
-    if not evals:
-        return None, evals
+    """``(corner, evaluation)``: the corner where ``cand`` misses a robust target by most
+    (the first such; None: it meets them all), and ``cand`` evaluated on every corner (one
+    (1, V) evaluation, the corners side by side; None without corners)."""
+    if not corners:
+        return None, None
     # the corners side by side as one (1, V) evaluation: the rules applied once
-    stacked = Evaluation(
-        *(np.concatenate([getattr(e, f.name) for e in evals], axis=-1) for f in fields(Evaluation))
-    )
+    stacked = memo.evaluation_across(corners, *cand)
     ok, _ = _robust_ok(stacked, targets)
     if ok.all():
-        return None, evals
+        return None, stacked
     excess = _robust_excess(stacked, targets)[0]
     worst, worst_s = None, 0.0
     for i in np.flatnonzero(~ok[0]):
         if worst is None or excess[i] > worst_s:
             worst, worst_s = corners[i], float(excess[i])
-    return worst, evals
+    return worst, stacked
 
 
 def _robust_excess(e: Evaluation, t: Targets) -> np.ndarray:

@@ -15,6 +15,7 @@ arrays ``(ib, ic)`` into ``betas`` and ``(kp, ki)``; results are arrays over the
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections import defaultdict
 
@@ -33,6 +34,7 @@ from synth.uncertainty import Variant
 __all__ = ["Memo"]
 
 _MARGIN_KEYS = ("gm_db", "pm_deg", "gr_db", "w_gc")
+_QUANTITIES = ("overshoot", "peak", "rise", "iae")  # Scenario.step_quantities' keys
 
 
 class Memo:
@@ -47,7 +49,8 @@ class Memo:
         self.F = float(scn.ff[scn.loop])
         self.turn = scn.ff_in_loop
         self._margins: dict[tuple, tuple[float, ...]] = {}
-        self._responses: dict[tuple, np.ndarray] = {}
+        self._responses: dict[tuple, np.ndarray] = {}  # roll, pitch: per closed loop
+        self._quantity: dict[tuple, list[float]] = {}  # per closed loop and beta
         self._loops: dict[tuple, np.ndarray] = {}  # closed-loop matrices of the simulated
         self._stable: dict[tuple, bool] = {}
         self._variants: dict[Variant, int] = {}  # variant -> its number in the keys
@@ -56,18 +59,30 @@ class Memo:
         #: samples of one design response (:meth:`Scenario.simulate`'s window and stride)
         self.n = scn.samples(DESIGN_WINDOW_S, DESIGN_STRIDE)
 
-    def _keys(self, v: Variant, kp, ki, betas, ib, ic) -> list[tuple]:
-        """One key per pair: (variant number, kp, ki[, beta]) (numbers hash faster than
-        variants)."""
+    def _number(self, v: Variant) -> int:
+        """The variant's number in the keys (numbers hash faster than variants)."""
         vi = self._variants.get(v)
         if vi is None:
             vi = self._variants[v] = len(self._numbered)
             self._numbered.append(v)
+        return vi
+
+    def _keys(self, v: Variant, kp, ki, betas, ib, ic) -> list[tuple]:
+        """One key per pair: (variant number, kp, ki[, beta])."""
+        return self._keys_many([(v, ib, ic)], kp, ki, betas)[0]
+
+    def _keys_many(self, requests, kp, ki, betas) -> list[list[tuple]]:
+        """:meth:`_keys` of each request ``(variant, ib, ic)`` (the gains listed once)."""
         kp, ki, betas = kp.tolist(), ki.tolist(), np.asarray(betas, float).tolist()
-        if self.turn:
-            pairs = zip(ib.tolist(), ic.tolist(), strict=True)
-            return [(vi, kp[c], ki[c], betas[b]) for b, c in pairs]
-        return [(vi, kp[c], ki[c]) for c in ic.tolist()]
+        out = []
+        for v, ib, ic in requests:
+            vi = self._number(v)
+            if self.turn:
+                pairs = zip(ib.tolist(), ic.tolist(), strict=True)
+                out.append([(vi, kp[c], ki[c], betas[b]) for b, c in pairs])
+            else:
+                out.append([(vi, kp[c], ki[c]) for c in ic.tolist()])
+        return out
 
     def _missing(self, keys: list[tuple], store: dict):
         """The keys not yet in ``store``, without repeats, grouped by variant: ``[(variant,
@@ -77,12 +92,18 @@ class Memo:
         for k in keys:
             if k not in store:
                 groups[k[0]][k] = None
-        out = []
+        if not groups:
+            return []
+        # the gains of every missing key in one array, then a slice per variant
+        g = np.array([k for ks in groups.values() for k in ks])
+        kp, ki = g[:, 1].copy(), g[:, 2].copy()
+        ff = g[:, 3] * self.F if self.turn else None
+        out, a = [], 0
         for vi, ks in groups.items():
-            ks = list(ks)
-            g = np.array(ks)[:, 1:]
-            ff = g[:, 2] * self.F if self.turn else None
-            out.append((self._numbered[vi], ks, g[:, 0].copy(), g[:, 1].copy(), ff))
+            b = a + len(ks)
+            f = None if ff is None else ff[a:b]
+            out.append((self._numbered[vi], list(ks), kp[a:b], ki[a:b], f))
+            a = b
         return out
 
     def margins(self, v: Variant, kp, ki, betas, ib, ic) -> dict[str, np.ndarray]:
@@ -92,17 +113,19 @@ class Memo:
     def margins_many(self, requests, kp, ki, betas) -> list[dict[str, np.ndarray]]:
         """:meth:`margins` of pairs ``(variant, ib, ic)`` of several requests, every missing
         one in one compiled call."""
-        keys = [self._keys(v, kp, ki, betas, ib, ic) for v, ib, ic in requests]
-        groups = self._missing([k for ks in keys for k in ks], self._margins)
+        keys = self._keys_many(requests, kp, ki, betas)
+        return _split(self._margins_flat(keys), keys)
+
+    def _margins_flat(self, keys: list[list[tuple]]) -> dict[str, np.ndarray]:
+        """The margins of every key of ``keys`` (per request), arrays over them all."""
+        flat = [k for ks in keys for k in ks]
+        groups = self._missing(flat, self._margins)
         if groups:
             mg = self.scn.loop_margins_many([(var, a, b, ff) for var, _, a, b, ff in groups])
             vals = np.column_stack([mg[n] for n in _MARGIN_KEYS]).tolist()
             self._margins.update(zip([k for g in groups for k in g[1]], vals, strict=True))
-        out = []
-        for ks in keys:
-            vals = np.array([self._margins[k] for k in ks]).reshape(len(ks), 4)
-            out.append({n: vals[:, i] for i, n in enumerate(_MARGIN_KEYS)})
-        return out
+        vals = np.array([self._margins[k] for k in flat]).reshape(len(flat), 4)
+        return {n: vals[:, i] for i, n in enumerate(_MARGIN_KEYS)}
 
     def quantities(
         self, requests: list[tuple[Variant, np.ndarray, np.ndarray]], kp, ki, betas
@@ -113,25 +136,45 @@ class Memo:
         not use)."""
         if not requests:
             return []
-        keys = [self._keys(v, kp, ki, betas, ib, ic) for v, ib, ic in requests]
-        groups = self._missing([k for ks in keys for k in ks], self._responses)
-        reqs = [(var, a, b, ff) for var, _, a, b, ff in groups]
-        ys, loops = self.scn.simulate_loops(reqs, disturbance=False)
-        for (_, ks, *_), y, A in zip(groups, ys, loops, strict=True):
-            self.simulated += len(ks)
-            self._responses.update(zip(ks, y, strict=True))
-            self._loops.update(zip(ks, A, strict=True))
-        # every request's quantities in one vectorised call, then split
+        keys = self._keys_many(requests, kp, ki, betas)
+        return _split(self._quantities_flat(keys, requests, betas), keys)
+
+    def _quantities_flat(self, keys, requests, betas) -> dict[str, np.ndarray]:
+        """:meth:`quantities` of every key of ``keys`` (per request), arrays over them all.
+
+        The quantities are kept per closed loop and feed-forward fraction (for yaw the key is
+        both); a roll or pitch response is kept for the fractions asked later."""
         flat = [k for ks in keys for k in ks]
-        y = np.array([self._responses[k] for k in flat]).reshape(len(flat), self.n, *self._shape)
         if self.turn:
-            q = self.scn.turn_quantities(y)
+            qkeys = flat
         else:
-            ib = np.concatenate([np.asarray(r[1], int) for r in requests])
-            q = self.scn.step_quantities(y, np.asarray(betas, float)[ib])
-        ends = list(itertools.accumulate(len(ks) for ks in keys))
-        starts = [0, *ends[:-1]] if ends else []
-        return [{n: x[a:b] for n, x in q.items()} for a, b in zip(starts, ends, strict=True)]
+            bl = np.asarray(betas, float).tolist()
+            ib = [b for r in requests for b in np.asarray(r[1]).tolist()]
+            qkeys = [(*k, bl[b]) for k, b in zip(flat, ib, strict=True)]
+        store = self._quantity
+        need = list(dict.fromkeys(qk for qk in qkeys if qk not in store))
+        if need:
+            rkeys = need if self.turn else [qk[:3] for qk in need]
+            groups = self._missing(rkeys, self._responses)
+            reqs = [(var, a, b, ff) for var, _, a, b, ff in groups]
+            ys, loops = self.scn.simulate_loops(reqs, disturbance=False)
+            fresh: dict[tuple, np.ndarray] = {}
+            for (_, ks, *_), y, A in zip(groups, ys, loops, strict=True):
+                self.simulated += len(ks)
+                fresh.update(zip(ks, y, strict=True))
+                self._loops.update(zip(ks, A, strict=True))
+            if not self.turn:  # a yaw key's quantities are all its response is needed for
+                self._responses.update(fresh)
+            got = self._responses if not fresh else {**self._responses, **fresh}
+            y = np.array([got[k] for k in rkeys]).reshape(len(rkeys), self.n, *self._shape)
+            if self.turn:
+                q = self.scn.turn_quantities(y)
+            else:
+                q = self.scn.step_quantities(y, np.array([qk[3] for qk in need]))
+            vals = np.column_stack([q[n] for n in _QUANTITIES]).tolist()
+            store.update(zip(need, vals, strict=True))
+        vals = np.array([store[qk] for qk in qkeys], float).reshape(len(qkeys), 4)
+        return {n: vals[:, i] for i, n in enumerate(_QUANTITIES)}
 
     @property
     def _shape(self) -> tuple[int, int]:
@@ -146,13 +189,18 @@ class Memo:
     def stable_many(self, requests, kp, ki, betas) -> list[np.ndarray]:
         """:meth:`stable` of pairs ``(variant, ib, ic)`` of several requests, the simulated
         ones' eigenvalues in one call per state size."""
-        keys = [self._keys(v, kp, ki, betas, ib, ic) for v, ib, ic in requests]
-        new = [k for k in dict.fromkeys(k for ks in keys for k in ks) if k not in self._stable]
+        keys = self._keys_many(requests, kp, ki, betas)
+        return _split(self._stable_flat(keys), keys)
+
+    def _stable_flat(self, keys: list[list[tuple]]) -> np.ndarray:
+        """:meth:`stable` of every key of ``keys`` (per request), bool over them all."""
+        flat = [k for ks in keys for k in ks]
+        new = [k for k in dict.fromkeys(flat) if k not in self._stable]
         self._stable_from_loops([k for k in new if k in self._loops])
         for var, ks, a, b, ff in self._missing(new, self._stable):
             st = self.scn.stable(var, a, b, ff)
             self._stable.update(zip(ks, st.tolist(), strict=True))
-        return [np.array([self._stable[k] for k in ks], bool) for ks in keys]
+        return np.array([self._stable[k] for k in flat], bool)
 
     def evaluations_many(self, requests, kp, ki, betas, stability: bool = True):
         """The pairs ``(variant, ib, ic)`` of each request as one :class:`synth.scenario.
@@ -161,26 +209,44 @@ class Memo:
         simulated in one stack and their eigenvalues found in one call per state size.
         ``stability=False``: every pair taken as stable (no eigenvalues; a lower bound of the
         shortfall, :func:`synth.law._least_bad`)."""
-        qs = self.quantities(requests, kp, ki, betas)
-        mgs = self.margins_many(requests, kp, ki, betas)
+        if not requests:
+            return []
+        keys = self._keys_many(requests, kp, ki, betas)
+        e = self._evaluation_flat(keys, requests, betas, stability)
+        ends = list(itertools.accumulate(len(ks) for ks in keys))
+        starts = [0, *ends[:-1]]
+        return [
+            Evaluation(*(getattr(e, f)[:, a:b] for f in _EVALUATION_FIELDS))
+            for a, b in zip(starts, ends, strict=True)
+        ]
+
+    def _evaluation_flat(self, keys, requests, betas, stability: bool = True) -> Evaluation:
+        """:meth:`evaluations_many` of every key of ``keys`` as one (1, K) evaluation."""
+        q = self._quantities_flat(keys, requests, betas)
+        mg = self._margins_flat(keys)
         if stability:
-            sts = self.stable_many(requests, kp, ki, betas)
+            st = self._stable_flat(keys)
         else:
-            sts = [np.ones(len(r[1]), bool) for r in requests]
-        out = []
-        for q, mg, st in zip(qs, mgs, sts, strict=True):
-            os_, peak = unstable_as_failed(st, q)
-            nan = np.full((1, st.size), np.nan)
-            margins = [mg[n][None] for n in _MARGIN_KEYS]
-            rows = (st[None], os_[None], peak[None], q["rise"][None], q["iae"][None])
-            out.append(Evaluation(*margins, *rows, nan, nan))
-        return out
+            st = np.ones(q["iae"].size, bool)
+        os_, peak = unstable_as_failed(st, q)
+        nan = np.full((1, st.size), np.nan)
+        margins = [mg[n][None] for n in _MARGIN_KEYS]
+        rows = (st[None], os_[None], peak[None], q["rise"][None], q["iae"][None])
+        return Evaluation(*margins, *rows, nan, nan)
 
     def evaluations(self, variants: list[Variant], kp: float, ki: float, beta: float):
         """One design on each of ``variants`` (:meth:`evaluations_many`, shape (1, 1))."""
         i0 = np.zeros(1, int)
         reqs = [(v, i0, i0) for v in variants]
         return self.evaluations_many(reqs, np.array([kp]), np.array([ki]), np.array([beta]))
+
+    def evaluation_across(self, variants: list[Variant], kp: float, ki: float, beta: float):
+        """One design on each of ``variants`` as one (1, len(variants)) evaluation, the variants
+        side by side (:func:`split_across` gives :meth:`evaluations`' list of them)."""
+        i0 = np.zeros(1, int)
+        reqs = [(v, i0, i0) for v in variants]
+        g = (np.array([kp]), np.array([ki]), np.array([beta]))
+        return self._evaluation_flat(self._keys_many(reqs, *g), reqs, g[2])
 
     def _stable_from_loops(self, keys: list[tuple]) -> None:
         """Stability of simulated keys from their stored closed-loop matrices, one eigenvalue
@@ -191,3 +257,22 @@ class Memo:
         for ks in by_size.values():
             st = stable_loops(np.array([self._loops[k] for k in ks]), self.scn.sample_time)
             self._stable.update(zip(ks, st.tolist(), strict=True))
+
+
+_EVALUATION_FIELDS = tuple(f.name for f in dataclasses.fields(Evaluation))
+
+
+def _split(flat, keys: list[list[tuple]]):
+    """Arrays over every key (a dict of them, or one) split back into one per request."""
+    ends = list(itertools.accumulate(len(ks) for ks in keys))
+    starts = [0, *ends[:-1]]
+    if isinstance(flat, dict):
+        return [{n: x[a:b] for n, x in flat.items()} for a, b in zip(starts, ends, strict=True)]
+    return [flat[a:b] for a, b in zip(starts, ends, strict=True)]
+
+
+def split_across(e: Evaluation) -> list[Evaluation]:
+    """A (1, V) evaluation of one design on V variants (:meth:`Memo.evaluation_across`) as V
+    evaluations of shape (1, 1)."""
+    fields = [getattr(e, f) for f in _EVALUATION_FIELDS]
+    return [Evaluation(*(x[:, i : i + 1] for x in fields)) for i in range(e.stable.shape[-1])]

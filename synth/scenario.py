@@ -219,9 +219,14 @@ class Scenario:
         """The designed loop's feed-forward of every candidate of ``requests`` ``[(variant, kp,
         ki, ff_loop), ...]``, concatenated (``ff_loop`` None: :attr:`ff`'s)."""
         F = float(self.ff[self.loop])
-        return np.concatenate(
-            [np.broadcast_to(F if f is None else f, (len(a),)) for _, a, _, f in requests]
-        )
+        if all(r[3] is None for r in requests):
+            return np.full(sum(len(r[1]) for r in requests), F)
+        parts = []
+        for _, a, _, f in requests:
+            if not (isinstance(f, np.ndarray) and f.shape == (len(a),)):
+                f = np.broadcast_to(F if f is None else f, (len(a),))
+            parts.append(f)
+        return np.concatenate(parts)
 
     def closed(self, v: Variant, kp, ki, ff_loop=None) -> _loops.ClosedLoop:
         p = self.plant(v)
