@@ -15,6 +15,7 @@ import numba
 import numpy as np
 
 __all__ = [
+    "close_loops",
     "propagate",
     "strided_propagate",
     "pi_margin_rows",
@@ -78,6 +79,34 @@ def propagate(As: np.ndarray, SB: np.ndarray, rows: np.ndarray, n: int) -> np.nd
                         Zn[a, i] += SB[c, i, a]
             Z, Zn = Zn, Z
     return out
+
+
+@numba.njit(**_JIT)
+def close_loops(A0, B0, which, ff, kp, ki, Rx, Cy, ns: int, L: int, Ts: float):
+    """The closed loops of candidates on a stack of plants of one layout
+    (:func:`synth.loops.closed_loop_stack`): ``A0`` (V, N, N), ``B0`` (V, N, 2 m) the plants'
+    gain-independent parts, candidate ``c`` on plant ``which[c]`` with gains rows ``ff, kp, ki``
+    (nc, m); ``Rx``, ``Cy`` (m, ns) the set-point's state dependence and the rate outputs;
+    ``ns`` plant states, ``L`` delay-line length, ``Ts`` [s].  Returns ``(A, B)``."""
+    nc = which.size
+    N = A0.shape[1]
+    m = kp.shape[1]
+    A = np.empty((nc, N, N))
+    B = np.empty((nc, N, B0.shape[2]))
+    for c in range(nc):
+        A[c] = A0[which[c]]
+        B[c] = B0[which[c]]
+        for j in range(m):
+            d0, integ = ns + j * L, ns + m * L + j
+            # c_j = FF r + kp (r - y) + ki I,  r = Rx x + w
+            g = ff[c, j] + kp[c, j]
+            for i in range(ns):
+                A[c, d0, i] = g * Rx[j, i] - kp[c, j] * Cy[j, i]
+            A[c, d0, integ] = ki[c, j]
+            B[c, d0, j] = g
+            for i in range(ns):
+                A[c, integ, i] = Ts * (Rx[j, i] - Cy[j, i])
+    return A, B
 
 
 @numba.njit(**_JIT)

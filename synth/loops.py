@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from synth.kernels import hessenberg_responses_stack, pi_margin_rows
+from synth.kernels import close_loops, hessenberg_responses_stack, pi_margin_rows
 
 __all__ = [
     "Airframe",
@@ -205,22 +205,23 @@ def closed_loop_stack(
     """:func:`closed_loop` of candidates on several plants of one layout (same states, inputs,
     delay): candidate ``c`` (gains rows of (nc, m)) on ``plants[which[c]]``; the matrices
     ``(A, B)`` (nc, N, N), (nc, N, 2 m)."""
-    ff, kp, ki = (np.atleast_2d(np.asarray(a, float)) for a in (ff, kp, ki))
+    ff, kp, ki = (np.ascontiguousarray(np.atleast_2d(a), float) for a in (ff, kp, ki))
     m = kp.shape[1]
     plant = plants[0]
     ns, L, _ = _layout(plant)
-    Rx = np.zeros((m, ns)) if Rx is None else np.asarray(Rx, float)
+    Rx = np.zeros((m, ns)) if Rx is None else np.ascontiguousarray(Rx, float)
     _, _, Cy = plant.open_structure
-    A = np.stack([p.open_structure[0] for p in plants])[which]
-    B = np.stack([p.open_structure[1] for p in plants])[which]
-    for j in range(m):
-        d0, integ = ns + j * L, ns + m * L + j
-        # c_j = FF r + kp (r - y) + ki I,  r = Rx x + w
-        A[:, d0, :ns] = (ff[:, j] + kp[:, j])[:, None] * Rx[j] - kp[:, j][:, None] * Cy[j]
-        A[:, d0, integ] = ki[:, j]
-        B[:, d0, j] = ff[:, j] + kp[:, j]
-        A[:, integ, :ns] = plant.sample_time * (Rx[j] - Cy[j])
-    return A, B
+    if len(plants) == 1:
+        A0, B0 = (x[None] for x in plant.open_structure[:2])
+    else:
+        A0 = np.stack([p.open_structure[0] for p in plants])
+        B0 = np.stack([p.open_structure[1] for p in plants])
+    which = np.ascontiguousarray(which, np.int64)
+    if kp.shape[0] != which.size:  # one row of gains for every candidate
+        ff, kp, ki = (
+            np.ascontiguousarray(np.broadcast_to(a, (which.size, m))) for a in (ff, kp, ki)
+        )
+    return close_loops(A0, B0, which, ff, kp, ki, Rx, Cy, ns, L, float(plant.sample_time))
 
 
 @functools.lru_cache(maxsize=16)

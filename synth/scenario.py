@@ -20,6 +20,7 @@ reference manoeuvre and the disturbance response, batched over candidates.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -232,7 +233,7 @@ class Scenario:
         p = self.plant(v)
         return _loops.closed_loop(p, *self.gains(kp, ki, ff_loop), self._Rx(p))
 
-    @property
+    @functools.cached_property
     def ff_in_loop(self) -> bool:
         """True when the set-point depends on the state (yaw: the coordination), so the
         feed-forward changes the closed loop and responses are not linear in it."""
