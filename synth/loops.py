@@ -201,17 +201,21 @@ def closed_loop_stack(
     kp: np.ndarray,
     ki: np.ndarray,
     Rx: np.ndarray | None = None,
+    open_stack: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`closed_loop` of candidates on several plants of one layout (same states, inputs,
     delay): candidate ``c`` (gains rows of (nc, m)) on ``plants[which[c]]``; the matrices
-    ``(A, B)`` (nc, N, N), (nc, N, 2 m)."""
+    ``(A, B)`` (nc, N, N), (nc, N, 2 m).  ``open_stack``: the plants' ``open_structure``
+    matrices ``(A0, B0)`` already stacked (a caller's cache)."""
     ff, kp, ki = (np.ascontiguousarray(np.atleast_2d(a), float) for a in (ff, kp, ki))
     m = kp.shape[1]
     plant = plants[0]
     ns, L, _ = _layout(plant)
     Rx = np.zeros((m, ns)) if Rx is None else np.ascontiguousarray(Rx, float)
     _, _, Cy = plant.open_structure
-    if len(plants) == 1:
+    if open_stack is not None:
+        A0, B0 = open_stack
+    elif len(plants) == 1:
         A0, B0 = (x[None] for x in plant.open_structure[:2])
     else:
         A0 = np.stack([p.open_structure[0] for p in plants])

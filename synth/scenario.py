@@ -92,6 +92,7 @@ class Scenario:
     _plants: dict = field(default_factory=dict, repr=False)
     _broken: dict = field(default_factory=dict, repr=False)
     _prepared: set = field(default_factory=set, repr=False)
+    _stacks: dict = field(default_factory=dict, repr=False)  # stacked per variant tuple
 
     def plant(self, v: Variant) -> _loops.DiscretePlant:
         """The variant's sampled airframe (cached per variant; the transport delay does not
@@ -189,6 +190,20 @@ class Scenario:
             self._broken[key] = RY
         return RY
 
+    def _broken_stack(self, variants: tuple, omega) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`broken` of several variants stacked (V, len(omega)), kept per variant tuple:
+        the search asks for the same few sets (the active corners, all corners) again and
+        again."""
+        key = (variants, omega.size, float(omega[0]), float(omega[-1]))
+        RY = self._stacks.get(key)
+        if RY is None:
+            pairs = [self.broken(v, omega) for v in variants]
+            RY = self._stacks[key] = (
+                np.array([r for r, _ in pairs]),
+                np.array([y for _, y in pairs]),
+            )
+        return RY
+
     def loop_margins(self, v: Variant, kp, ki, ff_loop=None, omega=None):
         """Margins of the designed loop broken at its controller output, per candidate
         (:func:`synth.loops.margins`); ``ff_loop``: the loop's feed-forward, one value or one
@@ -202,12 +217,12 @@ class Scenario:
         """:meth:`loop_margins` of several variants' candidates ``[(variant, kp, ki, ff_loop),
         ...]`` in one compiled call: arrays over the requests' candidates, concatenated."""
         omega = _loops.frequency_grid(self.sample_time)
-        RY = [self.broken(v, omega) for v, *_ in requests]
+        R, Y = self._broken_stack(tuple(v for v, *_ in requests), omega)
         n = [len(a) for _, a, _, _ in requests]
         return _loops.margins(
             omega,
-            np.array([r for r, _ in RY]),
-            np.array([y for _, y in RY]),
+            R,
+            Y,
             self._loop_ff(requests),
             np.concatenate([a for _, a, _, _ in requests]),
             np.concatenate([b for _, _, b, _ in requests]),
@@ -341,7 +356,7 @@ class Scenario:
 
     # -- the pieces of an evaluation, for the search to compute only what it needs ----------
 
-    def _build(self, plants, which, kp, ki, ff_loop, disturbance: bool = True):
+    def _build(self, plants, which, kp, ki, ff_loop, disturbance: bool = True, variants=None):
         """The design simulation of candidates on plants of one layout (candidate ``c`` on
         ``plants[which[c]]``): ``(closed-loop matrices (nc, N, N), input columns (nc, N, q),
         output rows)``.  Roll and pitch (``ff_loop`` None): columns FF part, feedback part,
@@ -353,7 +368,11 @@ class Scenario:
         j = self.loop
         p = plants[0]
         A, B = _loops.closed_loop_stack(
-            plants, which, *self.gains(kp, ki, ff_loop if self.ff_in_loop else None), self._Rx(p)
+            plants,
+            which,
+            *self.gains(kp, ki, ff_loop if self.ff_in_loop else None),
+            self._Rx(p),
+            self._open_stack(variants) if variants is not None else None,
         )
         if self.ff_in_loop:
             dist = DISTURBANCE_FRACTION * self.limit * B[:, :, p.n_inputs + j]
@@ -369,6 +388,19 @@ class Scenario:
             Gamma = np.stack([q.Gamma[:, j] for q in plants])[which]
             Bu[:, :ns, 2] = DISTURBANCE_FRACTION * self.limit * Gamma
         return A, Bu, np.array([p.rate_index[j], p.surface_index(j)])
+
+    def _open_stack(self, variants: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """The gain-independent parts ``(A0, B0)`` of the variants' closed loops
+        (:attr:`synth.loops.DiscretePlant.open_structure`) stacked, kept per variant tuple."""
+        key = ("open", variants)
+        AB = self._stacks.get(key)
+        if AB is None:
+            plants = [self.plant(v) for v in variants]
+            AB = self._stacks[key] = (
+                np.stack([p.open_structure[0] for p in plants]),
+                np.stack([p.open_structure[1] for p in plants]),
+            )
+        return AB
 
     def simulate(
         self, requests, window: float = DESIGN_WINDOW_S, stride: int = DESIGN_STRIDE
@@ -400,7 +432,8 @@ class Scenario:
             kp = np.concatenate([np.asarray(requests[i][1], float) for i in idx])
             ki = np.concatenate([np.asarray(requests[i][2], float) for i in idx])
             ff = self._loop_ff([requests[i] for i in idx]) if self.ff_in_loop else None
-            A, Bu, rows = self._build(plants, which, kp, ki, ff, disturbance)
+            vs = tuple(requests[i][0] for i in idx)
+            A, Bu, rows = self._build(plants, which, kp, ki, ff, disturbance, vs)
             y = simulate_columns(A, Bu, n, rows, stride)
             a = 0
             for i, k in zip(idx, sizes, strict=True):
