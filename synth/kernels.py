@@ -244,7 +244,8 @@ def hessenberg_responses(H: np.ndarray, b: np.ndarray, C: np.ndarray, z: np.ndar
             x[i] = b[i]
         # forward elimination: only the subdiagonal entry is below the pivot
         for i in range(k - 1):
-            if abs(M[i + 1, i]) > abs(M[i, i]):
+            a, d = M[i + 1, i], M[i, i]  # squared magnitudes: no square root per row
+            if a.real * a.real + a.imag * a.imag > d.real * d.real + d.imag * d.imag:
                 for j in range(i, k):
                     t = M[i, j]
                     M[i, j] = M[i + 1, j]
