@@ -36,7 +36,7 @@ When nothing meets every target, the design that misses them least is returned w
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -419,6 +419,37 @@ def _limited_by(memo: Memo, nominal, active, cand, targets: Targets) -> str:
     return "tracking"  # more integral gain meets every target but does not track better
 
 
+@dataclass(frozen=True)
+class _Part:
+    idx: np.ndarray  # pair numbers
+    bound: float  # the smallest lower bound of their shortfalls
+
+
+def _by_bound(idx: np.ndarray, bound: np.ndarray, size: int = CHUNK):
+    """The pairs ``idx`` in order of ``bound``, :data:`CHUNK` at a time (with each chunk's
+    smallest bound)."""
+    order = np.argsort(bound, kind="stable")
+    for i in range(0, order.size, size):
+        o = order[i : i + size]
+        yield _Part(idx[o], float(bound[o[0]]))
+
+
+def _margin_bound(memo: Memo, e0: Evaluation, ib, ic, sel, active, kp, ki, betas, limit, t):
+    """A lower bound of :func:`_shortfall` of pairs ``sel`` (into ``ib, ic``) from the nominal
+    model without its stability term (``e0``: every pair's) and the active corners' margins
+    alone: the corners taken as stable and without overshoot (the terms that can only add)."""
+    mgs = memo.margins_many([(v, ib[sel], ic[sel]) for v in active], kp, ki, betas)
+    zero = np.zeros((1, sel.size))
+    ok = np.ones((1, sel.size), bool)
+    robust = [
+        Evaluation(*(mg[n][None] for n in ("gm_db", "pm_deg", "gr_db", "w_gc")), ok, *[zero] * 6)
+        for mg in mgs
+    ]
+    nom = Evaluation(*(getattr(e0, f.name)[:, sel] for f in fields(Evaluation)))
+    with np.errstate(invalid="ignore"):
+        return np.minimum(_shortfall(nom, robust, limit, t)[0], 1e9)
+
+
 def _least_bad(memo: Memo, nominal, corners, kp, ki, betas, targets, active) -> Design:
     """No design meets every target: the grid point with the smallest shortfall
     (:func:`_shortfall`) over the nominal model and the active corners (ties to the first in
@@ -426,8 +457,11 @@ def _least_bad(memo: Memo, nominal, corners, kp, ki, betas, targets, active) -> 
 
     Lazily: the nominal margins and manoeuvre of every pair give a lower bound of its shortfall
     (the nominal terms without the stability term; the corners only add to it), and pairs are
-    completed (stability, the active corners) in order of that bound until the next bound is
-    above the best shortfall found: the pick of a complete evaluation of every pair."""
+    taken in order of that bound until the next bound is above the best shortfall found.  A
+    batch is first evaluated on the active corners without eigenvalues (a tighter lower bound:
+    stability only adds), and only its pairs whose tighter bound can still reach the best are
+    completed (their eigenvalues), in that bound's order: the pick of a complete evaluation of
+    every pair."""
     scn = memo.scn
     nb, nc = len(betas), len(kp)
     ib, ic = np.divmod(np.arange(nb * nc), nc)
@@ -445,14 +479,28 @@ def _least_bad(memo: Memo, nominal, corners, kp, ki, betas, targets, active) -> 
         if bound[sel[0]] > best[0]:
             break
         start, size = start + sel.size, 2 * size  # doubling: few batches where bounds tie
-        reqs = [(v, ib[sel], ic[sel]) for v in [nominal, *active]]
-        e, *robust = memo.evaluations_many(reqs, kp, ki, betas)
-        with np.errstate(invalid="ignore"):
-            s = _shortfall(e, robust, scn.limit, targets)[0]
-        flat = ib[sel] * nc + ic[sel]
-        k = np.lexsort((flat, s))[0]  # smallest shortfall, then grid order
-        if (s[k], flat[k]) < best:
-            best, pick = (float(s[k]), int(flat[k])), int(sel[k])
+        # tighter bounds, cheapest first: the active corners' margins (no simulation), then
+        # their manoeuvre (no eigenvalues); each pair completed only while its bound can
+        # still reach the best
+        mb = _margin_bound(memo, e0, ib, ic, sel, active, kp, ki, betas, scn.limit, targets)
+        for part in _by_bound(sel, mb):
+            if part.bound > best[0]:
+                break
+            reqs = [(v, ib[part.idx], ic[part.idx]) for v in [nominal, *active]]
+            e, *robust = memo.evaluations_many(reqs, kp, ki, betas, stability=False)
+            with np.errstate(invalid="ignore"):
+                tight = np.minimum(_shortfall(e, robust, scn.limit, targets)[0], 1e9)
+            for sub in _by_bound(part.idx, tight):
+                if sub.bound > best[0]:
+                    break
+                reqs = [(v, ib[sub.idx], ic[sub.idx]) for v in [nominal, *active]]
+                e, *robust = memo.evaluations_many(reqs, kp, ki, betas)
+                with np.errstate(invalid="ignore"):
+                    s = _shortfall(e, robust, scn.limit, targets)[0]
+                flat = ib[sub.idx] * nc + ic[sub.idx]
+                k = np.lexsort((flat, s))[0]  # smallest shortfall, then grid order
+                if (s[k], flat[k]) < best:
+                    best, pick = (float(s[k]), int(flat[k])), int(sub.idx[k])
     jb, jc = int(ib[pick]), int(ic[pick])
     cand = (float(kp[jc]), float(ki[jc]), float(betas[jb]))
     e, *evals = memo.evaluations([nominal, *corners], *cand)

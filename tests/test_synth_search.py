@@ -126,6 +126,10 @@ def test_lazy_least_bad_picks_what_the_exhaustive_shortfall_picks(axis, targets)
     kp, ki, betas = KP.ravel(), KI.ravel(), grids[2]
     ref, s_min = _exhaustive_least_bad(scn, spec.nominal, active, kp, ki, betas, targets)
     assert 0.0 < s_min < 1e9  # a real shortfall, not every pair unstable
-    d = law._least_bad(Memo(scn), spec.nominal, corners, kp, ki, betas, targets, active)
+    memo = Memo(scn)
+    d = law._least_bad(memo, spec.nominal, corners, kp, ki, betas, targets, active)
     assert (d.kp, d.ki, d.beta) == ref
     assert not d.met and d.misses
+    # the staged bounds (corner margins, then the manoeuvre, then eigenvalues): eigenvalues
+    # only for some of the simulated closed loops
+    assert len(memo._stable) < len(memo._loops)
