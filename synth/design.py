@@ -17,7 +17,6 @@ way: nominal margins and responses, every corner (the ``robust`` block), the ste
 from __future__ import annotations
 
 import math
-import warnings as _warnings
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -128,15 +127,9 @@ class DesignSpec:
 def _step(t, rate, cmd, surf, model: str, target: float, limit_sign: float) -> StepResponse:
     """A reported response with python-control's step metrics (5 % settling band)."""
     reached = bool(np.any(rate * np.sign(target) >= 0.9 * abs(target))) and target != 0
-    info = {"RiseTime": math.inf, "Overshoot": 0.0, "SettlingTime": math.inf}
-    if reached:  # python-control's metrics need the 10-90 % levels crossed
-        import control  # here: slow to import (scipy.signal, matplotlib), not on the aero path
-
-        with _warnings.catch_warnings():
-            _warnings.simplefilter("ignore")
-            info = control.step_info(rate, T=t, yfinal=target, SettlingTimeThreshold=SETTLING_BAND)
-    else:
-        info["Overshoot"] = 0.0
+    rise, overshoot, settling = math.inf, 0.0, math.inf
+    if reached:  # the metrics need the 10-90 % levels crossed
+        rise, overshoot, settling = step_info(t, rate, target, SETTLING_BAND)
     settled = np.abs(rate[-max(2, len(t) // 20) :] - target) <= SETTLING_BAND * abs(target)
     return StepResponse(
         model=model,
@@ -144,11 +137,34 @@ def _step(t, rate, cmd, surf, model: str, target: float, limit_sign: float) -> S
         rate_cmd=cmd,
         rate=rate,
         deflection=limit_sign * surf,  # the AVL sign of the control input
-        rise_time=float(info["RiseTime"]),
-        overshoot=float(info["Overshoot"]),
-        settling_time=float(info["SettlingTime"]) if settled.all() else math.inf,
+        rise_time=float(rise),
+        overshoot=float(overshoot),
+        settling_time=float(settling) if settled.all() else math.inf,
         peak_deflection_deg=float(np.degrees(np.abs(surf).max())),
     )
+
+
+def step_info(t: np.ndarray, y: np.ndarray, target: float, band: float):
+    """``(rise time [s], overshoot [%], settling time [s])`` of a step response ``y`` at times
+    ``t`` towards ``target`` (nonzero, reached): the definitions of ``control.step_info(y, T=t,
+    yfinal=target, SettlingTimeThreshold=band)`` -- the first samples at or beyond 10 % and
+    90 % of the target, the sample after the last one outside the relative ``band`` (nan if
+    the last is), the peak beyond the target in % of it -- computed here so that the synthesis
+    does not import python-control (~1 s: scipy.signal, matplotlib); ``tests/test_synth_support
+    .py`` checks it against python-control's."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    sgn = np.sign(target)
+    rise = (
+        t[np.nonzero(sgn * (y - 0.9 * target) >= 0)[0][0]]
+        - t[np.nonzero(sgn * (y - 0.1 * target) >= 0)[0][0]]
+    )
+    with np.errstate(divide="ignore", invalid="ignore"):
+        outside = np.nonzero(np.abs(y / target - 1) >= band)[0]
+    settled = 0 if outside.size == 0 else outside[-1] + 1
+    settling = t[settled] if settled < len(t) else math.nan
+    dy = np.abs((sgn * y).max()) - np.abs(target)
+    overshoot = np.abs(100.0 * dy / target) if dy > 0 else 0.0
+    return float(rise), float(overshoot), float(settling)
 
 
 def _continuous(poles_z: np.ndarray, Ts: float) -> np.ndarray:
@@ -175,7 +191,7 @@ def _reduced_response(linear, axis, kp, ki, ff, command, spec: DesignSpec, limit
     """The same gains on the reduced plant (roll mode / short period / Dutch roll), nominal
     servo and sample time: a rate step."""
     rp = reduced_plant(linear, axis)
-    A, B = np.asarray(rp.ss.A, float), np.asarray(rp.ss.B, float)
+    A, B = rp.matrices.A, rp.matrices.B
     scn = _scn.Scenario(
         axis,
         "reduced",

@@ -72,7 +72,9 @@ class RatePlant:
 
     ``num`` / ``den`` are the transfer-function coefficients, highest power first: first order
     ``n0 / (s + d0)`` (``num = (n0,)``, ``den = (1, d0)``) or second order ``(n1 s + n0) / (s^2
-    + d1 s + d0)``.  ``ss`` is the same plant as a state space (states ``state_names``).
+    + d1 s + d0)``.  ``matrices`` is the same plant as a state space (states ``state_names``),
+    ``ss`` that as a ``control.StateSpace`` (built when asked: the synthesis itself does not
+    import python-control).
     """
 
     axis: str
@@ -81,9 +83,16 @@ class RatePlant:
     control_power: float  # |moment derivative| [1/s^2 per rad], > 0
     num: tuple[float, ...]
     den: tuple[float, ...]
-    ss: control.StateSpace
+    matrices: StateMatrices
     state_names: tuple[str, ...]
     steady_gain: float = float("nan")  # rad/s per rad, for the feed-forward (module docstring)
+
+    @property
+    def ss(self) -> control.StateSpace:
+        """The plant as a python-control state space (imports python-control)."""
+        import control
+
+        return control.ss(*self.matrices)
 
     @property
     def order(self) -> int:
@@ -132,8 +141,6 @@ def reduced_plant(linear, axis: str) -> RatePlant:
     positive steady-state rate per positive moment (``n0 <= 0``, a loop with positive gains
     could not track).
     """
-    import control  # here: the aero path imports this module without python-control
-
     sys, col = _model_and_input(linear, axis)
     A, B = np.asarray(sys.A, float), np.asarray(sys.B, float)[:, col]
     _, k = AXIS_MODEL[axis]
@@ -142,7 +149,7 @@ def reduced_plant(linear, axis: str) -> RatePlant:
     V = float(linear.airspeed)
     if axis == "roll":
         Lp, Lda = float(A[k, k]), float(b[k])
-        ss = control.ss([[Lp]], [[Lda]], [[1.0]], [[0.0]])
+        ss = StateMatrices(*(np.array(x, float) for x in ([[Lp]], [[Lda]], [[1.0]], [[0.0]])))
         num, den, states = (Lda,), (1.0, -Lp), ("p",)
     else:
         # (w, q) or (v, r) rows -> (alpha, q) / (beta, r): x_ang = x_vel / V
@@ -151,7 +158,12 @@ def reduced_plant(linear, axis: str) -> RatePlant:
         T = np.diag([1.0 / V, 1.0])
         A2 = T @ A[np.ix_(idx, idx)] @ np.linalg.inv(T)
         b2 = T @ b[idx]
-        ss = control.ss(A2, b2.reshape(2, 1), [[0.0, 1.0]], [[0.0]])
+        ss = StateMatrices(
+            np.array(A2, float),
+            b2.reshape(2, 1).astype(float),
+            np.array([[0.0, 1.0]]),
+            np.zeros((1, 1)),
+        )
         n1 = float(b2[1])
         n0 = float(A2[1, 0] * b2[0] - A2[0, 0] * b2[1])
         den = (1.0, float(-np.trace(A2)), float(np.linalg.det(A2)))
@@ -181,7 +193,7 @@ def reduced_plant(linear, axis: str) -> RatePlant:
         control_power=abs(float(B[k])),
         num=num,
         den=den,
-        ss=ss,
+        matrices=ss,
         state_names=states,
         steady_gain=steady,
     )

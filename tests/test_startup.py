@@ -1,7 +1,7 @@
 """Start-up: a first analysis that is done at once is shown in full; the panels read viser's
-icons from one opened archive (the same SVG text); the aero path (the first analysis shown)
-imports neither python-control nor matplotlib, and the linear model's StateSpaces are built
-lazily, once, from its arrays."""
+icons from one opened archive (the same SVG text); neither the aero path (the first analysis
+shown) nor the synthesis (the gains) imports python-control or matplotlib, and the linear
+model's and reduced plants' StateSpaces are built lazily from their arrays."""
 
 from __future__ import annotations
 
@@ -94,6 +94,34 @@ print(json.dumps({"ok": r.ok, "modes": len(doc["modes"]), "before": before,
     assert doc["ok"] and doc["modes"] >= 5
     assert doc["before"] == [], f"the aero path imported {doc['before']}"
     assert doc["statespace"] == "StateSpace" and doc["control"] and doc["same"]
+
+
+def test_the_synthesis_imports_neither_control_nor_matplotlib():
+    """The gains (the configurator's full push, a sweep worker's configuration) come without
+    python-control (~1 s to import): the reduced plants are matrices, the step metrics the
+    synthesis' own (equal to control.step_info: tests/test_synth_reference.py); ``RatePlant.ss``
+    still gives python-control's state space when asked."""
+    doc = _run_child(
+        """
+import json, sys
+import numpy as np
+from app.pipeline import run_pipeline
+from geometry.assembly import DEFAULT_AIRCRAFT, load_assembly
+from synth.plants import reduced_plant
+r = run_pipeline(load_assembly(DEFAULT_AIRCRAFT))
+doc = r.to_json()
+before = sorted({m.split(".")[0] for m in sys.modules} & {"control", "matplotlib"})
+signal = "scipy.signal" in sys.modules
+rp = reduced_plant(r.aero.linear, "pitch")
+ss = rp.ss  # python-control imported only now
+same = all(bool(np.array_equal(getattr(ss, k), getattr(rp.matrices, k))) for k in "ABCD")
+print(json.dumps({"ok": r.ok, "gains": sorted(doc["gains"]), "before": before,
+                  "signal": signal, "statespace": type(ss).__name__, "same": same}))
+"""
+    )
+    assert doc["ok"] and doc["gains"] == ["pitch", "roll", "yaw"]
+    assert doc["before"] == [] and not doc["signal"], f"the synthesis imported {doc['before']}"
+    assert doc["statespace"] == "StateSpace" and doc["same"]
 
 
 def test_the_first_aero_push_imports_neither_control_nor_matplotlib():

@@ -176,3 +176,39 @@ def test_export_round_trip(case, tmp_path):
         assert px4[f"{pre}_IMAX"] == pytest.approx(a.imax, rel=1e-5)
         assert ap[f"{X.AP_PREFIX[axis]}_I"] == pytest.approx(a.I * 45 / math.degrees(1), rel=1e-5)
     assert hashlib.sha256(path.read_bytes()).hexdigest() in (tmp_path / "a.params").read_text()
+
+
+def test_reported_step_metrics_equal_python_controls_step_info(case):
+    """The reported rise, overshoot and settling (synth.design.step_info, which keeps the
+    synthesis free of python-control) equal control.step_info's, exactly, on every designed
+    response and on responses that overshoot, fall short, go negative or never settle."""
+    from synth.design import SETTLING_BAND, step_info
+
+    _, _, res = case
+    t = np.linspace(0.0, 3.0, 301)
+    cases = [
+        (s.t, s.rate, float(s.rate_cmd[-1])) for a in res.axes.values() for s in (a.full, a.reduced)
+    ]
+    for target in (0.7, -0.4):
+        for zeta in (0.2, 0.7, 1.5):  # overshoots, settles, creeps
+            wn = 6.0
+            wd = wn * math.sqrt(abs(1 - zeta**2)) or 1e-9
+            y = 1 - np.exp(-zeta * wn * t) * (
+                np.cos(wd * t) + zeta * wn / wd * np.sin(wd * t)
+                if zeta < 1
+                else np.cosh(wd * t) + zeta * wn / wd * np.sinh(wd * t)
+            )
+            cases.append((t, target * y, target))
+        cases.append((t, target * (1.0 + 0.3 * np.sin(8 * t)) * (t > 0.1), target))  # never settles
+    checked = 0
+    for tt, y, target in cases:
+        if not (target != 0 and np.any(y * np.sign(target) >= 0.9 * abs(target))):
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ref = control.step_info(y, T=tt, yfinal=target, SettlingTimeThreshold=SETTLING_BAND)
+        got = step_info(tt, y, target, SETTLING_BAND)
+        want = (ref["RiseTime"], ref["Overshoot"], ref["SettlingTime"])
+        np.testing.assert_array_equal(got, want)
+        checked += 1
+    assert checked >= 10
