@@ -53,6 +53,20 @@ CONFIG_COST_S = 0.12  # s, one pipeline run of a 5-segment aircraft (bench_sweep
 CHECK_COST_S = 5e-3  # s, validating one configuration (bench_sweep.py, "expand")
 MAX_OVERHEAD = 0.05
 TABLE_REFRESH_S = 30.0  # rebuild results.csv / .parquet at most this often during a run
+#: ``app.compare.KEY_DERIVATIVES``, the derivative columns (a copy: importing app.compare loads
+#: the aero stack and trimesh, ~0.7 s of the client's start; ``tests/test_sweep.py`` checks the
+#: two are equal).
+KEY_DERIVATIVES: tuple[str, ...] = (
+    "CL_alpha",
+    "Cm_alpha",
+    "Cl_p",
+    "Cm_q",
+    "Cn_r",
+    "Cn_beta",
+    "Cl_delta_a",
+    "Cm_delta_e",
+    "Cn_delta_r",
+)
 
 
 class SweepError(StripsynthError):
@@ -81,7 +95,6 @@ def _axes_names() -> tuple[str, ...]:
 
 def result_columns() -> list[str]:
     """The columns every row has (after ``config``, ``base`` and the axis columns)."""
-    from app.compare import KEY_DERIVATIVES
     from synth.export import AP_PREFIX, PX4_PREFIX
 
     cols = [
@@ -213,7 +226,6 @@ def row_of(pipe) -> dict[str, Any]:
     dict
         Column -> value (SI units and degrees as the column names say; None where undefined).
     """
-    from app.compare import KEY_DERIVATIVES
     from synth.export import AP_PREFIX, PX4_PREFIX
     from synth.result import json_float
     from synth.units import px4_to_ardupilot

@@ -213,6 +213,29 @@ def test_failing_configuration_is_a_row():
     assert row["safe"] is False and row["unsafe_reasons"].startswith("analysis failed: ")
 
 
+def test_columns_without_the_aero_stack_in_the_client(tmp_path):
+    """The client's columns come without importing the pipeline (trimesh, scipy: ~0.7 s of a
+    sweep's start) and hold app.compare's key derivatives."""
+    from app.compare import KEY_DERIVATIVES
+    from app.sweep import columns, result_columns
+
+    assert set(KEY_DERIVATIVES) <= set(result_columns())
+    kit_path = _kit(tmp_path, SMALL)
+    code = (
+        "import sys; from app.sweep import columns; from geometry.kit import load_kit; "
+        f"cols = columns(load_kit({str(kit_path)!r})); "
+        "print(len(cols), sorted(m for m in ('trimesh', 'scipy', 'aero', 'app.compare') "
+        "if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=ENV, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.split() == [str(len(columns(load_kit(kit_path)))), "[]"]
+    from app.sweep import KEY_DERIVATIVES as copied
+
+    assert copied == KEY_DERIVATIVES
+
+
 # --------------------------------------------------------------------------- running
 
 
