@@ -495,6 +495,25 @@ class Engine:
         if self._cluster is not None:
             self._cluster.close()
 
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Callable[[], Any]:
+        """Start ``fn(*args)`` on a worker now.
+
+        Parameters
+        ----------
+        fn : callable
+            Run on one of the engine's workers (picklable).
+        *args
+            Its arguments.
+
+        Returns
+        -------
+        callable
+            Waits for ``fn``'s result and returns it (raises what ``fn`` raised).
+        """
+        if self._pool is not None:
+            return self._pool.submit(fn, *args).result
+        return self._client.submit(fn, *args, pure=False).result
+
     def map(self, fn: Callable[[list], Any], batches: Iterable[list]) -> Iterator[Any]:
         """``fn(batch)`` of every batch, in the order they finish.
 
@@ -830,10 +849,19 @@ def run_sweep(
         stages["run"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         table = _table_rows(configs, rows, cols)
+        # the report's figures (its cost) on this machine's idle workers, while the table is
+        # written here
+        figures = _render_figures(kit, table, engine) if todo and shared_fs else {}
         write_table(out, table, cols)
         from app.sweep_report import write_sweep_report
 
-        write_sweep_report(out / "report.html", kit, table, cols)
+        images = {}
+        for column, wait in figures.items():
+            try:
+                images[column] = wait()
+            except Exception:  # noqa: BLE001 - then the report renders it here (or says why)
+                pass
+        write_sweep_report(out / "report.html", kit, table, cols, images)
         stages["table"] = time.perf_counter() - t0
     return SweepSummary(
         out=out,
@@ -847,6 +875,20 @@ def run_sweep(
         timings=timings,
         stages=stages,
     )
+
+
+def _render_figures(
+    kit: Kit, table: list[dict[str, Any]], engine: Engine
+) -> dict[str, Callable[[], bytes]]:
+    """Start the report's figure of every axis on the engine (:func:`app.sweep_report.axis_png`
+    from the columns it reads); axis column -> waits for its PNG."""
+    from app.sweep_report import axis_png, figure_rows
+
+    bases = tuple(kit.bases)
+    return {
+        a.column: engine.submit(axis_png, bases, figure_rows(table, a.column), a.column)
+        for a in kit.axes
+    }
 
 
 def _todo(

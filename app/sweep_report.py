@@ -1,10 +1,15 @@
 """``DIR/report.html`` of a sweep: gains and margins against each axis, the unsafe
-configurations and why, and the table.  Self-contained (images embedded), written atomically."""
+configurations and why, and the table.  Self-contained (images embedded), written atomically.
+
+The figures are the report's cost (~0.5 s each): :func:`axis_png` renders one from the few
+columns it reads (:func:`figure_rows`), so a sweep has its workers render them in parallel while
+it writes the table files (``app.sweep``)."""
 
 from __future__ import annotations
 
 import io
 import os
+from collections.abc import Sequence
 from typing import Any
 
 from app.report import markdown_to_html
@@ -50,6 +55,44 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
+def figure_rows(table: list[dict[str, Any]], column: str) -> list[dict[str, Any]]:
+    """The rows of the table with only the columns :func:`axis_figure` reads for one axis.
+
+    Parameters
+    ----------
+    table : list of dict
+        The sweep's rows.
+    column : str
+        The axis column.
+
+    Returns
+    -------
+    list of dict
+    """
+    keys = [column, "base", "ok", "safe", *(c for c, _ in GAINS)]
+    keys += [f"{a}_{k}" for a in AXES for k in ("pm_deg", "worst_pm_deg")]
+    return [{k: r.get(k) for k in keys} for r in table]
+
+
+def axis_png(bases: Sequence[str], table: list[dict[str, Any]], column: str) -> bytes:
+    """:func:`axis_figure` as PNG bytes (what the report embeds).
+
+    Parameters
+    ----------
+    bases : sequence of str
+        The kit's base stems, in file order (one colour each).
+    table : list of dict
+        The sweep's rows, or their :func:`figure_rows`.
+    column : str
+        The axis column on the x axis.
+
+    Returns
+    -------
+    bytes
+    """
+    return _png(_axis_figure(tuple(bases), table, column))
+
+
 def axis_figure(kit: Kit, table: list[dict[str, Any]], column: str):
     """Gains and phase margins of every configuration against one axis of the kit.
 
@@ -68,6 +111,10 @@ def axis_figure(kit: Kit, table: list[dict[str, Any]], column: str):
     -------
     matplotlib.figure.Figure
     """
+    return _axis_figure(tuple(kit.bases), table, column)
+
+
+def _axis_figure(bases: tuple[str, ...], table: list[dict[str, Any]], column: str):
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(10, 6.5), layout="constrained")
@@ -78,10 +125,10 @@ def axis_figure(kit: Kit, table: list[dict[str, Any]], column: str):
     # bases side by side around each value (a fraction of the closest spacing), not on top
     step = min((b - a for a, b in zip(values, values[1:], strict=False)), default=1.0)
     step = step if numeric else 1.0
-    nb = len(kit.bases)
-    shift = {b: (i - (nb - 1) / 2) * 0.25 * step / max(nb - 1, 1) for i, b in enumerate(kit.bases)}
+    nb = len(bases)
+    shift = {b: (i - (nb - 1) / 2) * 0.25 * step / max(nb - 1, 1) for i, b in enumerate(bases)}
     at = (lambda v: v) if numeric else (lambda v: values.index(v))
-    colours = {b: f"C{i}" for i, b in enumerate(kit.bases)}
+    colours = {b: f"C{i}" for i, b in enumerate(bases)}
     for ax, gains in ((ax_p, GAINS[:3]), (ax_ff, GAINS[3:])):
         for (col, label), marker in zip(gains, ("o", "s", "^"), strict=True):
             for base, c in colours.items():
@@ -150,7 +197,11 @@ def _cell(v: Any) -> str:
 
 
 def write_sweep_report(
-    path: str | os.PathLike, kit: Kit, table: list[dict[str, Any]], cols: list[str]
+    path: str | os.PathLike,
+    kit: Kit,
+    table: list[dict[str, Any]],
+    cols: list[str],
+    images: dict[str, bytes] | None = None,
 ) -> None:
     """Write the sweep's ``report.html`` (see the module docstring).
 
@@ -163,7 +214,11 @@ def write_sweep_report(
         The sweep's rows.
     cols : list of str
         The table's columns, in order.
+    images : dict, optional
+        Axis column -> its figure's PNG (:func:`axis_png`) rendered elsewhere; the axes not in
+        it are rendered here.
     """
+    images_in = images or {}
     n_ok = sum(bool(r["ok"]) for r in table)
     n_safe = sum(r["safe"] is True for r in table)
     n_unsafe = sum(r["safe"] is False for r in table)
@@ -179,7 +234,8 @@ def write_sweep_report(
     md += ["", "## Gains and margins against each axis", ""]
     for a in kit.axes:
         name = f"axis_{a.index}.png"
-        images[name] = _png(axis_figure(kit, table, a.column))
+        png = images_in.get(a.column)
+        images[name] = png if png is not None else axis_png(kit.bases, table, a.column)
         md += [f"### {a.column}", "", f"![{a.column}]({name})", ""]
     bad = [r for r in table if not r["ok"] or r["safe"] is False]
     md += ["## Unsafe or failed configurations", ""]

@@ -395,9 +395,25 @@ def test_parquet_matches_csv(swept):
 
 
 def test_report_has_a_plot_per_axis_and_the_table(swept):
+    import base64
+    import re
+
+    from app.sweep_report import axis_png
+
     kit, tmp, _, _ = swept
     page = (tmp / "local" / "report.html").read_text(encoding="utf-8")
     assert page.count("data:image/png;base64,") == len(kit.axes)
+    # the workers render the figures: the same images as the whole table rendered here
+    rows = read_csv(tmp / "local" / "results.csv")
+    here = [axis_png(kit.bases, rows, a.column) for a in kit.axes]
+    for d in ("local", "dask"):
+        page_d = (tmp / d / "report.html").read_text(encoding="utf-8")
+        found = re.findall(r"data:image/png;base64,([A-Za-z0-9+/=]+)", page_d)
+        assert [base64.b64decode(b) for b in found] == here, d
+    from app.sweep import Engine, _render_figures
+
+    with Engine(None, 1) as engine:  # the workers' path itself (the client falls back to its own)
+        assert [wait() for wait in _render_figures(kit, rows, engine).values()] == here
     for c in kit.configurations():
         assert c.id in page
     assert "untrimmable at 5.0 m/s" in page  # the failing ones are listed with the reason
