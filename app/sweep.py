@@ -957,6 +957,7 @@ def _run(configs, todo, engine, out, rows, cols, progress) -> list[dict[str, flo
     size = batch_size(len(tasks), engine.workers, distributed=engine.distributed)
     cap = max(size, len(tasks) // (4 * engine.workers))  # still 4 batches per worker
     batches = geometry_batches(tasks, [geometry_key(c.assembly) for c in todo], size, cap)
+    batches = balanced_batches(batches, engine.workers, size)
     shared_fs = engine.dask in (None, "local")
     fn = functools.partial(run_batch, out=str(out) if shared_fs else None)
     timings: list[dict[str, float]] = []
@@ -1009,6 +1010,41 @@ def geometry_batches(items: list, keys: list[str], size: int, cap: int) -> list[
             else:
                 out.append(chunk)
     return out
+
+
+def balanced_batches(batches: list[list], workers: int, size: int) -> list[list]:
+    """The batches in submission order for an even finish: largest first, and the last ones
+    (``workers`` x the largest batch's worth of items) split into batches of ``size``.
+
+    The engines hand the next batch to whichever worker is free, so the workers then finish
+    within about one small batch of each other instead of one large one.  A split batch stays
+    in one lifting geometry (each piece comes from one batch of :func:`geometry_batches`).
+
+    Parameters
+    ----------
+    batches : list of list
+    workers : int
+    size : int
+        The smallest batch the overhead rule allows (:func:`batch_size`).
+
+    Returns
+    -------
+    list of list
+        The same items, each once.
+    """
+    order = sorted(batches, key=len, reverse=True)  # stable: kit order among equal sizes
+    if not order:
+        return order
+    tail = workers * len(order[0])
+    head: list[list] = []
+    split: list[list] = []
+    for b in reversed(order):
+        if tail > 0 and len(b) > size:
+            split[:0] = [b[i : i + size] for i in range(0, len(b), size)]
+        else:
+            (split if tail > 0 else head).insert(0, b)
+        tail -= len(b)
+    return head + split
 
 
 def dry_run_text(kit: Kit, limit: int | None = None) -> str:

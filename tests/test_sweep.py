@@ -522,6 +522,21 @@ def test_geometry_key_groups_configurations_that_share_strips(tmp_path):
     assert sorted(c.id for b in batches for c in b) == sorted(c.id for c in configs)
 
 
+def test_balanced_batches_end_small_and_keep_each_item_once():
+    from app.sweep import balanced_batches
+
+    # 5 geometries: batches of 6 and 2 (the 48-configuration benchmark's shape, and an odd one)
+    batches = [[(g, i) for i in range(6 if g % 2 == 0 else 2)] for g in range(5)]
+    out = balanced_batches(batches, workers=2, size=1)
+    lengths = [len(b) for b in out]
+    assert lengths == [6] + [1] * 16  # largest first; at least the last 2 x 6 items one by one
+    assert sorted(x for b in out for x in b) == sorted(x for b in batches for x in b)
+    assert all(len({g for g, _ in b}) == 1 for b in out)  # a piece stays in one geometry
+    out = balanced_batches([[(0, i) for i in range(20)], [(1, 0)]], workers=2, size=4)
+    assert [len(b) for b in out] == [4] * 5 + [1]  # never below the overhead rule's size
+    assert balanced_batches([], workers=2, size=1) == []
+
+
 def test_a_dead_worker_is_one_line_exit_1_and_the_rows_stay(tmp_path):
     kit_path = _kit(tmp_path, SIX)
     out = tmp_path / "out"
