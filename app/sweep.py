@@ -466,18 +466,22 @@ class Engine:
             return self
         import logging
 
+        import dask
         from dask.distributed import Client, LocalCluster
 
         if self.dask == "local":
             # one single-threaded worker process per core, like the local pool; the workers'
-            # shutdown chatter (heartbeats to a closed scheduler) is not the user's concern
-            self._cluster = LocalCluster(
-                n_workers=self.workers,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-                silence_logs=logging.CRITICAL,
-            )
+            # shutdown chatter (heartbeats to a closed scheduler) is not the user's concern.
+            # No dashboard, so no statistical profiler either: sampling the task thread every
+            # 10 ms costs ~5 % of a configuration's CPU (benchmarks/bench_sweep.py)
+            with dask.config.set({"distributed.worker.profile.enabled": False}):
+                self._cluster = LocalCluster(
+                    n_workers=self.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.CRITICAL,
+                )
             self._client = Client(self._cluster)
         else:
             try:
