@@ -671,38 +671,43 @@ def write_table(out: Path, table: list[dict[str, Any]], cols: list[str]) -> None
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    data = {c: [r[c] for r in table] for c in cols}  # column by column: one type each
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols)
-    for r in table:
-        w.writerow([_csv_cell(r[c]) for c in cols])
+    w.writerows(zip(*(_csv_cells(v) for v in data.values()), strict=True))
     atomic_write(out / "results.csv", buf.getvalue())
 
-    def arrow_type(c: str):
-        if c in _STRING_COLUMNS or c.endswith("_worst_corner"):
-            return pa.string()
-        if c in _BOOL_COLUMNS:
-            return pa.bool_()
-        vals = [r[c] for r in table if r[c] is not None]
-        if any(isinstance(v, str) for v in vals):  # an axis of strings (design wn "auto", ...)
-            return pa.string()
-        return pa.float64()
-
-    schema = pa.schema([(c, arrow_type(c)) for c in cols])
-    data = {c: [_arrow_value(r[c], schema.field(c).type) for r in table] for c in cols}
+    arrays = {}
+    for c, vals in data.items():
+        t = _arrow_type(c, vals)
+        if t == pa.string():
+            vals = [None if v is None else str(v) for v in vals]
+        arrays[c] = pa.array(vals, type=t)
     sink = pa.BufferOutputStream()
-    pq.write_table(pa.table(data, schema=schema), sink)
+    pq.write_table(pa.table(arrays), sink)
     atomic_write(out / "results.parquet", sink.getvalue().to_pybytes())
 
 
-def _arrow_value(v: Any, t) -> Any:
+def _csv_cells(values: list[Any]) -> list[str]:
+    """:func:`_csv_cell` of a column's values (a column of floats and gaps, most of them, in
+    one pass)."""
+    if all(v is None or type(v) is float for v in values):
+        return ["" if v is None else float.__repr__(v) for v in values]
+    return [_csv_cell(v) for v in values]
+
+
+def _arrow_type(c: str, values: list[Any]):
+    """The Parquet type of a column: string, bool or float64."""
     import pyarrow as pa
 
-    if v is None:
-        return None
-    if t == pa.string():
-        return str(v)
-    return v
+    if c in _STRING_COLUMNS or c.endswith("_worst_corner"):
+        return pa.string()
+    if c in _BOOL_COLUMNS:
+        return pa.bool_()
+    if any(isinstance(v, str) for v in values):  # an axis of strings (design wn "auto", ...)
+        return pa.string()
+    return pa.float64()
 
 
 def read_csv(path: str | os.PathLike) -> list[dict[str, Any]]:
