@@ -970,7 +970,7 @@ def _run(configs, todo, engine, out, rows, cols, progress) -> list[dict[str, flo
     shared_fs = engine.dask in (None, "local")
     fn = functools.partial(run_batch, out=str(out) if shared_fs else None)
     timings: list[dict[str, float]] = []
-    last_table = time.perf_counter()
+    next_table = time.perf_counter() + TABLE_REFRESH_S
     with tqdm(
         total=len(tasks), unit="config", file=sys.stderr, disable=not progress, dynamic_ncols=True
     ) as bar:
@@ -981,10 +981,29 @@ def _run(configs, todo, engine, out, rows, cols, progress) -> list[dict[str, flo
                 rows[res["row"]["config"]] = res["row"]
                 timings.append(res["timings"])
             bar.update(len(batch))
-            if time.perf_counter() - last_table > TABLE_REFRESH_S:
+            if time.perf_counter() > next_table:
+                t0 = time.perf_counter()
                 write_table(out, _table_rows(configs, rows, cols), cols)
-                last_table = time.perf_counter()
+                next_table = next_table_refresh(t0, time.perf_counter())
     return timings
+
+
+def next_table_refresh(start: float, end: float) -> float:
+    """When to rebuild the table files next during a run, after a rebuild from ``start`` to
+    ``end`` [s, ``time.perf_counter``]: :data:`TABLE_REFRESH_S` later, or later still when the
+    rebuild is long (a large kit's table: ~0.1 ms a row), so it takes at most
+    :data:`MAX_OVERHEAD` of the client's time, the time the client shares the cores with the
+    workers.
+
+    Parameters
+    ----------
+    start, end : float
+
+    Returns
+    -------
+    float
+    """
+    return end + max(TABLE_REFRESH_S, (end - start) / MAX_OVERHEAD)
 
 
 def geometry_batches(items: list, keys: list[str], size: int, cap: int) -> list[list]:

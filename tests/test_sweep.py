@@ -537,6 +537,14 @@ def test_balanced_batches_end_small_and_keep_each_item_once():
     assert balanced_batches([], workers=2, size=1) == []
 
 
+def test_table_refresh_takes_at_most_its_share_of_the_client():
+    from app.sweep import MAX_OVERHEAD, TABLE_REFRESH_S, next_table_refresh
+
+    assert next_table_refresh(100.0, 100.1) == 100.1 + TABLE_REFRESH_S  # a small table
+    took = 10.0  # a 100,000-row table
+    assert next_table_refresh(100.0, 100.0 + took) == 110.0 + took / MAX_OVERHEAD
+
+
 def test_a_dead_worker_is_one_line_exit_1_and_the_rows_stay(tmp_path):
     kit_path = _kit(tmp_path, SIX)
     out = tmp_path / "out"
