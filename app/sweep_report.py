@@ -119,7 +119,7 @@ def _axis_figure(bases: tuple[str, ...], table: list[dict[str, Any]], column: st
 
     # fixed margins, not a layout engine: that draws the figure twice (layout, then the PNG)
     fig = Figure(figsize=(10, 6.5))
-    fig.subplots_adjust(left=0.065, right=0.99, bottom=0.075, top=0.955, wspace=0.17, hspace=0.32)
+    fig.subplots_adjust(left=0.065, right=0.975, bottom=0.075, top=0.955, wspace=0.17, hspace=0.32)
     ax_p, ax_ff, ax_pm, ax_wpm = fig.subplots(2, 2).ravel()
     rows = [r for r in table if r.get(column) is not None]
     values = sorted({r[column] for r in rows}, key=lambda v: (isinstance(v, str), v))
