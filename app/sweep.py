@@ -53,6 +53,20 @@ CONFIG_COST_S = 0.12  # s, one pipeline run of a 5-segment aircraft (bench_sweep
 CHECK_COST_S = 5e-3  # s, validating one configuration (bench_sweep.py, "expand")
 MAX_OVERHEAD = 0.05
 TABLE_REFRESH_S = 30.0  # rebuild results.csv / .parquet at most this often during a run
+#: ``app.compare.KEY_DERIVATIVES``, the derivative columns (a copy: importing app.compare loads
+#: the aero stack and trimesh, ~0.7 s of the client's start; ``tests/test_sweep.py`` checks the
+#: two are equal).
+KEY_DERIVATIVES: tuple[str, ...] = (
+    "CL_alpha",
+    "Cm_alpha",
+    "Cl_p",
+    "Cm_q",
+    "Cn_r",
+    "Cn_beta",
+    "Cl_delta_a",
+    "Cm_delta_e",
+    "Cn_delta_r",
+)
 
 
 class SweepError(StripsynthError):
@@ -81,7 +95,6 @@ def _axes_names() -> tuple[str, ...]:
 
 def result_columns() -> list[str]:
     """The columns every row has (after ``config``, ``base`` and the axis columns)."""
-    from app.compare import KEY_DERIVATIVES
     from synth.export import AP_PREFIX, PX4_PREFIX
 
     cols = [
@@ -213,7 +226,6 @@ def row_of(pipe) -> dict[str, Any]:
     dict
         Column -> value (SI units and degrees as the column names say; None where undefined).
     """
-    from app.compare import KEY_DERIVATIVES
     from synth.export import AP_PREFIX, PX4_PREFIX
     from synth.result import json_float
     from synth.units import px4_to_ardupilot
@@ -454,18 +466,22 @@ class Engine:
             return self
         import logging
 
+        import dask
         from dask.distributed import Client, LocalCluster
 
         if self.dask == "local":
             # one single-threaded worker process per core, like the local pool; the workers'
-            # shutdown chatter (heartbeats to a closed scheduler) is not the user's concern
-            self._cluster = LocalCluster(
-                n_workers=self.workers,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-                silence_logs=logging.CRITICAL,
-            )
+            # shutdown chatter (heartbeats to a closed scheduler) is not the user's concern.
+            # No dashboard, so no statistical profiler either: sampling the task thread every
+            # 10 ms costs ~5 % of a configuration's CPU (benchmarks/bench_sweep.py)
+            with dask.config.set({"distributed.worker.profile.enabled": False}):
+                self._cluster = LocalCluster(
+                    n_workers=self.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.CRITICAL,
+                )
             self._client = Client(self._cluster)
         else:
             try:
@@ -482,6 +498,25 @@ class Engine:
             self._client.close()
         if self._cluster is not None:
             self._cluster.close()
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Callable[[], Any]:
+        """Start ``fn(*args)`` on a worker now.
+
+        Parameters
+        ----------
+        fn : callable
+            Run on one of the engine's workers (picklable).
+        *args
+            Its arguments.
+
+        Returns
+        -------
+        callable
+            Waits for ``fn``'s result and returns it (raises what ``fn`` raised).
+        """
+        if self._pool is not None:
+            return self._pool.submit(fn, *args).result
+        return self._client.submit(fn, *args, pure=False).result
 
     def map(self, fn: Callable[[list], Any], batches: Iterable[list]) -> Iterator[Any]:
         """``fn(batch)`` of every batch, in the order they finish.
@@ -636,38 +671,43 @@ def write_table(out: Path, table: list[dict[str, Any]], cols: list[str]) -> None
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    data = {c: [r[c] for r in table] for c in cols}  # column by column: one type each
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(cols)
-    for r in table:
-        w.writerow([_csv_cell(r[c]) for c in cols])
+    w.writerows(zip(*(_csv_cells(v) for v in data.values()), strict=True))
     atomic_write(out / "results.csv", buf.getvalue())
 
-    def arrow_type(c: str):
-        if c in _STRING_COLUMNS or c.endswith("_worst_corner"):
-            return pa.string()
-        if c in _BOOL_COLUMNS:
-            return pa.bool_()
-        vals = [r[c] for r in table if r[c] is not None]
-        if any(isinstance(v, str) for v in vals):  # an axis of strings (design wn "auto", ...)
-            return pa.string()
-        return pa.float64()
-
-    schema = pa.schema([(c, arrow_type(c)) for c in cols])
-    data = {c: [_arrow_value(r[c], schema.field(c).type) for r in table] for c in cols}
+    arrays = {}
+    for c, vals in data.items():
+        t = _arrow_type(c, vals)
+        if t == pa.string():
+            vals = [None if v is None else str(v) for v in vals]
+        arrays[c] = pa.array(vals, type=t)
     sink = pa.BufferOutputStream()
-    pq.write_table(pa.table(data, schema=schema), sink)
+    pq.write_table(pa.table(arrays), sink)
     atomic_write(out / "results.parquet", sink.getvalue().to_pybytes())
 
 
-def _arrow_value(v: Any, t) -> Any:
+def _csv_cells(values: list[Any]) -> list[str]:
+    """:func:`_csv_cell` of a column's values (a column of floats and gaps, most of them, in
+    one pass)."""
+    if all(v is None or type(v) is float for v in values):
+        return ["" if v is None else float.__repr__(v) for v in values]
+    return [_csv_cell(v) for v in values]
+
+
+def _arrow_type(c: str, values: list[Any]):
+    """The Parquet type of a column: string, bool or float64."""
     import pyarrow as pa
 
-    if v is None:
-        return None
-    if t == pa.string():
-        return str(v)
-    return v
+    if c in _STRING_COLUMNS or c.endswith("_worst_corner"):
+        return pa.string()
+    if c in _BOOL_COLUMNS:
+        return pa.bool_()
+    if any(isinstance(v, str) for v in values):  # an axis of strings (design wn "auto", ...)
+        return pa.string()
+    return pa.float64()
 
 
 def read_csv(path: str | os.PathLike) -> list[dict[str, Any]]:
@@ -818,10 +858,19 @@ def run_sweep(
         stages["run"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         table = _table_rows(configs, rows, cols)
+        # the report's figures (its cost) on this machine's idle workers, while the table is
+        # written here
+        figures = _render_figures(kit, table, engine) if todo and shared_fs else {}
         write_table(out, table, cols)
         from app.sweep_report import write_sweep_report
 
-        write_sweep_report(out / "report.html", kit, table, cols)
+        images = {}
+        for column, wait in figures.items():
+            try:
+                images[column] = wait()
+            except Exception:  # noqa: BLE001 - then the report renders it here (or says why)
+                pass
+        write_sweep_report(out / "report.html", kit, table, cols, images)
         stages["table"] = time.perf_counter() - t0
     return SweepSummary(
         out=out,
@@ -835,6 +884,20 @@ def run_sweep(
         timings=timings,
         stages=stages,
     )
+
+
+def _render_figures(
+    kit: Kit, table: list[dict[str, Any]], engine: Engine
+) -> dict[str, Callable[[], bytes]]:
+    """Start the report's figure of every axis on the engine (:func:`app.sweep_report.axis_png`
+    from the columns it reads); axis column -> waits for its PNG."""
+    from app.sweep_report import axis_png, figure_rows
+
+    bases = tuple(kit.bases)
+    return {
+        a.column: engine.submit(axis_png, bases, figure_rows(table, a.column), a.column)
+        for a in kit.axes
+    }
 
 
 def _todo(
@@ -903,10 +966,11 @@ def _run(configs, todo, engine, out, rows, cols, progress) -> list[dict[str, flo
     size = batch_size(len(tasks), engine.workers, distributed=engine.distributed)
     cap = max(size, len(tasks) // (4 * engine.workers))  # still 4 batches per worker
     batches = geometry_batches(tasks, [geometry_key(c.assembly) for c in todo], size, cap)
+    batches = balanced_batches(batches, engine.workers, size)
     shared_fs = engine.dask in (None, "local")
     fn = functools.partial(run_batch, out=str(out) if shared_fs else None)
     timings: list[dict[str, float]] = []
-    last_table = time.perf_counter()
+    next_table = time.perf_counter() + TABLE_REFRESH_S
     with tqdm(
         total=len(tasks), unit="config", file=sys.stderr, disable=not progress, dynamic_ncols=True
     ) as bar:
@@ -917,10 +981,29 @@ def _run(configs, todo, engine, out, rows, cols, progress) -> list[dict[str, flo
                 rows[res["row"]["config"]] = res["row"]
                 timings.append(res["timings"])
             bar.update(len(batch))
-            if time.perf_counter() - last_table > TABLE_REFRESH_S:
+            if time.perf_counter() > next_table:
+                t0 = time.perf_counter()
                 write_table(out, _table_rows(configs, rows, cols), cols)
-                last_table = time.perf_counter()
+                next_table = next_table_refresh(t0, time.perf_counter())
     return timings
+
+
+def next_table_refresh(start: float, end: float) -> float:
+    """When to rebuild the table files next during a run, after a rebuild from ``start`` to
+    ``end`` [s, ``time.perf_counter``]: :data:`TABLE_REFRESH_S` later, or later still when the
+    rebuild is long (a large kit's table: ~0.1 ms a row), so it takes at most
+    :data:`MAX_OVERHEAD` of the client's time, the time the client shares the cores with the
+    workers.
+
+    Parameters
+    ----------
+    start, end : float
+
+    Returns
+    -------
+    float
+    """
+    return end + max(TABLE_REFRESH_S, (end - start) / MAX_OVERHEAD)
 
 
 def geometry_batches(items: list, keys: list[str], size: int, cap: int) -> list[list]:
@@ -955,6 +1038,41 @@ def geometry_batches(items: list, keys: list[str], size: int, cap: int) -> list[
             else:
                 out.append(chunk)
     return out
+
+
+def balanced_batches(batches: list[list], workers: int, size: int) -> list[list]:
+    """The batches in submission order for an even finish: largest first, and the last ones
+    (``workers`` x the largest batch's worth of items) split into batches of ``size``.
+
+    The engines hand the next batch to whichever worker is free, so the workers then finish
+    within about one small batch of each other instead of one large one.  A split batch stays
+    in one lifting geometry (each piece comes from one batch of :func:`geometry_batches`).
+
+    Parameters
+    ----------
+    batches : list of list
+    workers : int
+    size : int
+        The smallest batch the overhead rule allows (:func:`batch_size`).
+
+    Returns
+    -------
+    list of list
+        The same items, each once.
+    """
+    order = sorted(batches, key=len, reverse=True)  # stable: kit order among equal sizes
+    if not order:
+        return order
+    tail = workers * len(order[0])
+    head: list[list] = []
+    split: list[list] = []
+    for b in reversed(order):
+        if tail > 0 and len(b) > size:
+            split[:0] = [b[i : i + size] for i in range(0, len(b), size)]
+        else:
+            (split if tail > 0 else head).insert(0, b)
+        tail -= len(b)
+    return head + split
 
 
 def dry_run_text(kit: Kit, limit: int | None = None) -> str:

@@ -213,6 +213,29 @@ def test_failing_configuration_is_a_row():
     assert row["safe"] is False and row["unsafe_reasons"].startswith("analysis failed: ")
 
 
+def test_columns_without_the_aero_stack_in_the_client(tmp_path):
+    """The client's columns come without importing the pipeline (trimesh, scipy: ~0.7 s of a
+    sweep's start) and hold app.compare's key derivatives."""
+    from app.compare import KEY_DERIVATIVES
+    from app.sweep import columns, result_columns
+
+    assert set(KEY_DERIVATIVES) <= set(result_columns())
+    kit_path = _kit(tmp_path, SMALL)
+    code = (
+        "import sys; from app.sweep import columns; from geometry.kit import load_kit; "
+        f"cols = columns(load_kit({str(kit_path)!r})); "
+        "print(len(cols), sorted(m for m in ('trimesh', 'scipy', 'aero', 'app.compare') "
+        "if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=ENV, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.split() == [str(len(columns(load_kit(kit_path)))), "[]"]
+    from app.sweep import KEY_DERIVATIVES as copied
+
+    assert copied == KEY_DERIVATIVES
+
+
 # --------------------------------------------------------------------------- running
 
 
@@ -372,9 +395,25 @@ def test_parquet_matches_csv(swept):
 
 
 def test_report_has_a_plot_per_axis_and_the_table(swept):
+    import base64
+    import re
+
+    from app.sweep_report import axis_png
+
     kit, tmp, _, _ = swept
     page = (tmp / "local" / "report.html").read_text(encoding="utf-8")
     assert page.count("data:image/png;base64,") == len(kit.axes)
+    # the workers render the figures: the same images as the whole table rendered here
+    rows = read_csv(tmp / "local" / "results.csv")
+    here = [axis_png(kit.bases, rows, a.column) for a in kit.axes]
+    for d in ("local", "dask"):
+        page_d = (tmp / d / "report.html").read_text(encoding="utf-8")
+        found = re.findall(r"data:image/png;base64,([A-Za-z0-9+/=]+)", page_d)
+        assert [base64.b64decode(b) for b in found] == here, d
+    from app.sweep import Engine, _render_figures
+
+    with Engine(None, 1) as engine:  # the workers' path itself (the client falls back to its own)
+        assert [wait() for wait in _render_figures(kit, rows, engine).values()] == here
     for c in kit.configurations():
         assert c.id in page
     assert "untrimmable at 5.0 m/s" in page  # the failing ones are listed with the reason
@@ -481,6 +520,29 @@ def test_geometry_key_groups_configurations_that_share_strips(tmp_path):
     assert sorted(len(b) for b in batches) == [2, 2, 4, 4]  # 6 per geometry, at most 4 a batch
     assert all(len({geometry_key(c.assembly) for c in b}) == 1 for b in batches)
     assert sorted(c.id for b in batches for c in b) == sorted(c.id for c in configs)
+
+
+def test_balanced_batches_end_small_and_keep_each_item_once():
+    from app.sweep import balanced_batches
+
+    # 5 geometries: batches of 6 and 2 (the 48-configuration benchmark's shape, and an odd one)
+    batches = [[(g, i) for i in range(6 if g % 2 == 0 else 2)] for g in range(5)]
+    out = balanced_batches(batches, workers=2, size=1)
+    lengths = [len(b) for b in out]
+    assert lengths == [6] + [1] * 16  # largest first; at least the last 2 x 6 items one by one
+    assert sorted(x for b in out for x in b) == sorted(x for b in batches for x in b)
+    assert all(len({g for g, _ in b}) == 1 for b in out)  # a piece stays in one geometry
+    out = balanced_batches([[(0, i) for i in range(20)], [(1, 0)]], workers=2, size=4)
+    assert [len(b) for b in out] == [4] * 5 + [1]  # never below the overhead rule's size
+    assert balanced_batches([], workers=2, size=1) == []
+
+
+def test_table_refresh_takes_at_most_its_share_of_the_client():
+    from app.sweep import MAX_OVERHEAD, TABLE_REFRESH_S, next_table_refresh
+
+    assert next_table_refresh(100.0, 100.1) == 100.1 + TABLE_REFRESH_S  # a small table
+    took = 10.0  # a 100,000-row table
+    assert next_table_refresh(100.0, 100.0 + took) == 110.0 + took / MAX_OVERHEAD
 
 
 def test_a_dead_worker_is_one_line_exit_1_and_the_rows_stay(tmp_path):
