@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from aero.avl_linear import avl_linear_model
+from aero.names import KEY_DERIVATIVES
 from aero.result import DERIVATIVE_KEYS, AeroResult
 from geometry.errors import StripsynthError
 
@@ -22,18 +23,6 @@ AXES_ = ("roll", "pitch", "yaw")
 
 #: Below these |AVL| values a derivative is "near zero": the absolute difference is reported.
 NEAR_ZERO = 0.02
-#: The derivatives the accuracy target (within 10 % of AVL, docs/validation.md) applies to.
-KEY_DERIVATIVES: tuple[str, ...] = (
-    "CL_alpha",
-    "Cm_alpha",
-    "Cl_p",
-    "Cm_q",
-    "Cn_r",
-    "Cn_beta",
-    "Cl_delta_a",
-    "Cm_delta_e",
-    "Cn_delta_r",
-)
 GAIN_KEYS = ("P", "I", "FF")
 #: An integral gain below this fraction of P * wn is compared absolutely (see _synth_rows).
 I_FLOOR_FRACTION = 0.2

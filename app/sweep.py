@@ -38,6 +38,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from aero.names import KEY_DERIVATIVES
 from geometry.assembly import Assembly
 from geometry.errors import StripsynthError
 from geometry.fileio import atomic_write
@@ -53,20 +54,6 @@ CONFIG_COST_S = 0.12  # s, one pipeline run of a 5-segment aircraft (bench_sweep
 CHECK_COST_S = 5e-3  # s, validating one configuration (bench_sweep.py, "expand")
 MAX_OVERHEAD = 0.05
 TABLE_REFRESH_S = 30.0  # rebuild results.csv / .parquet at most this often during a run
-#: ``app.compare.KEY_DERIVATIVES``, the derivative columns (a copy: importing app.compare loads
-#: the aero stack and trimesh, ~0.7 s of the client's start; ``tests/test_sweep.py`` checks the
-#: two are equal).
-KEY_DERIVATIVES: tuple[str, ...] = (
-    "CL_alpha",
-    "Cm_alpha",
-    "Cl_p",
-    "Cm_q",
-    "Cn_r",
-    "Cn_beta",
-    "Cl_delta_a",
-    "Cm_delta_e",
-    "Cn_delta_r",
-)
 
 
 class SweepError(StripsynthError):

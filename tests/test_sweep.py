@@ -215,7 +215,7 @@ def test_failing_configuration_is_a_row():
 
 def test_columns_without_the_aero_stack_in_the_client(tmp_path):
     """The client's columns come without importing the pipeline (trimesh, scipy: ~0.7 s of a
-    sweep's start) and hold app.compare's key derivatives."""
+    sweep's start) and hold app.compare's key derivatives (one list: aero.names)."""
     from app.compare import KEY_DERIVATIVES
     from app.sweep import columns, result_columns
 
@@ -224,16 +224,17 @@ def test_columns_without_the_aero_stack_in_the_client(tmp_path):
     code = (
         "import sys; from app.sweep import columns; from geometry.kit import load_kit; "
         f"cols = columns(load_kit({str(kit_path)!r})); "
-        "print(len(cols), sorted(m for m in ('trimesh', 'scipy', 'aero', 'app.compare') "
+        "print(len(cols), sorted(m for m in ('trimesh', 'scipy', 'numba', 'aero.analysis', "
+        "'aero.result', 'app.compare') "
         "if m in sys.modules))"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], env=ENV, capture_output=True, text=True, check=True
     )
     assert out.stdout.split() == [str(len(columns(load_kit(kit_path)))), "[]"]
-    from app.sweep import KEY_DERIVATIVES as copied
+    from app.sweep import KEY_DERIVATIVES as used
 
-    assert copied == KEY_DERIVATIVES
+    assert used is KEY_DERIVATIVES
 
 
 # --------------------------------------------------------------------------- running
