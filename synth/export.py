@@ -27,6 +27,7 @@ digits (REAL32 holds about 7); :func:`read_px4` / :func:`read_ardupilot` parse t
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import os
@@ -45,8 +46,10 @@ MAV_PARAM_TYPE_REAL32 = 9
 MAV_PARAM_TYPE_INT32 = 6
 
 
+@functools.lru_cache(maxsize=1)
 def tool_version() -> str:
-    """The installed stripsynth version ("unknown" when not installed)."""
+    """The installed stripsynth version ("unknown" when not installed; read once per process:
+    a sweep writes it into every configuration's files)."""
     try:
         return metadata.version("stripsynth")
     except metadata.PackageNotFoundError:
