@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from aero.names import KEY_DERIVATIVES
 from app.cli import main
 from app.sweep import Task, read_csv, run_one, run_sweep
 from geometry.kit import load_kit, parse_kit
@@ -263,17 +264,7 @@ def _expected_row(doc: dict) -> dict:
         "warnings": " | ".join(doc["warnings"]),
     }
     exp["cg_x"], exp["cg_y"], exp["cg_z"] = doc["mass"]["cg"]
-    for k in (
-        "CL_alpha",
-        "Cm_alpha",
-        "Cl_p",
-        "Cm_q",
-        "Cn_r",
-        "Cn_beta",
-        "Cl_delta_a",
-        "Cm_delta_e",
-        "Cn_delta_r",
-    ):
+    for k in KEY_DERIVATIVES:
         exp[k] = doc["derivatives"][k]
     for m in doc["modes"]:
         exp[m["name"].replace(" ", "_") + "_wn"] = m["wn"]
