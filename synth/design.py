@@ -150,7 +150,7 @@ def step_info(t: np.ndarray, y: np.ndarray, target: float, band: float):
     yfinal=target, SettlingTimeThreshold=band)`` -- the first samples at or beyond 10 % and
     90 % of the target, the sample after the last one outside the relative ``band`` (nan if
     the last is), the peak beyond the target in % of it -- computed here so that the synthesis
-    does not import python-control (~1 s: scipy.signal, matplotlib); ``tests/test_synth_support
+    does not import python-control (~1 s: scipy.signal, matplotlib); ``tests/test_synth_reference
     .py`` checks it against python-control's."""
     t, y = np.asarray(t, float), np.asarray(y, float)
     sgn = np.sign(target)

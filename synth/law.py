@@ -40,7 +40,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from synth.memo import Memo, split_across
+from synth.memo import MARGIN_KEYS, Memo, split_across
 from synth.scenario import Evaluation, Scenario
 from synth.uncertainty import Variant
 
@@ -441,10 +441,7 @@ def _margin_bound(memo: Memo, e0: Evaluation, ib, ic, sel, active, kp, ki, betas
     mgs = memo.margins_many([(v, ib[sel], ic[sel]) for v in active], kp, ki, betas)
     zero = np.zeros((1, sel.size))
     ok = np.ones((1, sel.size), bool)
-    robust = [
-        Evaluation(*(mg[n][None] for n in ("gm_db", "pm_deg", "gr_db", "w_gc")), ok, *[zero] * 6)
-        for mg in mgs
-    ]
+    robust = [Evaluation(*(mg[n][None] for n in MARGIN_KEYS), ok, *[zero] * 6) for mg in mgs]
     nom = Evaluation(*(getattr(e0, f.name)[:, sel] for f in fields(Evaluation)))
     with np.errstate(invalid="ignore"):
         return np.minimum(_shortfall(nom, robust, limit, t)[0], 1e9)

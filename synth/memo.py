@@ -31,9 +31,10 @@ from synth.scenario import (
 )
 from synth.uncertainty import Variant
 
-__all__ = ["Memo"]
+__all__ = ["MARGIN_KEYS", "Memo", "split_across"]
 
-_MARGIN_KEYS = ("gm_db", "pm_deg", "gr_db", "w_gc")
+#: The margins kept per closed loop (:class:`synth.scenario.Evaluation`'s first fields).
+MARGIN_KEYS = ("gm_db", "pm_deg", "gr_db", "w_gc")
 _QUANTITIES = ("overshoot", "peak", "rise", "iae")  # Scenario.step_quantities' keys
 
 
@@ -67,12 +68,9 @@ class Memo:
             self._numbered.append(v)
         return vi
 
-    def _keys(self, v: Variant, kp, ki, betas, ib, ic) -> list[tuple]:
-        """One key per pair: (variant number, kp, ki[, beta])."""
-        return self._keys_many([(v, ib, ic)], kp, ki, betas)[0]
-
     def _keys_many(self, requests, kp, ki, betas) -> list[list[tuple]]:
-        """:meth:`_keys` of each request ``(variant, ib, ic)`` (the gains listed once)."""
+        """The keys of each request's pairs ``(variant, ib, ic)``, one per pair: (variant
+        number, kp, ki[, beta]) (the gains listed once)."""
         kp, ki, betas = kp.tolist(), ki.tolist(), np.asarray(betas, float).tolist()
         out = []
         for v, ib, ic in requests:
@@ -114,7 +112,7 @@ class Memo:
         """:meth:`margins` of pairs ``(variant, ib, ic)`` of several requests, every missing
         one in one compiled call."""
         keys = self._keys_many(requests, kp, ki, betas)
-        return _split(self._margins_flat(keys), keys)
+        return _split(self._margins_flat(keys), [len(ks) for ks in keys])
 
     def _margins_flat(self, keys: list[list[tuple]]) -> dict[str, np.ndarray]:
         """The margins of every key of ``keys`` (per request), arrays over them all."""
@@ -122,10 +120,10 @@ class Memo:
         groups = self._missing(flat, self._margins)
         if groups:
             mg = self.scn.loop_margins_many([(var, a, b, ff) for var, _, a, b, ff in groups])
-            vals = np.column_stack([mg[n] for n in _MARGIN_KEYS]).tolist()
+            vals = np.column_stack([mg[n] for n in MARGIN_KEYS]).tolist()
             self._margins.update(zip([k for g in groups for k in g[1]], vals, strict=True))
         vals = np.array([self._margins[k] for k in flat]).reshape(len(flat), 4)
-        return {n: vals[:, i] for i, n in enumerate(_MARGIN_KEYS)}
+        return {n: vals[:, i] for i, n in enumerate(MARGIN_KEYS)}
 
     def quantities(
         self, requests: list[tuple[Variant, np.ndarray, np.ndarray]], kp, ki, betas
@@ -137,7 +135,7 @@ class Memo:
         if not requests:
             return []
         keys = self._keys_many(requests, kp, ki, betas)
-        return _split(self._quantities_flat(keys, requests, betas), keys)
+        return _split(self._quantities_flat(keys, requests, betas), [len(ks) for ks in keys])
 
     def _quantities_flat(self, keys, requests, betas) -> dict[str, np.ndarray]:
         """:meth:`quantities` of every key of ``keys`` (per request), arrays over them all.
@@ -190,7 +188,7 @@ class Memo:
         """:meth:`stable` of pairs ``(variant, ib, ic)`` of several requests, the simulated
         ones' eigenvalues in one call per state size."""
         keys = self._keys_many(requests, kp, ki, betas)
-        return _split(self._stable_flat(keys), keys)
+        return _split(self._stable_flat(keys), [len(ks) for ks in keys])
 
     def _stable_flat(self, keys: list[list[tuple]]) -> np.ndarray:
         """:meth:`stable` of every key of ``keys`` (per request), bool over them all."""
@@ -212,13 +210,9 @@ class Memo:
         if not requests:
             return []
         keys = self._keys_many(requests, kp, ki, betas)
-        e = self._evaluation_flat(keys, requests, betas, stability)
-        ends = list(itertools.accumulate(len(ks) for ks in keys))
-        starts = [0, *ends[:-1]]
-        return [
-            Evaluation(*(getattr(e, f)[:, a:b] for f in _EVALUATION_FIELDS))
-            for a, b in zip(starts, ends, strict=True)
-        ]
+        return _split(
+            self._evaluation_flat(keys, requests, betas, stability), [len(ks) for ks in keys]
+        )
 
     def _evaluation_flat(self, keys, requests, betas, stability: bool = True) -> Evaluation:
         """:meth:`evaluations_many` of every key of ``keys`` as one (1, K) evaluation."""
@@ -230,15 +224,14 @@ class Memo:
             st = np.ones(q["iae"].size, bool)
         os_, peak = unstable_as_failed(st, q)
         nan = np.full((1, st.size), np.nan)
-        margins = [mg[n][None] for n in _MARGIN_KEYS]
+        margins = [mg[n][None] for n in MARGIN_KEYS]
         rows = (st[None], os_[None], peak[None], q["rise"][None], q["iae"][None])
         return Evaluation(*margins, *rows, nan, nan)
 
     def evaluations(self, variants: list[Variant], kp: float, ki: float, beta: float):
-        """One design on each of ``variants`` (:meth:`evaluations_many`, shape (1, 1))."""
-        i0 = np.zeros(1, int)
-        reqs = [(v, i0, i0) for v in variants]
-        return self.evaluations_many(reqs, np.array([kp]), np.array([ki]), np.array([beta]))
+        """One design on each of ``variants``: one (1, 1) evaluation each
+        (:meth:`evaluation_across`, split)."""
+        return split_across(self.evaluation_across(variants, kp, ki, beta))
 
     def evaluation_across(self, variants: list[Variant], kp: float, ki: float, beta: float):
         """One design on each of ``variants`` as one (1, len(variants)) evaluation, the variants
@@ -262,17 +255,20 @@ class Memo:
 _EVALUATION_FIELDS = tuple(f.name for f in dataclasses.fields(Evaluation))
 
 
-def _split(flat, keys: list[list[tuple]]):
-    """Arrays over every key (a dict of them, or one) split back into one per request."""
-    ends = list(itertools.accumulate(len(ks) for ks in keys))
-    starts = [0, *ends[:-1]]
+def _split(flat, sizes: list[int]):
+    """What was computed over every pair at once (a dict of arrays, an array, or a (1, K)
+    evaluation) split back into one per request (``sizes``: the requests' pair counts)."""
+    ends = list(itertools.accumulate(sizes))
+    bounds = list(zip([0, *ends[:-1]], ends, strict=True))
+    if isinstance(flat, Evaluation):
+        fields = [getattr(flat, f) for f in _EVALUATION_FIELDS]
+        return [Evaluation(*(x[:, a:b] for x in fields)) for a, b in bounds]
     if isinstance(flat, dict):
-        return [{n: x[a:b] for n, x in flat.items()} for a, b in zip(starts, ends, strict=True)]
-    return [flat[a:b] for a, b in zip(starts, ends, strict=True)]
+        return [{n: x[a:b] for n, x in flat.items()} for a, b in bounds]
+    return [flat[a:b] for a, b in bounds]
 
 
 def split_across(e: Evaluation) -> list[Evaluation]:
     """A (1, V) evaluation of one design on V variants (:meth:`Memo.evaluation_across`) as V
     evaluations of shape (1, 1)."""
-    fields = [getattr(e, f) for f in _EVALUATION_FIELDS]
-    return [Evaluation(*(x[:, i : i + 1] for x in fields)) for i in range(e.stable.shape[-1])]
+    return _split(e, [1] * e.stable.shape[-1])

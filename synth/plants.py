@@ -149,7 +149,7 @@ def reduced_plant(linear, axis: str) -> RatePlant:
     V = float(linear.airspeed)
     if axis == "roll":
         Lp, Lda = float(A[k, k]), float(b[k])
-        ss = StateMatrices(*(np.array(x, float) for x in ([[Lp]], [[Lda]], [[1.0]], [[0.0]])))
+        matrices = StateMatrices(*(np.array(x, float) for x in ([[Lp]], [[Lda]], [[1.0]], [[0.0]])))
         num, den, states = (Lda,), (1.0, -Lp), ("p",)
     else:
         # (w, q) or (v, r) rows -> (alpha, q) / (beta, r): x_ang = x_vel / V
@@ -158,7 +158,7 @@ def reduced_plant(linear, axis: str) -> RatePlant:
         T = np.diag([1.0 / V, 1.0])
         A2 = T @ A[np.ix_(idx, idx)] @ np.linalg.inv(T)
         b2 = T @ b[idx]
-        ss = StateMatrices(
+        matrices = StateMatrices(
             np.array(A2, float),
             b2.reshape(2, 1).astype(float),
             np.array([[0.0, 1.0]]),
@@ -193,7 +193,7 @@ def reduced_plant(linear, axis: str) -> RatePlant:
         control_power=abs(float(B[k])),
         num=num,
         den=den,
-        matrices=ss,
+        matrices=matrices,
         state_names=states,
         steady_gain=steady,
     )
