@@ -64,13 +64,8 @@ def _exhaustive(scn, nominal, active, kp, ki, betas, targets):
     return _pick(ok, rise, ki), int(ok.sum())
 
 
-@pytest.mark.parametrize(("axis", "tight"), [("roll", True), ("pitch", False), ("yaw", True)])
-def test_lazy_search_picks_what_the_exhaustive_check_picks(axis, tight):
-    scn = _scenarios()[axis]
-    spec = DesignSpec.from_dict(None)
-    corners = spec.uncertainty.corners()
-    active = law.seed_corners(corners)
-    targets = law.Targets().tightened() if tight else law.Targets()
+def _law_grid(scn, axis: str):
+    """The law's search grid of one axis: ``(kp, ki, betas)`` (kp, ki flat, scaled by 1/G0)."""
     F = float(scn.ff[scn.loop])
     grids = (
         (law.YAW_KP_GRID, law.YAW_KI_GRID, law.YAW_BETA_GRID)
@@ -78,7 +73,17 @@ def test_lazy_search_picks_what_the_exhaustive_check_picks(axis, tight):
         else (law.KP_GRID, law.KI_GRID, law.BETA_GRID)
     )
     KP, KI = np.meshgrid(grids[0] * F, grids[1] * F, indexing="ij")
-    kp, ki, betas = KP.ravel(), KI.ravel(), grids[2]
+    return KP.ravel(), KI.ravel(), grids[2]
+
+
+@pytest.mark.parametrize(("axis", "tight"), [("roll", True), ("pitch", False), ("yaw", True)])
+def test_lazy_search_picks_what_the_exhaustive_check_picks(axis, tight):
+    scn = _scenarios()[axis]
+    spec = DesignSpec.from_dict(None)
+    corners = spec.uncertainty.corners()
+    active = law.seed_corners(corners)
+    targets = law.Targets().tightened() if tight else law.Targets()
+    kp, ki, betas = _law_grid(scn, axis)
     ref, n_ok = _exhaustive(scn, spec.nominal, active, kp, ki, betas, targets)
     memo = Memo(scn)
     got = law._search(memo, spec.nominal, active, kp, ki, betas, targets)
@@ -116,14 +121,7 @@ def test_lazy_least_bad_picks_what_the_exhaustive_shortfall_picks(axis, targets)
     spec = DesignSpec.from_dict(None)
     corners = spec.uncertainty.corners()
     active = tuple(law.seed_corners(corners))
-    F = float(scn.ff[scn.loop])
-    grids = (
-        (law.YAW_KP_GRID, law.YAW_KI_GRID, law.YAW_BETA_GRID)
-        if axis == "yaw"
-        else (law.KP_GRID, law.KI_GRID, law.BETA_GRID)
-    )
-    KP, KI = np.meshgrid(grids[0] * F, grids[1] * F, indexing="ij")
-    kp, ki, betas = KP.ravel(), KI.ravel(), grids[2]
+    kp, ki, betas = _law_grid(scn, axis)
     ref, s_min = _exhaustive_least_bad(scn, spec.nominal, active, kp, ki, betas, targets)
     assert 0.0 < s_min < 1e9  # a real shortfall, not every pair unstable
     memo = Memo(scn)
