@@ -24,6 +24,7 @@ import numpy as np
 from synth.scenario import (
     DESIGN_STRIDE,
     DESIGN_WINDOW_S,
+    QUANTITIES,
     Evaluation,
     Scenario,
     stable_loops,
@@ -35,7 +36,6 @@ __all__ = ["MARGIN_KEYS", "Memo", "split_across"]
 
 #: The margins kept per closed loop (:class:`synth.scenario.Evaluation`'s first fields).
 MARGIN_KEYS = ("gm_db", "pm_deg", "gr_db", "w_gc")
-_QUANTITIES = ("overshoot", "peak", "rise", "iae")  # Scenario.step_quantities' keys
 
 
 class Memo:
@@ -169,10 +169,10 @@ class Memo:
                 q = self.scn.turn_quantities(y)
             else:
                 q = self.scn.step_quantities(y, np.array([qk[3] for qk in need]))
-            vals = np.column_stack([q[n] for n in _QUANTITIES]).tolist()
+            vals = np.column_stack([q[n] for n in QUANTITIES]).tolist()
             store.update(zip(need, vals, strict=True))
         vals = np.array([store[qk] for qk in qkeys], float).reshape(len(qkeys), 4)
-        return {n: vals[:, i] for i, n in enumerate(_QUANTITIES)}
+        return {n: vals[:, i] for i, n in enumerate(QUANTITIES)}
 
     @property
     def _shape(self) -> tuple[int, int]:

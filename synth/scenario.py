@@ -41,7 +41,7 @@ SLOW_DOUBLING_S = 5.0
 #: rate-loop margins: the pitch-attitude / TECS loops hold the phugoid and the spiral.
 SLOW_CROSSING_FACTOR = 1.5
 #: The manoeuvre quantities of a response, in the kernels' column order.
-_QUANTITIES = ("overshoot", "peak", "rise", "iae")
+QUANTITIES = ("overshoot", "peak", "rise", "iae")
 #: Step and disturbance windows [s] for the design search and for the reported responses.
 DESIGN_WINDOW_S = 2.0
 REPORT_WINDOW_S = 5.0
@@ -470,7 +470,7 @@ class Scenario:
             self.command,
             self._t(y, stride),
         )
-        return {k: q[:, i].reshape(shape) for i, k in enumerate(_QUANTITIES)}
+        return {k: q[:, i].reshape(shape) for i, k in enumerate(QUANTITIES)}
 
     def turn_quantities(self, y3: np.ndarray, stride: int = DESIGN_STRIDE) -> dict[str, np.ndarray]:
         """Turn-entry quantities (yaw) of raw responses ``y3`` (nc, n, 2, 3), as
@@ -485,7 +485,7 @@ class Scenario:
             self.turn_gain,
             self._t(y3, stride),
         )
-        return {k: q[:, i].copy() for i, k in enumerate(_QUANTITIES)}
+        return {k: q[:, i].copy() for i, k in enumerate(QUANTITIES)}
 
     def disturbance_quantities(
         self, y: np.ndarray, stride: int = DESIGN_STRIDE
