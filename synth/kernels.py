@@ -18,6 +18,7 @@ __all__ = [
     "close_loops",
     "propagate",
     "strided_propagate",
+    "error_responses",
     "pi_margin_rows",
     "hessenberg",
     "hessenberg_responses",
@@ -197,6 +198,21 @@ def _row_margins(omega, lw, loop, w_min, mag, out):
 
 
 @numba.njit(**_JIT)
+def error_responses(omega, R, Y, sample_time):
+    """``(D, E)`` (V, W): the error response ``R - Y`` of broken-loop responses ``R``, ``Y``
+    (V, W) on ``omega`` [rad/s] and the integrator's ``D / (z - 1)``."""
+    V, W = R.shape
+    D = np.empty((V, W), dtype=np.complex128)
+    E = np.empty((V, W), dtype=np.complex128)
+    for i in range(W):
+        zm1 = np.exp(1j * omega[i] * sample_time) - 1.0
+        for v in range(V):
+            D[v, i] = R[v, i] - Y[v, i]
+            E[v, i] = D[v, i] / zm1
+    return D, E
+
+
+@numba.njit(**_JIT)
 def pi_margin_rows(omega, R, Y, which, ff, kp, ki, sample_time, w_min) -> np.ndarray:
     """The margins (K, 5) (:func:`_row_margins`) of the PI + FF loop transfers
     ``L = -(ff R + (kp + ki Ts / (z - 1)) (R - Y))`` of candidates ``ff, kp, ki`` (K,) on the
@@ -208,14 +224,7 @@ def pi_margin_rows(omega, R, Y, which, ff, kp, ki, sample_time, w_min) -> np.nda
     mag = np.empty(W)
     # per variant row: the error response D = R - Y and D / (z - 1) (the integrator's), so
     # that a candidate's loop transfer is three complex multiply-adds per frequency
-    V = R.shape[0]
-    D = np.empty((V, W), dtype=np.complex128)
-    E = np.empty((V, W), dtype=np.complex128)
-    for i in range(W):
-        zm1 = np.exp(1j * omega[i] * sample_time) - 1.0
-        for v in range(V):
-            D[v, i] = R[v, i] - Y[v, i]
-            E[v, i] = D[v, i] / zm1
+    D, E = error_responses(omega, R, Y, sample_time)
     loop = np.empty(W, dtype=np.complex128)
     for r in range(K):
         kt = ki[r] * sample_time

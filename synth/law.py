@@ -169,6 +169,7 @@ def design(
     meets those, the checked targets themselves (no headroom), and only then the least-bad."""
     memo = Memo(scn)  # the responses do not depend on the targets: both searches share them
     scn.prepare([nominal, *corners])
+    memo.register([nominal, *corners])
     grids = (betas, kp_grid, ki_grid)
     d = _design(memo, nominal, corners, targets.tightened(), *grids, least_bad=False)
     if d is None:
@@ -270,108 +271,29 @@ def _search(memo: Memo, nominal, active, kp, ki, betas, targets: Targets):
 
     Lazily, cheapest test first: nominal margins, then the nominal manoeuvre.  Then, in order
     of tracking IAE, the survivors are checked on the active corners (margins, then manoeuvre;
-    a batch at a time) and those left for stability (nominal and active corners'
-    eigenvalues), until the first that meets every target: the smallest IAE.  The pick is the
-    largest integral gain within :data:`RISE_TIE` of it (the first in grid order on equal
-    gains), so the pairs of that window are then taken in that order and only until the first
-    that meets every target: a pair later in that order can no longer be the pick.  The pick
-    equals that of checking every pair."""
-    scn = memo.scn
-    nb, nc = len(betas), len(kp)
-    ib, ic = np.divmod(np.arange(nb * nc), nc)
-    keep = kp[ic] > 0
-    ib, ic = ib[keep], ic[keep]
-    mg = memo.margins(nominal, kp, ki, betas, ib, ic)
-    keep = _margins_ok(mg, targets.pm_deg, targets.gm_db) & ~(mg["w_gc"] > targets.max_crossover)
-    ib, ic = ib[keep], ic[keep]
-    (q,) = memo.quantities([(nominal, ib, ic)], kp, ki, betas)
-    keep = (q["overshoot"] <= targets.overshoot) & (q["peak"] <= scn.limit * (1.0 + 1e-9))
-    ib, ic, iae = ib[keep], ic[keep], q["iae"][keep]
-    keep = np.isfinite(iae)
-    order = np.argsort(iae[keep], kind="stable")
-    ib, ic, iae = ib[keep][order], ic[keep][order], iae[keep][order]  # in IAE order from here
-    variants = [nominal, *active]
-
-    def meets(sel: np.ndarray) -> np.ndarray:
-        """Bool over pairs ``sel`` that meet the nominal targets: every robust target and
-        stability (the eigenvalues only of the pairs that meet the rest)."""
-        met = _robust_pairs(memo, active, kp, ki, betas, ib[sel], ic[sel], targets)
-        idx = np.flatnonzero(met)
-        if idx.size:
-            st = memo.stable_many(
-                [(v, ib[sel[idx]], ic[sel[idx]]) for v in variants], kp, ki, betas
-            )
-            met[idx[~np.logical_and.reduce(st)]] = False
-        return met
-
-    # the smallest IAE that meets every target: pairs in IAE order, the active corners a chunk
-    # at a time, then stability a few at a time
-    first, checked, end = None, np.zeros(iae.size, bool), 0
-    while first is None and end < iae.size:
-        sel = np.arange(end, min(end + CHUNK, iae.size))
-        end = sel[-1] + 1
-        robust = sel[_robust_pairs(memo, active, kp, ki, betas, ib[sel], ic[sel], targets)]
-        checked[sel] = True
-        checked[robust] = False  # met the active corners: stability still to see
-        for i in range(0, robust.size, STABLE_CHUNK):
-            part = robust[i : i + STABLE_CHUNK]
-            st = np.logical_and.reduce(
-                memo.stable_many([(v, ib[part], ic[part]) for v in variants], kp, ki, betas)
-            )
-            checked[part] = True
-            if st.any():
-                first = part[st]  # every pair of the batch known to meet every target
-                break
-    if first is None:
-        return None
-    # the tie: within RISE_TIE of the smallest IAE, the largest ki, then the first in grid order
-    window = np.flatnonzero(iae <= iae[first[0]] * (1.0 + RISE_TIE))
-
-    def rank(j: np.ndarray) -> np.ndarray:
-        """Position in the pick's order (larger ki first, then grid order)."""
-        return np.lexsort((ib[j] * nc + ic[j], -ki[ic[j]]))
-
-    met = first[iae[first] <= iae[first[0]] * (1.0 + RISE_TIE)]
-    pick = met[rank(met)[0]]
-    # unsettled pairs of the window that would come before the pick: in the pick's order,
-    # only until one meets every target
-    todo = window[~checked[window]]
-    todo = todo[rank(todo)]
-    key_pick = (-ki[ic[pick]], ib[pick] * nc + ic[pick])
-    todo = np.array(
-        [j for j in todo if (-ki[ic[j]], ib[j] * nc + ic[j]) < key_pick], dtype=np.int64
+    :data:`CHUNK` pairs at a time) and those left for stability (nominal and active corners'
+    eigenvalues, :data:`STABLE_CHUNK` at a time), until the first that meets every target:
+    the smallest IAE.  The pick is the largest integral gain within :data:`RISE_TIE` of it
+    (the first in grid order on equal gains), so the pairs of that window are then taken in
+    that order and only until the first that meets every target: a pair later in that order
+    can no longer be the pick.  The pick equals that of checking every pair
+    (``tests/test_synth_search.py``).  The walk runs compiled, in the memo's store
+    (:func:`synth.memo_kernels.search`)."""
+    t = targets
+    tg = np.array(
+        [
+            t.pm_deg,
+            t.gm_db,
+            t.overshoot,
+            t.robust_pm_deg,
+            t.robust_gm_db,
+            t.robust_overshoot,
+            t.max_crossover,
+            memo.scn.limit * (1.0 + 1e-9),
+            1.0 + RISE_TIE,
+        ]
     )
-    for i in range(0, todo.size, STABLE_CHUNK):
-        part = todo[i : i + STABLE_CHUNK]
-        ok = meets(part)
-        if ok.any():
-            pick = part[np.flatnonzero(ok)[0]]
-            break
-    return int(ib[pick]), int(ic[pick])
-
-
-def _margins_ok(mg: dict, pm_deg: float, gm_db: float) -> np.ndarray:
-    """Phase margin, gain margin and gain-reduction margin each at least the target."""
-    return (mg["pm_deg"] >= pm_deg) & (mg["gm_db"] >= gm_db) & (mg["gr_db"] <= -gm_db)
-
-
-def _robust_pairs(memo: Memo, active, kp, ki, betas, ib, ic, targets: Targets) -> np.ndarray:
-    """Bool over the pairs (which meet the nominal margins and manoeuvre): the robust margins
-    and manoeuvre targets met on every active corner (stability is the caller's).  Cheapest
-    test first, each over every active corner in one batch: the margins, then the manoeuvre of
-    the pairs with every margin met."""
-    met = np.ones(ib.size, bool)
-    if active:
-        mgs = memo.margins_many([(v, ib, ic) for v in active], kp, ki, betas)
-        for mg in mgs:
-            met &= _margins_ok(mg, targets.robust_pm_deg, targets.robust_gm_db)
-        idx = np.flatnonzero(met)
-        if idx.size:
-            qs = memo.quantities([(v, ib[idx], ic[idx]) for v in active], kp, ki, betas)
-            for q in qs:
-                good = (q["overshoot"] <= targets.robust_overshoot) & np.isfinite(q["peak"])
-                met[idx[~good]] = False
-    return met
+    return memo.search(nominal, active, kp, ki, betas, tg, CHUNK, STABLE_CHUNK)
 
 
 def _failing_corner(memo: Memo, corners, cand, targets: Targets):

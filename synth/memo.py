@@ -11,23 +11,29 @@ stays outside the loop (one simulation serves every feed-forward fraction ``beta
 ``(kp, ki, beta)`` for yaw, whose feed-forward enters the loop through the turn coordination
 (:attr:`synth.scenario.Scenario.ff_in_loop`).  Queries take candidate pairs as flat index
 arrays ``(ib, ic)`` into ``betas`` and ``(kp, ki)``; results are arrays over the pairs.
+
+The store itself and the search's inner loop are compiled (:mod:`synth.memo_kernels`: hash
+tables in arrays); this class numbers the variants, hands the compiled code each variant's
+plant and broken-loop responses, and grows the arrays before a question could fill them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import itertools
-from collections import defaultdict
 
 import numpy as np
 
+from synth import memo_kernels as _mk
+from synth.kernels import error_responses
+from synth.loops import frequency_grid
 from synth.scenario import (
     DESIGN_STRIDE,
     DESIGN_WINDOW_S,
     QUANTITIES,
+    SLOW_DOUBLING_S,
     Evaluation,
     Scenario,
-    stable_loops,
     unstable_as_failed,
 )
 from synth.uncertainty import Variant
@@ -37,147 +43,196 @@ __all__ = ["MARGIN_KEYS", "Memo", "split_across"]
 #: The margins kept per closed loop (:class:`synth.scenario.Evaluation`'s first fields).
 MARGIN_KEYS = ("gm_db", "pm_deg", "gr_db", "w_gc")
 
+#: Starting sizes: table slots (a power of two, kept at most half full), pool rows, variants.
+_SLOTS, _ROWS, _VARIANTS = 4096, 1024, 40
+
 
 class Memo:
     """Memoised evaluations of one scenario's candidates (module docstring).
 
     ``simulated`` counts the closed-loop simulations run (variant x closed loop), the
-    benchmark's measure of the search's work.
+    benchmark's measure of the search's work; ``eigen_checked`` the closed loops whose
+    eigenvalues were found.
     """
 
     def __init__(self, scn: Scenario):
         self.scn = scn
         self.F = float(scn.ff[scn.loop])
         self.turn = scn.ff_in_loop
-        self._margins: dict[tuple, tuple[float, ...]] = {}
-        self._responses: dict[tuple, np.ndarray] = {}  # roll, pitch: per closed loop
-        self._quantity: dict[tuple, list[float]] = {}  # per closed loop and beta
-        self._loops: dict[tuple, np.ndarray] = {}  # closed-loop matrices of the simulated
-        self._stable: dict[tuple, bool] = {}
         self._variants: dict[Variant, int] = {}  # variant -> its number in the keys
         self._numbered: list[Variant] = []
-        self.simulated = 0
         #: samples of one design response (:meth:`Scenario.simulate`'s window and stride)
         self.n = scn.samples(DESIGN_WINDOW_S, DESIGN_STRIDE)
+        self._cx: list | None = None  # the scenario's arrays (memo_kernels), at the first variant
+        self._st: list | None = None  # the store's arrays
+
+    @property
+    def simulated(self) -> int:
+        return int(self._st[9][0]) if self._st else 0
+
+    @property
+    def eigen_checked(self) -> int:
+        return int(self._st[9][1]) if self._st else 0
+
+    # -- the arrays ---------------------------------------------------------------------------
 
     def _number(self, v: Variant) -> int:
-        """The variant's number in the keys (numbers hash faster than variants)."""
+        """The variant's number in the keys (its plant and responses handed over when new)."""
         vi = self._variants.get(v)
         if vi is None:
-            vi = self._variants[v] = len(self._numbered)
-            self._numbered.append(v)
+            self.register([v])
+            vi = self._variants[v]
         return vi
 
-    def _keys_many(self, requests, kp, ki, betas) -> list[list[tuple]]:
-        """The keys of each request's pairs ``(variant, ib, ic)``, one per pair: (variant
-        number, kp, ki[, beta]) (the gains listed once)."""
-        kp, ki, betas = kp.tolist(), ki.tolist(), np.asarray(betas, float).tolist()
-        out = []
-        for v, ib, ic in requests:
-            vi = self._number(v)
-            if self.turn:
-                pairs = zip(ib.tolist(), ic.tolist(), strict=True)
-                out.append([(vi, kp[c], ki[c], betas[b]) for b, c in pairs])
-            else:
-                out.append([(vi, kp[c], ki[c]) for c in ic.tolist()])
-        return out
+    def register(self, variants) -> None:
+        """Number the variants not numbered yet and hand their plants and broken-loop responses
+        to the compiled store in one go (the design's nominal model and corners)."""
+        new = [v for v in dict.fromkeys(variants) if v not in self._variants]
+        if not new:
+            return
+        scn = self.scn
+        omega = frequency_grid(scn.sample_time)
+        plants = [scn.plant(v) for v in new]
+        structs = [p.open_structure for p in plants]
+        N = max(s[0].shape[0] for s in structs)
+        if self._cx is None:
+            self._start(plants[0], structs[0][2], omega, N)
+        first = len(self._numbered)
+        V0, N0 = self._cx[0].shape[:2]
+        if first + len(new) > V0 or N > N0:
+            V = V0
+            while V < first + len(new):
+                V *= 2
+            self._grow_variants(V, max(N, N0))
+        R, Y = (np.array(a) for a in zip(*(scn.broken(v, omega) for v in new), strict=True))
+        D, E = error_responses(omega, R, Y, scn.sample_time)
+        cx = self._cx
+        for i, (v, p, (A0, B0, _)) in enumerate(zip(new, plants, structs, strict=True)):
+            vi = self._variants[v] = first + i
+            self._numbered.append(v)
+            n = A0.shape[0]
+            cx[0][vi, :n, :n], cx[1][vi, :n] = A0, B0
+            cx[2][vi] = (n, 1 + p.delay)
+            cx[3][vi], cx[4][vi], cx[5][vi] = R[i], D[i], E[i]
 
-    def _missing(self, keys: list[tuple], store: dict):
-        """The keys not yet in ``store``, without repeats, grouped by variant: ``[(variant,
-        keys, kp, ki, ff_loop), ...]`` with the gains as arrays (ff_loop None for roll and
-        pitch, else one per key)."""
-        groups: dict[int, dict[tuple, None]] = defaultdict(dict)
-        for k in keys:
-            if k not in store:
-                groups[k[0]][k] = None
-        if not groups:
-            return []
-        # the gains of every missing key in one array, then a slice per variant
-        g = np.array([k for ks in groups.values() for k in ks])
-        kp, ki = g[:, 1].copy(), g[:, 2].copy()
-        ff = g[:, 3] * self.F if self.turn else None
-        out, a = [], 0
-        for vi, ks in groups.items():
-            b = a + len(ks)
-            f = None if ff is None else ff[a:b]
-            out.append((self._numbered[vi], list(ks), kp[a:b], ki[a:b], f))
-            a = b
-        return out
+    def _start(self, p, Cy, omega, N: int) -> None:
+        scn = self.scn
+        j, m, W = scn.loop, p.n_inputs, omega.size
+        Ts, stride = scn.sample_time, DESIGN_STRIDE
+        rows = [p.rate_index[j], p.surface_index(j)] + ([3] if self.turn else [])
+        shift = max(1, int(round(scn.pulse / (Ts * stride)))) if self.turn else 0
+        fpar = [self.F, Ts, scn.slow_crossing, scn.command, scn.roll_command, scn.turn_gain]
+        fpar += [2.0 ** (Ts / SLOW_DOUBLING_S), 0.0]
+        self._cx = [
+            np.zeros((_VARIANTS, N, N)),
+            np.zeros((_VARIANTS, N, 2 * m)),
+            np.zeros((_VARIANTS, 2), np.int64),
+            np.zeros((_VARIANTS, W), complex),
+            np.zeros((_VARIANTS, W), complex),
+            np.zeros((_VARIANTS, W), complex),
+            np.ascontiguousarray(omega),
+            _mk.log_grid(np.ascontiguousarray(omega)),
+            np.array([scn.ff, scn.kp, scn.ki], float),
+            np.ascontiguousarray(scn._Rx(p)),
+            np.ascontiguousarray(Cy),
+            np.array(rows, np.int64),
+            np.arange(self.n) * Ts * stride,  # as Scenario._t
+            np.array(fpar, float),
+            np.array([j, p.n_states, m, self.n, stride, shift, int(self.turn), 0], np.int64),
+        ]
+        shape = (1, 3) if self.turn else (2, 2)  # (columns, rows) of one raw response
+        self._st = [
+            np.zeros((_SLOTS, 4)),
+            np.zeros(_SLOTS, bool),
+            np.zeros((_SLOTS, 4)),
+            np.zeros((_SLOTS, 4), np.int64),
+            np.zeros((_SLOTS, 4)),
+            np.zeros(_SLOTS, bool),
+            np.zeros((_SLOTS, 4)),
+            np.empty((_ROWS, self.n, *shape)),
+            np.empty((_ROWS, N, N)),
+            np.zeros(6, np.int64),
+        ]
+
+    def _grow_variants(self, V: int, N: int) -> None:
+        cx, st = self._cx, self._st
+        V0, N0 = cx[0].shape[:2]
+        A0s, B0s = np.zeros((V, N, N)), np.zeros((V, N, cx[1].shape[2]))
+        A0s[:V0, :N0, :N0], B0s[:V0, :N0] = cx[0], cx[1]
+        cx[0], cx[1] = A0s, B0s
+        for i in (2, 3, 4, 5):
+            cx[i] = np.concatenate([cx[i], np.zeros((V - V0, *cx[i].shape[1:]), cx[i].dtype)])
+        if N > N0:
+            loops = np.empty((st[8].shape[0], N, N))
+            used = int(st[9][3])
+            loops[:used, :N0, :N0] = st[8][:used]
+            st[8] = loops
+
+    def _reserve(self, k: int) -> None:
+        """Room for ``k`` more loops, quantities, responses and matrices."""
+        st = self._st
+        cnt = st[9]
+        for keys, used, per_slot, c in ((0, 1, (2, 3), 4), (4, 5, (6,), 5)):
+            cap = st[used].size
+            if 2 * (int(cnt[c]) + k) > cap:
+                new = 1 << int(2 * (int(cnt[c]) + k) - 1).bit_length()
+                st[keys], st[used], where = _mk.rehash(st[keys], st[used], new)
+                for i in per_slot:
+                    a = np.zeros((new, *st[i].shape[1:]), st[i].dtype)
+                    keep = where >= 0
+                    a[where[keep]] = st[i][keep]
+                    st[i] = a
+        for pool, c in ((7, 2), (8, 3)):
+            rows = st[pool].shape[0]
+            if int(cnt[c]) + k > rows:
+                a = np.empty((max(2 * rows, int(cnt[c]) + k), *st[pool].shape[1:]))
+                a[: int(cnt[c])] = st[pool][: int(cnt[c])]
+                st[pool] = a
+
+    def _columns(self, requests, kp, ki, betas):
+        """The key columns of the requests' pairs ``(variant, ib, ic)``: ``(vi, kp, ki, b,
+        beta)`` (``b`` = beta for yaw, else 0), arrays over every pair, and the pair counts."""
+        kp, ki = np.asarray(kp, float), np.asarray(ki, float)
+        betas = np.asarray(betas, float)
+        numbers = [self._number(v) for v, _, _ in requests]
+        sizes = [len(ic) for _, _, ic in requests]
+        ib = np.concatenate([np.asarray(r[1], np.int64) for r in requests])
+        ic = np.concatenate([np.asarray(r[2], np.int64) for r in requests])
+        vi = np.repeat(np.array(numbers, float), sizes)
+        beta = betas[ib]
+        b = beta if self.turn else np.zeros(ib.size)
+        self._reserve(ib.size)
+        return (vi, kp[ic], ki[ic], np.ascontiguousarray(b), beta), sizes
+
+    # -- the questions ------------------------------------------------------------------------
 
     def margins(self, v: Variant, kp, ki, betas, ib, ic) -> dict[str, np.ndarray]:
         """Loop margins (:meth:`Scenario.loop_margins`) of the pairs, arrays over the pairs."""
         return self.margins_many([(v, ib, ic)], kp, ki, betas)[0]
 
     def margins_many(self, requests, kp, ki, betas) -> list[dict[str, np.ndarray]]:
-        """:meth:`margins` of pairs ``(variant, ib, ic)`` of several requests, every missing
-        one in one compiled call."""
-        keys = self._keys_many(requests, kp, ki, betas)
-        return _split(self._margins_flat(keys), [len(ks) for ks in keys])
+        """:meth:`margins` of pairs ``(variant, ib, ic)`` of several requests."""
+        (vi, a, c, b, _), sizes = self._columns(requests, kp, ki, betas)
+        return _split(self._margins(vi, a, c, b), sizes)
 
-    def _margins_flat(self, keys: list[list[tuple]]) -> dict[str, np.ndarray]:
-        """The margins of every key of ``keys`` (per request), arrays over them all."""
-        flat = [k for ks in keys for k in ks]
-        groups = self._missing(flat, self._margins)
-        if groups:
-            mg = self.scn.loop_margins_many([(var, a, b, ff) for var, _, a, b, ff in groups])
-            vals = np.column_stack([mg[n] for n in MARGIN_KEYS]).tolist()
-            self._margins.update(zip([k for g in groups for k in g[1]], vals, strict=True))
-        vals = np.array([self._margins[k] for k in flat]).reshape(len(flat), 4)
-        return {n: vals[:, i] for i, n in enumerate(MARGIN_KEYS)}
+    def _margins(self, vi, a, c, b) -> dict[str, np.ndarray]:
+        mg = _mk.margin_rows(tuple(self._st), tuple(self._cx), vi, a, c, b)
+        return {n: mg[:, i] for i, n in enumerate(MARGIN_KEYS)}
 
     def quantities(
         self, requests: list[tuple[Variant, np.ndarray, np.ndarray]], kp, ki, betas
     ) -> list[dict[str, np.ndarray]]:
         """Step (roll, pitch) or turn-entry (yaw) quantities of pairs ``(variant, ib, ic)``
-        (:meth:`Scenario.step_quantities`; stability not applied), every missing response of
-        every request simulated in one stack (without the disturbance, which the search does
-        not use)."""
+        (:meth:`Scenario.step_quantities`; stability not applied), every missing response
+        simulated (without the disturbance, which the search does not use)."""
         if not requests:
             return []
-        keys = self._keys_many(requests, kp, ki, betas)
-        return _split(self._quantities_flat(keys, requests, betas), [len(ks) for ks in keys])
+        (vi, a, c, _, beta), sizes = self._columns(requests, kp, ki, betas)
+        return _split(self._quantities(vi, a, c, beta), sizes)
 
-    def _quantities_flat(self, keys, requests, betas) -> dict[str, np.ndarray]:
-        """:meth:`quantities` of every key of ``keys`` (per request), arrays over them all.
-
-        The quantities are kept per closed loop and feed-forward fraction (for yaw the key is
-        both); a roll or pitch response is kept for the fractions asked later."""
-        flat = [k for ks in keys for k in ks]
-        if self.turn:
-            qkeys = flat
-        else:
-            bl = np.asarray(betas, float).tolist()
-            ib = [b for r in requests for b in np.asarray(r[1]).tolist()]
-            qkeys = [(*k, bl[b]) for k, b in zip(flat, ib, strict=True)]
-        store = self._quantity
-        need = list(dict.fromkeys(qk for qk in qkeys if qk not in store))
-        if need:
-            rkeys = need if self.turn else [qk[:3] for qk in need]
-            groups = self._missing(rkeys, self._responses)
-            reqs = [(var, a, b, ff) for var, _, a, b, ff in groups]
-            ys, loops = self.scn.simulate_loops(reqs, disturbance=False)
-            fresh: dict[tuple, np.ndarray] = {}
-            for (_, ks, *_), y, A in zip(groups, ys, loops, strict=True):
-                self.simulated += len(ks)
-                fresh.update(zip(ks, y, strict=True))
-                self._loops.update(zip(ks, A, strict=True))
-            if not self.turn:  # a yaw key's quantities are all its response is needed for
-                self._responses.update(fresh)
-            got = self._responses if not fresh else {**self._responses, **fresh}
-            y = np.array([got[k] for k in rkeys]).reshape(len(rkeys), self.n, *self._shape)
-            if self.turn:
-                q = self.scn.turn_quantities(y)
-            else:
-                q = self.scn.step_quantities(y, np.array([qk[3] for qk in need]))
-            vals = np.column_stack([q[n] for n in QUANTITIES]).tolist()
-            store.update(zip(need, vals, strict=True))
-        vals = np.array([store[qk] for qk in qkeys], float).reshape(len(qkeys), 4)
-        return {n: vals[:, i] for i, n in enumerate(QUANTITIES)}
-
-    @property
-    def _shape(self) -> tuple[int, int]:
-        """(columns, rows) of one raw response (:meth:`Scenario._build`, no disturbance)."""
-        return (1, 3) if self.turn else (2, 2)
+    def _quantities(self, vi, a, c, beta) -> dict[str, np.ndarray]:
+        q = _mk.quantity_rows(tuple(self._st), tuple(self._cx), vi, a, c, beta)
+        return {n: q[:, i] for i, n in enumerate(QUANTITIES)}
 
     def stable(self, v: Variant, kp, ki, betas, ib, ic) -> np.ndarray:
         """Closed-loop stability (:meth:`Scenario.stable`) of the pairs, bool over the pairs
@@ -185,43 +240,30 @@ class Memo:
         return self.stable_many([(v, ib, ic)], kp, ki, betas)[0]
 
     def stable_many(self, requests, kp, ki, betas) -> list[np.ndarray]:
-        """:meth:`stable` of pairs ``(variant, ib, ic)`` of several requests, the simulated
-        ones' eigenvalues in one call per state size."""
-        keys = self._keys_many(requests, kp, ki, betas)
-        return _split(self._stable_flat(keys), [len(ks) for ks in keys])
-
-    def _stable_flat(self, keys: list[list[tuple]]) -> np.ndarray:
-        """:meth:`stable` of every key of ``keys`` (per request), bool over them all."""
-        flat = [k for ks in keys for k in ks]
-        new = [k for k in dict.fromkeys(flat) if k not in self._stable]
-        self._stable_from_loops([k for k in new if k in self._loops])
-        for var, ks, a, b, ff in self._missing(new, self._stable):
-            st = self.scn.stable(var, a, b, ff)
-            self._stable.update(zip(ks, st.tolist(), strict=True))
-        return np.array([self._stable[k] for k in flat], bool)
+        """:meth:`stable` of pairs ``(variant, ib, ic)`` of several requests."""
+        (vi, a, c, b, _), sizes = self._columns(requests, kp, ki, betas)
+        return _split(_mk.stable_rows(tuple(self._st), tuple(self._cx), vi, a, c, b), sizes)
 
     def evaluations_many(self, requests, kp, ki, betas, stability: bool = True):
         """The pairs ``(variant, ib, ic)`` of each request as one :class:`synth.scenario.
         Evaluation` of shape (1, K), as the robust checks read them (margins, stability, the
-        manoeuvre; the disturbance is not evaluated here: NaN), every request's responses
-        simulated in one stack and their eigenvalues found in one call per state size.
-        ``stability=False``: every pair taken as stable (no eigenvalues; a lower bound of the
-        shortfall, :func:`synth.law._least_bad`)."""
+        manoeuvre; the disturbance is not evaluated here: NaN).  ``stability=False``: every
+        pair taken as stable (no eigenvalues; a lower bound of the shortfall,
+        :func:`synth.law._least_bad`)."""
         if not requests:
             return []
-        keys = self._keys_many(requests, kp, ki, betas)
-        return _split(
-            self._evaluation_flat(keys, requests, betas, stability), [len(ks) for ks in keys]
-        )
+        cols, sizes = self._columns(requests, kp, ki, betas)
+        return _split(self._evaluation(cols, stability), sizes)
 
-    def _evaluation_flat(self, keys, requests, betas, stability: bool = True) -> Evaluation:
-        """:meth:`evaluations_many` of every key of ``keys`` as one (1, K) evaluation."""
-        q = self._quantities_flat(keys, requests, betas)
-        mg = self._margins_flat(keys)
+    def _evaluation(self, cols, stability: bool = True) -> Evaluation:
+        """:meth:`evaluations_many` of key columns ``cols`` as one (1, K) evaluation."""
+        vi, a, c, b, beta = cols
+        q = self._quantities(vi, a, c, beta)
+        mg = self._margins(vi, a, c, b)
         if stability:
-            st = self._stable_flat(keys)
+            st = _mk.stable_rows(tuple(self._st), tuple(self._cx), vi, a, c, b)
         else:
-            st = np.ones(q["iae"].size, bool)
+            st = np.ones(vi.size, bool)
         os_, peak = unstable_as_failed(st, q)
         nan = np.full((1, st.size), np.nan)
         margins = [mg[n][None] for n in MARGIN_KEYS]
@@ -236,20 +278,24 @@ class Memo:
     def evaluation_across(self, variants: list[Variant], kp: float, ki: float, beta: float):
         """One design on each of ``variants`` as one (1, len(variants)) evaluation, the variants
         side by side (:func:`split_across` gives :meth:`evaluations`' list of them)."""
-        i0 = np.zeros(1, int)
-        reqs = [(v, i0, i0) for v in variants]
-        g = (np.array([kp]), np.array([ki]), np.array([beta]))
-        return self._evaluation_flat(self._keys_many(reqs, *g), reqs, g[2])
+        self.register(variants)
+        vi = np.array([self._variants[v] for v in variants], float)
+        a, c, be = (np.full(vi.size, float(x)) for x in (kp, ki, beta))
+        self._reserve(vi.size)
+        return self._evaluation((vi, a, c, be if self.turn else np.zeros(vi.size), be))
 
-    def _stable_from_loops(self, keys: list[tuple]) -> None:
-        """Stability of simulated keys from their stored closed-loop matrices, one eigenvalue
-        call per state size (the corners' delays give different sizes)."""
-        by_size: dict[int, list[tuple]] = defaultdict(list)
-        for k in keys:
-            by_size[self._loops[k].shape[0]].append(k)
-        for ks in by_size.values():
-            st = stable_loops(np.array([self._loops[k] for k in ks]), self.scn.sample_time)
-            self._stable.update(zip(ks, st.tolist(), strict=True))
+    def search(self, nominal: Variant, active, kp, ki, betas, tg, chunk: int, stable_chunk: int):
+        """:func:`synth.law._search` run in the store (:func:`synth.memo_kernels.search`):
+        ``(beta index, candidate index)`` or None; ``tg`` the targets' array."""
+        kp, ki = np.ascontiguousarray(kp, float), np.ascontiguousarray(ki, float)
+        betas = np.ascontiguousarray(betas, float)
+        vn = self._number(nominal)
+        act = np.array([self._number(v) for v in active], np.int64)
+        self._reserve(kp.size * betas.size * (1 + act.size))
+        ib, ic = _mk.search(
+            tuple(self._st), tuple(self._cx), vn, act, kp, ki, betas, tg, chunk, stable_chunk
+        )
+        return None if ib < 0 else (int(ib), int(ic))
 
 
 _EVALUATION_FIELDS = tuple(f.name for f in dataclasses.fields(Evaluation))

@@ -15,6 +15,7 @@ The sample time is the ``[design]`` one at every corner.  Defaults: the issue's 
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from dataclasses import dataclass, fields, replace
@@ -97,9 +98,14 @@ class Uncertainty:
 
     def corners(self) -> list[Variant]:
         """Every corner of the box (duplicates removed when a range is a single value)."""
+        return list(self._corners)
+
+    @functools.cached_property
+    def _corners(self) -> tuple[Variant, ...]:
+        # made once per box: a synthesis asks for them per axis and per check
         names = [f.name for f in fields(self)]
         ends = [sorted(set(getattr(self, n))) for n in names]
-        return [Variant(**dict(zip(names, c, strict=True))) for c in itertools.product(*ends)]
+        return tuple(Variant(**dict(zip(names, c, strict=True))) for c in itertools.product(*ends))
 
     def to_json(self) -> dict[str, list[float]]:
         return {f.name: [float(v) for v in getattr(self, f.name)] for f in fields(self)}

@@ -130,4 +130,4 @@ def test_lazy_least_bad_picks_what_the_exhaustive_shortfall_picks(axis, targets)
     assert not d.met and d.misses
     # the staged bounds (corner margins, then the manoeuvre, then eigenvalues): eigenvalues
     # only for some of the simulated closed loops
-    assert len(memo._stable) < len(memo._loops)
+    assert 0 < memo.eigen_checked < memo.simulated
