@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import threading
 
 import numpy as np
 
@@ -44,7 +45,12 @@ __all__ = ["MARGIN_KEYS", "Memo", "split_across"]
 MARGIN_KEYS = ("gm_db", "pm_deg", "gr_db", "w_gc")
 
 #: Starting sizes: table slots (a power of two, kept at most half full), pool rows, variants.
-_SLOTS, _ROWS, _VARIANTS = 4096, 1024, 40
+#: A search reserves room for every pair it might simulate, so a design soon needs about this.
+_SLOTS, _ROWS, _VARIANTS = 8192, 4096, 40
+
+#: Stores of finished memos, per thread and layout, for the next memo to reuse: fresh arrays of
+#: this size cost more in page faults than the search saves (each design makes three memos).
+_spare = threading.local()
 
 
 class Memo:
@@ -141,18 +147,33 @@ class Memo:
             np.array([j, p.n_states, m, self.n, stride, shift, int(self.turn), 0], np.int64),
         ]
         shape = (1, 3) if self.turn else (2, 2)  # (columns, rows) of one raw response
+        self._layout = (self.n, shape, N)
+        spare = getattr(_spare, "stores", {}).pop(self._layout, None)
+        if spare is not None:
+            spare[1][:], spare[5][:], spare[9][:] = False, False, 0
+            self._st = spare
+            return
         self._st = [
-            np.zeros((_SLOTS, 4)),
+            np.empty((_SLOTS, 4)),
             np.zeros(_SLOTS, bool),
-            np.zeros((_SLOTS, 4)),
-            np.zeros((_SLOTS, 4), np.int64),
-            np.zeros((_SLOTS, 4)),
+            np.empty((_SLOTS, 4)),
+            np.empty((_SLOTS, 4), np.int64),
+            np.empty((_SLOTS, 4)),
             np.zeros(_SLOTS, bool),
-            np.zeros((_SLOTS, 4)),
+            np.empty((_SLOTS, 4)),
             np.empty((_ROWS, self.n, *shape)),
             np.empty((_ROWS, N, N)),
             np.zeros(6, np.int64),
         ]
+
+    def __del__(self) -> None:
+        # hand the store to the thread's next memo of this layout (its answers are copies)
+        st, layout = self._st, getattr(self, "_layout", None)
+        if st is not None and layout is not None and layout[2] == st[8].shape[1]:
+            stores = getattr(_spare, "stores", None)
+            if stores is None:
+                stores = _spare.stores = {}
+            stores[layout] = st
 
     def _grow_variants(self, V: int, N: int) -> None:
         cx, st = self._cx, self._st
