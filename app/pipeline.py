@@ -87,8 +87,12 @@ PROGRESS_MIN_STRIPS = 1500
 #: finishes its aerodynamics in tens of ms and says nothing).
 PROGRESS_AFTER_S = 1.0
 
-#: ``progress(stage, n_strips)``: the stages of :data:`aero.analysis.STAGES`, then "synthesis".
+#: ``progress(stage, n_strips)``: the stages of :data:`aero.analysis.STAGES`, then "synthesis";
+#: ``n_strips`` < 0: a notice to show whatever the size (the first run's kernel compilation).
 Progress = Callable[[str, int], None]
+
+#: What the synthesis says before it compiles its kernels (first run on a machine).
+COMPILING = "compiling the synthesis kernels for this machine (first run only, about a minute)"
 
 
 class StageReporter:
@@ -108,7 +112,10 @@ class StageReporter:
         self.t0 = time.perf_counter()
 
     def __call__(self, stage: str, n_strips: int) -> None:
-        if n_strips >= self.min_strips or time.perf_counter() - self.t0 >= self.after_s:
+        if n_strips < 0:  # a notice: always shown
+            self.shown.append(stage)
+            self.report(stage)
+        elif n_strips >= self.min_strips or time.perf_counter() - self.t0 >= self.after_s:
             self.shown.append(stage)
             self.report(f"{stage} ({n_strips} strips)")
 
@@ -190,6 +197,10 @@ def run_synth_stage(result: PipelineResult, *, progress: Progress | None = None)
     errors, warnings = list(result.errors), list(result.warnings)
     synth = None
     if progress is not None:
+        from synth.memo_kernels import compiled
+
+        if compiled() is False:
+            progress(COMPILING, -1)
         progress("synthesis", int(result.aero.strips.n))
     t0 = time.perf_counter()
     try:

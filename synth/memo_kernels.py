@@ -50,6 +50,7 @@ from synth.kernels import (
 )
 
 __all__ = [
+    "compiled",
     "eigvals_parts",
     "log_grid",
     "margin_rows",
@@ -95,6 +96,22 @@ def eigvals_parts(A: np.ndarray, wr: np.ndarray, wi: np.ndarray) -> int:
 def log_grid(omega):
     """``log(omega)`` as the margin kernel takes it."""
     return np.log(omega)
+
+
+def compiled() -> bool | None:
+    """Whether numba's disk cache holds this source's compiled search (False: the first
+    synthesis on this machine compiles it, about a minute; None: unknown).  Reads numba's
+    cache index (``FunctionCache``'s, not a public API: any failure is "unknown")."""
+    global _COMPILED
+    if not _COMPILED:  # once found, it stays (reading the index costs a file read)
+        try:
+            _COMPILED = bool(search._cache._cache_file._load_index())
+        except Exception:  # noqa: BLE001 - a hint for a progress message, never an error
+            return None
+    return _COMPILED
+
+
+_COMPILED = False
 
 
 # -- the hash tables ----------------------------------------------------------------------

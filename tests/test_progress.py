@@ -34,8 +34,27 @@ def test_stage_reporter_is_quiet_for_small_fast_runs():
 def test_pipeline_reports_every_stage_in_order():
     got: list[tuple[str, int]] = []
     res = run_pipeline(load_assembly(TWIN), progress=lambda s, n: got.append((s, n)))
-    assert res.ok and [s for s, _ in got] == [*STAGES, "synthesis"]
-    assert all(n == res.aero.strips.n for _, n in got)
+    stages = [(s, n) for s, n in got if n >= 0]  # without the first run's notice (below)
+    assert res.ok and [s for s, _ in stages] == [*STAGES, "synthesis"]
+    assert all(n == res.aero.strips.n for _, n in stages)
+
+
+def test_first_run_says_the_kernels_are_compiling(monkeypatch):
+    """Before a synthesis whose compiled search is not in numba's cache: a notice (n < 0),
+    which a reporter shows however small and fast the run."""
+    import synth.memo_kernels as mk
+
+    run_pipeline(load_assembly(TWIN))
+    assert mk.compiled() is True  # a synthesis has run: its kernels are in the cache
+    monkeypatch.setattr(mk, "compiled", lambda: False)
+    got: list[tuple[str, int]] = []
+    run_pipeline(load_assembly(TWIN), progress=lambda s, n: got.append((s, n)))
+    assert got[-2:] == [(pipeline.COMPILING, -1), ("synthesis", got[-1][1])]
+    said: list[str] = []
+    quiet = StageReporter(said.append, min_strips=10**6, after_s=60.0)
+    quiet(pipeline.COMPILING, -1)
+    quiet("synthesis", 500)
+    assert said == [pipeline.COMPILING]
 
 
 def test_cli_prints_stages_to_stderr_only_for_long_analyses(capsys, monkeypatch):
