@@ -21,6 +21,7 @@ import contextlib
 import io
 import logging
 import os
+import sys
 import threading
 import time
 import traceback
@@ -32,6 +33,7 @@ import viser
 
 from app.gate import GateError, TokenGate, is_loopback, require_aiohttp
 from app.panels import Panels, status_text
+from app.pipeline import COMPILING
 from app.recovery import Recovery, RecoveryStore
 from app.scene import SceneView, aircraft_meshes, world_to_body
 from app.session import Session, SessionState
@@ -140,7 +142,9 @@ class StripsynthApp:
             self._render_geometry(state)
         elif event == "progress":  # a long stage started (worker thread): the status only
             with self._ui:
-                self.panels.status.content = status_text(self.session.state())
+                self.panels.status.content = status_text(state)
+            if state.stage == COMPILING:  # the first run's minute: say it where it was started
+                print(f"stripsynth: {COMPILING} ...", file=sys.stderr, flush=True)
         else:  # edit / selection / file: quick feedback before the analysis arrives
             with self._ui, self.server.atomic():
                 self.scene.set_selection(state.selection)

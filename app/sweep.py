@@ -50,7 +50,7 @@ MODES = ("short period", "phugoid", "roll", "spiral", "dutch roll")
 #: 1.6-3.8 ms measured on a loaded 2-core machine (``benchmarks/bench_sweep.py``,
 #: ``docs/sweep.md``).  Batches keep its share of the wall time below MAX_OVERHEAD.
 TASK_OVERHEAD_S = {"dask": 2e-3, "local": 5e-4}  # the local pool's: bench_sweep.py
-CONFIG_COST_S = 0.12  # s, one pipeline run of a 5-segment aircraft (bench_sweep.py)
+CONFIG_COST_S = 0.08  # s, one pipeline run of a 5-segment aircraft (bench_sweep.py)
 CHECK_COST_S = 5e-3  # s, validating one configuration (bench_sweep.py, "expand")
 MAX_OVERHEAD = 0.05
 TABLE_REFRESH_S = 30.0  # rebuild results.csv / .parquet at most this often during a run

@@ -166,14 +166,20 @@ def test_a_crashing_synthesis_is_a_message_not_updating_forever(monkeypatch, tmp
         app.stop()
 
 
-def test_gui_status_shows_the_long_stages(monkeypatch, tmp_path):
+def _app_with_status(tmp_path):
+    """A running app, and the status line's text at each "progress" event (a list it fills)."""
     from app.server import create_app
 
-    monkeypatch.setattr(pipeline, "PROGRESS_MIN_STRIPS", 1)  # every analysis counts as long
     app = create_app(TWIN, recovery=RecoveryStore(tmp_path))
     shown: list[str] = []
     app.session.subscribe(lambda e, st: shown.append(app.panels.status.content) if e == "progress"
                           else None)  # fmt: skip
+    return app, shown
+
+
+def test_gui_status_shows_the_long_stages(monkeypatch, tmp_path):
+    monkeypatch.setattr(pipeline, "PROGRESS_MIN_STRIPS", 1)  # every analysis counts as long
+    app, shown = _app_with_status(tmp_path)
     try:
         assert app.wait_idle(120)
         shown.clear()
@@ -184,5 +190,23 @@ def test_gui_status_shows_the_long_stages(monkeypatch, tmp_path):
             assert any(f"computing… ({stage} ({n} strips))" in s for s in shown), stage
         assert any(f"gains updating… (synthesis ({n} strips))" in s for s in shown)
         assert "strips))" not in app.panels.status.content  # done: no stage left on show
+    finally:
+        app.stop()
+
+
+def test_first_run_compile_notice_reaches_status_and_terminal(monkeypatch, tmp_path, capsys):
+    """The configurator's first synthesis on a machine: the notice in the status line and on
+    the terminal that started it (a minute without either would look like a hang)."""
+    import synth.memo_kernels as mk
+
+    app, shown = _app_with_status(tmp_path)
+    try:
+        assert app.wait_idle(120)
+        capsys.readouterr()
+        monkeypatch.setattr(mk, "compiled", lambda: False)
+        app.session.set_field("right1", "span", 0.63)
+        assert app.wait_idle(120)
+        assert any(pipeline.COMPILING in s for s in shown)
+        assert f"stripsynth: {pipeline.COMPILING}" in capsys.readouterr().err
     finally:
         app.stop()
