@@ -14,6 +14,15 @@ from typing import Any
 import numpy as np
 
 
+def cross3(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors, bitwise (the same products and differences), without its
+    per-call array handling: building and checking an aircraft runs it thousands of times per
+    edit (``tests/test_layout.py`` checks it equal)."""
+    u0, u1, u2 = u.tolist()
+    v0, v1, v2 = v.tolist()
+    return np.array([u1 * v2 - u2 * v1, u2 * v0 - u0 * v2, u0 * v1 - u1 * v0])
+
+
 @dataclass(frozen=True)
 class ControlSurface:
     """A trailing-edge control surface on a panel (or an all-flying one, ``chord_fraction == 1``).
@@ -74,14 +83,14 @@ class Panel:
         c0 = np.array([-1.0, 0.0, 0.0])
         c0 = c0 - np.dot(c0, s) * s
         c0 /= np.linalg.norm(c0)
-        n0 = np.cross(c0, s)
+        n0 = cross3(c0, s)
         th = np.radians(self.incidence_deg)
         return _frozen(np.cos(th) * c0 - np.sin(th) * n0)
 
     @cached_property
     def normal(self) -> np.ndarray:
         """Unit ``chord_vec x span_vec``: the lifting side (-z on a wing, -y on a fin)."""
-        n = np.cross(self.chord_vec, self.span_vec)
+        n = cross3(self.chord_vec, self.span_vec)
         return _frozen(n / np.linalg.norm(n))
 
     @property

@@ -494,6 +494,7 @@ def _validate_modules(asm: Assembly) -> None:
             "no modules: the first [[module]] (the root) must be a wing_segment", None, "module"
         )
     seen: set[str] = set()
+    base_dir = asm.base_dir  # resolved once (a file-system call), not per module
     for m in asm.modules:
         if not isinstance(m.id, str) or not ID_RE.match(m.id):
             raise _err(
@@ -506,7 +507,7 @@ def _validate_modules(asm: Assembly) -> None:
         seen.add(m.id)
         try:
             module_type(m.type)
-            check_params(m.type, m.params, asm.base_dir)
+            check_params(m.type, m.params, base_dir)
         except AssemblyError as e:
             raise _err(e.message, m.id, e.field) from None
     root = asm.modules[0]

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from geometry.aircraft import Aircraft, Body, ControlSurface, Panel, Reference
+from geometry.aircraft import Aircraft, Body, ControlSurface, Panel, Reference, cross3
 from geometry.cache import LockedCache
 from geometry.catalog import resolve_params
 from geometry.errors import AssemblyError
@@ -344,7 +344,7 @@ def _quads(panels) -> list[np.ndarray]:
 def _seg_tri(p0, p1, tri) -> bool:
     """Does segment p0-p1 meet triangle ``tri`` (3,3)?  Coplanar cases handled in 2D."""
     a, b, c = tri
-    n = np.cross(b - a, c - a)
+    n = cross3(b - a, c - a)
     nn = np.linalg.norm(n)
     if nn < 1e-15:
         return False
@@ -352,7 +352,7 @@ def _seg_tri(p0, p1, tri) -> bool:
     d0, d1 = float(np.dot(p0 - a, n)), float(np.dot(p1 - a, n))
     if abs(d0) < _EPS and abs(d1) < _EPS:
         u = (b - a) / np.linalg.norm(b - a)
-        v = np.cross(n, u)
+        v = cross3(n, u)
 
         def to2(x):
             return np.array([np.dot(x - a, u), np.dot(x - a, v)])
@@ -367,7 +367,7 @@ def _seg_tri(p0, p1, tri) -> bool:
 
 def _in_tri_3d(x, a, b, c, n) -> bool:
     for p, q in ((a, b), (b, c), (c, a)):
-        if np.dot(np.cross(q - p, x - p), n) < -1e-12:
+        if np.dot(cross3(q - p, x - p), n) < -1e-12:
             return False
     return True
 

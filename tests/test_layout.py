@@ -172,3 +172,19 @@ def test_build_is_cached():
     b = add_module(a, "wing_segment", "right2.right")
     assert build_aircraft(b) is not build_aircraft(a)
     assert len(build_aircraft(b).panels) == len(build_aircraft(a).panels) + 1
+
+
+def test_cross3_is_numpys_cross_bitwise():
+    """geometry.aircraft.cross3 replaces np.cross on the build and intersection paths: the same
+    products and differences, so the same bits (any magnitude, signed zeros included)."""
+    import numpy as np
+
+    from geometry.aircraft import cross3
+
+    rng = np.random.default_rng(5)
+    for _ in range(5000):
+        u = rng.standard_normal(3) * 10.0 ** rng.integers(-6, 6)
+        v = rng.standard_normal(3) * 10.0 ** rng.integers(-6, 6)
+        v[rng.integers(0, 3)] = 0.0
+        assert np.array_equal(cross3(u, v), np.cross(u, v))
+        assert np.array_equal(np.signbit(cross3(u, v)), np.signbit(np.cross(u, v)))
