@@ -95,8 +95,14 @@ def close_loops(A0, B0, which, ff, kp, ki, Rx, Cy, ns: int, L: int, Ts: float):
     A = np.empty((nc, N, N))
     B = np.empty((nc, N, B0.shape[2]))
     for c in range(nc):
-        A[c] = A0[which[c]]
-        B[c] = B0[which[c]]
+        # copied by loops: a slice assignment compiles numba's shape-error formatting
+        # (seconds of a machine's first run)
+        w = which[c]
+        for i in range(N):
+            for k in range(N):
+                A[c, i, k] = A0[w, i, k]
+            for k in range(B0.shape[2]):
+                B[c, i, k] = B0[w, i, k]
         for j in range(m):
             d0, integ = ns + j * L, ns + m * L + j
             # c_j = FF r + kp (r - y) + ki I,  r = Rx x + w
@@ -129,8 +135,12 @@ def strided_propagate(A: np.ndarray, B: np.ndarray, rows: np.ndarray, n: int, st
         for _ in range(stride):
             S += P
             P = P @ np.ascontiguousarray(A[c])
-        As[c] = P
-        SB[c] = S @ np.ascontiguousarray(B[c])
+        SBc = S @ np.ascontiguousarray(B[c])
+        for i in range(N):  # copied by loops, not slice assignments (see close_loops)
+            for k in range(N):
+                As[c, i, k] = P[i, k]
+            for k in range(q):
+                SB[c, i, k] = SBc[i, k]
     return propagate(As, SB, rows, n)
 
 
@@ -346,7 +356,10 @@ def hessenberg_responses_stack(A: np.ndarray, g: np.ndarray, C: np.ndarray, z: n
         H, Q = hessenberg(np.ascontiguousarray(A[v]))
         b = (Q.T @ np.ascontiguousarray(g[v])).astype(np.complex128)
         CQ = (C @ Q).astype(np.complex128)
-        out[v] = hessenberg_responses(H.astype(np.complex128), b, CQ, z)
+        r = hessenberg_responses(H.astype(np.complex128), b, CQ, z)
+        for f in range(z.size):  # copied by a loop, not a slice assignment (see close_loops)
+            for c in range(C.shape[0]):
+                out[v, f, c] = r[f, c]
     return out
 
 

@@ -145,10 +145,12 @@ def rehash(keys, used, cap: int):
     kbits = kb.view(np.uint64)
     for s in range(used.size):
         if used[s]:
-            kb[:] = keys[s]
+            for i in range(4):
+                kb[i] = keys[s, i]
             t = -1 - _find(nk, nu, kb, kbits)
             nu[t] = True
-            nk[t] = kb
+            for i in range(4):
+                nk[t, i] = kb[i]
             where[s] = t
     return nk, nu, where
 
@@ -161,7 +163,8 @@ def _loop_slot(st, kb, kbits) -> int:
     if s < 0:
         s = -1 - s
         lu[s] = True
-        lk[s] = kb
+        for i in range(4):
+            lk[s, i] = kb[i]
         lf[s, 0] = 0
         lf[s, 1] = -1
         lf[s, 2] = -1
@@ -203,7 +206,8 @@ def margin_rows(st, cx, vi, kp, ki, b) -> np.ndarray:
             _row_margins(omega, lw, loop, w_min, mag, m5)
             lm[s, 0], lm[s, 1], lm[s, 2], lm[s, 3] = m5[0], m5[1], m5[4], m5[3]
             lf[s, 0] = 1
-        out[r] = lm[s]
+        for i in range(4):
+            out[r, i] = lm[s, i]
     return out
 
 
@@ -245,7 +249,9 @@ def _simulate(st, cx, v: int, slots, kp, ki, b) -> None:
     A, B = _closed(cx, v, kp, ki, b)
     if turn:  # the roll-rate command's column
         Bu = np.empty((k, N, 1))
-        Bu[:, :, 0] = B[:, :, 0]
+        for c in range(k):
+            for i in range(N):
+                Bu[c, i, 0] = B[c, i, 0]
     else:  # the FF part and the feedback part of the step
         Bu = np.zeros((k, N, 2))
         d0, integ = ns + j * L, ns + m * L + j
@@ -256,10 +262,12 @@ def _simulate(st, cx, v: int, slots, kp, ki, b) -> None:
     y = strided_propagate(A, Bu, cx[11], n, stride)
     for c in range(k):
         s = slots[c]
-        resp[cnt[2]] = y[c]
+        _copy3(y[c], resp[cnt[2]])
         lf[s, 2] = cnt[2]
         cnt[2] += 1
-        loops[cnt[3], :N, :N] = A[c]
+        for i in range(N):
+            for j in range(N):
+                loops[cnt[3], i, j] = A[c, i, j]
         lf[s, 3] = cnt[3]
         cnt[3] += 1
     cnt[0] += k
@@ -286,7 +294,8 @@ def quantity_rows(st, cx, vi, kp, ki, beta) -> np.ndarray:
         if s < 0:
             s = -1 - s
             qu[s] = True
-            qk[s] = kb
+            for i in range(4):
+                qk[s, i] = kb[i]
             cnt[5] += 1
             need[nneed] = s
             kb[3] = beta[r] if turn else 0.0
@@ -322,7 +331,7 @@ def quantity_rows(st, cx, vi, kp, ki, beta) -> np.ndarray:
             _simulate(st, cx, v, sl, g[0].copy(), g[1].copy(), g[2].copy())
         y = np.empty((nneed, *resp.shape[1:]))
         for i in range(nneed):
-            y[i] = resp[lf[nslot[i], 2]]
+            _copy3(resp[lf[nslot[i], 2]], y[i])
         if turn:
             q = turn_quantity_rows(y, cx[13][4], cx[14][5], cx[13][5], cx[12])
         else:
@@ -331,10 +340,12 @@ def quantity_rows(st, cx, vi, kp, ki, beta) -> np.ndarray:
                 bF[i] = qk[need[i], 3] * F
             q = step_quantity_rows(y, np.arange(nneed), bF, cmd, cx[12])
         for i in range(nneed):
-            qv[need[i]] = q[i]
+            for a in range(4):
+                qv[need[i], a] = q[i, a]
     out = np.empty((K, 4))
     for r in range(K):
-        out[r] = qv[qs[r]]
+        for a in range(4):
+            out[r, a] = qv[qs[r], a]
     return out
 
 
@@ -378,6 +389,50 @@ def stable_rows(st, cx, vi, kp, ki, b) -> np.ndarray:
             cnt[1] += 1
         out[r] = lf[s, 1] == 1
     return out
+
+
+@numba.njit(**_JIT)
+def _copy3(src, dst) -> None:
+    """``dst[...] = src`` of two (n, q, r) arrays, as a loop (a slice assignment compiles
+    numba's shape-checking machinery, seconds of a first run)."""
+    for i in range(src.shape[0]):
+        for j in range(src.shape[1]):
+            for k in range(src.shape[2]):
+                dst[i, j, k] = src[i, j, k]
+
+
+@numba.njit(**_JIT)
+def _stable_order(x) -> np.ndarray:
+    """The stable ascending order of ``x`` (finite), as ``np.argsort(x, kind="stable")``: a
+    bottom-up merge sort of the indices, ties kept in index order (numba's own mergesort costs
+    seconds to compile)."""
+    n = x.size
+    a = np.arange(n)
+    b = np.empty(n, np.int64)
+    width = 1
+    while width < n:
+        for lo in range(0, n, 2 * width):
+            mid, hi = min(lo + width, n), min(lo + 2 * width, n)
+            i, j, k = lo, mid, lo
+            while i < mid and j < hi:
+                if x[a[j]] < x[a[i]]:  # strictly smaller only: ties keep the left one first
+                    b[k] = a[j]
+                    j += 1
+                else:
+                    b[k] = a[i]
+                    i += 1
+                k += 1
+            while i < mid:
+                b[k] = a[i]
+                i += 1
+                k += 1
+            while j < hi:
+                b[k] = a[j]
+                j += 1
+                k += 1
+        a, b = b, a
+        width *= 2
+    return a
 
 
 # -- the search (synth.law._search) ---------------------------------------------------------
@@ -438,11 +493,11 @@ def _stable_all(st, cx, variants, kp, ki, betas, ib, ic) -> np.ndarray:
 @numba.njit(**_JIT)
 def _rank(j, ki, ic, flat) -> np.ndarray:
     """``j`` in the pick's order: larger ki first, then grid order."""
-    o = j[np.argsort(flat[j], kind="mergesort")]
+    o = j[_stable_order(flat[j].astype(np.float64))]
     neg = np.empty(o.size)
     for r in range(o.size):
         neg[r] = -ki[ic[o[r]]]
-    return o[np.argsort(neg, kind="mergesort")]
+    return o[_stable_order(neg)]
 
 
 @numba.njit(**_JIT)
@@ -473,12 +528,13 @@ def search(st, cx, nominal: int, act, kp, ki, betas, tg, chunk: int, stable_chun
     for r in range(ib.size):
         keep[r] = (q[r, 0] <= tg[2]) & (q[r, 1] <= tg[7]) & np.isfinite(q[r, 3])
     ib, ic, iae = ib[keep], ic[keep], q[:, 3][keep]
-    order = np.argsort(iae, kind="mergesort")
+    order = _stable_order(iae)
     ib, ic, iae = ib[order], ic[order], iae[order]  # in IAE order from here
     n = iae.size
     variants = np.empty(1 + act.size, np.int64)
     variants[0] = nominal
-    variants[1:] = act
+    for i in range(act.size):
+        variants[1 + i] = act[i]
     first = np.empty(0, np.int64)
     checked = np.zeros(n, np.bool_)
     end = 0

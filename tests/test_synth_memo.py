@@ -135,3 +135,12 @@ def test_store_grows_without_losing_answers():
     b = law._search(small, spec.nominal, corners[:4], kp, ki, law.BETA_GRID, targets)
     assert a is not None and a == b
     assert small._st[1].size > 8 and small._st[8].shape[0] > 1
+
+
+def test_stable_order_is_numpys_stable_argsort():
+    rng = np.random.default_rng(2)
+    for n in (0, 1, 2, 3, 7, 16, 17, 100, 631):
+        x = rng.integers(0, max(n // 3, 1), n).astype(float)  # many ties
+        assert np.array_equal(mk._stable_order(x), np.argsort(x, kind="stable"))
+        y = rng.standard_normal(n)
+        assert np.array_equal(mk._stable_order(y), np.argsort(y, kind="stable"))
