@@ -95,6 +95,30 @@ Progress = Callable[[str, int], None]
 COMPILING = "compiling the synthesis kernels for this machine (first run only, about a minute)"
 
 
+def kernels_compiled() -> bool | None:
+    """Whether numba's cache beside ``synth/`` holds the compiled search, read from the file
+    system alone (for a process that does not import numba: the sweep's client).  None when
+    numba keeps its cache elsewhere (``NUMBA_CACHE_DIR``, a read-only tree) or for another
+    reason cannot be told; a cache of older sources counts as compiled (the worker that finds
+    it stale recompiles without notice).  In-process: :func:`synth.memo_kernels.compiled`."""
+    import importlib.util
+    import os
+    import sys
+    from pathlib import Path
+
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return None
+    spec = importlib.util.find_spec("synth")
+    if spec is None or not spec.submodule_search_locations:
+        return None
+    pkg = Path(list(spec.submodule_search_locations)[0])
+    cache = pkg / "__pycache__"
+    if not os.access(cache if cache.exists() else pkg, os.W_OK):
+        return None
+    v = sys.version_info
+    return any(cache.glob(f"memo_kernels.search-*.py{v.major}{v.minor}.nbi"))
+
+
 class StageReporter:
     """A ``progress`` callback that passes ``"<stage> (<N> strips)"`` on to ``report`` only for
     long work: :data:`PROGRESS_MIN_STRIPS` strips or more, or :data:`PROGRESS_AFTER_S` after it

@@ -840,6 +840,11 @@ def run_sweep(
             f"{kit.name}: {len(configs)} configurations, {skipped} done already, "
             f"{len(todo)} to run on the {engine.name} ({n_workers} workers)"
         )
+        if todo and shared_fs:
+            from app.pipeline import COMPILING, kernels_compiled
+
+            if kernels_compiled() is False:  # a minute without results would look like a hang
+                log(f"{COMPILING}: each worker compiles them before its first result")
         t0 = time.perf_counter()
         timings = _run(configs, todo, engine, out, rows, cols, progress) if todo else []
         stages["run"] = time.perf_counter() - t0

@@ -559,3 +559,35 @@ def test_a_dead_worker_is_one_line_exit_1_and_the_rows_stay(tmp_path):
     rerun = subprocess.run(cmd, env=ENV, capture_output=True, text=True, check=False)
     assert rerun.returncode == 0 and f"{kept} done already" in rerun.stderr
     assert len(read_csv(out / "results.csv")) == 6
+
+
+def test_a_first_run_says_the_workers_compile(swept, monkeypatch, tmp_path):
+    """On a machine's first run the local workers compile the kernels (about a minute) before
+    any result: the sweep says so, found without numba in the client (app.pipeline)."""
+    import importlib.machinery
+    import importlib.util
+    import shutil
+
+    import app.pipeline as pipeline
+
+    assert pipeline.kernels_compiled() is True  # the fixture's workers compiled (or loaded) them
+    real_find_spec = importlib.util.find_spec
+    fake = importlib.machinery.ModuleSpec("synth", None, is_package=True)
+    fake.submodule_search_locations = [str(tmp_path)]  # a tree whose cache is empty
+    monkeypatch.setattr(importlib.util, "find_spec", lambda n: fake if n == "synth" else None)
+    assert pipeline.kernels_compiled() is False
+    monkeypatch.setattr(importlib.util, "find_spec", real_find_spec)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert pipeline.kernels_compiled() is None  # numba's cache elsewhere: cannot tell
+    monkeypatch.delenv("NUMBA_CACHE_DIR")
+
+    kit, tmp, _, _ = swept
+    out = tmp_path / "again"
+    shutil.copytree(tmp / "local", out)
+    row = out / "rows" / f"{kit.configurations()[0].id}.json"
+    for compiled in (False, True):
+        row.unlink()  # one configuration to run again
+        said: list[str] = []
+        monkeypatch.setattr(pipeline, "kernels_compiled", lambda c=compiled: c)
+        run_sweep(kit, out, workers=1, progress=False, log=said.append)
+        assert any(pipeline.COMPILING in m for m in said) == (not compiled), said
