@@ -168,12 +168,15 @@ class Memo:
 
     def __del__(self) -> None:
         # hand the store to the thread's next memo of this layout (its answers are copies)
-        st, layout = self._st, getattr(self, "_layout", None)
-        if st is not None and layout is not None and layout[2] == st[8].shape[1]:
-            stores = getattr(_spare, "stores", None)
-            if stores is None:
-                stores = _spare.stores = {}
-            stores[layout] = st
+        try:
+            st, layout = self._st, getattr(self, "_layout", None)
+            if st is not None and layout is not None and layout[2] == st[8].shape[1]:
+                stores = getattr(_spare, "stores", None)
+                if stores is None:
+                    stores = _spare.stores = {}
+                stores[layout] = st
+        except Exception:  # noqa: BLE001 - at interpreter exit the module may be half gone
+            pass
 
     def _grow_variants(self, V: int, N: int) -> None:
         cx, st = self._cx, self._st
