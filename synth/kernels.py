@@ -20,6 +20,7 @@ __all__ = [
     "strided_propagate",
     "error_responses",
     "pi_margin_rows",
+    "pi_row_margins",
     "hessenberg",
     "hessenberg_responses",
     "hessenberg_responses_stack",
@@ -237,12 +238,21 @@ def pi_margin_rows(omega, R, Y, which, ff, kp, ki, sample_time, w_min) -> np.nda
     D, E = error_responses(omega, R, Y, sample_time)
     loop = np.empty(W, dtype=np.complex128)
     for r in range(K):
-        kt = ki[r] * sample_time
         v = which[r]
-        for i in range(W):
-            loop[i] = -(ff[r] * R[v, i] + kp[r] * D[v, i] + kt * E[v, i])
-        _row_margins(omega, lw, loop, w_min, mag, out[r])
+        pi_row_margins(omega, lw, R[v], D[v], E[v], ff[r], kp[r], ki[r], sample_time, w_min,
+                       loop, mag, out[r])  # fmt: skip
     return out
+
+
+@numba.njit(**_JIT)
+def pi_row_margins(omega, lw, R, D, E, ff, kp, ki, sample_time, w_min, loop, mag, out) -> None:
+    """The margins (5,) into ``out`` (:func:`_row_margins`) of one candidate's loop transfer
+    ``L = -(ff R + kp D + ki Ts E)`` from one variant's responses ``R``, ``D = R - Y`` and
+    ``E = D / (z - 1)`` (W,) (:func:`error_responses`); ``loop``, ``mag`` work arrays (W,)."""
+    kt = ki * sample_time
+    for i in range(omega.size):
+        loop[i] = -(ff * R[i] + kp * D[i] + kt * E[i])
+    _row_margins(omega, lw, loop, w_min, mag, out)
 
 
 @numba.njit(**_JIT)

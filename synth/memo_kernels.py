@@ -42,8 +42,8 @@ from numba import types
 
 from synth.kernels import (
     _JIT,
-    _row_margins,
     close_loops,
+    pi_row_margins,
     step_quantity_rows,
     strided_propagate,
     turn_quantity_rows,
@@ -135,6 +135,19 @@ def _find(keys, used, kb, kbits) -> int:
 
 
 @numba.njit(**_JIT)
+def _slot(keys, used, kb, kbits) -> tuple[int, bool]:
+    """``(slot, new)``: the slot of key ``kb``, taken for it if the key is new."""
+    s = _find(keys, used, kb, kbits)
+    if s >= 0:
+        return s, False
+    s = -1 - s
+    used[s] = True
+    for i in range(4):
+        keys[s, i] = kb[i]
+    return s, True
+
+
+@numba.njit(**_JIT)
 def rehash(keys, used, cap: int):
     """The table ``keys, used`` moved into ``cap`` slots: ``(keys, used, where)``, ``where``
     the new slot of each old one (-1: unused)."""
@@ -147,24 +160,16 @@ def rehash(keys, used, cap: int):
         if used[s]:
             for i in range(4):
                 kb[i] = keys[s, i]
-            t = -1 - _find(nk, nu, kb, kbits)
-            nu[t] = True
-            for i in range(4):
-                nk[t, i] = kb[i]
-            where[s] = t
+            where[s] = _slot(nk, nu, kb, kbits)[0]
     return nk, nu, where
 
 
 @numba.njit(**_JIT)
 def _loop_slot(st, kb, kbits) -> int:
     """The loop table's slot of key ``kb``, made (nothing known) if new."""
-    lk, lu, lf, cnt = st[0], st[1], st[3], st[9]
-    s = _find(lk, lu, kb, kbits)
-    if s < 0:
-        s = -1 - s
-        lu[s] = True
-        for i in range(4):
-            lk[s, i] = kb[i]
+    lf, cnt = st[3], st[9]
+    s, new = _slot(st[0], st[1], kb, kbits)
+    if new:
         lf[s, 0] = 0
         lf[s, 1] = -1
         lf[s, 2] = -1
@@ -199,11 +204,8 @@ def margin_rows(st, cx, vi, kp, ki, b) -> np.ndarray:
         if lf[s, 0] == 0:
             v = int(vi[r])
             ff = b[r] * F if turn else F
-            R, D, E = cx[3][v], cx[4][v], cx[5][v]
-            kt = ki[r] * Ts
-            for i in range(W):
-                loop[i] = -(ff * R[i] + kp[r] * D[i] + kt * E[i])
-            _row_margins(omega, lw, loop, w_min, mag, m5)
+            pi_row_margins(omega, lw, cx[3][v], cx[4][v], cx[5][v], ff, kp[r], ki[r], Ts,
+                           w_min, loop, mag, m5)  # fmt: skip
             lm[s, 0], lm[s, 1], lm[s, 2], lm[s, 3] = m5[0], m5[1], m5[4], m5[3]
             lf[s, 0] = 1
         for i in range(4):
@@ -290,12 +292,8 @@ def quantity_rows(st, cx, vi, kp, ki, beta) -> np.ndarray:
     kbits = kb.view(np.uint64)
     for r in range(K):
         kb[0], kb[1], kb[2], kb[3] = vi[r], kp[r], ki[r], beta[r]
-        s = _find(qk, qu, kb, kbits)
-        if s < 0:
-            s = -1 - s
-            qu[s] = True
-            for i in range(4):
-                qk[s, i] = kb[i]
+        s, new = _slot(qk, qu, kb, kbits)
+        if new:
             cnt[5] += 1
             need[nneed] = s
             kb[3] = beta[r] if turn else 0.0
