@@ -293,12 +293,11 @@ def broken_loop_responses(
 
 
 def margins(
-    omega: np.ndarray, R, Y, ff, kp, ki, sample_time: float, w_min: float = 0.0, which=None
+    omega: np.ndarray, R, Y, ff, kp, ki, sample_time: float, w_min: float = 0.0
 ) -> dict[str, np.ndarray]:
     """Gain and phase margins of the PI + FF loop of each candidate ``(ff, kp, ki)`` (K,),
     broken at its controller output: ``L = -(FF R + (kp + ki Ts/(z-1)) (R - Y))`` from the
-    responses ``R, Y`` of :func:`broken_loop_response` on ``omega`` [rad/s]: (W,), or (V, W)
-    (one row per variant) with ``which`` (K,) the row of each candidate.
+    responses ``R, Y`` (W,) of :func:`broken_loop_response` on ``omega`` [rad/s].
 
     Log-linear interpolation between grid points, crossings below ``w_min`` [rad/s] ignored
     (they belong to the outer loops: the phugoid, the spiral).  Phase margin: at the gain
@@ -315,8 +314,7 @@ def margins(
         return np.ascontiguousarray(np.broadcast_to(np.asarray(a, float), shape))
 
     R2, Y2 = (np.atleast_2d(np.asarray(a, complex)) for a in (R, Y))
-    which = np.zeros(shape, np.int64) if which is None else np.broadcast_to(which, shape)
-    rows = np.ascontiguousarray(which, np.int64)
+    rows = np.zeros(shape, np.int64)  # every candidate on the one response
     m = pi_margin_rows(
         np.asarray(omega, float),
         np.ascontiguousarray(R2),

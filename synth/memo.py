@@ -259,8 +259,8 @@ class Memo:
         return {n: q[:, i] for i, n in enumerate(QUANTITIES)}
 
     def stable(self, v: Variant, kp, ki, betas, ib, ic) -> np.ndarray:
-        """Closed-loop stability (:meth:`Scenario.stable`) of the pairs, bool over the pairs
-        (from the simulated loops' matrices where the pair was simulated)."""
+        """Closed-loop stability (:func:`synth.scenario.rate_loop_stable`) of the pairs, bool
+        over the pairs (from the simulated loops' matrices where the pair was simulated)."""
         return self.stable_many([(v, ib, ic)], kp, ki, betas)[0]
 
     def stable_many(self, requests, kp, ki, betas) -> list[np.ndarray]:

@@ -190,20 +190,6 @@ class Scenario:
             self._broken[key] = RY
         return RY
 
-    def _broken_stack(self, variants: tuple, omega) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`broken` of several variants stacked (V, len(omega)), kept per variant tuple:
-        the search asks for the same few sets (the active corners, all corners) again and
-        again."""
-        key = (variants, omega.size, float(omega[0]), float(omega[-1]))
-        RY = self._stacks.get(key)
-        if RY is None:
-            pairs = [self.broken(v, omega) for v in variants]
-            RY = self._stacks[key] = (
-                np.array([r for r, _ in pairs]),
-                np.array([y for _, y in pairs]),
-            )
-        return RY
-
     def loop_margins(self, v: Variant, kp, ki, ff_loop=None, omega=None):
         """Margins of the designed loop broken at its controller output, per candidate
         (:func:`synth.loops.margins`); ``ff_loop``: the loop's feed-forward, one value or one
@@ -212,24 +198,6 @@ class Scenario:
         R, Y = self.broken(v, omega)
         ff = float(self.ff[self.loop]) if ff_loop is None else ff_loop
         return _loops.margins(omega, R, Y, ff, kp, ki, self.sample_time, self.slow_crossing)
-
-    def loop_margins_many(self, requests) -> dict[str, np.ndarray]:
-        """:meth:`loop_margins` of several variants' candidates ``[(variant, kp, ki, ff_loop),
-        ...]`` in one compiled call: arrays over the requests' candidates, concatenated."""
-        omega = _loops.frequency_grid(self.sample_time)
-        R, Y = self._broken_stack(tuple(v for v, *_ in requests), omega)
-        n = [len(a) for _, a, _, _ in requests]
-        return _loops.margins(
-            omega,
-            R,
-            Y,
-            self._loop_ff(requests),
-            np.concatenate([a for _, a, _, _ in requests]),
-            np.concatenate([b for _, _, b, _ in requests]),
-            self.sample_time,
-            self.slow_crossing,
-            np.repeat(np.arange(len(requests)), n),
-        )
 
     def _loop_ff(self, requests) -> np.ndarray:
         """The designed loop's feed-forward of every candidate of ``requests`` ``[(variant, kp,
@@ -356,15 +324,15 @@ class Scenario:
 
     # -- the pieces of an evaluation, for the search to compute only what it needs ----------
 
-    def _build(self, plants, which, kp, ki, ff_loop, disturbance: bool = True, variants=None):
+    def _build(self, plants, which, kp, ki, ff_loop, variants=None):
         """The design simulation of candidates on plants of one layout (candidate ``c`` on
         ``plants[which[c]]``): ``(closed-loop matrices (nc, N, N), input columns (nc, N, q),
         output rows)``.  Roll and pitch (``ff_loop`` None): columns FF part, feedback part,
         disturbance -- the command enters as ``(FF + kp)`` at the command slot and ``Ts`` at the
         integrator, so the response to any FF is one linear combination of the first two;
         rows: rate, surface.  Yaw: the roll-rate command column and the disturbance; rows:
-        yaw rate, rudder, bank.  ``disturbance=False``: without the disturbance column (the
-        search does not use it)."""
+        yaw rate, rudder, bank (the search's own simulations, without the disturbance:
+        :mod:`synth.memo_kernels`)."""
         j = self.loop
         p = plants[0]
         A, B = _loops.closed_loop_stack(
@@ -377,16 +345,14 @@ class Scenario:
         if self.ff_in_loop:
             dist = DISTURBANCE_FRACTION * self.limit * B[:, :, p.n_inputs + j]
             rows = np.array([p.rate_index[j], p.surface_index(j), 3])
-            cols = [B[:, :, 0], dist] if disturbance else [B[:, :, 0]]
-            return A, np.stack(cols, axis=-1), rows
+            return A, np.stack([B[:, :, 0], dist], axis=-1), rows
         ns, L, N = _loops._layout(p)
         d0, integ = ns + j * L, ns + p.n_inputs * L + j
-        Bu = np.zeros((len(kp), N, 3 if disturbance else 2))
+        Bu = np.zeros((len(kp), N, 3))
         Bu[:, d0, 0] = 1.0
         Bu[:, d0, 1], Bu[:, integ, 1] = kp, self.sample_time
-        if disturbance:
-            Gamma = np.stack([q.Gamma[:, j] for q in plants])[which]
-            Bu[:, :ns, 2] = DISTURBANCE_FRACTION * self.limit * Gamma
+        Gamma = np.stack([q.Gamma[:, j] for q in plants])[which]
+        Bu[:, :ns, 2] = DISTURBANCE_FRACTION * self.limit * Gamma
         return A, Bu, np.array([p.rate_index[j], p.surface_index(j)])
 
     def _open_stack(self, variants: tuple) -> tuple[np.ndarray, np.ndarray]:
@@ -414,7 +380,6 @@ class Scenario:
         requests,
         window: float = DESIGN_WINDOW_S,
         stride: int = DESIGN_STRIDE,
-        disturbance: bool = True,
     ) -> tuple[list[np.ndarray], list[np.ndarray]]:
         """:meth:`simulate`, and each request's closed-loop matrices (nc, N, N) (for their
         eigenvalues later).  Requests whose plants share a layout (the delay sets the state
@@ -433,7 +398,7 @@ class Scenario:
             ki = np.concatenate([np.asarray(requests[i][2], float) for i in idx])
             ff = self._loop_ff([requests[i] for i in idx]) if self.ff_in_loop else None
             vs = tuple(requests[i][0] for i in idx)
-            A, Bu, rows = self._build(plants, which, kp, ki, ff, disturbance, vs)
+            A, Bu, rows = self._build(plants, which, kp, ki, ff, vs)
             y = simulate_columns(A, Bu, n, rows, stride)
             a = 0
             for i, k in zip(idx, sizes, strict=True):
@@ -444,10 +409,6 @@ class Scenario:
     def samples(self, window: float, stride: int) -> int:
         """Samples of a response over ``window`` [s], one every ``stride`` controller samples."""
         return int(round(window / (self.sample_time * stride))) + 1
-
-    def stable(self, v: Variant, kp, ki, ff_loop=None) -> np.ndarray:
-        """(nc,) bool: the candidates' closed loops stable (:func:`stable_loops`)."""
-        return stable_loops(self.closed(v, kp, ki, ff_loop).A, self.sample_time)
 
     def _t(self, y: np.ndarray, stride: int) -> np.ndarray:
         """Sample times [s] of raw responses ``y`` (nc, n, ...)."""
