@@ -466,14 +466,18 @@ def _robust(st, cx, act, kp, ki, betas, ib, ic, tg) -> np.ndarray:
         mg = margin_rows(st, cx, vi, a, c, b)
         for r in range(K):
             met[r] &= (mg[r, 1] >= tg[3]) & (mg[r, 0] >= tg[4]) & (mg[r, 2] <= -tg[4])
+    # each corner simulates only the pairs that every corner before it has passed: a pair
+    # that misses one corner is out whatever the others say (the same pick, fewer simulations)
     idx = np.flatnonzero(met)
-    if idx.size:
-        for v in act:
-            vi, a, c, _, be = _pairs(v, kp, ki, betas, ib[idx], ic[idx], turn)
-            q = quantity_rows(st, cx, vi, a, c, be)
-            for r in range(idx.size):
-                if not (q[r, 0] <= tg[5] and np.isfinite(q[r, 1])):
-                    met[idx[r]] = False
+    for v in act:
+        if idx.size == 0:
+            break
+        vi, a, c, _, be = _pairs(v, kp, ki, betas, ib[idx], ic[idx], turn)
+        q = quantity_rows(st, cx, vi, a, c, be)
+        for r in range(idx.size):
+            if not (q[r, 0] <= tg[5] and np.isfinite(q[r, 1])):
+                met[idx[r]] = False
+        idx = idx[met[idx]]
     return met
 
 
