@@ -4,9 +4,10 @@ Writes into ``DIR`` (``docs/sweep.md``):
 
 - ``configs/<id>.toml``: each configuration as an ordinary assembly file (``stripsynth analyze``
   on it gives its row's numbers exactly);
-- ``rows/<id>.json``: one row per configuration, written (atomically) as it finishes (by the
-  worker on this machine's engines, as its batch returns from a remote cluster): the resume and
-  crash-safety record;
+- ``rows/<id>.json``: one row per configuration, written (atomically, flushed to the disk) as
+  it finishes (by the worker on this machine's engines, as its batch returns from a remote
+  cluster): the resume and crash-safety record, with the texts of its parameter files (the
+  other files are derived and rewritten by each run where they differ);
 - ``results.csv`` and ``results.parquet``: the table (:func:`columns`), rebuilt from the row
   files during the run and at its end;
 - ``params/<id>.params`` and ``<id>.parm`` for the configurations the safety gate passes;
@@ -369,6 +370,12 @@ def write_result(out: Path, res: dict[str, Any]) -> None:
     """The parameter files (if any), then the row file, each atomically: a row on disk means its
     configuration's files are complete.
 
+    Only the row is flushed to the disk (fsync): it holds the parameter files' texts too, so it
+    is the durable record and the parameter files are derived from it (rebuilt by the next run
+    if an OS crash lost them, :func:`_repair_params`); one flush per configuration instead of
+    four.  Parameter files left from an earlier run of a configuration that is now unsafe are
+    removed: no file for an aircraft the gate stops.
+
     Parameters
     ----------
     out : Path
@@ -377,12 +384,26 @@ def write_result(out: Path, res: dict[str, Any]) -> None:
         A :func:`run_one` result.
     """
     cid = res["row"]["config"]
-    if res["px4"] is not None:
-        atomic_write(out / "params" / f"{cid}.params", res["px4"])
-        atomic_write(out / "params" / f"{cid}.parm", res["parm"])
-    atomic_write(
-        out / "rows" / f"{cid}.json", json.dumps({"row": res["row"], "timings": res["timings"]})
-    )
+    _write_params(out, cid, res["px4"], res["parm"])
+    doc = {"row": res["row"], "timings": res["timings"], "px4": res["px4"], "parm": res["parm"]}
+    atomic_write(out / "rows" / f"{cid}.json", json.dumps(doc))
+
+
+def _write_params(out: Path, cid: str, px4: str | None, parm: str | None) -> None:
+    """``params/<cid>.params`` and ``.parm`` as given (None: neither file exists afterwards)."""
+    for ext, text in (("params", px4), ("parm", parm)):
+        path = out / "params" / f"{cid}.{ext}"
+        if text is None:
+            path.unlink(missing_ok=True)
+        else:
+            _write_if_changed(path, text)
+
+
+def _repair_params(out: Path, cid: str, doc: dict[str, Any]) -> None:
+    """A done row's parameter files as its row file records them (what a power loss after the
+    row's flush, or a user's edit, changed)."""
+    if "px4" in doc:
+        _write_params(out, cid, doc["px4"], doc.get("parm"))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -605,10 +626,18 @@ class SweepSummary:
 
 
 def _write_if_changed(path: Path, data: str | bytes) -> None:
-    """:func:`atomic_write` unless ``path`` already holds ``data`` (a rerun rewrites nothing)."""
+    """:func:`atomic_write` unless ``path`` already holds ``data`` (a rerun rewrites nothing).
+
+    Not flushed to the disk: every file written here is derived (from the kit, or from a row
+    file, which is) and every run rewrites what differs, so an OS crash costs nothing that the
+    next run does not restore."""
     raw = data.encode("utf-8") if isinstance(data, str) else data
-    if not path.is_file() or path.read_bytes() != raw:
-        atomic_write(path, raw)
+    try:
+        if path.read_bytes() == raw:
+            return
+    except OSError:
+        pass
+    atomic_write(path, raw, fsync=False)
 
 
 def _read_row(path: Path) -> dict[str, Any] | None:
@@ -829,7 +858,7 @@ def run_sweep(
         for d in ("configs", "rows", "params"):
             for p in _stale_temp_files(out / d):
                 p.unlink(missing_ok=True)
-        rows, todo = _todo(configs, out, version)  # again, under the lock
+        rows, todo = _todo(configs, out, version, repair=True)  # again, under the lock
         # workers on this machine write the files of what they compute, in parallel
         shared_fs = engine.dask in (None, "local")
         _write_configs(kit, configs, out, skip={c.id for c in todo} if shared_fs else set())
@@ -893,10 +922,11 @@ def _render_figures(
 
 
 def _todo(
-    configs: list[Configuration], out: Path, version: str
+    configs: list[Configuration], out: Path, version: str, *, repair: bool = False
 ) -> tuple[dict[str, dict[str, Any]], list[Configuration]]:
     """(rows done already with ``version``, by id; the configurations still to run, each id
-    once: two bases that give the same aircraft are computed once)."""
+    once: two bases that give the same aircraft are computed once).  ``repair``: also rewrite
+    each done row's parameter files from it (:func:`_repair_params`; under the lock only)."""
     rows: dict[str, dict[str, Any]] = {}
     todo: list[Configuration] = []
     queued: set[str] = set()
@@ -906,6 +936,8 @@ def _todo(
         old = _read_row(out / "rows" / f"{c.id}.json")
         if old is not None and old["row"].get("code_version") == version:
             rows[c.id] = old["row"]
+            if repair:
+                _repair_params(out, c.id, old)
         else:
             todo.append(c)
             queued.add(c.id)

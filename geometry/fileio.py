@@ -54,12 +54,14 @@ def _create_temp(path: Path) -> tuple[int, Path]:
     raise FileExistsError(f"{path}: no free temporary file name beside it")
 
 
-def atomic_write(path: str | os.PathLike, data: str | bytes, mode: int | None = None) -> Path:
+def atomic_write(
+    path: str | os.PathLike, data: str | bytes, mode: int | None = None, *, fsync: bool = True
+) -> Path:
     """Write a file so that a crash or a full disk never leaves it half-written.
 
-    ``data`` goes to a temporary file beside ``path``, is fsynced, then moved over ``path``
-    (``os.replace``).  On any failure the old file is untouched and no temporary file is left
-    behind.
+    ``data`` goes to a temporary file beside ``path``, is fsynced (see ``fsync``), then moved
+    over ``path`` (``os.replace``).  On any failure the old file is untouched and no temporary
+    file is left behind.
 
     Parameters
     ----------
@@ -70,6 +72,12 @@ def atomic_write(path: str | os.PathLike, data: str | bytes, mode: int | None = 
     mode : int, optional
         The permission bits of the result (e.g. ``0o600`` for a private file).  Default: an
         existing file's bits are kept; a new file gets ``0666 & ~umask``.
+    fsync : bool
+        Flush the data to the disk before the rename (default).  Without it the write is still
+        atomic for every process (a killed writer leaves the old file or the new one), but after
+        a power loss or an OS crash the file may be missing or empty: only for files that the
+        caller rebuilds from a durable source (the sweep's derived files).  The flush costs
+        ~1 ms of CPU and up to several ms of waiting on a busy disk.
 
     Returns
     -------
@@ -90,7 +98,8 @@ def atomic_write(path: str | os.PathLike, data: str | bytes, mode: int | None = 
                 os.fchmod(f.fileno(), mode)
             f.write(raw)
             f.flush()
-            os.fsync(f.fileno())
+            if fsync:
+                os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)

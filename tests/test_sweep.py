@@ -431,6 +431,56 @@ def test_resume_recomputes_nothing(swept):
     assert (out / "results.csv").read_bytes() == csv_before
 
 
+def test_a_rerun_restores_parameter_files_from_the_rows(swept, tmp_path):
+    """The row file is the durable record (the only file flushed to the disk); a rerun rebuilds
+    a lost parameter file from it and removes one that an unsafe configuration must not have."""
+    import shutil
+
+    kit, tmp, _, _ = swept
+    out = tmp_path / "copy"
+    shutil.copytree(tmp / "local", out)
+    rows = read_csv(out / "results.csv")
+    safe = next(r["config"] for r in rows if r["safe"])
+    unsafe = next(r["config"] for r in rows if not r["safe"])
+    px4 = out / "params" / f"{safe}.params"
+    want = px4.read_bytes()
+    px4.unlink()
+    (out / "params" / f"{safe}.parm").write_text("")  # as an OS crash can leave it
+    stale = out / "params" / f"{unsafe}.params"
+    stale.write_text("FW_RR_P 0.1\n")
+    mtimes = {p.name: p.stat().st_mtime_ns for p in (out / "rows").iterdir()}
+    again = run_sweep(kit, out, workers=1, progress=False, log=lambda m: None)
+    assert again.computed == 0
+    assert px4.read_bytes() == want
+    parm = (out / "params" / f"{safe}.parm").read_text()
+    assert parm == (tmp / "local" / "params" / f"{safe}.parm").read_text() and parm
+    assert not stale.exists()
+    assert {p.name: p.stat().st_mtime_ns for p in (out / "rows").iterdir()} == mtimes
+
+
+def test_one_flush_per_configuration(swept, tmp_path, monkeypatch):
+    """write_result flushes the row only; its parameter files are written atomically unflushed
+    and the row holds their texts."""
+    from app.sweep import write_result
+
+    _, tmp, _, _ = swept
+    rows = read_csv(tmp / "local" / "results.csv")
+    cid = next(r["config"] for r in rows if r["safe"])
+    doc = json.loads((tmp / "local" / "rows" / f"{cid}.json").read_text())
+    for d in ("rows", "params"):
+        (tmp_path / d).mkdir()
+    flushed = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (flushed.append(fd), real(fd))[1])
+    write_result(tmp_path, doc)
+    assert len(flushed) == 1
+    again = json.loads((tmp_path / "rows" / f"{cid}.json").read_text())
+    assert again == doc
+    assert (tmp_path / "params" / f"{cid}.params").read_text() == doc["px4"]
+    assert (tmp_path / "params" / f"{cid}.parm").read_text() == doc["parm"]
+    assert doc["px4"] == (tmp / "local" / "params" / f"{cid}.params").read_text()
+
+
 def _sweep_cli(kit_path: Path, out: Path) -> list[str]:
     """``stripsynth sweep`` of ``kit_path`` into ``out`` on one worker, as a subprocess runs it."""
     args = ["sweep", str(kit_path), "-o", str(out), "--workers", "1"]
