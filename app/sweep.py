@@ -54,6 +54,18 @@ TASK_OVERHEAD_S = {"dask": 2e-3, "local": 5e-4}  # the local pool's: bench_sweep
 CONFIG_COST_S = 0.08  # s, one pipeline run of a 5-segment aircraft (bench_sweep.py)
 CHECK_COST_S = 5e-3  # s, validating one configuration (bench_sweep.py, "expand")
 MAX_OVERHEAD = 0.05
+#: Dask settings of the LocalCluster: its scheduler, nannies and client run in this process on
+#: the cores the workers compute on, so their periodic chores are the workers' loss.  No
+#: dashboard, so no statistical profiler (sampling the task thread every 10 ms costs ~5 % of a
+#: configuration's CPU), no system monitor feeding it (every 0.5 s by default), event-loop
+#: health ticks once a second instead of every 20 ms, and the nannies poll their workers' memory
+#: once a second instead of ten times (benchmarks/bench_sweep.py: client CPU).
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 TABLE_REFRESH_S = 30.0  # rebuild results.csv / .parquet at most this often during a run
 
 
@@ -479,10 +491,8 @@ class Engine:
 
         if self.dask == "local":
             # one single-threaded worker process per core, like the local pool; the workers'
-            # shutdown chatter (heartbeats to a closed scheduler) is not the user's concern.
-            # No dashboard, so no statistical profiler either: sampling the task thread every
-            # 10 ms costs ~5 % of a configuration's CPU (benchmarks/bench_sweep.py)
-            with dask.config.set({"distributed.worker.profile.enabled": False}):
+            # shutdown chatter (heartbeats to a closed scheduler) is not the user's concern
+            with dask.config.set(LOCAL_CLUSTER_CONFIG):
                 self._cluster = LocalCluster(
                     n_workers=self.workers,
                     threads_per_worker=1,
@@ -490,7 +500,7 @@ class Engine:
                     dashboard_address=None,
                     silence_logs=logging.CRITICAL,
                 )
-            self._client = Client(self._cluster)
+                self._client = Client(self._cluster)
         else:
             try:
                 self._client = Client(self.dask, timeout=10)
