@@ -210,6 +210,35 @@ def _init_worker() -> None:
         _WORKER_READY = True
 
 
+def _init_pool_worker() -> None:
+    """:func:`_init_worker`, and a worker process of the local pool that ends without the
+    interpreter's teardown.
+
+    A pool worker ends when its loop returns: by then every result has gone through the pool's
+    synchronous result pipe and every file it wrote is complete, so the teardown (freeing the
+    caches and the compiled kernels' state, ~0.65 s a worker measured here) only delays the
+    sweep command's return, which waits for its workers."""
+    _init_worker()
+    _exit_without_teardown()
+
+
+def _exit_without_teardown() -> None:
+    """End this process, when it exits, without the interpreter's teardown (the last atexit
+    handler registered runs first and skips the others)."""
+    import atexit
+
+    atexit.register(_exit_now)
+
+
+def _exit_now() -> None:
+    for f in (sys.stdout, sys.stderr):
+        try:
+            f.flush()
+        except (OSError, ValueError):  # closed or broken: nothing left to save
+            pass
+    os._exit(0)
+
+
 def row_of(pipe) -> dict[str, Any]:
     """The result columns of one pipeline run.
 
@@ -482,7 +511,9 @@ class Engine:
 
             # spawn: the workers start clean (no copied threads or locks of the parent)
             ctx = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_worker)
+            self._pool = ProcessPoolExecutor(
+                self.workers, mp_context=ctx, initializer=_init_pool_worker
+            )
             return self
         import logging
 
@@ -501,6 +532,8 @@ class Engine:
                     silence_logs=logging.CRITICAL,
                 )
                 self._client = Client(self._cluster)
+            # the LocalCluster's workers end with this sweep: without the teardown, as the pool's
+            self._client.run(_exit_without_teardown)
         else:
             try:
                 self._client = Client(self.dask, timeout=10)
@@ -625,7 +658,7 @@ class SweepSummary:
     #: client-side stages [s]: "expand" (build every configuration, hash its id), "check"
     #: (engine start, validate the ones to run on it), "prepare" (read rows/ for the resume,
     #: write configs/), "run" (compute, write rows), "table" (results.csv / .parquet and
-    #: report.html)
+    #: report.html), "stop" (the engine's shut-down)
     stages: dict[str, float] = field(default_factory=dict)
 
     @property
@@ -903,6 +936,8 @@ def run_sweep(
                 pass
         write_sweep_report(out / "report.html", kit, table, cols, images)
         stages["table"] = time.perf_counter() - t0
+        t0 = time.perf_counter()  # the engine's shut-down and the lock's release, below
+    stages["stop"] = time.perf_counter() - t0
     return SweepSummary(
         out=out,
         total=len(configs),

@@ -10,7 +10,8 @@ and prints the medians of:
   engine shut-down) and of the run stage alone (compute, row files); ``process [s]``: the
   whole process (interpreter start, imports, reading the kit, the sweep);
 - the per-stage split: client stages (expand = build + hash, check = engine start + validate
-  on it, prepare = resume scan + configs/, run, table = CSV / Parquet / report) and, per
+  on it, prepare = resume scan + configs/, run, table = CSV / Parquet / report, stop = the
+  engine's shut-down) and, per
   configuration inside a worker, parse (the assembly to its file path; reading and validating
   the file only where the sweep has not validated it), geometry, aero, synth, the whole task;
 - the CPU time of the client process and of the workers (per configuration computed: their
@@ -200,7 +201,7 @@ def main() -> None:
     print()
     print("per-stage split (medians over repeats; client stages for the whole kit, worker "
           "stages per configuration):")  # fmt: skip
-    stage_names = ("expand", "check", "prepare", "run", "table")
+    stage_names = ("expand", "check", "prepare", "run", "table", "stop")
     print("| engine | " + " | ".join(f"{k} [s]" for k in stage_names)
           + " | parse [ms] | geometry [ms] | aero [ms] | synth [ms] | task [ms] |")  # fmt: skip
     print("|---|" + "---:|" * (len(stage_names) + 5))

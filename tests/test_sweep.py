@@ -641,3 +641,45 @@ def test_a_first_run_says_the_workers_compile(swept, monkeypatch, tmp_path):
         monkeypatch.setattr(pipeline, "kernels_compiled", lambda c=compiled: c)
         run_sweep(kit, out, workers=1, progress=False, log=said.append)
         assert any(pipeline.COMPILING in m for m in said) == (not compiled), said
+
+
+class _WritesAtTeardown:
+    """Writes its file when the interpreter's teardown collects it."""
+
+    def __init__(self, path: str):
+        # the functions themselves: module globals may be gone by the time the teardown runs
+        self.path, self._open, self._close = path, os.open, os.close
+        self._flags = os.O_CREAT | os.O_WRONLY
+
+    def __del__(self):
+        self._close(self._open(self.path, self._flags))
+
+
+def _keep_until_exit(path: str) -> int:
+    sys.modules["app.sweep"]._teardown_probe = _WritesAtTeardown(path)
+    return os.getpid()
+
+
+def test_pool_workers_exit_without_the_interpreter_teardown(tmp_path):
+    """A pool worker's results are all back before it exits, so the sweep does not wait for
+    its teardown (~0.65 s a worker): the worker exits with code 0 and an object it holds is
+    never collected."""
+    from app.sweep import Engine
+
+    probe = tmp_path / "probe"
+    with Engine(None, 1) as engine:
+        pid = engine.submit(_keep_until_exit, str(probe))()
+        procs = list(engine._pool._processes.values())
+    assert pid != os.getpid() and [p.exitcode for p in procs] == [0]
+    assert not probe.exists()
+
+
+def test_local_cluster_workers_exit_without_the_interpreter_teardown(tmp_path):
+    """The same for the LocalCluster's workers (they end with the sweep)."""
+    from app.sweep import Engine
+
+    probe = tmp_path / "probe"
+    with Engine("local", 1) as engine:
+        pid = engine.submit(_keep_until_exit, str(probe))()
+    assert pid != os.getpid()
+    assert not probe.exists()
