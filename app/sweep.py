@@ -412,10 +412,10 @@ def write_result(out: Path, res: dict[str, Any]) -> None:
     configuration's files are complete.
 
     Only the row is flushed to the disk (fsync): it holds the parameter files' texts too, so it
-    is the durable record and the parameter files are derived from it (rebuilt by the next run
-    if an OS crash lost them, :func:`_repair_params`); one flush per configuration instead of
-    four.  Parameter files left from an earlier run of a configuration that is now unsafe are
-    removed: no file for an aircraft the gate stops.
+    is the durable record and the parameter files are derived from it (each run rewrites a
+    done row's files, :func:`_todo`, so an OS crash that lost them costs nothing); one flush
+    per configuration.  Parameter files left from an earlier run of a configuration that is
+    now unsafe are removed: no file for an aircraft the gate stops.
 
     Parameters
     ----------
@@ -438,13 +438,6 @@ def _write_params(out: Path, cid: str, px4: str | None, parm: str | None) -> Non
             path.unlink(missing_ok=True)
         else:
             _write_if_changed(path, text)
-
-
-def _repair_params(out: Path, cid: str, doc: dict[str, Any]) -> None:
-    """A done row's parameter files as its row file records them (what a power loss after the
-    row's flush, or a user's edit, changed)."""
-    if "px4" in doc:
-        _write_params(out, cid, doc["px4"], doc.get("parm"))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -684,12 +677,13 @@ def _write_if_changed(path: Path, data: str | bytes) -> None:
 
 
 def _read_row(path: Path) -> dict[str, Any] | None:
-    """A row file, or None when it is missing or unreadable (then the configuration reruns)."""
+    """A row file (:func:`write_result`'s keys), or None when it is missing, unreadable or
+    incomplete (then the configuration reruns)."""
     try:
-        row = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    return row if isinstance(row, dict) and "row" in row else None
+    return doc if isinstance(doc, dict) and {"row", "px4", "parm"} <= doc.keys() else None
 
 
 def _table_rows(
@@ -971,7 +965,8 @@ def _todo(
 ) -> tuple[dict[str, dict[str, Any]], list[Configuration]]:
     """(rows done already with ``version``, by id; the configurations still to run, each id
     once: two bases that give the same aircraft are computed once).  ``repair``: also rewrite
-    each done row's parameter files from it (:func:`_repair_params`; under the lock only)."""
+    each done row's parameter files as its row records them (what a power loss after the
+    row's flush, or a user's edit, changed; under the lock only)."""
     rows: dict[str, dict[str, Any]] = {}
     todo: list[Configuration] = []
     queued: set[str] = set()
@@ -982,7 +977,7 @@ def _todo(
         if old is not None and old["row"].get("code_version") == version:
             rows[c.id] = old["row"]
             if repair:
-                _repair_params(out, c.id, old)
+                _write_params(out, c.id, old["px4"], old["parm"])
         else:
             todo.append(c)
             queued.add(c.id)

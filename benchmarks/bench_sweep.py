@@ -11,9 +11,9 @@ and prints the medians of:
   whole process (interpreter start, imports, reading the kit, the sweep);
 - the per-stage split: client stages (expand = build + hash, check = engine start + validate
   on it, prepare = resume scan + configs/, run, table = CSV / Parquet / report, stop = the
-  engine's shut-down) and, per
-  configuration inside a worker, parse (the assembly to its file path; reading and validating
-  the file only where the sweep has not validated it), geometry, aero, synth, the whole task;
+  engine's shut-down) and, per configuration inside a worker, parse (the assembly to its
+  file path; reading and validating the file only where the sweep has not validated it),
+  geometry, aero, synth, the whole task;
 - the CPU time of the client process and of the workers (per configuration computed: their
   start, imports, the compute and the files), less sensitive to other load on the machine;
 - the parallel efficiency: run-stage rate / (workers / per-configuration task time);
